@@ -1,0 +1,305 @@
+/*
+ * checkerpose.h — the public C API of checkerpose, and its manual.
+ *
+ * checkerpose estimates the 6-DoF pose (R, t) of a known rigid object from one RGB image with
+ * the CheckerPose network (Lian & Ling, ICCV 2023), running converted official checkpoints
+ * (`.ckpw` files written by weights_tool) through hand-written OpenCL kernels.
+ *
+ * ---------------------------------------------------------------------------------------------
+ * Conventions that hold for every function
+ * ---------------------------------------------------------------------------------------------
+ * - Every fallible function returns a `ckp_status`. CKP_OK (0) is success; every error is
+ *   negative. On error a human-readable explanation naming the offending field is available
+ *   from ckp_last_error_message() in the same thread, and every output is zeroed or NULL.
+ * - The library never prints, never calls exit()/abort(), never asserts on input, and reads no
+ *   environment variable. Diagnostics go to the per-context log callback, if one is set.
+ * - Objects are opaque handles with _create/_free (or _load/_free) pairs. Every _free accepts
+ *   NULL and is idempotent with respect to NULL (calling it twice on the same pointer is a
+ *   use-after-free, as with free()).
+ * - Units: lengths in millimetres, image coordinates in pixels with the centre of the top-left
+ *   pixel at (0, 0), rotations as row-major 3×3 matrices (model frame → camera frame).
+ * - Byte sizes are size_t, counts and dimensions int32_t.
+ * - Input structs carry a `struct_size` field set by their _init() function; the library
+ *   rejects a struct whose struct_size it does not know (CKP_E_INVALID_ARG).
+ *
+ * Thread safety
+ * - A context and a model are immutable after creation and may be used from several threads.
+ * - A session is not thread-safe: use one session per thread (sessions may share a model).
+ * - Functions that take no handle are reentrant and touch no global state.
+ * - The error text is thread-local. The log callback may be called from any calling thread.
+ */
+#ifndef CHECKERPOSE_H
+#define CHECKERPOSE_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "checkerpose/checkerpose_version.h"
+
+#if defined(_WIN32) && defined(CKP_SHARED)
+#  ifdef CKP_BUILDING
+#    define CKP_API __declspec(dllexport)
+#  else
+#    define CKP_API __declspec(dllimport)
+#  endif
+#elif defined(__GNUC__)
+#  define CKP_API __attribute__((visibility("default")))
+#else
+#  define CKP_API
+#endif
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* ============================================================================================
+ * Version
+ * ========================================================================================== */
+
+/* The library's version as MAJOR*10000 + MINOR*100 + PATCH. Compare it with CKP_VERSION_NUMBER
+ * (from checkerpose_version.h) to detect a header/library mismatch. */
+CKP_API uint32_t ckp_version_number(void);
+/* "MAJOR.MINOR.PATCH", static storage. */
+CKP_API const char *ckp_version_string(void);
+
+/* ============================================================================================
+ * Status codes
+ * ============================================================================================
+ * Values are pinned: they never change once released. */
+typedef enum ckp_status {
+    CKP_OK = 0,
+    CKP_E_INVALID_ARG = -1,       /* NULL pointer, bad struct_size, value out of its range, misuse */
+    CKP_E_NOMEM = -2,             /* a host allocation failed */
+    CKP_E_IO = -3,                /* a file could not be opened/read (message has strerror text) */
+    CKP_E_FORMAT = -4,            /* a weight file is malformed (magic, sizes, offsets, names, ...) */
+    CKP_E_VERSION = -5,           /* a weight file's version is not supported by this library */
+    CKP_E_LIMIT = -6,             /* an input exceeds a documented cap (tensor count, data size, ...) */
+    CKP_E_SCHEMA = -7,            /* config/tensors do not describe a supported network */
+    CKP_E_CHECKSUM = -8,          /* a CRC32C mismatch; the message names the section or tensor */
+    CKP_E_NUMERIC = -9,           /* NaN/Inf where finite values are required */
+    CKP_E_UNSUPPORTED = -10,      /* a valid request this build or device cannot serve */
+    CKP_E_IMAGE = -20,            /* an image is malformed or not decodable */
+    CKP_E_BBOX = -21,             /* a detection box is invalid (size <= 0, non-finite, outside) */
+    CKP_E_INTRINSICS = -22,       /* camera intrinsics are invalid */
+    CKP_E_PNP_TOO_FEW = -30,      /* fewer valid correspondences than the solver's minimum */
+    CKP_E_PNP_DEGENERATE = -31,   /* correspondences are degenerate (collinear, repeated, ...) */
+    CKP_E_PNP_NO_CONSENSUS = -32, /* RANSAC found no pose supported by enough inliers */
+    CKP_E_CL_NO_PLATFORM = -40,   /* no OpenCL platform (ICD) found */
+    CKP_E_CL_NO_DEVICE = -41,     /* no OpenCL device of the requested kind/index */
+    CKP_E_CL_BUILD = -42,         /* kernel compilation failed; see ckp_context_build_log() */
+    CKP_E_CL_RESOURCES = -43,     /* the device cannot hold a buffer/work size we need */
+    CKP_E_CL = -44,               /* any other OpenCL error; ckp_last_cl_error() has the cl_int */
+    CKP_E_INTERNAL = -99          /* a bug in checkerpose; please report it */
+} ckp_status;
+
+/* Symbolic name of a status ("CKP_E_FORMAT"), static storage; "CKP_E_UNKNOWN" for others. */
+CKP_API const char *ckp_status_name(ckp_status s);
+/* One-line description of a status code, static storage. */
+CKP_API const char *ckp_status_string(ckp_status s);
+/* Detail of the last failure in the calling thread ("" if none since the last success of a
+ * call that clears it). Valid until the next checkerpose call in this thread. */
+CKP_API const char *ckp_last_error_message(void);
+/* The raw OpenCL error code of the last failing OpenCL call in this thread (0 if none). */
+CKP_API int32_t ckp_last_cl_error(void);
+
+/* ============================================================================================
+ * Host services: logging
+ * ========================================================================================== */
+typedef enum ckp_log_level {
+    CKP_LOG_ERROR = 0,
+    CKP_LOG_WARN = 1,
+    CKP_LOG_INFO = 2,
+    CKP_LOG_DEBUG = 3
+} ckp_log_level;
+/* A log sink. `message` is NUL-terminated, valid only during the call. */
+typedef void (*ckp_log_fn)(void *user, ckp_log_level level, const char *message);
+
+
+/* ============================================================================================
+ * Weight files (.ckpw): parsing and validation on the host, no OpenCL
+ * ============================================================================================
+ * A `ckp_weights` is a fully validated, read-only host copy of a `.ckpw` file: header,
+ * config, tensor directory and data. Opening it checks everything the format defines
+ * (weights_tool/FORMAT.md): magic, endianness, version, every size/offset (by subtraction,
+ * with overflow-checked products), exact tiling and zero padding, names, dtypes, the config
+ * ranges, the schema of the architecture it declares, and all CRC32C checksums. Nothing is
+ * allocated from a file field before that field has passed its cap and the "fits in the
+ * file" test.
+ *
+ * Errors: CKP_E_INVALID_ARG (NULL arguments, unknown flags), CKP_E_IO (open/stat/read; the
+ * message has the strerror text), CKP_E_FORMAT, CKP_E_VERSION, CKP_E_LIMIT, CKP_E_SCHEMA,
+ * CKP_E_CHECKSUM, CKP_E_NUMERIC (with CKP_LOAD_CHECK_FINITE), CKP_E_NOMEM.
+ */
+
+/* Load flags. */
+#define CKP_LOAD_CHECK_FINITE 0x1u /* also reject any NaN/Inf weight (one pass over the data) */
+
+/* Documented caps (FORMAT.md, R15). */
+#define CKP_MAX_TENSORS 1024u
+#define CKP_MAX_CONFIG_SIZE 65536u
+#define CKP_MAX_DATA_SIZE (1ull << 30)
+#define CKP_MAX_OBJECTS 32
+
+typedef struct ckp_weights ckp_weights;
+
+/* Tensor element types. */
+typedef enum ckp_dtype { CKP_DTYPE_F32 = 1, CKP_DTYPE_F16 = 2, CKP_DTYPE_I32 = 3 } ckp_dtype;
+
+/* Backbones. */
+typedef enum ckp_backbone { CKP_BACKBONE_HRNET_W18 = 1, CKP_BACKBONE_RESNET34 = 2 } ckp_backbone;
+
+/* The fixed header fields of a file, as stored. */
+typedef struct ckp_file_header {
+    uint16_t version_major, version_minor;
+    uint32_t header_size, alignment, n_tensors, flags;
+    uint64_t file_size, dir_offset, dir_size, config_offset, config_size, data_offset, data_size;
+    uint32_t meta_crc32c, header_crc32c;
+} ckp_file_header;
+
+/* The model configuration (the config block, FORMAT.md §4). Fields not described here are
+ * described there. Arrays hold n_objects valid entries. */
+typedef struct ckp_model_config {
+    uint32_t config_size;
+    uint32_t arch;              /* 1 = CheckerPose PoseNet_GNNskip */
+    uint32_t backbone;          /* ckp_backbone */
+    uint32_t n_keypoints;       /* N, a power of two */
+    uint32_t graph_k;           /* k of the static k-NN graph, self included */
+    uint32_t init_bits;         /* bits per axis decided by the init head (official 3) */
+    uint32_t code_bits;         /* total bits per axis (official 6: final 64×64 grid) */
+    uint32_t local_k;           /* patch generator kernel (2) */
+    uint32_t num_filters;       /* decoder / refinement width (official 256) */
+    uint32_t init_gnn_layers;   /* EdgeConv layers in the init net (official 2) */
+    uint32_t refine_gnn_layers; /* EdgeConv layers per refinement stage (official 3) */
+    uint32_t query_dims[3];     /* bit-head MLP widths (official 256, 256, 64) */
+    uint32_t input_size;        /* square RoI side in pixels (official 256) */
+    uint32_t channel_order;     /* 0: tensor channel 0 is R; 1: it is B (official) */
+    uint32_t n_objects;         /* keypoint sets (1, or several for the LM multi-object model) */
+    uint32_t flags;
+    float edge_slope;           /* LeakyReLU slope in EdgeConv (0.2) */
+    float mlp_slope;            /* LeakyReLU slope in the MLPs (0.01) */
+    float padding_ratio;        /* RoI padding (1.5) */
+    float mean[3], std[3];      /* per tensor channel, applied after /255 */
+    int32_t obj_ids[CKP_MAX_OBJECTS];
+    float diameter_mm[CKP_MAX_OBJECTS]; /* 0 = unknown */
+    char converter_version[33]; /* informational, NUL-terminated */
+    char torch_version[33];     /* informational, NUL-terminated */
+    uint8_t source_sha256[32];  /* informational */
+} ckp_model_config;
+
+/* One directory record. */
+typedef struct ckp_tensor_info {
+    char name[64];      /* NUL-terminated, [a-z0-9_.] */
+    ckp_dtype dtype;
+    int32_t ndim;       /* 1..4 */
+    uint64_t dims[4];   /* outermost first; dims[ndim..3] are 0 */
+    uint64_t offset;    /* relative to the data section */
+    uint64_t nbytes;
+    uint32_t crc32c;
+} ckp_tensor_info;
+
+/* Opens and validates a weight file. `flags`: 0 or CKP_LOAD_CHECK_FINITE. Reads through a
+ * bounded reader (the file must be a regular file; FIFOs and devices are refused). On
+ * success *out owns a host copy of the file; on failure *out is NULL. */
+CKP_API ckp_status ckp_weights_open_file(const char *path, uint32_t flags, ckp_weights **out);
+/* Same from memory. The bytes are copied; the caller keeps ownership of `data`. */
+CKP_API ckp_status ckp_weights_open_memory(const void *data, size_t size, uint32_t flags,
+                                           ckp_weights **out);
+/* Releases a weights object; NULL is a no-op. */
+CKP_API void ckp_weights_free(ckp_weights *w);
+/* Accessors (never fail on a valid handle; return CKP_E_INVALID_ARG on NULL). */
+CKP_API ckp_status ckp_weights_header(const ckp_weights *w, ckp_file_header *out);
+CKP_API ckp_status ckp_weights_config(const ckp_weights *w, ckp_model_config *out);
+CKP_API int32_t ckp_weights_tensor_count(const ckp_weights *w);
+/* Directory record `index` (0-based, in file order); CKP_E_INVALID_ARG if out of range. */
+CKP_API ckp_status ckp_weights_tensor(const ckp_weights *w, int32_t index, ckp_tensor_info *out);
+/* Finds a tensor by name: its index, or -1. */
+CKP_API int32_t ckp_weights_find(const ckp_weights *w, const char *name);
+/* Pointer to a tensor's bytes inside the weights object (valid until ckp_weights_free). */
+CKP_API const void *ckp_weights_tensor_data(const ckp_weights *w, int32_t index);
+/* Name of a backbone ("hrnet_w18", "resnet34"), or "unknown". */
+CKP_API const char *ckp_backbone_name(uint32_t backbone);
+/* Computes the CRC32C (Castagnoli) of a byte range; `crc` is the running value, start with 0. */
+CKP_API uint32_t ckp_crc32c(uint32_t crc, const void *data, size_t n);
+
+/* ============================================================================================
+ * Context: one OpenCL device and the compiled program
+ * ========================================================================================== */
+typedef struct ckp_context ckp_context;
+
+/* Device kinds (bit mask). */
+#define CKP_DEVICE_GPU 0x1u
+#define CKP_DEVICE_CPU 0x2u
+#define CKP_DEVICE_ACCELERATOR 0x4u
+#define CKP_DEVICE_ANY 0x7u
+
+/* Context flags. */
+#define CKP_CTX_FAST_MATH 0x1u /* build kernels with -cl-mad-enable -cl-fast-relaxed-math */
+#define CKP_CTX_PROFILING 0x2u /* queues with CL_QUEUE_PROFILING_ENABLE */
+
+typedef struct ckp_context_params {
+    uint32_t struct_size;            /* set by ckp_context_params_init */
+    ckp_log_fn log_fn;               /* NULL: no logging */
+    void *log_user;
+    ckp_log_level log_level;         /* messages above this level are dropped (default WARN) */
+    int32_t platform_index;          /* -1: automatic */
+    int32_t device_index;            /* -1: automatic; else index among the platform's devices
+                                        of the kinds in device_types */
+    uint32_t device_types;           /* CKP_DEVICE_* mask; automatic choice prefers a GPU, then
+                                        a CPU, then anything else within the mask */
+    const char *kernel_dir;          /* NULL: embedded kernels; else read the same .cl files
+                                        from this directory (kernel development) */
+    const char *extra_build_options; /* appended to the build options (e.g. "-DCKP_UTIL_VEC=8") */
+    uint32_t flags;                  /* CKP_CTX_* */
+} ckp_context_params;
+
+/* Fills defaults: automatic device, embedded kernels, no logging. */
+CKP_API void ckp_context_params_init(ckp_context_params *p);
+/* Chooses a platform/device, creates the OpenCL context and builds the program (with
+ * -cl-std=CL1.2 when the device's OpenCL C version is ≥ 1.2). Errors: CKP_E_INVALID_ARG,
+ * CKP_E_CL_NO_PLATFORM, CKP_E_CL_NO_DEVICE (the message lists the platforms seen),
+ * CKP_E_CL_BUILD (the log is in ckp_last_build_log() and sent to the log callback at ERROR),
+ * CKP_E_IO (kernel_dir unreadable), CKP_E_CL, CKP_E_NOMEM. */
+CKP_API ckp_status ckp_context_create(const ckp_context_params *p, ckp_context **out);
+/* Releases the context; every model and session created from it must be freed first. */
+CKP_API void ckp_context_free(ckp_context *ctx);
+/* "platform name / device name" into buf (truncated, always NUL-terminated). */
+CKP_API ckp_status ckp_context_device_name(const ckp_context *ctx, char *buf, size_t cap);
+/* The build log of the last failed (or, if none, last) program build in the calling thread;
+ * "" if none. Valid until the next build in this thread. */
+CKP_API const char *ckp_last_build_log(void);
+
+/* ============================================================================================
+ * Model: a validated weight file uploaded to the device
+ * ========================================================================================== */
+typedef struct ckp_model ckp_model;
+
+/* Creates a model from validated weights: uploads every tensor to device buffers (checked
+ * against CL_DEVICE_MAX_MEM_ALLOC_SIZE first: CKP_E_CL_RESOURCES). The weights object may be
+ * freed afterwards. */
+CKP_API ckp_status ckp_model_create(ckp_context *ctx, const ckp_weights *w, ckp_model **out);
+/* ckp_weights_open_file + ckp_model_create + ckp_weights_free. */
+CKP_API ckp_status ckp_model_load_file(ckp_context *ctx, const char *path, uint32_t flags,
+                                       ckp_model **out);
+/* ckp_weights_open_memory + ckp_model_create + ckp_weights_free. */
+CKP_API ckp_status ckp_model_load_memory(ckp_context *ctx, const void *data, size_t size,
+                                         uint32_t flags, ckp_model **out);
+/* Releases the model and its device buffers; NULL is a no-op. */
+CKP_API void ckp_model_free(ckp_model *m);
+/* The model's configuration. */
+CKP_API ckp_status ckp_model_get_config(const ckp_model *m, ckp_model_config *out);
+/* Bytes of device memory held by the model's weight buffers. */
+CKP_API size_t ckp_model_device_bytes(const ckp_model *m);
+/* The 3D keypoints of object slot `obj_index` (0..n_objects-1), n_keypoints × 3 floats in mm,
+ * model frame, FPS order; NULL if out of range. Valid until ckp_model_free. */
+CKP_API const float *ckp_model_keypoints_mm(const ckp_model *m, int32_t obj_index);
+/* The static k-NN graph of object slot `obj_index`: n_keypoints × graph_k indices (self
+ * included, nearest first); NULL if out of range. */
+CKP_API const int32_t *ckp_model_knn(const ckp_model *m, int32_t obj_index);
+
+#ifdef __cplusplus
+}
+#endif
+
+#include "checkerpose/checkerpose_geometry.h"
+
+#endif /* CHECKERPOSE_H */

@@ -1,0 +1,1 @@
+/* checkerpose_geometry.h — placeholder until the geometry API lands. */

@@ -1,0 +1,17 @@
+/*
+ * ckp_common.cl — prologue prepended by the host to every checkerpose program.
+ *
+ * Holds shared macros only, no kernels. Tuning macros have in-kernel defaults (#ifndef) and
+ * the host may override any of them with -D build options chosen per device class.
+ *
+ * Layouts used across kernels: activations are float32, batch 1; convolution activations NHWC
+ * (channel fastest); graph tensors point-major [N][C].
+ */
+#ifndef CKP_LEAKY
+#define CKP_LEAKY(x, s) ((x) > 0.0f ? (x) : (x) * (s))
+#endif
+
+/* Number of float elements handled by one work-item in the elementwise utility kernels. */
+#ifndef CKP_UTIL_VEC
+#define CKP_UTIL_VEC 16
+#endif

@@ -1,0 +1,25 @@
+/*
+ * util.cl — elementwise utility kernels (buffer fill and copy).
+ *
+ * NDRange: 1-D, global = ceil(n / CKP_UTIL_VEC); each work-item handles CKP_UTIL_VEC
+ * consecutive floats (the tail work-item handles fewer). Local size: any (host picks).
+ * Layout: flat float32 arrays.
+ * Tuning macros: CKP_UTIL_VEC (from ckp_common.cl).
+ */
+__kernel void ckp_fill_f32(__global float *dst, const uint n, const float value)
+{
+    const uint base = (uint)get_global_id(0) * CKP_UTIL_VEC;
+    for (uint k = 0; k < CKP_UTIL_VEC; ++k) {
+        const uint i = base + k;
+        if (i < n) dst[i] = value;
+    }
+}
+
+__kernel void ckp_copy_f32(__global float *dst, __global const float *src, const uint n)
+{
+    const uint base = (uint)get_global_id(0) * CKP_UTIL_VEC;
+    for (uint k = 0; k < CKP_UTIL_VEC; ++k) {
+        const uint i = base + k;
+        if (i < n) dst[i] = src[i];
+    }
+}

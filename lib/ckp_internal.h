@@ -1,0 +1,85 @@
+/*
+ * ckp_internal.h — private declarations shared by the library's translation units.
+ *
+ * Internal non-static functions use the `ckp__` prefix and hidden visibility (the target is
+ * built with -fvisibility=hidden). Nothing here is installed.
+ */
+#ifndef CKP_INTERNAL_H
+#define CKP_INTERNAL_H
+
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "checkerpose/checkerpose.h"
+
+#if defined(__GNUC__)
+#  define CKP__PRINTF(f, a) __attribute__((format(printf, f, a)))
+#else
+#  define CKP__PRINTF(f, a)
+#endif
+
+/* ---- status.c: thread-local error text --------------------------------------------------- */
+
+/* Records `s` and a printf-style message as the calling thread's last error; returns `s` so
+ * that callers can write `return ckp__fail(CKP_E_FORMAT, "...", ...);`. */
+ckp_status ckp__fail(ckp_status s, const char *fmt, ...) CKP__PRINTF(2, 3);
+/* Same, with a va_list. */
+ckp_status ckp__vfail(ckp_status s, const char *fmt, va_list ap);
+/* Prepends "prefix: " to the current last-error text (adds context on the way up). */
+void ckp__error_prefix(const char *fmt, ...) CKP__PRINTF(1, 2);
+/* Clears the last-error text and the last cl error. */
+void ckp__clear_error(void);
+/* Records the raw OpenCL code of a failing call. */
+void ckp__set_cl_error(int32_t code);
+
+/* Writes `n` bytes of `src` into `dst` (capacity `cap`) with every byte outside printable ASCII
+ * escaped as \xNN; always NUL-terminates. Used to quote untrusted names in messages. */
+void ckp__escape(char *dst, size_t cap, const void *src, size_t n);
+
+/* ---- alloc.c: allocation with a fault-injection hook --------------------------------------- */
+
+/* All host allocations of the library go through these. Tests can make the N-th call fail. */
+void *ckp__malloc(size_t n);
+void *ckp__calloc(size_t count, size_t size);
+void ckp__free(void *p);
+
+/* ---- small checked arithmetic ---------------------------------------------------------------- */
+static inline int ckp__mul_u64(uint64_t a, uint64_t b, uint64_t *out)
+{
+    if (a != 0 && b > UINT64_MAX / a) return 0;
+    *out = a * b;
+    return 1;
+}
+
+static inline int ckp__add_u64(uint64_t a, uint64_t b, uint64_t *out)
+{
+    if (b > UINT64_MAX - a) return 0;
+    *out = a + b;
+    return 1;
+}
+
+/* ---- crc32c.c -------------------------------------------------------------------------------- */
+void ckp__crc32c_init(void);
+
+/* ---- schema.c: the tensor set a config implies (FORMAT.md §6.1) ------------------------------ */
+typedef struct ckp__tensor_spec {
+    char name[64];
+    ckp_dtype dtype;
+    int32_t ndim;
+    uint64_t dims[4];
+} ckp__tensor_spec;
+
+typedef struct ckp__schema {
+    ckp__tensor_spec *items;
+    int32_t n, cap;
+} ckp__schema;
+
+/* Validates the config's ranges and cross-checks (SCHEMA on failure), then fills `out` with
+ * the expected tensors. `out` must be zero-initialised; free with ckp__schema_free. */
+ckp_status ckp__schema_build(const ckp_model_config *cfg, ckp__schema *out);
+void ckp__schema_free(ckp__schema *s);
+/* Backbone feature channels C4, C3, C2 (FORMAT §6.1); 0 for an unknown backbone. */
+uint32_t ckp__backbone_channels(uint32_t backbone, int level);
+
+#endif /* CKP_INTERNAL_H */

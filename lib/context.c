@@ -1,0 +1,412 @@
+/*
+ * context.c — OpenCL platform/device choice, context creation, program build, logging.
+ *
+ * Device choice: with platform_index/device_index = -1 the first GPU of any platform wins,
+ * then the first CPU, then any other device kind allowed by the mask. An explicit index
+ * selects exactly that platform/device (among the kinds in the mask) or fails with a message
+ * listing what exists. The library reads no environment variable: PoCL's own variables
+ * (POCL_DEVICES, POCL_CACHE_DIR) are the caller's business.
+ */
+#define _POSIX_C_SOURCE 200809L
+#include <errno.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "ckp_cl.h"
+#include "ckp_kernels_embedded.h"
+
+#define MAX_PLATFORMS 16
+#define MAX_DEVICES 32
+
+static _Thread_local char *tl_build_log;
+
+const char *ckp_last_build_log(void) { return tl_build_log ? tl_build_log : ""; }
+
+static void set_build_log(const char *s, size_t n)
+{
+    free(tl_build_log); /* thread-local scratch; plain malloc so it is not fault-injected */
+    tl_build_log = (char *)malloc(n + 1);
+    if (!tl_build_log) return;
+    memcpy(tl_build_log, s, n);
+    tl_build_log[n] = '\0';
+}
+
+const char *ckp__cl_error_name(cl_int c)
+{
+    switch (c) {
+#define E(x) case x: return #x;
+    E(CL_SUCCESS) E(CL_DEVICE_NOT_FOUND) E(CL_DEVICE_NOT_AVAILABLE) E(CL_COMPILER_NOT_AVAILABLE)
+    E(CL_MEM_OBJECT_ALLOCATION_FAILURE) E(CL_OUT_OF_RESOURCES) E(CL_OUT_OF_HOST_MEMORY)
+    E(CL_PROFILING_INFO_NOT_AVAILABLE) E(CL_MEM_COPY_OVERLAP) E(CL_IMAGE_FORMAT_MISMATCH)
+    E(CL_IMAGE_FORMAT_NOT_SUPPORTED) E(CL_BUILD_PROGRAM_FAILURE) E(CL_MAP_FAILURE)
+    E(CL_MISALIGNED_SUB_BUFFER_OFFSET) E(CL_EXEC_STATUS_ERROR_FOR_EVENTS_IN_WAIT_LIST)
+    E(CL_COMPILE_PROGRAM_FAILURE) E(CL_LINKER_NOT_AVAILABLE) E(CL_LINK_PROGRAM_FAILURE)
+    E(CL_DEVICE_PARTITION_FAILED) E(CL_KERNEL_ARG_INFO_NOT_AVAILABLE) E(CL_INVALID_VALUE)
+    E(CL_INVALID_DEVICE_TYPE) E(CL_INVALID_PLATFORM) E(CL_INVALID_DEVICE) E(CL_INVALID_CONTEXT)
+    E(CL_INVALID_QUEUE_PROPERTIES) E(CL_INVALID_COMMAND_QUEUE) E(CL_INVALID_HOST_PTR)
+    E(CL_INVALID_MEM_OBJECT) E(CL_INVALID_IMAGE_FORMAT_DESCRIPTOR) E(CL_INVALID_IMAGE_SIZE)
+    E(CL_INVALID_SAMPLER) E(CL_INVALID_BINARY) E(CL_INVALID_BUILD_OPTIONS) E(CL_INVALID_PROGRAM)
+    E(CL_INVALID_PROGRAM_EXECUTABLE) E(CL_INVALID_KERNEL_NAME) E(CL_INVALID_KERNEL_DEFINITION)
+    E(CL_INVALID_KERNEL) E(CL_INVALID_ARG_INDEX) E(CL_INVALID_ARG_VALUE) E(CL_INVALID_ARG_SIZE)
+    E(CL_INVALID_KERNEL_ARGS) E(CL_INVALID_WORK_DIMENSION) E(CL_INVALID_WORK_GROUP_SIZE)
+    E(CL_INVALID_WORK_ITEM_SIZE) E(CL_INVALID_GLOBAL_OFFSET) E(CL_INVALID_EVENT_WAIT_LIST)
+    E(CL_INVALID_EVENT) E(CL_INVALID_OPERATION) E(CL_INVALID_GL_OBJECT) E(CL_INVALID_BUFFER_SIZE)
+    E(CL_INVALID_MIP_LEVEL) E(CL_INVALID_GLOBAL_WORK_SIZE) E(CL_INVALID_PROPERTY)
+#undef E
+    case -1001: return "CL_PLATFORM_NOT_FOUND_KHR";
+    default: return "CL_UNKNOWN_ERROR";
+    }
+}
+
+ckp_status ckp__cl_fail(cl_int code, const char *what)
+{
+    ckp_status st = CKP_E_CL;
+    if (code == CL_OUT_OF_HOST_MEMORY) st = CKP_E_NOMEM;
+    else if (code == CL_OUT_OF_RESOURCES || code == CL_MEM_OBJECT_ALLOCATION_FAILURE ||
+             code == CL_INVALID_BUFFER_SIZE)
+        st = CKP_E_CL_RESOURCES;
+    ckp__set_cl_error(code);
+    ckp__fail(st, "%s failed: %s (%d)", what, ckp__cl_error_name(code), (int)code);
+    return st;
+}
+
+void ckp__log(const ckp_context *ctx, ckp_log_level level, const char *fmt, ...)
+{
+    if (!ctx || !ctx->log_fn || level > ctx->log_level) return;
+    char buf[1024];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    ctx->log_fn(ctx->log_user, level, buf);
+}
+
+void ckp_context_params_init(ckp_context_params *p)
+{
+    if (!p) return;
+    memset(p, 0, sizeof *p);
+    p->struct_size = (uint32_t)sizeof *p;
+    p->log_level = CKP_LOG_WARN;
+    p->platform_index = -1;
+    p->device_index = -1;
+    p->device_types = CKP_DEVICE_ANY;
+}
+
+static cl_device_type to_cl_type(uint32_t mask)
+{
+    cl_device_type t = 0;
+    if (mask & CKP_DEVICE_GPU) t |= CL_DEVICE_TYPE_GPU;
+    if (mask & CKP_DEVICE_CPU) t |= CL_DEVICE_TYPE_CPU;
+    if (mask & CKP_DEVICE_ACCELERATOR) t |= CL_DEVICE_TYPE_ACCELERATOR;
+    return t;
+}
+
+static void platform_list(cl_platform_id *plats, cl_uint np, char *buf, size_t cap)
+{
+    size_t o = 0;
+    buf[0] = '\0';
+    for (cl_uint i = 0; i < np && o + 1 < cap; ++i) {
+        char name[128] = "?";
+        clGetPlatformInfo(plats[i], CL_PLATFORM_NAME, sizeof name - 1, name, NULL);
+        cl_uint nd = 0;
+        clGetDeviceIDs(plats[i], CL_DEVICE_TYPE_ALL, 0, NULL, &nd);
+        int w = snprintf(buf + o, cap - o, "%s[%u] '%s' (%u device%s)", i ? ", " : "", i, name, nd,
+                         nd == 1 ? "" : "s");
+        if (w < 0) break;
+        o += (size_t)w;
+    }
+}
+
+static ckp_status choose_device(const ckp_context_params *p, cl_platform_id *out_plat, cl_device_id *out_dev)
+{
+    cl_platform_id plats[MAX_PLATFORMS];
+    cl_uint np = 0;
+    cl_int err = clGetPlatformIDs(MAX_PLATFORMS, plats, &np);
+    if (err == -1001 || (err == CL_SUCCESS && np == 0)) {
+        ckp__set_cl_error(err);
+        return ckp__fail(CKP_E_CL_NO_PLATFORM, "no OpenCL platform (ICD) found");
+    }
+    if (err != CL_SUCCESS) return ckp__cl_fail(err, "clGetPlatformIDs");
+    if (np > MAX_PLATFORMS) np = MAX_PLATFORMS;
+    char seen[1024];
+    platform_list(plats, np, seen, sizeof seen);
+    const cl_device_type mask = to_cl_type(p->device_types);
+
+    if (p->platform_index >= 0 && (cl_uint)p->platform_index >= np)
+        return ckp__fail(CKP_E_CL_NO_DEVICE, "platform index %d does not exist; platforms: %s", p->platform_index, seen);
+
+    /* Preference rounds: GPU, CPU, then anything in the mask. */
+    const cl_device_type rounds[3] = {CL_DEVICE_TYPE_GPU, CL_DEVICE_TYPE_CPU,
+                                      CL_DEVICE_TYPE_ACCELERATOR | CL_DEVICE_TYPE_DEFAULT};
+    for (int r = 0; r < 3; ++r) {
+        cl_device_type want = (p->device_index >= 0) ? mask : (rounds[r] & mask);
+        if (!want) continue;
+        for (cl_uint pi = 0; pi < np; ++pi) {
+            if (p->platform_index >= 0 && pi != (cl_uint)p->platform_index) continue;
+            cl_device_id devs[MAX_DEVICES];
+            cl_uint nd = 0;
+            err = clGetDeviceIDs(plats[pi], want, MAX_DEVICES, devs, &nd);
+            if (err == CL_DEVICE_NOT_FOUND || nd == 0) continue;
+            if (err != CL_SUCCESS) return ckp__cl_fail(err, "clGetDeviceIDs");
+            if (nd > MAX_DEVICES) nd = MAX_DEVICES;
+            if (p->device_index >= 0) {
+                if ((cl_uint)p->device_index >= nd) continue;
+                *out_plat = plats[pi];
+                *out_dev = devs[p->device_index];
+                return CKP_OK;
+            }
+            *out_plat = plats[pi];
+            *out_dev = devs[0];
+            return CKP_OK;
+        }
+        if (p->device_index >= 0) break;
+    }
+    ckp__set_cl_error(CL_DEVICE_NOT_FOUND);
+    return ckp__fail(CKP_E_CL_NO_DEVICE, "no OpenCL device matches (platform %d, device %d, kinds 0x%x); platforms: %s",
+                     p->platform_index, p->device_index, p->device_types, seen);
+}
+
+/* Reads `name` from `dir` into a malloc'ed NUL-terminated buffer. */
+static ckp_status read_kernel_file(const char *dir, const char *name, char **out, size_t *len)
+{
+    char path[4096];
+    *out = NULL;
+    if ((size_t)snprintf(path, sizeof path, "%s/%s", dir, name) >= sizeof path)
+        return ckp__fail(CKP_E_INVALID_ARG, "kernel_dir path too long");
+    FILE *f = fopen(path, "rb");
+    if (!f) return ckp__fail(CKP_E_IO, "cannot open kernel source '%s': %s", path, strerror(errno));
+    char *buf = NULL;
+    size_t n = 0, cap = 0;
+    for (;;) {
+        if (n + 4096 + 1 > cap) {
+            size_t ncap = cap ? cap * 2 : 65536;
+            if (ncap > (64u << 20)) {
+                fclose(f);
+                ckp__free(buf);
+                return ckp__fail(CKP_E_LIMIT, "kernel source '%s' is larger than 64 MiB", path);
+            }
+            char *nb = (char *)ckp__malloc(ncap);
+            if (!nb) {
+                fclose(f);
+                ckp__free(buf);
+                return ckp__fail(CKP_E_NOMEM, "out of memory reading '%s'", path);
+            }
+            if (n) memcpy(nb, buf, n);
+            ckp__free(buf);
+            buf = nb;
+            cap = ncap;
+        }
+        size_t r = fread(buf + n, 1, 4096, f);
+        n += r;
+        if (r < 4096) break;
+    }
+    int bad = ferror(f);
+    fclose(f);
+    if (bad) {
+        ckp__free(buf);
+        return ckp__fail(CKP_E_IO, "read error in '%s'", path);
+    }
+    buf[n] = '\0';
+    *out = buf;
+    *len = n;
+    return CKP_OK;
+}
+
+/* Builds the program: the sources in kernels/CMakeLists.txt order, one clCreateProgramWithSource. */
+static ckp_status build_program(ckp_context *ctx, const ckp_context_params *p)
+{
+    const size_t ns = ckp__kernel_source_count;
+    const char *srcs[64];
+    size_t lens[64];
+    char *owned[64] = {0};
+    ckp_status st = CKP_OK;
+    if (ns > 64) return ckp__fail(CKP_E_INTERNAL, "too many kernel sources");
+    for (size_t i = 0; i < ns; ++i) {
+        if (p->kernel_dir) {
+            st = read_kernel_file(p->kernel_dir, ckp__kernel_sources[i].name, &owned[i], &lens[i]);
+            if (st != CKP_OK) goto done;
+            srcs[i] = owned[i];
+        } else {
+            srcs[i] = (const char *)ckp__kernel_sources[i].bytes;
+            lens[i] = ckp__kernel_sources[i].size;
+        }
+    }
+    cl_int err;
+    ctx->program = clCreateProgramWithSource(ctx->cl, (cl_uint)ns, srcs, lens, &err);
+    if (err != CL_SUCCESS) {
+        ctx->program = NULL;
+        st = ckp__cl_fail(err, "clCreateProgramWithSource");
+        goto done;
+    }
+    char cver[128] = "";
+    clGetDeviceInfo(ctx->device, CL_DEVICE_OPENCL_C_VERSION, sizeof cver - 1, cver, NULL);
+    int major = 1, minor = 0;
+    if (sscanf(cver, "OpenCL C %d.%d", &major, &minor) != 2) major = 1, minor = 0;
+    char opts[2048];
+    snprintf(opts, sizeof opts, "%s%s%s%s", (major > 1 || (major == 1 && minor >= 2)) ? "-cl-std=CL1.2" : "",
+             (ctx->flags & CKP_CTX_FAST_MATH) ? " -cl-mad-enable -cl-fast-relaxed-math" : "",
+             ctx->device_type & CL_DEVICE_TYPE_GPU ? " -DCKP_DEVICE_GPU=1" : " -DCKP_DEVICE_CPU=1",
+             "");
+    if (p->extra_build_options) {
+        size_t o = strlen(opts);
+        snprintf(opts + o, sizeof opts - o, " %s", p->extra_build_options);
+    }
+    ckp__log(ctx, CKP_LOG_INFO, "building kernels (sources sha256 %s) with '%s'", ckp__kernel_sources_sha256, opts);
+    err = clBuildProgram(ctx->program, 1, &ctx->device, opts, NULL, NULL);
+    size_t log_len = 0;
+    clGetProgramBuildInfo(ctx->program, ctx->device, CL_PROGRAM_BUILD_LOG, 0, NULL, &log_len);
+    char *log = log_len ? (char *)malloc(log_len + 1) : NULL;
+    if (log) {
+        if (clGetProgramBuildInfo(ctx->program, ctx->device, CL_PROGRAM_BUILD_LOG, log_len, log, NULL) != CL_SUCCESS)
+            log_len = 0;
+        log[log_len] = '\0';
+        set_build_log(log, strlen(log));
+    } else {
+        set_build_log("", 0);
+    }
+    if (err != CL_SUCCESS) {
+        ckp__set_cl_error(err);
+        ckp__log(ctx, CKP_LOG_ERROR, "kernel build failed:\n%s", ckp_last_build_log());
+        char first[200] = "";
+        const char *bl = ckp_last_build_log();
+        size_t k = 0;
+        while (bl[k] && bl[k] != '\n' && k < sizeof first - 1) {
+            first[k] = bl[k];
+            ++k;
+        }
+        first[k] = '\0';
+        st = ckp__fail(CKP_E_CL_BUILD, "clBuildProgram failed: %s (%d); first log line: %s (full log: ckp_last_build_log())",
+                       ckp__cl_error_name(err), (int)err, first);
+    }
+    free(log);
+done:
+    for (size_t i = 0; i < ns; ++i) ckp__free(owned[i]);
+    return st;
+}
+
+static ckp_status query_device(ckp_context *ctx)
+{
+    cl_int err = clGetDeviceInfo(ctx->device, CL_DEVICE_TYPE, sizeof ctx->device_type, &ctx->device_type, NULL);
+    if (err != CL_SUCCESS) return ckp__cl_fail(err, "clGetDeviceInfo(CL_DEVICE_TYPE)");
+    err = clGetDeviceInfo(ctx->device, CL_DEVICE_MAX_MEM_ALLOC_SIZE, sizeof ctx->max_alloc, &ctx->max_alloc, NULL);
+    if (err != CL_SUCCESS) return ckp__cl_fail(err, "clGetDeviceInfo(CL_DEVICE_MAX_MEM_ALLOC_SIZE)");
+    err = clGetDeviceInfo(ctx->device, CL_DEVICE_GLOBAL_MEM_SIZE, sizeof ctx->global_mem, &ctx->global_mem, NULL);
+    if (err != CL_SUCCESS) return ckp__cl_fail(err, "clGetDeviceInfo(CL_DEVICE_GLOBAL_MEM_SIZE)");
+    clGetPlatformInfo(ctx->platform, CL_PLATFORM_NAME, sizeof ctx->platform_name - 1, ctx->platform_name, NULL);
+    clGetDeviceInfo(ctx->device, CL_DEVICE_NAME, sizeof ctx->device_name - 1, ctx->device_name, NULL);
+    return CKP_OK;
+}
+
+static ckp_status check_params(const ckp_context_params *p)
+{
+    if (p->struct_size != sizeof *p)
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_context_params.struct_size is %u, expected %zu (call ckp_context_params_init)",
+                         p->struct_size, sizeof *p);
+    if ((p->device_types & CKP_DEVICE_ANY) == 0 || (p->device_types & ~CKP_DEVICE_ANY))
+        return ckp__fail(CKP_E_INVALID_ARG, "device_types 0x%x is not a non-empty CKP_DEVICE_* mask", p->device_types);
+    if (p->flags & ~(CKP_CTX_FAST_MATH | CKP_CTX_PROFILING))
+        return ckp__fail(CKP_E_INVALID_ARG, "unknown context flags 0x%x", p->flags);
+    if (p->platform_index < -1 || p->device_index < -1)
+        return ckp__fail(CKP_E_INVALID_ARG, "platform_index/device_index must be -1 (automatic) or >= 0");
+    if ((unsigned)p->log_level > CKP_LOG_DEBUG) return ckp__fail(CKP_E_INVALID_ARG, "log_level out of range");
+    return CKP_OK;
+}
+
+static ckp_status context_init(ckp_context *ctx, const ckp_context_params *p)
+{
+    ctx->log_fn = p->log_fn;
+    ctx->log_user = p->log_user;
+    ctx->log_level = p->log_level;
+    ctx->flags = p->flags;
+    ckp_status st = query_device(ctx);
+    if (st != CKP_OK) return st;
+    ckp__log(ctx, CKP_LOG_INFO, "device: %s / %s", ctx->platform_name, ctx->device_name);
+    return build_program(ctx, p);
+}
+
+ckp_status ckp_context_create(const ckp_context_params *p, ckp_context **out)
+{
+    ckp_context_params defaults;
+    if (out) *out = NULL;
+    ckp__clear_error();
+    if (!out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_context_create: NULL out");
+    if (!p) {
+        ckp_context_params_init(&defaults);
+        p = &defaults;
+    }
+    ckp_status st = check_params(p);
+    if (st != CKP_OK) return st;
+    ckp_context *ctx = (ckp_context *)ckp__calloc(1, sizeof *ctx);
+    if (!ctx) return ckp__fail(CKP_E_NOMEM, "out of memory");
+    ctx->owns_cl = 1;
+    st = choose_device(p, &ctx->platform, &ctx->device);
+    if (st == CKP_OK) {
+        cl_int err;
+        cl_context_properties props[] = {CL_CONTEXT_PLATFORM, (cl_context_properties)ctx->platform, 0};
+        ctx->cl = clCreateContext(props, 1, &ctx->device, NULL, NULL, &err);
+        if (err != CL_SUCCESS) {
+            ctx->cl = NULL;
+            st = ckp__cl_fail(err, "clCreateContext");
+        }
+    }
+    if (st == CKP_OK) st = context_init(ctx, p);
+    if (st != CKP_OK) {
+        ckp_context_free(ctx);
+        return st;
+    }
+    *out = ctx;
+    return CKP_OK;
+}
+
+ckp_status ckp_context_create_from_cl(const ckp_context_params *p, cl_context c, cl_device_id d, ckp_context **out)
+{
+    ckp_context_params defaults;
+    if (out) *out = NULL;
+    ckp__clear_error();
+    if (!out || !c || !d) return ckp__fail(CKP_E_INVALID_ARG, "ckp_context_create_from_cl: NULL argument");
+    if (!p) {
+        ckp_context_params_init(&defaults);
+        p = &defaults;
+    }
+    ckp_status st = check_params(p);
+    if (st != CKP_OK) return st;
+    ckp_context *ctx = (ckp_context *)ckp__calloc(1, sizeof *ctx);
+    if (!ctx) return ckp__fail(CKP_E_NOMEM, "out of memory");
+    cl_int err = clGetDeviceInfo(d, CL_DEVICE_PLATFORM, sizeof ctx->platform, &ctx->platform, NULL);
+    if (err != CL_SUCCESS) {
+        ckp__free(ctx);
+        return ckp__cl_fail(err, "clGetDeviceInfo(CL_DEVICE_PLATFORM)");
+    }
+    err = clRetainContext(c);
+    if (err != CL_SUCCESS) {
+        ckp__free(ctx);
+        return ckp__cl_fail(err, "clRetainContext");
+    }
+    ctx->cl = c;
+    ctx->device = d;
+    ctx->owns_cl = 0;
+    st = context_init(ctx, p);
+    if (st != CKP_OK) {
+        ckp_context_free(ctx);
+        return st;
+    }
+    *out = ctx;
+    return CKP_OK;
+}
+
+void ckp_context_free(ckp_context *ctx)
+{
+    if (!ctx) return;
+    if (ctx->program) clReleaseProgram(ctx->program);
+    if (ctx->cl) clReleaseContext(ctx->cl); /* adopted contexts were retained: release ours */
+    ckp__free(ctx);
+}
+
+ckp_status ckp_context_device_name(const ckp_context *ctx, char *buf, size_t cap)
+{
+    if (!ctx || !buf || cap == 0) return ckp__fail(CKP_E_INVALID_ARG, "ckp_context_device_name: bad argument");
+    snprintf(buf, cap, "%s / %s", ctx->platform_name, ctx->device_name);
+    return CKP_OK;
+}

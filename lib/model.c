@@ -1,0 +1,136 @@
+/*
+ * model.c — a validated weight file uploaded to the device.
+ *
+ * Every tensor becomes one read-only device buffer (sizes checked against the device's
+ * CL_DEVICE_MAX_MEM_ALLOC_SIZE before any call). The host keeps the config, the keypoints and
+ * the k-NN graph, which the host-side stages (decoding, PnP) need.
+ */
+#include <stdio.h>
+#include <string.h>
+
+#include "ckp_cl.h"
+
+struct ckp_model {
+    ckp_context *ctx;
+    ckp_model_config cfg;
+    int32_t n;
+    ckp_tensor_info *info;
+    cl_mem *bufs;
+    size_t device_bytes;
+    float *keypoints_mm; /* n_objects × N × 3 */
+    int32_t *knn;        /* n_objects × N × k */
+};
+
+void ckp_model_free(ckp_model *m)
+{
+    if (!m) return;
+    if (m->bufs)
+        for (int32_t i = 0; i < m->n; ++i)
+            if (m->bufs[i]) clReleaseMemObject(m->bufs[i]);
+    ckp__free(m->bufs);
+    ckp__free(m->info);
+    ckp__free(m->keypoints_mm);
+    ckp__free(m->knn);
+    ckp__free(m);
+}
+
+static ckp_status copy_host_tensor(const ckp_weights *w, const char *name, void **dst)
+{
+    int32_t i = ckp_weights_find(w, name);
+    ckp_tensor_info t;
+    ckp_status st = ckp_weights_tensor(w, i, &t);
+    if (st != CKP_OK) return ckp__fail(CKP_E_INTERNAL, "validated weights lack '%s'", name);
+    *dst = ckp__malloc((size_t)t.nbytes);
+    if (!*dst) return ckp__fail(CKP_E_NOMEM, "out of memory for '%s'", name);
+    memcpy(*dst, ckp_weights_tensor_data(w, i), (size_t)t.nbytes);
+    return CKP_OK;
+}
+
+ckp_status ckp_model_create(ckp_context *ctx, const ckp_weights *w, ckp_model **out)
+{
+    if (out) *out = NULL;
+    ckp__clear_error();
+    if (!ctx || !w || !out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_model_create: NULL argument");
+    ckp_model *m = (ckp_model *)ckp__calloc(1, sizeof *m);
+    if (!m) return ckp__fail(CKP_E_NOMEM, "out of memory");
+    ckp_status st = ckp_weights_config(w, &m->cfg);
+    m->ctx = ctx;
+    m->n = ckp_weights_tensor_count(w);
+    if (st == CKP_OK) {
+        m->info = (ckp_tensor_info *)ckp__calloc((size_t)m->n, sizeof *m->info);
+        m->bufs = (cl_mem *)ckp__calloc((size_t)m->n, sizeof *m->bufs);
+        if (!m->info || !m->bufs) st = ckp__fail(CKP_E_NOMEM, "out of memory for the tensor table");
+    }
+    for (int32_t i = 0; st == CKP_OK && i < m->n; ++i) {
+        st = ckp_weights_tensor(w, i, &m->info[i]);
+        if (st == CKP_OK && m->info[i].nbytes > ctx->max_alloc)
+            st = ckp__fail(CKP_E_CL_RESOURCES, "tensor '%s' needs %.1f MiB, device max allocation is %.1f MiB",
+                           m->info[i].name, (double)m->info[i].nbytes / 1048576.0,
+                           (double)ctx->max_alloc / 1048576.0);
+    }
+    if (st == CKP_OK) st = copy_host_tensor(w, "keypoints.mm", (void **)&m->keypoints_mm);
+    if (st == CKP_OK) st = copy_host_tensor(w, "keypoints.knn", (void **)&m->knn);
+    for (int32_t i = 0; st == CKP_OK && i < m->n; ++i) {
+        cl_int err;
+        m->bufs[i] = clCreateBuffer(ctx->cl, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, (size_t)m->info[i].nbytes,
+                                    (void *)ckp_weights_tensor_data(w, i), &err);
+        if (err != CL_SUCCESS) {
+            m->bufs[i] = NULL;
+            st = ckp__cl_fail(err, "clCreateBuffer");
+            ckp__error_prefix("uploading tensor '%s'", m->info[i].name);
+        } else {
+            m->device_bytes += (size_t)m->info[i].nbytes;
+        }
+    }
+    if (st != CKP_OK) {
+        ckp_model_free(m);
+        return st;
+    }
+    ckp__log(ctx, CKP_LOG_INFO, "model: %s, %d tensors, %.1f MiB on the device", ckp_backbone_name(m->cfg.backbone),
+             m->n, (double)m->device_bytes / 1048576.0);
+    *out = m;
+    return CKP_OK;
+}
+
+ckp_status ckp_model_load_file(ckp_context *ctx, const char *path, uint32_t flags, ckp_model **out)
+{
+    if (out) *out = NULL;
+    if (!ctx || !out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_model_load_file: NULL argument");
+    ckp_weights *w = NULL;
+    ckp_status st = ckp_weights_open_file(path, flags, &w);
+    if (st == CKP_OK) st = ckp_model_create(ctx, w, out);
+    ckp_weights_free(w);
+    return st;
+}
+
+ckp_status ckp_model_load_memory(ckp_context *ctx, const void *data, size_t size, uint32_t flags, ckp_model **out)
+{
+    if (out) *out = NULL;
+    if (!ctx || !out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_model_load_memory: NULL argument");
+    ckp_weights *w = NULL;
+    ckp_status st = ckp_weights_open_memory(data, size, flags, &w);
+    if (st == CKP_OK) st = ckp_model_create(ctx, w, out);
+    ckp_weights_free(w);
+    return st;
+}
+
+ckp_status ckp_model_get_config(const ckp_model *m, ckp_model_config *out)
+{
+    if (!m || !out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_model_get_config: NULL argument");
+    *out = m->cfg;
+    return CKP_OK;
+}
+
+size_t ckp_model_device_bytes(const ckp_model *m) { return m ? m->device_bytes : 0; }
+
+const float *ckp_model_keypoints_mm(const ckp_model *m, int32_t obj_index)
+{
+    if (!m || obj_index < 0 || (uint32_t)obj_index >= m->cfg.n_objects) return NULL;
+    return m->keypoints_mm + (size_t)obj_index * m->cfg.n_keypoints * 3;
+}
+
+const int32_t *ckp_model_knn(const ckp_model *m, int32_t obj_index)
+{
+    if (!m || obj_index < 0 || (uint32_t)obj_index >= m->cfg.n_objects) return NULL;
+    return m->knn + (size_t)obj_index * m->cfg.n_keypoints * m->cfg.graph_k;
+}
