@@ -9,9 +9,9 @@
 #include "ckp_internal.h"
 
 /* Test hook; -1 disables injection. Not thread-safe by design (tests are single-threaded). */
-CKP_API long ckp__alloc_fail_after;
+
 long ckp__alloc_fail_after = -1;
-CKP_API long ckp__alloc_count;
+
 long ckp__alloc_count = 0;
 
 static int inject(void)

@@ -43,6 +43,12 @@ void ckp__escape(char *dst, size_t cap, const void *src, size_t n);
 void *ckp__malloc(size_t n);
 void *ckp__calloc(size_t count, size_t size);
 void ckp__free(void *p);
+/* Fault injection (tests only): when ckp__alloc_fail_after >= 0, the allocation whose index
+ * (counted in ckp__alloc_count since it was last reset) equals it returns NULL. */
+extern long ckp__alloc_fail_after;
+extern long ckp__alloc_count;
+/* W20 test hook: called between fstat() and the first read of a weight file. */
+extern void (*ckp__io_after_stat_hook)(int fd);
 
 /* ---- small checked arithmetic ---------------------------------------------------------------- */
 static inline int ckp__mul_u64(uint64_t a, uint64_t b, uint64_t *out)

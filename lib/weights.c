@@ -23,6 +23,11 @@
 
 static const unsigned char k_magic[8] = {0x89, 'C', 'K', 'W', '\r', '\n', 0x1a, '\n'};
 
+/* Test-only hook (hidden symbol): called between fstat() and the first read, so that a test can
+ * shrink the file in that window (bad-inputs W20). NULL in normal use. */
+
+void (*ckp__io_after_stat_hook)(int fd) = NULL;
+
 struct ckp_weights {
     ckp_file_header hdr;
     ckp_model_config cfg;
@@ -160,7 +165,7 @@ static ckp_status parse_header(const unsigned char *h, uint64_t real_size, ckp_f
     if (o->n_tensors > CKP_MAX_TENSORS)
         return ckp__fail(CKP_E_LIMIT, "n_tensors %u exceeds the limit %u", o->n_tensors, CKP_MAX_TENSORS);
     if (o->config_size > CKP_MAX_CONFIG_SIZE)
-        return ckp__fail(CKP_E_LIMIT, "config_size %llu exceeds the limit %u",
+        return ckp__fail(CKP_E_FORMAT, "config_size %llu exceeds the limit %u",
                          (unsigned long long)o->config_size, CKP_MAX_CONFIG_SIZE);
     if (o->data_size > CKP_MAX_DATA_SIZE)
         return ckp__fail(CKP_E_LIMIT, "data_size %llu exceeds the limit %llu",
@@ -555,6 +560,7 @@ ckp_status ckp_weights_open_file(const char *path, uint32_t flags, ckp_weights *
         close(fd);
         return ckp__fail(CKP_E_IO, "'%s' is not a regular file", path);
     }
+    if (ckp__io_after_stat_hook) ckp__io_after_stat_hook(fd);
     source s = {NULL, fd, (uint64_t)sb.st_size};
     ckp_status st = parse(&s, flags, out);
     close(fd);

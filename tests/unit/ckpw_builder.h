@@ -1,0 +1,45 @@
+/*
+ * ckpw_builder.h — test helper: writes valid (or deliberately broken) .ckpw files in memory,
+ * independently of weights_tool, from the library's own schema. Used by the C tests to build
+ * fixtures and mutate them field by field.
+ */
+#ifndef CKPW_BUILDER_H
+#define CKPW_BUILDER_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "ckp_internal.h"
+
+typedef struct ckpw_file {
+    unsigned char *buf;
+    size_t size;
+    uint32_t n_tensors;
+    uint64_t dir_offset, config_offset, data_offset;
+} ckpw_file;
+
+/* A small but complete hrnet_w18 config (N = 16, k = 4, F = 8, 2 objects). */
+void ckpw_small_config(ckp_model_config *c);
+/* The official default config for a backbone. */
+void ckpw_official_config(ckp_model_config *c, uint32_t backbone);
+
+/* Builds a valid file for `cfg` from the given tensor specs (NULL: the schema of cfg); weights
+ * are a deterministic pattern seeded by `seed`; keypoints random in ±100 mm, knn brute force.
+ * Returns 0 on success. */
+int ckpw_build(const ckp_model_config *cfg, const ckp__tensor_spec *specs, int32_t n_specs, uint32_t seed,
+               ckpw_file *out);
+void ckpw_free(ckpw_file *f);
+/* Recomputes the header CRC / the meta CRC / every tensor CRC after a mutation. */
+void ckpw_fix_header_crc(ckpw_file *f);
+void ckpw_fix_meta_crc(ckpw_file *f);
+void ckpw_fix_tensor_crcs(ckpw_file *f);
+/* Serialises a config into 1024 bytes at dst. */
+void ckpw_write_config(unsigned char *dst, const ckp_model_config *c);
+
+/* Little-endian stores at an offset. */
+void put32(unsigned char *p, uint32_t v);
+void put64(unsigned char *p, uint64_t v);
+uint32_t get32(const unsigned char *p);
+uint64_t get64(const unsigned char *p);
+
+#endif

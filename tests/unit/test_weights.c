@@ -1,0 +1,726 @@
+/*
+ * test_weights.c — the .ckpw reader against every weights-file case of bad-inputs.md (W1–W22),
+ * plus an exhaustive truncation test. Fixtures are built in memory by ckpw_builder from the
+ * library's schema, then mutated one field at a time (CRCs recomputed where the case is not
+ * about CRCs, so that each check is reached on its own).
+ */
+#define _GNU_SOURCE
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <errno.h>
+#include <fcntl.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <sys/types.h>
+#include <sys/wait.h>
+#include <unistd.h>
+#include <malloc.h>
+
+#include "ckpw_builder.h"
+
+static ckpw_file g_small; /* hrnet_w18, N=16, two objects: the main fixture */
+
+static ckp_status open_mem(const ckpw_file *f, size_t size, uint32_t flags)
+{
+    ckp_weights *w = (ckp_weights *)0x1;
+    ckp_status st = ckp_weights_open_memory(f->buf, size, flags, &w);
+    if (st == CKP_OK) {
+        assert_non_null(w);
+        ckp_weights_free(w);
+    } else {
+        assert_null(w); /* outputs are NULL on failure */
+    }
+    return st;
+}
+
+/* Asserts the status and that the message contains `needle`. */
+static void expect(ckp_status got, ckp_status want, const char *needle)
+{
+    if (got != want || (needle && !strstr(ckp_last_error_message(), needle)))
+        fail_msg("expected %s containing '%s', got %s: %s", ckp_status_name(want), needle ? needle : "",
+                 ckp_status_name(got), ckp_last_error_message());
+}
+
+/* Copies the fixture, applies a mutation, fixes CRCs as asked, opens it. */
+typedef void (*mutator)(ckpw_file *f, void *arg);
+enum { FIX_NONE = 0, FIX_HDR = 1, FIX_META = 2, FIX_DATA = 4, FIX_ALL = 7 };
+
+static ckp_status mutate(mutator fn, void *arg, int fix, uint32_t flags)
+{
+    ckpw_file f = g_small;
+    f.buf = (unsigned char *)malloc(g_small.size);
+    memcpy(f.buf, g_small.buf, g_small.size);
+    fn(&f, arg);
+    if (fix & FIX_DATA) ckpw_fix_tensor_crcs(&f);
+    if (fix & FIX_META) ckpw_fix_meta_crc(&f);
+    if (fix & FIX_HDR) ckpw_fix_header_crc(&f);
+    ckp_status st = open_mem(&f, f.size, flags);
+    free(f.buf);
+    return st;
+}
+
+typedef struct field_set {
+    size_t off;
+    int width; /* 2, 4 or 8 */
+    uint64_t value;
+} field_set;
+
+static void set_field(ckpw_file *f, void *arg)
+{
+    field_set *s = (field_set *)arg;
+    if (s->width == 2) {
+        f->buf[s->off] = (unsigned char)s->value;
+        f->buf[s->off + 1] = (unsigned char)(s->value >> 8);
+    } else if (s->width == 4) {
+        put32(f->buf + s->off, (uint32_t)s->value);
+    } else {
+        put64(f->buf + s->off, s->value);
+    }
+}
+
+static ckp_status with_field(size_t off, int width, uint64_t value, int fix)
+{
+    field_set s = {off, width, value};
+    return mutate(set_field, &s, fix, 0);
+}
+
+static size_t rec(uint32_t i) { return (size_t)g_small.dir_offset + 128u * i; }
+
+/* ---- the good file ------------------------------------------------------------------------ */
+static void test_good_file(void **state)
+{
+    (void)state;
+    ckp_weights *w = NULL;
+    assert_int_equal(ckp_weights_open_memory(g_small.buf, g_small.size, CKP_LOAD_CHECK_FINITE, &w), CKP_OK);
+    ckp_model_config c;
+    assert_int_equal(ckp_weights_config(w, &c), CKP_OK);
+    assert_int_equal(c.n_keypoints, 16);
+    assert_int_equal(c.n_objects, 2);
+    assert_int_equal(c.obj_ids[1], 5);
+    assert_int_equal(ckp_weights_tensor_count(w), (int32_t)g_small.n_tensors);
+    int32_t i = ckp_weights_find(w, "keypoints.knn");
+    assert_true(i >= 0);
+    ckp_tensor_info t;
+    assert_int_equal(ckp_weights_tensor(w, i, &t), CKP_OK);
+    assert_int_equal(t.dtype, CKP_DTYPE_I32);
+    assert_int_equal(t.dims[2], 4);
+    assert_int_equal(ckp_weights_tensor(w, -1, &t), CKP_E_INVALID_ARG);
+    assert_int_equal(ckp_weights_tensor(w, ckp_weights_tensor_count(w), &t), CKP_E_INVALID_ARG);
+    ckp_weights_free(w);
+    /* The official configurations' schemas have the expected sizes (720 folded + 3). */
+    ckp__schema sc = {0};
+    ckp_model_config off;
+    ckpw_official_config(&off, CKP_BACKBONE_HRNET_W18);
+    assert_int_equal(ckp__schema_build(&off, &sc), CKP_OK);
+    assert_int_equal(sc.n, 723);
+    ckp__schema_free(&sc);
+    ckpw_official_config(&off, CKP_BACKBONE_RESNET34);
+    assert_int_equal(ckp__schema_build(&off, &sc), CKP_OK);
+    assert_int_equal(sc.n, 153);
+    ckp__schema_free(&sc);
+    /* CRC32C check value. */
+    assert_int_equal(ckp_crc32c(0, "123456789", 9), 0xE3069283u);
+}
+
+/* ---- W1, W2: sizes and truncation ---------------------------------------------------------- */
+static void test_w1_too_small(void **state)
+{
+    (void)state;
+    for (size_t n = 0; n < 8; ++n) expect(open_mem(&g_small, n, 0), CKP_E_FORMAT, "too small");
+}
+
+static void test_w2_truncation_exhaustive(void **state)
+{
+    (void)state;
+    size_t meta_end = (size_t)g_small.config_offset + 1024;
+    for (size_t n = 8; n <= meta_end; ++n) {
+        ckp_status st = open_mem(&g_small, n, 0);
+        if (st != CKP_E_FORMAT) fail_msg("truncated to %zu bytes: %s (%s)", n, ckp_status_name(st), ckp_last_error_message());
+    }
+    /* Every tensor boundary ±1, and the end of the file −1. */
+    for (uint32_t i = 0; i < g_small.n_tensors; ++i) {
+        size_t b = (size_t)(g_small.data_offset + get64(g_small.buf + rec(i) + 104));
+        for (int d = -1; d <= 1; ++d) expect(open_mem(&g_small, b + (size_t)d, 0), CKP_E_FORMAT, NULL);
+    }
+    expect(open_mem(&g_small, g_small.size - 1, 0), CKP_E_FORMAT, "file_size");
+}
+
+/* ---- W3: not a ckpw ----------------------------------------------------------------------- */
+static void open_bytes(const void *b, size_t n, ckp_status want, const char *needle)
+{
+    ckp_weights *w = NULL;
+    expect(ckp_weights_open_memory(b, n, 0, &w), want, needle);
+    assert_null(w);
+}
+
+static void test_w3_magic(void **state)
+{
+    (void)state;
+    unsigned char b[256];
+    memset(b, 0, sizeof b);
+    memcpy(b, "PK\x03\x04", 4);
+    open_bytes(b, sizeof b, CKP_E_FORMAT, "zip");
+    memset(b, 0, sizeof b);
+    b[0] = 0x80, b[1] = 0x02;
+    open_bytes(b, sizeof b, CKP_E_FORMAT, "pickle");
+    memcpy(b, "\x89PNG\r\n\x1a\n", 8);
+    open_bytes(b, sizeof b, CKP_E_FORMAT, "PNG");
+    memcpy(b, "GGUF\x03\0\0\0", 8);
+    open_bytes(b, sizeof b, CKP_E_FORMAT, "GGUF");
+    memset(b, ' ', sizeof b);
+    put64(b, 100);
+    b[8] = '{';
+    open_bytes(b, sizeof b, CKP_E_FORMAT, "safetensors");
+    /* CRLF-mangled magic: \n became \r\n. */
+    memcpy(b, g_small.buf, 128);
+    memcpy(b, "\x89" "CKW\r\r\n\x1a", 8);
+    open_bytes(b, sizeof b, CKP_E_FORMAT, "text-mode");
+    memcpy(b, "\x89" "CKW\n\x1a\n\0", 8);
+    open_bytes(b, sizeof b, CKP_E_FORMAT, "text-mode");
+    memcpy(b, "hello, world\x01", 13);
+    open_bytes(b, sizeof b, CKP_E_FORMAT, "bad magic \"hello, w\"");
+}
+
+/* ---- W4: version and endianness -------------------------------------------------------------- */
+static void test_w4_version(void **state)
+{
+    (void)state;
+    expect(with_field(12, 2, 0, FIX_HDR), CKP_E_VERSION, "version 0");
+    expect(with_field(12, 2, 2, FIX_HDR), CKP_E_VERSION, "v2.0, this library supports v1");
+    expect(with_field(12, 2, 0xFFFF, FIX_HDR), CKP_E_VERSION, "v65535");
+    expect(with_field(8, 4, 0x04030201u, FIX_HDR), CKP_E_FORMAT, "byte-swapped");
+    expect(with_field(8, 4, 0x01020305u, FIX_HDR), CKP_E_FORMAT, "endianness");
+    /* A later minor version of v1 is accepted. */
+    assert_int_equal(with_field(14, 2, 3, FIX_HDR), CKP_OK);
+}
+
+/* ---- W5: file_size field ----------------------------------------------------------------------- */
+static void test_w5_file_size(void **state)
+{
+    (void)state;
+    expect(with_field(24, 8, g_small.size + 1, FIX_HDR), CKP_E_FORMAT, "file_size");
+    expect(with_field(24, 8, g_small.size - 1, FIX_HDR), CKP_E_FORMAT, "file_size");
+    /* Trailing junk (a polyglot): the file is longer than the header says. */
+    unsigned char *b = (unsigned char *)malloc(g_small.size + 64);
+    memcpy(b, g_small.buf, g_small.size);
+    memset(b + g_small.size, 'J', 64);
+    ckp_weights *w = NULL;
+    expect(ckp_weights_open_memory(b, g_small.size + 64, 0, &w), CKP_E_FORMAT, "file_size");
+    free(b);
+}
+
+/* ---- W6: section sizes --------------------------------------------------------------------- */
+static void test_w6_sizes(void **state)
+{
+    (void)state;
+    const uint64_t vals[] = {0, 1, 127, g_small.size + 1, UINT32_MAX, UINT64_MAX};
+    for (size_t i = 0; i < sizeof vals / sizeof vals[0]; ++i) {
+        expect(with_field(16, 4, vals[i] & 0xffffffffu, FIX_HDR), CKP_E_FORMAT, "header_size");
+        expect(with_field(48, 8, vals[i], FIX_HDR), CKP_E_FORMAT, "dir_size");
+        expect(with_field(64, 8, vals[i], FIX_HDR), CKP_E_FORMAT, "config_size");
+    }
+    expect(with_field(64, 8, 1023, FIX_HDR), CKP_E_FORMAT, "config_size");
+    expect(with_field(40, 8, 0, FIX_HDR), CKP_E_FORMAT, "dir_offset");
+    expect(with_field(56, 8, 0, FIX_HDR), CKP_E_FORMAT, "config_offset");
+    expect(with_field(72, 8, g_small.data_offset + 64, FIX_HDR), CKP_E_FORMAT, "data_offset");
+    expect(with_field(80, 8, 64, FIX_HDR), CKP_E_FORMAT, "data section");
+}
+
+/* ---- W7: n_tensors ------------------------------------------------------------------------- */
+static void test_w7_n_tensors(void **state)
+{
+    (void)state;
+    long before = ckp__alloc_count;
+    expect(with_field(32, 4, 0, FIX_HDR), CKP_E_FORMAT, "n_tensors is 0");
+    expect(with_field(32, 4, 1025, FIX_HDR), CKP_E_LIMIT, "n_tensors 1025");
+    expect(with_field(32, 4, UINT32_MAX, FIX_HDR), CKP_E_LIMIT, "n_tensors");
+    /* Only the handle itself may have been allocated: never n × 128 bytes. */
+    assert_true(ckp__alloc_count - before <= 3);
+    expect(with_field(32, 4, g_small.n_tensors - 1, FIX_HDR), CKP_E_FORMAT, "dir_size");
+    expect(with_field(32, 4, g_small.n_tensors + 1, FIX_HDR), CKP_E_FORMAT, "dir_size");
+}
+
+/* ---- W8: alignment ------------------------------------------------------------------------- */
+static void test_w8_alignment(void **state)
+{
+    (void)state;
+    const uint64_t vals[] = {0, 1, 13, 32, 96, 1u << 31, 8192};
+    for (size_t i = 0; i < sizeof vals / sizeof vals[0]; ++i)
+        expect(with_field(20, 4, vals[i], FIX_HDR), CKP_E_FORMAT, "alignment");
+}
+
+/* ---- W9: reserved flags and padding ------------------------------------------------------------ */
+static void poke(ckpw_file *f, void *arg)
+{
+    size_t off = *(size_t *)arg;
+    f->buf[off] ^= 0x40;
+}
+
+static void test_w9_reserved_and_padding(void **state)
+{
+    (void)state;
+    expect(with_field(36, 4, 1, FIX_HDR), CKP_E_FORMAT, "flags");
+    expect(with_field(100, 4, 7, FIX_HDR), CKP_E_FORMAT, "reserved header bytes");
+    /* Padding between config and data (if any), and after a tensor. */
+    size_t cfg_end = (size_t)g_small.config_offset + 1024;
+    if (cfg_end < g_small.data_offset) {
+        size_t off = cfg_end;
+        expect(mutate(poke, &off, FIX_ALL, 0), CKP_E_FORMAT, "padding between the config");
+    }
+    for (uint32_t i = 0; i < g_small.n_tensors; ++i) {
+        uint64_t end = get64(g_small.buf + rec(i) + 104) + get64(g_small.buf + rec(i) + 112);
+        if (end % 64) {
+            size_t off = (size_t)(g_small.data_offset + end);
+            expect(mutate(poke, &off, FIX_ALL, 0), CKP_E_FORMAT, "padding after tensor");
+            break;
+        }
+    }
+    /* Reserved record field and reserved config bytes. */
+    expect(with_field(rec(3) + 124, 4, 1, FIX_META | FIX_HDR), CKP_E_FORMAT, "reserved field");
+    expect(with_field((size_t)g_small.config_offset + 600, 4, 1, FIX_META | FIX_HDR), CKP_E_SCHEMA, "reserved");
+}
+
+/* ---- W10: names ------------------------------------------------------------------------------ */
+typedef struct name_set {
+    uint32_t idx;
+    const char *bytes;
+    size_t n;
+} name_set;
+
+static void set_name(ckpw_file *f, void *arg)
+{
+    name_set *s = (name_set *)arg;
+    unsigned char *r = f->buf + f->dir_offset + 128 * (size_t)s->idx;
+    memset(r, 0, 64);
+    memcpy(r, s->bytes, s->n);
+}
+
+static ckp_status with_name(uint32_t idx, const char *bytes, size_t n)
+{
+    name_set s = {idx, bytes, n};
+    return mutate(set_name, &s, FIX_META | FIX_HDR, 0);
+}
+
+static void test_w10_names(void **state)
+{
+    (void)state;
+    expect(with_name(2, "", 0), CKP_E_FORMAT, "empty name");
+    char full[64];
+    memset(full, 'a', 64);
+    expect(with_name(2, full, 64), CKP_E_FORMAT, "not NUL-terminated");
+    expect(with_name(2, "bad\x01name", 8), CKP_E_FORMAT, "bad\\x01name");
+    expect(with_name(2, "caf\xc3\xa9", 5), CKP_E_FORMAT, "caf\\xc3\\xa9");
+    expect(with_name(2, "Upper", 5), CKP_E_FORMAT, "outside [a-z0-9_.]");
+    expect(with_name(2, "a\0b", 3), CKP_E_FORMAT, "after the name's NUL");
+    /* Duplicate: record 2 renamed to record 1's name. */
+    char n1[65] = {0};
+    memcpy(n1, g_small.buf + rec(1), 64);
+    expect(with_name(2, n1, strlen(n1)), CKP_E_FORMAT, "appears twice");
+}
+
+/* ---- W11: ndim, dims, nbytes -------------------------------------------------------------------- */
+static void test_w11_dims(void **state)
+{
+    (void)state;
+    expect(with_field(rec(0) + 68, 4, 0, FIX_META | FIX_HDR), CKP_E_FORMAT, "ndim 0");
+    expect(with_field(rec(0) + 68, 4, 5, FIX_META | FIX_HDR), CKP_E_FORMAT, "ndim 5");
+    expect(with_field(rec(0) + 72, 8, 0, FIX_META | FIX_HDR), CKP_E_FORMAT, "dims[0] is 0");
+    expect(with_field(rec(0) + 72, 8, (1ull << 42) + 1, FIX_META | FIX_HDR), CKP_E_FORMAT, NULL);
+    /* 2^32 × 2^32 overflows u64. */
+    ckpw_file f = g_small;
+    f.buf = (unsigned char *)malloc(g_small.size);
+    memcpy(f.buf, g_small.buf, g_small.size);
+    put64(f.buf + rec(0) + 72, 1ull << 32);
+    put64(f.buf + rec(0) + 80, 1ull << 32);
+    ckpw_fix_meta_crc(&f);
+    ckpw_fix_header_crc(&f);
+    expect(open_mem(&f, f.size, 0), CKP_E_FORMAT, "overflows");
+    /* dims × element size overflows: 2^62 × 4. */
+    memcpy(f.buf, g_small.buf, g_small.size);
+    put64(f.buf + rec(0) + 72, 1ull << 62);
+    ckpw_fix_meta_crc(&f);
+    ckpw_fix_header_crc(&f);
+    expect(open_mem(&f, f.size, 0), CKP_E_FORMAT, "overflows");
+    free(f.buf);
+    /* A dim beyond ndim is not zero; nbytes off by 4. */
+    uint32_t nd = get32(g_small.buf + rec(1) + 68); /* a bias: 1-D */
+    assert_int_equal(nd, 1);
+    expect(with_field(rec(1) + 72 + 8 * nd, 8, 1, FIX_META | FIX_HDR), CKP_E_FORMAT, "beyond ndim");
+    expect(with_field(rec(0) + 112, 8, get64(g_small.buf + rec(0) + 112) + 4, FIX_META | FIX_HDR), CKP_E_FORMAT,
+           "nbytes");
+}
+
+/* ---- W12: dtype ------------------------------------------------------------------------------- */
+static void test_w12_dtype(void **state)
+{
+    (void)state;
+    const uint64_t vals[] = {0, 4, 7, 0x80000000u, 0xFFFFFFFFu};
+    for (size_t i = 0; i < sizeof vals / sizeof vals[0]; ++i)
+        expect(with_field(rec(1) + 64, 4, vals[i], FIX_META | FIX_HDR), CKP_E_FORMAT, "unknown dtype");
+}
+
+/* ---- W13: offsets --------------------------------------------------------------------------------- */
+static void swap_records(ckpw_file *f, void *arg)
+{
+    (void)arg;
+    unsigned char tmp[128];
+    memcpy(tmp, f->buf + f->dir_offset + 128, 128);
+    memcpy(f->buf + f->dir_offset + 128, f->buf + f->dir_offset + 256, 128);
+    memcpy(f->buf + f->dir_offset + 256, tmp, 128);
+}
+
+static void test_w13_offsets(void **state)
+{
+    (void)state;
+    uint64_t o2 = get64(g_small.buf + rec(2) + 104);
+    expect(with_field(rec(2) + 104, 8, o2 + 4, FIX_META | FIX_HDR), CKP_E_FORMAT, "not a multiple");
+    expect(with_field(rec(2) + 104, 8, o2 + 64, FIX_META | FIX_HDR), CKP_E_FORMAT, "expected");      /* gap */
+    expect(with_field(rec(2) + 104, 8, o2 - 64, FIX_META | FIX_HDR), CKP_E_FORMAT, "expected");      /* overlap */
+    expect(with_field(rec(2) + 104, 8, 1ull << 40, FIX_META | FIX_HDR), CKP_E_FORMAT, "expected");   /* > data */
+    /* The wrap-around case: offset 2^64-16 with nbytes 32 (the last record, so no tiling
+     * expectation from a successor masks the bounds check). */
+    uint32_t last = g_small.n_tensors - 1;
+    expect(with_field(rec(last) + 104, 8, UINT64_MAX - 15, FIX_META | FIX_HDR), CKP_E_FORMAT, NULL);
+    expect(mutate(swap_records, NULL, FIX_META | FIX_HDR, 0), CKP_E_FORMAT, "expected"); /* out of order */
+    /* The first tensor must start at 0. */
+    expect(with_field(rec(0) + 104, 8, 64, FIX_META | FIX_HDR), CKP_E_FORMAT, "expected 0");
+}
+
+/* ---- W14: data > 1 GiB, as a sparse file ------------------------------------------------------------- */
+static void test_w14_data_limit(void **state)
+{
+    (void)state;
+    char path[] = "/tmp/ckpw_w14_XXXXXX";
+    int fd = mkstemp(path);
+    assert_true(fd >= 0);
+    unsigned char h[128];
+    memcpy(h, g_small.buf, 128);
+    uint64_t data = (1ull << 30) + 64;
+    put64(h + 80, data);
+    put64(h + 24, g_small.data_offset + data);
+    put32(h + 124, ckp_crc32c(0, h, 124));
+    assert_int_equal(write(fd, h, 128), 128);
+    assert_int_equal(ftruncate(fd, (off_t)(g_small.data_offset + data)), 0);
+    close(fd);
+    long before = ckp__alloc_count;
+    ckp_weights *w = NULL;
+    expect(ckp_weights_open_file(path, 0, &w), CKP_E_LIMIT, "data_size");
+    assert_null(w);
+    assert_true(ckp__alloc_count - before <= 1); /* nothing sized from the file */
+    unlink(path);
+}
+
+/* ---- W15: config ----------------------------------------------------------------------------- */
+static void test_w15_config(void **state)
+{
+    (void)state;
+    const size_t c = (size_t)g_small.config_offset;
+    expect(with_field(c + 0, 4, 1000, FIX_META | FIX_HDR), CKP_E_SCHEMA, "size field");
+    expect(with_field(c + 0, 4, 0, FIX_META | FIX_HDR), CKP_E_SCHEMA, "size field");
+    expect(with_field(c + 4, 4, 2, FIX_META | FIX_HDR), CKP_E_SCHEMA, "unknown arch");
+    expect(with_field(c + 8, 4, 7, FIX_META | FIX_HDR), CKP_E_SCHEMA, "unknown backbone");
+    const uint64_t nk[] = {0, 3, 1u << 20};
+    for (int i = 0; i < 3; ++i) expect(with_field(c + 12, 4, nk[i], FIX_META | FIX_HDR), CKP_E_SCHEMA, "n_keypoints");
+    const uint64_t crop[] = {0, 7, 65536};
+    for (int i = 0; i < 3; ++i) expect(with_field(c + 56, 4, crop[i], FIX_META | FIX_HDR), CKP_E_SCHEMA, "input_size");
+    expect(with_field(c + 96, 4, 0, FIX_META | FIX_HDR), CKP_E_SCHEMA, "std[0]");
+    expect(with_field(c + 84, 4, 0x7fc00000u, FIX_META | FIX_HDR), CKP_E_SCHEMA, "mean[0]"); /* NaN */
+    expect(with_field(c + 72, 4, 0x7f800000u, FIX_META | FIX_HDR), CKP_E_SCHEMA, "edge_slope"); /* Inf */
+    expect(with_field(c + 16, 4, 0, FIX_META | FIX_HDR), CKP_E_SCHEMA, "graph_k");
+    expect(with_field(c + 64, 4, 0, FIX_META | FIX_HDR), CKP_E_SCHEMA, "n_objects");
+    expect(with_field(c + 112 + 4, 4, 1, FIX_META | FIX_HDR), CKP_E_SCHEMA, "repeats");
+    expect(with_field(c + 112 + 8, 4, 9, FIX_META | FIX_HDR), CKP_E_SCHEMA, "beyond n_objects");
+    expect(with_field(c + 60, 4, 2, FIX_META | FIX_HDR), CKP_E_SCHEMA, "channel_order");
+    expect(with_field(c + 24, 4, 9, FIX_META | FIX_HDR), CKP_E_SCHEMA, "stages");
+    expect(with_field(c + 44, 4, 12, FIX_META | FIX_HDR), CKP_E_SCHEMA, "query_dims[0]");
+}
+
+/* ---- W16: schema --------------------------------------------------------------------------------- */
+static ckp_status build_with(void (*edit)(ckp__schema *), const char *needle)
+{
+    ckp_model_config cfg;
+    ckpw_small_config(&cfg);
+    ckp__schema sc = {0};
+    assert_int_equal(ckp__schema_build(&cfg, &sc), CKP_OK);
+    edit(&sc);
+    ckpw_file f;
+    assert_int_equal(ckpw_build(&cfg, sc.items, sc.n, 3, &f), 0);
+    ckp_status st = open_mem(&f, f.size, 0);
+    expect(st, CKP_E_SCHEMA, needle);
+    ckpw_free(&f);
+    ckp__schema_free(&sc);
+    return st;
+}
+
+static void drop_one(ckp__schema *s)
+{
+    for (int32_t i = 0; i < s->n; ++i)
+        if (!strcmp(s->items[i].name, "refine_net.1.pre_graph_module.2.bias")) {
+            memmove(&s->items[i], &s->items[i + 1], (size_t)(s->n - i - 1) * sizeof s->items[0]);
+            s->n--;
+            return;
+        }
+}
+static void add_one(ckp__schema *s)
+{
+    ckp__tensor_spec t = s->items[0];
+    strcpy(t.name, "backbone.extra.weight");
+    s->items[s->n - 1] = s->items[s->n - 1]; /* capacity is >= n + 1 (it grows by doubling) */
+    if (s->n < s->cap) s->items[s->n++] = t;
+}
+static void off_by_one(ckp__schema *s)
+{
+    for (int32_t i = 0; i < s->n; ++i)
+        if (!strcmp(s->items[i].name, "up_net.1.1.weight")) s->items[i].dims[1] += 1;
+}
+static void f16_weight(ckp__schema *s)
+{
+    for (int32_t i = 0; i < s->n; ++i)
+        if (!strcmp(s->items[i].name, "seg_block.weight")) s->items[i].dtype = CKP_DTYPE_F16;
+}
+
+static void test_w16_schema(void **state)
+{
+    (void)state;
+    build_with(drop_one, "'refine_net.1.pre_graph_module.2.bias' is missing");
+    build_with(add_one, "unexpected tensor 'backbone.extra.weight'");
+    build_with(off_by_one, "'up_net.1.1.weight': expected F32 [8, 520, 3, 3], found F32 [8, 521, 3, 3]");
+    build_with(f16_weight, "'seg_block.weight': expected F32 [2, 8, 1, 1], found F16");
+}
+
+/* ---- W17: checksums ---------------------------------------------------------------------------------- */
+static void test_w17_checksums(void **state)
+{
+    (void)state;
+    size_t off = 30; /* inside file_size: only the CRC catches it */
+    expect(mutate(poke, &off, FIX_NONE, 0), CKP_E_CHECKSUM, "header");
+    off = rec(5) + 10;
+    expect(mutate(poke, &off, FIX_NONE, 0), CKP_E_CHECKSUM, "directory");
+    off = (size_t)g_small.config_offset + 380;
+    expect(mutate(poke, &off, FIX_NONE, 0), CKP_E_CHECKSUM, "config");
+    /* One bit in every tensor, in place. */
+    unsigned char *b = g_small.buf;
+    for (uint32_t i = 0; i < g_small.n_tensors; ++i) {
+        char name[65] = {0};
+        memcpy(name, b + rec(i), 64);
+        size_t p = (size_t)(g_small.data_offset + get64(b + rec(i) + 104) + get64(b + rec(i) + 112) / 2);
+        b[p] ^= 0x01;
+        ckp_status st = open_mem(&g_small, g_small.size, 0);
+        b[p] ^= 0x01;
+        if (st != CKP_E_CHECKSUM || !strstr(ckp_last_error_message(), name))
+            fail_msg("bit flip in '%s': %s: %s", name, ckp_status_name(st), ckp_last_error_message());
+    }
+}
+
+/* ---- W18: non-finite weights -------------------------------------------------------------------------- */
+static void put_nan(ckpw_file *f, void *arg)
+{
+    (void)arg;
+    unsigned char *r = f->buf + f->dir_offset + 128 * 7;
+    put32(f->buf + f->data_offset + get64(r + 104), 0x7fc00000u);
+}
+
+static void put_nan_kp(ckpw_file *f, void *arg)
+{
+    (void)arg;
+    for (uint32_t i = 0; i < f->n_tensors; ++i) {
+        unsigned char *r = f->buf + f->dir_offset + 128 * (size_t)i;
+        if (!strcmp((const char *)r, "keypoints.mm")) put32(f->buf + f->data_offset + get64(r + 104) + 8, 0x7f800000u);
+    }
+}
+
+static void test_w18_nonfinite(void **state)
+{
+    (void)state;
+    assert_int_equal(mutate(put_nan, NULL, FIX_ALL, 0), CKP_OK);
+    expect(mutate(put_nan, NULL, FIX_ALL, CKP_LOAD_CHECK_FINITE), CKP_E_NUMERIC, "not finite");
+    /* Keypoints are always checked. */
+    expect(mutate(put_nan_kp, NULL, FIX_ALL, 0), CKP_E_NUMERIC, "keypoints.mm");
+}
+
+/* ---- W19, W20: I/O ------------------------------------------------------------------------------------ */
+static void write_file(const char *path, const void *b, size_t n)
+{
+    FILE *f = fopen(path, "wb");
+    assert_non_null(f);
+    assert_int_equal(fwrite(b, 1, n, f), n);
+    fclose(f);
+}
+
+static void test_w19_io(void **state)
+{
+    (void)state;
+    ckp_weights *w = NULL;
+    expect(ckp_weights_open_file("/nonexistent/dir/m.ckpw", 0, &w), CKP_E_IO, "No such file");
+    expect(ckp_weights_open_file("/tmp", 0, &w), CKP_E_IO, "not a regular file");
+    expect(ckp_weights_open_file("/dev/zero", 0, &w), CKP_E_IO, "not a regular file");
+    char dir[] = "/tmp/ckpw_w19_XXXXXX";
+    assert_non_null(mkdtemp(dir));
+    char p[256];
+    snprintf(p, sizeof p, "%s/fifo", dir);
+    assert_int_equal(mkfifo(p, 0600), 0);
+    expect(ckp_weights_open_file(p, 0, &w), CKP_E_IO, "not a regular file"); /* and it did not block */
+    unlink(p);
+    char a[256], b[256];
+    snprintf(a, sizeof a, "%s/loop_a", dir);
+    snprintf(b, sizeof b, "%s/loop_b", dir);
+    assert_int_equal(symlink(b, a), 0);
+    assert_int_equal(symlink(a, b), 0);
+    expect(ckp_weights_open_file(a, 0, &w), CKP_E_IO, "symbolic links");
+    unlink(a);
+    unlink(b);
+    /* No permission: checked in a child that drops root privileges when run as root. */
+    snprintf(p, sizeof p, "%s/noperm.ckpw", dir);
+    write_file(p, g_small.buf, g_small.size);
+    assert_int_equal(chmod(p, 0), 0);
+    pid_t pid = fork();
+    if (pid == 0) {
+        if (geteuid() == 0 && setuid(65534) != 0) _exit(3);
+        ckp_weights *cw = NULL;
+        ckp_status st = ckp_weights_open_file(p, 0, &cw);
+        _exit(st == CKP_E_IO && strstr(ckp_last_error_message(), "Permission denied") ? 0 : 1);
+    }
+    int ws = 0;
+    assert_int_equal(waitpid(pid, &ws, 0), pid);
+    assert_true(WIFEXITED(ws));
+    assert_int_equal(WEXITSTATUS(ws), 0);
+    unlink(p);
+    /* The good file from disk loads. */
+    snprintf(p, sizeof p, "%s/good.ckpw", dir);
+    write_file(p, g_small.buf, g_small.size);
+    assert_int_equal(ckp_weights_open_file(p, 0, &w), CKP_OK);
+    ckp_weights_free(w);
+    unlink(p);
+    rmdir(dir);
+}
+
+static int s_wfd = -1;
+static void shrink(int fd)
+{
+    (void)fd; /* read-only: truncate through the test's own writable descriptor */
+    assert_int_equal(ftruncate(s_wfd, 4096), 0);
+}
+
+static void test_w20_shrinking_file(void **state)
+{
+    (void)state;
+    char path[] = "/tmp/ckpw_w20_XXXXXX";
+    int fd = mkstemp(path);
+    assert_true(fd >= 0);
+    close(fd);
+    write_file(path, g_small.buf, g_small.size);
+    /* The hook truncates through its own writable descriptor. */
+    int wfd = open(path, O_WRONLY);
+    assert_true(wfd >= 0);
+    s_wfd = wfd;
+    ckp__io_after_stat_hook = shrink;
+    ckp_weights *w = NULL;
+    ckp_status st = ckp_weights_open_file(path, 0, &w);
+    ckp__io_after_stat_hook = NULL;
+    close(wfd);
+    expect(st, CKP_E_IO, "short read");
+    unlink(path);
+}
+
+/* ---- W21: every allocation fails once ------------------------------------------------------------------- */
+static void test_w21_alloc_failures(void **state)
+{
+    (void)state;
+    int failures = 0;
+    for (long k = 0;; ++k) {
+        ckp__alloc_count = 0;
+        ckp__alloc_fail_after = k;
+        ckp_weights *w = NULL;
+        ckp_status st = ckp_weights_open_memory(g_small.buf, g_small.size, 0, &w);
+        ckp__alloc_fail_after = -1;
+        if (st == CKP_OK) {
+            ckp_weights_free(w);
+            assert_true(k > 0);
+            break;
+        }
+        expect(st, CKP_E_NOMEM, "memory");
+        assert_null(w);
+        ++failures;
+    }
+    assert_true(failures >= 4); /* handle, directory, table, data (+ schema) */
+}
+
+/* ---- W22: API misuse ------------------------------------------------------------------------------------ */
+static void test_w22_misuse(void **state)
+{
+    (void)state;
+    ckp_weights *w = NULL;
+    expect(ckp_weights_open_file(NULL, 0, &w), CKP_E_INVALID_ARG, "NULL");
+    expect(ckp_weights_open_file("x", 0, NULL), CKP_E_INVALID_ARG, "NULL");
+    expect(ckp_weights_open_memory(NULL, 10, 0, &w), CKP_E_INVALID_ARG, "NULL");
+    expect(ckp_weights_open_memory(g_small.buf, g_small.size, 0x80, &w), CKP_E_INVALID_ARG, "flags");
+    ckp_weights_free(NULL);
+    ckp_model_free(NULL);
+    ckp_context_free(NULL);
+    ckp_file_header h;
+    expect(ckp_weights_header(NULL, &h), CKP_E_INVALID_ARG, "NULL");
+    assert_int_equal(ckp_weights_tensor_count(NULL), 0);
+    assert_int_equal(ckp_weights_find(NULL, "x"), -1);
+    assert_null(ckp_weights_tensor_data(NULL, 0));
+    /* "Loading into a used handle": the API only ever returns fresh handles; a non-NULL *out is
+     * overwritten (set to NULL on failure), never freed or reused. */
+    w = (ckp_weights *)&h;
+    expect(ckp_weights_open_memory(g_small.buf, 3, 0, &w), CKP_E_FORMAT, NULL);
+    assert_null(w);
+}
+
+static int setup(void **state)
+{
+    (void)state;
+    ckp_model_config cfg;
+    ckpw_small_config(&cfg);
+    /* Keep freed 40 MB blocks in the heap: the tests parse the fixture hundreds of times and
+     * would otherwise spend most of their time in mmap/munmap page faults. */
+    mallopt(M_MMAP_THRESHOLD, 512 * 1024 * 1024);
+    mallopt(M_TRIM_THRESHOLD, 1024 * 1024 * 1024);
+    return ckpw_build(&cfg, NULL, 0, 1, &g_small);
+}
+
+static int teardown(void **state)
+{
+    (void)state;
+    ckpw_free(&g_small);
+    return 0;
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_good_file),
+        cmocka_unit_test(test_w1_too_small),
+        cmocka_unit_test(test_w2_truncation_exhaustive),
+        cmocka_unit_test(test_w3_magic),
+        cmocka_unit_test(test_w4_version),
+        cmocka_unit_test(test_w5_file_size),
+        cmocka_unit_test(test_w6_sizes),
+        cmocka_unit_test(test_w7_n_tensors),
+        cmocka_unit_test(test_w8_alignment),
+        cmocka_unit_test(test_w9_reserved_and_padding),
+        cmocka_unit_test(test_w10_names),
+        cmocka_unit_test(test_w11_dims),
+        cmocka_unit_test(test_w12_dtype),
+        cmocka_unit_test(test_w13_offsets),
+        cmocka_unit_test(test_w14_data_limit),
+        cmocka_unit_test(test_w15_config),
+        cmocka_unit_test(test_w16_schema),
+        cmocka_unit_test(test_w17_checksums),
+        cmocka_unit_test(test_w18_nonfinite),
+        cmocka_unit_test(test_w19_io),
+        cmocka_unit_test(test_w20_shrinking_file),
+        cmocka_unit_test(test_w21_alloc_failures),
+        cmocka_unit_test(test_w22_misuse),
+    };
+    return cmocka_run_group_tests_name("weights", tests, setup, teardown);
+}
