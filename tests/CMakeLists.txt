@@ -19,6 +19,12 @@ function(ckp_add_ctest name label)
 endfunction()
 
 ckp_add_ctest(test_weights unit unit/test_weights.c)
+ckp_add_ctest(test_context opencl unit/test_context.c)
+target_compile_definitions(test_context PRIVATE CKP_KERNEL_SOURCE_DIR="${PROJECT_SOURCE_DIR}/kernels")
+add_test(NAME test_context_noplatform COMMAND test_context noplatform)
+file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/empty_icd_dir)
+set_tests_properties(test_context_noplatform PROPERTIES LABELS opencl
+  ENVIRONMENT "${CKP_TEST_ENV};OCL_ICD_VENDORS=${CMAKE_CURRENT_BINARY_DIR}/empty_icd_dir")
 
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/geometry/CMakeLists.txt)
   add_subdirectory(geometry)

@@ -1,0 +1,258 @@
+/*
+ * test_context.c — OpenCL context and model upload on the real platform (PoCL in CI), and the
+ * OpenCL failure cases O1–O3, O10 of bad-inputs.md. A missing platform is a failure here, not a
+ * skip: these tests exist to run the kernels.
+ *
+ * Usage: test_context            the main suite
+ *        test_context noplatform run with OCL_ICD_VENDORS pointing at an empty directory (O1)
+ */
+#define _GNU_SOURCE
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "checkerpose/checkerpose_cl.h"
+#include "ckpw_builder.h"
+
+static void expect(ckp_status got, ckp_status want, const char *needle)
+{
+    if (got != want || (needle && !strstr(ckp_last_error_message(), needle)))
+        fail_msg("expected %s containing '%s', got %s: %s", ckp_status_name(want), needle ? needle : "",
+                 ckp_status_name(got), ckp_last_error_message());
+}
+
+typedef struct log_capture {
+    int n_error;
+    char last[4096];
+} log_capture;
+
+static void capture(void *user, ckp_log_level level, const char *msg)
+{
+    log_capture *c = (log_capture *)user;
+    if (level == CKP_LOG_ERROR) c->n_error++;
+    snprintf(c->last, sizeof c->last, "%s", msg);
+}
+
+static void test_default_context(void **state)
+{
+    (void)state;
+    ckp_context *ctx = NULL;
+    ckp_status st = ckp_context_create(NULL, &ctx);
+    if (st != CKP_OK) fail_msg("no OpenCL context: %s: %s", ckp_status_name(st), ckp_last_error_message());
+    char name[256];
+    assert_int_equal(ckp_context_device_name(ctx, name, sizeof name), CKP_OK);
+    assert_true(strlen(name) > 3);
+    ckp_context_free(ctx);
+}
+
+static void test_params_validation(void **state)
+{
+    (void)state;
+    ckp_context_params p;
+    ckp_context *ctx = NULL;
+    ckp_context_params_init(&p);
+    p.struct_size = 4;
+    expect(ckp_context_create(&p, &ctx), CKP_E_INVALID_ARG, "struct_size");
+    ckp_context_params_init(&p);
+    p.device_types = 0;
+    expect(ckp_context_create(&p, &ctx), CKP_E_INVALID_ARG, "device_types");
+    ckp_context_params_init(&p);
+    p.flags = 0x100;
+    expect(ckp_context_create(&p, &ctx), CKP_E_INVALID_ARG, "flags");
+    ckp_context_params_init(&p);
+    p.platform_index = -2;
+    expect(ckp_context_create(&p, &ctx), CKP_E_INVALID_ARG, NULL);
+    expect(ckp_context_create(NULL, NULL), CKP_E_INVALID_ARG, NULL);
+    assert_null(ctx);
+}
+
+/* O2: a device kind or index that does not exist; the message lists the platforms seen. */
+static void test_no_device(void **state)
+{
+    (void)state;
+    ckp_context_params p;
+    ckp_context *ctx = NULL;
+    ckp_context_params_init(&p);
+    p.platform_index = 57;
+    expect(ckp_context_create(&p, &ctx), CKP_E_CL_NO_DEVICE, "platforms: [0]");
+    ckp_context_params_init(&p);
+    p.device_index = 99;
+    expect(ckp_context_create(&p, &ctx), CKP_E_CL_NO_DEVICE, "platforms:");
+    /* PoCL exposes only a CPU device: asking for a GPU only must fail cleanly (on a machine
+     * with a GPU this succeeds, which is also correct). */
+    ckp_context_params_init(&p);
+    p.device_types = CKP_DEVICE_GPU;
+    ckp_status st = ckp_context_create(&p, &ctx);
+    if (st == CKP_OK) ckp_context_free(ctx);
+    else expect(st, CKP_E_CL_NO_DEVICE, "platforms:");
+    assert_int_equal(ckp_last_cl_error(), st == CKP_OK ? 0 : -1);
+}
+
+/* O3: a kernel with a compile error, through the run-time kernel directory. */
+static void write_text(const char *path, const char *text)
+{
+    FILE *f = fopen(path, "w");
+    assert_non_null(f);
+    fputs(text, f);
+    fclose(f);
+}
+
+static void test_build_failure(void **state)
+{
+    (void)state;
+    char dir[] = "/tmp/ckp_kdir_XXXXXX";
+    assert_non_null(mkdtemp(dir));
+    char a[300], b[300];
+    snprintf(a, sizeof a, "%s/ckp_common.cl", dir);
+    snprintf(b, sizeof b, "%s/util.cl", dir);
+    write_text(a, "/* prologue */\n");
+    write_text(b, "__kernel void ckp_broken(__global float *x) { x[0] = undeclared_thing; }\n");
+    log_capture cap = {0};
+    ckp_context_params p;
+    ckp_context_params_init(&p);
+    p.kernel_dir = dir;
+    p.log_fn = capture;
+    p.log_user = &cap;
+    ckp_context *ctx = NULL;
+    expect(ckp_context_create(&p, &ctx), CKP_E_CL_BUILD, "CL_BUILD_PROGRAM_FAILURE");
+    assert_null(ctx);
+    assert_non_null(strstr(ckp_last_build_log(), "undeclared_thing"));
+    assert_int_equal(cap.n_error, 1);
+    assert_non_null(strstr(cap.last, "undeclared_thing"));
+    assert_int_equal(ckp_last_cl_error(), -11);
+    /* A working kernel directory (the repo's own kernels) builds. */
+    ckp_context_params_init(&p);
+    p.kernel_dir = CKP_KERNEL_SOURCE_DIR;
+    assert_int_equal(ckp_context_create(&p, &ctx), CKP_OK);
+    ckp_context_free(ctx);
+    /* A missing file in the directory is an I/O error naming it. */
+    unlink(b);
+    ckp_context_params_init(&p);
+    p.kernel_dir = dir;
+    expect(ckp_context_create(&p, &ctx), CKP_E_IO, "util.cl");
+    unlink(a);
+    rmdir(dir);
+    /* Extra build options reach the compiler: an invalid one fails the build. */
+    ckp_context_params_init(&p);
+    p.extra_build_options = "-DCKP_UTIL_VEC=nonsense_token";
+    expect(ckp_context_create(&p, &ctx), CKP_E_CL_BUILD, NULL);
+}
+
+/* Upload a model, check its device memory, keypoints and graph; then the interop path. */
+static void test_model_upload(void **state)
+{
+    (void)state;
+    ckp_model_config cfg;
+    ckpw_small_config(&cfg);
+    ckpw_file f;
+    assert_int_equal(ckpw_build(&cfg, NULL, 0, 9, &f), 0);
+    ckp_context *ctx = NULL;
+    assert_int_equal(ckp_context_create(NULL, &ctx), CKP_OK);
+    ckp_model *m = NULL;
+    assert_int_equal(ckp_model_load_memory(ctx, f.buf, f.size, CKP_LOAD_CHECK_FINITE, &m), CKP_OK);
+    ckp_model_config got;
+    assert_int_equal(ckp_model_get_config(m, &got), CKP_OK);
+    assert_int_equal(got.n_keypoints, 16);
+    size_t bytes = ckp_model_device_bytes(m);
+    assert_true(bytes > 40u * 1024 * 1024 && bytes < f.size);
+    const float *kp = ckp_model_keypoints_mm(m, 1);
+    assert_non_null(kp);
+    assert_null(ckp_model_keypoints_mm(m, 2));
+    const int32_t *knn = ckp_model_knn(m, 0);
+    assert_non_null(knn);
+    for (int i = 0; i < 16; ++i) assert_int_equal(knn[i * 4], i); /* nearest is self */
+    ckp_model_free(m);
+    /* A bad file fails with the reader's status and leaves *out NULL. */
+    m = (ckp_model *)0x1;
+    expect(ckp_model_load_memory(ctx, f.buf, 100, 0, &m), CKP_E_FORMAT, NULL);
+    assert_null(m);
+    ckp_context_free(ctx);
+
+    /* Interop: the caller's context. */
+    cl_platform_id plat;
+    cl_device_id dev;
+    assert_int_equal(clGetPlatformIDs(1, &plat, NULL), CL_SUCCESS);
+    assert_int_equal(clGetDeviceIDs(plat, CL_DEVICE_TYPE_ALL, 1, &dev, NULL), CL_SUCCESS);
+    cl_int err;
+    cl_context cl = clCreateContext(NULL, 1, &dev, NULL, NULL, &err);
+    assert_int_equal(err, CL_SUCCESS);
+    assert_int_equal(ckp_context_create_from_cl(NULL, cl, dev, &ctx), CKP_OK);
+    assert_int_equal(ckp_model_load_memory(ctx, f.buf, f.size, 0, &m), CKP_OK);
+    ckp_model_free(m);
+    ckp_context_free(ctx);
+    clReleaseContext(cl); /* the caller's reference is still valid after ckp_context_free */
+    expect(ckp_context_create_from_cl(NULL, NULL, dev, &ctx), CKP_E_INVALID_ARG, NULL);
+    ckpw_free(&f);
+}
+
+/* O10: create/destroy repeatedly (LSan in the sanitizer build checks for leaks). */
+static void test_repeat(void **state)
+{
+    (void)state;
+    for (int i = 0; i < 20; ++i) {
+        ckp_context *ctx = NULL;
+        assert_int_equal(ckp_context_create(NULL, &ctx), CKP_OK);
+        ckp_context_free(ctx);
+    }
+}
+
+/* Every allocation of context creation fails once: NOMEM (or the mapped OpenCL status) and no leak. */
+static void test_alloc_failures(void **state)
+{
+    (void)state;
+    for (long k = 0;; ++k) {
+        ckp__alloc_count = 0;
+        ckp__alloc_fail_after = k;
+        ckp_context *ctx = NULL;
+        ckp_status st = ckp_context_create(NULL, &ctx);
+        ckp__alloc_fail_after = -1;
+        if (st == CKP_OK) {
+            ckp_context_free(ctx);
+            break;
+        }
+        expect(st, CKP_E_NOMEM, NULL);
+        assert_null(ctx);
+    }
+}
+
+static void test_status_strings(void **state)
+{
+    (void)state;
+    assert_string_equal(ckp_status_name(CKP_E_SCHEMA), "CKP_E_SCHEMA");
+    assert_string_equal(ckp_status_name((ckp_status)-12345), "CKP_E_UNKNOWN");
+    assert_true(strlen(ckp_status_string(CKP_E_CL_BUILD)) > 5);
+    assert_int_equal(ckp_version_number(), CKP_VERSION_NUMBER);
+    assert_string_equal(ckp_version_string(), CKP_VERSION_STRING);
+}
+
+static int run_noplatform(void)
+{
+    ckp_context *ctx = NULL;
+    ckp_status st = ckp_context_create(NULL, &ctx);
+    if (st != CKP_E_CL_NO_PLATFORM || ctx || !strstr(ckp_last_error_message(), "no OpenCL platform")) {
+        fprintf(stderr, "expected CKP_E_CL_NO_PLATFORM, got %s: %s\n", ckp_status_name(st), ckp_last_error_message());
+        return 1;
+    }
+    printf("1 passed, 0 failed\n");
+    return 0;
+}
+
+int main(int argc, char **argv)
+{
+    if (argc > 1 && strcmp(argv[1], "noplatform") == 0) return run_noplatform();
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_status_strings),   cmocka_unit_test(test_default_context),
+        cmocka_unit_test(test_params_validation), cmocka_unit_test(test_no_device),
+        cmocka_unit_test(test_build_failure),    cmocka_unit_test(test_model_upload),
+        cmocka_unit_test(test_repeat),           cmocka_unit_test(test_alloc_failures),
+    };
+    return cmocka_run_group_tests_name("context", tests, NULL, NULL);
+}
