@@ -1,8 +1,9 @@
 # tests/ — CMocka unit tests (C), OpenCL tests on PoCL, and the weights_tool pytest suite.
 pkg_check_modules(CMOCKA REQUIRED IMPORTED_TARGET cmocka)
 
+set(CKP_POCL_CACHE_DIR "${CMAKE_BINARY_DIR}/pocl-cache" CACHE PATH "PoCL kernel cache used by the tests")
 set(CKP_TEST_ENV
-  "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache"
+  "POCL_CACHE_DIR=${CKP_POCL_CACHE_DIR}"
   "ASAN_OPTIONS=detect_leaks=1:intercept_tls_get_addr=0:strict_string_checks=1"
   "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1")
 
@@ -28,4 +29,39 @@ set_tests_properties(test_context_noplatform PROPERTIES LABELS opencl
 
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/geometry/CMakeLists.txt)
   add_subdirectory(geometry)
+endif()
+
+# The exported CMake package and the pkg-config file, used by a separate C++ project.
+add_test(NAME package_consumer
+  COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${CMAKE_BINARY_DIR} -DSRC=${CMAKE_CURRENT_SOURCE_DIR}/package_consumer
+          -DWORK=${CMAKE_CURRENT_BINARY_DIR}/package_consumer -P ${CMAKE_CURRENT_SOURCE_DIR}/package_consumer/run_consumer.cmake)
+set_tests_properties(package_consumer PROPERTIES LABELS integration ENVIRONMENT "${CKP_TEST_ENV}")
+
+# weights_tool (pytest) and the Python <-> C integration tests. They need a Python with torch
+# and weights_tool installed (the README's set-up makes .venv); a missing one is a configure
+# error, not a silent skip.
+option(CKP_PYTHON_TESTS "Run the weights_tool and Python<->C integration tests" ON)
+if(CKP_PYTHON_TESTS)
+  if(NOT CKP_PYTHON AND EXISTS ${PROJECT_SOURCE_DIR}/.venv/bin/python)
+    set(CKP_PYTHON ${PROJECT_SOURCE_DIR}/.venv/bin/python)
+  endif()
+  if(NOT CKP_PYTHON)
+    message(FATAL_ERROR "CKP_PYTHON_TESTS is ON but no Python was given: run the README set-up "
+                        "(it creates .venv) or pass -DCKP_PYTHON=... or -DCKP_PYTHON_TESTS=OFF")
+  endif()
+  execute_process(COMMAND ${CKP_PYTHON} -c "import torch, numpy, checkerpose_weights"
+                  RESULT_VARIABLE _py_ok OUTPUT_QUIET ERROR_QUIET)
+  if(NOT _py_ok EQUAL 0)
+    message(FATAL_ERROR "${CKP_PYTHON} cannot import torch, numpy and checkerpose_weights "
+                        "(pip install -e weights_tool in that environment)")
+  endif()
+  add_test(NAME weights_tool_pytest
+    COMMAND ${CKP_PYTHON} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/weights_tool/tests)
+  set_tests_properties(weights_tool_pytest PROPERTIES LABELS python ENVIRONMENT "${CKP_TEST_ENV}")
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/integration)
+    add_test(NAME python_c_integration
+      COMMAND ${CKP_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/integration)
+    set_tests_properties(python_c_integration PROPERTIES LABELS integration
+      ENVIRONMENT "${CKP_TEST_ENV};CKP_CLI=$<TARGET_FILE:checkerpose_cli>;CKP_WORK=${CMAKE_CURRENT_BINARY_DIR}/integration_work")
+  endif()
 endif()
