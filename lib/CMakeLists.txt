@@ -8,6 +8,7 @@ set(CKP_LIB_SOURCES
   weights.c
   context.c
   model.c
+  conv.c
 )
 # Geometry and metrics (pure C, no OpenCL).
 foreach(f linalg.c pnp.c metrics.c)

@@ -21,13 +21,9 @@
 
 #include "checkerpose/checkerpose_cl.h"
 #include "ckpw_builder.h"
+#include "ckp_kernels_embedded.h"
+#include "test_util.h"
 
-static void expect(ckp_status got, ckp_status want, const char *needle)
-{
-    if (got != want || (needle && !strstr(ckp_last_error_message(), needle)))
-        fail_msg("expected %s containing '%s', got %s: %s", ckp_status_name(want), needle ? needle : "",
-                 ckp_status_name(got), ckp_last_error_message());
-}
 
 typedef struct log_capture {
     int n_error;
@@ -110,10 +106,13 @@ static void test_build_failure(void **state)
     (void)state;
     char dir[] = "/tmp/ckp_kdir_XXXXXX";
     assert_non_null(mkdtemp(dir));
+    /* Every file of the program, empty, except util.cl which gets a compile error. */
     char a[300], b[300];
-    snprintf(a, sizeof a, "%s/ckp_common.cl", dir);
+    for (size_t i = 0; i < ckp__kernel_source_count; ++i) {
+        snprintf(a, sizeof a, "%s/%s", dir, ckp__kernel_sources[i].name);
+        write_text(a, "/* empty */\n");
+    }
     snprintf(b, sizeof b, "%s/util.cl", dir);
-    write_text(a, "/* prologue */\n");
     write_text(b, "__kernel void ckp_broken(__global float *x) { x[0] = undeclared_thing; }\n");
     log_capture cap = {0};
     ckp_context_params p;
@@ -138,7 +137,10 @@ static void test_build_failure(void **state)
     ckp_context_params_init(&p);
     p.kernel_dir = dir;
     expect(ckp_context_create(&p, &ctx), CKP_E_IO, "util.cl");
-    unlink(a);
+    for (size_t i = 0; i < ckp__kernel_source_count; ++i) {
+        snprintf(a, sizeof a, "%s/%s", dir, ckp__kernel_sources[i].name);
+        unlink(a);
+    }
     rmdir(dir);
     /* Extra build options reach the compiler: an invalid one fails the build. */
     ckp_context_params_init(&p);

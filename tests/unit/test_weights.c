@@ -24,6 +24,7 @@
 #include <malloc.h>
 
 #include "ckpw_builder.h"
+#include "test_util.h"
 
 static ckpw_file g_small; /* hrnet_w18, N=16, two objects: the main fixture */
 
@@ -40,13 +41,6 @@ static ckp_status open_mem(const ckpw_file *f, size_t size, uint32_t flags)
     return st;
 }
 
-/* Asserts the status and that the message contains `needle`. */
-static void expect(ckp_status got, ckp_status want, const char *needle)
-{
-    if (got != want || (needle && !strstr(ckp_last_error_message(), needle)))
-        fail_msg("expected %s containing '%s', got %s: %s", ckp_status_name(want), needle ? needle : "",
-                 ckp_status_name(got), ckp_last_error_message());
-}
 
 /* Copies the fixture, applies a mutation, fixes CRCs as asked, opens it. */
 typedef void (*mutator)(ckpw_file *f, void *arg);

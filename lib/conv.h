@@ -1,0 +1,53 @@
+/*
+ * conv.h — private host side of the direct NHWC convolution kernel (kernels/conv2d.cl).
+ */
+#ifndef CKP_CONV_H
+#define CKP_CONV_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "ckp_cl.h"
+
+/* Output channels per packed weight block and per work-item tile. Must equal CKP_CONV_CO of
+ * kernels/conv2d.cl (its default); the packed layout below depends on it. */
+#define CKP__CONV_CO 32
+/* Output pixels per work-item along W: must equal CKP_CONV_PX of kernels/conv2d.cl. */
+#define CKP__CONV_PX 8
+
+/* Epilogue activation. */
+typedef enum ckp__conv_act { CKP__ACT_NONE = 0, CKP__ACT_RELU = 1, CKP__ACT_LEAKY = 2 } ckp__conv_act;
+
+/* One convolution call: batch 1, NHWC in [h][w][ci] -> NHWC out [oh][ow][co]. Input position
+ * (oy*stride - pad_top + ky, ox*stride - pad_left + kx); outside the input reads zero, so the
+ * bottom/right padding is whatever oh/ow imply. */
+typedef struct ckp__conv_desc {
+    int32_t h, w, ci;
+    int32_t oh, ow, co;
+    int32_t kh, kw;
+    int32_t stride;            /* 1 or 2 */
+    int32_t pad_top, pad_left; /* >= 0 */
+    ckp__conv_act act;
+    float slope; /* LeakyReLU negative slope (CKP__ACT_LEAKY only) */
+} ckp__conv_desc;
+
+/* Output size of a symmetric-padding conv along one axis: (in + 2*pad - k) / stride + 1. */
+static inline int32_t ckp__conv_out_size(int32_t in, int32_t k, int32_t stride, int32_t pad)
+{
+    return (in + 2 * pad - k) / stride + 1;
+}
+
+/* Packs PyTorch OIHW weights [co][ci][kh][kw] into the kernel layout
+ * [ceil(co/CKP__CONV_CO)][kh][kw][ci][CKP__CONV_CO], zero-filling channels past co.
+ * *packed is allocated with ckp__malloc (free with ckp__free); *n is its length in floats.
+ * Errors: CKP_E_INVALID_ARG (NULL or non-positive sizes), CKP_E_LIMIT (too large), CKP_E_NOMEM. */
+ckp_status ckp__conv_pack_weights(const float *oihw, int co, int ci, int kh, int kw, float **packed, size_t *n);
+
+/* Sets the arguments of `k` (a ckp_conv2d_nhwc kernel object, not shared between threads) and
+ * enqueues one launch on `q`. `w` holds packed weights, `bias` co floats, `residual` (NULL for
+ * none) and `out` oh*ow*co floats. Does not wait. Errors: CKP_E_INVALID_ARG (bad descriptor),
+ * CKP_E_LIMIT (index range over INT_MAX), CKP_E_CL / CKP_E_CL_RESOURCES via ckp__cl_fail. */
+ckp_status ckp__conv_enqueue(cl_command_queue q, cl_kernel k, const ckp__conv_desc *d, cl_mem in, cl_mem w, cl_mem bias,
+                             cl_mem residual, cl_mem out);
+
+#endif /* CKP_CONV_H */

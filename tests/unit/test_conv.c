@@ -1,0 +1,362 @@
+/*
+ * test_conv.c — ckp_conv2d_nhwc (kernels/conv2d.cl, lib/conv.c) against a naive C reference
+ * (plain loops, double accumulation) on random tensors, on the real OpenCL platform (PoCL in CI).
+ *
+ * Tolerance: |gpu - ref| <= 1e-5 * max|ref| + 1e-5 for every output element. Weights are scaled
+ * by 1/sqrt(fan_in) so outputs are O(1); float32 accumulation error is ~1e-6 there.
+ *
+ * Usage: test_conv               the suite
+ *        test_conv bench [reps]  time 3x3 256->256 @ 32x32 (and a few trunk shapes), GFLOP/s
+ */
+#define _GNU_SOURCE
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+/* cmocka.h needs the four headers above first */
+#include <cmocka.h>
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "ckp_cl.h"
+#include "conv.h"
+#include "test_util.h"
+
+typedef struct fixture {
+    ckp_context *ctx;
+    cl_command_queue q;
+    cl_kernel k;
+} fixture;
+
+static fixture g_fx;
+
+static int setup(void **state)
+{
+    ckp_status st = ckp_context_create(NULL, &g_fx.ctx);
+    if (st != CKP_OK) {
+        fprintf(stderr, "no OpenCL context: %s: %s\n", ckp_status_name(st), ckp_last_error_message());
+        return -1;
+    }
+    cl_int err;
+    g_fx.q = clCreateCommandQueue(g_fx.ctx->cl, g_fx.ctx->device, 0, &err);
+    if (err != CL_SUCCESS) return -1;
+    g_fx.k = clCreateKernel(g_fx.ctx->program, "ckp_conv2d_nhwc", &err);
+    if (err != CL_SUCCESS) return -1;
+    *state = &g_fx;
+    return 0;
+}
+
+static int teardown(void **state)
+{
+    (void)state;
+    if (g_fx.k) clReleaseKernel(g_fx.k);
+    if (g_fx.q) clReleaseCommandQueue(g_fx.q);
+    ckp_context_free(g_fx.ctx);
+    memset(&g_fx, 0, sizeof g_fx);
+    return 0;
+}
+
+/* xorshift32 in [-1, 1) */
+static uint32_t g_rng = 0x12345678u;
+static float frand(void)
+{
+    g_rng ^= g_rng << 13;
+    g_rng ^= g_rng >> 17;
+    g_rng ^= g_rng << 5;
+    return (float)((g_rng >> 8) * (1.0 / 8388608.0) - 1.0);
+}
+
+static float *rand_buf(size_t n, float scale)
+{
+    float *p = (float *)malloc(n * sizeof(float));
+    assert_non_null(p);
+    for (size_t i = 0; i < n; ++i)
+        p[i] = frand() * scale;
+    return p;
+}
+
+/* Naive reference: NHWC in, OIHW weights, double accumulation. */
+static void ref_conv(const ckp__conv_desc *d, const float *in, const float *oihw, const float *bias, const float *res,
+                     float *out)
+{
+    for (int oy = 0; oy < d->oh; ++oy)
+        for (int ox = 0; ox < d->ow; ++ox)
+            for (int o = 0; o < d->co; ++o) {
+                double s = bias[o];
+                for (int ky = 0; ky < d->kh; ++ky)
+                    for (int kx = 0; kx < d->kw; ++kx) {
+                        const int iy = oy * d->stride - d->pad_top + ky;
+                        const int ix = ox * d->stride - d->pad_left + kx;
+                        if (iy < 0 || iy >= d->h || ix < 0 || ix >= d->w) continue;
+                        for (int c = 0; c < d->ci; ++c)
+                            s += (double)in[((size_t)iy * d->w + ix) * d->ci + c] *
+                                 (double)oihw[(((size_t)o * d->ci + c) * d->kh + ky) * d->kw + kx];
+                    }
+                const size_t oi = ((size_t)oy * d->ow + ox) * d->co + o;
+                if (res) s += res[oi];
+                if (d->act == CKP__ACT_RELU && s < 0) s = 0;
+                if (d->act == CKP__ACT_LEAKY && s < 0) s *= d->slope;
+                out[oi] = (float)s;
+            }
+}
+
+static cl_mem make_buf(cl_context cl, const float *host, size_t n)
+{
+    cl_int err;
+    cl_mem m = clCreateBuffer(cl, CL_MEM_READ_WRITE | (host ? CL_MEM_COPY_HOST_PTR : 0), n * sizeof(float),
+                              (void *)host, &err);
+    if (err != CL_SUCCESS) fail_msg("clCreateBuffer: %d", err);
+    return m;
+}
+
+/* Runs one shape on the device and against the reference; returns the max abs error. */
+static void check_shape(const ckp__conv_desc *d, int with_res)
+{
+    const size_t nin = (size_t)d->h * d->w * d->ci, nout = (size_t)d->oh * d->ow * d->co;
+    const size_t nw = (size_t)d->co * d->ci * d->kh * d->kw;
+    const float wscale = 1.0f / sqrtf((float)(d->ci * d->kh * d->kw));
+    float *in = rand_buf(nin, 1.0f), *wt = rand_buf(nw, wscale), *bias = rand_buf((size_t)d->co, 0.5f);
+    float *res = with_res ? rand_buf(nout, 1.0f) : NULL;
+    float *ref = (float *)malloc(nout * sizeof(float)), *got = (float *)malloc(nout * sizeof(float));
+    assert_non_null(ref);
+    assert_non_null(got);
+    ref_conv(d, in, wt, bias, res, ref);
+
+    float *packed = NULL;
+    size_t np = 0;
+    assert_int_equal(ckp__conv_pack_weights(wt, d->co, d->ci, d->kh, d->kw, &packed, &np), CKP_OK);
+    assert_int_equal(np, (size_t)(d->co + CKP__CONV_CO - 1) / CKP__CONV_CO * CKP__CONV_CO * d->ci * d->kh * d->kw);
+
+    cl_context cl = g_fx.ctx->cl;
+    cl_mem bin = make_buf(cl, in, nin), bw = make_buf(cl, packed, np), bb = make_buf(cl, bias, (size_t)d->co);
+    cl_mem br = res ? make_buf(cl, res, nout) : NULL, bo = make_buf(cl, NULL, nout);
+    const float nanf_ = NAN;
+    assert_int_equal(clEnqueueFillBuffer(g_fx.q, bo, &nanf_, sizeof nanf_, 0, nout * sizeof(float), 0, NULL, NULL),
+                     CL_SUCCESS);
+    ckp_status st = ckp__conv_enqueue(g_fx.q, g_fx.k, d, bin, bw, bb, br, bo);
+    if (st != CKP_OK) fail_msg("enqueue: %s: %s", ckp_status_name(st), ckp_last_error_message());
+    assert_int_equal(clEnqueueReadBuffer(g_fx.q, bo, CL_TRUE, 0, nout * sizeof(float), got, 0, NULL, NULL), CL_SUCCESS);
+
+    double maxref = 0, maxerr = 0;
+    for (size_t i = 0; i < nout; ++i)
+        maxref = fmax(maxref, fabs(ref[i]));
+    const double tol = 1e-5 * maxref + 1e-5;
+    size_t bad = 0, first = 0;
+    for (size_t i = 0; i < nout; ++i) {
+        const double e = fabs((double)got[i] - (double)ref[i]);
+        if (!(e <= tol)) {
+            if (!bad) first = i;
+            ++bad;
+        }
+        if (e > maxerr || e != e) maxerr = e;
+    }
+    if (bad)
+        fail_msg("k%dx%d s%d pad %d,%d in %dx%dx%d out %dx%dx%d act %d res %d: %zu bad, first at %zu: got %g ref %g "
+                 "(tol %g, max err %g)",
+                 d->kh, d->kw, d->stride, d->pad_top, d->pad_left, d->h, d->w, d->ci, d->oh, d->ow, d->co, (int)d->act,
+                 with_res, bad, first, (double)got[first], (double)ref[first], tol, maxerr);
+
+    clReleaseMemObject(bin);
+    clReleaseMemObject(bw);
+    clReleaseMemObject(bb);
+    if (br) clReleaseMemObject(br);
+    clReleaseMemObject(bo);
+    ckp__free(packed);
+    free(in);
+    free(wt);
+    free(bias);
+    free(res);
+    free(ref);
+    free(got);
+}
+
+static ckp__conv_desc mk(int h, int w, int ci, int co, int k, int s, int pad, ckp__conv_act act, float slope)
+{
+    ckp__conv_desc d;
+    memset(&d, 0, sizeof d);
+    d.h = h, d.w = w, d.ci = ci, d.co = co, d.kh = k, d.kw = k, d.stride = s, d.pad_top = pad, d.pad_left = pad;
+    d.oh = ckp__conv_out_size(h, k, s, pad);
+    d.ow = ckp__conv_out_size(w, k, s, pad);
+    d.act = act;
+    d.slope = slope;
+    return d;
+}
+
+static void test_conv_1x1(void **state)
+{
+    (void)state;
+    ckp__conv_desc d = mk(9, 13, 36, 18, 1, 1, 0, CKP__ACT_NONE, 0);
+    check_shape(&d, 0);
+    d = mk(8, 8, 72, 256, 1, 1, 0, CKP__ACT_LEAKY, 0.01f); /* full channel blocks, vector epilogue */
+    check_shape(&d, 1);
+    d = mk(5, 3, 7, 2, 1, 1, 0, CKP__ACT_RELU, 0); /* seg-head-like co=2, W < tile */
+    check_shape(&d, 1);
+    d = mk(13, 13, 36, 72, 1, 2, 0, CKP__ACT_NONE, 0); /* 1x1 stride-2 downsample */
+    check_shape(&d, 1);
+}
+
+static void test_conv_2x2_patch(void **state)
+{
+    (void)state;
+    /* patch generator: k2 pad 1 -> output (H+1) x (W+1) */
+    ckp__conv_desc d = mk(7, 13, 18, 36, 2, 1, 1, CKP__ACT_NONE, 0);
+    assert_int_equal(d.oh, 8);
+    assert_int_equal(d.ow, 14);
+    check_shape(&d, 0);
+    d = mk(8, 8, 64, 64, 2, 1, 1, CKP__ACT_LEAKY, 0.2f);
+    check_shape(&d, 1);
+}
+
+static void test_conv_3x3(void **state)
+{
+    (void)state;
+    ckp__conv_desc d = mk(13, 11, 3, 72, 3, 1, 1, CKP__ACT_RELU, 0);
+    check_shape(&d, 1);
+    d = mk(13, 13, 36, 72, 3, 2, 1, CKP__ACT_LEAKY, 0.2f);
+    check_shape(&d, 0);
+    d = mk(16, 16, 18, 18, 3, 1, 1, CKP__ACT_NONE, 0);
+    check_shape(&d, 1);
+    d = mk(17, 10, 64, 36, 3, 2, 1, CKP__ACT_RELU, 0);
+    check_shape(&d, 1);
+    d = mk(32, 32, 32, 64, 3, 1, 1, CKP__ACT_RELU, 0); /* interior fast path dominates */
+    check_shape(&d, 0);
+}
+
+static void test_conv_7x7(void **state)
+{
+    (void)state;
+    ckp__conv_desc d = mk(29, 29, 3, 64, 7, 2, 3, CKP__ACT_RELU, 0);
+    check_shape(&d, 0);
+    d = mk(20, 13, 5, 18, 7, 2, 3, CKP__ACT_NONE, 0);
+    check_shape(&d, 1);
+}
+
+/* Top/left padding different from bottom/right, given through the explicit output size. */
+static void test_conv_asymmetric_pad(void **state)
+{
+    (void)state;
+    ckp__conv_desc d = mk(12, 13, 9, 20, 3, 2, 1, CKP__ACT_LEAKY, 0.1f);
+    d.pad_top = 0;  /* rows: pad 0 top, 1 bottom */
+    d.oh = 6;       /* (12 + 0 + 1 - 3) / 2 + 1 */
+    d.pad_left = 2; /* cols: pad 2 left, 0 right */
+    d.ow = 7;       /* (13 + 2 + 0 - 3) / 2 + 1 */
+    check_shape(&d, 1);
+    d = mk(6, 9, 4, 40, 2, 1, 0, CKP__ACT_NONE, 0);
+    d.oh = 6; /* k2 with bottom pad only */
+    d.ow = 9;
+    check_shape(&d, 0);
+}
+
+static void test_conv_bad_args(void **state)
+{
+    (void)state;
+    float w[4] = {1, 2, 3, 4};
+    float *p = (float *)1;
+    size_t n = 7;
+    expect(ckp__conv_pack_weights(NULL, 1, 1, 2, 2, &p, &n), CKP_E_INVALID_ARG, "NULL");
+    assert_null(p);
+    assert_int_equal(n, 0);
+    expect(ckp__conv_pack_weights(w, 0, 1, 2, 2, &p, &n), CKP_E_INVALID_ARG, "shape");
+    ckp__alloc_count = 0;
+    ckp__alloc_fail_after = 0;
+    expect(ckp__conv_pack_weights(w, 1, 1, 2, 2, &p, &n), CKP_E_NOMEM, NULL);
+    ckp__alloc_fail_after = -1;
+    assert_null(p);
+
+    /* packed layout: co=1, ci=1, 2x2 -> one block [ky][kx][ci][CKP__CONV_CO], lane 0 */
+    assert_int_equal(ckp__conv_pack_weights(w, 1, 1, 2, 2, &p, &n), CKP_OK);
+    assert_int_equal(n, 4 * CKP__CONV_CO);
+    for (int i = 0; i < 4; ++i) {
+        assert_true(p[i * CKP__CONV_CO] == w[i]);
+        for (int j = 1; j < CKP__CONV_CO; ++j)
+            assert_true(p[i * CKP__CONV_CO + j] == 0.0f);
+    }
+    ckp__free(p);
+
+    cl_int err;
+    cl_mem b = clCreateBuffer(g_fx.ctx->cl, CL_MEM_READ_WRITE, 4096, NULL, &err);
+    assert_int_equal(err, CL_SUCCESS);
+    ckp__conv_desc d = mk(8, 8, 4, 4, 3, 1, 1, CKP__ACT_NONE, 0);
+    d.stride = 3;
+    expect(ckp__conv_enqueue(g_fx.q, g_fx.k, &d, b, b, b, NULL, b), CKP_E_INVALID_ARG, "descriptor");
+    d = mk(8, 8, 4, 4, 3, 1, 1, CKP__ACT_NONE, 0);
+    d.oh = 12;
+    expect(ckp__conv_enqueue(g_fx.q, g_fx.k, &d, b, b, b, NULL, b), CKP_E_INVALID_ARG, "too large");
+    d = mk(8, 8, 4, 4, 3, 1, 1, (ckp__conv_act)7, 0);
+    expect(ckp__conv_enqueue(g_fx.q, g_fx.k, &d, b, b, b, NULL, b), CKP_E_INVALID_ARG, "activation");
+    d = mk(8, 8, 4, 4, 3, 1, 1, CKP__ACT_NONE, 0);
+    expect(ckp__conv_enqueue(g_fx.q, g_fx.k, &d, b, NULL, b, NULL, b), CKP_E_INVALID_ARG, "NULL");
+    expect(ckp__conv_enqueue(g_fx.q, g_fx.k, NULL, b, b, b, NULL, b), CKP_E_INVALID_ARG, "NULL");
+    clReleaseMemObject(b);
+}
+
+static double now_s(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+static int cmp_d(const void *a, const void *b)
+{
+    const double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+/* Times a few shapes; prints median ms and GFLOP/s (2*MAC). Not part of ctest. */
+static int bench(int reps)
+{
+    if (setup(&(void *){NULL}) != 0) return 1;
+    const int shapes[][5] = {{32, 256, 256, 3, 1}, {64, 64, 64, 3, 1},  {32, 128, 128, 3, 1},
+                             {16, 256, 256, 3, 1}, {8, 512, 512, 3, 1}, {32, 256, 256, 1, 1}};
+    for (size_t s = 0; s < sizeof shapes / sizeof shapes[0]; ++s) {
+        const int hw = shapes[s][0], ci = shapes[s][1], co = shapes[s][2], k = shapes[s][3];
+        ckp__conv_desc d = mk(hw, hw, ci, co, k, shapes[s][4], k / 2, CKP__ACT_RELU, 0);
+        const size_t nin = (size_t)hw * hw * ci, nout = (size_t)d.oh * d.ow * co, nw = (size_t)co * ci * k * k;
+        float *in = rand_buf(nin, 1), *wt = rand_buf(nw, 0.05f), *bias = rand_buf((size_t)co, 0.1f), *packed = NULL;
+        size_t np = 0;
+        if (ckp__conv_pack_weights(wt, co, ci, k, k, &packed, &np) != CKP_OK) return 1;
+        cl_mem bin = make_buf(g_fx.ctx->cl, in, nin), bw = make_buf(g_fx.ctx->cl, packed, np);
+        cl_mem bb = make_buf(g_fx.ctx->cl, bias, (size_t)co), bo = make_buf(g_fx.ctx->cl, NULL, nout);
+        double t[64];
+        const int n = reps < 64 ? reps : 64;
+        for (int i = -3; i < n; ++i) {
+            const double t0 = now_s();
+            if (ckp__conv_enqueue(g_fx.q, g_fx.k, &d, bin, bw, bb, NULL, bo) != CKP_OK) return 1;
+            clFinish(g_fx.q);
+            if (i >= 0) t[i] = now_s() - t0;
+        }
+        qsort(t, (size_t)n, sizeof t[0], cmp_d);
+        const double flop = 2.0 * (double)nout * ci * k * k;
+        printf("conv %dx%d s%d %d->%d @ %dx%d: median %.3f ms, %.1f GFLOP/s (best %.1f)\n", k, k, d.stride, ci, co, hw,
+               hw, t[n / 2] * 1e3, flop / t[n / 2] * 1e-9, flop / t[0] * 1e-9);
+        clReleaseMemObject(bin);
+        clReleaseMemObject(bw);
+        clReleaseMemObject(bb);
+        clReleaseMemObject(bo);
+        ckp__free(packed);
+        free(in);
+        free(wt);
+        free(bias);
+    }
+    teardown(NULL);
+    return 0;
+}
+
+int main(int argc, char **argv)
+{
+    if (argc > 1 && strcmp(argv[1], "bench") == 0) return bench(argc > 2 ? atoi(argv[2]) : 20);
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_conv_1x1),
+        cmocka_unit_test(test_conv_2x2_patch),
+        cmocka_unit_test(test_conv_3x3),
+        cmocka_unit_test(test_conv_7x7),
+        cmocka_unit_test(test_conv_asymmetric_pad),
+        cmocka_unit_test(test_conv_bad_args),
+    };
+    return cmocka_run_group_tests(tests, setup, teardown);
+}

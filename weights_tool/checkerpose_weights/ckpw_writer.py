@@ -1,0 +1,212 @@
+"""Writer of `.ckpw` files (FORMAT.md).
+
+    data = build_ckpw(config, [(name, array), ...])        # bytes
+    write_ckpw(path, config, tensors)                      # same, written atomically
+
+`config` is a dict with the FORMAT §4 field names (see `schema.default_config`; the reader's
+`CkpwFile.config` and the `inspect --json` config are accepted as they are); `backbone` may be
+given by name and `channel_order` as "RGB"/"BGR". `tensors` is an ordered list of
+(name, numpy array) with dtype float32, float16 or int32; the directory keeps that order, which
+must be the FORMAT §6 order (`schema.expected_tensors`). The output is a pure function of the input
+(zeroed padding and reserved fields, no time stamps), so identical input gives identical
+bytes (R19).
+
+Before returning, the bytes are run through the independent reader (`ckpw_reader.read_bytes`,
+all CRCs, schema, keypoint ranges and the finite check), so the writer never emits a file the
+reader would reject; its `CkpwError` propagates. API misuse (a name that cannot be encoded, an
+unsupported array dtype, a missing config field) raises ValueError before anything is built.
+"""
+
+import os
+import struct
+
+import numpy as np
+
+from . import (BACKBONE_IDS, CONFIG_SIZE_V1, DEFAULT_ALIGNMENT, DTYPE_F16, DTYPE_F32, DTYPE_I32,
+               ENDIAN_TAG, HEADER_SIZE, MAGIC, MAX_OBJECTS, PROVENANCE_SIZE, RECORD_SIZE,
+               VERSION_MAJOR, VERSION_MINOR)
+from . import ckpw_reader, schema
+from .crc32c import crc32c
+
+__all__ = ["build_ckpw", "write_ckpw"]
+
+_NUMPY_TO_DTYPE = {np.dtype("float32"): DTYPE_F32, np.dtype("float16"): DTYPE_F16,
+                   np.dtype("int32"): DTYPE_I32}
+_LE = {DTYPE_F32: "<f4", DTYPE_F16: "<f2", DTYPE_I32: "<i4"}
+
+# Config block, packed front to back: 11 u32 (config_size .. refine_gnn_layers), query_dims,
+# input_size/channel_order/n_objects/flags, 3 slopes/ratio, mean, std, reserved0, obj_ids,
+# diameter_mm, three 32-byte provenance fields, 560 reserved bytes.
+_CONFIG_PACK = struct.Struct("<11I3I4I3f3f3fI32i32f32s32s32s560x")
+assert _CONFIG_PACK.size == CONFIG_SIZE_V1
+_RECORD_PACK = struct.Struct("<64s2I4Q2Q2I")
+assert _RECORD_PACK.size == RECORD_SIZE
+_HEADER_PACK = struct.Struct("<8sI2H2IQ2I6QI32x")
+assert _HEADER_PACK.size == HEADER_SIZE - 4
+
+_CONFIG_INTS = ("arch", "backbone", "n_keypoints", "graph_k", "init_bits", "code_bits",
+                "local_k", "num_filters", "init_gnn_layers", "refine_gnn_layers")
+
+
+def _text_field(value, field):
+    if value is None:
+        value = ""
+    raw = value.encode("ascii", "replace") if isinstance(value, str) else bytes(value)
+    if len(raw) > PROVENANCE_SIZE:
+        raise ValueError("config %s is longer than %d bytes" % (field, PROVENANCE_SIZE))
+    if any(c < 0x20 or c >= 0x7F for c in raw):
+        raise ValueError("config %s must be printable ASCII" % field)
+    return raw
+
+
+def _sha_field(value):
+    if value is None:
+        return bytes(32)
+    if isinstance(value, str):
+        raw = bytes.fromhex(value)
+    else:
+        raw = bytes(value)
+    if len(raw) != 32:
+        raise ValueError("config source_sha256 must be 32 bytes (64 hex digits)")
+    return raw
+
+
+def _pack_config(cfg):
+    missing = [k for k in _CONFIG_INTS + ("query_dims", "input_size", "channel_order", "n_objects",
+                                          "edge_slope", "mlp_slope", "padding_ratio", "mean", "std",
+                                          "obj_ids") if k not in cfg]
+    if missing:
+        raise ValueError("config is missing %s" % ", ".join(missing))
+    backbone = cfg["backbone"]
+    if isinstance(backbone, str):
+        if backbone not in BACKBONE_IDS:
+            raise ValueError("unknown backbone %r" % backbone)
+        backbone = BACKBONE_IDS[backbone]
+    order = cfg["channel_order"]
+    if isinstance(order, str):
+        if order not in ("RGB", "BGR"):
+            raise ValueError("channel_order must be 0/'RGB' or 1/'BGR', not %r" % order)
+        order = 1 if order == "BGR" else 0
+    if cfg.get("config_size", CONFIG_SIZE_V1) != CONFIG_SIZE_V1:
+        raise ValueError("this writer produces v1.0 files: config_size must be %d" % CONFIG_SIZE_V1)
+    n_obj = int(cfg["n_objects"])
+    ids = [int(x) for x in cfg["obj_ids"]]
+    diam = [float(x) for x in cfg.get("diameter_mm", [0.0] * n_obj)]
+    if len(ids) > MAX_OBJECTS or len(diam) > MAX_OBJECTS:
+        raise ValueError("at most %d objects" % MAX_OBJECTS)
+    ids += [0] * (MAX_OBJECTS - len(ids))
+    diam += [0.0] * (MAX_OBJECTS - len(diam))
+    ints = [CONFIG_SIZE_V1] + [int(backbone if k == "backbone" else cfg[k]) for k in _CONFIG_INTS]
+    q = [int(x) for x in cfg["query_dims"]]
+    mean = [float(x) for x in cfg["mean"]]
+    std = [float(x) for x in cfg["std"]]
+    if len(q) != 3 or len(mean) != 3 or len(std) != 3:
+        raise ValueError("query_dims, mean and std need 3 values each")
+    for v in ints + q:
+        if not 0 <= v < 1 << 32:
+            raise ValueError("config value %d does not fit a u32" % v)
+    return _CONFIG_PACK.pack(
+        *ints, *q,
+        int(cfg["input_size"]), int(order), n_obj, int(cfg.get("flags", 0)),
+        float(cfg["edge_slope"]), float(cfg["mlp_slope"]), float(cfg["padding_ratio"]),
+        *mean, *std, 0, *ids, *diam,
+        _text_field(cfg.get("converter_version"), "converter_version"),
+        _text_field(cfg.get("torch_version"), "torch_version"),
+        _sha_field(cfg.get("source_sha256")))
+
+
+def _prepare(tensors):
+    out = []
+    seen = set()
+    for name, arr in tensors:
+        if not isinstance(name, str) or not name:
+            raise ValueError("tensor name must be a non-empty string: %r" % (name,))
+        raw = name.encode("ascii", "backslashreplace")
+        if len(raw) > 63:
+            raise ValueError("tensor name %r is longer than 63 characters" % name)
+        if name in seen:
+            raise ValueError("duplicate tensor name %r" % name)
+        seen.add(name)
+        a = np.asarray(arr)
+        dt = _NUMPY_TO_DTYPE.get(a.dtype.newbyteorder("="))
+        if dt is None:
+            raise ValueError("tensor %r: dtype %s is not float32, float16 or int32" % (name, a.dtype))
+        if not 1 <= a.ndim <= 4:
+            raise ValueError("tensor %r: ndim %d is not in 1..4" % (name, a.ndim))
+        a = np.ascontiguousarray(a, dtype=_LE[dt])
+        out.append((raw, dt, a))
+    if not out:
+        raise ValueError("no tensors")
+    return out
+
+
+def _align_up(x, a):
+    return -(-x // a) * a
+
+
+def build_ckpw(config, tensors, alignment=DEFAULT_ALIGNMENT, check_finite=True, _validate=True):
+    """The bytes of a `.ckpw` file, validated by the independent reader.
+
+    `_validate=False` skips the reader self-check and the order check; tests use it to build
+    deliberately invalid files (bad config values, schema mismatches). Never use it to write
+    a file meant to be loaded.
+    """
+    cfg_bytes = _pack_config(config)
+    items = _prepare(tensors)
+    n = len(items)
+    dir_offset = HEADER_SIZE
+    dir_size = RECORD_SIZE * n
+    config_offset = dir_offset + dir_size
+    data_offset = _align_up(config_offset + CONFIG_SIZE_V1, alignment)
+    offsets = []
+    pos = 0
+    for _, _, a in items:
+        offsets.append(pos)
+        pos = _align_up(pos + a.nbytes, alignment)
+    data_size = pos
+    file_size = data_offset + data_size
+
+    buf = bytearray(file_size)
+    mv = memoryview(buf)
+    records = []
+    for (raw, dt, a), off in zip(items, offsets):
+        start = data_offset + off
+        mv[start:start + a.nbytes] = a.reshape(-1).view(np.uint8)
+        dims = list(a.shape) + [0] * (4 - a.ndim)
+        records.append(_RECORD_PACK.pack(raw, dt, a.ndim, *dims, off, a.nbytes,
+                                         crc32c(mv[start:start + a.nbytes]), 0))
+    mv[dir_offset:config_offset] = b"".join(records)
+    mv[config_offset:config_offset + CONFIG_SIZE_V1] = cfg_bytes
+    meta_crc = crc32c(mv[dir_offset:config_offset + CONFIG_SIZE_V1])
+    head = _HEADER_PACK.pack(MAGIC, ENDIAN_TAG, VERSION_MAJOR, VERSION_MINOR, HEADER_SIZE,
+                             alignment, file_size, n, 0, dir_offset, dir_size, config_offset,
+                             CONFIG_SIZE_V1, data_offset, data_size, meta_crc)
+    mv[0:HEADER_SIZE - 4] = head
+    struct.pack_into("<I", buf, HEADER_SIZE - 4, crc32c(head))
+    del mv
+    if not _validate:
+        return bytes(buf)
+    parsed = ckpw_reader.read_bytes(buf, check_finite=check_finite)
+    want = [name for name, _, _ in schema.expected_tensors(parsed.config)]
+    if parsed.names() != want:
+        i = next(i for i, (a, b) in enumerate(zip(parsed.names(), want)) if a != b)
+        raise ValueError("tensor order: directory entry %d is '%s', FORMAT §6 order wants '%s'"
+                         % (i, parsed.names()[i], want[i]))
+    return bytes(buf)
+
+
+def write_ckpw(path, config, tensors, alignment=DEFAULT_ALIGNMENT, check_finite=True):
+    """Build, validate and write atomically (temporary file + rename). Returns the bytes."""
+    data = build_ckpw(config, tensors, alignment=alignment, check_finite=check_finite)
+    tmp = "%s.tmp-%d" % (path, os.getpid())
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return data

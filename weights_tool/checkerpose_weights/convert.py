@@ -1,0 +1,354 @@
+"""`convert`: an official CheckerPose checkpoint + keypoints -> a `.ckpw` file.
+
+    python -m checkerpose_weights convert --checkpoint CKPT
+        (--keypoints FPS.pkl [--keypoints FPS2.pkl ...] | --model-ply obj.ply [...])
+        [--obj-id N ...] [--diameter-mm D ...] [--graph-k K] [--bn-eps E] --out M.ckpw
+
+Loading (R19): the checkpoint file is read once (its SHA-256 goes into the provenance
+fields) and unpickled by `torch.load(map_location="cpu", weights_only=True)` inside
+`torch.serialization.safe_globals(CHECKPOINT_SAFE_GLOBALS)`. The allow-list holds only what
+the official `best_score` (a numpy.float64) needs with torch 2.15 / numpy 2: the
+`numpy._core.multiarray.scalar` reconstructor (also under its numpy-1 name
+`numpy.core.multiarray.scalar`, which 2023 checkpoints reference), `numpy.dtype` and
+`numpy.dtypes.Float64DType`. Anything else in the pickle is refused; there is no fallback to
+unsafe loading. Both the official dict (`model_state_dict`, ...) and a bare state_dict work.
+
+Architecture: the backbone comes from the key names; n_keypoints from conv1x1's output
+channels; the init embedding size (so input_size and init_bits), GNN layer counts, stages
+(code_bits), num_filters and query_dims from the keys and shapes. graph_k is not in a
+checkpoint (`--graph-k`, official 20); BN eps neither (`--bn-eps`, official 1e-5).
+
+Keypoints: one set per `--keypoints` (official FPS pickle, read by the restricted unpickler
+`safe_pickle.load_fps_pkl`) or per `--model-ply` (FPS computed here as the official
+preprocessing does, `fps.py`). Several sets make an LM multi-object file (n_objects > 1,
+obj ids default 1..n). Stored: `keypoints.mm` (first N points, f32), `keypoints.normalized`
+(pc_normalize in float64, stored f32) and `keypoints.knn` (torch topk of -squared distance
+over the float32 normalised points, as the official `knn()` computes it, self included).
+"""
+
+import hashlib
+import io
+import math
+import re
+
+import numpy as np
+
+from . import BACKBONE_HRNET_W18, BACKBONE_NAMES, BACKBONE_RESNET34, MAX_OBJECTS, __version__
+from . import schema
+
+__all__ = ["ConvertError", "CHECKPOINT_SAFE_GLOBALS", "load_checkpoint_bytes", "infer_config",
+           "keypoint_arrays", "pc_normalize", "knn_graph", "convert", "add_convert_args",
+           "run_convert"]
+
+
+class ConvertError(Exception):
+    """A conversion that cannot proceed; the message is one line naming the problem."""
+
+
+def _safe_globals():
+    import numpy
+    try:
+        from numpy._core.multiarray import scalar
+    except ImportError:  # numpy 1.x
+        from numpy.core.multiarray import scalar
+    allow = [scalar, (scalar, "numpy.core.multiarray.scalar"), (scalar, "numpy._core.multiarray.scalar"),
+             numpy.dtype]
+    f64 = getattr(getattr(numpy, "dtypes", None), "Float64DType", None)
+    if f64 is not None:
+        allow.append(f64)
+    return allow
+
+
+CHECKPOINT_SAFE_GLOBALS = _safe_globals()
+
+
+def _one_line(exc):
+    text = str(exc)
+    for line in text.splitlines():
+        if "GLOBAL" in line or "Unsupported" in line:  # torch's weights-only refusal line
+            return line.strip().replace("WeightsUnpickler error: ", "")
+    lines = [l.strip() for l in text.splitlines() if l.strip()]
+    return "%s: %s" % (type(exc).__name__, lines[0] if lines else "")
+
+
+def load_checkpoint_bytes(raw, name="checkpoint"):
+    """The state_dict (key -> torch.Tensor, file order) of checkpoint bytes, loaded safely."""
+    import warnings
+    import torch
+    try:
+        with torch.serialization.safe_globals(CHECKPOINT_SAFE_GLOBALS), warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # keep the one-line error contract of the CLI
+            obj = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
+    except Exception as e:  # weights-only refusals, bad zips, truncated files: no fallback
+        raise ConvertError("%s: refused to load with torch.load(weights_only=True): %s"
+                           % (name, _one_line(e))) from None
+    if isinstance(obj, dict) and "model_state_dict" in obj:
+        sd = obj["model_state_dict"]
+    else:
+        sd = obj
+    if not isinstance(sd, dict) or not sd:
+        raise ConvertError("%s: neither a CheckerPose checkpoint dict with 'model_state_dict' nor a "
+                           "state_dict" % name)
+    for k, v in sd.items():
+        if not isinstance(k, str) or not isinstance(v, torch.Tensor):
+            raise ConvertError("%s: state_dict entry %r is not a named tensor" % (name, k))
+    return sd
+
+
+def _count(keys, pattern):
+    rx = re.compile(pattern)
+    found = set()
+    for k in keys:
+        m = rx.match(k)
+        if m:
+            found.add(int(m.group(1)))
+    n = len(found)
+    if found != set(range(n)):
+        raise ConvertError("non-contiguous layer indices for %s: %s" % (pattern, sorted(found)))
+    return n
+
+
+def _shape(shapes, key):
+    if key not in shapes:
+        raise ConvertError("checkpoint has no '%s' (not a CheckerPose PoseNet_GNNskip state_dict?)" % key)
+    return shapes[key]
+
+
+def infer_config(shapes, graph_k=20):
+    """The config dict of a state_dict given as {key: shape} (FORMAT §4 field names)."""
+    keys = list(shapes)
+    bb_keys = [k for k in keys if k.startswith(schema.OFFICIAL_PREFIX)]
+    if any(".stage4." in k or ".incre_modules." in k for k in bb_keys):
+        backbone = BACKBONE_HRNET_W18
+    elif any(k.startswith(schema.OFFICIAL_PREFIX + "layer4.") for k in bb_keys):
+        backbone = BACKBONE_RESNET34
+    else:
+        raise ConvertError("cannot tell the backbone from the keys (no 'init_net.img_backbone.' "
+                           "hrnet_w18 stage4 or resnet34 layer4 entries)")
+    conv1x1 = _shape(shapes, "init_net.conv1x1.weight")
+    if len(conv1x1) != 4:
+        raise ConvertError("init_net.conv1x1.weight has shape %s, expected 4 dims" % (list(conv1x1),))
+    n_kp = conv1x1[0]
+    mlp = _shape(shapes, "init_net.mlp.weight")
+    if len(mlp) != 2:
+        raise ConvertError("init_net.mlp.weight has shape %s, expected 2 dims" % (list(mlp),))
+    d0 = mlp[1]
+    side = math.isqrt(d0)
+    if side * side != d0:
+        raise ConvertError("init embedding size %d (init_net.mlp in-features) is not a square" % d0)
+    init_bits = (mlp[0] - 1) // 2
+    if mlp[0] != 1 + 2 * init_bits:
+        raise ConvertError("init_net.mlp has %d outputs, expected 1 + 2 * bits" % mlp[0])
+    init_layers = _count(keys, r"^init_net\.pre_query_block\.(\d+)\.conv\.0\.weight$")
+    stages = _count(keys, r"^refine_net\.(\d+)\.local_feat_ext_block\.patch_generator\.weight$")
+    up_stages = _count(keys, r"^up_net\.(\d+)\.\d+\.weight$")
+    if stages == 0 or up_stages != stages:
+        raise ConvertError("found %d refine_net and %d up_net stages" % (stages, up_stages))
+    per_stage = [_count([k for k in keys if k.startswith("refine_net.%d." % s)],
+                        r"^refine_net\.%d\.pre_query_block\.(\d+)\.conv\.0\.weight$" % s)
+                 for s in range(stages)]
+    if len(set(per_stage)) != 1:
+        raise ConvertError("refinement stages have different GNN layer counts %s (unsupported in v1)"
+                           % per_stage)
+    seg = _shape(shapes, "seg_block.weight")
+    num_filters = seg[1]
+    q0 = _shape(shapes, "refine_net.0.query_block.mlps.0.weight")
+    q2 = _shape(shapes, "refine_net.0.query_block.mlps.2.weight")
+    patch = _shape(shapes, "refine_net.0.local_feat_ext_block.patch_generator.weight")
+    local_k = patch[2] if len(patch) == 4 else 0
+    cfg = schema.default_config(
+        backbone=backbone, n_keypoints=int(n_kp), graph_k=int(graph_k), init_bits=int(init_bits),
+        code_bits=int(init_bits + stages), local_k=int(local_k), num_filters=int(num_filters),
+        init_gnn_layers=init_layers, refine_gnn_layers=per_stage[0],
+        query_dims=[int(q0[1]), int(q0[0]), int(q2[0])], input_size=int(32 * side))
+    return cfg
+
+
+def _check_against_spec(shapes, dtypes, cfg):
+    """The state_dict must be exactly the official one for cfg; returns its keys in spec order."""
+    try:
+        spec = schema.official_state_dict_spec(cfg)
+    except ValueError as e:
+        raise ConvertError("inferred architecture is not supported: %s" % e) from None
+    names = {k for k, _, _ in spec}
+    for k, shape, dt in spec:
+        if k not in shapes:
+            raise ConvertError("checkpoint lacks '%s' (%s %s) for the inferred %s architecture"
+                               % (k, dt, list(shape), BACKBONE_NAMES[cfg["backbone"]]))
+        if tuple(shapes[k]) != tuple(shape):
+            raise ConvertError("'%s' has shape %s, the inferred architecture needs %s"
+                               % (k, list(shapes[k]), list(shape)))
+        want_float = dt == "float32"
+        if want_float != dtypes[k].is_floating_point:
+            raise ConvertError("'%s' has dtype %s, expected %s" % (k, dtypes[k], dt))
+    for k in shapes:
+        if k not in names:
+            raise ConvertError("unexpected state_dict entry '%s' for the inferred %s architecture"
+                               % (k, BACKBONE_NAMES[cfg["backbone"]]))
+    return [k for k, _, _ in spec]
+
+
+# ---- keypoints ----------------------------------------------------------------------------
+
+def pc_normalize(p):
+    """(p - mean) / max ||p - mean||, in float64 (the official pc_normalize)."""
+    p = np.asarray(p, dtype=np.float64)
+    centred = p - p.mean(axis=0)
+    radius = np.max(np.sqrt(np.sum(centred ** 2, axis=1)))
+    if not radius > 0:
+        raise ConvertError("keypoints are all identical: cannot normalise")
+    return centred / radius
+
+
+def knn_graph(normalized, k):
+    """[N, k] int32: torch.topk of -||p_i - p_j||^2 over the float32 points, as the official knn()."""
+    import torch
+    x = torch.as_tensor(np.asarray(normalized), dtype=torch.float32).t().unsqueeze(0)  # (1, 3, N)
+    inner = -2 * torch.matmul(x.transpose(2, 1), x)
+    sq = torch.sum(x ** 2, dim=1, keepdim=True)
+    neg_dist = -sq - inner - sq.transpose(2, 1)
+    idx = neg_dist.topk(k=k, dim=-1)[1]
+    return idx[0].numpy().astype(np.int32)
+
+
+def keypoint_arrays(xyz_sets, n, k):
+    """(mm, normalized, knn) arrays [n_objects, n, .] from full FPS point sets (float64, mm)."""
+    mm, nrm, knn = [], [], []
+    for i, xyz in enumerate(xyz_sets):
+        xyz = np.asarray(xyz, dtype=np.float64)
+        if xyz.ndim != 2 or xyz.shape[1] != 3:
+            raise ConvertError("keypoint set %d has shape %s, expected [M, 3]" % (i, list(xyz.shape)))
+        if xyz.shape[0] < n:
+            raise ConvertError("keypoint set %d has %d points, the model needs %d" % (i, xyz.shape[0], n))
+        p = xyz[:n]
+        if not np.isfinite(p).all():
+            raise ConvertError("keypoint set %d has non-finite coordinates" % i)
+        if np.abs(p).max() > 10000.0:
+            raise ConvertError("keypoint set %d has coordinates beyond 10 000 mm (wrong unit?)" % i)
+        q = pc_normalize(p)
+        mm.append(p.astype(np.float32))
+        nrm.append(q.astype(np.float32))
+        knn.append(knn_graph(q, k))
+    return np.stack(mm), np.stack(nrm), np.stack(knn)
+
+
+def _read_keypoint_inputs(pkls, plys):
+    """[(kind, path, array)]: FPS point sets from pickles, or PLY vertices (sampled later)."""
+    if bool(pkls) == bool(plys):
+        raise ConvertError("give keypoints either as --keypoints FPS.pkl or as --model-ply obj.ply")
+    items = []
+    if pkls:
+        from .safe_pickle import load_fps_pkl
+        for p in pkls:
+            try:
+                d = load_fps_pkl(p)
+            except Exception as e:  # I/O, a refused global (UnsafePickleError), a bad structure
+                raise ConvertError("%s: %s" % (p, _one_line(e))) from None
+            items.append(("fps", p, d["xyz"] if isinstance(d, dict) else d))
+    else:
+        from .fps import PlyError, read_ply_vertices
+        for p in plys:
+            try:
+                items.append(("ply", p, read_ply_vertices(p)))
+            except (OSError, PlyError) as e:
+                raise ConvertError("%s: %s" % (p, e)) from None
+    return items
+
+
+def _keypoint_sets(items, n):
+    from .fps import farthest_point_sampling
+    sets = []
+    for kind, path, pts in items:
+        if kind == "ply":
+            if pts.shape[0] < n:
+                raise ConvertError("%s: %d vertices, fewer than the %d keypoints" % (path, pts.shape[0], n))
+            pts = farthest_point_sampling(pts, n)[1]
+        sets.append(pts)
+    return sets
+
+
+# ---- the conversion -----------------------------------------------------------------------
+
+def convert(checkpoint, out, keypoints=None, model_ply=None, obj_ids=None, diameters=None,
+            graph_k=20, bn_eps=1e-5):
+    """Convert; returns (config, n_tensors). Raises ConvertError or ckpw_reader.CkpwError."""
+    import torch
+    from .ckpw_writer import write_ckpw
+    from .fold_bn import FoldError, fold_state_dict
+    kp_inputs = _read_keypoint_inputs(keypoints or [], model_ply or [])  # cheap checks first
+    n_obj = len(kp_inputs)
+    if n_obj > MAX_OBJECTS:
+        raise ConvertError("%d keypoint sets: at most %d objects" % (n_obj, MAX_OBJECTS))
+    ids = list(obj_ids) if obj_ids else list(range(1, n_obj + 1))
+    if len(ids) != n_obj:
+        raise ConvertError("%d --obj-id values for %d keypoint sets" % (len(ids), n_obj))
+    if any(i < 1 for i in ids) or len(set(ids)) != len(ids):
+        raise ConvertError("object ids %s must be >= 1 and unique" % ids)
+    diam = list(diameters) if diameters else [0.0] * n_obj
+    if len(diam) != n_obj:
+        raise ConvertError("%d --diameter-mm values for %d keypoint sets" % (len(diam), n_obj))
+    if not all(math.isfinite(d) and d >= 0 for d in diam):
+        raise ConvertError("diameters %s must be finite and >= 0" % diam)
+    try:
+        with open(checkpoint, "rb") as f:
+            raw = f.read()
+    except OSError as e:
+        raise ConvertError("cannot read checkpoint '%s': %s" % (checkpoint, e.strerror or e)) from None
+    sha = hashlib.sha256(raw).hexdigest()
+    sd = load_checkpoint_bytes(raw, checkpoint)
+    del raw
+    for k, v in sd.items():
+        if v.is_floating_point() and not bool(torch.isfinite(v).all()):
+            raise ConvertError("checkpoint tensor '%s' contains NaN or Inf: refusing to convert" % k)
+    shapes = {k: tuple(v.shape) for k, v in sd.items()}
+    dtypes = {k: v.dtype for k, v in sd.items()}
+    cfg = infer_config(shapes, graph_k=graph_k)
+    if not 1 <= graph_k <= min(64, cfg["n_keypoints"]):
+        raise ConvertError("--graph-k %d is not in 1..min(64, n_keypoints = %d)" % (graph_k, cfg["n_keypoints"]))
+    order = _check_against_spec(shapes, dtypes, cfg)
+    state = {}
+    for k in order:
+        v = sd[k].detach()
+        if v.is_floating_point() and v.dtype != torch.float32:
+            v = v.to(torch.float32)
+        state[k] = v.contiguous().numpy()
+    try:
+        weights = fold_state_dict(state, eps=bn_eps)
+    except FoldError as e:
+        raise ConvertError(str(e)) from None
+
+    sets = _keypoint_sets(kp_inputs, cfg["n_keypoints"])
+    mm, nrm, knn = keypoint_arrays(sets, cfg["n_keypoints"], graph_k)
+
+    cfg.update(n_objects=n_obj, obj_ids=ids, diameter_mm=diam,
+               converter_version=("checkerpose-weights " + __version__)[:32],
+               torch_version=torch.__version__[:32], source_sha256=sha)
+    tensors = weights + [("keypoints.mm", mm), ("keypoints.normalized", nrm), ("keypoints.knn", knn)]
+    write_ckpw(out, cfg, tensors)
+    return cfg, len(tensors)
+
+
+def add_convert_args(p):
+    p.add_argument("--checkpoint", required=True, help="official checkpoint (torch zip) or bare state_dict")
+    p.add_argument("--keypoints", action="extend", nargs="+", default=[], metavar="FPS.pkl",
+                   help="official FPS pickle; repeat for an LM multi-object model")
+    p.add_argument("--model-ply", action="extend", nargs="+", default=[], metavar="OBJ.ply",
+                   help="model mesh (mm) to sample keypoints from instead of --keypoints")
+    p.add_argument("--obj-id", action="extend", nargs="+", type=int, default=[], metavar="N",
+                   help="object id of each keypoint set (default 1..n)")
+    p.add_argument("--diameter-mm", action="extend", nargs="+", type=float, default=[], metavar="D",
+                   help="object diameter of each keypoint set (default 0 = unknown)")
+    p.add_argument("--graph-k", type=int, default=20, help="k of the static kNN graph, self included (official 20)")
+    p.add_argument("--bn-eps", type=float, default=1e-5,
+                   help="BatchNorm eps (not stored in checkpoints; official 1e-5)")
+    p.add_argument("--out", required=True, help="output .ckpw path")
+    return p
+
+
+def run_convert(args):
+    cfg, n = convert(args.checkpoint, args.out, keypoints=args.keypoints, model_ply=args.model_ply,
+                     obj_ids=args.obj_id, diameters=args.diameter_mm, graph_k=args.graph_k,
+                     bn_eps=args.bn_eps)
+    print("%s: %s, %d keypoints x %d object(s), %d tensors" % (
+        args.out, BACKBONE_NAMES[cfg["backbone"]], cfg["n_keypoints"], cfg["n_objects"], n))
+    return 0

@@ -1,0 +1,244 @@
+"""`convert`: listing-shaped official checkpoints of both backbones -> .ckpw, end to end."""
+import hashlib
+import io
+import os
+import pickle
+import zipfile
+
+import numpy as np
+import pytest
+import torch
+
+from checkerpose_weights import __main__ as cli
+from checkerpose_weights import schema
+from checkerpose_weights.ckpw_reader import read_file
+from checkerpose_weights.convert import ConvertError, convert, infer_config, pc_normalize
+from checkerpose_weights.fold_bn import fold_conv, fold_conv_transpose, fold_edgeconv
+from checkerpose_weights.fps import farthest_point_sampling
+
+torch.set_num_threads(1)
+LISTINGS = os.path.join(os.path.dirname(__file__), "..", "..", "..", "shared", "spec")
+
+
+def listing(backbone):
+    """[(key, shape, dtype)] from shared/spec/official-state-dict-<backbone>.txt (or the schema)."""
+    path = os.path.join(LISTINGS, "official-state-dict-%s.txt" % backbone)
+    if not os.path.exists(path):
+        return schema.official_state_dict_spec(schema.default_config(backbone))
+    out = []
+    for line in open(path):
+        if line.startswith("#") or not line.strip():
+            continue
+        k, shape, dt = line.split()
+        out.append((k, () if shape == "scalar" else tuple(int(x) for x in shape.split("x")), dt))
+    return out
+
+
+def random_state_dict(spec, seed):
+    g = torch.Generator().manual_seed(seed)
+    sd = {}
+    for k, shape, dt in spec:
+        if dt == "int64":
+            sd[k] = torch.tensor(1234, dtype=torch.int64)
+        elif k.endswith("running_var"):
+            sd[k] = torch.rand(shape, generator=g) + 0.5
+        elif k.endswith(".weight") and len(shape) == 1:  # BN gamma, some negative
+            sd[k] = (torch.rand(shape, generator=g) * 3 - 1.5)
+        else:
+            sd[k] = torch.randn(shape, generator=g) * 0.05
+    return sd
+
+
+def save_official(sd, path, bare=False):
+    obj = sd if bare else {"model_state_dict": sd,
+                           "optimizer_state_dict": {"state": {}, "param_groups": [{"lr": 1e-4, "betas": (0.9, 0.999),
+                                                                                    "eps": 1e-8, "params": [0, 1]}]},
+                           "iteration_step": 380000, "best_score": np.float64(0.6125)}
+    torch.save(obj, str(path))
+
+
+def write_fps_pkl(path, seed, n=4096):
+    rng = np.random.default_rng(seed)
+    xyz = rng.uniform(-80, 80, (n, 3)) * np.array([1.0, 0.6, 0.3])
+    with open(path, "wb") as f:
+        pickle.dump({"npoint": n, "id": [np.int64(i) for i in range(n)], "xyz": xyz}, f)
+    return xyz
+
+
+@pytest.fixture(scope="module")
+def hrnet(tmp_path_factory):
+    d = tmp_path_factory.mktemp("hr")
+    sd = random_state_dict(listing("hrnet_w18"), 1)
+    save_official(sd, d / "ckpt")
+    xyz1 = write_fps_pkl(d / "obj_000001.pkl", 11)
+    xyz2 = write_fps_pkl(d / "obj_000002.pkl", 12)
+    return d, sd, xyz1, xyz2
+
+
+def test_hrnet_end_to_end(hrnet):
+    d, sd, xyz1, _ = hrnet
+    out = d / "m.ckpw"
+    assert cli.main(["convert", "--checkpoint", str(d / "ckpt"), "--keypoints", str(d / "obj_000001.pkl"),
+                     "--diameter-mm", "102.5", "--out", str(out)]) == 0
+    f = read_file(str(out))
+    cfg = f.config
+    assert (cfg["backbone"], cfg["n_keypoints"], cfg["graph_k"], cfg["init_bits"], cfg["code_bits"]) == (1, 512, 20, 3, 6)
+    assert (cfg["num_filters"], cfg["init_gnn_layers"], cfg["refine_gnn_layers"], cfg["query_dims"]) == (256, 2, 3, [256, 256, 64])
+    assert cfg["input_size"] == 256 and cfg["n_objects"] == 1 and cfg["obj_ids"] == [1]
+    assert cfg["diameter_mm"] == [102.5] and cfg["channel_order"] == 1
+    assert cfg["source_sha256"] == hashlib.sha256((d / "ckpt").read_bytes()).hexdigest()
+    assert cfg["torch_version"] == torch.__version__ and cfg["converter_version"] == "checkerpose-weights 0.1.0"
+    assert len(f.tensors) == 723
+    assert f.names() == [n for n, _, _ in schema.expected_tensors(cfg)]
+
+    def bn(p):
+        return [sd["%s.%s" % (p, s)].numpy() for s in ("weight", "bias", "running_mean", "running_var")]
+
+    w, b = fold_conv(sd["init_net.img_backbone.conv1.weight"].numpy(), *bn("init_net.img_backbone.bn1"))
+    np.testing.assert_array_equal(f.array("backbone.conv1.weight"), w)
+    np.testing.assert_array_equal(f.array("backbone.conv1.bias"), b)
+    key = "init_net.img_backbone.stage4.2.fuse_layers.3.0.2"
+    w, b = fold_conv(sd[key + ".0.weight"].numpy(), *bn(key + ".1"))
+    np.testing.assert_array_equal(f.array("backbone.stage4.2.fuse_layers.3.0.2.0.bias"), b)
+    w, b = fold_conv_transpose(sd["up_net.0.0.weight"].numpy(), *bn("up_net.0.1"))
+    np.testing.assert_array_equal(f.array("up_net.0.0.weight"), w)
+    np.testing.assert_array_equal(f.array("up_net.0.0.bias"), b)
+    w, b = fold_edgeconv(sd["refine_net.2.pre_query_block.1.conv.0.weight"].numpy(),
+                         *bn("refine_net.2.pre_query_block.1.conv.1"))
+    np.testing.assert_array_equal(f.array("refine_net.2.pre_query_block.1.conv.0.weight"), w)
+    np.testing.assert_array_equal(f.array("init_net.mlp.weight"), sd["init_net.mlp.weight"].numpy())
+
+    mm, nrm, knn = f.array("keypoints.mm"), f.array("keypoints.normalized"), f.array("keypoints.knn")
+    np.testing.assert_array_equal(mm[0], xyz1[:512].astype(np.float32))
+    np.testing.assert_array_equal(nrm[0], pc_normalize(xyz1[:512]).astype(np.float32))
+    assert abs(np.linalg.norm(nrm[0].astype(np.float64), axis=1).max() - 1) < 1e-6
+    # the graph: exact float64 neighbour sets agree with the stored float32 topk sets
+    p = nrm[0].astype(np.float64)
+    d2 = ((p[:, None, :] - p[None, :, :]) ** 2).sum(-1)
+    exact = np.argsort(d2, axis=1, kind="stable")[:, :20]
+    same = [set(a) == set(b) for a, b in zip(exact, knn[0])]
+    assert sum(same) >= 510
+    assert (knn[0] == np.arange(512)[:, None]).any(axis=1).all()
+
+
+def test_lm_two_objects_and_determinism(hrnet):
+    d, _, xyz1, xyz2 = hrnet
+    kp = [str(d / "obj_000001.pkl"), str(d / "obj_000002.pkl")]
+    cfg, n = convert(str(d / "ckpt"), str(d / "lm.ckpw"), keypoints=kp)
+    assert n == 723 and cfg["n_objects"] == 2 and cfg["obj_ids"] == [1, 2]
+    f = read_file(str(d / "lm.ckpw"))
+    assert f.info("keypoints.knn").shape == (2, 512, 20)
+    np.testing.assert_array_equal(f.array("keypoints.mm")[1], xyz2[:512].astype(np.float32))
+    assert not np.array_equal(f.array("keypoints.knn")[0], f.array("keypoints.knn")[1])
+    convert(str(d / "ckpt"), str(d / "lm5.ckpw"), keypoints=kp, obj_ids=[5, 9], diameters=[10.0, 20.0], graph_k=16)
+    g = read_file(str(d / "lm5.ckpw"))
+    assert g.config["obj_ids"] == [5, 9] and g.config["diameter_mm"] == [10.0, 20.0] and g.config["graph_k"] == 16
+    convert(str(d / "ckpt"), str(d / "lm5b.ckpw"), keypoints=kp, obj_ids=[5, 9], diameters=[10.0, 20.0], graph_k=16)
+    assert (d / "lm5.ckpw").read_bytes() == (d / "lm5b.ckpw").read_bytes()
+    with pytest.raises(ConvertError, match="obj-id"):
+        convert(str(d / "ckpt"), str(d / "x.ckpw"), keypoints=kp, obj_ids=[5])
+
+
+def _write_ply(path, pts):
+    hdr = ("ply\nformat binary_little_endian 1.0\nelement vertex %d\nproperty float x\nproperty float y\n"
+           "property float z\nproperty uchar red\nelement face 0\nproperty list uchar int vertex_indices\n"
+           "end_header\n" % len(pts)).encode()
+    rec = np.zeros(len(pts), dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("r", "u1")])
+    rec["x"], rec["y"], rec["z"] = pts[:, 0], pts[:, 1], pts[:, 2]
+    path.write_bytes(hdr + rec.tobytes())
+
+
+def test_resnet34_bare_state_dict_from_ply(tmp_path):
+    sd = random_state_dict(listing("resnet34"), 2)
+    save_official(sd, tmp_path / "bare.pth", bare=True)
+    pts = np.random.default_rng(3).normal(0, 30, (900, 3)).astype(np.float32)
+    _write_ply(tmp_path / "obj.ply", pts)
+    cfg, n = convert(str(tmp_path / "bare.pth"), str(tmp_path / "r.ckpw"), model_ply=[str(tmp_path / "obj.ply")])
+    assert n == 153 and cfg["backbone"] == 2
+    f = read_file(str(tmp_path / "r.ckpw"))
+    assert f.info("init_net.conv1x1.weight").shape == (512, 512, 1, 1)
+    assert f.info("up_net.2.1.weight").shape == (256, 384, 3, 3)
+    _, sel = farthest_point_sampling(pts.astype(np.float64), 512)
+    np.testing.assert_array_equal(f.array("keypoints.mm")[0], sel.astype(np.float32))
+
+
+def test_infer_config_non_official():
+    cfg = schema.default_config("hrnet_w18", n_keypoints=64, init_bits=2, code_bits=4, input_size=128,
+                                num_filters=32, query_dims=[32, 16, 8], init_gnn_layers=0, refine_gnn_layers=1)
+    shapes = {k: s for k, s, _ in schema.official_state_dict_spec(cfg)}
+    got = infer_config(shapes, graph_k=7)
+    for k in ("backbone", "n_keypoints", "init_bits", "code_bits", "input_size", "num_filters", "query_dims",
+              "init_gnn_layers", "refine_gnn_layers", "local_k"):
+        assert got[k] == cfg[k], k
+    assert got["graph_k"] == 7
+    del shapes["init_net.conv1x1.weight"]
+    with pytest.raises(ConvertError, match="conv1x1"):
+        infer_config(shapes)
+    with pytest.raises(ConvertError, match="backbone"):
+        infer_config({"seg_block.weight": (2, 4, 1, 1)})
+
+
+def test_refuses_nan_and_missing_keys(tmp_path, hrnet, capsys):
+    sd = {"init_net.conv1x1.weight": torch.ones(4, 4, 1, 1), "seg_block.bias": torch.tensor([0.0, float("nan")])}
+    save_official(sd, tmp_path / "nan.pth")
+    with pytest.raises(ConvertError, match="'seg_block.bias' contains NaN"):
+        convert(str(tmp_path / "nan.pth"), str(tmp_path / "x.ckpw"), keypoints=[str(hrnet[0] / "obj_000001.pkl")])
+    assert cli.main(["convert", "--checkpoint", str(tmp_path / "nan.pth"), "--keypoints",
+                     str(hrnet[0] / "obj_000001.pkl"), "--out", str(tmp_path / "x.ckpw")]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "NaN" in err
+    assert not (tmp_path / "x.ckpw").exists()
+    small = random_state_dict(schema.official_state_dict_spec(schema.default_config(
+        "hrnet_w18", n_keypoints=8, init_bits=1, code_bits=2, input_size=64, num_filters=4, query_dims=[4, 4, 4])), 4)
+    del small["refine_net.0.query_block.mlps.4.bias"]
+    save_official(small, tmp_path / "miss.pth")
+    with pytest.raises(ConvertError, match="mlps.4.bias"):
+        convert(str(tmp_path / "miss.pth"), str(tmp_path / "x.ckpw"), keypoints=[str(hrnet[0] / "obj_000001.pkl")],
+                graph_k=4)
+    with pytest.raises(SystemExit) as e:
+        cli.main(["convert", "--out", "x"])
+    assert e.value.code == 2
+
+
+class _Evil:
+    def __init__(self, func, arg):
+        self.func, self.arg = func, arg
+
+    def __reduce__(self):
+        return (self.func, (self.arg,))
+
+
+def _torch_zip_with_pickle(payload):
+    buf = io.BytesIO()
+    torch.save({"model_state_dict": {"a": torch.zeros(1)}}, buf)
+    zin = zipfile.ZipFile(io.BytesIO(buf.getvalue()))
+    out = io.BytesIO()
+    with zipfile.ZipFile(out, "w", zipfile.ZIP_STORED) as zo:
+        for info in zin.infolist():
+            data = zin.read(info.filename)
+            zo.writestr(info, payload if info.filename.endswith("data.pkl") else data)
+    return out.getvalue()
+
+
+@pytest.mark.parametrize("func,what", [(os.system, "system"), (eval, "eval")])
+def test_refuses_non_allow_listed_globals(tmp_path, hrnet, capsys, func, what):
+    marker = tmp_path / "pwned"
+    arg = "touch %s" % marker if func is os.system else "open(%r, 'w').close()" % str(marker)
+    payload = pickle.dumps({"model_state_dict": _Evil(func, arg)}, protocol=2)
+    assert what.encode() in payload
+    ck = tmp_path / "evil.ckpt"
+    ck.write_bytes(_torch_zip_with_pickle(payload))
+    with pytest.raises(ConvertError) as e:
+        convert(str(ck), str(tmp_path / "x.ckpw"), keypoints=[str(hrnet[0] / "obj_000001.pkl")])
+    msg = str(e.value)
+    assert "weights_only" in msg and what in msg and "\n" not in msg
+    assert not marker.exists()
+    assert cli.main(["convert", "--checkpoint", str(ck), "--keypoints", str(hrnet[0] / "obj_000001.pkl"),
+                     "--out", str(tmp_path / "x.ckpw")]) == 1
+    assert capsys.readouterr().err.count("\n") == 1
+    assert not marker.exists() and not (tmp_path / "x.ckpw").exists()
+    # the same payload as an FPS keypoint pickle is refused by the restricted unpickler
+    (tmp_path / "evil.pkl").write_bytes(payload)
+    with pytest.raises(ConvertError):
+        convert(str(hrnet[0] / "ckpt"), str(tmp_path / "x.ckpw"), keypoints=[str(tmp_path / "evil.pkl")])
+    assert not marker.exists()
