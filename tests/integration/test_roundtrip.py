@@ -12,12 +12,13 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
 
 CLI = os.environ.get("CKP_CLI")
-WORK = Path(os.environ.get("CKP_WORK", "/tmp/ckp_integration"))
+WORK = Path(os.environ.get("CKP_WORK") or Path(tempfile.gettempdir()) / "ckp_integration")
 
 
 def py(*args):

@@ -104,7 +104,8 @@ static void write_text(const char *path, const char *text)
 static void test_build_failure(void **state)
 {
     (void)state;
-    char dir[] = "/tmp/ckp_kdir_XXXXXX";
+    char dir[200];
+    tmp_template(dir, sizeof dir, "ckp_kdir");
     assert_non_null(mkdtemp(dir));
     /* Every file of the program, empty, except util.cl which gets a compile error. */
     char a[300], b[300];

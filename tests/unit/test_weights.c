@@ -391,7 +391,8 @@ static void test_w13_offsets(void **state)
 static void test_w14_data_limit(void **state)
 {
     (void)state;
-    char path[] = "/tmp/ckpw_w14_XXXXXX";
+    char path[200];
+    tmp_template(path, sizeof path, "ckpw_w14");
     int fd = mkstemp(path);
     assert_true(fd >= 0);
     unsigned char h[128];
@@ -555,14 +556,15 @@ static void test_w19_io(void **state)
     expect(ckp_weights_open_file("/nonexistent/dir/m.ckpw", 0, &w), CKP_E_IO, "No such file");
     expect(ckp_weights_open_file("/tmp", 0, &w), CKP_E_IO, "not a regular file");
     expect(ckp_weights_open_file("/dev/zero", 0, &w), CKP_E_IO, "not a regular file");
-    char dir[] = "/tmp/ckpw_w19_XXXXXX";
+    char dir[200];
+    tmp_template(dir, sizeof dir, "ckpw_w19");
     assert_non_null(mkdtemp(dir));
-    char p[256];
+    char p[300];
     snprintf(p, sizeof p, "%s/fifo", dir);
     assert_int_equal(mkfifo(p, 0600), 0);
     expect(ckp_weights_open_file(p, 0, &w), CKP_E_IO, "not a regular file"); /* and it did not block */
     unlink(p);
-    char a[256], b[256];
+    char a[300], b[300];
     snprintf(a, sizeof a, "%s/loop_a", dir);
     snprintf(b, sizeof b, "%s/loop_b", dir);
     assert_int_equal(symlink(b, a), 0);
@@ -605,7 +607,8 @@ static void shrink(int fd)
 static void test_w20_shrinking_file(void **state)
 {
     (void)state;
-    char path[] = "/tmp/ckpw_w20_XXXXXX";
+    char path[200];
+    tmp_template(path, sizeof path, "ckpw_w20");
     int fd = mkstemp(path);
     assert_true(fd >= 0);
     close(fd);
