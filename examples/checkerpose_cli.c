@@ -1,3 +1,4 @@
+#define _POSIX_C_SOURCE 200809L
 /*
  * checkerpose — command-line tool.
  *
@@ -6,12 +7,16 @@
  *   checkerpose load [--device-index I] M.ckpw  validate, create a context, upload the model
  *   checkerpose version
  *
+ *   checkerpose predict --weights M --input-tensor X.f32 [--obj-id N] --out DIR   raw network outputs
+ *   checkerpose bench --weights M [--runs N]   per-stage timing of the forward pass
+ *
  * Exit codes: 0 success, 1 the library reported an error (its status name and message are
  * printed on stderr), 2 usage error.
  */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "checkerpose/checkerpose.h"
 
@@ -20,6 +25,8 @@ static int usage(void)
     fprintf(stderr,
             "usage: checkerpose inspect [--json] M.ckpw\n"
             "       checkerpose load [--platform-index P] [--device-index D] [--cpu|--gpu] M.ckpw\n"
+            "       checkerpose predict --weights M.ckpw --input-tensor X.f32 [--obj-id N] --out DIR\n"
+            "       checkerpose bench --weights M.ckpw [--runs N] [--obj-id N]\n"
             "       checkerpose devices\n"
             "       checkerpose version\n");
     return 2;
@@ -212,6 +219,223 @@ static int cmd_load(int argc, char **argv)
     return 0;
 }
 
+/* ---- network: predict and bench -------------------------------------------------------------- */
+typedef struct net_args {
+    const char *weights, *input, *out_dir;
+    int32_t obj_id; /* -1: the first object */
+    int32_t runs;
+} net_args;
+
+static int parse_net_args(int argc, char **argv, net_args *a)
+{
+    memset(a, 0, sizeof *a);
+    a->obj_id = -1;
+    a->runs = 10;
+    for (int i = 0; i < argc; ++i) {
+        const char *v = i + 1 < argc ? argv[i + 1] : NULL;
+        if (!strcmp(argv[i], "--weights") && v) a->weights = argv[++i];
+        else if (!strcmp(argv[i], "--input-tensor") && v) a->input = argv[++i];
+        else if (!strcmp(argv[i], "--out") && v) a->out_dir = argv[++i];
+        else if (!strcmp(argv[i], "--obj-id") && v) {
+            if (!parse_int(argv[++i], &a->obj_id) || a->obj_id < 1) return 0;
+        } else if (!strcmp(argv[i], "--runs") && v) {
+            if (!parse_int(argv[++i], &a->runs) || a->runs < 1) return 0;
+        } else return 0;
+    }
+    return a->weights != NULL;
+}
+
+typedef struct net_env {
+    ckp_context *ctx;
+    ckp_model *model;
+    ckp_session *sess;
+    ckp_model_config cfg;
+    int32_t obj_index;
+} net_env;
+
+static void net_close(net_env *e)
+{
+    ckp_session_free(e->sess);
+    ckp_model_free(e->model);
+    ckp_context_free(e->ctx);
+}
+
+static int net_open(const net_args *a, net_env *e)
+{
+    memset(e, 0, sizeof *e);
+    ckp_status st = ckp_context_create(NULL, &e->ctx);
+    if (st == CKP_OK) st = ckp_model_load_file(e->ctx, a->weights, CKP_LOAD_CHECK_FINITE, &e->model);
+    if (st == CKP_OK) st = ckp_model_get_config(e->model, &e->cfg);
+    if (st == CKP_OK) st = ckp_session_create(e->model, &e->sess);
+    if (st != CKP_OK) {
+        int rc = fail(st);
+        net_close(e);
+        return rc;
+    }
+    e->obj_index = 0;
+    if (a->obj_id >= 0) {
+        e->obj_index = -1;
+        for (uint32_t i = 0; i < e->cfg.n_objects; ++i)
+            if (e->cfg.obj_ids[i] == a->obj_id) e->obj_index = (int32_t)i;
+        if (e->obj_index < 0) {
+            fprintf(stderr, "checkerpose: the model has no object id %d\n", a->obj_id);
+            net_close(e);
+            return 1;
+        }
+    }
+    return 0;
+}
+
+static float *read_tensor(const char *path, size_t n)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        fprintf(stderr, "checkerpose: cannot open '%s'\n", path);
+        return NULL;
+    }
+    float *x = (float *)malloc(n * sizeof(float));
+    size_t got = x ? fread(x, sizeof(float), n, f) : 0;
+    int extra = fgetc(f) != EOF;
+    fclose(f);
+    if (!x || got != n || extra) {
+        fprintf(stderr, "checkerpose: '%s' must hold exactly %zu little-endian float32 values\n", path, n);
+        free(x);
+        return NULL;
+    }
+    return x;
+}
+
+static int write_raw(const char *dir, const char *file, const void *p, size_t bytes)
+{
+    char path[4096];
+    snprintf(path, sizeof path, "%s/%s", dir, file);
+    FILE *f = fopen(path, "wb");
+    if (!f || fwrite(p, 1, bytes, f) != bytes) {
+        if (f) fclose(f);
+        fprintf(stderr, "checkerpose: cannot write '%s'\n", path);
+        return 0;
+    }
+    return fclose(f) == 0;
+}
+
+static int cmd_predict(int argc, char **argv)
+{
+    net_args a;
+    if (!parse_net_args(argc, argv, &a) || !a.input || !a.out_dir) return usage();
+    net_env e;
+    int rc = net_open(&a, &e);
+    if (rc) return rc;
+    const size_t S = e.cfg.input_size, N = e.cfg.n_keypoints, B = e.cfg.code_bits, G = (size_t)1 << B;
+    float *x = read_tensor(a.input, 3 * S * S);
+    float *roi = malloc(N * 4), *xl = malloc(B * N * 4), *yl = malloc(B * N * 4), *seg = malloc(2 * G * G * 4);
+    int32_t *xi = malloc(N * 4), *yi = malloc(N * 4);
+    rc = 1;
+    if (x && roi && xl && yl && seg && xi && yi) {
+        ckp_net_outputs o = {roi, xl, yl, seg, xi, yi};
+        ckp_status st = ckp_session_run_tensor(e.sess, x, e.obj_index, &o);
+        if (st != CKP_OK) {
+            rc = fail(st);
+        } else if (write_raw(a.out_dir, "input.f32", x, 3 * S * S * 4) && write_raw(a.out_dir, "roi_logits.f32", roi, N * 4) &&
+                   write_raw(a.out_dir, "x_logits.f32", xl, B * N * 4) && write_raw(a.out_dir, "y_logits.f32", yl, B * N * 4) &&
+                   write_raw(a.out_dir, "seg_logits.f32", seg, 2 * G * G * 4) && write_raw(a.out_dir, "x_id.i32", xi, N * 4) &&
+                   write_raw(a.out_dir, "y_id.i32", yi, N * 4)) {
+            char path[4096];
+            snprintf(path, sizeof path, "%s/index.json", a.out_dir);
+            FILE *f = fopen(path, "w");
+            if (f) {
+                fprintf(f,
+                        "{\"outputs\": {\n"
+                        "  \"input\": {\"file\": \"input.f32\", \"dtype\": \"float32\", \"shape\": [3, %zu, %zu]},\n"
+                        "  \"roi_logits\": {\"file\": \"roi_logits.f32\", \"dtype\": \"float32\", \"shape\": [%zu]},\n"
+                        "  \"x_logits\": {\"file\": \"x_logits.f32\", \"dtype\": \"float32\", \"shape\": [%zu, %zu]},\n"
+                        "  \"y_logits\": {\"file\": \"y_logits.f32\", \"dtype\": \"float32\", \"shape\": [%zu, %zu]},\n"
+                        "  \"seg_logits\": {\"file\": \"seg_logits.f32\", \"dtype\": \"float32\", \"shape\": [2, %zu, %zu]},\n"
+                        "  \"x_id\": {\"file\": \"x_id.i32\", \"dtype\": \"int32\", \"shape\": [%zu]},\n"
+                        "  \"y_id\": {\"file\": \"y_id.i32\", \"dtype\": \"int32\", \"shape\": [%zu]}\n"
+                        "}}\n",
+                        S, S, N, B, N, B, N, G, G, N, N);
+                rc = fclose(f) == 0 ? 0 : 1;
+            }
+            if (rc == 0) printf("wrote %s (%zu keypoints, object slot %d)\n", path, N, e.obj_index);
+        }
+    } else if (x) {
+        fprintf(stderr, "checkerpose: out of memory\n");
+    }
+    free(x), free(roi), free(xl), free(yl), free(seg), free(xi), free(yi);
+    net_close(&e);
+    return rc;
+}
+
+static int cmp_double(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return x < y ? -1 : x > y;
+}
+
+static int cmd_bench(int argc, char **argv)
+{
+    net_args a;
+    if (!parse_net_args(argc, argv, &a)) return usage();
+    net_env e;
+    int rc = net_open(&a, &e);
+    if (rc) return rc;
+    const size_t S = e.cfg.input_size;
+    float *x = (float *)malloc(3 * S * S * sizeof(float));
+    const int runs = a.runs;
+    double *samples = (double *)malloc(sizeof(double) * (size_t)runs * 17);
+    if (!x || !samples) {
+        free(x), free(samples);
+        net_close(&e);
+        return 1;
+    }
+    uint32_t seed = 12345;
+    for (size_t i = 0; i < 3 * S * S; ++i) {
+        seed = seed * 1664525u + 1013904223u;
+        x[i] = (float)((seed >> 8) & 0xffff) / 65535.0f * 4.0f - 2.0f;
+    }
+    ckp_profile prof;
+    ckp_status st = ckp_session_profile(e.sess, x, e.obj_index, &prof); /* warm-up */
+    ckp_net_outputs none = {0};
+    for (int r = 0; st == CKP_OK && r < runs; ++r) {
+        st = ckp_session_profile(e.sess, x, e.obj_index, &prof);
+        for (int g = 0; g < prof.n_groups; ++g) samples[(size_t)g * runs + r] = prof.group_ms[g];
+        samples[(size_t)16 * runs + r] = prof.total_ms;
+    }
+    /* untimed forward passes: the real latency without stage barriers */
+    double *plain = (double *)malloc(sizeof(double) * (size_t)runs);
+    for (int r = 0; st == CKP_OK && plain && r < runs; ++r) {
+        struct timespec t0, t1;
+        clock_gettime(CLOCK_MONOTONIC, &t0);
+        st = ckp_session_run_tensor(e.sess, x, e.obj_index, &none);
+        clock_gettime(CLOCK_MONOTONIC, &t1);
+        plain[r] = (double)(t1.tv_sec - t0.tv_sec) * 1e3 + (double)(t1.tv_nsec - t0.tv_nsec) * 1e-6;
+    }
+    if (st != CKP_OK) {
+        rc = fail(st);
+    } else {
+        char dev[300];
+        ckp_context_device_name(e.ctx, dev, sizeof dev);
+        printf("device: %s\nmodel: %s, input %ux%u, %u keypoints; median of %d runs after 1 warm-up\n", dev,
+               ckp_backbone_name(e.cfg.backbone), e.cfg.input_size, e.cfg.input_size, e.cfg.n_keypoints, runs);
+        printf("%-12s %10s %10s %10s\n", "stage", "median ms", "min ms", "max ms");
+        for (int g = 0; g <= prof.n_groups; ++g) {
+            int row = g < prof.n_groups ? g : 16;
+            double *v = samples + (size_t)row * runs;
+            if (g < prof.n_groups && v[0] == 0.0) continue;
+            qsort(v, (size_t)runs, sizeof *v, cmp_double);
+            printf("%-12s %10.2f %10.2f %10.2f\n", g < prof.n_groups ? prof.group_name[g] : "total (sync)",
+                   v[runs / 2], v[0], v[runs - 1]);
+        }
+        qsort(plain, (size_t)runs, sizeof *plain, cmp_double);
+        printf("%-12s %10.2f %10.2f %10.2f\n", "forward", plain[runs / 2], plain[0], plain[runs - 1]);
+        printf("device memory: weights %.1f MiB, activations %.1f MiB\n",
+               (double)ckp_model_device_bytes(e.model) / 1048576.0, (double)ckp_session_device_bytes(e.sess) / 1048576.0);
+    }
+    free(plain), free(x), free(samples);
+    net_close(&e);
+    return rc;
+}
+
 static int cmd_devices(void)
 {
     ckp_context_params p;
@@ -232,6 +456,8 @@ int main(int argc, char **argv)
     if (strcmp(argv[1], "inspect") == 0) return cmd_inspect(argc - 2, argv + 2);
     if (strcmp(argv[1], "load") == 0) return cmd_load(argc - 2, argv + 2);
     if (strcmp(argv[1], "devices") == 0) return cmd_devices();
+    if (strcmp(argv[1], "predict") == 0) return cmd_predict(argc - 2, argv + 2);
+    if (strcmp(argv[1], "bench") == 0) return cmd_bench(argc - 2, argv + 2);
     if (strcmp(argv[1], "version") == 0) {
         printf("checkerpose %s\n", ckp_version_string());
         return 0;

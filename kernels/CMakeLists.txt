@@ -4,6 +4,8 @@ set(CKP_KERNEL_FILES
   ckp_common.cl
   util.cl
   conv2d.cl
+  graph.cl
+  maps.cl
 )
 set(CKP_KERNEL_FILES ${CKP_KERNEL_FILES} PARENT_SCOPE)
 set(CKP_KERNEL_DIR ${CMAKE_CURRENT_SOURCE_DIR} PARENT_SCOPE)

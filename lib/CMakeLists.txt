@@ -8,7 +8,11 @@ set(CKP_LIB_SOURCES
   weights.c
   context.c
   model.c
+  network.c
+  session.c
   conv.c
+  graph_ops.c
+  map_ops.c
 )
 # Geometry and metrics (pure C, no OpenCL).
 foreach(f linalg.c pnp.c metrics.c)

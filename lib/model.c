@@ -9,14 +9,12 @@
 #include <string.h>
 
 #include "ckp_cl.h"
+#include "network.h"
 
 struct ckp_model {
     ckp_context *ctx;
     ckp_model_config cfg;
-    int32_t n;
-    ckp_tensor_info *info;
-    cl_mem *bufs;
-    size_t device_bytes;
+    ckp__plan *plan;
     float *keypoints_mm; /* n_objects × N × 3 */
     int32_t *knn;        /* n_objects × N × k */
 };
@@ -24,11 +22,7 @@ struct ckp_model {
 void ckp_model_free(ckp_model *m)
 {
     if (!m) return;
-    if (m->bufs)
-        for (int32_t i = 0; i < m->n; ++i)
-            if (m->bufs[i]) clReleaseMemObject(m->bufs[i]);
-    ckp__free(m->bufs);
-    ckp__free(m->info);
+    ckp__plan_free(m->plan);
     ckp__free(m->keypoints_mm);
     ckp__free(m->knn);
     ckp__free(m);
@@ -55,39 +49,15 @@ ckp_status ckp_model_create(ckp_context *ctx, const ckp_weights *w, ckp_model **
     if (!m) return ckp__fail(CKP_E_NOMEM, "out of memory");
     ckp_status st = ckp_weights_config(w, &m->cfg);
     m->ctx = ctx;
-    m->n = ckp_weights_tensor_count(w);
-    if (st == CKP_OK) {
-        m->info = (ckp_tensor_info *)ckp__calloc((size_t)m->n, sizeof *m->info);
-        m->bufs = (cl_mem *)ckp__calloc((size_t)m->n, sizeof *m->bufs);
-        if (!m->info || !m->bufs) st = ckp__fail(CKP_E_NOMEM, "out of memory for the tensor table");
-    }
-    for (int32_t i = 0; st == CKP_OK && i < m->n; ++i) {
-        st = ckp_weights_tensor(w, i, &m->info[i]);
-        if (st == CKP_OK && m->info[i].nbytes > ctx->max_alloc)
-            st = ckp__fail(CKP_E_CL_RESOURCES, "tensor '%s' needs %.1f MiB, device max allocation is %.1f MiB",
-                           m->info[i].name, (double)m->info[i].nbytes / 1048576.0,
-                           (double)ctx->max_alloc / 1048576.0);
-    }
     if (st == CKP_OK) st = copy_host_tensor(w, "keypoints.mm", (void **)&m->keypoints_mm);
     if (st == CKP_OK) st = copy_host_tensor(w, "keypoints.knn", (void **)&m->knn);
-    for (int32_t i = 0; st == CKP_OK && i < m->n; ++i) {
-        cl_int err;
-        m->bufs[i] = clCreateBuffer(ctx->cl, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, (size_t)m->info[i].nbytes,
-                                    (void *)ckp_weights_tensor_data(w, i), &err);
-        if (err != CL_SUCCESS) {
-            m->bufs[i] = NULL;
-            st = ckp__cl_fail(err, "clCreateBuffer");
-            ckp__error_prefix("uploading tensor '%s'", m->info[i].name);
-        } else {
-            m->device_bytes += (size_t)m->info[i].nbytes;
-        }
-    }
+    if (st == CKP_OK) st = ckp__plan_build(ctx, w, &m->plan);
     if (st != CKP_OK) {
         ckp_model_free(m);
         return st;
     }
-    ckp__log(ctx, CKP_LOG_INFO, "model: %s, %d tensors, %.1f MiB on the device", ckp_backbone_name(m->cfg.backbone),
-             m->n, (double)m->device_bytes / 1048576.0);
+    ckp__log(ctx, CKP_LOG_INFO, "model: %s, %d ops, %.1f MiB of packed weights on the device",
+             ckp_backbone_name(m->cfg.backbone), m->plan->n_ops, (double)m->plan->weight_bytes / 1048576.0);
     *out = m;
     return CKP_OK;
 }
@@ -121,7 +91,12 @@ ckp_status ckp_model_get_config(const ckp_model *m, ckp_model_config *out)
     return CKP_OK;
 }
 
-size_t ckp_model_device_bytes(const ckp_model *m) { return m ? m->device_bytes : 0; }
+size_t ckp_model_device_bytes(const ckp_model *m) { return m ? m->plan->weight_bytes : 0; }
+
+const ckp__plan *ckp__model_plan(const ckp_model *m);
+const ckp__plan *ckp__model_plan(const ckp_model *m) { return m->plan; }
+ckp_context *ckp__model_context(const ckp_model *m);
+ckp_context *ckp__model_context(const ckp_model *m) { return m->ctx; }
 
 const float *ckp_model_keypoints_mm(const ckp_model *m, int32_t obj_index)
 {

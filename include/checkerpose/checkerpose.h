@@ -296,6 +296,56 @@ CKP_API const float *ckp_model_keypoints_mm(const ckp_model *m, int32_t obj_inde
  * included, nearest first); NULL if out of range. */
 CKP_API const int32_t *ckp_model_knn(const ckp_model *m, int32_t obj_index);
 
+
+/* ============================================================================================
+ * Session: per-thread inference state (one per thread; sessions may share a model)
+ * ============================================================================================
+ * A session owns a command queue, its own kernel objects and every intermediate buffer of the
+ * network, allocated once at creation; a forward pass only enqueues kernels.
+ */
+typedef struct ckp_session ckp_session;
+
+/* Raw network outputs, in caller-owned buffers (any pointer may be NULL to skip it). With
+ * N = n_keypoints, B = code_bits, G = 2^code_bits:
+ *   roi_logits [N]        the roi (visibility) bit logit of each keypoint
+ *   x_logits   [B][N]     x bit logits: rows 0..init_bits-1 from the init head (MSB first),
+ *                         then one row per refinement stage
+ *   y_logits   [B][N]     same for y
+ *   seg_logits [2][G][G]  channel 0 visible mask, channel 1 full mask (logits)
+ *   x_id, y_id [N]        final cell ids in [0, G): id = Σ (bit_l > 0) << (B-1-l) */
+typedef struct ckp_net_outputs {
+    float *roi_logits;
+    float *x_logits;
+    float *y_logits;
+    float *seg_logits;
+    int32_t *x_id;
+    int32_t *y_id;
+} ckp_net_outputs;
+
+/* Creates a session on a model (the model must outlive it). Errors: CKP_E_INVALID_ARG,
+ * CKP_E_CL_RESOURCES (a buffer over the device limit), CKP_E_CL, CKP_E_NOMEM. */
+CKP_API ckp_status ckp_session_create(ckp_model *m, ckp_session **out);
+/* Releases the session; NULL is a no-op. */
+CKP_API void ckp_session_free(ckp_session *s);
+/* Bytes of device memory held by the session's activation buffers. */
+CKP_API size_t ckp_session_device_bytes(const ckp_session *s);
+/* Runs the network on a prepared RoI tensor: CHW float32 [3][S][S] with S = input_size,
+ * already normalised as the model's config says (channel order, mean/std). `obj_index` is the
+ * object slot (0 for per-object models; 0..n_objects-1 for the LM multi-object model). Blocks
+ * until the outputs are written. Errors: CKP_E_INVALID_ARG, CKP_E_CL*. */
+CKP_API ckp_status ckp_session_run_tensor(ckp_session *s, const float *chw, int32_t obj_index,
+                                          ckp_net_outputs *out);
+
+/* Per-stage timing of one forward pass (the pass waits at every stage boundary, so the total
+ * is slightly above an untimed pass). */
+typedef struct ckp_profile {
+    int32_t n_groups;
+    char group_name[16][24];
+    double group_ms[16];
+    double total_ms;
+} ckp_profile;
+CKP_API ckp_status ckp_session_profile(ckp_session *s, const float *chw, int32_t obj_index, ckp_profile *out);
+
 #ifdef __cplusplus
 }
 #endif

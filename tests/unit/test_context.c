@@ -165,7 +165,7 @@ static void test_model_upload(void **state)
     assert_int_equal(ckp_model_get_config(m, &got), CKP_OK);
     assert_int_equal(got.n_keypoints, 16);
     size_t bytes = ckp_model_device_bytes(m);
-    assert_true(bytes > 40u * 1024 * 1024 && bytes < f.size);
+    assert_true(bytes > 40u * 1024 * 1024); /* packed weights (channel blocks padded) */
     const float *kp = ckp_model_keypoints_mm(m, 1);
     assert_non_null(kp);
     assert_null(ckp_model_keypoints_mm(m, 2));

@@ -1,0 +1,240 @@
+/*
+ * graph_ops.c — host side of the point-major graph kernels (kernels/graph.cl): weight packing,
+ * the EdgeConv weight split, argument checks and launches.
+ */
+#include <limits.h>
+#include <string.h>
+
+#include "graph_ops.h"
+
+/* One kernel argument: its size and address (as clSetKernelArg takes them). */
+typedef struct karg {
+    size_t size;
+    const void *value;
+} karg;
+
+#define KARG(v) {sizeof(v), &(v)}
+
+/* Sets args 0..n-1 of `k`; `name` labels the error. */
+static ckp_status set_args(cl_kernel k, const char *name, const karg *args, size_t n)
+{
+    for (size_t i = 0; i < n; ++i) {
+        const cl_int err = clSetKernelArg(k, (cl_uint)i, args[i].size, args[i].value);
+        if (err != CL_SUCCESS) {
+            ckp_status st = ckp__cl_fail(err, "clSetKernelArg");
+            ckp__error_prefix("%s arg %zu", name, i);
+            return st;
+        }
+    }
+    return CKP_OK;
+}
+
+static ckp_status launch(cl_command_queue q, cl_kernel k, const char *name, cl_uint dims, const size_t *gsz,
+                         const size_t *lsz)
+{
+    for (cl_uint d = 0; d < dims; ++d)
+        if (gsz[d] == 0) return CKP_OK; /* nothing to do */
+    const cl_int err = clEnqueueNDRangeKernel(q, k, dims, NULL, gsz, lsz, 0, NULL, NULL);
+    if (err != CL_SUCCESS) {
+        ckp_status st = ckp__cl_fail(err, "clEnqueueNDRangeKernel");
+        ckp__error_prefix("%s", name);
+        return st;
+    }
+    return CKP_OK;
+}
+
+/* Largest work-group size the kernel allows on q's device (0 when unknown). */
+static ckp_status max_wg(cl_command_queue q, cl_kernel k, const char *name, size_t *out)
+{
+    cl_device_id dev = NULL;
+    *out = 0;
+    cl_int err = clGetCommandQueueInfo(q, CL_QUEUE_DEVICE, sizeof dev, &dev, NULL);
+    if (err == CL_SUCCESS) err = clGetKernelWorkGroupInfo(k, dev, CL_KERNEL_WORK_GROUP_SIZE, sizeof *out, out, NULL);
+    if (err != CL_SUCCESS) {
+        ckp_status st = ckp__cl_fail(err, "clGetKernelWorkGroupInfo");
+        ckp__error_prefix("%s", name);
+        return st;
+    }
+    return CKP_OK;
+}
+
+/* ---- Linear ------------------------------------------------------------------------------ */
+
+ckp_status ckp__linear_pack_weights(const float *w_oi, int32_t co, int32_t ci, float **packed, size_t *n_floats)
+{
+    if (packed) *packed = NULL;
+    if (n_floats) *n_floats = 0;
+    if (!w_oi || !packed || !n_floats) return ckp__fail(CKP_E_INVALID_ARG, "linear pack: NULL argument");
+    if (co <= 0 || ci <= 0) return ckp__fail(CKP_E_INVALID_ARG, "linear pack: bad shape %dx%d", co, ci);
+    const int64_t nb = ((int64_t)co + CKP__LIN_CO - 1) / CKP__LIN_CO;
+    const int64_t total = nb * ci * CKP__LIN_CO;
+    if (total > INT_MAX)
+        return ckp__fail(CKP_E_LIMIT, "linear pack: %lld packed floats exceed INT_MAX", (long long)total);
+    float *p = (float *)ckp__calloc((size_t)total, sizeof(float));
+    if (!p) return ckp__fail(CKP_E_NOMEM, "linear pack: %lld floats", (long long)total);
+    for (int32_t o = 0; o < co; ++o) {
+        const size_t b = (size_t)(o / CKP__LIN_CO), j = (size_t)(o % CKP__LIN_CO);
+        for (int32_t c = 0; c < ci; ++c)
+            p[(b * (size_t)ci + (size_t)c) * CKP__LIN_CO + j] = w_oi[(size_t)o * ci + c];
+    }
+    *packed = p;
+    *n_floats = (size_t)total;
+    return CKP_OK;
+}
+
+ckp_status ckp__linear_enqueue(cl_command_queue q, cl_kernel k, int32_t n, int32_t ci, int32_t co, cl_mem x,
+                               int32_t ldx, cl_mem w_packed, cl_mem bias, cl_mem out, int32_t ldo, int32_t out_off,
+                               ckp__conv_act act, float slope)
+{
+    if (!q || !k || !x || !w_packed || !out) return ckp__fail(CKP_E_INVALID_ARG, "linear: NULL OpenCL object");
+    if (n <= 0 || ci <= 0 || co <= 0 || ldx < ci || out_off < 0 || ldo < 1 || (int64_t)out_off + co > ldo)
+        return ckp__fail(CKP_E_INVALID_ARG, "linear: bad shape (n %d, ci %d, co %d, ldx %d, ldo %d, out_off %d)", n,
+                         ci, co, ldx, ldo, out_off);
+    if (act != CKP__ACT_NONE && act != CKP__ACT_RELU && act != CKP__ACT_LEAKY)
+        return ckp__fail(CKP_E_INVALID_ARG, "linear: unknown activation %d", (int)act);
+    const int64_t nb = ((int64_t)co + CKP__LIN_CO - 1) / CKP__LIN_CO;
+    if ((int64_t)n * ldx > INT_MAX || (int64_t)n * ldo > INT_MAX || nb * ci * CKP__LIN_CO > INT_MAX)
+        return ckp__fail(CKP_E_LIMIT, "linear: tensor too large for 32-bit indexing");
+
+    const cl_int has_bias = bias != NULL;
+    const cl_mem bias_arg = bias ? bias : w_packed; /* never read when has_bias == 0 */
+    const cl_float s = act == CKP__ACT_NONE ? 1.0f : act == CKP__ACT_RELU ? 0.0f : slope;
+    const cl_int N = n, CI = ci, CO = co, LDX = ldx, LDO = ldo, OFF = out_off;
+    const karg args[] = {KARG(x),  KARG(w_packed), KARG(bias_arg), KARG(out), KARG(N),        KARG(CI),
+                         KARG(CO), KARG(LDX),      KARG(LDO),      KARG(OFF), KARG(has_bias), KARG(s)};
+    ckp_status st = set_args(k, "ckp_linear_pm", args, sizeof args / sizeof args[0]);
+    if (st != CKP_OK) return st;
+
+    size_t wg = 0;
+    if ((st = max_wg(q, k, "ckp_linear_pm", &wg)) != CKP_OK) return st;
+    const size_t npb = ((size_t)n + CKP__LIN_PT - 1) / CKP__LIN_PT;
+    size_t lx = npb < 4 ? npb : 4;
+    if (wg > 0 && lx > wg) lx = wg;
+    if (lx == 0) lx = 1;
+    const size_t gsz[2] = {(npb + lx - 1) / lx * lx, (size_t)nb};
+    const size_t lsz[2] = {lx, 1};
+    return launch(q, k, "ckp_linear_pm", 2, gsz, lsz);
+}
+
+/* ---- EdgeConv ------------------------------------------------------------------------------ */
+
+ckp_status ckp__edgeconv_split_weights(const float *w, int32_t co, int32_t ci, float **out)
+{
+    if (out) *out = NULL;
+    if (!w || !out) return ckp__fail(CKP_E_INVALID_ARG, "edgeconv split: NULL argument");
+    if (co <= 0 || ci <= 0) return ckp__fail(CKP_E_INVALID_ARG, "edgeconv split: bad shape %dx%d", co, ci);
+    const int64_t total = 2 * (int64_t)co * ci;
+    if (total > INT_MAX)
+        return ckp__fail(CKP_E_LIMIT, "edgeconv split: %lld floats exceed INT_MAX", (long long)total);
+    float *p = (float *)ckp__malloc((size_t)total * sizeof(float));
+    if (!p) return ckp__fail(CKP_E_NOMEM, "edgeconv split: %lld floats", (long long)total);
+    /* W e_ij = Wa (x_j - x_i) + Wb x_i = Wa x_j + (Wb - Wa) x_i */
+    for (int32_t o = 0; o < co; ++o) {
+        const float *row = w + (size_t)o * 2 * ci;
+        float *wa = p + (size_t)o * ci, *wd = p + ((size_t)co + o) * ci;
+        for (int32_t c = 0; c < ci; ++c) {
+            wa[c] = row[c];
+            wd[c] = row[ci + c] - row[c];
+        }
+    }
+    *out = p;
+    return CKP_OK;
+}
+
+ckp_status ckp__edgeconv_max_enqueue(cl_command_queue q, cl_kernel k, int32_t n, int32_t c, int32_t kk, cl_mem ab,
+                                     cl_mem knn, cl_mem bias, float slope, cl_mem out, int32_t ldo, int32_t out_off)
+{
+    if (!q || !k || !ab || !knn || !out) return ckp__fail(CKP_E_INVALID_ARG, "edgeconv max: NULL OpenCL object");
+    if (n <= 0 || c <= 0 || kk <= 0 || out_off < 0 || (int64_t)out_off + c > ldo)
+        return ckp__fail(CKP_E_INVALID_ARG, "edgeconv max: bad shape (n %d, c %d, k %d, ldo %d, out_off %d)", n, c,
+                         kk, ldo, out_off);
+    if ((int64_t)n * 2 * c > INT_MAX || (int64_t)n * kk > INT_MAX || (int64_t)n * ldo > INT_MAX)
+        return ckp__fail(CKP_E_LIMIT, "edgeconv max: tensor too large for 32-bit indexing");
+    const cl_int has_bias = bias != NULL;
+    const cl_mem bias_arg = bias ? bias : ab; /* never read when has_bias == 0 */
+    const cl_float s = slope;
+    const cl_int N = n, C = c, K = kk, LDO = ldo, OFF = out_off;
+    const karg args[] = {KARG(ab), KARG(knn), KARG(bias_arg), KARG(out), KARG(N),        KARG(C),
+                         KARG(K),  KARG(LDO), KARG(OFF),      KARG(has_bias), KARG(s)};
+    ckp_status st = set_args(k, "ckp_edgeconv_max", args, sizeof args / sizeof args[0]);
+    if (st != CKP_OK) return st;
+    const size_t gsz[2] = {(size_t)n, ((size_t)c + CKP__EC_CH - 1) / CKP__EC_CH};
+    const size_t lsz[2] = {1, 1};
+    return launch(q, k, "ckp_edgeconv_max", 2, gsz, lsz);
+}
+
+/* ---- patch gather, transpose, decode ----------------------------------------------------------- */
+
+ckp_status ckp__patch_gather_enqueue(cl_command_queue q, cl_kernel k, int32_t n, int32_t grid, int32_t p, cl_mem pmap,
+                                     cl_mem x_id, cl_mem y_id, cl_mem roi, cl_mem out, int32_t ldo)
+{
+    if (!q || !k || !pmap || !x_id || !y_id || !roi || !out)
+        return ckp__fail(CKP_E_INVALID_ARG, "patch gather: NULL OpenCL object");
+    if (n <= 0 || grid < 2 || grid % 2 != 0 || p <= 0 || (int64_t)4 * p > ldo)
+        return ckp__fail(CKP_E_INVALID_ARG, "patch gather: bad shape (n %d, grid %d, p %d, ldo %d)", n, grid, p, ldo);
+    if ((int64_t)(grid + 1) * (grid + 1) * p > INT_MAX || (int64_t)n * ldo > INT_MAX)
+        return ckp__fail(CKP_E_LIMIT, "patch gather: tensor too large for 32-bit indexing");
+    const cl_int N = n, G = grid, P = p, LDO = ldo;
+    const karg args[] = {KARG(pmap), KARG(x_id), KARG(y_id), KARG(roi), KARG(out),
+                         KARG(N),    KARG(G),    KARG(P),    KARG(LDO)};
+    ckp_status st = set_args(k, "ckp_patch_gather", args, sizeof args / sizeof args[0]);
+    if (st != CKP_OK) return st;
+    const size_t gsz[2] = {(size_t)n, 4}, lsz[2] = {1, 1};
+    return launch(q, k, "ckp_patch_gather", 2, gsz, lsz);
+}
+
+ckp_status ckp__transpose_enqueue(cl_command_queue q, cl_kernel k, int32_t rows, int32_t cols, cl_mem in, cl_mem out)
+{
+    if (!q || !k || !in || !out) return ckp__fail(CKP_E_INVALID_ARG, "transpose: NULL OpenCL object");
+    if (rows <= 0 || cols <= 0) return ckp__fail(CKP_E_INVALID_ARG, "transpose: bad shape %dx%d", rows, cols);
+    if ((int64_t)rows * cols > INT_MAX) return ckp__fail(CKP_E_LIMIT, "transpose: %dx%d too large", rows, cols);
+    const cl_int R = rows, C = cols;
+    const karg args[] = {KARG(in), KARG(out), KARG(R), KARG(C)};
+    ckp_status st = set_args(k, "ckp_transpose", args, sizeof args / sizeof args[0]);
+    if (st != CKP_OK) return st;
+    const size_t gsz[2] = {(size_t)cols, ((size_t)rows + 15) / 16}, lsz[2] = {1, 1};
+    return launch(q, k, "ckp_transpose", 2, gsz, lsz);
+}
+
+/* 1-D launch over n points with a small explicit local size. */
+static ckp_status launch_points(cl_command_queue q, cl_kernel k, const char *name, int32_t n)
+{
+    size_t wg = 0;
+    ckp_status st = max_wg(q, k, name, &wg);
+    if (st != CKP_OK) return st;
+    size_t lx = 16;
+    if (wg > 0 && lx > wg) lx = wg;
+    const size_t gsz = ((size_t)n + lx - 1) / lx * lx;
+    return launch(q, k, name, 1, &gsz, &lx);
+}
+
+ckp_status ckp__init_decode_enqueue(cl_command_queue q, cl_kernel k, int32_t n, int32_t b, cl_mem logits,
+                                    cl_mem roi_logits, cl_mem x_logits, cl_mem y_logits, cl_mem x_id, cl_mem y_id,
+                                    cl_mem roi)
+{
+    if (!q || !k || !logits || !roi_logits || !x_logits || !y_logits || !x_id || !y_id || !roi)
+        return ckp__fail(CKP_E_INVALID_ARG, "init decode: NULL OpenCL object");
+    if (n <= 0 || b < 1 || b > 30) return ckp__fail(CKP_E_INVALID_ARG, "init decode: bad shape (n %d, b %d)", n, b);
+    if ((int64_t)n * (1 + 2 * b) > INT_MAX) return ckp__fail(CKP_E_LIMIT, "init decode: n %d too large", n);
+    const cl_int N = n, B = b;
+    const karg args[] = {KARG(logits), KARG(roi_logits), KARG(x_logits), KARG(y_logits), KARG(x_id),
+                         KARG(y_id),   KARG(roi),        KARG(N),        KARG(B)};
+    ckp_status st = set_args(k, "ckp_init_decode", args, sizeof args / sizeof args[0]);
+    if (st != CKP_OK) return st;
+    return launch_points(q, k, "ckp_init_decode", n);
+}
+
+ckp_status ckp__bit_update_enqueue(cl_command_queue q, cl_kernel k, int32_t n, int32_t level, cl_mem logits,
+                                   cl_mem x_logits, cl_mem y_logits, cl_mem x_id, cl_mem y_id)
+{
+    if (!q || !k || !logits || !x_logits || !y_logits || !x_id || !y_id)
+        return ckp__fail(CKP_E_INVALID_ARG, "bit update: NULL OpenCL object");
+    if (n <= 0 || level < 0) return ckp__fail(CKP_E_INVALID_ARG, "bit update: bad shape (n %d, level %d)", n, level);
+    if ((int64_t)n * (level + 1) > INT_MAX || (int64_t)n * 2 > INT_MAX)
+        return ckp__fail(CKP_E_LIMIT, "bit update: n %d, level %d too large", n, level);
+    const cl_int N = n, L = level;
+    const karg args[] = {KARG(logits), KARG(x_logits), KARG(y_logits), KARG(x_id), KARG(y_id), KARG(N), KARG(L)};
+    ckp_status st = set_args(k, "ckp_bit_update", args, sizeof args / sizeof args[0]);
+    if (st != CKP_OK) return st;
+    return launch_points(q, k, "ckp_bit_update", n);
+}

@@ -1,0 +1,185 @@
+/*
+ * map_ops.c — host side of kernels/maps.cl: weight packing for the transposed conv and the
+ * launches of the feature-map kernels.
+ */
+#include <limits.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "map_ops.h"
+
+ckp_status ckp__convt_pack_weights(const float *w_iokk, int32_t ci, int32_t co, float **packed, size_t *n_floats)
+{
+    if (packed) *packed = NULL;
+    if (n_floats) *n_floats = 0;
+    if (!w_iokk || !packed || !n_floats) return ckp__fail(CKP_E_INVALID_ARG, "convt pack: NULL argument");
+    if (ci <= 0 || co <= 0) return ckp__fail(CKP_E_INVALID_ARG, "convt pack: bad shape ci %d co %d", ci, co);
+    const int64_t nb = ((int64_t)co + CKP__CONVT_CO - 1) / CKP__CONVT_CO;
+    const int64_t total = nb * 9 * ci * CKP__CONVT_CO;
+    if (total > INT_MAX)
+        return ckp__fail(CKP_E_LIMIT, "convt pack: %lld packed floats exceed INT_MAX", (long long)total);
+    float *p = (float *)ckp__malloc((size_t)total * sizeof(float));
+    if (!p) return ckp__fail(CKP_E_NOMEM, "convt pack: %lld floats", (long long)total);
+    memset(p, 0, (size_t)total * sizeof(float));
+    for (int32_t i = 0; i < ci; ++i)
+        for (int32_t o = 0; o < co; ++o) {
+            const int32_t b = o / CKP__CONVT_CO, j = o % CKP__CONVT_CO;
+            for (int ky = 0; ky < 3; ++ky)
+                for (int kx = 0; kx < 3; ++kx) {
+                    const size_t src = (((size_t)i * co + o) * 3 + ky) * 3 + kx;
+                    const size_t dst = ((((size_t)b * 3 + ky) * ci + i) * 3 + kx) * CKP__CONVT_CO + j;
+                    p[dst] = w_iokk[src];
+                }
+        }
+    *packed = p;
+    *n_floats = (size_t)total;
+    return CKP_OK;
+}
+
+/* Sets mems[0..nm) then ints[0..ni) then (if fl) one float as the arguments of k. */
+static ckp_status set_args(cl_kernel k, const char *name, const cl_mem *mems, size_t nm, const cl_int *ints, size_t ni,
+                           const cl_float *fl)
+{
+    cl_int err = CL_SUCCESS;
+    cl_uint a = 0;
+    for (size_t i = 0; i < nm && err == CL_SUCCESS; ++i, ++a)
+        err = clSetKernelArg(k, a, sizeof(cl_mem), &mems[i]);
+    for (size_t i = 0; i < ni && err == CL_SUCCESS; ++i, ++a)
+        err = clSetKernelArg(k, a, sizeof(cl_int), &ints[i]);
+    if (fl && err == CL_SUCCESS) err = clSetKernelArg(k, a, sizeof(cl_float), fl);
+    if (err != CL_SUCCESS) {
+        char what[96];
+        (void)snprintf(what, sizeof what, "clSetKernelArg(%s)", name);
+        return ckp__cl_fail(err, what);
+    }
+    return CKP_OK;
+}
+
+/* Enqueues k over items[0] x items[1] x items[2] work-items, with an explicit small local size
+ * (up to `lx_max` along dim 0, 1 elsewhere, capped by the kernel's limit). */
+static ckp_status launch(cl_command_queue q, cl_kernel k, const char *name, cl_uint dims, const size_t items[3],
+                         size_t lx_max)
+{
+    char what[96];
+    size_t max_wg = 0;
+    cl_device_id dev = NULL;
+    cl_int err = clGetCommandQueueInfo(q, CL_QUEUE_DEVICE, sizeof dev, &dev, NULL);
+    if (err == CL_SUCCESS) err = clGetKernelWorkGroupInfo(k, dev, CL_KERNEL_WORK_GROUP_SIZE, sizeof max_wg, &max_wg, NULL);
+    if (err != CL_SUCCESS) {
+        (void)snprintf(what, sizeof what, "clGetKernelWorkGroupInfo(%s)", name);
+        return ckp__cl_fail(err, what);
+    }
+    size_t lx = items[0] < lx_max ? items[0] : lx_max;
+    if (max_wg > 0 && lx > max_wg) lx = max_wg;
+    if (lx == 0) lx = 1;
+    const size_t gsz[3] = {(items[0] + lx - 1) / lx * lx, items[1], items[2]};
+    const size_t lsz[3] = {lx, 1, 1};
+    err = clEnqueueNDRangeKernel(q, k, dims, NULL, gsz, lsz, 0, NULL, NULL);
+    if (err != CL_SUCCESS) {
+        (void)snprintf(what, sizeof what, "clEnqueueNDRangeKernel(%s)", name);
+        return ckp__cl_fail(err, what);
+    }
+    return CKP_OK;
+}
+
+/* a*b*c <= INT_MAX (all positive) */
+static int fits3(int64_t a, int64_t b, int64_t c)
+{
+    return a * b <= INT_MAX && a * b * c <= INT_MAX;
+}
+
+ckp_status ckp__convt_enqueue(cl_command_queue q, cl_kernel k, int32_t h, int32_t w, int32_t ci, int32_t co,
+                              cl_mem in, cl_mem w_packed, cl_mem bias, cl_mem out, ckp__conv_act act, float slope)
+{
+    if (!q || !k || !in || !w_packed || !out) return ckp__fail(CKP_E_INVALID_ARG, "convt: NULL OpenCL object");
+    if (h <= 0 || w <= 0 || ci <= 0 || co <= 0)
+        return ckp__fail(CKP_E_INVALID_ARG, "convt: bad shape in %dx%dx%d co %d", h, w, ci, co);
+    if (act != CKP__ACT_NONE && act != CKP__ACT_RELU && act != CKP__ACT_LEAKY)
+        return ckp__fail(CKP_E_INVALID_ARG, "convt: unknown activation %d", (int)act);
+    const int64_t nb = ((int64_t)co + CKP__CONVT_CO - 1) / CKP__CONVT_CO;
+    if (!fits3(h, w, ci) || !fits3(2 * (int64_t)h, 2 * (int64_t)w, co) || !fits3(nb * 9, ci, CKP__CONVT_CO))
+        return ckp__fail(CKP_E_LIMIT, "convt: tensor too large for 32-bit indexing");
+    const cl_int has_bias = bias != NULL;
+    const cl_float sl = act == CKP__ACT_NONE ? 1.0f : act == CKP__ACT_RELU ? 0.0f : slope;
+    const cl_mem mems[] = {in, w_packed, bias ? bias : in, out}; /* bias never read when has_bias == 0 */
+    const cl_int ints[] = {h, w, ci, co, has_bias};
+    ckp_status st = set_args(k, "ckp_convt3s2", mems, 4, ints, 5, &sl);
+    if (st != CKP_OK) return st;
+    const size_t items[3] = {((size_t)w + CKP__CONVT_PX - 1) / CKP__CONVT_PX, 2 * (size_t)h, (size_t)nb};
+    return launch(q, k, "ckp_convt3s2", 3, items, 4);
+}
+
+ckp_status ckp__maxpool3s2_enqueue(cl_command_queue q, cl_kernel k, int32_t h, int32_t w, int32_t c, cl_mem in,
+                                   cl_mem out)
+{
+    if (!q || !k || !in || !out) return ckp__fail(CKP_E_INVALID_ARG, "maxpool: NULL OpenCL object");
+    if (h <= 0 || w <= 0 || c <= 0) return ckp__fail(CKP_E_INVALID_ARG, "maxpool: bad shape %dx%dx%d", h, w, c);
+    if (!fits3(h, w, c)) return ckp__fail(CKP_E_LIMIT, "maxpool: tensor too large for 32-bit indexing");
+    const cl_int oh = (h + 2 - 3) / 2 + 1, ow = (w + 2 - 3) / 2 + 1;
+    const cl_mem mems[] = {in, out};
+    const cl_int ints[] = {h, w, c, oh, ow};
+    ckp_status st = set_args(k, "ckp_maxpool3s2", mems, 2, ints, 5, NULL);
+    if (st != CKP_OK) return st;
+    const size_t items[3] = {(size_t)ow, (size_t)oh, 1};
+    return launch(q, k, "ckp_maxpool3s2", 2, items, 8);
+}
+
+ckp_status ckp__add_upsample_enqueue(cl_command_queue q, cl_kernel k, int32_t h, int32_t w, int32_t c, int32_t shift,
+                                     cl_mem base, cl_mem src, cl_mem out, int32_t relu)
+{
+    if (!q || !k || !base || !src || !out) return ckp__fail(CKP_E_INVALID_ARG, "add_upsample: NULL OpenCL object");
+    if (h <= 0 || w <= 0 || c <= 0 || shift < 0 || shift > 15)
+        return ckp__fail(CKP_E_INVALID_ARG, "add_upsample: bad shape %dx%dx%d shift %d", h, w, c, shift);
+    if ((h & ((1 << shift) - 1)) != 0 || (w & ((1 << shift) - 1)) != 0)
+        return ckp__fail(CKP_E_INVALID_ARG, "add_upsample: %dx%d is not a multiple of 2^%d", h, w, shift);
+    if (!fits3(h, w, c)) return ckp__fail(CKP_E_LIMIT, "add_upsample: tensor too large for 32-bit indexing");
+    const cl_mem mems[] = {base, src, out};
+    const cl_int ints[] = {h, w, c, shift, relu != 0};
+    ckp_status st = set_args(k, "ckp_add_upsample", mems, 3, ints, 5, NULL);
+    if (st != CKP_OK) return st;
+    const size_t items[3] = {((size_t)w + 3) / 4, (size_t)h, 1}; /* CKP_MAPS_PX = 4 pixels per item */
+    return launch(q, k, "ckp_add_upsample", 2, items, 8);
+}
+
+ckp_status ckp__upsample_bilinear_concat_enqueue(cl_command_queue q, cl_kernel k, int32_t h, int32_t w, int32_t ca,
+                                                 int32_t cb, cl_mem a, cl_mem b, cl_mem out)
+{
+    if (!q || !k || !a || (!b && cb != 0) || !out)
+        return ckp__fail(CKP_E_INVALID_ARG, "upsample_bilinear_concat: NULL OpenCL object");
+    if (h <= 0 || w <= 0 || ca <= 0 || cb < 0)
+        return ckp__fail(CKP_E_INVALID_ARG, "upsample_bilinear_concat: bad shape %dx%d ca %d cb %d", h, w, ca, cb);
+    if (!fits3(2 * (int64_t)h, 2 * (int64_t)w, (int64_t)ca + cb))
+        return ckp__fail(CKP_E_LIMIT, "upsample_bilinear_concat: tensor too large for 32-bit indexing");
+    const cl_mem mems[] = {a, b ? b : a, out}; /* b never read when cb == 0 */
+    const cl_int ints[] = {h, w, ca, cb};
+    ckp_status st = set_args(k, "ckp_upsample_bilinear_concat", mems, 3, ints, 4, NULL);
+    if (st != CKP_OK) return st;
+    const size_t items[3] = {2 * (size_t)w, 2 * (size_t)h, 1};
+    return launch(q, k, "ckp_upsample_bilinear_concat", 2, items, 8);
+}
+
+static ckp_status reorder(cl_command_queue q, cl_kernel k, const char *name, int32_t c, int32_t h, int32_t w,
+                          cl_mem in, cl_mem out)
+{
+    if (!q || !k || !in || !out) return ckp__fail(CKP_E_INVALID_ARG, "%s: NULL OpenCL object", name);
+    if (c <= 0 || h <= 0 || w <= 0) return ckp__fail(CKP_E_INVALID_ARG, "%s: bad shape %dx%dx%d", name, c, h, w);
+    if (!fits3(c, h, w)) return ckp__fail(CKP_E_LIMIT, "%s: tensor too large for 32-bit indexing", name);
+    const cl_mem mems[] = {in, out};
+    const cl_int ints[] = {c, h, w};
+    ckp_status st = set_args(k, name, mems, 2, ints, 3, NULL);
+    if (st != CKP_OK) return st;
+    const size_t items[3] = {((size_t)w + 15) / 16, (size_t)h, 1};
+    return launch(q, k, name, 2, items, 4);
+}
+
+ckp_status ckp__chw_to_hwc_enqueue(cl_command_queue q, cl_kernel k, int32_t c, int32_t h, int32_t w, cl_mem in,
+                                   cl_mem out)
+{
+    return reorder(q, k, "ckp_chw_to_hwc", c, h, w, in, out);
+}
+
+ckp_status ckp__hwc_to_chw_enqueue(cl_command_queue q, cl_kernel k, int32_t c, int32_t h, int32_t w, cl_mem in,
+                                   cl_mem out)
+{
+    return reorder(q, k, "ckp_hwc_to_chw", c, h, w, in, out);
+}

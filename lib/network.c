@@ -1,0 +1,559 @@
+/*
+ * network.c — builds the execution plan of the CheckerPose network (both backbones) from a
+ * validated weight file: the layer sequence of official-network.md §2, with every weight
+ * packed for its kernel and uploaded once. The plan is immutable and shared by sessions.
+ *
+ * Layouts: conv maps NHWC, graph tensors point-major [N][C] (see the kernel banners).
+ */
+#include <stdio.h>
+#include <string.h>
+
+#include "graph_ops.h"
+#include "map_ops.h"
+#include "network.h"
+
+const char *const ckp__op_kernel_names[CKP__OP_COUNT] = {
+    "ckp_conv2d_nhwc", "ckp_convt3s2", "ckp_maxpool3s2", "ckp_add_upsample", "ckp_upsample_bilinear_concat",
+    "ckp_chw_to_hwc", "ckp_hwc_to_chw", "ckp_linear_pm", "ckp_edgeconv_max", "ckp_patch_gather",
+    "ckp_transpose", "ckp_init_decode", "ckp_bit_update", "ckp_copy_cols"};
+
+const char *const ckp__op_group_names[CKP__G_COUNT] = {"backbone", "init head", "decoder 0", "decoder 1",
+                                                       "decoder 2", "refine 0", "refine 1", "refine 2",
+                                                       "seg head"};
+
+typedef struct builder {
+    ckp_context *ctx;
+    const ckp_weights *w;
+    const ckp_model_config *cfg;
+    ckp__plan *p;
+    int group;
+    ckp_status st;
+} builder;
+
+/* ---- plan storage ---------------------------------------------------------------------------- */
+static int new_buf(builder *b, size_t floats)
+{
+    ckp__plan *p = b->p;
+    if (b->st != CKP_OK) return -1;
+    if (p->n_bufs == p->cap_bufs) {
+        int32_t nc = p->cap_bufs ? p->cap_bufs * 2 : 256;
+        size_t *nb = (size_t *)ckp__calloc((size_t)nc, sizeof *nb);
+        if (!nb) {
+            b->st = ckp__fail(CKP_E_NOMEM, "plan: out of memory");
+            return -1;
+        }
+        if (p->n_bufs) memcpy(nb, p->buf_bytes, (size_t)p->n_bufs * sizeof *nb);
+        ckp__free(p->buf_bytes);
+        p->buf_bytes = nb;
+        p->cap_bufs = nc;
+    }
+    p->buf_bytes[p->n_bufs] = floats * sizeof(float);
+    p->activation_bytes += floats * sizeof(float);
+    return p->n_bufs++;
+}
+
+static ckp__op *new_op(builder *b, int kind)
+{
+    ckp__plan *p = b->p;
+    if (b->st != CKP_OK) return NULL;
+    if (p->n_ops == p->cap_ops) {
+        int32_t nc = p->cap_ops ? p->cap_ops * 2 : 512;
+        ckp__op *no = (ckp__op *)ckp__calloc((size_t)nc, sizeof *no);
+        if (!no) {
+            b->st = ckp__fail(CKP_E_NOMEM, "plan: out of memory");
+            return NULL;
+        }
+        if (p->n_ops) memcpy(no, p->ops, (size_t)p->n_ops * sizeof *no);
+        ckp__free(p->ops);
+        p->ops = no;
+        p->cap_ops = nc;
+    }
+    ckp__op *o = &p->ops[p->n_ops++];
+    memset(o, 0, sizeof *o);
+    o->kind = (uint8_t)kind;
+    o->group = (uint8_t)b->group;
+    o->in = o->in2 = o->out = o->res = -1;
+    return o;
+}
+
+static const float *tensor(builder *b, const char *name, int32_t ndim, uint64_t *dims)
+{
+    if (b->st != CKP_OK) return NULL;
+    int32_t i = ckp_weights_find(b->w, name);
+    ckp_tensor_info t;
+    if (i < 0 || ckp_weights_tensor(b->w, i, &t) != CKP_OK || t.ndim != ndim) {
+        b->st = ckp__fail(CKP_E_INTERNAL, "plan: tensor '%s' missing after validation", name);
+        return NULL;
+    }
+    for (int32_t d = 0; d < ndim; ++d) dims[d] = t.dims[d];
+    return (const float *)ckp_weights_tensor_data(b->w, i);
+}
+
+static cl_mem upload(builder *b, const void *data, size_t bytes, const char *what)
+{
+    if (b->st != CKP_OK) return NULL;
+    if (bytes > b->ctx->max_alloc) {
+        b->st = ckp__fail(CKP_E_CL_RESOURCES, "'%s' needs %.1f MiB, device max allocation is %.1f MiB", what,
+                          (double)bytes / 1048576.0, (double)b->ctx->max_alloc / 1048576.0);
+        return NULL;
+    }
+    cl_int err;
+    cl_mem m = clCreateBuffer(b->ctx->cl, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, bytes, (void *)data, &err);
+    if (err != CL_SUCCESS) {
+        b->st = ckp__cl_fail(err, "clCreateBuffer");
+        ckp__error_prefix("uploading '%s'", what);
+        return NULL;
+    }
+    b->p->weight_bytes += bytes;
+    return m;
+}
+
+/* Attaches a weight/bias pair to an op: `packed` (ckp__malloc'ed, freed here) and the bias tensor. */
+static void attach(builder *b, ckp__op *o, float *packed, size_t n_floats, const char *layer, int32_t nbias)
+{
+    char nm[80];
+    if (!o || b->st != CKP_OK) {
+        ckp__free(packed);
+        return;
+    }
+    snprintf(nm, sizeof nm, "%s.weight", layer);
+    o->w = upload(b, packed, n_floats * sizeof(float), nm);
+    ckp__free(packed);
+    if (nbias > 0) {
+        uint64_t bd[1];
+        snprintf(nm, sizeof nm, "%s.bias", layer);
+        const float *bias = tensor(b, nm, 1, bd);
+        if (bias && bd[0] != (uint64_t)nbias) b->st = ckp__fail(CKP_E_INTERNAL, "plan: '%s' has %llu entries", nm, (unsigned long long)bd[0]);
+        if (bias) o->b = upload(b, bias, (size_t)nbias * sizeof(float), nm);
+    }
+}
+
+/* ---- layer builders ------------------------------------------------------------------------------ */
+typedef struct map {
+    int id;
+    int32_t h, w, c;
+} map;
+
+/* conv with folded BN: k from the weight shape; pad = k/2 except the 2x2 patch conv (pad 1, +1 output). */
+static map conv(builder *b, const char *layer, map in, int32_t stride, ckp__conv_act act, int res_id)
+{
+    char nm[80];
+    uint64_t d[4];
+    map out = {-1, 0, 0, 0};
+    snprintf(nm, sizeof nm, "%s.weight", layer);
+    const float *w = tensor(b, nm, 4, d);
+    if (!w) return out;
+    if (d[1] != (uint64_t)in.c) {
+        b->st = ckp__fail(CKP_E_INTERNAL, "plan: '%s' expects %llu input channels, map has %d", nm, (unsigned long long)d[1], in.c);
+        return out;
+    }
+    ckp__op *o = new_op(b, CKP__OP_CONV);
+    if (!o) return out;
+    ckp__conv_desc *c = &o->conv;
+    c->h = in.h, c->w = in.w, c->ci = in.c, c->co = (int32_t)d[0], c->kh = (int32_t)d[2], c->kw = (int32_t)d[3];
+    c->stride = stride;
+    if (c->kh == 2) {
+        c->pad_top = c->pad_left = 1;
+        c->oh = in.h + 1, c->ow = in.w + 1;
+    } else {
+        c->pad_top = c->pad_left = c->kh / 2;
+        c->oh = ckp__conv_out_size(in.h, c->kh, stride, c->kh / 2);
+        c->ow = ckp__conv_out_size(in.w, c->kw, stride, c->kw / 2);
+    }
+    c->act = act;
+    c->slope = 0.f;
+    o->in = in.id;
+    o->res = res_id;
+    float *packed = NULL;
+    size_t n = 0;
+    ckp_status st = ckp__conv_pack_weights(w, c->co, c->ci, c->kh, c->kw, &packed, &n);
+    if (st != CKP_OK) {
+        b->st = st;
+        return out;
+    }
+    attach(b, o, packed, n, layer, c->co);
+    out.h = c->oh, out.w = c->ow, out.c = c->co;
+    out.id = new_buf(b, (size_t)out.h * out.w * out.c);
+    o->out = out.id;
+    return out;
+}
+
+static map add_up(builder *b, map base, map src, int shift, int relu, int out_id)
+{
+    ckp__op *o = new_op(b, CKP__OP_ADDUP);
+    map out = base;
+    if (!o) return out;
+    o->in = base.id, o->in2 = src.id;
+    o->d[0] = base.h, o->d[1] = base.w, o->d[2] = base.c, o->d[3] = shift, o->d[4] = relu;
+    out.id = out_id >= 0 ? out_id : new_buf(b, (size_t)base.h * base.w * base.c);
+    o->out = out.id;
+    return out;
+}
+
+/* Point-major linear layer: x [N][ci] (row stride ldx) -> new [N][co]; weights [co][ci] from `layer` or given. */
+static int linear_w(builder *b, const float *wt, int32_t co, int32_t ci, const char *layer, int has_bias, int in_id,
+                    int32_t ldx, int32_t n, ckp__conv_act act, float slope)
+{
+    ckp__op *o = new_op(b, CKP__OP_LINEAR);
+    if (!o) return -1;
+    o->in = in_id;
+    o->d[0] = n, o->d[1] = ci, o->d[2] = co, o->d[3] = ldx;
+    o->act = act;
+    o->slope = slope;
+    float *packed = NULL;
+    size_t nf = 0;
+    ckp_status st = ckp__linear_pack_weights(wt, co, ci, &packed, &nf);
+    if (st != CKP_OK) {
+        b->st = st;
+        return -1;
+    }
+    attach(b, o, packed, nf, layer, has_bias ? co : 0);
+    o->out = new_buf(b, (size_t)n * co);
+    return o->out;
+}
+
+static int linear(builder *b, const char *layer, int in_id, int32_t ldx, int32_t n, ckp__conv_act act, float slope,
+                  int32_t *co_out)
+{
+    char nm[80];
+    uint64_t d[2];
+    snprintf(nm, sizeof nm, "%s.weight", layer);
+    const float *w = tensor(b, nm, 2, d);
+    if (!w) return -1;
+    *co_out = (int32_t)d[0];
+    return linear_w(b, w, (int32_t)d[0], (int32_t)d[1], layer, 1, in_id, ldx, n, act, slope);
+}
+
+/* EdgeConv on the static graph: g [N][c] -> new [N][c'] (factorised: one linear to [N][2c'], gather-max). */
+static int edgeconv(builder *b, const char *layer, int g_id, int32_t n, int32_t c, int32_t *c_out)
+{
+    char nm[80];
+    uint64_t d[4];
+    snprintf(nm, sizeof nm, "%s.weight", layer);
+    const float *w = tensor(b, nm, 4, d);
+    if (!w) return -1;
+    const int32_t co = (int32_t)d[0];
+    if (d[1] != 2 * (uint64_t)c) {
+        b->st = ckp__fail(CKP_E_INTERNAL, "plan: '%s' input width mismatch", nm);
+        return -1;
+    }
+    float *split = NULL;
+    ckp_status st = ckp__edgeconv_split_weights(w, co, c, &split);
+    if (st != CKP_OK) {
+        b->st = st;
+        return -1;
+    }
+    int ab = linear_w(b, split, 2 * co, c, layer, 0, g_id, c, n, CKP__ACT_NONE, 0.f);
+    ckp__free(split);
+    ckp__op *o = new_op(b, CKP__OP_EDGE);
+    if (!o) return -1;
+    o->in = ab;
+    o->in2 = CKP__B_KNN;
+    o->d[0] = n, o->d[1] = co, o->d[2] = (int32_t)b->cfg->graph_k;
+    o->slope = b->cfg->edge_slope;
+    uint64_t bd[1];
+    snprintf(nm, sizeof nm, "%s.bias", layer);
+    const float *bias = tensor(b, nm, 1, bd);
+    if (bias) o->b = upload(b, bias, (size_t)co * sizeof(float), nm);
+    o->out = new_buf(b, (size_t)n * co);
+    *c_out = co;
+    return o->out;
+}
+
+/* ---- backbones ------------------------------------------------------------------------------------- */
+static map basic_block(builder *b, const char *pfx, map x, int32_t stride, int has_ds)
+{
+    char n1[80], n2[80], nd[80];
+    snprintf(n1, sizeof n1, "%s.conv1", pfx);
+    snprintf(n2, sizeof n2, "%s.conv2", pfx);
+    map t = conv(b, n1, x, stride, CKP__ACT_RELU, -1);
+    int res = x.id;
+    if (has_ds) {
+        snprintf(nd, sizeof nd, "%s.downsample.0", pfx);
+        res = conv(b, nd, x, stride, CKP__ACT_NONE, -1).id;
+    }
+    return conv(b, n2, t, 1, CKP__ACT_RELU, res);
+}
+
+static map bottleneck(builder *b, const char *pfx, map x, int has_ds)
+{
+    char n[80];
+    snprintf(n, sizeof n, "%s.conv1", pfx);
+    map t = conv(b, n, x, 1, CKP__ACT_RELU, -1);
+    snprintf(n, sizeof n, "%s.conv2", pfx);
+    t = conv(b, n, t, 1, CKP__ACT_RELU, -1);
+    int res = x.id;
+    if (has_ds) {
+        snprintf(n, sizeof n, "%s.downsample.0", pfx);
+        res = conv(b, n, x, 1, CKP__ACT_NONE, -1).id;
+    }
+    snprintf(n, sizeof n, "%s.conv3", pfx);
+    return conv(b, n, t, 1, CKP__ACT_RELU, res);
+}
+
+static void resnet34(builder *b, map x, map feats[5])
+{
+    static const int blocks[4] = {3, 4, 6, 3};
+    char pfx[80];
+    x = conv(b, "backbone.conv1", x, 2, CKP__ACT_RELU, -1);
+    ckp__op *o = new_op(b, CKP__OP_MAXPOOL);
+    if (!o) return;
+    o->in = x.id;
+    o->d[0] = x.h, o->d[1] = x.w, o->d[2] = x.c;
+    x.h = (x.h - 1) / 2 + 1, x.w = (x.w - 1) / 2 + 1;
+    x.id = new_buf(b, (size_t)x.h * x.w * x.c);
+    o->out = x.id;
+    for (int l = 0; l < 4; ++l) {
+        for (int k = 0; k < blocks[l]; ++k) {
+            snprintf(pfx, sizeof pfx, "backbone.layer%d.%d", l + 1, k);
+            x = basic_block(b, pfx, x, (k == 0 && l > 0) ? 2 : 1, k == 0 && l > 0);
+        }
+        feats[l + 1] = x;
+    }
+}
+
+static void hr_stage(builder *b, const char *stage, int n_modules, int nb, map *xs)
+{
+    char nm[80];
+    for (int m = 0; m < n_modules; ++m) {
+        for (int br = 0; br < nb; ++br)
+            for (int k = 0; k < 4; ++k) {
+                snprintf(nm, sizeof nm, "backbone.%s.%d.branches.%d.%d", stage, m, br, k);
+                xs[br] = basic_block(b, nm, xs[br], 1, 0);
+            }
+        map ys[4];
+        for (int i = 0; i < nb; ++i) {
+            map cur = {-1, 0, 0, 0};
+            int acc = -1;
+            for (int j = 0; j < nb; ++j) {
+                const int last = j == nb - 1;
+                map term;
+                int shift = 0;
+                if (j == i) {
+                    term = xs[j];
+                } else if (j > i) {
+                    snprintf(nm, sizeof nm, "backbone.%s.%d.fuse_layers.%d.%d.0", stage, m, i, j);
+                    term = conv(b, nm, xs[j], 1, CKP__ACT_NONE, -1);
+                    shift = j - i;
+                } else {
+                    term = xs[j];
+                    for (int k = 0; k < i - j; ++k) {
+                        snprintf(nm, sizeof nm, "backbone.%s.%d.fuse_layers.%d.%d.%d.0", stage, m, i, j, k);
+                        term = conv(b, nm, term, 2, k < i - j - 1 ? CKP__ACT_RELU : CKP__ACT_NONE, -1);
+                    }
+                }
+                if (j == 0) {
+                    cur = term; /* j = 0 never needs an upsample: i >= 0 = j */
+                    continue;
+                }
+                if (acc < 0) acc = new_buf(b, (size_t)xs[i].h * xs[i].w * xs[i].c);
+                cur = add_up(b, cur, term, shift, last, acc);
+            }
+            ys[i] = cur;
+        }
+        for (int i = 0; i < nb; ++i) xs[i] = ys[i];
+    }
+}
+
+static void hrnet_w18(builder *b, map x, map feats[5])
+{
+    static const int32_t planes[4] = {32, 64, 128, 256};
+    char nm[80];
+    x = conv(b, "backbone.conv1", x, 2, CKP__ACT_RELU, -1);
+    x = conv(b, "backbone.conv2", x, 2, CKP__ACT_RELU, -1);
+    for (int k = 0; k < 4; ++k) {
+        snprintf(nm, sizeof nm, "backbone.layer1.%d", k);
+        x = bottleneck(b, nm, x, k == 0);
+    }
+    map xs[4];
+    xs[0] = conv(b, "backbone.transition1.0.0", x, 1, CKP__ACT_RELU, -1);
+    xs[1] = conv(b, "backbone.transition1.1.0.0", x, 2, CKP__ACT_RELU, -1);
+    hr_stage(b, "stage2", 1, 2, xs);
+    xs[2] = conv(b, "backbone.transition2.2.0.0", xs[1], 2, CKP__ACT_RELU, -1);
+    hr_stage(b, "stage3", 4, 3, xs);
+    xs[3] = conv(b, "backbone.transition3.3.0.0", xs[2], 2, CKP__ACT_RELU, -1);
+    hr_stage(b, "stage4", 3, 4, xs);
+    for (int br = 0; br < 4; ++br) {
+        snprintf(nm, sizeof nm, "backbone.incre_modules.%d.0", br);
+        feats[br + 1] = bottleneck(b, nm, xs[br], 1);
+        (void)planes;
+    }
+}
+
+/* ---- the CheckerPose head, decoder and refinement ------------------------------------------------------ */
+static void head(builder *b, map feats[5])
+{
+    const ckp_model_config *c = b->cfg;
+    const int32_t N = (int32_t)c->n_keypoints, F = (int32_t)c->num_filters, P = F / 4;
+    const int32_t S = (int32_t)(c->code_bits - c->init_bits);
+    char nm[96];
+    map f4 = feats[4];
+    const int32_t D0 = f4.h * f4.w;
+
+    /* init net: conv1x1 -> [pixels][N] -> G0 [N][D0] -> EdgeConvs -> 7 logits per keypoint */
+    b->group = CKP__G_INIT;
+    map e = conv(b, "init_net.conv1x1", f4, 1, CKP__ACT_NONE, -1);
+    ckp__op *o = new_op(b, CKP__OP_TRANSPOSE);
+    if (!o) return;
+    o->in = e.id;
+    o->d[0] = D0, o->d[1] = N;
+    int g = o->out = new_buf(b, (size_t)N * D0);
+    int32_t gc = D0;
+    for (uint32_t l = 0; l < c->init_gnn_layers; ++l) {
+        snprintf(nm, sizeof nm, "init_net.pre_query_block.%u.conv.0", l);
+        g = edgeconv(b, nm, g, N, gc, &gc);
+    }
+    int32_t n7;
+    int lg = linear(b, "init_net.mlp", g, gc, N, CKP__ACT_NONE, 0.f, &n7);
+    o = new_op(b, CKP__OP_INITDEC);
+    if (!o) return;
+    o->in = lg;
+    o->d[0] = N, o->d[1] = (int32_t)c->init_bits;
+
+    /* decoder stage 0 */
+    b->group = CKP__G_DEC0;
+    o = new_op(b, CKP__OP_CONVT);
+    if (!o) return;
+    {
+        uint64_t d[4];
+        const float *w = tensor(b, "up_net.0.0.weight", 4, d);
+        if (!w) return;
+        float *packed = NULL;
+        size_t nf = 0;
+        ckp_status st = ckp__convt_pack_weights(w, (int32_t)d[0], (int32_t)d[1], &packed, &nf);
+        if (st != CKP_OK) {
+            b->st = st;
+            return;
+        }
+        o->in = f4.id;
+        o->d[0] = f4.h, o->d[1] = f4.w, o->d[2] = f4.c, o->d[3] = (int32_t)d[1];
+        o->act = CKP__ACT_RELU;
+        attach(b, o, packed, nf, "up_net.0.0", (int32_t)d[1]);
+    }
+    map dec = {new_buf(b, (size_t)4 * f4.h * f4.w * F), 2 * f4.h, 2 * f4.w, F};
+    o->out = dec.id;
+    dec = conv(b, "up_net.0.3", dec, 1, CKP__ACT_RELU, -1);
+    dec = conv(b, "up_net.0.6", dec, 1, CKP__ACT_RELU, -1);
+
+    for (int32_t s = 0; s < S; ++s) {
+        if (s > 0) {
+            b->group = CKP__G_DEC0 + (s < 3 ? s : 2);
+            map skip = feats[4 - s];
+            o = new_op(b, CKP__OP_BILINEAR);
+            if (!o) return;
+            o->in = dec.id, o->in2 = skip.id;
+            o->d[0] = dec.h, o->d[1] = dec.w, o->d[2] = dec.c, o->d[3] = skip.c;
+            map up = {new_buf(b, (size_t)4 * dec.h * dec.w * (dec.c + skip.c)), 2 * dec.h, 2 * dec.w, dec.c + skip.c};
+            o->out = up.id;
+            snprintf(nm, sizeof nm, "up_net.%d.1", s);
+            dec = conv(b, nm, up, 1, CKP__ACT_RELU, -1);
+            snprintf(nm, sizeof nm, "up_net.%d.4", s);
+            dec = conv(b, nm, dec, 1, CKP__ACT_RELU, -1);
+        }
+        /* refinement stage s on the grid dec.h */
+        b->group = CKP__G_REF0 + (s < 3 ? s : 2);
+        snprintf(nm, sizeof nm, "refine_net.%d.local_feat_ext_block.patch_generator", s);
+        map pm = conv(b, nm, dec, 1, CKP__ACT_NONE, -1);
+        const int32_t ldc = 4 * P + gc;
+        int cat = new_buf(b, (size_t)N * ldc);
+        o = new_op(b, CKP__OP_PATCH);
+        if (!o) return;
+        o->in = pm.id;
+        o->out = cat;
+        o->d[0] = N, o->d[1] = dec.h, o->d[2] = P, o->d[3] = ldc;
+        o = new_op(b, CKP__OP_COPYCOLS);
+        if (!o) return;
+        o->in = g;
+        o->out = cat;
+        o->d[0] = N, o->d[1] = gc, o->d[2] = ldc, o->d[3] = 4 * P;
+        int32_t w1, w2;
+        snprintf(nm, sizeof nm, "refine_net.%d.pre_graph_module.0", s);
+        g = linear(b, nm, cat, ldc, N, CKP__ACT_LEAKY, c->mlp_slope, &w1);
+        snprintf(nm, sizeof nm, "refine_net.%d.pre_graph_module.2", s);
+        g = linear(b, nm, g, w1, N, CKP__ACT_LEAKY, c->mlp_slope, &gc);
+        for (uint32_t l = 0; l < c->refine_gnn_layers; ++l) {
+            snprintf(nm, sizeof nm, "refine_net.%d.pre_query_block.%u.conv.0", s, l);
+            g = edgeconv(b, nm, g, N, gc, &gc);
+        }
+        snprintf(nm, sizeof nm, "refine_net.%d.query_block.mlps.0", s);
+        int q = linear(b, nm, g, gc, N, CKP__ACT_LEAKY, c->mlp_slope, &w1);
+        snprintf(nm, sizeof nm, "refine_net.%d.query_block.mlps.2", s);
+        q = linear(b, nm, q, w1, N, CKP__ACT_LEAKY, c->mlp_slope, &w2);
+        snprintf(nm, sizeof nm, "refine_net.%d.query_block.mlps.4", s);
+        q = linear(b, nm, q, w2, N, CKP__ACT_NONE, 0.f, &w1);
+        o = new_op(b, CKP__OP_BITUPD);
+        if (!o) return;
+        o->in = q;
+        o->d[0] = N, o->d[1] = (int32_t)c->init_bits + s;
+    }
+    b->group = CKP__G_SEG;
+    map seg = conv(b, "seg_block", dec, 1, CKP__ACT_NONE, -1);
+    o = new_op(b, CKP__OP_HWC2CHW);
+    if (!o) return;
+    o->in = seg.id;
+    o->out = CKP__B_SEG;
+    o->d[0] = seg.c, o->d[1] = seg.h, o->d[2] = seg.w;
+}
+
+ckp_status ckp__plan_build(ckp_context *ctx, const ckp_weights *w, ckp__plan **out)
+{
+    *out = NULL;
+    ckp_model_config cfg;
+    ckp_status st = ckp_weights_config(w, &cfg);
+    if (st != CKP_OK) return st;
+    ckp__plan *p = (ckp__plan *)ckp__calloc(1, sizeof *p);
+    if (!p) return ckp__fail(CKP_E_NOMEM, "plan: out of memory");
+    builder b = {ctx, w, &cfg, p, CKP__G_BACKBONE, CKP_OK};
+    const int32_t S = (int32_t)cfg.input_size, N = (int32_t)cfg.n_keypoints, G = 1 << cfg.code_bits;
+    /* fixed ids: sizes of the outputs (input and knn are bound at run time) */
+    const size_t fixed[CKP__B_FIXED] = {(size_t)3 * S * S, (size_t)N, (size_t)cfg.code_bits * N,
+                                        (size_t)cfg.code_bits * N, (size_t)2 * G * G, (size_t)N, (size_t)N, (size_t)N, 0};
+    for (int i = 0; i < CKP__B_FIXED; ++i) new_buf(&b, fixed[i]);
+    p->activation_bytes -= fixed[CKP__B_INPUT] * sizeof(float);
+    map x = {-1, S, S, 3};
+    ckp__op *o = new_op(&b, CKP__OP_CHW2HWC);
+    if (o) {
+        o->in = CKP__B_INPUT;
+        o->d[0] = 3, o->d[1] = S, o->d[2] = S;
+        x.id = o->out = new_buf(&b, (size_t)3 * S * S);
+    }
+    map feats[5] = {{0}};
+    if (cfg.backbone == CKP_BACKBONE_HRNET_W18) hrnet_w18(&b, x, feats);
+    else resnet34(&b, x, feats);
+    if (b.st == CKP_OK && (feats[4].h * 32 != S || feats[4].c != (int32_t)ckp__backbone_channels(cfg.backbone, 4)))
+        b.st = ckp__fail(CKP_E_INTERNAL, "plan: backbone produced %dx%dx%d", feats[4].h, feats[4].w, feats[4].c);
+    if (b.st == CKP_OK) head(&b, feats);
+    /* k-NN tables, one buffer per object */
+    if (b.st == CKP_OK) {
+        p->n_objects = (int32_t)cfg.n_objects;
+        p->knn = (cl_mem *)ckp__calloc(cfg.n_objects, sizeof *p->knn);
+        if (!p->knn) b.st = ckp__fail(CKP_E_NOMEM, "plan: out of memory");
+        const int32_t ki = ckp_weights_find(w, "keypoints.knn");
+        const int32_t *knn = (const int32_t *)ckp_weights_tensor_data(w, ki);
+        const size_t per = (size_t)N * cfg.graph_k;
+        for (uint32_t i = 0; b.st == CKP_OK && i < cfg.n_objects; ++i)
+            p->knn[i] = upload(&b, knn + i * per, per * sizeof(int32_t), "keypoints.knn");
+    }
+    if (b.st != CKP_OK) {
+        ckp__plan_free(p);
+        return b.st;
+    }
+    *out = p;
+    return CKP_OK;
+}
+
+void ckp__plan_free(ckp__plan *p)
+{
+    if (!p) return;
+    for (int32_t i = 0; i < p->n_ops; ++i) {
+        if (p->ops[i].w) clReleaseMemObject(p->ops[i].w);
+        if (p->ops[i].b) clReleaseMemObject(p->ops[i].b);
+    }
+    if (p->knn)
+        for (int32_t i = 0; i < p->n_objects; ++i)
+            if (p->knn[i]) clReleaseMemObject(p->knn[i]);
+    ckp__free(p->knn);
+    ckp__free(p->ops);
+    ckp__free(p->buf_bytes);
+    ckp__free(p);
+}
