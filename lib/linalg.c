@@ -26,19 +26,21 @@ int ckp__sym_eig(double *a, int n, double *evals, double *evecs)
     for (int i = 0; i < n; ++i)
         for (int j = 0; j < n; ++j) evecs[i * n + j] = (i == j) ? 1.0 : 0.0;
 
+    /* Off-diagonal elements at or below tol no longer matter: the eigenvectors they would
+     * rotate are then accurate to tol/gap, i.e. to working precision relative to ||A||. */
+    double fro = 0.0;
+    for (int i = 0; i < n * n; ++i) fro += a[i] * a[i];
+    const double tol = 1e-18 * sqrt(fro);
     int converged = 0;
     for (int sweep = 0; sweep < 64 && !converged; ++sweep) {
-        double off = 0.0;
-        for (int p = 0; p < n; ++p)
-            for (int q = p + 1; q < n; ++q) off += a[p * n + q] * a[p * n + q];
-        if (off == 0.0) {
-            converged = 1;
-            break;
-        }
+        converged = 1;
         for (int p = 0; p < n; ++p) {
             for (int q = p + 1; q < n; ++q) {
                 double apq = a[p * n + q];
-                if (apq == 0.0) continue;
+                if (fabs(apq) <= tol) {
+                    a[p * n + q] = a[q * n + p] = 0.0;
+                    continue;
+                }
                 double app = a[p * n + p], aqq = a[q * n + q];
                 /* After a few sweeps, drop elements that no longer change either diagonal entry
                  * in floating point: further rotations cannot improve the result. */
@@ -47,6 +49,7 @@ int ckp__sym_eig(double *a, int n, double *evals, double *evecs)
                     a[p * n + q] = a[q * n + p] = 0.0;
                     continue;
                 }
+                converged = 0;
                 /* Rotation angle: t = tan(phi) is the smaller root of t² + 2·theta·t − 1 = 0. */
                 double theta = (aqq - app) / (2.0 * apq);
                 double t;
@@ -76,15 +79,7 @@ int ckp__sym_eig(double *a, int n, double *evals, double *evecs)
             }
         }
     }
-    if (!converged) {
-        /* One more check: the last sweep may have zeroed everything. */
-        double off = 0.0, diag = 0.0;
-        for (int p = 0; p < n; ++p) {
-            diag += a[p * n + p] * a[p * n + p];
-            for (int q = p + 1; q < n; ++q) off += a[p * n + q] * a[p * n + q];
-        }
-        if (!(off <= 1e-28 * diag)) return -1;
-    }
+    if (!converged) return -1;
 
     for (int i = 0; i < n; ++i) evals[i] = a[i * n + i];
     /* Selection sort, ascending, moving eigenvector columns along. */
@@ -119,11 +114,15 @@ static double norm3(const double a[3]) { return sqrt(a[0] * a[0] + a[1] * a[1] +
 
 void ckp__svd3(const double a[9], double u[9], double s[3], double v[9])
 {
-    /* w holds the columns of A·V as they are orthogonalised: w[k][i] = (A·V)[i][k]. */
+    /* w holds the columns of A·V as they are orthogonalised: w[k][i] = (A·V)[i][k]. A is
+     * scaled by its largest entry first so that no square or product can overflow/underflow. */
+    double amax = 0.0;
+    for (int i = 0; i < 9; ++i) amax = fmax(amax, fabs(a[i]));
+    const double sc = (amax > 0.0 && isfinite(amax)) ? amax : 1.0;
     double w[3][3], vc[3][3];
     for (int k = 0; k < 3; ++k)
         for (int i = 0; i < 3; ++i) {
-            w[k][i] = a[i * 3 + k];
+            w[k][i] = a[i * 3 + k] / sc;
             vc[k][i] = (i == k) ? 1.0 : 0.0;
         }
     static const int pairs[3][2] = {{0, 1}, {0, 2}, {1, 2}};
@@ -171,7 +170,7 @@ void ckp__svd3(const double a[9], double u[9], double s[3], double v[9])
     int rank = 0;
     for (int k = 0; k < 3; ++k) {
         int o = ord[k];
-        s[k] = sig[o];
+        s[k] = sig[o] * sc;
         for (int i = 0; i < 3; ++i) v[i * 3 + k] = vc[o][i];
         if (sig[o] > 0.0 && sig[o] > sig[ord[0]] * 1e-150 && rank == k) {
             for (int i = 0; i < 3; ++i) uc[k][i] = w[o][i] / sig[o];
@@ -229,6 +228,41 @@ int ckp__cholesky_solve(double *a, int n, double *b)
     }
     for (int i = 0; i < n; ++i)
         if (!isfinite(b[i])) return -1;
+    return 0;
+}
+
+int ckp__spd_inverse(const double *a, int n, double *out)
+{
+    double l[N_MAX * N_MAX];
+    if (!a || !out || n < 1 || n > N_MAX) return -1;
+    for (int j = 0; j < n; ++j) {
+        double d = a[j * n + j];
+        for (int k = 0; k < j; ++k) d -= l[j * n + k] * l[j * n + k];
+        if (!(d > 0.0) || !isfinite(d)) return -1;
+        l[j * n + j] = sqrt(d);
+        for (int i = j + 1; i < n; ++i) {
+            double x = a[i * n + j];
+            for (int k = 0; k < j; ++k) x -= l[i * n + k] * l[j * n + k];
+            l[i * n + j] = x / l[j * n + j];
+        }
+    }
+    for (int col = 0; col < n; ++col) {
+        double y[N_MAX];
+        for (int i = 0; i < n; ++i) { /* L·y = e_col */
+            double x = (i == col) ? 1.0 : 0.0;
+            for (int k = 0; k < i; ++k) x -= l[i * n + k] * y[k];
+            y[i] = x / l[i * n + i];
+        }
+        for (int i = n - 1; i >= 0; --i) { /* Lᵀ·x = y */
+            double x = y[i];
+            for (int k = i + 1; k < n; ++k) x -= l[k * n + i] * y[k];
+            y[i] = x / l[i * n + i];
+        }
+        for (int i = 0; i < n; ++i) {
+            if (!isfinite(y[i])) return -1;
+            out[i * n + col] = y[i];
+        }
+    }
     return 0;
 }
 

@@ -37,6 +37,10 @@ void ckp__svd3(const double a[9], double u[9], double s[3], double v[9]);
  * finite. 1 <= n <= CKP__LINALG_MAX_N. */
 int ckp__cholesky_solve(double *a, int n, double *b);
 
+/* Inverse of a symmetric positive definite A (n×n, not modified) into out (n×n) with one
+ * Cholesky factorisation. Fails (-1) as ckp__cholesky_solve does. 1 <= n <= CKP__LINALG_MAX_N. */
+int ckp__spd_inverse(const double *a, int n, double *out);
+
 /* Least squares min ||A·x - b|| by Householder QR, A m×n row-major with m >= n (not modified),
  * b (m) not modified, x (n) written. Fails (-1) when A is numerically rank deficient: some
  * |R_kk| <= rcond · max_k |R_kk|, with rcond = 1e-12. 1 <= n <= m <= 2·CKP__LINALG_MAX_N. */

@@ -1,5 +1,8 @@
 # tests/ — CMocka unit tests (C), OpenCL tests on PoCL, and the weights_tool pytest suite.
 pkg_check_modules(CMOCKA REQUIRED IMPORTED_TARGET cmocka)
+if(NOT CKP_PYTHON AND EXISTS ${PROJECT_SOURCE_DIR}/.venv/bin/python)
+  set(CKP_PYTHON ${PROJECT_SOURCE_DIR}/.venv/bin/python)
+endif()
 
 set(CKP_POCL_CACHE_DIR "${CMAKE_BINARY_DIR}/pocl-cache" CACHE PATH "PoCL kernel cache used by the tests")
 set(CKP_TEST_ENV
@@ -21,6 +24,9 @@ endfunction()
 
 ckp_add_ctest(test_weights unit unit/test_weights.c)
 ckp_add_ctest(test_context opencl unit/test_context.c)
+ckp_add_ctest(test_threads opencl unit/test_threads.c)
+find_package(Threads REQUIRED)
+target_link_libraries(test_threads PRIVATE Threads::Threads)
 target_compile_definitions(test_context PRIVATE CKP_KERNEL_SOURCE_DIR="${PROJECT_SOURCE_DIR}/kernels")
 add_test(NAME test_context_noplatform COMMAND test_context noplatform)
 file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/empty_icd_dir)
@@ -42,9 +48,6 @@ set_tests_properties(package_consumer PROPERTIES LABELS integration ENVIRONMENT 
 # error, not a silent skip.
 option(CKP_PYTHON_TESTS "Run the weights_tool and Python<->C integration tests" ON)
 if(CKP_PYTHON_TESTS)
-  if(NOT CKP_PYTHON AND EXISTS ${PROJECT_SOURCE_DIR}/.venv/bin/python)
-    set(CKP_PYTHON ${PROJECT_SOURCE_DIR}/.venv/bin/python)
-  endif()
   if(NOT CKP_PYTHON)
     message(FATAL_ERROR "CKP_PYTHON_TESTS is ON but no Python was given: run the README set-up "
                         "(it creates .venv) or pass -DCKP_PYTHON=... or -DCKP_PYTHON_TESTS=OFF")
