@@ -19,14 +19,18 @@
 #include <time.h>
 
 #include "checkerpose/checkerpose.h"
+#include "cli_common.h"
 
-static int usage(void)
+int cli_usage(void)
 {
     fprintf(stderr,
             "usage: checkerpose inspect [--json] M.ckpw\n"
             "       checkerpose load [--platform-index P] [--device-index D] [--cpu|--gpu] M.ckpw\n"
             "       checkerpose predict --weights M.ckpw --input-tensor X.f32 [--obj-id N] --out DIR\n"
             "       checkerpose bench --weights M.ckpw [--runs N] [--obj-id N]\n"
+            "       checkerpose estimate --weights M.ckpw --image I.png --bbox x,y,w,h --K fx,fy,cx,cy [--obj-id N]\n"
+            "                            [--gt-R r0,...,r8 --gt-t x,y,z] [--json out.json] [--overlay out.png]\n"
+            "       checkerpose solve-pnp --in corr.json --K fx,fy,cx,cy [--json out.json]\n"
             "       checkerpose devices\n"
             "       checkerpose version\n");
     return 2;
@@ -154,11 +158,11 @@ static int cmd_inspect(int argc, char **argv)
     const char *path = NULL;
     for (int i = 0; i < argc; ++i) {
         if (strcmp(argv[i], "--json") == 0) json = 1;
-        else if (argv[i][0] == '-') return usage();
+        else if (argv[i][0] == '-') return cli_usage();
         else if (!path) path = argv[i];
-        else return usage();
+        else return cli_usage();
     }
-    if (!path) return usage();
+    if (!path) return cli_usage();
     ckp_weights *w = NULL;
     ckp_status st = ckp_weights_open_file(path, CKP_LOAD_CHECK_FINITE, &w);
     if (st != CKP_OK) return fail(st);
@@ -184,20 +188,20 @@ static int cmd_load(int argc, char **argv)
     const char *path = NULL;
     for (int i = 0; i < argc; ++i) {
         if (strcmp(argv[i], "--platform-index") == 0 && i + 1 < argc) {
-            if (!parse_int(argv[++i], &p.platform_index)) return usage();
+            if (!parse_int(argv[++i], &p.platform_index)) return cli_usage();
         } else if (strcmp(argv[i], "--device-index") == 0 && i + 1 < argc) {
-            if (!parse_int(argv[++i], &p.device_index)) return usage();
+            if (!parse_int(argv[++i], &p.device_index)) return cli_usage();
         } else if (strcmp(argv[i], "--cpu") == 0) {
             p.device_types = CKP_DEVICE_CPU;
         } else if (strcmp(argv[i], "--gpu") == 0) {
             p.device_types = CKP_DEVICE_GPU;
         } else if (argv[i][0] == '-' || path) {
-            return usage();
+            return cli_usage();
         } else {
             path = argv[i];
         }
     }
-    if (!path) return usage();
+    if (!path) return cli_usage();
     ckp_context *ctx = NULL;
     ckp_model *m = NULL;
     ckp_status st = ckp_context_create(&p, &ctx);
@@ -214,6 +218,17 @@ static int cmd_load(int argc, char **argv)
     printf("device      : %s\n", dev);
     printf("model       : %s, %u keypoints x %u object(s), %.1f MiB of weights on the device\n",
            ckp_backbone_name(c.backbone), c.n_keypoints, c.n_objects, (double)ckp_model_device_bytes(m) / 1048576.0);
+    int32_t knn_diff = -1;
+    st = ckp_model_knn_check(m, &knn_diff);
+    if (st != CKP_OK) {
+        int rc = fail(st);
+        ckp_model_free(m);
+        ckp_context_free(ctx);
+        return rc;
+    }
+    const long knn_rows = (long)c.n_objects * (long)c.n_keypoints;
+    printf("k-NN graph  : FLANN sets equal the stored torch top-k sets in %ld/%ld rows\n",
+           knn_rows - (long)knn_diff, knn_rows);
     ckp_model_free(m);
     ckp_context_free(ctx);
     return 0;
@@ -321,7 +336,7 @@ static int write_raw(const char *dir, const char *file, const void *p, size_t by
 static int cmd_predict(int argc, char **argv)
 {
     net_args a;
-    if (!parse_net_args(argc, argv, &a) || !a.input || !a.out_dir) return usage();
+    if (!parse_net_args(argc, argv, &a) || !a.input || !a.out_dir) return cli_usage();
     net_env e;
     int rc = net_open(&a, &e);
     if (rc) return rc;
@@ -375,7 +390,7 @@ static int cmp_double(const void *a, const void *b)
 static int cmd_bench(int argc, char **argv)
 {
     net_args a;
-    if (!parse_net_args(argc, argv, &a)) return usage();
+    if (!parse_net_args(argc, argv, &a)) return cli_usage();
     net_env e;
     int rc = net_open(&a, &e);
     if (rc) return rc;
@@ -452,15 +467,17 @@ static int cmd_devices(void)
 
 int main(int argc, char **argv)
 {
-    if (argc < 2) return usage();
+    if (argc < 2) return cli_usage();
     if (strcmp(argv[1], "inspect") == 0) return cmd_inspect(argc - 2, argv + 2);
     if (strcmp(argv[1], "load") == 0) return cmd_load(argc - 2, argv + 2);
     if (strcmp(argv[1], "devices") == 0) return cmd_devices();
     if (strcmp(argv[1], "predict") == 0) return cmd_predict(argc - 2, argv + 2);
     if (strcmp(argv[1], "bench") == 0) return cmd_bench(argc - 2, argv + 2);
+    if (strcmp(argv[1], "estimate") == 0) return cli_estimate(argc - 2, argv + 2);
+    if (strcmp(argv[1], "solve-pnp") == 0) return cli_solve_pnp(argc - 2, argv + 2);
     if (strcmp(argv[1], "version") == 0) {
         printf("checkerpose %s\n", ckp_version_string());
         return 0;
     }
-    return usage();
+    return cli_usage();
 }

@@ -10,16 +10,45 @@ set(CKP_LIB_SOURCES
   model.c
   network.c
   session.c
+  decode.c
+  estimate.c
   conv.c
   graph_ops.c
   map_ops.c
+  knn.c
 )
+# Images, PNG files (libpng) and the RoI crop.
+list(APPEND CKP_LIB_SOURCES image.c crop.c)
 # Geometry and metrics (pure C, no OpenCL).
 foreach(f linalg.c pnp.c metrics.c)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${f})
     list(APPEND CKP_LIB_SOURCES ${f})
   endif()
 endforeach()
+
+# FLANN for the k-NN cross-check at model load (lib/knn.c); OFF: the same exact float64
+# brute force, identical results. Debian: libflann-dev (its C library libflann.so).
+option(CKP_WITH_FLANN "Build the static k-NN graph with FLANN (else brute force)" ON)
+set(CKP_CONFIG_NEEDS_FLANN OFF)
+set(CKP_PC_FLANN_LIBS "")
+if(CKP_WITH_FLANN)
+  # Not Debian's flann CMake package: its flann::flann target drags in libflann_s.a
+  # (whole-archive, needs OpenMP) and lz4. The C shared library alone is what we use.
+  find_path(CKP_FLANN_INCLUDE_DIR flann/flann.h)
+  find_library(CKP_FLANN_LIBRARY NAMES flann)
+  if(NOT CKP_FLANN_INCLUDE_DIR OR NOT CKP_FLANN_LIBRARY)
+    message(FATAL_ERROR "CKP_WITH_FLANN is ON but FLANN was not found (install libflann-dev, "
+                        "or pass -DCKP_WITH_FLANN=OFF for the brute-force k-NN)")
+  endif()
+  set(CKP_FLANN_TARGET ${CKP_FLANN_LIBRARY}) # a full path: the exported static target names it
+  if(NOT BUILD_SHARED_LIBS)
+    set(CKP_CONFIG_NEEDS_FLANN ON)
+  endif()
+  set(CKP_PC_FLANN_LIBS "-lflann")
+  message(STATUS "checkerpose: k-NN graph with FLANN (${CKP_FLANN_TARGET})")
+else()
+  message(STATUS "checkerpose: k-NN graph by brute force (CKP_WITH_FLANN=OFF)")
+endif()
 
 configure_file(${PROJECT_SOURCE_DIR}/include/checkerpose/checkerpose_version.h.in
                ${PROJECT_BINARY_DIR}/include/checkerpose/checkerpose_version.h @ONLY)
@@ -39,6 +68,19 @@ if(BUILD_SHARED_LIBS)
 endif()
 target_compile_options(checkerpose PRIVATE $<$<COMPILE_LANGUAGE:C>:${CKP_C_WARN_FLAGS}>)
 target_link_libraries(checkerpose PUBLIC OpenCL::OpenCL PRIVATE m)
+# PNG loading (lib/image.c).
+find_package(PNG REQUIRED)
+target_link_libraries(checkerpose PRIVATE PNG::PNG)
+# FLANN (C API, exact linear index) recomputes the static k-NN graph at model load to
+# cross-check the stored table (lib/knn.c). PRIVATE: a static build's consumers get it through
+# find_dependency(flann) in checkerposeConfig.cmake and Libs.private in checkerpose.pc.
+if(CKP_WITH_FLANN)
+  target_compile_definitions(checkerpose PRIVATE CKP_WITH_FLANN)
+  target_link_libraries(checkerpose PRIVATE ${CKP_FLANN_TARGET})
+  if(CKP_FLANN_INCLUDE_DIR)
+    target_include_directories(checkerpose SYSTEM PRIVATE ${CKP_FLANN_INCLUDE_DIR})
+  endif()
+endif()
 set_target_properties(checkerpose PROPERTIES
   C_VISIBILITY_PRESET hidden
   VISIBILITY_INLINES_HIDDEN ON
@@ -55,12 +97,19 @@ install(FILES
   ${PROJECT_SOURCE_DIR}/include/checkerpose/checkerpose.h
   ${PROJECT_SOURCE_DIR}/include/checkerpose/checkerpose_cl.h
   ${PROJECT_SOURCE_DIR}/include/checkerpose/checkerpose_geometry.h
+  ${PROJECT_SOURCE_DIR}/include/checkerpose/checkerpose_image.h
+  ${PROJECT_SOURCE_DIR}/include/checkerpose/checkerpose_pose.h
   ${PROJECT_BINARY_DIR}/include/checkerpose/checkerpose_version.h
   DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/checkerpose)
 set(CKP_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/checkerpose)
 install(EXPORT checkerposeTargets NAMESPACE checkerpose:: DESTINATION ${CKP_CMAKE_DIR})
 export(EXPORT checkerposeTargets NAMESPACE checkerpose::
        FILE ${PROJECT_BINARY_DIR}/checkerposeTargets.cmake)
+if(BUILD_SHARED_LIBS)
+  set(CKP_IS_STATIC 0)
+else()
+  set(CKP_IS_STATIC 1)
+endif()
 configure_package_config_file(${CMAKE_CURRENT_SOURCE_DIR}/checkerposeConfig.cmake.in
   ${PROJECT_BINARY_DIR}/checkerposeConfig.cmake INSTALL_DESTINATION ${CKP_CMAKE_DIR})
 write_basic_package_version_file(${PROJECT_BINARY_DIR}/checkerposeConfigVersion.cmake

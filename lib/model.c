@@ -9,6 +9,7 @@
 #include <string.h>
 
 #include "ckp_cl.h"
+#include "knn.h"
 #include "network.h"
 
 struct ckp_model {
@@ -17,6 +18,7 @@ struct ckp_model {
     ckp__plan *plan;
     float *keypoints_mm; /* n_objects × N × 3 */
     int32_t *knn;        /* n_objects × N × k */
+    int32_t knn_rows_differing; /* rows whose recomputed k-NN set differs from the stored one */
 };
 
 void ckp_model_free(ckp_model *m)
@@ -40,6 +42,47 @@ static ckp_status copy_host_tensor(const ckp_weights *w, const char *name, void 
     return CKP_OK;
 }
 
+/* Recomputes each object's static k-NN graph from `keypoints.normalized` (lib/knn.c: FLANN or
+ * brute force, exact) and compares its per-row neighbour sets with the stored `keypoints.knn`.
+ * A difference is logged (WARN) and counted; the stored table is kept either way, because it
+ * reproduces torch.topk's tie order and EdgeConv's max only depends on the set. */
+static ckp_status check_knn(ckp_context *ctx, const ckp_weights *w, ckp_model *m)
+{
+    const int32_t n = (int32_t)m->cfg.n_keypoints, k = (int32_t)m->cfg.graph_k;
+    int32_t ti = ckp_weights_find(w, "keypoints.normalized");
+    ckp_tensor_info t;
+    if (ckp_weights_tensor(w, ti, &t) != CKP_OK ||
+        t.nbytes != (uint64_t)m->cfg.n_objects * (uint64_t)n * 3u * sizeof(float))
+        return ckp__fail(CKP_E_INTERNAL, "validated weights lack 'keypoints.normalized'");
+    float *pts = (float *)ckp__malloc((size_t)n * 3 * sizeof(float));
+    int32_t *graph = (int32_t *)ckp__malloc((size_t)n * (size_t)k * sizeof(int32_t));
+    ckp_status st = pts && graph ? CKP_OK : ckp__fail(CKP_E_NOMEM, "out of memory for the k-NN check");
+    const unsigned char *src = (const unsigned char *)ckp_weights_tensor_data(w, ti);
+    m->knn_rows_differing = 0;
+    for (uint32_t o = 0; st == CKP_OK && o < m->cfg.n_objects; ++o) {
+        memcpy(pts, src + (size_t)o * (size_t)n * 3 * sizeof(float), (size_t)n * 3 * sizeof(float));
+        st = ckp__knn_build(pts, n, k, graph);
+        if (st != CKP_OK) {
+            ckp__error_prefix("k-NN graph of object slot %u", o);
+            break;
+        }
+        int d = ckp__knn_same_sets(graph, m->knn + (size_t)o * (size_t)n * (size_t)k, n, k);
+        if (d < 0) {
+            st = ckp__fail(CKP_E_INTERNAL, "k-NN comparison failed");
+            break;
+        }
+        if (d > 0)
+            ckp__log(ctx, CKP_LOG_WARN,
+                     "model: object slot %u (obj_id %d): the %s k-NN graph differs from the stored "
+                     "keypoints.knn in %d of %d rows; keeping the stored table",
+                     o, o < CKP_MAX_OBJECTS ? m->cfg.obj_ids[o] : 0, ckp__knn_backend(), d, n);
+        m->knn_rows_differing += d;
+    }
+    ckp__free(pts);
+    ckp__free(graph);
+    return st;
+}
+
 ckp_status ckp_model_create(ckp_context *ctx, const ckp_weights *w, ckp_model **out)
 {
     if (out) *out = NULL;
@@ -51,6 +94,7 @@ ckp_status ckp_model_create(ckp_context *ctx, const ckp_weights *w, ckp_model **
     m->ctx = ctx;
     if (st == CKP_OK) st = copy_host_tensor(w, "keypoints.mm", (void **)&m->keypoints_mm);
     if (st == CKP_OK) st = copy_host_tensor(w, "keypoints.knn", (void **)&m->knn);
+    if (st == CKP_OK) st = check_knn(ctx, w, m);
     if (st == CKP_OK) st = ckp__plan_build(ctx, w, &m->plan);
     if (st != CKP_OK) {
         ckp_model_free(m);
@@ -108,4 +152,12 @@ const int32_t *ckp_model_knn(const ckp_model *m, int32_t obj_index)
 {
     if (!m || obj_index < 0 || (uint32_t)obj_index >= m->cfg.n_objects) return NULL;
     return m->knn + (size_t)obj_index * m->cfg.n_keypoints * m->cfg.graph_k;
+}
+
+ckp_status ckp_model_knn_check(const ckp_model *m, int32_t *n_rows_differing)
+{
+    if (n_rows_differing) *n_rows_differing = -1;
+    if (!m || !n_rows_differing) return ckp__fail(CKP_E_INVALID_ARG, "ckp_model_knn_check: NULL argument");
+    *n_rows_differing = m->knn_rows_differing;
+    return CKP_OK;
 }

@@ -250,3 +250,6 @@ ckp_status ckp_session_profile(ckp_session *s, const float *chw, int32_t obj_ind
     }
     return st;
 }
+
+const ckp_model *ckp__session_model(const ckp_session *s);
+const ckp_model *ckp__session_model(const ckp_session *s) { return s->model; }

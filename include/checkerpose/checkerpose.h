@@ -295,6 +295,14 @@ CKP_API const float *ckp_model_keypoints_mm(const ckp_model *m, int32_t obj_inde
 /* The static k-NN graph of object slot `obj_index`: n_keypoints × graph_k indices (self
  * included, nearest first); NULL if out of range. */
 CKP_API const int32_t *ckp_model_knn(const ckp_model *m, int32_t obj_index);
+/* The load-time cross-check of the static k-NN graph: ckp_model_create recomputes each
+ * object's graph from the stored normalised keypoints (exact search, k = graph_k, the point
+ * itself included; FLANN or, with CKP_WITH_FLANN=OFF, brute force) and compares it row by row,
+ * as neighbour sets, with the stored table (torch.topk, written by the converter). Writes to
+ * *n_rows_differing how many rows, summed over all objects, had a different set: 0 normally.
+ * A non-zero count was logged as a WARN at load; the stored table is used either way.
+ * Errors: CKP_E_INVALID_ARG (NULL argument; *n_rows_differing is then -1 if writable). */
+CKP_API ckp_status ckp_model_knn_check(const ckp_model *m, int32_t *n_rows_differing);
 
 
 /* ============================================================================================
@@ -346,10 +354,41 @@ typedef struct ckp_profile {
 } ckp_profile;
 CKP_API ckp_status ckp_session_profile(ckp_session *s, const float *chw, int32_t obj_index, ckp_profile *out);
 
+
+/* ============================================================================================
+ * Decoding: network outputs -> 2D keypoints (pure C, no OpenCL, reentrant)
+ * ============================================================================================ */
+#define CKP_MASK_NONE 0    /* keep every keypoint whose roi bit is set (official default) */
+#define CKP_MASK_VISIBLE 1 /* also require the visible-mask logit > 0 at the keypoint's final cell */
+#define CKP_MASK_FULL 2    /* also require the full-mask logit > 0 at the keypoint's final cell */
+
+typedef struct ckp_decode_params {
+    uint32_t struct_size; /* set by ckp_decode_params_init */
+    int32_t cell_centre;  /* 0 (default, official): a keypoint is the top-left corner of its
+                             cell, u = B_x + x_id·B_w/G; 1: the cell centre (+ half a cell) */
+    int32_t mask_filter;  /* CKP_MASK_* (default CKP_MASK_NONE) */
+} ckp_decode_params;
+CKP_API void ckp_decode_params_init(ckp_decode_params *p);
+
+/* Turns network outputs into 2D image points. `box_xywh` is the final crop box B = [x, y, w, h]
+ * in image pixels (the square actually cropped). Reads net->roi_logits, x_id, y_id, and
+ * seg_logits when a mask filter is on; x_logits/y_logits are checked for NaN when given.
+ * Writes uv[2i], uv[2i+1] (px) and valid[i] for i < n_keypoints; *n_valid counts valid ones.
+ * A keypoint is invalid when its roi logit is not > 0 or is NaN (P15), an id is out of
+ * [0, 2^code_bits), any of its logits is NaN, or the mask filter rejects it.
+ * Errors: CKP_E_INVALID_ARG (NULL, sizes, struct_size), CKP_E_BBOX (box not finite or w/h <= 0),
+ * CKP_E_NUMERIC (every roi logit is NaN). Outputs are zeroed on error. */
+CKP_API ckp_status ckp_decode_keypoints(const ckp_net_outputs *net, int32_t n_keypoints, int32_t code_bits,
+                                        const double box_xywh[4], const ckp_decode_params *p, double *uv,
+                                        uint8_t *valid, int32_t *n_valid);
+
 #ifdef __cplusplus
 }
 #endif
 
 #include "checkerpose/checkerpose_geometry.h"
+#include "checkerpose/checkerpose_image.h"
+#include "checkerpose/checkerpose_image.h"
+#include "checkerpose/checkerpose_pose.h"
 
 #endif /* CHECKERPOSE_H */

@@ -6,6 +6,7 @@
     make-keypoints   synthetic FPS keypoint pickle for tests                (checkpoint.py)
     golden           reference outputs of the PyTorch model                 (golden.py)
     compare          compare two golden directories                         (golden.py)
+    synth-bop        synthetic BOP dataset from the pybullet meshes         (synth.py)
 
 Exit status: 0 ok, 1 bad file or input (one line on stderr), 2 usage error. The modules of
 each subcommand are imported only when it runs, so `inspect` never imports torch.
@@ -29,6 +30,8 @@ _SUBCOMMANDS = {
     "golden": ("golden", "add_golden_args", "run_golden",
                "run the PyTorch reference model and store its outputs"),
     "compare": ("golden", "add_compare_args", "run_compare", "compare two golden output directories"),
+    "synth-bop": ("synth", "add_synth_bop_args", "run_synth_bop",
+                  "render a synthetic BOP dataset (duck 1, mug 2, lego 3) with the numpy rasteriser"),
 }
 
 

@@ -1,0 +1,53 @@
+/*
+ * checkerpose_pose.h — image + detection + camera -> 6-DoF pose (part of checkerpose.h).
+ *
+ * The whole CheckerPose pipeline of official-network.md §4: the official square RoI around
+ * the detection (ckp_crop_from_bbox), the byte-exact crop + resize (ckp_crop_resize), the
+ * model's normalisation (ckp_normalize_roi), the network (ckp_session_run_tensor), decoding
+ * (ckp_decode_keypoints) and RANSAC-EPnP (ckp_solve_pnp_ransac) with the model's 3D keypoints.
+ * Intrinsics are always explicit: there is no default camera.
+ */
+#ifndef CHECKERPOSE_POSE_H
+#define CHECKERPOSE_POSE_H
+
+#include "checkerpose/checkerpose.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef struct ckp_estimate_params {
+    uint32_t struct_size;     /* set by ckp_estimate_params_init */
+    int32_t truncate_bbox;    /* 1 (default): int()-truncate the detection first, as the official
+                                 detection reader does; 0: use it as given */
+    ckp_decode_params decode; /* default: official top-left rule, no mask filter */
+    ckp_ransac_params ransac; /* default: 150 iterations, 2 px, confidence 0.99, >= 6 points */
+} ckp_estimate_params;
+CKP_API void ckp_estimate_params_init(ckp_estimate_params *p);
+
+/* Result of one estimate. The caller may pass arrays for the per-keypoint outputs (n_keypoints
+ * entries each, NULL to skip). */
+typedef struct ckp_estimate_result {
+    ckp_pnp_result pnp;     /* pose (model -> camera, R row-major, t mm), counts, RMSE */
+    ckp_crop crop;          /* the square actually cropped */
+    int32_t n_keypoints;    /* N of the model */
+    int32_t n_valid;        /* keypoints kept by decoding (roi bit, optional mask) */
+    double *uv;             /* optional [N][2]: decoded 2D keypoints, px */
+    uint8_t *valid;         /* optional [N]: kept by decoding */
+    uint8_t *inliers;       /* optional [N]: RANSAC inliers */
+} ckp_estimate_result;
+
+/* Estimates the pose of object slot `obj_index` in `img` inside the detection `det`.
+ * On any error the pose and counts are zeroed (never a garbage pose) and the status says why:
+ * CKP_E_IMAGE/LIMIT (image view), CKP_E_BBOX (B1–B6), CKP_E_INTRINSICS (K1–K4),
+ * CKP_E_INVALID_ARG (NULL camera: K5; bad params; obj_index), CKP_E_PNP_TOO_FEW /
+ * CKP_E_PNP_DEGENERATE / CKP_E_PNP_NO_CONSENSUS / CKP_E_NUMERIC from the solver, CKP_E_CL*. */
+CKP_API ckp_status ckp_session_estimate_pose(ckp_session *s, const ckp_image_view *img, const ckp_bbox *det,
+                                             const ckp_camera *cam, int32_t obj_index,
+                                             const ckp_estimate_params *p, ckp_estimate_result *out);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* CHECKERPOSE_POSE_H */

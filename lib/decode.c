@@ -1,0 +1,72 @@
+/*
+ * decode.c — network outputs to 2D keypoints (official-network.md §4.3–4.4).
+ *
+ * u = B_x + x_id · B_w / G, v = B_y + y_id · B_h / G with G = 2^code_bits: the top-left corner
+ * of the cell, as the official code decodes (its training encoding is x_id = int((u − B_x) /
+ * (B_w / G)), so decoding is biased by half a cell; kept by default for parity).
+ */
+#include <math.h>
+#include <string.h>
+
+#include "ckp_internal.h"
+
+void ckp_decode_params_init(ckp_decode_params *p)
+{
+    if (!p) return;
+    memset(p, 0, sizeof *p);
+    p->struct_size = (uint32_t)sizeof *p;
+    p->mask_filter = CKP_MASK_NONE;
+}
+
+ckp_status ckp_decode_keypoints(const ckp_net_outputs *net, int32_t n, int32_t code_bits, const double box[4],
+                                const ckp_decode_params *p, double *uv, uint8_t *valid, int32_t *n_valid)
+{
+    ckp_decode_params defaults;
+    if (n_valid) *n_valid = 0;
+    if (uv && n > 0) memset(uv, 0, sizeof(double) * 2 * (size_t)n);
+    if (valid && n > 0) memset(valid, 0, (size_t)n);
+    if (!net || !box || !uv || !valid || !n_valid || !net->roi_logits || !net->x_id || !net->y_id)
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_decode_keypoints: NULL argument");
+    if (n < 1 || n > (1 << 20)) return ckp__fail(CKP_E_INVALID_ARG, "n_keypoints %d out of range", n);
+    if (code_bits < 1 || code_bits > 12) return ckp__fail(CKP_E_INVALID_ARG, "code_bits %d out of range", code_bits);
+    if (!p) {
+        ckp_decode_params_init(&defaults);
+        p = &defaults;
+    }
+    if (p->struct_size != sizeof *p) return ckp__fail(CKP_E_INVALID_ARG, "ckp_decode_params.struct_size is wrong");
+    if (p->mask_filter < CKP_MASK_NONE || p->mask_filter > CKP_MASK_FULL)
+        return ckp__fail(CKP_E_INVALID_ARG, "mask_filter %d is not a CKP_MASK_* value", p->mask_filter);
+    if (p->mask_filter != CKP_MASK_NONE && !net->seg_logits)
+        return ckp__fail(CKP_E_INVALID_ARG, "a mask filter needs seg_logits");
+    for (int i = 0; i < 4; ++i)
+        if (!isfinite(box[i])) return ckp__fail(CKP_E_BBOX, "crop box[%d] is not finite", i);
+    if (!(box[2] > 0) || !(box[3] > 0)) return ckp__fail(CKP_E_BBOX, "crop box width/height must be > 0");
+    const int32_t G = 1 << code_bits;
+    const double cw = box[2] / G, ch = box[3] / G, off = p->cell_centre ? 0.5 : 0.0;
+    const float *seg = p->mask_filter == CKP_MASK_FULL ? net->seg_logits + (size_t)G * G : net->seg_logits;
+    int32_t nv = 0, n_nan_roi = 0;
+    for (int32_t i = 0; i < n; ++i) {
+        const float r = net->roi_logits[i];
+        const int32_t x = net->x_id[i], y = net->y_id[i];
+        if (isnan(r)) ++n_nan_roi;
+        int ok = r > 0.0f && x >= 0 && x < G && y >= 0 && y < G;
+        for (int32_t l = 0; ok && l < code_bits; ++l) {
+            if (net->x_logits && isnan(net->x_logits[(size_t)l * n + i])) ok = 0;
+            if (net->y_logits && isnan(net->y_logits[(size_t)l * n + i])) ok = 0;
+        }
+        if (ok && p->mask_filter != CKP_MASK_NONE) ok = seg[(size_t)y * G + x] > 0.0f; /* NaN fails too */
+        if (!ok) continue;
+        /* float32 arithmetic as the official code stores it, then widened */
+        uv[2 * i] = (double)(float)(box[0] + (x + off) * cw);
+        uv[2 * i + 1] = (double)(float)(box[1] + (y + off) * ch);
+        valid[i] = 1;
+        ++nv;
+    }
+    if (n_nan_roi == n) {
+        memset(uv, 0, sizeof(double) * 2 * (size_t)n);
+        memset(valid, 0, (size_t)n);
+        return ckp__fail(CKP_E_NUMERIC, "every roi logit is NaN (non-finite network output)");
+    }
+    *n_valid = nv;
+    return CKP_OK;
+}

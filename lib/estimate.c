@@ -1,0 +1,116 @@
+/*
+ * estimate.c — image + detection + camera -> pose: crop, resize, normalise, network, decode,
+ * RANSAC-EPnP (official-network.md §4). Host buffers are allocated per call (a few MB).
+ */
+#include <math.h>
+#include <string.h>
+
+#include "ckp_internal.h"
+
+void ckp_estimate_params_init(ckp_estimate_params *p)
+{
+    if (!p) return;
+    memset(p, 0, sizeof *p);
+    p->struct_size = (uint32_t)sizeof *p;
+    p->truncate_bbox = 1;
+    ckp_decode_params_init(&p->decode);
+    ckp_ransac_params_init(&p->ransac);
+}
+
+/* From session.c */
+const ckp_model *ckp__session_model(const ckp_session *s);
+
+static void zero_result(ckp_estimate_result *r)
+{
+    double *uv = r->uv;
+    uint8_t *valid = r->valid, *inl = r->inliers;
+    int32_t n = r->n_keypoints;
+    memset(&r->pnp, 0, sizeof r->pnp);
+    memset(&r->crop, 0, sizeof r->crop);
+    r->n_valid = 0;
+    if (n > 0) {
+        if (uv) memset(uv, 0, sizeof(double) * 2 * (size_t)n);
+        if (valid) memset(valid, 0, (size_t)n);
+        if (inl) memset(inl, 0, (size_t)n);
+    }
+}
+
+ckp_status ckp_session_estimate_pose(ckp_session *s, const ckp_image_view *img, const ckp_bbox *det,
+                                     const ckp_camera *cam, int32_t obj_index, const ckp_estimate_params *p,
+                                     ckp_estimate_result *out)
+{
+    ckp_estimate_params defaults;
+    ckp__clear_error();
+    if (!out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_session_estimate_pose: NULL result");
+    out->n_keypoints = 0;
+    if (!s || !img || !det) {
+        zero_result(out);
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_session_estimate_pose: NULL argument");
+    }
+    const ckp_model *m = ckp__session_model(s);
+    ckp_model_config cfg;
+    ckp_model_get_config(m, &cfg);
+    const int32_t N = (int32_t)cfg.n_keypoints, S = (int32_t)cfg.input_size, B = (int32_t)cfg.code_bits;
+    const int32_t G = 1 << B;
+    out->n_keypoints = N;
+    zero_result(out);
+    if (!cam) return ckp__fail(CKP_E_INVALID_ARG, "camera intrinsics are required (no default camera)");
+    if (!p) {
+        ckp_estimate_params_init(&defaults);
+        p = &defaults;
+    }
+    if (p->struct_size != sizeof *p) return ckp__fail(CKP_E_INVALID_ARG, "ckp_estimate_params.struct_size is wrong");
+    if (obj_index < 0 || (uint32_t)obj_index >= cfg.n_objects)
+        return ckp__fail(CKP_E_INVALID_ARG, "obj_index %d is not in 0..%u", obj_index, cfg.n_objects - 1);
+    ckp_status st = ckp_image_view_validate(img);
+    if (st != CKP_OK) return st;
+    st = ckp_camera_validate(cam, img->width, img->height);
+    if (st != CKP_OK) return st;
+    ckp_bbox box = *det;
+    if (p->truncate_bbox && (st = ckp_bbox_truncate(det, &box)) != CKP_OK) return st;
+    ckp_crop crop;
+    if ((st = ckp_crop_from_bbox(&box, cfg.padding_ratio, img->width, img->height, &crop)) != CKP_OK) return st;
+
+    /* one host block: roi bytes, input tensor, outputs, 2D/3D points */
+    const size_t n_roi = (size_t)S * S * 3, n_in = (size_t)3 * S * S;
+    const size_t bytes = n_roi + sizeof(float) * (n_in + (size_t)N * (1 + 2 * B) + (size_t)2 * G * G) +
+                         sizeof(int32_t) * 2 * (size_t)N + sizeof(double) * 5 * (size_t)N + 2 * (size_t)N + 64;
+    unsigned char *blk = (unsigned char *)ckp__malloc(bytes);
+    if (!blk) return ckp__fail(CKP_E_NOMEM, "out of memory for the estimate buffers");
+    double *uv = (double *)blk, *p3 = uv + 2 * (size_t)N;
+    float *x = (float *)(p3 + 3 * (size_t)N);
+    float *roi_l = x + n_in, *xl = roi_l + N, *yl = xl + (size_t)B * N, *seg = yl + (size_t)B * N;
+    int32_t *xi = (int32_t *)(seg + (size_t)2 * G * G), *yi = xi + N;
+    uint8_t *valid = (uint8_t *)(yi + N), *inl = valid + N, *roi = inl + N;
+
+    st = ckp_crop_resize(img, &crop, S, roi);
+    if (st == CKP_OK) st = ckp_normalize_roi(roi, S, img->format, cfg.channel_order, cfg.mean, cfg.std, x);
+    ckp_net_outputs net = {roi_l, xl, yl, seg, xi, yi};
+    if (st == CKP_OK) st = ckp_session_run_tensor(s, x, obj_index, &net);
+    const double bxywh[4] = {crop.x1, crop.y1, (double)crop.x2 - crop.x1, (double)crop.y2 - crop.y1};
+    int32_t n_valid = 0;
+    if (st == CKP_OK) st = ckp_decode_keypoints(&net, N, B, bxywh, &p->decode, uv, valid, &n_valid);
+    if (st == CKP_OK) {
+        const float *kp = ckp_model_keypoints_mm(m, obj_index);
+        for (size_t i = 0; i < 3 * (size_t)N; ++i) p3[i] = (double)kp[i];
+        out->crop = crop;
+        out->n_valid = n_valid;
+        st = ckp_solve_pnp_ransac(p3, uv, valid, N, cam, &p->ransac, &out->pnp, inl);
+    }
+    if (st == CKP_OK) {
+        if (out->uv) memcpy(out->uv, uv, sizeof(double) * 2 * (size_t)N);
+        if (out->valid) memcpy(out->valid, valid, (size_t)N);
+        if (out->inliers) memcpy(out->inliers, inl, (size_t)N);
+    } else {
+        ckp_crop keep = out->crop;
+        int32_t keep_valid = out->n_valid;
+        zero_result(out);
+        /* the crop and the decoded points stay informative for diagnostics; never the pose */
+        out->crop = keep;
+        out->n_valid = keep_valid;
+        if (out->uv && keep_valid) memcpy(out->uv, uv, sizeof(double) * 2 * (size_t)N);
+        if (out->valid && keep_valid) memcpy(out->valid, valid, (size_t)N);
+    }
+    ckp__free(blk);
+    return st;
+}

@@ -1,0 +1,526 @@
+#!/usr/bin/env python3
+"""Peer benchmark: the C/OpenCL library against ONNX Runtime and PyTorch eager (not a test).
+
+For each backbone it builds a synthetic official-format checkpoint and keypoints, converts
+them to .ckpw, exports the PyTorch reference to ONNX (verified against PyTorch first), and then
+times, round by round and in turn on the same input tensor:
+
+    C    checkerpose_bench_serve (a separate process: ckp_session_run_tensor, network only)
+    ORT  ONNX Runtime CPU EP, intra-op threads = --threads, ORT_ENABLE_ALL, sequential
+    PT   PyTorch eager, torch.set_num_threads(--threads), inference mode
+
+It reports medians and min-max of each, the per-round ratios C/ORT and C/PT (median of ratios),
+the C model load time with a cold (empty) and a warm PoCL kernel cache, the peak RSS of the C
+process against weight file + device buffers, and a conv micro-benchmark (the library's conv
+kernel vs torch conv2d and torch SGEMM of the im2col shape) on the model's largest conv layers.
+
+    .venv/bin/python tests/bench/peer_bench.py --build build --rounds 10 --json out/bench.json \
+        [--backbone hrnet_w18|resnet34|both]
+
+Needs onnxruntime and onnx in the Python environment. See tests/bench/README.md.
+"""
+import argparse
+import json
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn as nn
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "weights_tool"))
+
+from checkerpose_weights.checkpoint import load_checkpoint, make_checkpoint, make_keypoints, write_fps_pkl  # noqa: E402
+from checkerpose_weights.golden import random_roi_tensor  # noqa: E402
+from checkerpose_weights.reference import PoseNetGNNskip, config_from_state_dict  # noqa: E402
+
+FLOAT_OUTPUTS = ("roi_logits", "x_logits", "y_logits", "seg_logits")
+ID_OUTPUTS = ("x_id", "y_id")
+
+
+def log(*a):
+    print(*a, flush=True)
+
+
+def rel_l2(a, b):
+    a = np.asarray(a, dtype=np.float64).ravel()
+    b = np.asarray(b, dtype=np.float64).ravel()
+    return float(np.linalg.norm(a - b) / max(np.linalg.norm(b), 1e-30))
+
+
+def stats(v):
+    v = [float(x) for x in v]
+    return {"median": statistics.median(v), "min": min(v), "max": max(v), "n": len(v), "samples": v}
+
+
+# ---------------------------------------------------------------------------------------------
+# model preparation
+# ---------------------------------------------------------------------------------------------
+
+def prepare_model(work: Path, backbone: str, seed: int, kp_seed: int, graph_k: int):
+    """Checkpoint + keypoints (make_checkpoint / make_keypoints), converted .ckpw, loaded reference."""
+    work.mkdir(parents=True, exist_ok=True)
+    pkl = work / f"keypoints_{kp_seed}.pkl"
+    if not pkl.exists():
+        write_fps_pkl(pkl, make_keypoints(kp_seed))
+    ckpt = work / f"{backbone}_{seed}.pth"
+    ckpw = work / f"{backbone}_{seed}.ckpw"
+    from checkerpose_weights.safe_pickle import load_fps_pkl
+    kps = [load_fps_pkl(pkl)["xyz"]]
+    if not ckpt.exists():
+        log(f"[{backbone}] make_checkpoint seed {seed}")
+        make_checkpoint(backbone, seed, ckpt, kps)
+    if not ckpw.exists():
+        log(f"[{backbone}] convert -> {ckpw.name}")
+        r = subprocess.run([sys.executable, "-m", "checkerpose_weights", "convert", "--checkpoint", str(ckpt),
+                            "--keypoints", str(pkl), "--graph-k", str(graph_k), "--out", str(ckpw)],
+                           capture_output=True, text=True, cwd=ROOT / "weights_tool")
+        if r.returncode != 0:
+            raise SystemExit(f"convert failed:\n{r.stdout}\n{r.stderr}")
+    sd = load_checkpoint(ckpt)["model_state_dict"]
+    cfg = config_from_state_dict(sd, graph_k=graph_k)
+    model = PoseNetGNNskip(cfg, kps)
+    model.load_state_dict(sd, strict=True)
+    return model.eval(), ckpt, ckpw
+
+
+class _TupleOut(nn.Module):
+    """forward(x) -> the six outputs as a tuple (object slot 0), for torch.onnx.export."""
+
+    def __init__(self, m):
+        super().__init__()
+        self.m = m
+
+    def forward(self, x):
+        o = self.m(x, 0)
+        return tuple(o[k] for k in FLOAT_OUTPUTS + ID_OUTPUTS)
+
+
+def export_onnx(model, x, path: Path, opset: int):
+    with torch.no_grad():
+        torch.onnx.export(_TupleOut(model), (x,), str(path), dynamo=False, opset_version=opset,
+                          input_names=["input"], output_names=list(FLOAT_OUTPUTS + ID_OUTPUTS),
+                          do_constant_folding=True)
+
+
+def conv_layers(model, x):
+    """Every nn.Conv2d the forward pass runs: name, ci, co, k, stride, input h, w, GFLOP."""
+    rows, hooks = [], []
+    for name, mod in model.named_modules():
+        if isinstance(mod, nn.Conv2d) and mod.groups == 1 and mod.kernel_size[0] == mod.kernel_size[1]:
+            def hook(m, inp, out, name=name):
+                _, ci, h, w = inp[0].shape
+                gflop = 2.0 * out.shape[1] * out.shape[2] * out.shape[3] * ci * m.kernel_size[0] ** 2 * 1e-9
+                rows.append({"name": name, "ci": int(ci), "co": int(m.out_channels), "k": int(m.kernel_size[0]),
+                             "stride": int(m.stride[0]), "pad": int(m.padding[0]), "h": int(h), "w": int(w),
+                             "gflop": gflop})
+            hooks.append(mod.register_forward_hook(hook))
+    with torch.inference_mode():
+        model(x, 0)
+    for h in hooks:
+        h.remove()
+    return rows
+
+
+# ---------------------------------------------------------------------------------------------
+# the C server
+# ---------------------------------------------------------------------------------------------
+
+def c_env(cache_dir: Path, threads: int):
+    env = dict(os.environ)
+    env["POCL_CACHE_DIR"] = str(cache_dir)
+    env["POCL_AFFINITY"] = "1"
+    env["POCL_MAX_PTHREAD_COUNT"] = str(threads)
+    return env
+
+
+class CServer:
+    def __init__(self, exe: Path, ckpw: Path, inp: Path, cache_dir: Path, threads: int):
+        t0 = time.perf_counter()
+        self.p = subprocess.Popen([str(exe), "--weights", str(ckpw), "--input", str(inp)], stdin=subprocess.PIPE,
+                                  stdout=subprocess.PIPE, text=True, bufsize=1, env=c_env(cache_dir, threads))
+        line = self.p.stdout.readline().strip()
+        self.start_wall_ms = (time.perf_counter() - t0) * 1e3
+        if not line.startswith("ready "):
+            self.p.kill()
+            raise SystemExit(f"bench_serve did not start: {line!r}")
+        self.info = {}
+        for kv in line.split()[1:]:
+            k, v = kv.split("=", 1)
+            self.info[k] = v if k == "backbone" else float(v)
+
+    def cmd(self, c: str):
+        """Sends one command; returns (ms timed in C, wall ms seen here)."""
+        t0 = time.perf_counter()
+        self.p.stdin.write(c + "\n")
+        self.p.stdin.flush()
+        line = self.p.stdout.readline().strip()
+        wall = (time.perf_counter() - t0) * 1e3
+        if not line.startswith("ok "):
+            raise SystemExit(f"bench_serve: {c!r} -> {line!r}")
+        return float(line.split()[1]), wall
+
+    def mem(self):
+        out = {}
+        with open(f"/proc/{self.p.pid}/status") as fh:
+            for ln in fh:
+                if ln.startswith(("VmHWM:", "VmRSS:")):
+                    out[ln.split(":")[0]] = int(ln.split()[1]) * 1024
+        return out
+
+    def close(self):
+        try:
+            self.p.stdin.write("quit\n")
+            self.p.stdin.flush()
+            self.p.wait(timeout=30)
+        except Exception:
+            self.p.kill()
+            self.p.wait()
+
+
+def load_times(exe, ckpw, inp, cache_dir: Path, threads: int, state: str):
+    s = CServer(exe, ckpw, inp, cache_dir, threads)
+    first_c, first_wall = s.cmd("run")
+    second_c, _ = s.cmd("run")
+    r = {"cache": state, "process_start_to_ready_ms": s.start_wall_ms, **{k: v for k, v in s.info.items()
+                                                                           if k.endswith("_ms")},
+         "first_forward_ms": first_c, "second_forward_ms": second_c}
+    s.close()
+    return r
+
+
+def read_c_outputs(d: Path, n, b, g):
+    return {"roi_logits": np.fromfile(d / "roi_logits.f32", np.float32),
+            "x_logits": np.fromfile(d / "x_logits.f32", np.float32).reshape(b, n),
+            "y_logits": np.fromfile(d / "y_logits.f32", np.float32).reshape(b, n),
+            "seg_logits": np.fromfile(d / "seg_logits.f32", np.float32).reshape(2, g, g),
+            "x_id": np.fromfile(d / "x_id.i32", np.int32), "y_id": np.fromfile(d / "y_id.i32", np.int32)}
+
+
+# ---------------------------------------------------------------------------------------------
+# one backbone
+# ---------------------------------------------------------------------------------------------
+
+def bench_backbone(args, backbone: str, exe: Path, work: Path):
+    import onnxruntime as ort
+
+    model, ckpt, ckpw = prepare_model(work, backbone, args.seed, args.keypoints_seed, args.graph_k)
+    model.set_factorised_edgeconv(args.edgeconv == "factorised")
+    cfg = model.cfg
+    x = random_roi_tensor(args.input_seed, cfg.input_size, cfg.mean, cfg.std).contiguous()
+    inp = work / f"input_{args.input_seed}_{cfg.input_size}.f32"
+    x.numpy().astype("<f4").tofile(inp)
+    xb = x.unsqueeze(0)
+    xn = xb.numpy()
+
+    with torch.inference_mode():
+        ref = {k: v.numpy() for k, v in model(xb, 0).items()}
+
+    # ONNX export, verified against PyTorch before anything is timed
+    onnx_path = work / f"{backbone}_{args.seed}_{args.edgeconv}_op{args.opset}.onnx"
+    t0 = time.perf_counter()
+    export_onnx(model, xb, onnx_path, args.opset)
+    export_s = time.perf_counter() - t0
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = args.threads
+    so.inter_op_num_threads = 1
+    so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    t0 = time.perf_counter()
+    sess = ort.InferenceSession(str(onnx_path), so, providers=["CPUExecutionProvider"])
+    ort_load_s = time.perf_counter() - t0
+    names = [o.name for o in sess.get_outputs()]
+    ort_out = dict(zip(names, sess.run(None, {"input": xn})))
+    verify = {k: rel_l2(ort_out[k], ref[k]) for k in FLOAT_OUTPUTS}
+    verify.update({k + "_agree": float(np.mean(ort_out[k] == ref[k])) for k in ID_OUTPUTS})
+    log(f"[{backbone}] ONNX export ({args.edgeconv} EdgeConv, opset {args.opset}, {export_s:.1f} s) vs PyTorch: "
+        + ", ".join(f"{k} {v:.2e}" for k, v in verify.items()))
+    bad = [k for k in FLOAT_OUTPUTS if not verify[k] < 1e-4]
+    if bad:
+        raise SystemExit(f"[{backbone}] ORT output differs from PyTorch (rel-L2 >= 1e-4): {bad}")
+
+    # C load time: cold (empty cache dir) then warm (same dir, second process)
+    cache = Path(tempfile.mkdtemp(prefix=f"ckp_pocl_{backbone}_", dir=work))
+    cold = load_times(exe, ckpw, inp, cache, args.threads, "cold")
+    warm = load_times(exe, ckpw, inp, cache, args.threads, "warm")
+    for r in (cold, warm):
+        log(f"[{backbone}] C load, {r['cache']} PoCL cache: context {r['ctx_ms']:.0f} ms, model {r['model_ms']:.0f} ms,"
+            f" session {r['session_ms']:.0f} ms, total {r['load_ms']:.0f} ms; process start->ready "
+            f"{r['process_start_to_ready_ms']:.0f} ms; first forward {r['first_forward_ms']:.0f} ms, "
+            f"second {r['second_forward_ms']:.0f} ms")
+
+    # the benchmark server (warm cache)
+    srv = CServer(exe, ckpw, inp, cache, args.threads)
+    dump = work / f"c_out_{backbone}"
+    dump.mkdir(exist_ok=True)
+    srv.cmd(f"dump {dump}")
+    c_out = read_c_outputs(dump, cfg.n_keypoints, cfg.code_bits, 1 << cfg.code_bits)
+    c_check = {k: rel_l2(c_out[k], ref[k]) for k in FLOAT_OUTPUTS}
+    c_check.update({k + "_agree": float(np.mean(c_out[k] == ref[k])) for k in ID_OUTPUTS})
+    log(f"[{backbone}] C vs PyTorch: " + ", ".join(f"{k} {v:.2e}" for k, v in c_check.items()))
+
+    torch.set_num_threads(args.threads)
+
+    def run_pt():
+        t = time.perf_counter()
+        with torch.inference_mode():
+            model(xb, 0)
+        return (time.perf_counter() - t) * 1e3
+
+    def run_ort():
+        t = time.perf_counter()
+        sess.run(None, {"input": xn})
+        return (time.perf_counter() - t) * 1e3
+
+    for _ in range(args.warmup):
+        srv.cmd("run")
+        run_ort()
+        run_pt()
+    rounds = []
+    for r in range(args.rounds):
+        c_ms, c_wall = srv.cmd("run")
+        time.sleep(args.gap)
+        o_ms = run_ort()
+        time.sleep(args.gap)
+        p_ms = run_pt()
+        time.sleep(args.gap)
+        rounds.append({"c_ms": c_ms, "c_wall_ms": c_wall, "ort_ms": o_ms, "torch_ms": p_ms,
+                       "c_over_ort": c_ms / o_ms, "c_over_torch": c_ms / p_ms})
+        log(f"[{backbone}] round {r + 1}/{args.rounds}: C {c_ms:.1f} (wall {c_wall:.1f}) ms, ORT {o_ms:.1f} ms, "
+            f"PyTorch {p_ms:.1f} ms")
+    mem = srv.mem()
+    info = dict(srv.info)
+    srv.close()
+
+    res = {
+        "backbone": backbone,
+        "input_size": cfg.input_size, "n_keypoints": cfg.n_keypoints,
+        "files": {"checkpoint": str(ckpt), "ckpw": str(ckpw), "onnx": str(onnx_path), "input": str(inp)},
+        "edgeconv": args.edgeconv,
+        "verify_ort_vs_torch_rel_l2": verify,
+        "check_c_vs_torch_rel_l2": c_check,
+        "onnx_export_s": export_s, "ort_session_create_s": ort_load_s,
+        "load": {"cold": cold, "warm": warm},
+        "timing_ms": {k: stats([r[k] for r in rounds]) for k in ("c_ms", "c_wall_ms", "ort_ms", "torch_ms")},
+        "ratios": {k: stats([r[k] for r in rounds]) for k in ("c_over_ort", "c_over_torch")},
+        "rounds": rounds,
+        "memory": {
+            "c_peak_rss_bytes": mem.get("VmHWM"), "c_rss_end_bytes": mem.get("VmRSS"),
+            "weight_file_bytes": ckpw.stat().st_size,
+            "model_device_bytes": int(info["model_bytes"]), "session_device_bytes": int(info["session_bytes"]),
+        },
+    }
+    m = res["memory"]
+    m["weights_plus_buffers_bytes"] = m["weight_file_bytes"] + m["model_device_bytes"] + m["session_device_bytes"]
+    m["device_buffers_bytes"] = m["model_device_bytes"] + m["session_device_bytes"]
+    return res, model, x
+
+
+# ---------------------------------------------------------------------------------------------
+# conv micro-benchmark
+# ---------------------------------------------------------------------------------------------
+
+def _time_torch(fn, reps):
+    for _ in range(3):
+        fn()
+    t = []
+    for _ in range(reps):
+        a = time.perf_counter()
+        fn()
+        t.append((time.perf_counter() - a) * 1e3)
+    return t
+
+
+def conv_micro(args, micro_exe: Path, layers, work: Path):
+    """The largest distinct 3x3 (or any) conv shapes of the network: C kernel vs torch."""
+    seen, shapes = set(), []
+    for L in sorted(layers, key=lambda r: -r["gflop"]):
+        key = (L["ci"], L["co"], L["h"], L["w"], L["k"], L["stride"])
+        if key in seen:
+            continue
+        seen.add(key)
+        shapes.append(L)
+        if len(shapes) == args.micro_shapes:
+            break
+    cache = work / "pocl_cache_micro"
+    cache.mkdir(exist_ok=True)
+    specs = [f"{s['ci']}:{s['co']}:{s['h']}:{s['w']}:{s['k']}:{s['stride']}" for s in shapes]
+    torch.set_num_threads(args.threads)
+    c_t = {i: [] for i in range(len(shapes))}
+    c_err = {}
+    tt = {i: {"conv2d_nchw": [], "conv2d_channels_last": [], "sgemm_im2col": []} for i in range(len(shapes))}
+    # warm the kernel cache (program build) once, untimed
+    subprocess.run([str(micro_exe), "1", specs[0]], capture_output=True, env=c_env(cache, args.threads))
+    for rnd in range(args.micro_rounds):
+        r = subprocess.run([str(micro_exe), str(args.micro_reps), *specs], capture_output=True, text=True,
+                           env=c_env(cache, args.threads))
+        if r.returncode != 0:
+            raise SystemExit(f"conv_micro failed:\n{r.stdout}\n{r.stderr}")
+        lines = [ln for ln in r.stdout.splitlines() if ln.startswith("conv ")]
+        for i, ln in enumerate(lines):
+            kv = dict(t.split("=", 1) for t in ln.split()[1:])
+            c_t[i].append(float(kv["median_ms"]))
+            c_err[i] = float(kv["max_rel_err"])
+        for i, s in enumerate(shapes):
+            g = torch.Generator().manual_seed(i)
+            xin = torch.randn(1, s["ci"], s["h"], s["w"], generator=g)
+            w = torch.randn(s["co"], s["ci"], s["k"], s["k"], generator=g) * 0.05
+            b = torch.randn(s["co"], generator=g)
+            pad, st = s["k"] // 2, s["stride"]
+            xcl = xin.contiguous(memory_format=torch.channels_last)
+            wcl = w.contiguous(memory_format=torch.channels_last)
+            oh = (s["h"] + 2 * pad - s["k"]) // st + 1
+            ow = (s["w"] + 2 * pad - s["k"]) // st + 1
+            A = torch.randn(s["co"], s["ci"] * s["k"] ** 2, generator=g)
+            B = torch.randn(s["ci"] * s["k"] ** 2, oh * ow, generator=g)
+            C = torch.empty(s["co"], oh * ow)
+            with torch.inference_mode():
+                tt[i]["conv2d_nchw"] += _time_torch(
+                    lambda: torch.relu_(torch.nn.functional.conv2d(xin, w, b, st, pad)), args.micro_reps)
+                tt[i]["conv2d_channels_last"] += _time_torch(
+                    lambda: torch.relu_(torch.nn.functional.conv2d(xcl, wcl, b, st, pad)), args.micro_reps)
+                tt[i]["sgemm_im2col"] += _time_torch(lambda: torch.mm(A, B, out=C), args.micro_reps)
+    out = []
+    for i, s in enumerate(shapes):
+        gf = s["gflop"]
+        row = {"layer": s["name"], "ci": s["ci"], "co": s["co"], "k": s["k"], "stride": s["stride"], "h": s["h"],
+               "w": s["w"], "gflop": gf, "gemm_mnk": [s["co"], (s["h"] // s["stride"]) * (s["w"] // s["stride"]),
+                                                      s["ci"] * s["k"] ** 2],
+               "c_max_rel_err": c_err.get(i),
+               "c_ms": stats(c_t[i]), "c_gflops": gf / statistics.median(c_t[i]) * 1e3}
+        for k, v in tt[i].items():
+            row[f"torch_{k}_ms"] = stats(v)
+            row[f"torch_{k}_gflops"] = gf / statistics.median(v) * 1e3
+        out.append(row)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# report
+# ---------------------------------------------------------------------------------------------
+
+def fmt_s(s):
+    return f"{s['median']:8.1f} ({s['min']:.1f}-{s['max']:.1f})"
+
+
+def print_report(results, micro):
+    log("\n== forward pass, ms: median (min-max); ratios are medians of per-round ratios ==")
+    log(f"{'backbone':10} {'C (in C)':>22} {'C (wall)':>22} {'ORT':>22} {'PyTorch':>22} {'C/ORT':>18} {'C/PT':>18}")
+    for r in results:
+        t, q = r["timing_ms"], r["ratios"]
+        log(f"{r['backbone']:10} {fmt_s(t['c_ms']):>22} {fmt_s(t['c_wall_ms']):>22} {fmt_s(t['ort_ms']):>22} "
+            f"{fmt_s(t['torch_ms']):>22} "
+            f"{q['c_over_ort']['median']:6.2f} ({q['c_over_ort']['min']:.2f}-{q['c_over_ort']['max']:.2f})"
+            f" {q['c_over_torch']['median']:6.2f} ({q['c_over_torch']['min']:.2f}-{q['c_over_torch']['max']:.2f})")
+    log("\n== C model load (ckp_context_create + ckp_model_load_file + ckp_session_create), ms ==")
+    log(f"{'backbone':10} {'cache':6} {'context':>9} {'model':>9} {'session':>9} {'load':>9} {'start->ready':>13}"
+        f" {'1st fwd':>9} {'2nd fwd':>9}")
+    for r in results:
+        for k in ("cold", "warm"):
+            L = r["load"][k]
+            log(f"{r['backbone']:10} {k:6} {L['ctx_ms']:9.0f} {L['model_ms']:9.0f} {L['session_ms']:9.0f} "
+                f"{L['load_ms']:9.0f} {L['process_start_to_ready_ms']:13.0f} {L['first_forward_ms']:9.0f} "
+                f"{L['second_forward_ms']:9.0f}")
+    log("\n== C process memory, MiB ==")
+    log(f"{'backbone':10} {'peak RSS':>9} {'weights file':>13} {'model bufs':>11} {'session bufs':>13} "
+        f"{'file+bufs':>10}")
+    mib = 1 / 1048576
+    for r in results:
+        m = r["memory"]
+        log(f"{r['backbone']:10} {m['c_peak_rss_bytes'] * mib:9.1f} {m['weight_file_bytes'] * mib:13.1f} "
+            f"{m['model_device_bytes'] * mib:11.1f} {m['session_device_bytes'] * mib:13.1f} "
+            f"{m['weights_plus_buffers_bytes'] * mib:10.1f}")
+    if micro:
+        log("\n== conv micro-benchmark: GFLOP/s at the median (2*MAC; ms median in brackets) ==")
+        log(f"{'layer':16} {'shape':24} {'GFLOP':>6} {'C conv':>16} {'torch NCHW':>16} {'torch NHWC':>16} "
+            f"{'torch SGEMM':>16}  M x N x K")
+        for m in micro:
+            shape = f"{m['ci']}->{m['co']} {m['k']}x{m['k']} s{m['stride']} @{m['h']}x{m['w']}"
+            cells = [f"{m['c_gflops']:6.1f} ({m['c_ms']['median']:6.2f})"]
+            for k in ("conv2d_nchw", "conv2d_channels_last", "sgemm_im2col"):
+                cells.append(f"{m[f'torch_{k}_gflops']:6.1f} ({m[f'torch_{k}_ms']['median']:6.2f})")
+            log(f"{m['layer']:16} {shape:24} {m['gflop']:6.2f} " + " ".join(f"{c:>16}" for c in cells)
+                + "  " + "x".join(str(v) for v in m["gemm_mnk"]))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--build", default="build", help="CMake build directory (has examples/checkerpose_bench_serve)")
+    ap.add_argument("--rounds", type=int, default=10, help="timed rounds per backbone (>= 10 for a report)")
+    ap.add_argument("--warmup", type=int, default=2, help="untimed forward passes of each engine first")
+    ap.add_argument("--backbone", choices=("hrnet_w18", "resnet34", "both"), default="both")
+    ap.add_argument("--json", default=None, help="write the results here")
+    ap.add_argument("--work", default=None, help="work directory (default BUILD/bench_work)")
+    ap.add_argument("--threads", type=int, default=2, help="threads of every engine (PoCL, ORT intra-op, torch)")
+    ap.add_argument("--seed", type=int, default=7, help="make_checkpoint seed")
+    ap.add_argument("--keypoints-seed", type=int, default=21, help="make_keypoints seed")
+    ap.add_argument("--input-seed", type=int, default=1, help="random_roi_tensor seed")
+    ap.add_argument("--graph-k", type=int, default=20)
+    ap.add_argument("--edgeconv", choices=("factorised", "literal"), default="factorised",
+                    help="EdgeConv form of the PyTorch reference and its ONNX export (both exact)")
+    ap.add_argument("--opset", type=int, default=17)
+    ap.add_argument("--gap", type=float, default=0.02, help="seconds of idle between engine runs")
+    ap.add_argument("--no-micro", action="store_true", help="skip the conv micro-benchmark")
+    ap.add_argument("--micro-shapes", type=int, default=3, help="how many of the largest conv shapes")
+    ap.add_argument("--micro-reps", type=int, default=10)
+    ap.add_argument("--micro-rounds", type=int, default=3, help="alternations C / torch")
+    args = ap.parse_args(argv)
+    if args.rounds < 1:
+        ap.error("--rounds must be >= 1")
+
+    build = Path(args.build).resolve()
+    exe = build / "examples" / "checkerpose_bench_serve"
+    micro_exe = build / "examples" / "checkerpose_conv_micro"
+    if not exe.exists():
+        ap.error(f"{exe} not found: cmake --build {args.build} --target checkerpose_bench_serve")
+    if not args.no_micro and not micro_exe.exists():
+        ap.error(f"{micro_exe} not found (static build only): build it or pass --no-micro")
+    work = Path(args.work).resolve() if args.work else build / "bench_work"
+    work.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(args.threads)
+
+    import onnxruntime as ort
+    backbones = ("hrnet_w18", "resnet34") if args.backbone == "both" else (args.backbone,)
+    results, micro = [], None
+    for bb in backbones:
+        res, model, x = bench_backbone(args, bb, exe, work)
+        results.append(res)
+        if bb == "hrnet_w18" and not args.no_micro:
+            layers = conv_layers(model, x.unsqueeze(0))
+            micro = conv_micro(args, micro_exe, layers, work)
+        del model
+    if micro is None and not args.no_micro:  # resnet34 only: its own largest convs
+        model, _, _ = prepare_model(work, backbones[0], args.seed, args.keypoints_seed, args.graph_k)
+        cfg = model.cfg
+        x = random_roi_tensor(args.input_seed, cfg.input_size, cfg.mean, cfg.std)
+        micro = conv_micro(args, micro_exe, conv_layers(model, x.unsqueeze(0)), work)
+
+    print_report(results, micro)
+    doc = {
+        "note": "peer benchmark; A B A B interleaved rounds; ratios are per round",
+        "rounds": args.rounds, "warmup": args.warmup, "threads": args.threads,
+        "env": {"POCL_AFFINITY": "1", "POCL_MAX_PTHREAD_COUNT": str(args.threads)},
+        "versions": {"python": platform.python_version(), "torch": torch.__version__, "onnxruntime": ort.__version__,
+                     "numpy": np.__version__},
+        "host": {"machine": platform.machine(), "cpus": os.cpu_count(), "node": platform.node()},
+        "results": results,
+        "conv_micro": micro,
+    }
+    if args.json:
+        p = Path(args.json)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(json.dumps(doc, indent=1))
+        log(f"\nwrote {p}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
