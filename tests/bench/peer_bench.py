@@ -46,8 +46,11 @@ FLOAT_OUTPUTS = ("roi_logits", "x_logits", "y_logits", "seg_logits")
 ID_OUTPUTS = ("x_id", "y_id")
 
 
+_LOG = sys.stdout
+
+
 def log(*a):
-    print(*a, flush=True)
+    print(*a, file=_LOG, flush=True)
 
 
 def rel_l2(a, b):
@@ -105,7 +108,9 @@ class _TupleOut(nn.Module):
 
 
 def export_onnx(model, x, path: Path, opset: int):
-    with torch.no_grad():
+    import warnings
+    with torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
         torch.onnx.export(_TupleOut(model), (x,), str(path), dynamo=False, opset_version=opset,
                           input_names=["input"], output_names=list(FLOAT_OUTPUTS + ID_OUTPUTS),
                           do_constant_folding=True)
@@ -142,16 +147,18 @@ def c_env(cache_dir: Path, threads: int):
     return env
 
 
-class CServer:
-    def __init__(self, exe: Path, ckpw: Path, inp: Path, cache_dir: Path, threads: int):
+class LineServer:
+    """A process answering "run" with "ok <ms>" (checkerpose_bench_serve or a --worker of this script)."""
+
+    def __init__(self, argv, env=None):
         t0 = time.perf_counter()
-        self.p = subprocess.Popen([str(exe), "--weights", str(ckpw), "--input", str(inp)], stdin=subprocess.PIPE,
-                                  stdout=subprocess.PIPE, text=True, bufsize=1, env=c_env(cache_dir, threads))
+        self.p = subprocess.Popen([str(a) for a in argv], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                                  bufsize=1, env=env)
         line = self.p.stdout.readline().strip()
         self.start_wall_ms = (time.perf_counter() - t0) * 1e3
-        if not line.startswith("ready "):
+        if not line.startswith("ready"):
             self.p.kill()
-            raise SystemExit(f"bench_serve did not start: {line!r}")
+            raise SystemExit(f"{argv[0]} did not start: {line!r}")
         self.info = {}
         for kv in line.split()[1:]:
             k, v = kv.split("=", 1)
@@ -165,7 +172,7 @@ class CServer:
         line = self.p.stdout.readline().strip()
         wall = (time.perf_counter() - t0) * 1e3
         if not line.startswith("ok "):
-            raise SystemExit(f"bench_serve: {c!r} -> {line!r}")
+            raise SystemExit(f"{self.p.args[0]}: {c!r} -> {line!r}")
         return float(line.split()[1]), wall
 
     def mem(self):
@@ -186,8 +193,12 @@ class CServer:
             self.p.wait()
 
 
+def c_server(exe, ckpw, inp, cache_dir: Path, threads: int):
+    return LineServer([exe, "--weights", ckpw, "--input", inp], c_env(cache_dir, threads))
+
+
 def load_times(exe, ckpw, inp, cache_dir: Path, threads: int, state: str):
-    s = CServer(exe, ckpw, inp, cache_dir, threads)
+    s = c_server(exe, ckpw, inp, cache_dir, threads)
     first_c, first_wall = s.cmd("run")
     second_c, _ = s.cmd("run")
     r = {"cache": state, "process_start_to_ready_ms": s.start_wall_ms, **{k: v for k, v in s.info.items()
@@ -258,7 +269,7 @@ def bench_backbone(args, backbone: str, exe: Path, work: Path):
             f"second {r['second_forward_ms']:.0f} ms")
 
     # the benchmark server (warm cache)
-    srv = CServer(exe, ckpw, inp, cache, args.threads)
+    srv = c_server(exe, ckpw, inp, cache, args.threads)
     dump = work / f"c_out_{backbone}"
     dump.mkdir(exist_ok=True)
     srv.cmd(f"dump {dump}")
@@ -267,35 +278,34 @@ def bench_backbone(args, backbone: str, exe: Path, work: Path):
     c_check.update({k + "_agree": float(np.mean(c_out[k] == ref[k])) for k in ID_OUTPUTS})
     log(f"[{backbone}] C vs PyTorch: " + ", ".join(f"{k} {v:.2e}" for k, v in c_check.items()))
 
-    torch.set_num_threads(args.threads)
-
-    def run_pt():
-        t = time.perf_counter()
-        with torch.inference_mode():
-            model(xb, 0)
-        return (time.perf_counter() - t) * 1e3
-
-    def run_ort():
-        t = time.perf_counter()
-        sess.run(None, {"input": xn})
-        return (time.perf_counter() - t) * 1e3
-
+    # the peers, each in its own process like the C server (ORT's spinning pool threads in the
+    # same process slow PyTorch's OpenMP regions down several times)
+    del sess
+    ort_srv = LineServer([sys.executable, __file__, "--worker", "ort", "--onnx", onnx_path, "--input", inp,
+                          "--threads", args.threads])
+    pt_srv = LineServer([sys.executable, __file__, "--worker", "torch", "--work", work, "--backbone", backbone,
+                         "--seed", args.seed, "--keypoints-seed", args.keypoints_seed, "--graph-k", args.graph_k,
+                         "--edgeconv", args.edgeconv, "--input", inp, "--threads", args.threads])
+    engines = (("c", srv), ("ort", ort_srv), ("torch", pt_srv))
     for _ in range(args.warmup):
-        srv.cmd("run")
-        run_ort()
-        run_pt()
+        for _, e in engines:
+            e.cmd("run")
+            time.sleep(args.gap)
     rounds = []
     for r in range(args.rounds):
-        c_ms, c_wall = srv.cmd("run")
-        time.sleep(args.gap)
-        o_ms = run_ort()
-        time.sleep(args.gap)
-        p_ms = run_pt()
-        time.sleep(args.gap)
-        rounds.append({"c_ms": c_ms, "c_wall_ms": c_wall, "ort_ms": o_ms, "torch_ms": p_ms,
-                       "c_over_ort": c_ms / o_ms, "c_over_torch": c_ms / p_ms})
-        log(f"[{backbone}] round {r + 1}/{args.rounds}: C {c_ms:.1f} (wall {c_wall:.1f}) ms, ORT {o_ms:.1f} ms, "
-            f"PyTorch {p_ms:.1f} ms")
+        row = {}
+        for name, e in engines:
+            ms, wall = e.cmd("run")
+            row[f"{name}_ms"], row[f"{name}_wall_ms"] = ms, wall
+            time.sleep(args.gap)
+        row["c_over_ort"] = row["c_ms"] / row["ort_ms"]
+        row["c_over_torch"] = row["c_ms"] / row["torch_ms"]
+        rounds.append(row)
+        log(f"[{backbone}] round {r + 1}/{args.rounds}: C {row['c_ms']:.1f} (wall {row['c_wall_ms']:.1f}) ms, "
+            f"ORT {row['ort_ms']:.1f} ms, PyTorch {row['torch_ms']:.1f} ms")
+    peer_mem = {"ort_peak_rss_bytes": ort_srv.mem().get("VmHWM"), "torch_peak_rss_bytes": pt_srv.mem().get("VmHWM")}
+    ort_srv.close()
+    pt_srv.close()
     mem = srv.mem()
     info = dict(srv.info)
     srv.close()
@@ -309,13 +319,15 @@ def bench_backbone(args, backbone: str, exe: Path, work: Path):
         "check_c_vs_torch_rel_l2": c_check,
         "onnx_export_s": export_s, "ort_session_create_s": ort_load_s,
         "load": {"cold": cold, "warm": warm},
-        "timing_ms": {k: stats([r[k] for r in rounds]) for k in ("c_ms", "c_wall_ms", "ort_ms", "torch_ms")},
+        "timing_ms": {k: stats([r[k] for r in rounds]) for k in ("c_ms", "c_wall_ms", "ort_ms", "ort_wall_ms",
+                                                                 "torch_ms", "torch_wall_ms")},
         "ratios": {k: stats([r[k] for r in rounds]) for k in ("c_over_ort", "c_over_torch")},
         "rounds": rounds,
         "memory": {
             "c_peak_rss_bytes": mem.get("VmHWM"), "c_rss_end_bytes": mem.get("VmRSS"),
             "weight_file_bytes": ckpw.stat().st_size,
             "model_device_bytes": int(info["model_bytes"]), "session_device_bytes": int(info["session_bytes"]),
+            "peer_processes": peer_mem,
         },
     }
     m = res["memory"]
@@ -429,15 +441,16 @@ def print_report(results, micro):
             log(f"{r['backbone']:10} {k:6} {L['ctx_ms']:9.0f} {L['model_ms']:9.0f} {L['session_ms']:9.0f} "
                 f"{L['load_ms']:9.0f} {L['process_start_to_ready_ms']:13.0f} {L['first_forward_ms']:9.0f} "
                 f"{L['second_forward_ms']:9.0f}")
-    log("\n== C process memory, MiB ==")
+    log("\n== peak RSS (VmHWM) of each engine's process vs the C library's own accounting, MiB ==")
     log(f"{'backbone':10} {'peak RSS':>9} {'weights file':>13} {'model bufs':>11} {'session bufs':>13} "
-        f"{'file+bufs':>10}")
+        f"{'file+bufs':>10} {'ORT peak':>9} {'PT peak':>9}")
     mib = 1 / 1048576
     for r in results:
         m = r["memory"]
         log(f"{r['backbone']:10} {m['c_peak_rss_bytes'] * mib:9.1f} {m['weight_file_bytes'] * mib:13.1f} "
             f"{m['model_device_bytes'] * mib:11.1f} {m['session_device_bytes'] * mib:13.1f} "
-            f"{m['weights_plus_buffers_bytes'] * mib:10.1f}")
+            f"{m['weights_plus_buffers_bytes'] * mib:10.1f} {m['peer_processes']['ort_peak_rss_bytes'] * mib:9.1f}"
+            f" {m['peer_processes']['torch_peak_rss_bytes'] * mib:9.1f}")
     if micro:
         log("\n== conv micro-benchmark: GFLOP/s at the median (2*MAC; ms median in brackets) ==")
         log(f"{'layer':16} {'shape':24} {'GFLOP':>6} {'C conv':>16} {'torch NCHW':>16} {'torch NHWC':>16} "
@@ -449,6 +462,53 @@ def print_report(results, micro):
                 cells.append(f"{m[f'torch_{k}_gflops']:6.1f} ({m[f'torch_{k}_ms']['median']:6.2f})")
             log(f"{m['layer']:16} {shape:24} {m['gflop']:6.2f} " + " ".join(f"{c:>16}" for c in cells)
                 + "  " + "x".join(str(v) for v in m["gemm_mnk"]))
+
+
+
+# ---------------------------------------------------------------------------------------------
+# peer worker processes (--worker ort|torch): same line protocol as checkerpose_bench_serve
+# ---------------------------------------------------------------------------------------------
+
+def worker(args):
+    global _LOG
+    _LOG = sys.stderr  # stdout carries the protocol
+    n = Path(args.input).stat().st_size // 4
+    size = int(round((n // 3) ** 0.5))
+    x = np.fromfile(args.input, dtype="<f4").reshape(1, 3, size, size)
+    t0 = time.perf_counter()
+    if args.worker == "ort":
+        import onnxruntime as ort
+        so = ort.SessionOptions()
+        so.intra_op_num_threads = args.threads
+        so.inter_op_num_threads = 1
+        so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        sess = ort.InferenceSession(str(args.onnx), so, providers=["CPUExecutionProvider"])
+        feed = {"input": x}
+
+        def fwd():
+            sess.run(None, feed)
+    else:
+        torch.set_num_threads(args.threads)
+        model, _, _ = prepare_model(Path(args.work), args.backbone, args.seed, args.keypoints_seed, args.graph_k)
+        model.set_factorised_edgeconv(args.edgeconv == "factorised")
+        xt = torch.from_numpy(x)
+
+        def fwd():
+            with torch.inference_mode():
+                model(xt, 0)
+    print(f"ready load_ms={(time.perf_counter() - t0) * 1e3:.3f}", flush=True)
+    for line in sys.stdin:
+        c = line.strip()
+        if c == "quit":
+            break
+        if c != "run":
+            print(f"err unknown command {c!r}", flush=True)
+            continue
+        a = time.perf_counter()
+        fwd()
+        print(f"ok {(time.perf_counter() - a) * 1e3:.3f}", flush=True)
+    return 0
 
 
 def main(argv=None):
@@ -472,7 +532,12 @@ def main(argv=None):
     ap.add_argument("--micro-shapes", type=int, default=3, help="how many of the largest conv shapes")
     ap.add_argument("--micro-reps", type=int, default=10)
     ap.add_argument("--micro-rounds", type=int, default=3, help="alternations C / torch")
+    ap.add_argument("--worker", choices=("ort", "torch"), help=argparse.SUPPRESS)
+    ap.add_argument("--onnx", help=argparse.SUPPRESS)
+    ap.add_argument("--input", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.worker:
+        return worker(args)
     if args.rounds < 1:
         ap.error("--rounds must be >= 1")
 

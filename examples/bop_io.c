@@ -1,0 +1,810 @@
+#define _POSIX_C_SOURCE 200809L
+/*
+ * bop_io.c — BOP dataset readers for `checkerpose bop-run` (see bop_io.h).
+ */
+#include "bop_io.h"
+
+#include <dirent.h>
+#include <errno.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include "json.h"
+
+static int fail(char *err, size_t cap, const char *fmt, ...)
+{
+    if (err && cap) {
+        va_list ap;
+        va_start(ap, fmt);
+        vsnprintf(err, cap, fmt, ap);
+        va_end(ap);
+    }
+    return 0;
+}
+
+static int as_int(const json_value *v, int32_t lo, int32_t hi, int32_t *out)
+{
+    if (!v || v->type != JSON_NUMBER || !isfinite(v->number) || v->number != floor(v->number) || v->number < lo ||
+        v->number > hi)
+        return 0;
+    *out = (int32_t)v->number;
+    return 1;
+}
+
+static int as_num(const json_value *v, double *out)
+{
+    if (!v || v->type != JSON_NUMBER || !isfinite(v->number)) return 0;
+    *out = v->number;
+    return 1;
+}
+
+/* "123" -> 123 (digits only, at most 9 of them). */
+static int parse_id(const char *s, int32_t *out)
+{
+    if (!s || !*s || strlen(s) > 9) return 0;
+    long v = 0;
+    for (const char *p = s; *p; ++p) {
+        if (*p < '0' || *p > '9') return 0;
+        v = v * 10 + (*p - '0');
+    }
+    *out = (int32_t)v;
+    return 1;
+}
+
+/* ============================================================================================ PLY */
+
+typedef struct ply_prop {
+    char name[64];
+    int type;      /* size code: index into the type table */
+    int is_list;
+    int count_type; /* for lists */
+} ply_prop;
+
+typedef struct ply_elem {
+    char name[64];
+    long long count;
+    int n_props;
+    ply_prop props[64];
+} ply_elem;
+
+static const struct {
+    const char *name;
+    int size;
+} ply_types[] = {{"char", 1},  {"int8", 1},  {"uchar", 1},  {"uint8", 1},   {"short", 2},   {"int16", 2},
+                 {"ushort", 2}, {"uint16", 2}, {"int", 4},    {"int32", 4},   {"uint", 4},    {"uint32", 4},
+                 {"float", 4}, {"float32", 4}, {"double", 8}, {"float64", 8}};
+#define PLY_NTYPES ((int)(sizeof ply_types / sizeof ply_types[0]))
+
+static int ply_type(const char *s)
+{
+    for (int i = 0; i < PLY_NTYPES; ++i)
+        if (!strcmp(s, ply_types[i].name)) return i;
+    return -1;
+}
+
+/* Little-endian scalar of table type `t` at p, as a double. */
+static double ply_get(const unsigned char *p, int t)
+{
+    const char *n = ply_types[t].name;
+    switch (ply_types[t].size) {
+    case 1: return (n[0] == 'u') ? (double)p[0] : (double)(signed char)p[0];
+    case 2: {
+        uint16_t u = (uint16_t)(p[0] | (p[1] << 8));
+        return n[0] == 'u' ? (double)u : (double)(int16_t)u;
+    }
+    case 4: {
+        uint32_t u = (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
+        if (n[0] == 'f') {
+            float f;
+            memcpy(&f, &u, 4);
+            return (double)f;
+        }
+        return n[0] == 'u' ? (double)u : (double)(int32_t)u;
+    }
+    default: {
+        uint64_t u = 0;
+        for (int i = 7; i >= 0; --i) u = (u << 8) | p[i];
+        double d;
+        memcpy(&d, &u, 8);
+        return d;
+    }
+    }
+}
+
+static unsigned char *read_file(const char *path, size_t max, size_t *out_len, char *err, size_t cap)
+{
+    struct stat st;
+    if (stat(path, &st) != 0) {
+        fail(err, cap, "cannot open '%s': %s", path, strerror(errno));
+        return NULL;
+    }
+    if (!S_ISREG(st.st_mode)) {
+        fail(err, cap, "'%s' is not a regular file", path);
+        return NULL;
+    }
+    if ((unsigned long long)st.st_size > max) {
+        fail(err, cap, "'%s' is larger than %llu bytes", path, (unsigned long long)max);
+        return NULL;
+    }
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        fail(err, cap, "cannot open '%s': %s", path, strerror(errno));
+        return NULL;
+    }
+    size_t n = (size_t)st.st_size;
+    unsigned char *buf = (unsigned char *)malloc(n + 1);
+    size_t got = buf ? fread(buf, 1, n, f) : 0;
+    fclose(f);
+    if (!buf || got != n) {
+        free(buf);
+        fail(err, cap, buf ? "cannot read '%s'" : "out of memory reading '%s'", path);
+        return NULL;
+    }
+    buf[n] = 0;
+    *out_len = n;
+    return buf;
+}
+
+/* ASCII token reader over [p, end). */
+static int next_token(const unsigned char **p, const unsigned char *end, double *out)
+{
+    const unsigned char *q = *p;
+    while (q < end && (*q == ' ' || *q == '\t' || *q == '\r' || *q == '\n')) ++q;
+    if (q >= end) return 0;
+    char tok[64];
+    size_t k = 0;
+    while (q < end && !(*q == ' ' || *q == '\t' || *q == '\r' || *q == '\n')) {
+        if (k + 1 >= sizeof tok) return 0;
+        tok[k++] = (char)*q++;
+    }
+    tok[k] = 0;
+    char *e;
+    *out = strtod(tok, &e);
+    if (e == tok || *e) return 0;
+    *p = q;
+    return 1;
+}
+
+int bop_read_ply_vertices(const char *path, double **out_xyz, int32_t *out_n, char *err, size_t cap)
+{
+    *out_xyz = NULL;
+    *out_n = 0;
+    size_t len = 0;
+    unsigned char *buf = read_file(path, BOP_PLY_MAX_FILE_BYTES, &len, err, cap);
+    if (!buf) return 0;
+    int ok = 0, binary = -1, n_el = 0;
+    ply_elem *els = (ply_elem *)calloc(16, sizeof(ply_elem));
+    double *xyz = NULL;
+    const unsigned char *p = buf, *end = buf + len;
+    if (!els) {
+        fail(err, cap, "out of memory");
+        goto done;
+    }
+    if (len < 4 || memcmp(buf, "ply", 3) != 0 || (buf[3] != '\n' && buf[3] != '\r')) {
+        fail(err, cap, "'%s' is not a PLY file (no 'ply' magic line)", path);
+        goto done;
+    }
+    /* header, line by line */
+    for (int lines = 0;; ++lines) {
+        const unsigned char *nl = memchr(p, '\n', (size_t)(end - p));
+        if (!nl || lines > 10000 || nl - buf > 65536) {
+            fail(err, cap, "'%s': no end_header within the first 64 KiB", path);
+            goto done;
+        }
+        char line[512];
+        size_t ll = (size_t)(nl - p);
+        if (ll && p[ll - 1] == '\r') --ll;
+        if (ll >= sizeof line) {
+            fail(err, cap, "'%s': header line too long", path);
+            goto done;
+        }
+        memcpy(line, p, ll);
+        line[ll] = 0;
+        p = nl + 1;
+        char a[64] = "", b[64] = "", c[64] = "", d[64] = "", e[64] = "";
+        int nt = sscanf(line, "%63s %63s %63s %63s %63s", a, b, c, d, e);
+        if (nt <= 0 || !strcmp(a, "comment") || !strcmp(a, "obj_info") || !strcmp(a, "ply")) continue;
+        if (!strcmp(a, "end_header")) break;
+        if (!strcmp(a, "format")) {
+            if (!strcmp(b, "ascii")) binary = 0;
+            else if (!strcmp(b, "binary_little_endian")) binary = 1;
+            else {
+                fail(err, cap, "'%s': unsupported PLY format '%s' (ascii and binary_little_endian only)", path, b);
+                goto done;
+            }
+        } else if (!strcmp(a, "element") && nt == 3) {
+            char *ep;
+            long long cnt = strtoll(c, &ep, 10);
+            if (n_el >= 16 || *ep || cnt < 0 || cnt > (long long)1 << 40) {
+                fail(err, cap, "'%s': bad element line '%s'", path, line);
+                goto done;
+            }
+            snprintf(els[n_el].name, sizeof els[n_el].name, "%s", b);
+            els[n_el++].count = cnt;
+        } else if (!strcmp(a, "property") && n_el > 0) {
+            ply_elem *el = &els[n_el - 1];
+            if (el->n_props >= 64) {
+                fail(err, cap, "'%s': too many properties", path);
+                goto done;
+            }
+            ply_prop *pr = &el->props[el->n_props];
+            if (!strcmp(b, "list") && nt == 5) {
+                pr->is_list = 1;
+                pr->count_type = ply_type(c);
+                pr->type = ply_type(d);
+                snprintf(pr->name, sizeof pr->name, "%s", e);
+                if (pr->count_type < 0 || pr->type < 0 || ply_types[pr->count_type].name[0] == 'f' ||
+                    ply_types[pr->count_type].name[0] == 'd') {
+                    fail(err, cap, "'%s': bad list property '%s'", path, line);
+                    goto done;
+                }
+            } else if (nt == 3) {
+                pr->type = ply_type(b);
+                snprintf(pr->name, sizeof pr->name, "%s", c);
+                if (pr->type < 0) {
+                    fail(err, cap, "'%s': unknown property type '%s'", path, b);
+                    goto done;
+                }
+            } else {
+                fail(err, cap, "'%s': bad property line '%s'", path, line);
+                goto done;
+            }
+            el->n_props++;
+        } else {
+            fail(err, cap, "'%s': unexpected header line '%s'", path, line);
+            goto done;
+        }
+    }
+    if (binary < 0) {
+        fail(err, cap, "'%s': no format line", path);
+        goto done;
+    }
+    int vi = -1;
+    for (int i = 0; i < n_el; ++i)
+        if (!strcmp(els[i].name, "vertex")) vi = i;
+    if (vi < 0) {
+        fail(err, cap, "'%s': no vertex element", path);
+        goto done;
+    }
+    int ix = -1, iy = -1, iz = -1;
+    for (int k = 0; k < els[vi].n_props; ++k) {
+        const ply_prop *pr = &els[vi].props[k];
+        if (pr->is_list) continue;
+        if (!strcmp(pr->name, "x")) ix = k;
+        if (!strcmp(pr->name, "y")) iy = k;
+        if (!strcmp(pr->name, "z")) iz = k;
+    }
+    if (ix < 0 || iy < 0 || iz < 0) {
+        fail(err, cap, "'%s': the vertex element has no x, y, z properties", path);
+        goto done;
+    }
+    const long long nv = els[vi].count;
+    if (nv < 1 || nv > BOP_PLY_MAX_VERTICES) {
+        fail(err, cap, "'%s': %lld vertices (allowed 1..%d)", path, nv, BOP_PLY_MAX_VERTICES);
+        goto done;
+    }
+    const size_t remaining = (size_t)(end - p);
+    /* skip the elements before the vertices */
+    for (int i = 0; i < vi; ++i) {
+        for (long long r = 0; r < els[i].count; ++r) {
+            for (int k = 0; k < els[i].n_props; ++k) {
+                const ply_prop *pr = &els[i].props[k];
+                if (binary) {
+                    long long cnt = 1;
+                    if (pr->is_list) {
+                        int cs = ply_types[pr->count_type].size;
+                        if (end - p < cs) goto truncated;
+                        double cv = ply_get(p, pr->count_type);
+                        p += cs;
+                        if (cv < 0) goto truncated;
+                        cnt = (long long)cv;
+                    }
+                    if ((long long)(end - p) < cnt * ply_types[pr->type].size) goto truncated;
+                    p += cnt * ply_types[pr->type].size;
+                } else {
+                    double v;
+                    long long cnt = 1;
+                    if (pr->is_list) {
+                        if (!next_token(&p, end, &v) || v < 0 || v > 1e9) goto truncated;
+                        cnt = (long long)v;
+                    }
+                    for (long long q = 0; q < cnt; ++q)
+                        if (!next_token(&p, end, &v)) goto truncated;
+                }
+            }
+        }
+    }
+    /* vertex record layout (binary; lists make it variable) */
+    int fixed = 1;
+    size_t stride = 0, off[64] = {0};
+    for (int k = 0; k < els[vi].n_props; ++k) {
+        off[k] = stride;
+        if (els[vi].props[k].is_list) fixed = 0;
+        stride += (size_t)ply_types[els[vi].props[k].type].size;
+    }
+    if (binary && fixed && (size_t)nv * stride > (size_t)(end - p)) {
+        fail(err, cap, "'%s': %lld vertices need %zu bytes but the file holds %zu after the header", path, nv,
+             (size_t)nv * stride, (size_t)(end - p));
+        goto done;
+    }
+    if (!binary && (size_t)nv * (size_t)els[vi].n_props * 2 > remaining + 1) {
+        fail(err, cap, "'%s': %lld vertices cannot fit in the %zu bytes after the header", path, nv, remaining);
+        goto done;
+    }
+    xyz = (double *)malloc((size_t)nv * 3 * sizeof(double));
+    if (!xyz) {
+        fail(err, cap, "out of memory for %lld vertices", nv);
+        goto done;
+    }
+    for (long long r = 0; r < nv; ++r) {
+        if (binary && fixed) {
+            const unsigned char *rec = p + (size_t)r * stride;
+            xyz[3 * r] = ply_get(rec + off[ix], els[vi].props[ix].type);
+            xyz[3 * r + 1] = ply_get(rec + off[iy], els[vi].props[iy].type);
+            xyz[3 * r + 2] = ply_get(rec + off[iz], els[vi].props[iz].type);
+            continue;
+        }
+        for (int k = 0; k < els[vi].n_props; ++k) {
+            const ply_prop *pr = &els[vi].props[k];
+            double v = 0;
+            if (binary) {
+                long long cnt = 1;
+                if (pr->is_list) {
+                    int cs = ply_types[pr->count_type].size;
+                    if (end - p < cs) goto truncated;
+                    double cv = ply_get(p, pr->count_type);
+                    p += cs;
+                    if (cv < 0) goto truncated;
+                    cnt = (long long)cv;
+                }
+                if ((long long)(end - p) < cnt * ply_types[pr->type].size) goto truncated;
+                if (!pr->is_list) v = ply_get(p, pr->type);
+                p += cnt * ply_types[pr->type].size;
+            } else {
+                long long cnt = 1;
+                if (pr->is_list) {
+                    if (!next_token(&p, end, &v) || v < 0 || v > 1e9) goto truncated;
+                    cnt = (long long)v;
+                }
+                for (long long q = 0; q < cnt; ++q)
+                    if (!next_token(&p, end, &v)) goto truncated;
+            }
+            if (k == ix) xyz[3 * r] = v;
+            else if (k == iy) xyz[3 * r + 1] = v;
+            else if (k == iz) xyz[3 * r + 2] = v;
+        }
+    }
+    for (long long i = 0; i < 3 * nv; ++i)
+        if (!isfinite(xyz[i])) {
+            fail(err, cap, "'%s': vertex %lld is not finite", path, i / 3);
+            goto done;
+        }
+    *out_xyz = xyz;
+    *out_n = (int32_t)nv;
+    xyz = NULL;
+    ok = 1;
+    goto done;
+truncated:
+    fail(err, cap, "'%s': truncated or malformed element data", path);
+done:
+    free(xyz);
+    free(els);
+    free(buf);
+    return ok;
+}
+
+/* ================================================================================== models_info */
+
+void bop_models_info_free(bop_models_info *mi)
+{
+    if (!mi) return;
+    for (int32_t i = 0; i < mi->n; ++i) {
+        free(mi->models[i].sym_discrete);
+        free(mi->models[i].sym_axis);
+        free(mi->models[i].sym_offset);
+    }
+    free(mi->models);
+    memset(mi, 0, sizeof *mi);
+}
+
+const bop_model_info *bop_models_info_find(const bop_models_info *mi, int32_t obj_id)
+{
+    for (int32_t i = 0; mi && i < mi->n; ++i)
+        if (mi->models[i].obj_id == obj_id) return &mi->models[i];
+    return NULL;
+}
+
+static int file_exists(const char *path)
+{
+    struct stat st;
+    return stat(path, &st) == 0 && S_ISREG(st.st_mode);
+}
+
+int bop_read_models_info(const char *dataset_dir, bop_models_info *out, char *err, size_t cap)
+{
+    memset(out, 0, sizeof *out);
+    char path[4096];
+    snprintf(path, sizeof path, "%s/models_info.json", dataset_dir);
+    if (!file_exists(path)) snprintf(path, sizeof path, "%s/models/models_info.json", dataset_dir);
+    char jerr[256];
+    json_value *root = json_parse_file(path, jerr, sizeof jerr);
+    if (!root) return fail(err, cap, "%s: %s", path, jerr);
+    if (root->type != JSON_OBJECT || root->n == 0 || root->n > 100000) {
+        json_free(root);
+        return fail(err, cap, "%s: expected a non-empty object keyed by obj_id", path);
+    }
+    out->models = (bop_model_info *)calloc(root->n, sizeof(bop_model_info));
+    if (!out->models) {
+        json_free(root);
+        return fail(err, cap, "out of memory");
+    }
+    for (size_t i = 0; i < root->n; ++i) {
+        bop_model_info *m = &out->models[out->n++];
+        const json_value *v = &root->items[i];
+        if (!parse_id(root->keys[i], &m->obj_id) || v->type != JSON_OBJECT) {
+            fail(err, cap, "%s: bad entry '%s' (keys are object ids, values objects)", path, root->keys[i]);
+            goto bad;
+        }
+        if (!as_num(json_get(v, "diameter"), &m->diameter_mm) || !(m->diameter_mm > 0)) {
+            fail(err, cap, "%s: object %s: missing or non-positive 'diameter'", path, root->keys[i]);
+            goto bad;
+        }
+        const json_value *sd = json_get(v, "symmetries_discrete");
+        if (sd) {
+            if (sd->type != JSON_ARRAY || sd->n > 10000) {
+                fail(err, cap, "%s: object %s: 'symmetries_discrete' must be a list", path, root->keys[i]);
+                goto bad;
+            }
+            m->sym_discrete = (double *)calloc(sd->n ? sd->n * 16 : 1, sizeof(double));
+            if (!m->sym_discrete) goto oom;
+            for (size_t k = 0; k < sd->n; ++k)
+                if (!json_numbers(&sd->items[k], m->sym_discrete + 16 * k, 16)) {
+                    fail(err, cap, "%s: object %s: symmetries_discrete[%zu] must be 16 numbers", path,
+                         root->keys[i], k);
+                    goto bad;
+                }
+            m->n_sym_discrete = (int32_t)sd->n;
+        }
+        const json_value *sc = json_get(v, "symmetries_continuous");
+        if (sc) {
+            if (sc->type != JSON_ARRAY || sc->n > 100) {
+                fail(err, cap, "%s: object %s: 'symmetries_continuous' must be a list", path, root->keys[i]);
+                goto bad;
+            }
+            m->sym_axis = (double *)calloc(sc->n ? sc->n * 3 : 1, sizeof(double));
+            m->sym_offset = (double *)calloc(sc->n ? sc->n * 3 : 1, sizeof(double));
+            if (!m->sym_axis || !m->sym_offset) goto oom;
+            for (size_t k = 0; k < sc->n; ++k) {
+                const json_value *off = json_get(&sc->items[k], "offset");
+                if (!json_numbers(json_get(&sc->items[k], "axis"), m->sym_axis + 3 * k, 3) ||
+                    (off && !json_numbers(off, m->sym_offset + 3 * k, 3))) {
+                    fail(err, cap, "%s: object %s: symmetries_continuous[%zu] needs axis (3) and offset (3)", path,
+                         root->keys[i], k);
+                    goto bad;
+                }
+            }
+            m->n_sym_continuous = (int32_t)sc->n;
+        }
+    }
+    json_free(root);
+    return 1;
+oom:
+    fail(err, cap, "out of memory");
+bad:
+    json_free(root);
+    bop_models_info_free(out);
+    return 0;
+}
+
+/* ======================================================================================= scenes */
+
+static int cmp_i32(const void *a, const void *b)
+{
+    int32_t x = *(const int32_t *)a, y = *(const int32_t *)b;
+    return x < y ? -1 : x > y;
+}
+
+int bop_list_scenes(const char *dataset_dir, const char *split, int32_t **out_ids, int32_t *out_n, char *err,
+                    size_t cap)
+{
+    *out_ids = NULL;
+    *out_n = 0;
+    char path[4096];
+    snprintf(path, sizeof path, "%s/%s", dataset_dir, split);
+    DIR *d = opendir(path);
+    if (!d) return fail(err, cap, "cannot open the split directory '%s': %s", path, strerror(errno));
+    int32_t *ids = NULL, n = 0, capn = 0;
+    struct dirent *e;
+    while ((e = readdir(d)) != NULL) {
+        int32_t id;
+        if (!parse_id(e->d_name, &id)) continue;
+        char sub[4096];
+        struct stat st;
+        snprintf(sub, sizeof sub, "%s/%s", path, e->d_name);
+        if (stat(sub, &st) != 0 || !S_ISDIR(st.st_mode)) continue;
+        if (n == capn) {
+            capn = capn ? 2 * capn : 16;
+            int32_t *ni = (int32_t *)realloc(ids, (size_t)capn * sizeof *ids);
+            if (!ni || capn > 1000000) {
+                free(ni ? ni : ids);
+                closedir(d);
+                return fail(err, cap, "too many scenes in '%s'", path);
+            }
+            ids = ni;
+        }
+        ids[n++] = id;
+    }
+    closedir(d);
+    if (n == 0) {
+        free(ids);
+        return fail(err, cap, "no scene directories (numeric names) in '%s'", path);
+    }
+    qsort(ids, (size_t)n, sizeof *ids, cmp_i32);
+    *out_ids = ids;
+    *out_n = n;
+    return 1;
+}
+
+void bop_scene_free(bop_scene *s)
+{
+    if (!s) return;
+    free(s->images);
+    free(s->inst);
+    memset(s, 0, sizeof *s);
+}
+
+typedef struct key_idx {
+    int32_t id;
+    size_t idx;
+} key_idx;
+
+static int cmp_key(const void *a, const void *b)
+{
+    const key_idx *x = (const key_idx *)a, *y = (const key_idx *)b;
+    return x->id < y->id ? -1 : x->id > y->id;
+}
+
+static const json_value *member_by_id(const json_value *obj, int32_t id)
+{
+    char k[16];
+    snprintf(k, sizeof k, "%d", (int)id);
+    return json_get(obj, k);
+}
+
+int bop_read_scene(const char *dataset_dir, const char *split, int32_t scene_id, bop_scene *out, char *err,
+                   size_t cap)
+{
+    memset(out, 0, sizeof *out);
+    out->scene_id = scene_id;
+    const char *names[3] = {"scene_camera.json", "scene_gt.json", "scene_gt_info.json"};
+    json_value *js[3] = {NULL, NULL, NULL};
+    char path[3][4096], jerr[256];
+    key_idx *keys = NULL;
+    for (int i = 0; i < 3; ++i) {
+        snprintf(path[i], sizeof path[i], "%s/%s/%06d/%s", dataset_dir, split, (int)scene_id, names[i]);
+        js[i] = json_parse_file(path[i], jerr, sizeof jerr);
+        if (!js[i]) {
+            fail(err, cap, "%s: %s", path[i], jerr);
+            goto bad;
+        }
+        if (js[i]->type != JSON_OBJECT) {
+            fail(err, cap, "%s: expected an object keyed by image id", path[i]);
+            goto bad;
+        }
+    }
+    const json_value *cam = js[0], *gt = js[1], *info = js[2];
+    size_t n_inst = 0;
+    keys = (key_idx *)calloc(gt->n ? gt->n : 1, sizeof *keys);
+    if (!keys) goto oom;
+    for (size_t i = 0; i < gt->n; ++i) {
+        if (!parse_id(gt->keys[i], &keys[i].id) || gt->items[i].type != JSON_ARRAY) {
+            fail(err, cap, "%s: bad entry '%s' (keys are image ids, values lists)", path[1], gt->keys[i]);
+            goto bad;
+        }
+        keys[i].idx = i;
+        n_inst += gt->items[i].n;
+    }
+    qsort(keys, gt->n, sizeof *keys, cmp_key);
+    out->images = (bop_image *)calloc(gt->n ? gt->n : 1, sizeof(bop_image));
+    out->inst = (bop_instance *)calloc(n_inst ? n_inst : 1, sizeof(bop_instance));
+    if (!out->images || !out->inst) goto oom;
+    for (size_t k = 0; k < gt->n; ++k) {
+        const int32_t im = keys[k].id;
+        const json_value *g = &gt->items[keys[k].idx];
+        bop_image *img = &out->images[out->n_images++];
+        img->im_id = im;
+        img->first = out->n_inst;
+        const json_value *c = member_by_id(cam, im);
+        if (!c || !json_numbers(json_get(c, "cam_K"), img->K, 9)) {
+            fail(err, cap, "%s: image %d has no cam_K of 9 numbers", path[0], (int)im);
+            goto bad;
+        }
+        for (int j = 0; j < 9; ++j)
+            if (!isfinite(img->K[j])) {
+                fail(err, cap, "%s: image %d: cam_K is not finite", path[0], (int)im);
+                goto bad;
+            }
+        const json_value *gi = member_by_id(info, im);
+        if (!gi || gi->type != JSON_ARRAY || gi->n != g->n) {
+            fail(err, cap, "%s: image %d: expected a list of %zu entries (one per GT instance)", path[2], (int)im,
+                 g->n);
+            goto bad;
+        }
+        for (size_t j = 0; j < g->n; ++j) {
+            bop_instance *in = &out->inst[out->n_inst];
+            in->im_id = im;
+            in->gt_index = (int32_t)j;
+            const json_value *e = &g->items[j], *f = &gi->items[j];
+            if (!as_int(json_get(e, "obj_id"), 0, 1000000000, &in->obj_id) ||
+                !json_numbers(json_get(e, "cam_R_m2c"), in->R, 9) ||
+                !json_numbers(json_get(e, "cam_t_m2c"), in->t, 3)) {
+                fail(err, cap, "%s: image %d, instance %zu: needs obj_id, cam_R_m2c (9) and cam_t_m2c (3)", path[1],
+                     (int)im, j);
+                goto bad;
+            }
+            if (!json_numbers(json_get(f, "bbox_obj"), in->bbox_obj, 4)) {
+                fail(err, cap, "%s: image %d, instance %zu: needs bbox_obj (4 numbers)", path[2], (int)im, j);
+                goto bad;
+            }
+            const json_value *vf = json_get(f, "visib_fract");
+            in->visib_fract = 1.0;
+            if (vf && !as_num(vf, &in->visib_fract)) {
+                fail(err, cap, "%s: image %d, instance %zu: visib_fract must be a number", path[2], (int)im, j);
+                goto bad;
+            }
+            int finite = 1;
+            for (int q = 0; q < 9; ++q) finite &= isfinite(in->R[q]);
+            for (int q = 0; q < 3; ++q) finite &= isfinite(in->t[q]);
+            if (!finite) {
+                fail(err, cap, "%s: image %d, instance %zu: pose not finite", path[1], (int)im, j);
+                goto bad;
+            }
+            out->n_inst++;
+        }
+        img->count = out->n_inst - img->first;
+    }
+    free(keys);
+    for (int i = 0; i < 3; ++i) json_free(js[i]);
+    return 1;
+oom:
+    fail(err, cap, "out of memory");
+bad:
+    free(keys);
+    for (int i = 0; i < 3; ++i) json_free(js[i]);
+    bop_scene_free(out);
+    return 0;
+}
+
+/* =================================================================================== detections */
+
+void bop_detections_free(bop_detections *d)
+{
+    if (!d) return;
+    free(d->det);
+    memset(d, 0, sizeof *d);
+}
+
+static int cmp_det(const void *a, const void *b)
+{
+    const bop_detection *x = (const bop_detection *)a, *y = (const bop_detection *)b;
+    if (x->scene_id != y->scene_id) return x->scene_id < y->scene_id ? -1 : 1;
+    if (x->im_id != y->im_id) return x->im_id < y->im_id ? -1 : 1;
+    if (x->obj_id != y->obj_id) return x->obj_id < y->obj_id ? -1 : 1;
+    return x->score > y->score ? -1 : x->score < y->score;
+}
+
+static int read_det(const json_value *e, const char *bbox_key, const char *obj_key, bop_detection *d)
+{
+    if (!e || e->type != JSON_OBJECT) return 0;
+    if (!as_int(json_get(e, obj_key), 0, 1000000000, &d->obj_id)) return 0;
+    if (!json_numbers(json_get(e, bbox_key), d->bbox, 4)) return 0;
+    for (int i = 0; i < 4; ++i)
+        if (!isfinite(d->bbox[i])) return 0;
+    const json_value *s = json_get(e, "score");
+    d->score = 1.0;
+    if (s && !as_num(s, &d->score)) return 0;
+    return 1;
+}
+
+int bop_read_detections(const char *path, bop_detections *out, char *err, size_t cap)
+{
+    memset(out, 0, sizeof *out);
+    char jerr[256];
+    json_value *root = json_parse_file(path, jerr, sizeof jerr);
+    if (!root) return fail(err, cap, "detections %s: %s", path, jerr);
+    size_t n = 0;
+    if (root->type == JSON_OBJECT) {
+        out->format = 1;
+        for (size_t i = 0; i < root->n; ++i) {
+            if (root->items[i].type != JSON_ARRAY) {
+                fail(err, cap, "detections %s: value of '%s' must be a list of detections", path, root->keys[i]);
+                goto bad;
+            }
+            n += root->items[i].n;
+        }
+    } else if (root->type == JSON_ARRAY) {
+        out->format = 2;
+        n = root->n;
+    } else {
+        fail(err, cap, "detections %s: top level must be an object (CheckerPose/GDR-Net) or a list (BOP)", path);
+        goto bad;
+    }
+    out->det = (bop_detection *)calloc(n ? n : 1, sizeof(bop_detection));
+    if (!out->det) {
+        fail(err, cap, "out of memory");
+        goto bad;
+    }
+    if (out->format == 1) {
+        for (size_t i = 0; i < root->n; ++i) {
+            const char *k = root->keys[i], *slash = strchr(k, '/');
+            char a[16];
+            int32_t sc, im;
+            if (!slash || (size_t)(slash - k) >= sizeof a) goto badkey;
+            memcpy(a, k, (size_t)(slash - k));
+            a[slash - k] = 0;
+            if (!parse_id(a, &sc) || !parse_id(slash + 1, &im)) goto badkey;
+            for (size_t j = 0; j < root->items[i].n; ++j) {
+                bop_detection *d = &out->det[out->n];
+                d->scene_id = sc;
+                d->im_id = im;
+                if (!read_det(&root->items[i].items[j], "bbox_est", "obj_id", d)) {
+                    fail(err, cap, "detections %s: '%s'[%zu] needs obj_id (integer), bbox_est (4 finite numbers) "
+                                   "and a numeric score", path, k, j);
+                    goto bad;
+                }
+                out->n++;
+            }
+            continue;
+        badkey:
+            fail(err, cap, "detections %s: key '%s' is not \"<scene_id>/<im_id>\"", path, k);
+            goto bad;
+        }
+    } else {
+        for (size_t i = 0; i < root->n; ++i) {
+            bop_detection *d = &out->det[out->n];
+            const json_value *e = &root->items[i];
+            if (!read_det(e, "bbox", "category_id", d) || !as_int(json_get(e, "scene_id"), 0, 1000000000, &d->scene_id) ||
+                !as_int(json_get(e, "image_id"), 0, 1000000000, &d->im_id)) {
+                fail(err, cap, "detections %s: entry %zu needs scene_id, image_id, category_id (integers), bbox "
+                               "(4 finite numbers) and a numeric score", path, i);
+                goto bad;
+            }
+            out->n++;
+        }
+    }
+    json_free(root);
+    qsort(out->det, (size_t)out->n, sizeof *out->det, cmp_det);
+    return 1;
+bad:
+    json_free(root);
+    bop_detections_free(out);
+    return 0;
+}
+
+const bop_detection *bop_best_detection(const bop_detections *d, int32_t scene_id, int32_t im_id, int32_t obj_id,
+                                        double min_score)
+{
+    if (!d || d->n == 0) return NULL;
+    /* first entry >= (scene, im, obj) ignoring score */
+    int32_t lo = 0, hi = d->n;
+    while (lo < hi) {
+        int32_t mid = lo + (hi - lo) / 2;
+        const bop_detection *m = &d->det[mid];
+        int c = m->scene_id != scene_id ? (m->scene_id < scene_id ? -1 : 1)
+                : m->im_id != im_id     ? (m->im_id < im_id ? -1 : 1)
+                : m->obj_id != obj_id   ? (m->obj_id < obj_id ? -1 : 1)
+                                        : 0;
+        if (c < 0) lo = mid + 1;
+        else hi = mid;
+    }
+    for (int32_t i = lo; i < d->n; ++i) {
+        const bop_detection *m = &d->det[i];
+        if (m->scene_id != scene_id || m->im_id != im_id || m->obj_id != obj_id) break;
+        if (m->score >= min_score) return m; /* sorted by descending score */
+    }
+    return NULL;
+}
