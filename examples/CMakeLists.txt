@@ -17,3 +17,18 @@ if(NOT BUILD_SHARED_LIBS)
   target_link_libraries(checkerpose_conv_micro PRIVATE checkerpose::checkerpose m)
   target_compile_options(checkerpose_conv_micro PRIVATE ${CKP_C_WARN_FLAGS})
 endif()
+
+# `checkerpose bop-run` (cli_bop.c) and its BOP readers (bop_io.c).
+target_sources(checkerpose_cli PRIVATE cli_bop.c bop_io.c)
+
+# ckp_opencv_demo.cpp: cv::imread -> CKP_PIXEL_BGR8 view -> pose, axes drawn with cv::projectPoints
+# (not installed).
+find_package(OpenCV QUIET COMPONENTS core imgcodecs imgproc calib3d)
+if(OpenCV_FOUND)
+  add_executable(checkerpose_demo ckp_opencv_demo.cpp)
+  target_link_libraries(checkerpose_demo PRIVATE checkerpose::checkerpose ${OpenCV_LIBS})
+  target_include_directories(checkerpose_demo PRIVATE ${OpenCV_INCLUDE_DIRS})
+  target_compile_options(checkerpose_demo PRIVATE ${CKP_WARN_FLAGS})
+else()
+  message(STATUS "checkerpose: OpenCV (core imgcodecs imgproc calib3d) not found; checkerpose_demo not built")
+endif()

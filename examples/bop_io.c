@@ -26,6 +26,15 @@ static int fail(char *err, size_t cap, const char *fmt, ...)
     return 0;
 }
 
+/* snprintf through a va_list (paths may be long; truncation is checked by the callers' open). */
+static void pathf(char *buf, size_t cap, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, cap, fmt, ap);
+    va_end(ap);
+}
+
 static int as_int(const json_value *v, int32_t lo, int32_t hi, int32_t *out)
 {
     if (!v || v->type != JSON_NUMBER || !isfinite(v->number) || v->number != floor(v->number) || v->number < lo ||
@@ -428,8 +437,8 @@ int bop_read_models_info(const char *dataset_dir, bop_models_info *out, char *er
 {
     memset(out, 0, sizeof *out);
     char path[4096];
-    snprintf(path, sizeof path, "%s/models_info.json", dataset_dir);
-    if (!file_exists(path)) snprintf(path, sizeof path, "%s/models/models_info.json", dataset_dir);
+    pathf(path, sizeof path, "%s/models_info.json", dataset_dir);
+    if (!file_exists(path)) pathf(path, sizeof path, "%s/models/models_info.json", dataset_dir);
     char jerr[256];
     json_value *root = json_parse_file(path, jerr, sizeof jerr);
     if (!root) return fail(err, cap, "%s: %s", path, jerr);
@@ -514,7 +523,7 @@ int bop_list_scenes(const char *dataset_dir, const char *split, int32_t **out_id
     *out_ids = NULL;
     *out_n = 0;
     char path[4096];
-    snprintf(path, sizeof path, "%s/%s", dataset_dir, split);
+    pathf(path, sizeof path, "%s/%s", dataset_dir, split);
     DIR *d = opendir(path);
     if (!d) return fail(err, cap, "cannot open the split directory '%s': %s", path, strerror(errno));
     int32_t *ids = NULL, n = 0, capn = 0;
@@ -524,7 +533,7 @@ int bop_list_scenes(const char *dataset_dir, const char *split, int32_t **out_id
         if (!parse_id(e->d_name, &id)) continue;
         char sub[4096];
         struct stat st;
-        snprintf(sub, sizeof sub, "%s/%s", path, e->d_name);
+        pathf(sub, sizeof sub, "%s/%s", path, e->d_name);
         if (stat(sub, &st) != 0 || !S_ISDIR(st.st_mode)) continue;
         if (n == capn) {
             capn = capn ? 2 * capn : 16;
@@ -585,7 +594,7 @@ int bop_read_scene(const char *dataset_dir, const char *split, int32_t scene_id,
     char path[3][4096], jerr[256];
     key_idx *keys = NULL;
     for (int i = 0; i < 3; ++i) {
-        snprintf(path[i], sizeof path[i], "%s/%s/%06d/%s", dataset_dir, split, (int)scene_id, names[i]);
+        pathf(path[i], sizeof path[i], "%s/%s/%06d/%s", dataset_dir, split, (int)scene_id, names[i]);
         js[i] = json_parse_file(path[i], jerr, sizeof jerr);
         if (!js[i]) {
             fail(err, cap, "%s: %s", path[i], jerr);

@@ -20,6 +20,7 @@
 
 #include "checkerpose/checkerpose.h"
 #include "cli_common.h"
+#include "bop_io.h"
 
 int cli_usage(void)
 {
@@ -31,6 +32,8 @@ int cli_usage(void)
             "       checkerpose estimate --weights M.ckpw --image I.png --bbox x,y,w,h --K fx,fy,cx,cy [--obj-id N]\n"
             "                            [--gt-R r0,...,r8 --gt-t x,y,z] [--json out.json] [--overlay out.png]\n"
             "       checkerpose solve-pnp --in corr.json --K fx,fy,cx,cy [--json out.json]\n"
+            "       checkerpose bop-run --dataset DIR [--split test] (--detections FILE | --gt-boxes) --weights M.ckpw\n"
+            "                           --csv out.csv --metrics out.json [--obj-id N] [--max-images K] [--min-score S]\n"
             "       checkerpose devices\n"
             "       checkerpose version\n");
     return 2;
@@ -475,6 +478,7 @@ int main(int argc, char **argv)
     if (strcmp(argv[1], "bench") == 0) return cmd_bench(argc - 2, argv + 2);
     if (strcmp(argv[1], "estimate") == 0) return cli_estimate(argc - 2, argv + 2);
     if (strcmp(argv[1], "solve-pnp") == 0) return cli_solve_pnp(argc - 2, argv + 2);
+    if (strcmp(argv[1], "bop-run") == 0) return cli_bop_run(argc - 2, argv + 2);
     if (strcmp(argv[1], "version") == 0) {
         printf("checkerpose %s\n", ckp_version_string());
         return 0;

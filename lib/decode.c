@@ -23,11 +23,11 @@ ckp_status ckp_decode_keypoints(const ckp_net_outputs *net, int32_t n, int32_t c
 {
     ckp_decode_params defaults;
     if (n_valid) *n_valid = 0;
-    if (uv && n > 0) memset(uv, 0, sizeof(double) * 2 * (size_t)n);
-    if (valid && n > 0) memset(valid, 0, (size_t)n);
+    if (n < 1 || n > (1 << 20)) return ckp__fail(CKP_E_INVALID_ARG, "n_keypoints %d out of range", n);
+    if (uv) memset(uv, 0, sizeof(double) * 2 * (size_t)n);
+    if (valid) memset(valid, 0, (size_t)n);
     if (!net || !box || !uv || !valid || !n_valid || !net->roi_logits || !net->x_id || !net->y_id)
         return ckp__fail(CKP_E_INVALID_ARG, "ckp_decode_keypoints: NULL argument");
-    if (n < 1 || n > (1 << 20)) return ckp__fail(CKP_E_INVALID_ARG, "n_keypoints %d out of range", n);
     if (code_bits < 1 || code_bits > 12) return ckp__fail(CKP_E_INVALID_ARG, "code_bits %d out of range", code_bits);
     if (!p) {
         ckp_decode_params_init(&defaults);
@@ -39,7 +39,8 @@ ckp_status ckp_decode_keypoints(const ckp_net_outputs *net, int32_t n, int32_t c
     if (p->mask_filter != CKP_MASK_NONE && !net->seg_logits)
         return ckp__fail(CKP_E_INVALID_ARG, "a mask filter needs seg_logits");
     for (int i = 0; i < 4; ++i)
-        if (!isfinite(box[i])) return ckp__fail(CKP_E_BBOX, "crop box[%d] is not finite", i);
+        if (!isfinite(box[i]) || fabs(box[i]) > CKP_MAX_BBOX_COORD)
+            return ckp__fail(CKP_E_BBOX, "crop box[%d] is not finite or beyond %g px", i, CKP_MAX_BBOX_COORD);
     if (!(box[2] > 0) || !(box[3] > 0)) return ckp__fail(CKP_E_BBOX, "crop box width/height must be > 0");
     const int32_t G = 1 << code_bits;
     const double cw = box[2] / G, ch = box[3] / G, off = p->cell_centre ? 0.5 : 0.0;

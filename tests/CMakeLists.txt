@@ -62,10 +62,14 @@ if(CKP_PYTHON_TESTS)
     COMMAND ${CKP_PYTHON} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/weights_tool/tests)
   set_tests_properties(weights_tool_pytest PROPERTIES LABELS python ENVIRONMENT "${CKP_TEST_ENV}")
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/integration)
-    add_test(NAME python_c_integration
-      COMMAND ${CKP_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/integration)
-    set_tests_properties(python_c_integration PROPERTIES LABELS integration
-      ENVIRONMENT "${CKP_TEST_ENV};CKP_CLI=$<TARGET_FILE:checkerpose_cli>;CKP_WORK=${CMAKE_CURRENT_BINARY_DIR}/integration_work")
+    # One ctest entry per integration file (they run in parallel under ctest -j), each with its
+    # own scratch directory.
+    foreach(_it roundtrip network knn_fixtures)
+      add_test(NAME python_c_${_it}
+        COMMAND ${CKP_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/integration/test_${_it}.py)
+      set_tests_properties(python_c_${_it} PROPERTIES LABELS integration
+        ENVIRONMENT "${CKP_TEST_ENV};CKP_CLI=$<TARGET_FILE:checkerpose_cli>;CKP_WORK=${CMAKE_CURRENT_BINARY_DIR}/work_${_it}")
+    endforeach()
   endif()
 endif()
 ckp_add_ctest(test_conv opencl unit/test_conv.c)
@@ -84,3 +88,16 @@ target_include_directories(test_crop_opencv PRIVATE ${OpenCV_INCLUDE_DIRS})
 target_compile_options(test_crop_opencv PRIVATE ${CKP_WARN_FLAGS})
 add_test(NAME test_crop_opencv COMMAND test_crop_opencv)
 set_tests_properties(test_crop_opencv PROPERTIES LABELS unit ENVIRONMENT "${CKP_TEST_ENV}")
+
+# `checkerpose bop-run` on a generated BOP split (tests/integration/test_bop.py; also part of
+# python_c_integration, registered alone so that `ctest -R bop` selects it).
+if(CKP_PYTHON_TESTS AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/integration/test_bop.py)
+  add_test(NAME bop_integration
+    COMMAND ${CKP_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/integration/test_bop.py)
+  set_tests_properties(bop_integration PROPERTIES LABELS integration TIMEOUT 300
+    ENVIRONMENT "${CKP_TEST_ENV};CKP_CLI=$<TARGET_FILE:checkerpose_cli>;CKP_WORK=${CMAKE_CURRENT_BINARY_DIR}/bop_work")
+endif()
+
+# Malformed weight files and PNGs (bad-inputs.md §3.1/§3.2), generated in memory.
+ckp_add_ctest(test_malformed unit unit/test_malformed.c unit/malformed_gen.c)
+target_link_libraries(test_malformed PRIVATE PNG::PNG)

@@ -376,7 +376,8 @@ CKP_API void ckp_decode_params_init(ckp_decode_params *p);
  * Writes uv[2i], uv[2i+1] (px) and valid[i] for i < n_keypoints; *n_valid counts valid ones.
  * A keypoint is invalid when its roi logit is not > 0 or is NaN (P15), an id is out of
  * [0, 2^code_bits), any of its logits is NaN, or the mask filter rejects it.
- * Errors: CKP_E_INVALID_ARG (NULL, sizes, struct_size), CKP_E_BBOX (box not finite or w/h <= 0),
+ * Errors: CKP_E_INVALID_ARG (NULL, sizes, struct_size), CKP_E_BBOX (box not finite, beyond
+ * CKP_MAX_BBOX_COORD, or w/h <= 0),
  * CKP_E_NUMERIC (every roi logit is NaN). Outputs are zeroed on error. */
 CKP_API ckp_status ckp_decode_keypoints(const ckp_net_outputs *net, int32_t n_keypoints, int32_t code_bits,
                                         const double box_xywh[4], const ckp_decode_params *p, double *uv,

@@ -95,3 +95,23 @@ ckp_geometry_test(test_metrics)
 add_executable(bench_pnp bench_pnp.cpp)
 target_link_libraries(bench_pnp PRIVATE checkerpose ${OpenCV_LIBS})
 target_compile_options(bench_pnp PRIVATE ${CKP_WARN_FLAGS})
+
+# ---- test_gt_codes: oracle codes of a synthetic BOP split -> decoding -> RANSAC-EPnP -> ADD(-S) ----
+# The fixture test gt_codes_data renders duck + lego (100 test images each, fixed seed) with
+# synth-bop and writes the GT codes with gt-codes (weights_tool/checkerpose_weights/gt_codes.py);
+# test_gt_codes (issue acceptance, see its header) reads them through CKP_GT_CODES.
+if(CKP_PYTHON)
+  set(_ckp_gtc_dir "${CMAKE_CURRENT_BINARY_DIR}/gt_codes_work")
+  add_executable(test_gt_codes test_gt_codes.cpp ${PROJECT_SOURCE_DIR}/examples/bop_io.c
+                               ${PROJECT_SOURCE_DIR}/examples/json.c)
+  target_include_directories(test_gt_codes PRIVATE ${PROJECT_SOURCE_DIR}/examples)
+  target_link_libraries(test_gt_codes PRIVATE checkerpose ${OpenCV_LIBS} m)
+  target_compile_options(test_gt_codes PRIVATE
+    $<$<COMPILE_LANGUAGE:CXX>:${CKP_WARN_FLAGS}> $<$<COMPILE_LANGUAGE:C>:${CKP_C_WARN_FLAGS}>)
+  add_test(NAME gt_codes_data COMMAND sh -c
+    "rm -rf '${_ckp_gtc_dir}' && '${CKP_PYTHON}' -m checkerpose_weights synth-bop --object duck --object lego --n-train 0 --n-test 100 --seed 7 --jobs 2 --out '${_ckp_gtc_dir}/ds' && '${CKP_PYTHON}' -m checkerpose_weights gt-codes --dataset '${_ckp_gtc_dir}/ds' --split test --keypoints-from-ply --n-keypoints 512 --out '${_ckp_gtc_dir}/gt_codes.bin'")
+  set_tests_properties(gt_codes_data PROPERTIES FIXTURES_SETUP ckp_gt_codes LABELS unit TIMEOUT 300)
+  add_test(NAME test_gt_codes COMMAND test_gt_codes)
+  set_tests_properties(test_gt_codes PROPERTIES FIXTURES_REQUIRED ckp_gt_codes LABELS unit TIMEOUT 300
+    ENVIRONMENT "${CKP_TEST_ENV};CKP_GT_CODES=${_ckp_gtc_dir}/gt_codes.bin")
+endif()

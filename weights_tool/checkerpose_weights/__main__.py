@@ -7,6 +7,7 @@
     golden           reference outputs of the PyTorch model                 (golden.py)
     compare          compare two golden directories                         (golden.py)
     synth-bop        synthetic BOP dataset from the pybullet meshes         (synth.py)
+    gt-codes         ground-truth keypoint codes of a BOP split (tests)     (gt_codes.py)
 
 Exit status: 0 ok, 1 bad file or input (one line on stderr), 2 usage error. The modules of
 each subcommand are imported only when it runs, so `inspect` never imports torch.
@@ -32,6 +33,8 @@ _SUBCOMMANDS = {
     "compare": ("golden", "add_compare_args", "run_compare", "compare two golden output directories"),
     "synth-bop": ("synth", "add_synth_bop_args", "run_synth_bop",
                   "render a synthetic BOP dataset (duck 1, mug 2, lego 3) with the numpy rasteriser"),
+    "gt-codes": ("gt_codes", "add_gt_codes_args", "run_gt_codes",
+                 "ground-truth keypoint codes of a BOP split (oracle input for decode + PnP tests)"),
 }
 
 

@@ -1,0 +1,477 @@
+#define _POSIX_C_SOURCE 200809L
+/*
+ * cli_bop.c — `checkerpose bop-run`: a CheckerPose model over a BOP split.
+ *
+ *   checkerpose bop-run --dataset DIR --split test (--detections FILE | --gt-boxes)
+ *                       --weights M.ckpw --csv out.csv --metrics out.json
+ *                       [--obj-id N] [--max-images K] [--min-score S]
+ *
+ * Test instances (official-network.md §4.1): every GT instance with visib_fract > 0.1 whose
+ * obj_id the model has (only N with --obj-id). Its box: the highest-scoring detection of that
+ * obj_id in the image with score >= S (default 0; both detection formats, bop_io.h), or the GT
+ * bbox_obj with --gt-boxes (score 1). ckp_session_estimate_pose (official crop, decoding and
+ * RANSAC-EPnP; the box is int()-truncated first) gives the pose.
+ *
+ * Outputs
+ *   --csv      BOP19 results: scene_id,im_id,obj_id,score,R,t,time; R 9 numbers row-major and t
+ *              3 numbers (mm) separated by spaces; time = seconds spent on the image (PNG
+ *              decoding + every estimate in it), the same for all its rows. Only successful
+ *              estimates are written (as the official writer skips instances without a box;
+ *              an identity/zero pose is not a pose); failures are counted in the metrics.
+ *   --metrics  JSON: per object and over all instances, ADD(-S) pass rates at 0.02/0.05/0.10
+ *              of the models_info.json diameter (ADD-S when the object has symmetries_discrete
+ *              or symmetries_continuous, BOP `adi`, on all PLY vertices), the 5°/5 cm rate
+ *              (against the closest symmetric GT, as the LM evaluation does), mean rotation and
+ *              translation errors over the estimated poses, and failures by status code. Every
+ *              instance counts in the denominators: failures and missing detections are misses.
+ *   stdout     the same numbers as a table; stderr: progress.
+ * Exit: 0 run completed (whatever the pass rates), 1 bad input or a fatal library error
+ * (message on stderr), 2 usage error.
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "bop_io.h"
+#include "checkerpose/checkerpose.h"
+#include "cli_common.h"
+
+#define N_FAIL_SLOTS 101     /* slot 0: no detection; slot k: status -k */
+
+typedef struct obj_eval {
+    int32_t obj_id, slot, symmetric;
+    double diameter;
+    double *verts;
+    int32_t n_verts;
+    ckp_pose *syms;
+    int32_t n_syms;
+    int32_t n_inst, n_est, pass[3], pass_55;
+    double sum_re, sum_te;
+    int32_t fails[N_FAIL_SLOTS];
+} obj_eval;
+
+static const double kFractions[3] = {0.02, 0.05, 0.10};
+
+static void set_err(char *buf, size_t cap, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, cap, fmt, ap);
+    va_end(ap);
+}
+
+static double now_s(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+static const char *fail_name(int slot)
+{
+    return slot == 0 ? "NO_DETECTION" : ckp_status_name((ckp_status)(-slot));
+}
+
+static int parse_long(const char *s, long lo, long hi, long *out)
+{
+    char *end;
+    long v = strtol(s, &end, 10);
+    if (!*s || *end || v < lo || v > hi) return 0;
+    *out = v;
+    return 1;
+}
+
+/* Rotation/translation error against the closest symmetric GT (min rotation error). */
+static void sym_errors(const obj_eval *o, const ckp_pose *est, const ckp_pose *gt, double *re, double *te)
+{
+    *re = INFINITY, *te = INFINITY;
+    for (int32_t k = 0; k < (o->n_syms ? o->n_syms : 1); ++k) {
+        ckp_pose g = *gt;
+        if (o->n_syms) {
+            const ckp_pose *S = &o->syms[k];
+            for (int r = 0; r < 3; ++r) {
+                for (int c = 0; c < 3; ++c) {
+                    double v = 0;
+                    for (int q = 0; q < 3; ++q) v += gt->R[3 * r + q] * S->R[3 * q + c];
+                    g.R[3 * r + c] = v;
+                }
+                double v = gt->t[r];
+                for (int q = 0; q < 3; ++q) v += gt->R[3 * r + q] * S->t[q];
+                g.t[r] = v;
+            }
+        }
+        double r_deg = INFINITY, t_mm = INFINITY;
+        if (ckp_rotation_error_deg(est->R, g.R, &r_deg) != CKP_OK) continue;
+        if (ckp_translation_error_mm(est->t, g.t, &t_mm) != CKP_OK) continue;
+        if (r_deg < *re) *re = r_deg, *te = t_mm;
+    }
+}
+
+static void print_stats_json(FILE *f, const obj_eval *o, int indent)
+{
+    const double n = o->n_inst > 0 ? (double)o->n_inst : 1.0;
+    fprintf(f, "%*s\"n_instances\": %d, \"n_estimated\": %d,\n", indent, "", o->n_inst, o->n_est);
+    fprintf(f, "%*s\"add_pass\": {\"0.02\": %.6f, \"0.05\": %.6f, \"0.1\": %.6f},\n", indent, "",
+            o->pass[0] / n, o->pass[1] / n, o->pass[2] / n);
+    fprintf(f, "%*s\"pass_5deg_5cm\": %.6f,\n", indent, "", o->pass_55 / n);
+    if (o->n_est > 0)
+        fprintf(f, "%*s\"mean_rotation_error_deg\": %.6f, \"mean_translation_error_mm\": %.6f,\n", indent, "",
+                o->sum_re / o->n_est, o->sum_te / o->n_est);
+    else
+        fprintf(f, "%*s\"mean_rotation_error_deg\": null, \"mean_translation_error_mm\": null,\n", indent, "");
+    fprintf(f, "%*s\"failures\": {", indent, "");
+    int first = 1, total = 0;
+    for (int k = 0; k < N_FAIL_SLOTS; ++k)
+        if (o->fails[k]) {
+            fprintf(f, "%s\"%s\": %d", first ? "" : ", ", fail_name(k), o->fails[k]);
+            first = 0;
+            total += o->fails[k];
+        }
+    fprintf(f, "}, \"n_failed\": %d", total);
+}
+
+static void print_row(const char *name, const obj_eval *o)
+{
+    const double n = o->n_inst > 0 ? (double)o->n_inst : 1.0;
+    char re[32] = "-", te[32] = "-";
+    if (o->n_est) {
+        snprintf(re, sizeof re, "%.2f", o->sum_re / o->n_est);
+        snprintf(te, sizeof te, "%.2f", o->sum_te / o->n_est);
+    }
+    printf("%-8s %-7s %6d %6d %8.2f %8.2f %8.2f %8.2f %9s %9s %7d\n", name, o->symmetric < 0 ? "ADD(-S)" : o->symmetric ? "ADD-S" : "ADD", o->n_inst,
+           o->n_est, 100 * o->pass[0] / n, 100 * o->pass[1] / n, 100 * o->pass[2] / n, 100 * o->pass_55 / n, re, te,
+           o->n_inst - o->n_est);
+}
+
+typedef struct run_args {
+    const char *dataset, *split, *detections, *weights, *csv, *metrics;
+    int gt_boxes;
+    long obj_id, max_images;
+    double min_score;
+} run_args;
+
+static int parse_args(int argc, char **argv, run_args *a)
+{
+    memset(a, 0, sizeof *a);
+    a->split = "test";
+    a->obj_id = -1;
+    a->max_images = -1;
+    for (int i = 0; i < argc; ++i) {
+        const char *v = i + 1 < argc ? argv[i + 1] : NULL;
+        if (!strcmp(argv[i], "--gt-boxes")) {
+            a->gt_boxes = 1;
+            continue;
+        }
+        if (!v) return 0;
+        if (!strcmp(argv[i], "--dataset")) a->dataset = v;
+        else if (!strcmp(argv[i], "--split")) a->split = v;
+        else if (!strcmp(argv[i], "--detections")) a->detections = v;
+        else if (!strcmp(argv[i], "--weights")) a->weights = v;
+        else if (!strcmp(argv[i], "--csv")) a->csv = v;
+        else if (!strcmp(argv[i], "--metrics")) a->metrics = v;
+        else if (!strcmp(argv[i], "--obj-id")) {
+            if (!parse_long(v, 0, 1000000000, &a->obj_id)) return 0;
+        } else if (!strcmp(argv[i], "--max-images")) {
+            if (!parse_long(v, 1, 1000000000, &a->max_images)) return 0;
+        } else if (!strcmp(argv[i], "--min-score")) {
+            char *end;
+            a->min_score = strtod(v, &end);
+            if (*end || !isfinite(a->min_score)) return 0;
+        } else return 0;
+        ++i;
+    }
+    if (!a->dataset || !a->weights || !a->csv || !a->metrics || !a->split[0]) return 0;
+    if (!!a->gt_boxes == !!a->detections) return 0; /* exactly one box source */
+    if (strchr(a->split, '/')) return 0;
+    return 1;
+}
+
+int cli_bop_run(int argc, char **argv)
+{
+    run_args a;
+    if (!parse_args(argc, argv, &a)) {
+        fprintf(stderr, "checkerpose bop-run: needs --dataset, --weights, --csv, --metrics and exactly one of "
+                        "--detections FILE / --gt-boxes\n");
+        return cli_usage();
+    }
+    char err[1024];
+    int rc = 1;
+    bop_models_info mi = {0};
+    bop_detections dets = {0};
+    bop_scene *scenes = NULL;
+    int32_t *scene_ids = NULL, n_scenes = 0;
+    obj_eval *objs = NULL;
+    int32_t n_objs = 0;
+    ckp_context *ctx = NULL;
+    ckp_model *model = NULL;
+    ckp_session *sess = NULL;
+    FILE *csv = NULL, *mj = NULL;
+    char *rows = NULL;
+    ckp_model_config cfg;
+    obj_eval all;
+    memset(&all, 0, sizeof all);
+    long n_images_done = 0;
+    double time_total = 0;
+
+    if (!bop_read_models_info(a.dataset, &mi, err, sizeof err)) goto input_error;
+    if (a.detections && !bop_read_detections(a.detections, &dets, err, sizeof err)) goto input_error;
+    if (!bop_list_scenes(a.dataset, a.split, &scene_ids, &n_scenes, err, sizeof err)) goto input_error;
+    scenes = (bop_scene *)calloc((size_t)n_scenes, sizeof *scenes);
+    if (!scenes) goto oom;
+    for (int32_t i = 0; i < n_scenes; ++i)
+        if (!bop_read_scene(a.dataset, a.split, scene_ids[i], &scenes[i], err, sizeof err)) goto input_error;
+
+    ckp_status st = ckp_context_create(NULL, &ctx);
+    if (st == CKP_OK) st = ckp_model_load_file(ctx, a.weights, CKP_LOAD_CHECK_FINITE, &model);
+    if (st == CKP_OK) st = ckp_model_get_config(model, &cfg);
+    if (st == CKP_OK) st = ckp_session_create(model, &sess);
+    if (st != CKP_OK) goto lib_error;
+
+    /* the objects to evaluate: the model's, optionally one of them */
+    objs = (obj_eval *)calloc(cfg.n_objects ? cfg.n_objects : 1, sizeof *objs);
+    if (!objs) goto oom;
+    for (uint32_t i = 0; i < cfg.n_objects; ++i) {
+        if (a.obj_id >= 0 && cfg.obj_ids[i] != a.obj_id) continue;
+        obj_eval *o = &objs[n_objs++]; /* from here on objs[] owns its allocations */
+        o->obj_id = cfg.obj_ids[i];
+        o->slot = (int32_t)i;
+        const bop_model_info *m = bop_models_info_find(&mi, o->obj_id);
+        if (!m) {
+            set_err(err, sizeof err, "models_info.json has no object %d (the model's object slot %u)", o->obj_id, i);
+            goto input_error;
+        }
+        o->diameter = m->diameter_mm;
+        o->symmetric = m->n_sym_discrete > 0 || m->n_sym_continuous > 0;
+        int32_t cnt = 0;
+        st = ckp_bop_symmetry_count(m->n_sym_discrete, m->n_sym_continuous, 0.01, &cnt);
+        if (st == CKP_OK && cnt > 0) {
+            o->syms = (ckp_pose *)calloc((size_t)cnt, sizeof(ckp_pose));
+            if (!o->syms) goto oom;
+            st = ckp_bop_symmetries(m->sym_discrete, m->n_sym_discrete, m->sym_axis, m->sym_offset,
+                                    m->n_sym_continuous, 0.01, o->syms, cnt, &o->n_syms);
+        }
+        if (st != CKP_OK) {
+            set_err(err, sizeof err, "models_info.json, object %d: bad symmetries: %s", o->obj_id,
+                     ckp_last_error_message());
+            goto input_error;
+        }
+        char ply[4096];
+        set_err(ply, sizeof ply, "%s/models/obj_%06d.ply", a.dataset, (int)o->obj_id);
+        if (!bop_read_ply_vertices(ply, &o->verts, &o->n_verts, err, sizeof err)) goto input_error;
+    }
+    if (n_objs == 0) {
+        set_err(err, sizeof err, "the model has no object id %ld", a.obj_id);
+        goto input_error;
+    }
+
+    /* count the images to process, for the progress line */
+    long n_target_images = 0;
+    int32_t max_inst_per_image = 1;
+    for (int32_t s = 0; s < n_scenes; ++s)
+        for (int32_t k = 0; k < scenes[s].n_images; ++k) {
+            const bop_image *im = &scenes[s].images[k];
+            int32_t c = 0;
+            for (int32_t j = 0; j < im->count; ++j) {
+                const bop_instance *in = &scenes[s].inst[im->first + j];
+                for (int32_t q = 0; q < n_objs; ++q)
+                    if (objs[q].obj_id == in->obj_id && in->visib_fract > 0.1) ++c;
+            }
+            if (c) ++n_target_images;
+            if (c > max_inst_per_image) max_inst_per_image = c;
+        }
+    if (a.max_images > 0 && n_target_images > a.max_images) n_target_images = a.max_images;
+
+    csv = fopen(a.csv, "w");
+    if (!csv) {
+        set_err(err, sizeof err, "cannot write '%s'", a.csv);
+        goto input_error;
+    }
+    fprintf(csv, "scene_id,im_id,obj_id,score,R,t,time\n");
+    const size_t row_cap = 512;
+    rows = (char *)malloc((size_t)max_inst_per_image * row_cap);
+    if (!rows) goto oom;
+
+    ckp_estimate_params ep;
+    ckp_estimate_params_init(&ep);
+    for (int32_t s = 0; s < n_scenes && n_images_done < n_target_images; ++s) {
+        const bop_scene *sc = &scenes[s];
+        for (int32_t k = 0; k < sc->n_images && n_images_done < n_target_images; ++k) {
+            const bop_image *im = &sc->images[k];
+            int32_t n_here = 0;
+            for (int32_t j = 0; j < im->count; ++j)
+                for (int32_t q = 0; q < n_objs; ++q)
+                    if (objs[q].obj_id == sc->inst[im->first + j].obj_id && sc->inst[im->first + j].visib_fract > 0.1)
+                        ++n_here;
+            if (!n_here) continue;
+            ckp_camera cam;
+            if (ckp_camera_from_matrix(im->K, &cam) != CKP_OK) {
+                set_err(err, sizeof err, "%s/%s/%06d/scene_camera.json, image %d: invalid cam_K: %s", a.dataset,
+                         a.split, (int)sc->scene_id, (int)im->im_id, ckp_last_error_message());
+                goto input_error;
+            }
+            const double t0 = now_s();
+            char png[4096];
+            set_err(png, sizeof png, "%s/%s/%06d/rgb/%06d.png", a.dataset, a.split, (int)sc->scene_id, (int)im->im_id);
+            ckp_image img = {0};
+            st = ckp_image_load_png(png, &img);
+            if (st != CKP_OK) {
+                set_err(err, sizeof err, "image '%s': %s: %s", png, ckp_status_name(st), ckp_last_error_message());
+                goto input_error;
+            }
+            ckp_image_view view = {img.data, img.width, img.height, img.stride_bytes, img.format};
+            int32_t n_rows = 0;
+            for (int32_t j = 0; j < im->count; ++j) {
+                const bop_instance *in = &sc->inst[im->first + j];
+                if (!(in->visib_fract > 0.1)) continue;
+                obj_eval *o = NULL;
+                for (int32_t q = 0; q < n_objs; ++q)
+                    if (objs[q].obj_id == in->obj_id) o = &objs[q];
+                if (!o) continue;
+                o->n_inst++;
+                ckp_bbox box;
+                double score = 1.0;
+                if (a.gt_boxes) {
+                    box = (ckp_bbox){in->bbox_obj[0], in->bbox_obj[1], in->bbox_obj[2], in->bbox_obj[3]};
+                } else {
+                    const bop_detection *d = bop_best_detection(&dets, sc->scene_id, im->im_id, in->obj_id, a.min_score);
+                    if (!d) {
+                        o->fails[0]++;
+                        continue;
+                    }
+                    box = (ckp_bbox){d->bbox[0], d->bbox[1], d->bbox[2], d->bbox[3]};
+                    score = d->score;
+                }
+                ckp_estimate_result res;
+                memset(&res, 0, sizeof res);
+                st = ckp_session_estimate_pose(sess, &view, &box, &cam, o->slot, &ep, &res);
+                if (st == CKP_E_NOMEM || st == CKP_E_INTERNAL || (int)st <= (int)CKP_E_CL_NO_PLATFORM) {
+                    ckp_image_free(&img);
+                    goto lib_error;
+                }
+                if (st != CKP_OK) {
+                    int slot = -(int)st;
+                    o->fails[slot > 0 && slot < N_FAIL_SLOTS ? slot : N_FAIL_SLOTS - 1]++;
+                    continue;
+                }
+                const ckp_pose *p = &res.pnp.pose;
+                ckp_pose gt;
+                memcpy(gt.R, in->R, sizeof gt.R);
+                memcpy(gt.t, in->t, sizeof gt.t);
+                double add = INFINITY, re, te;
+                ckp_status ms = o->symmetric ? ckp_adds(p, &gt, o->verts, o->n_verts, &add)
+                                             : ckp_add(p, &gt, o->verts, o->n_verts, &add);
+                if (ms == CKP_E_NOMEM) {
+                    ckp_image_free(&img);
+                    goto lib_error;
+                }
+                if (ms != CKP_OK || !isfinite(add)) add = 10000.0; /* official: NaN -> 10000 */
+                sym_errors(o, p, &gt, &re, &te);
+                o->n_est++;
+                for (int f = 0; f < 3; ++f)
+                    if (add < kFractions[f] * o->diameter) o->pass[f]++;
+                if (re < 5.0 && te < 50.0) o->pass_55++;
+                if (isfinite(re) && isfinite(te)) o->sum_re += re, o->sum_te += te;
+                snprintf(rows + (size_t)n_rows * row_cap, row_cap,
+                         "%d,%d,%d,%.9g,%.9g %.9g %.9g %.9g %.9g %.9g %.9g %.9g %.9g,%.9g %.9g %.9g", (int)sc->scene_id,
+                         (int)im->im_id, (int)in->obj_id, score, p->R[0], p->R[1], p->R[2], p->R[3], p->R[4], p->R[5],
+                         p->R[6], p->R[7], p->R[8], p->t[0], p->t[1], p->t[2]);
+                n_rows++;
+            }
+            ckp_image_free(&img);
+            const double dt = now_s() - t0;
+            time_total += dt;
+            for (int32_t r = 0; r < n_rows; ++r) fprintf(csv, "%s,%.6f\n", rows + (size_t)r * row_cap, dt);
+            ++n_images_done;
+            if (n_images_done % 10 == 0 || n_images_done == n_target_images)
+                fprintf(stderr, "bop-run: %ld/%ld images (scene %d, image %d: %d instance(s), %.1f ms)\n",
+                        n_images_done, n_target_images, (int)sc->scene_id, (int)im->im_id, n_here, 1e3 * dt);
+        }
+    }
+    if (fclose(csv) != 0) {
+        csv = NULL;
+        set_err(err, sizeof err, "cannot write '%s'", a.csv);
+        goto input_error;
+    }
+    csv = NULL;
+
+    /* aggregate + outputs */
+    for (int32_t q = 0; q < n_objs; ++q) {
+        const obj_eval *o = &objs[q];
+        all.n_inst += o->n_inst, all.n_est += o->n_est, all.pass_55 += o->pass_55;
+        all.sum_re += o->sum_re, all.sum_te += o->sum_te;
+        for (int f = 0; f < 3; ++f) all.pass[f] += o->pass[f];
+        for (int k = 0; k < N_FAIL_SLOTS; ++k) all.fails[k] += o->fails[k];
+    }
+    all.symmetric = -1; /* the "all" row mixes ADD and ADD-S objects */
+    mj = fopen(a.metrics, "w");
+    if (!mj) {
+        set_err(err, sizeof err, "cannot write '%s'", a.metrics);
+        goto input_error;
+    }
+    fprintf(mj, "{\n  \"split\": \"%s\", \"boxes\": \"%s\", \"n_images\": %ld, \"mean_time_s_per_image\": %.6f,\n",
+            a.split, a.gt_boxes ? "gt" : "detections", n_images_done,
+            n_images_done ? time_total / (double)n_images_done : 0.0);
+    fprintf(mj, "  \"note\": \"failures and missing detections count as misses; rotation/translation errors against the "
+                "closest symmetric GT; means over estimated poses\",\n  \"objects\": [\n");
+    for (int32_t q = 0; q < n_objs; ++q) {
+        const obj_eval *o = &objs[q];
+        fprintf(mj, "    {\"obj_id\": %d, \"metric\": \"%s\", \"diameter_mm\": %.9g, \"n_symmetries\": %d,\n", o->obj_id,
+                o->symmetric ? "ADD-S" : "ADD", o->diameter, o->n_syms);
+        print_stats_json(mj, o, 5);
+        fprintf(mj, "}%s\n", q + 1 < n_objs ? "," : "");
+    }
+    fprintf(mj, "  ],\n  \"all\": {\n");
+    print_stats_json(mj, &all, 4);
+    fprintf(mj, "}\n}\n");
+    if (fclose(mj) != 0) {
+        mj = NULL;
+        set_err(err, sizeof err, "cannot write '%s'", a.metrics);
+        goto input_error;
+    }
+    mj = NULL;
+    printf("bop-run: %ld images, %s boxes; pass rates in %% of all instances (failures are misses)\n", n_images_done,
+           a.gt_boxes ? "GT" : "detected");
+    printf("%-8s %-7s %6s %6s %8s %8s %8s %8s %9s %9s %7s\n", "obj_id", "metric", "inst", "est", "0.02d", "0.05d",
+           "0.1d", "5deg5cm", "re(deg)", "te(mm)", "failed");
+    for (int32_t q = 0; q < n_objs; ++q) {
+        char name[16];
+        snprintf(name, sizeof name, "%d", objs[q].obj_id);
+        print_row(name, &objs[q]);
+    }
+    print_row("all", &all);
+    printf("failures:");
+    int any = 0;
+    for (int k = 0; k < N_FAIL_SLOTS; ++k)
+        if (all.fails[k]) printf(" %s %d", fail_name(k), all.fails[k]), any = 1;
+    printf("%s\n", any ? "" : " none");
+    rc = 0;
+    goto cleanup;
+
+oom:
+    set_err(err, sizeof err, "out of memory");
+input_error:
+    fprintf(stderr, "checkerpose bop-run: %s\n", err);
+    rc = 1;
+    goto cleanup;
+lib_error:
+    fprintf(stderr, "checkerpose bop-run: %s: %s\n", ckp_status_name(st), ckp_last_error_message());
+    rc = 1;
+cleanup:
+    if (csv) fclose(csv);
+    if (mj) fclose(mj);
+    free(rows);
+    for (int32_t q = 0; q < n_objs; ++q) free(objs[q].verts), free(objs[q].syms);
+    free(objs);
+    ckp_session_free(sess);
+    ckp_model_free(model);
+    ckp_context_free(ctx);
+    for (int32_t i = 0; scenes && i < n_scenes; ++i) bop_scene_free(&scenes[i]);
+    free(scenes);
+    free(scene_ids);
+    bop_detections_free(&dets);
+    bop_models_info_free(&mi);
+    return rc;
+}
