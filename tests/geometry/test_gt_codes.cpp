@@ -71,6 +71,7 @@ struct Reader {
     }
     template <typename T> void get_n(T *out, size_t n)
     {
+        if (n == 0) return; /* out may be NULL (an empty vector's data()) */
         if (n > (buf.size() - pos) / sizeof(T)) {
             ok = false;
             return;
