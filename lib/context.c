@@ -148,8 +148,9 @@ static ckp_status choose_device(const ckp_context_params *p, cl_platform_id *out
             cl_device_id devs[MAX_DEVICES];
             cl_uint nd = 0;
             err = clGetDeviceIDs(plats[pi], want, MAX_DEVICES, devs, &nd);
-            if (err == CL_DEVICE_NOT_FOUND || nd == 0) continue;
+            if (err == CL_DEVICE_NOT_FOUND) continue;
             if (err != CL_SUCCESS) return ckp__cl_fail(err, "clGetDeviceIDs");
+            if (nd == 0) continue;
             if (nd > MAX_DEVICES) nd = MAX_DEVICES;
             if (p->device_index >= 0) {
                 if ((cl_uint)p->device_index >= nd) continue;

@@ -101,3 +101,19 @@ endif()
 # Malformed weight files and PNGs (bad-inputs.md §3.1/§3.2), generated in memory.
 ckp_add_ctest(test_malformed unit unit/test_malformed.c unit/malformed_gen.c)
 target_link_libraries(test_malformed PRIVATE PNG::PNG)
+
+# Fault injection at every OpenCL call site of the library (bad-inputs.md O5): every cl* function
+# lib/ calls is wrapped (--wrap works because the test links the static library).
+ckp_add_ctest(test_cl_faults opencl unit/test_cl_faults.c)
+target_link_options(test_cl_faults PRIVATE
+  "LINKER:--wrap=clGetPlatformIDs,--wrap=clGetPlatformInfo,--wrap=clGetDeviceIDs,--wrap=clGetDeviceInfo"
+  "LINKER:--wrap=clCreateContext,--wrap=clRetainContext,--wrap=clReleaseContext"
+  "LINKER:--wrap=clCreateProgramWithSource,--wrap=clBuildProgram,--wrap=clGetProgramBuildInfo,--wrap=clReleaseProgram"
+  "LINKER:--wrap=clCreateCommandQueue,--wrap=clReleaseCommandQueue,--wrap=clGetCommandQueueInfo,--wrap=clFinish"
+  "LINKER:--wrap=clCreateKernel,--wrap=clReleaseKernel,--wrap=clSetKernelArg,--wrap=clGetKernelWorkGroupInfo"
+  "LINKER:--wrap=clCreateBuffer,--wrap=clReleaseMemObject,--wrap=clEnqueueWriteBuffer,--wrap=clEnqueueReadBuffer"
+  "LINKER:--wrap=clEnqueueNDRangeKernel")
+set_tests_properties(test_cl_faults PROPERTIES TIMEOUT 300)
+
+# Every public status code produced by some test (the table names where).
+ckp_add_ctest(test_status_coverage unit unit/test_status_coverage.c)
