@@ -8,17 +8,17 @@
 
 #include "ckp_internal.h"
 
-/* Test hook; -1 disables injection. Not thread-safe by design (tests are single-threaded). */
-
+/* Test hooks; -1 disables injection. Sessions in several threads allocate concurrently (e.g.
+ * ckp_session_estimate_pose), so the counter and the hook are accessed with relaxed atomic
+ * builtins: no data race, and plain loads/stores from single-threaded tests stay valid. */
 long ckp__alloc_fail_after = -1;
-
 long ckp__alloc_count = 0;
 
 static int inject(void)
 {
-    long idx = ckp__alloc_count++;
-    if (ckp__alloc_fail_after >= 0 && idx == ckp__alloc_fail_after) return 1;
-    return 0;
+    const long idx = __atomic_fetch_add(&ckp__alloc_count, 1, __ATOMIC_RELAXED);
+    const long fail_at = __atomic_load_n(&ckp__alloc_fail_after, __ATOMIC_RELAXED);
+    return fail_at >= 0 && idx == fail_at;
 }
 
 void *ckp__malloc(size_t n)
