@@ -57,6 +57,7 @@
 #include "checkerpose/checkerpose_cl.h"
 #include "ckp_cl.h"
 #include "ckpw_builder.h"
+#include "test_timing.h"
 #include "test_util.h"
 
 /* ---- the wrapped functions -------------------------------------------------------------------- */
@@ -378,13 +379,6 @@ static int inject_once(fixture *fx, int stage, int f, long idx, cl_int code, int
                     sticky ? "and all later, " : "", ckp__cl_error_name(code), why);
     }
     return bad;
-}
-
-static double now_s(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
 }
 
 static int full_mode;

@@ -24,6 +24,7 @@
 
 #include "ckp_cl.h"
 #include "conv.h"
+#include "test_timing.h"
 #include "test_util.h"
 
 typedef struct fixture {
@@ -292,19 +293,6 @@ static void test_conv_bad_args(void **state)
     expect(ckp__conv_enqueue(g_fx.q, g_fx.k, &d, b, NULL, b, NULL, b), CKP_E_INVALID_ARG, "NULL");
     expect(ckp__conv_enqueue(g_fx.q, g_fx.k, NULL, b, b, b, NULL, b), CKP_E_INVALID_ARG, "NULL");
     clReleaseMemObject(b);
-}
-
-static double now_s(void)
-{
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
-
-static int cmp_d(const void *a, const void *b)
-{
-    const double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
 }
 
 /* Times a few shapes; prints median ms and GFLOP/s (2*MAC). Not part of ctest. */

@@ -27,6 +27,7 @@
 
 #include "ckp_cl.h"
 #include "graph_ops.h"
+#include "test_timing.h"
 #include "test_util.h"
 
 #define FILL 777.25f /* pre-fill of output buffers; columns an op must not write keep it */
@@ -698,19 +699,6 @@ static void test_bit_update(void **state)
 }
 
 /* ---- bench ------------------------------------------------------------------------------------- */
-
-static double now_s(void)
-{
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
-
-static int cmp_d(const void *a, const void *b)
-{
-    const double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
 
 /* Times ckp_linear_pm on the model's shapes and ckp_edgeconv_max; not part of ctest. */
 static int bench(int reps)

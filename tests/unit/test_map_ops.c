@@ -30,6 +30,7 @@
 
 #include "ckp_cl.h"
 #include "map_ops.h"
+#include "test_timing.h"
 #include "test_util.h"
 
 enum { K_CONVT, K_MAXPOOL, K_ADDUP, K_BILIN, K_CHW2HWC, K_HWC2CHW, K_COUNT };
@@ -489,19 +490,6 @@ static void test_bad_args(void **state)
 }
 
 /* ---- bench (not part of ctest) ---------------------------------------------------------------------- */
-
-static double now_s(void)
-{
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
-
-static int cmp_d(const void *x, const void *y)
-{
-    const double u = *(const double *)x, v = *(const double *)y;
-    return (u > v) - (u < v);
-}
 
 static int bench(int reps)
 {
