@@ -236,6 +236,25 @@ static int usable_point(const double *p3, const double *p2, const ckp_camera *ca
     return 1;
 }
 
+/* Accumulates the upper triangle of a 3×3 scatter matrix (row-major). */
+static void cov_add(double *cov, double dx, double dy, double dz)
+{
+    cov[0] += dx * dx;
+    cov[1] += dx * dy;
+    cov[2] += dx * dz;
+    cov[4] += dy * dy;
+    cov[5] += dy * dz;
+    cov[8] += dz * dz;
+}
+
+/* Copies the upper triangle of a 3×3 matrix into the lower one. */
+static void cov_symmetrize(double *cov)
+{
+    cov[3] = cov[1];
+    cov[6] = cov[2];
+    cov[7] = cov[5];
+}
+
 /* Filters, allocates and normalises. Returns CKP_OK, CKP_E_NUMERIC, CKP_E_PNP_TOO_FEW,
  * CKP_E_PNP_DEGENERATE or CKP_E_NOMEM (ctx->block freed on error). */
 static ckp_status ctx_build(pnp_ctx *c, const double *pts3d, const double *pts2d,
@@ -328,16 +347,9 @@ static ckp_status ctx_build(pnp_ctx *c, const double *pts3d, const double *pts2d
         c->X[i] = dx;
         c->Y[i] = dy;
         c->Z[i] = dz;
-        cov[0] += dx * dx;
-        cov[1] += dx * dy;
-        cov[2] += dx * dz;
-        cov[4] += dy * dy;
-        cov[5] += dy * dz;
-        cov[8] += dz * dz;
+        cov_add(cov, dx, dy, dz);
     }
-    cov[3] = cov[1];
-    cov[6] = cov[2];
-    cov[7] = cov[5];
+    cov_symmetrize(cov);
     c->centre[0] = cx;
     c->centre[1] = cy;
     c->centre[2] = cz;
@@ -842,16 +854,9 @@ static int epnp_solve(const pnp_ctx *c, const int32_t *sel, int32_t k, int mode,
     for (int32_t j = 0; j < k; ++j) {
         int32_t i = sel ? sel[j] : j;
         double dx = c->X[i] - c0[0], dy = c->Y[i] - c0[1], dz = c->Z[i] - c0[2];
-        cov[0] += dx * dx;
-        cov[1] += dx * dy;
-        cov[2] += dx * dz;
-        cov[4] += dy * dy;
-        cov[5] += dy * dz;
-        cov[8] += dz * dz;
+        cov_add(cov, dx, dy, dz);
     }
-    cov[3] = cov[1];
-    cov[6] = cov[2];
-    cov[7] = cov[5];
+    cov_symmetrize(cov);
     double ev[3], evec[9];
     if (ckp__sym_eig(cov, 3, ev, evec) != 0) return -1;
     double l1 = fmax(ev[2], 0.0), l2 = fmax(ev[1], 0.0), l3 = fmax(ev[0], 0.0);
