@@ -178,6 +178,40 @@ static int next_token(const unsigned char **p, const unsigned char *end, double 
     return 1;
 }
 
+/* Reads (or skips) one property of one element record at *p and advances *p. *v receives the
+ * scalar value (binary lists: 0; ASCII lists: the last entry). Returns 0 when the data ends
+ * early or a list count is negative or above 1e9 (also for float/double count types, whose
+ * value could not be converted to an integer safely). */
+static int ply_read_prop(const unsigned char **pp, const unsigned char *end, const ply_prop *pr, int binary,
+                         double *v)
+{
+    const unsigned char *p = *pp;
+    long long cnt = 1;
+    *v = 0;
+    if (binary) {
+        if (pr->is_list) {
+            const int cs = ply_types[pr->count_type].size;
+            if (end - p < cs) return 0;
+            const double cv = ply_get(p, pr->count_type);
+            p += cs;
+            if (!(cv >= 0 && cv <= 1e9)) return 0;
+            cnt = (long long)cv;
+        }
+        if ((long long)(end - p) < cnt * ply_types[pr->type].size) return 0;
+        if (!pr->is_list) *v = ply_get(p, pr->type);
+        p += cnt * ply_types[pr->type].size;
+    } else {
+        if (pr->is_list) {
+            if (!next_token(&p, end, v) || *v < 0 || *v > 1e9) return 0;
+            cnt = (long long)*v;
+        }
+        for (long long q = 0; q < cnt; ++q)
+            if (!next_token(&p, end, v)) return 0;
+    }
+    *pp = p;
+    return 1;
+}
+
 int bop_read_ply_vertices(const char *path, double **out_xyz, int32_t *out_n, char *err, size_t cap)
 {
     *out_xyz = NULL;
@@ -301,29 +335,8 @@ int bop_read_ply_vertices(const char *path, double **out_xyz, int32_t *out_n, ch
     for (int i = 0; i < vi; ++i) {
         for (long long r = 0; r < els[i].count; ++r) {
             for (int k = 0; k < els[i].n_props; ++k) {
-                const ply_prop *pr = &els[i].props[k];
-                if (binary) {
-                    long long cnt = 1;
-                    if (pr->is_list) {
-                        int cs = ply_types[pr->count_type].size;
-                        if (end - p < cs) goto truncated;
-                        double cv = ply_get(p, pr->count_type);
-                        p += cs;
-                        if (cv < 0) goto truncated;
-                        cnt = (long long)cv;
-                    }
-                    if ((long long)(end - p) < cnt * ply_types[pr->type].size) goto truncated;
-                    p += cnt * ply_types[pr->type].size;
-                } else {
-                    double v;
-                    long long cnt = 1;
-                    if (pr->is_list) {
-                        if (!next_token(&p, end, &v) || v < 0 || v > 1e9) goto truncated;
-                        cnt = (long long)v;
-                    }
-                    for (long long q = 0; q < cnt; ++q)
-                        if (!next_token(&p, end, &v)) goto truncated;
-                }
+                double v;
+                if (!ply_read_prop(&p, end, &els[i].props[k], binary, &v)) goto truncated;
             }
         }
     }
@@ -358,30 +371,8 @@ int bop_read_ply_vertices(const char *path, double **out_xyz, int32_t *out_n, ch
             continue;
         }
         for (int k = 0; k < els[vi].n_props; ++k) {
-            const ply_prop *pr = &els[vi].props[k];
             double v = 0;
-            if (binary) {
-                long long cnt = 1;
-                if (pr->is_list) {
-                    int cs = ply_types[pr->count_type].size;
-                    if (end - p < cs) goto truncated;
-                    double cv = ply_get(p, pr->count_type);
-                    p += cs;
-                    if (cv < 0) goto truncated;
-                    cnt = (long long)cv;
-                }
-                if ((long long)(end - p) < cnt * ply_types[pr->type].size) goto truncated;
-                if (!pr->is_list) v = ply_get(p, pr->type);
-                p += cnt * ply_types[pr->type].size;
-            } else {
-                long long cnt = 1;
-                if (pr->is_list) {
-                    if (!next_token(&p, end, &v) || v < 0 || v > 1e9) goto truncated;
-                    cnt = (long long)v;
-                }
-                for (long long q = 0; q < cnt; ++q)
-                    if (!next_token(&p, end, &v)) goto truncated;
-            }
+            if (!ply_read_prop(&p, end, &els[vi].props[k], binary, &v)) goto truncated;
             if (k == ix) xyz[3 * r] = v;
             else if (k == iy) xyz[3 * r + 1] = v;
             else if (k == iz) xyz[3 * r + 2] = v;
