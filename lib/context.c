@@ -327,20 +327,30 @@ static ckp_status context_init(ckp_context *ctx, const ckp_context_params *p)
     return build_program(ctx, p);
 }
 
+/* Shared start of both create functions: defaults for a NULL `*p`, parameter checks, and the
+ * zeroed handle. */
+static ckp_status new_context(const ckp_context_params **p, ckp_context_params *defaults, ckp_context **ctx)
+{
+    if (!*p) {
+        ckp_context_params_init(defaults);
+        *p = defaults;
+    }
+    ckp_status st = check_params(*p);
+    if (st != CKP_OK) return st;
+    *ctx = (ckp_context *)ckp__calloc(1, sizeof **ctx);
+    if (!*ctx) return ckp__fail(CKP_E_NOMEM, "out of memory");
+    return CKP_OK;
+}
+
 ckp_status ckp_context_create(const ckp_context_params *p, ckp_context **out)
 {
     ckp_context_params defaults;
     if (out) *out = NULL;
     ckp__clear_error();
     if (!out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_context_create: NULL out");
-    if (!p) {
-        ckp_context_params_init(&defaults);
-        p = &defaults;
-    }
-    ckp_status st = check_params(p);
+    ckp_context *ctx = NULL;
+    ckp_status st = new_context(&p, &defaults, &ctx);
     if (st != CKP_OK) return st;
-    ckp_context *ctx = (ckp_context *)ckp__calloc(1, sizeof *ctx);
-    if (!ctx) return ckp__fail(CKP_E_NOMEM, "out of memory");
     ctx->owns_cl = 1;
     st = choose_device(p, &ctx->platform, &ctx->device);
     if (st == CKP_OK) {
@@ -367,14 +377,9 @@ ckp_status ckp_context_create_from_cl(const ckp_context_params *p, cl_context c,
     if (out) *out = NULL;
     ckp__clear_error();
     if (!out || !c || !d) return ckp__fail(CKP_E_INVALID_ARG, "ckp_context_create_from_cl: NULL argument");
-    if (!p) {
-        ckp_context_params_init(&defaults);
-        p = &defaults;
-    }
-    ckp_status st = check_params(p);
+    ckp_context *ctx = NULL;
+    ckp_status st = new_context(&p, &defaults, &ctx);
     if (st != CKP_OK) return st;
-    ckp_context *ctx = (ckp_context *)ckp__calloc(1, sizeof *ctx);
-    if (!ctx) return ckp__fail(CKP_E_NOMEM, "out of memory");
     cl_int err = clGetDeviceInfo(d, CL_DEVICE_PLATFORM, sizeof ctx->platform, &ctx->platform, NULL);
     if (err != CL_SUCCESS) {
         ckp__free(ctx);

@@ -357,7 +357,6 @@ static void hr_stage(builder *b, const char *stage, int n_modules, int nb, map *
 
 static void hrnet_w18(builder *b, map x, map feats[5])
 {
-    static const int32_t planes[4] = {32, 64, 128, 256};
     char nm[80];
     x = conv(b, "backbone.conv1", x, 2, CKP__ACT_RELU, -1);
     x = conv(b, "backbone.conv2", x, 2, CKP__ACT_RELU, -1);
@@ -376,7 +375,6 @@ static void hrnet_w18(builder *b, map x, map feats[5])
     for (int br = 0; br < 4; ++br) {
         snprintf(nm, sizeof nm, "backbone.incre_modules.%d.0", br);
         feats[br + 1] = bottleneck(b, nm, xs[br], 1);
-        (void)planes;
     }
 }
 
