@@ -119,6 +119,33 @@ static void platform_list(cl_platform_id *plats, cl_uint np, char *buf, size_t c
     }
 }
 
+/* What the kernels need of a device: OpenCL C 1.2 or later (CL_DEVICE_OPENCL_C_VERSION) and an
+ * online compiler (the program is built from source). Returns CKP_OK, CKP_E_UNSUPPORTED with the
+ * reason in `why` (no error set), or the status of a failed query (error set). */
+static ckp_status device_support(cl_device_id d, char *why, size_t cap)
+{
+    char cver[128] = "", name[128] = "?";
+    cl_int err = clGetDeviceInfo(d, CL_DEVICE_OPENCL_C_VERSION, sizeof cver - 1, cver, NULL);
+    if (err != CL_SUCCESS) return ckp__cl_fail(err, "clGetDeviceInfo(CL_DEVICE_OPENCL_C_VERSION)");
+    cl_bool compiler = CL_FALSE;
+    err = clGetDeviceInfo(d, CL_DEVICE_COMPILER_AVAILABLE, sizeof compiler, &compiler, NULL);
+    if (err != CL_SUCCESS) return ckp__cl_fail(err, "clGetDeviceInfo(CL_DEVICE_COMPILER_AVAILABLE)");
+    clGetDeviceInfo(d, CL_DEVICE_NAME, sizeof name - 1, name, NULL);
+    int major = 0, minor = 0;
+    cver[sizeof cver - 1] = '\0';
+    if (sscanf(cver, "OpenCL C %d.%d", &major, &minor) != 2 || major < 1 || (major == 1 && minor < 2)) {
+        snprintf(why, cap, "device '%s' reports OpenCL C version '%s'; checkerpose needs OpenCL C 1.2 or later",
+                 name, cver);
+        return CKP_E_UNSUPPORTED;
+    }
+    if (!compiler) {
+        snprintf(why, cap, "device '%s' has no OpenCL C compiler (CL_DEVICE_COMPILER_AVAILABLE is false); "
+                           "checkerpose builds its kernels from source", name);
+        return CKP_E_UNSUPPORTED;
+    }
+    return CKP_OK;
+}
+
 static ckp_status choose_device(const ckp_context_params *p, cl_platform_id *out_plat, cl_device_id *out_dev)
 {
     cl_platform_id plats[MAX_PLATFORMS];
@@ -133,6 +160,7 @@ static ckp_status choose_device(const ckp_context_params *p, cl_platform_id *out
     char seen[1024];
     platform_list(plats, np, seen, sizeof seen);
     const cl_device_type mask = to_cl_type(p->device_types);
+    char first_unsupported[400] = "";
 
     if (p->platform_index >= 0 && (cl_uint)p->platform_index >= np)
         return ckp__fail(CKP_E_CL_NO_DEVICE, "platform index %d does not exist; platforms: %s", p->platform_index, seen);
@@ -154,16 +182,30 @@ static ckp_status choose_device(const ckp_context_params *p, cl_platform_id *out
             if (nd > MAX_DEVICES) nd = MAX_DEVICES;
             if (p->device_index >= 0) {
                 if ((cl_uint)p->device_index >= nd) continue;
+                /* an explicit choice is kept: context_init refuses it if unsupported */
                 *out_plat = plats[pi];
                 *out_dev = devs[p->device_index];
                 return CKP_OK;
             }
-            *out_plat = plats[pi];
-            *out_dev = devs[0];
-            return CKP_OK;
+            /* automatic: the first device of this kind the kernels can run on */
+            for (cl_uint di = 0; di < nd; ++di) {
+                char why[400];
+                ckp_status st = device_support(devs[di], why, sizeof why);
+                if (st == CKP_E_UNSUPPORTED) {
+                    if (!first_unsupported[0]) snprintf(first_unsupported, sizeof first_unsupported, "%s", why);
+                    continue;
+                }
+                if (st != CKP_OK) return st;
+                *out_plat = plats[pi];
+                *out_dev = devs[di];
+                return CKP_OK;
+            }
         }
         if (p->device_index >= 0) break;
     }
+    if (first_unsupported[0])
+        return ckp__fail(CKP_E_UNSUPPORTED, "no supported OpenCL device (platform %d, device %d, kinds 0x%x): %s",
+                         p->platform_index, p->device_index, p->device_types, first_unsupported);
     ckp__set_cl_error(CL_DEVICE_NOT_FOUND);
     return ckp__fail(CKP_E_CL_NO_DEVICE, "no OpenCL device matches (platform %d, device %d, kinds 0x%x); platforms: %s",
                      p->platform_index, p->device_index, p->device_types, seen);
@@ -251,13 +293,9 @@ static ckp_status build_program(ckp_context *ctx, const ckp_context_params *p)
         st = ckp__cl_fail(err, "clCreateProgramWithSource");
         goto done;
     }
-    char cver[128] = "";
-    clGetDeviceInfo(ctx->device, CL_DEVICE_OPENCL_C_VERSION, sizeof cver - 1, cver, NULL);
-    int major = 1, minor = 0;
-    if (sscanf(cver, "OpenCL C %d.%d", &major, &minor) != 2) major = 1, minor = 0;
     char opts[4096];
     int w =
-        snprintf(opts, sizeof opts, "%s%s%s %s%s%s", (major > 1 || (major == 1 && minor >= 2)) ? "-cl-std=CL1.2" : "",
+        snprintf(opts, sizeof opts, "-cl-std=CL1.2%s%s %s%s%s",
                  (ctx->flags & CKP_CTX_FAST_MATH) ? " -cl-mad-enable -cl-fast-relaxed-math" : "",
                  ctx->device_type & CL_DEVICE_TYPE_GPU ? " -DCKP_DEVICE_GPU=1" : " -DCKP_DEVICE_CPU=1", tune,
                  p->extra_build_options ? " " : "", p->extra_build_options ? p->extra_build_options : "");
@@ -314,7 +352,10 @@ static ckp_status query_device(ckp_context *ctx)
     if (err != CL_SUCCESS) return ckp__cl_fail(err, "clGetDeviceInfo(CL_DEVICE_GLOBAL_MEM_SIZE)");
     clGetPlatformInfo(ctx->platform, CL_PLATFORM_NAME, sizeof ctx->platform_name - 1, ctx->platform_name, NULL);
     clGetDeviceInfo(ctx->device, CL_DEVICE_NAME, sizeof ctx->device_name - 1, ctx->device_name, NULL);
-    return CKP_OK;
+    char why[400];
+    ckp_status st = device_support(ctx->device, why, sizeof why);
+    if (st == CKP_E_UNSUPPORTED) return ckp__fail(st, "%s", why);
+    return st;
 }
 
 static ckp_status check_params(const ckp_context_params *p)

@@ -87,6 +87,13 @@ ckp_add_ctest(test_conv opencl unit/test_conv.c)
 ckp_add_ctest(test_graph_ops opencl unit/test_graph_ops.c)
 ckp_add_ctest(test_map_ops opencl unit/test_map_ops.c)
 ckp_add_ctest(test_knn unit unit/test_knn.c)
+# FLANN reporting failure (wrapped at link time): CKP_E_INTERNAL from ckp__knn_build and
+# ckp_model_create, nothing leaked. Only the FLANN build calls FLANN.
+if(CKP_WITH_FLANN)
+  ckp_add_ctest(test_knn_faults unit unit/test_knn_faults.c)
+  target_link_options(test_knn_faults PRIVATE
+    "LINKER:--wrap=flann_build_index_float,--wrap=flann_find_nearest_neighbors_index_float")
+endif()
 
 # Images, PNG and the RoI crop (lib/image.c, lib/crop.c).
 find_package(PNG REQUIRED)

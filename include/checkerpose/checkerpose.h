@@ -278,9 +278,12 @@ typedef struct ckp_context_params {
 
 /* Fills defaults: automatic device, embedded kernels, no logging. */
 CKP_API void ckp_context_params_init(ckp_context_params *p);
-/* Chooses a platform/device, creates the OpenCL context and builds the program (with
- * -cl-std=CL1.2 when the device's OpenCL C version is ≥ 1.2). Errors: CKP_E_INVALID_ARG,
- * CKP_E_CL_NO_PLATFORM, CKP_E_CL_NO_DEVICE (the message lists the platforms seen),
+/* Chooses a platform/device, creates the OpenCL context and builds the program with
+ * -cl-std=CL1.2. The device must report OpenCL C 1.2 or later (CL_DEVICE_OPENCL_C_VERSION) and
+ * an online compiler: the automatic choice skips devices that do not, and a device chosen by
+ * index that does not gives CKP_E_UNSUPPORTED (so does an automatic choice that finds only such
+ * devices; the message names the device and what it lacks). Errors: CKP_E_INVALID_ARG,
+ * CKP_E_CL_NO_PLATFORM, CKP_E_CL_NO_DEVICE (the message lists the platforms seen), CKP_E_UNSUPPORTED,
  * CKP_E_CL_BUILD (the log is in ckp_last_build_log() and sent to the log callback at ERROR),
  * CKP_E_IO (kernel_dir unreadable), CKP_E_CL, CKP_E_NOMEM. */
 CKP_API ckp_status ckp_context_create(const ckp_context_params *p, ckp_context **out);

@@ -33,14 +33,19 @@
  *     the name is informational ("?" / "").
  *   - clGetDeviceIDs(..., devices = NULL, &n) in context.c platform_list: the device count of
  *     the "platforms seen" message.
- *   - clGetDeviceInfo(CL_DEVICE_NAME): informational; clGetDeviceInfo(CL_DEVICE_OPENCL_C_VERSION):
- *     falls back to building without -cl-std=CL1.2.
+ *   - clGetDeviceInfo(CL_DEVICE_NAME): informational.
  *   - clGetProgramBuildInfo (both calls): the build log is then empty.
  *   - clFinish in ckp_session_free: the release proceeds regardless.
  * Release calls are counted, never failed (a failed release cannot be handled by a caller).
  *
  * Extra cases: clGetPlatformIDs failing with -1001 -> CKP_E_CL_NO_PLATFORM; every
  * clGetDeviceIDs failing with CL_DEVICE_NOT_FOUND -> CKP_E_CL_NO_DEVICE.
+ *
+ * test_unsupported_device: the device answers clGetDeviceInfo as an OpenCL C 1.1 device, as a
+ * device with an unparsable version string, and as one without a compiler. Automatic choice,
+ * a choice by index and ckp_context_create_from_cl must each give CKP_E_UNSUPPORTED with a
+ * message naming the device and what it lacks, a NULL handle and no OpenCL object left live;
+ * OpenCL C 1.2 and 3.0 answers are accepted.
  */
 #define _POSIX_C_SOURCE 200809L
 #include <setjmp.h>
@@ -190,8 +195,32 @@ WRAP_INT(clGetPlatformIDs, (cl_uint n, cl_platform_id *p, cl_uint *np), (n, p, n
 WRAP_INT(clGetPlatformInfo, (cl_platform_id p, cl_platform_info i, size_t sz, void *v, size_t *r), (p, i, sz, v, r), 1)
 WRAP_INT(clGetDeviceIDs, (cl_platform_id p, cl_device_type t, cl_uint n, cl_device_id *d, cl_uint *nd),
          (p, t, n, d, nd), d == NULL)
-WRAP_INT(clGetDeviceInfo, (cl_device_id d, cl_device_info i, size_t sz, void *v, size_t *r), (d, i, sz, v, r),
-         i == CL_DEVICE_NAME || i == CL_DEVICE_OPENCL_C_VERSION)
+/* clGetDeviceInfo, with an optional fake device: `fake_c_version` replaces the
+ * CL_DEVICE_OPENCL_C_VERSION answer, `fake_no_compiler` makes CL_DEVICE_COMPILER_AVAILABLE false
+ * (test_unsupported_device). */
+static const char *fake_c_version;
+static int fake_no_compiler;
+cl_int __real_clGetDeviceInfo(cl_device_id d, cl_device_info i, size_t sz, void *v, size_t *r);
+cl_int __wrap_clGetDeviceInfo(cl_device_id d, cl_device_info i, size_t sz, void *v, size_t *r);
+cl_int __wrap_clGetDeviceInfo(cl_device_id d, cl_device_info i, size_t sz, void *v, size_t *r)
+{
+    cl_int e;
+    if (hit(F_clGetDeviceInfo, RA, i == CL_DEVICE_NAME, &e)) return e;
+    if (i == CL_DEVICE_OPENCL_C_VERSION && fake_c_version) {
+        const size_t n = strlen(fake_c_version) + 1;
+        if (r) *r = n;
+        if (v && sz < n) return CL_INVALID_VALUE;
+        if (v) memcpy(v, fake_c_version, n);
+        return CL_SUCCESS;
+    }
+    if (i == CL_DEVICE_COMPILER_AVAILABLE && fake_no_compiler) {
+        if (r) *r = sizeof(cl_bool);
+        if (v && sz < sizeof(cl_bool)) return CL_INVALID_VALUE;
+        if (v) *(cl_bool *)v = CL_FALSE;
+        return CL_SUCCESS;
+    }
+    return __real_clGetDeviceInfo(d, i, sz, v, r);
+}
 cl_int __real_clRetainContext(cl_context c);
 cl_int __wrap_clRetainContext(cl_context c);
 cl_int __wrap_clRetainContext(cl_context c)
@@ -501,9 +530,71 @@ static void test_cl_faults(void **state)
     if (x != y) fail_msg("%d call site(s) never injected", y - x);
 }
 
+/* One context creation on the fake device: the status, and the message must contain `want`. */
+static void create_on_fake(int how, ckp_status want_st, const char *want_msg)
+{
+    long before[K_COUNT];
+    memcpy(before, live, sizeof before);
+    ckp_context_params p;
+    ckp_context_params_init(&p);
+    if (how == 1) p.platform_index = 0, p.device_index = 0;
+    ckp_context *ctx = (ckp_context *)&p; /* must be overwritten with NULL on failure */
+    ckp_status st;
+    cl_platform_id plat;
+    cl_device_id dev;
+    cl_context own = NULL;
+    if (how == 2) {
+        cl_int err;
+        assert_int_equal(__real_clGetPlatformIDs(1, &plat, NULL), CL_SUCCESS);
+        assert_int_equal(__real_clGetDeviceIDs(plat, CL_DEVICE_TYPE_ALL, 1, &dev, NULL), CL_SUCCESS);
+        own = __real_clCreateContext(NULL, 1, &dev, NULL, NULL, &err);
+        assert_int_equal(err, CL_SUCCESS);
+        st = ckp_context_create_from_cl(&p, own, dev, &ctx);
+    } else {
+        st = ckp_context_create(&p, &ctx);
+    }
+    static const char *const how_name[3] = {"automatic", "by index", "from_cl"};
+    if (st != want_st)
+        fail_msg("%s, version '%s', compiler %s: expected %s, got %s: %s", how_name[how],
+                 fake_c_version ? fake_c_version : "(real)", fake_no_compiler ? "no" : "yes",
+                 ckp_status_name(want_st), ckp_status_name(st), ckp_last_error_message());
+    if (st != CKP_OK) {
+        assert_null(ctx);
+        if (!strstr(ckp_last_error_message(), want_msg))
+            fail_msg("%s: message lacks '%s': %s", how_name[how], want_msg, ckp_last_error_message());
+        printf("  %-9s %-26s -> %s: %s\n", how_name[how], fake_c_version ? fake_c_version : "(no compiler)",
+               ckp_status_name(st), ckp_last_error_message());
+    }
+    ckp_context_free(st == CKP_OK ? ctx : NULL);
+    if (own) __real_clReleaseContext(own);
+    for (int k = 0; k < K_COUNT; ++k)
+        if (live[k] != before[k]) fail_msg("%s: %ld %s live, baseline %ld", how_name[how], live[k], kname[k], before[k]);
+}
+
+static void test_unsupported_device(void **state)
+{
+    (void)state;
+    static const char *const old[] = {"OpenCL C 1.1 ", "OpenCL C 1.0 pocl", "OpenCL C", "garbage"};
+    for (size_t i = 0; i < sizeof old / sizeof old[0]; ++i)
+        for (int how = 0; how < 3; ++how) {
+            fake_c_version = old[i];
+            create_on_fake(how, CKP_E_UNSUPPORTED, "needs OpenCL C 1.2 or later");
+        }
+    fake_c_version = NULL;
+    fake_no_compiler = 1;
+    for (int how = 0; how < 3; ++how) create_on_fake(how, CKP_E_UNSUPPORTED, "no OpenCL C compiler");
+    fake_no_compiler = 0;
+    static const char *const ok[] = {"OpenCL C 1.2 pocl", "OpenCL C 3.0 "};
+    for (size_t i = 0; i < sizeof ok / sizeof ok[0]; ++i) {
+        fake_c_version = ok[i];
+        create_on_fake(0, CKP_OK, "");
+    }
+    fake_c_version = NULL;
+}
+
 int main(int argc, char **argv)
 {
     if (argc > 1 && strcmp(argv[1], "full") == 0) full_mode = 1;
-    const struct CMUnitTest tests[] = {cmocka_unit_test(test_cl_faults)};
+    const struct CMUnitTest tests[] = {cmocka_unit_test(test_unsupported_device), cmocka_unit_test(test_cl_faults)};
     return cmocka_run_group_tests_name("cl_faults", tests, NULL, NULL);
 }

@@ -10,21 +10,15 @@
  *   CKP_E_CL_RESOURCES    test_cl_faults (CL_OUT_OF_RESOURCES / CL_MEM_OBJECT_ALLOCATION_FAILURE
  *                         injected at clCreateBuffer and the enqueue calls): on PoCL every buffer
  *                         the schema allows is far below CL_DEVICE_MAX_MEM_ALLOC_SIZE.
- * and codes the library cannot return by design are listed as such, never counted:
- *   CKP_E_INTERNAL        reserved for library bugs: every return of it checks an invariant that
- *                         validation already established (model.c: a tensor or the keypoint
- *                         table missing from weights that passed the schema; network.c: plan
- *                         shapes the schema fixed; session.c: an op kind the plan never emits;
- *                         context.c: more embedded kernel sources than the build has), or
- *                         knn.c's FLANN C API reporting failure (NULL / -1), which it does only
- *                         when FLANN itself throws (its own allocations, which the library's
- *                         allocation hook does not reach); k-NN input is finite (checked at load).
- *   CKP_E_UNSUPPORTED     no code path in lib/ returns it (reserved in the pinned enum): the
- *                         kernels use no optional OpenCL feature or extension (no fp16/fp64,
- *                         no images, no __local memory or barriers), OpenCL C 1.2 is used when
- *                         the device reports it and the build falls back otherwise, and config
- *                         values outside what the library runs are CKP_E_SCHEMA (weights) or
- *                         CKP_E_INVALID_ARG (parameters).
+ *   CKP_E_UNSUPPORTED     test_cl_faults unsupported_device: a device answering OpenCL C 1.1 (or
+ *                         an unparsable version, or no compiler) through the wrapped
+ *                         clGetDeviceInfo; PoCL itself reports OpenCL C 1.2+.
+ *   CKP_E_INTERNAL        test_knn_faults: FLANN reporting failure (its C API's NULL / -1 when
+ *                         the C++ side throws), wrapped at link time, during ckp_model_create's
+ *                         k-NN check. The other returns of it guard invariants that validation
+ *                         already established (a tensor missing from weights that passed the
+ *                         schema, plan shapes the schema fixed); no input reaches them.
+ * A code listed as BY_DESIGN (none now) would be printed as such and not counted.
  * Prints the table and "status codes produced: N / M".
  */
 #define _POSIX_C_SOURCE 200809L
@@ -66,7 +60,7 @@ static row rows[] = {
     {CKP_E_SCHEMA, HERE, "ckp_weights_open_memory(config arch = 7, CRCs fixed)", 1},
     {CKP_E_CHECKSUM, HERE, "ckp_weights_open_memory(one data byte flipped)", 1},
     {CKP_E_NUMERIC, HERE, "ckp_decode_keypoints(every roi logit NaN)", 1},
-    {CKP_E_UNSUPPORTED, BY_DESIGN, "never returned by lib/ (reserved; no optional device feature is needed)", 1},
+    {CKP_E_UNSUPPORTED, ELSEWHERE, "test_cl_faults (a device reporting OpenCL C 1.1, or no compiler)", 1},
     {CKP_E_IMAGE, HERE, "ckp_image_load_png_memory(8 bytes that are not a PNG)", 1},
     {CKP_E_BBOX, HERE, "ckp_crop_from_bbox(width 0)", 1},
     {CKP_E_INTRINSICS, HERE, "ckp_camera_validate(fx = 0)", 1},
@@ -78,7 +72,7 @@ static row rows[] = {
     {CKP_E_CL_BUILD, HERE, "ckp_context_create(extra_build_options = \"-cl-no-such-option\")", 1},
     {CKP_E_CL_RESOURCES, ELSEWHERE, "test_cl_faults (injected CL_OUT_OF_RESOURCES at clCreateBuffer)", 1},
     {CKP_E_CL, HERE, "ckp_session_create on a program without the kernels (CL_INVALID_KERNEL_NAME)", 1},
-    {CKP_E_INTERNAL, BY_DESIGN, "a bug in checkerpose (invariants after validation; FLANN throwing); not reachable by input", 1},
+    {CKP_E_INTERNAL, ELSEWHERE, "test_knn_faults (FLANN reporting failure during ckp_model_create)", 1},
 };
 #define N_ROWS (sizeof rows / sizeof rows[0])
 
@@ -282,12 +276,14 @@ static void test_status_coverage(void **state)
         if (r->how == HERE && r->got == r->code) ++n, ++here;
         if (r->how == ELSEWHERE) ++n;
     }
-    printf("not producible by design: ");
-    for (size_t i = 0, k = 0; i < N_ROWS; ++i)
-        if (rows[i].how == BY_DESIGN) printf("%s%s", k++ ? ", " : "", ckp_status_name(rows[i].code));
-    printf("\n");
+    printf("not producible by design:");
+    size_t k = 0;
+    for (size_t i = 0; i < N_ROWS; ++i)
+        if (rows[i].how == BY_DESIGN) printf("%s %s", k++ ? "," : "", ckp_status_name(rows[i].code));
+    printf("%s\n", k ? "" : " none");
     printf("status codes produced: %d / %d (%d in this test, %d by the tests named above; %d not producible by design)\n",
            n, m, here, n - here, m - n);
+    if (n != m) fail_msg("%d public status code(s) not produced by any test", m - n);
 }
 
 int main(void)
