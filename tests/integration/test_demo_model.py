@@ -58,14 +58,13 @@ def test_c_and_pytorch_opencv_agree_and_reach_the_card():
     assert c["n_instances"] == p["n_instances"] >= N_TEST
     # the network and the decoding agree exactly: the same 2D keypoints on every instance
     assert abs(c["mean_keypoint_error_px"] - p["mean_keypoint_error_px"]) <= 1e-4 * p["mean_keypoint_error_px"]
-    # Pass rates within 1 point (the bar) for ADD < 0.05 d, < 0.1 d and 5°5 cm. The two
-    # RANSAC samplers (C: seeded, its own; OpenCV's) keep different inlier sets on a few
-    # borderline instances: ADD < 0.02 d came out 2.0 points apart on this split (9.0 vs 11.0 %,
-    # 4 instances within ±1.2 mm of the 1.93 mm threshold); it is held to 2.5 points and reported
-    # as not meeting the 1-point bar (examples/models/MODEL_CARD.md).
-    for f, tol in (("0.02", 0.025), ("0.05", 0.01), ("0.1", 0.01)):
-        assert abs(c["add_pass"][f] - p["add_pass"][f]) <= tol + 1e-9, (f, c["add_pass"], p["add_pass"])
+    # Pass rates within 1 point (the bar): ADD at 0.02 / 0.05 / 0.1 d and 5°5 cm. The two
+    # RANSAC samplers (C: seeded LO-RANSAC; OpenCV's, pinned in .ci/setup) end on slightly
+    # different inlier sets on some instances; on this split the gaps are 1.0 / 0.5 / 1.0 / 0.0.
+    for f in ("0.02", "0.05", "0.1"):
+        assert abs(c["add_pass"][f] - p["add_pass"][f]) <= 0.01 + 1e-9, (f, c["add_pass"], p["add_pass"])
     assert abs(c["pass_5deg_5cm"] - p["pass_5deg_5cm"]) <= 0.01 + 1e-9, (c["pass_5deg_5cm"], p["pass_5deg_5cm"])
+    assert abs(c["mean_inlier_ratio"] - p["mean_inlier_ratio"]) <= 0.01, (c["mean_inlier_ratio"], p["mean_inlier_ratio"])
     assert c["add_pass"]["0.1"] >= MIN_ADD_01, c
     # the shipped model card states the figures of this very run (regenerated split, same file)
     for f in ("0.02", "0.05", "0.1"):

@@ -60,25 +60,47 @@ def _inliers(cv2, P3, P2, K, rvec, tvec, px):
     return np.flatnonzero(np.linalg.norm(proj.reshape(-1, 2) - P2, axis=1) < px)
 
 
-def final_fit(cv2, P3, P2, K, rvec, tvec, inl, px, rounds=10):
-    """The C solver's final steps with OpenCV's parts: re-fit EPnP on the inliers while that adds
-    inliers (local optimisation), then Levenberg-Marquardt (solvePnPRefineLM) on them and the
-    final inlier set of the refined pose."""
-    for _ in range(rounds):
-        if len(inl) < 6:
+def _refit(cv2, P3, P2, K, inl, px, flags):
+    ok, r2, t2 = cv2.solvePnP(P3[inl], P2[inl], K, None, flags=flags)
+    if not ok:
+        return None
+    return r2, t2, _inliers(cv2, P3, P2, K, r2, t2, px)
+
+
+def final_fit(cv2, P3, P2, K, rvec, tvec, px, min_points=6):
+    """The C solver's steps after sampling (lib/pnp.c ckp_solve_pnp_ransac), with OpenCV's parts,
+    from the pose solvePnPRansac returns (its EPnP fit on its inliers):
+    1. local optimisation, as the C sampler does for each new best hypothesis: EPnP re-fit on
+       the inliers while that adds inliers (at most 2 rounds);
+    2. EPnP on the inliers, kept unless it loses more than 10 % of them;
+    3. up to 3 rounds of Levenberg-Marquardt (solvePnPRefineLM) on the inliers, re-selecting
+       them after each, stopping once the set is unchanged or a round loses more than 10 %;
+    4. the final inlier set of the result (reprojection error < px)."""
+    inl = _inliers(cv2, P3, P2, K, rvec, tvec, px)
+    for _ in range(2):  # 1.
+        if len(inl) <= 5:
             break
-        ok, r2, t2 = cv2.solvePnP(P3[inl], P2[inl], K, None, flags=cv2.SOLVEPNP_EPNP)
-        if not ok:
+        r = _refit(cv2, P3, P2, K, inl, px, cv2.SOLVEPNP_EPNP)
+        if r is None or len(r[2]) <= len(inl):
             break
+        rvec, tvec, inl = r
+    if len(inl) >= min_points:  # 2.
+        r = _refit(cv2, P3, P2, K, inl, px, cv2.SOLVEPNP_EPNP)
+        if r is not None and len(r[2]) >= min_points and 10 * len(r[2]) >= 9 * len(inl):
+            rvec, tvec, inl = r
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-12)
+    for _ in range(3):  # 3.
+        if len(inl) < min_points:
+            break
+        r2, t2 = cv2.solvePnPRefineLM(P3[inl], P2[inl], K, None, rvec.copy(), tvec.copy(), crit)
         inl2 = _inliers(cv2, P3, P2, K, r2, t2, px)
-        if len(inl2) <= len(inl):
+        if len(inl2) < min_points or 10 * len(inl2) < 9 * len(inl):
             break
+        same = np.array_equal(inl2, inl)
         rvec, tvec, inl = r2, t2, inl2
-    if len(inl) >= 6:
-        crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-12)
-        rvec, tvec = cv2.solvePnPRefineLM(P3[inl], P2[inl], K, None, rvec, tvec, crit)
-        inl = _inliers(cv2, P3, P2, K, rvec, tvec, px)
-    return rvec, tvec, inl
+        if same:
+            break
+    return rvec, tvec, _inliers(cv2, P3, P2, K, rvec, tvec, px)  # 4.
 
 
 def rotation_error_deg(R, Rg):
@@ -206,7 +228,7 @@ def evaluate(args, log=print) -> Dict:
                 continue
             P3, P2 = kps[valid].astype(np.float64), uv[valid].astype(np.float64)
             if args.refine_lm:
-                rvec, tvec, inl = final_fit(cv2, P3, P2, K, rvec, tvec, inl.reshape(-1), args.ransac_px)
+                rvec, tvec, inl = final_fit(cv2, P3, P2, K, rvec, tvec, args.ransac_px)
                 if len(inl) < 6 or len(inl) < 0.10 * len(P3) or float(tvec.reshape(3)[2]) <= 0:
                     fails["CKP_E_PNP_NO_CONSENSUS"] = fails.get("CKP_E_PNP_NO_CONSENSUS", 0) + 1
                     per_instance.append(rec)
@@ -277,8 +299,9 @@ def add_evaluate_args(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--ransac-iters", type=int, default=150, help="RANSAC iterations (official 150)")
     p.add_argument("--ransac-confidence", type=float, default=0.99, help="RANSAC confidence (official 0.99)")
     p.add_argument("--refine-lm", type=int, choices=(0, 1), default=1,
-                   help="1 (default): the C solver's final steps with OpenCV's parts (EPnP re-fit on the "
-                        "inliers while they grow, solvePnPRefineLM, final inlier set); 0: solvePnPRansac only")
+                   help="1 (default): the C solver's steps after sampling with OpenCV's parts (final_fit: "
+                        "EPnP re-fit while inliers grow, EPnP on the inliers, up to 3 LM rounds re-selecting "
+                        "inliers, final inlier set); 0: solvePnPRansac only")
     p.add_argument("--mask-filter", choices=("auto", "none", "visible", "full"), default="auto",
                    help="as the C library: auto = visible when the file's self-occlusion r_so(0.4) >= 0.5")
     p.add_argument("--max-images", type=int, default=0)
