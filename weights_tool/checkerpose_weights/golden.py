@@ -6,7 +6,8 @@
      "meta": {...informational...}}
 
 with NAME in ``input`` [3,S,S], ``roi_logits`` [N], ``x_logits`` [B,N], ``y_logits`` [B,N]
-(B = code bits, MSB first), ``seg_logits`` [2,G,G], ``x_id`` [N], ``y_id`` [N].
+(B = code bits, MSB first), ``seg_logits`` [2,G,G], ``x_id`` [N], ``y_id`` [N]. The forward
+runs in float64 by default (``--dtype``), the files hold float32.
 
 ``compare A B`` treats A as the reference and fails (exit 1) if any logit's rel-L2 error
 exceeds ``--rel-tol`` (1e-4), if an id output agrees on fewer than ``--min-id-agreement``
@@ -17,6 +18,7 @@ exceeds ``--rel-tol`` (1e-4), if an id output agrees on fewer than ``--min-id-ag
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import os
 from pathlib import Path
@@ -87,10 +89,19 @@ def random_roi_tensor(seed: int, size: int, mean: Sequence[float], std: Sequence
 
 
 @torch.no_grad()
-def run_reference(model: PoseNetGNNskip, x: torch.Tensor, obj_index: int = 0) -> Dict[str, np.ndarray]:
-    """Forward in float32 eval mode; returns numpy arrays (ids as int32) incl. ``input``."""
+def run_reference(model: PoseNetGNNskip, x: torch.Tensor, obj_index: int = 0,
+                  dtype: torch.dtype = torch.float64) -> Dict[str, np.ndarray]:
+    """Forward in eval mode on the float32 input; returns numpy arrays (logits rounded to float32,
+    ids as int32) incl. ``input``.
+
+    dtype float64 (default) runs a float64 copy of the model (the caller's model is not changed):
+    the exact oracle. Two float32 implementations of hrnet_w18 (PyTorch's and the C library's)
+    are each ~7e-5 rel-L2 from it on the deepest logits, so a float32 golden would put the
+    comparison's own noise (~1e-4, their difference) at the tolerance."""
     model.eval()
-    out = model(x.unsqueeze(0).to(torch.float32), obj_index)
+    if dtype != torch.float32:
+        model = copy.deepcopy(model).to(dtype)
+    out = model(x.unsqueeze(0).to(torch.float32).to(dtype), obj_index)
     res = {"input": x.cpu().numpy().astype(np.float32)}
     for name in OUTPUT_NAMES:
         v = out[name].cpu().numpy()
@@ -209,6 +220,9 @@ def add_golden_args(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--graph-k", type=int, default=20, help="kNN k incl. self (official 20)")
     p.add_argument("--factorised", action="store_true",
                    help="use the exact factorised EdgeConv (faster; default: literal official form)")
+    p.add_argument("--dtype", choices=("float64", "float32"), default="float64",
+                   help="precision of the reference forward (default float64, the exact oracle; the files "
+                        "hold float32 either way)")
     return p
 
 
@@ -223,8 +237,10 @@ def run_golden(args: argparse.Namespace) -> int:
     model.set_factorised_edgeconv(bool(getattr(args, "factorised", False)))
     model.eval()
     x = random_roi_tensor(args.seed, cfg.input_size, cfg.mean, cfg.std)
-    arrays = run_reference(model, x, args.obj_index)
+    dtype = torch.float32 if getattr(args, "dtype", "float64") == "float32" else torch.float64
+    arrays = run_reference(model, x, args.obj_index, dtype)
     meta = {
+        "reference_dtype": str(dtype).replace("torch.", ""),
         "backbone": cfg.backbone,
         "config": cfg.to_dict(),
         "seed": int(args.seed),
