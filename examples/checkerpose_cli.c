@@ -27,8 +27,8 @@ int cli_usage(void)
     fprintf(stderr,
             "usage: checkerpose inspect [--json] M.ckpw\n"
             "       checkerpose load [--platform-index P] [--device-index D] [--cpu|--gpu] M.ckpw\n"
-            "       checkerpose predict --weights M.ckpw --input-tensor X.f32 [--obj-id N] --out DIR\n"
-            "       checkerpose bench --weights M.ckpw [--runs N] [--obj-id N]\n"
+            "       checkerpose predict --weights M.ckpw --input-tensor X.f32 [--obj-id N] --out DIR [--build-options S]\n"
+            "       checkerpose bench --weights M.ckpw [--runs N] [--obj-id N] [--build-options S]\n"
             "       checkerpose estimate --weights M.ckpw --image I.png --bbox x,y,w,h --K fx,fy,cx,cy [--obj-id N]\n"
             "                            [--gt-R r0,...,r8 --gt-t x,y,z] [--json out.json] [--overlay out.png]\n"
             "                            [--mask-filter auto|none|visible|full]\n"
@@ -327,7 +327,8 @@ static int cmd_load(int argc, char **argv)
 /* ---- network: predict and bench -------------------------------------------------------------- */
 typedef struct net_args {
     const char *weights, *input, *out_dir;
-    int32_t obj_id; /* -1: the first object */
+    const char *build_options; /* ckp_context_params.extra_build_options (tuning overrides) */
+    int32_t obj_id;            /* -1: the first object */
     int32_t runs;
 } net_args;
 
@@ -341,6 +342,7 @@ static int parse_net_args(int argc, char **argv, net_args *a)
         if (!strcmp(argv[i], "--weights") && v) a->weights = argv[++i];
         else if (!strcmp(argv[i], "--input-tensor") && v) a->input = argv[++i];
         else if (!strcmp(argv[i], "--out") && v) a->out_dir = argv[++i];
+        else if (!strcmp(argv[i], "--build-options") && v) a->build_options = argv[++i];
         else if (!strcmp(argv[i], "--obj-id") && v) {
             if (!parse_int(argv[++i], &a->obj_id) || a->obj_id < 1) return 0;
         } else if (!strcmp(argv[i], "--runs") && v) {
@@ -368,7 +370,10 @@ static void net_close(net_env *e)
 static int net_open(const net_args *a, net_env *e)
 {
     memset(e, 0, sizeof *e);
-    ckp_status st = ckp_context_create(NULL, &e->ctx);
+    ckp_context_params cp;
+    ckp_context_params_init(&cp);
+    cp.extra_build_options = a->build_options;
+    ckp_status st = ckp_context_create(&cp, &e->ctx);
     if (st == CKP_OK) st = ckp_model_load_file(e->ctx, a->weights, CKP_LOAD_CHECK_FINITE, &e->model);
     if (st == CKP_OK) st = ckp_model_get_config(e->model, &e->cfg);
     if (st == CKP_OK) st = ckp_session_create(e->model, &e->sess);

@@ -24,6 +24,7 @@ struct ckp_context {
     ckp_log_level log_level;
     uint32_t flags;
     cl_device_type device_type;
+    cl_uint native_float_width; /* CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT (picks the CPU tuning row) */
     ckp__tuning tuning; /* the row the program was built with (tuning.h), overrides applied */
     cl_ulong max_alloc;
     cl_ulong global_mem;

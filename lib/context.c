@@ -270,7 +270,7 @@ static ckp_status build_program(ckp_context *ctx, const ckp_context_params *p)
     ckp_status st = CKP_OK;
     if (ns > 64) return ckp__fail(CKP_E_INTERNAL, "too many kernel sources");
     char unparsed[64] = "";
-    ctx->tuning = *ckp__tuning_for_type(ctx->device_type);
+    ctx->tuning = *ckp__tuning_for_device(ctx->device_type, ctx->native_float_width);
     st = ckp__tuning_apply_options(&ctx->tuning, p->extra_build_options, unparsed, sizeof unparsed);
     if (st != CKP_OK) return st;
     char tune[512];
@@ -350,6 +350,9 @@ static ckp_status query_device(ckp_context *ctx)
     if (err != CL_SUCCESS) return ckp__cl_fail(err, "clGetDeviceInfo(CL_DEVICE_MAX_MEM_ALLOC_SIZE)");
     err = clGetDeviceInfo(ctx->device, CL_DEVICE_GLOBAL_MEM_SIZE, sizeof ctx->global_mem, &ctx->global_mem, NULL);
     if (err != CL_SUCCESS) return ckp__cl_fail(err, "clGetDeviceInfo(CL_DEVICE_GLOBAL_MEM_SIZE)");
+    err = clGetDeviceInfo(ctx->device, CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT, sizeof ctx->native_float_width,
+                          &ctx->native_float_width, NULL);
+    if (err != CL_SUCCESS) return ckp__cl_fail(err, "clGetDeviceInfo(CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT)");
     clGetPlatformInfo(ctx->platform, CL_PLATFORM_NAME, sizeof ctx->platform_name - 1, ctx->platform_name, NULL);
     clGetDeviceInfo(ctx->device, CL_DEVICE_NAME, sizeof ctx->device_name - 1, ctx->device_name, NULL);
     char why[400];

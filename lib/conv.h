@@ -40,13 +40,6 @@ static inline int32_t ckp__conv_out_size(int32_t in, int32_t k, int32_t stride, 
  * CKP_E_LIMIT (too large), CKP_E_NOMEM. */
 ckp_status ckp__conv_pack_weights_block(const float *oihw, int co, int ci, int kh, int kw, int block, float **packed,
                                         size_t *n);
-/* The same with block = CKP__CONV_CO (every row of the table). */
-static inline ckp_status ckp__conv_pack_weights(const float *oihw, int co, int ci, int kh, int kw, float **packed,
-                                                size_t *n)
-{
-    return ckp__conv_pack_weights_block(oihw, co, ci, kh, kw, CKP__CONV_CO, packed, n);
-}
-
 /* Sets the arguments of `k` (a ckp_conv2d_nhwc kernel object, not shared between threads) and
  * enqueues one launch on `q`, with the tile sizes and local size of tuning row `t` (the one the
  * program was built with: the context's; NULL = the row of q's device class). `w` holds weights

@@ -29,15 +29,8 @@
  * CKP_E_INVALID_ARG, CKP_E_LIMIT, CKP_E_NOMEM. */
 ckp_status ckp__linear_pack_weights_block(const float *w_oi, int32_t co, int32_t ci, int32_t block, float **packed,
                                           size_t *n_floats);
-/* The same with block = CKP__LIN_CO (every row of the table). */
-static inline ckp_status ckp__linear_pack_weights(const float *w_oi, int32_t co, int32_t ci, float **packed,
-                                                  size_t *n_floats)
-{
-    return ckp__linear_pack_weights_block(w_oi, co, ci, CKP__LIN_CO, packed, n_floats);
-}
-
 /* out[n*ldo + out_off + o] = act(bias[o] + sum_c x[n*ldx + c] * W[o][c]) for n < N, o < co.
- * x holds n rows of stride ldx >= ci; w_packed comes from ckp__linear_pack_weights; bias (co
+ * x holds n rows of stride ldx >= ci; w_packed comes from ckp__linear_pack_weights_block (block = the row's lin_co); bias (co
  * floats) may be NULL (zero); out rows have stride ldo >= out_off + co. act NONE / RELU / LEAKY
  * (slope used only for LEAKY). Kernel: ckp_linear_pm. */
 ckp_status ckp__linear_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t n, int32_t ci, int32_t co,

@@ -32,12 +32,6 @@
  * Errors: CKP_E_INVALID_ARG (NULL or non-positive sizes), CKP_E_LIMIT (too large), CKP_E_NOMEM. */
 ckp_status ckp__convt_pack_weights_block(const float *w_iokk, int32_t ci, int32_t co, int32_t block, float **packed,
                                          size_t *n_floats);
-/* The same with block = CKP__CONVT_CO (every row of the table). */
-static inline ckp_status ckp__convt_pack_weights(const float *w_iokk, int32_t ci, int32_t co, float **packed,
-                                                 size_t *n_floats)
-{
-    return ckp__convt_pack_weights_block(w_iokk, ci, co, CKP__CONVT_CO, packed, n_floats);
-}
 /* Kernel ckp_convt3s2. `bias` may be NULL (no bias); `act`/`slope` as in ckp__conv_desc. */
 ckp_status ckp__convt_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t h, int32_t w, int32_t ci,
                               int32_t co, cl_mem in, cl_mem w_packed, cl_mem bias, cl_mem out, ckp__conv_act act,

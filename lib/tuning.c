@@ -3,21 +3,24 @@
  *
  * The rows (kernel macros first, then the host-only local sizes along dim 0):
  *
- *   macro          cpu  gpu  accelerator  what it sets
- *   CKP_CONV_PX      8    2    8          output pixels per conv2d work-item
- *   CKP_CONV_CO     32   32   32          output channels per conv2d work-item (packed block)
- *   CKP_CONVT_PX     8    2    8          input columns per convt3s2 work-item
- *   CKP_CONVT_CO    16   16   16          output channels per convt3s2 work-item (packed block)
- *   CKP_MAPS_PX      4    1    4          pixels per add_upsample work-item
- *   CKP_LIN_PT       8    2    8          points per linear_pm work-item
- *   CKP_LIN_CO      32   32   32          output channels per linear_pm work-item (packed block)
- *   CKP_EC_CH       32   16   32          channels per edgeconv_max work-item
- *   CKP_UTIL_VEC    16    1   16          floats per fill / copy / copy_cols work-item
- *   CKP_WG_TILE      4   64    4          local size: conv2d, convt3s2, linear_pm, reorders
- *   CKP_WG_MAP       8   64    8          local size: maxpool, add_upsample, bilinear concat
- *   CKP_WG_GATHER    1   64    1          local size: edgeconv_max, patch_gather, transpose
- *   CKP_WG_POINT    16   64   16          local size: init_decode, bit_update
- *   CKP_WG_UTIL      0   64    0          local size: copy_cols (0: the runtime's choice)
+ *   macro          cpu  cpu-narrow  gpu  accelerator  what it sets
+ *   CKP_CONV_PX      8      4         2    8          output pixels per conv2d work-item
+ *   CKP_CONV_CO     32     16        32   32          output channels per conv2d work-item (packed block)
+ *   CKP_CONVT_PX     8      8         2    8          input columns per convt3s2 work-item
+ *   CKP_CONVT_CO    16     16        16   16          output channels per convt3s2 work-item (packed block)
+ *   CKP_MAPS_PX      4      4         1    4          pixels per add_upsample work-item
+ *   CKP_LIN_PT       8      4         2    8          points per linear_pm work-item
+ *   CKP_LIN_CO      32     16        32   32          output channels per linear_pm work-item (packed block)
+ *   CKP_EC_CH       32     16        16   32          channels per edgeconv_max work-item
+ *   CKP_UTIL_VEC    16     16         1   16          floats per fill / copy / copy_cols work-item
+ *   CKP_WG_TILE      4      4        64    4          local size: conv2d, convt3s2, linear_pm, reorders
+ *   CKP_WG_MAP       8      8        64    8          local size: maxpool, add_upsample, bilinear concat
+ *   CKP_WG_GATHER    1      1        64    1          local size: edgeconv_max, patch_gather, transpose
+ *   CKP_WG_POINT    16     16        64   16          local size: init_decode, bit_update
+ *   CKP_WG_UTIL      0      0        64    0          local size: copy_cols (0: the runtime's choice)
+ *
+ * The CPU rows are chosen by CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT: "cpu" for 16 lanes or more
+ * (AVX-512), "cpu-narrow" below (AVX2, SSE, NEON).
  *
  * cpu (PoCL and other CPU runtimes; also any device type not listed): the design measured on
  * PoCL (the kernel banners) — one work-item is a large register tile held in float16 accumulators
@@ -30,8 +33,8 @@
  * along dim 0 everywhere. No kernel uses __local memory or barriers, so the group size only
  * groups independent work-items. Not measured on a GPU yet: a starting point for tuning.
  * accelerator: the CPU row (vector-register style devices).
- * The packed block widths (CKP_*_CO) are the same in every row: a kernel's weight layout then
- * never depends on the device class (only on an explicit override).
+ * The packed block widths (CKP_*_CO) belong to the row: the host packs every weight with its
+ * context's row (ctx->tuning), never with a fixed width.
  */
 #include <errno.h>
 #include <limits.h>
@@ -42,18 +45,27 @@
 #include "ckp_cl.h"
 #include "tuning.h"
 
-/* The CPU row: the kernels' in-kernel defaults and the local sizes PoCL's CPU device runs best
- * with. Accelerator-class devices get the same row. */
-#define CKP__CPU_ROW(name)                                                                        \
+/* The CPU rows: local sizes PoCL's CPU device runs best with, and the register tiles of conv2d
+ * and linear_pm (pixels / points x channel block) and the edgeconv_max channel count, which
+ * depend on the vector width. Accelerator-class devices get the 16-lane CPU row. */
+#define CKP__CPU_ROW(name, cpx, cco, lpt, lco, ec)                                                \
     {                                                                                             \
-        .profile = (name), .conv_px = CKP__CONV_PX, .conv_co = CKP__CONV_CO,                      \
-        .convt_px = CKP__CONVT_PX, .convt_co = CKP__CONVT_CO, .maps_px = CKP__MAPS_PX,            \
-        .lin_pt = CKP__LIN_PT, .lin_co = CKP__LIN_CO, .ec_ch = CKP__EC_CH,                        \
-        .util_vec = CKP__UTIL_VEC, .wg_tile = 4, .wg_map = 8, .wg_gather = 1, .wg_point = 16,     \
-        .wg_util = 0,                                                                             \
+        .profile = (name), .conv_px = (cpx), .conv_co = (cco), .convt_px = CKP__CONVT_PX,         \
+        .convt_co = CKP__CONVT_CO, .maps_px = CKP__MAPS_PX, .lin_pt = (lpt), .lin_co = (lco),     \
+        .ec_ch = (ec), .util_vec = CKP__UTIL_VEC, .wg_tile = 4, .wg_map = 8, .wg_gather = 1,      \
+        .wg_point = 16, .wg_util = 0,                                                             \
     }
 
-static const ckp__tuning k_cpu = CKP__CPU_ROW("cpu");
+/* 16-lane CPUs (AVX-512): the kernels' in-kernel defaults, 8 px x 32 channels = 16 zmm. */
+static const ckp__tuning k_cpu =
+    CKP__CPU_ROW("cpu", CKP__CONV_PX, CKP__CONV_CO, CKP__LIN_PT, CKP__LIN_CO, CKP__EC_CH);
+
+/* CPUs whose native float vector is narrower than 16 lanes (AVX2: 8, SSE / NEON: 4; reported as
+ * CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT). A float16 accumulator then takes two (or four) registers,
+ * and the 8 px x 32 channel tile (32 ymm) spills on a 16-register file. 4 px x 16 channels
+ * (8 ymm) and 4 points x 16 channels for linear_pm fit; measured on a 2-core AVX2 EPYC under
+ * PoCL: the hrnet_w18 forward 547 -> 215 ms, the 64x64x64 3x3 conv 65 -> 150-170 GFLOP/s. */
+static const ckp__tuning k_cpu_narrow = CKP__CPU_ROW("cpu-narrow", 4, 16, 4, 16, 16);
 
 static const ckp__tuning k_gpu = {
     .profile = "gpu",
@@ -73,7 +85,8 @@ static const ckp__tuning k_gpu = {
     .wg_util = 64,
 };
 
-static const ckp__tuning k_accelerator = CKP__CPU_ROW("accelerator");
+static const ckp__tuning k_accelerator =
+    CKP__CPU_ROW("accelerator", CKP__CONV_PX, CKP__CONV_CO, CKP__LIN_PT, CKP__LIN_CO, CKP__EC_CH);
 
 /* Every tunable value: macro name, field, valid range, multiple of `step`, and whether the
  * kernels read it (else it is a host-only pseudo-macro, never emitted). */
@@ -109,21 +122,23 @@ static int32_t value(const ckp__tuning *t, const field *f)
     return *(const int32_t *)((const char *)t + f->offset);
 }
 
-const ckp__tuning *ckp__tuning_for_type(cl_device_type type)
+const ckp__tuning *ckp__tuning_for_device(cl_device_type type, cl_uint native_float_width)
 {
     if (type & CL_DEVICE_TYPE_GPU) return &k_gpu;
     if (type & CL_DEVICE_TYPE_ACCELERATOR) return &k_accelerator;
-    return &k_cpu;
+    return native_float_width >= 16 ? &k_cpu : &k_cpu_narrow;
 }
 
 ckp__tuning ckp__tuning_for_queue(cl_command_queue q)
 {
     cl_device_id dev = NULL;
     cl_device_type type = 0;
+    cl_uint width = 16;
     if (!q || clGetCommandQueueInfo(q, CL_QUEUE_DEVICE, sizeof dev, &dev, NULL) != CL_SUCCESS ||
-        clGetDeviceInfo(dev, CL_DEVICE_TYPE, sizeof type, &type, NULL) != CL_SUCCESS)
-        type = CL_DEVICE_TYPE_CPU;
-    return *ckp__tuning_for_type(type);
+        clGetDeviceInfo(dev, CL_DEVICE_TYPE, sizeof type, &type, NULL) != CL_SUCCESS ||
+        clGetDeviceInfo(dev, CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT, sizeof width, &width, NULL) != CL_SUCCESS)
+        type = CL_DEVICE_TYPE_CPU, width = 16;
+    return *ckp__tuning_for_device(type, width);
 }
 
 /* One "NAME=VALUE" (or "NAME") definition. */

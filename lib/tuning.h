@@ -4,7 +4,8 @@
  *
  * Every kernel tuning macro has an in-kernel default (#ifndef NAME / #define NAME default), so
  * that each .cl file compiles on its own (kernel lint). The host never relies on those defaults:
- * it picks one row of the table by CL_DEVICE_TYPE, passes its kernel macros as -D build options,
+ * it picks one row of the table by CL_DEVICE_TYPE (and, for CPUs, the native float vector
+ * width), passes its kernel macros as -D build options,
  * appends the caller's extra_build_options (which may redefine any of them; the last definition
  * wins, as in the compiler) and then uses the very same values for everything it mirrors: packed
  * weight layouts, global sizes and local sizes. No other host file holds a tile size.
@@ -26,10 +27,9 @@
 
 #include "ckp_internal.h"
 
-/* The CPU row of the table. These equal the in-kernel defaults of the kernel files, and they are
- * the packed block widths of the packers without a block argument (ckp__conv_pack_weights,
- * ckp__linear_pack_weights, ckp__convt_pack_weights). The other rows keep the same block
- * widths, so a weight packed for one device class is valid for all. */
+/* The "cpu" row of the table (16-lane CPUs). These equal the in-kernel defaults of the kernel
+ * files. The packed block widths differ between rows: weights are packed with the row of the
+ * context that runs them (the packers take the block width). */
 #define CKP__CONV_PX 8   /* CKP_CONV_PX: output pixels per conv2d work-item (kernels/conv2d.cl) */
 #define CKP__CONV_CO 32  /* CKP_CONV_CO: output channels per conv2d work-item = packed block */
 #define CKP__CONVT_PX 8  /* CKP_CONVT_PX: input columns per convt3s2 work-item (kernels/maps.cl) */
@@ -47,7 +47,7 @@
  * pseudo-macros CKP_WG_TILE, CKP_WG_MAP, CKP_WG_GATHER, CKP_WG_POINT, CKP_WG_UTIL in
  * extra_build_options (1..1024; CKP_WG_UTIL also 0). */
 typedef struct ckp__tuning {
-    const char *profile; /* "cpu", "gpu", "accelerator" */
+    const char *profile; /* "cpu", "cpu-narrow", "gpu", "accelerator" */
     int32_t conv_px;     /* CKP_CONV_PX    1..16 */
     int32_t conv_co;     /* CKP_CONV_CO    16, 32, 48 or 64 */
     int32_t convt_px;    /* CKP_CONVT_PX   1..16 */
@@ -64,9 +64,10 @@ typedef struct ckp__tuning {
     int32_t wg_util;     /* CKP_WG_UTIL    copy_cols; 0 = the runtime's choice (NULL local size) */
 } ckp__tuning;
 
-/* The table row for a device type (CL_DEVICE_TYPE_GPU -> "gpu", CL_DEVICE_TYPE_ACCELERATOR ->
- * "accelerator", anything else, CPU included -> "cpu"). Static storage. */
-const ckp__tuning *ckp__tuning_for_type(cl_device_type type);
+/* The table row for a device (CL_DEVICE_TYPE_GPU -> "gpu", CL_DEVICE_TYPE_ACCELERATOR ->
+ * "accelerator", anything else, CPU included -> "cpu" when its CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT
+ * is >= 16, else "cpu-narrow"). Static storage. */
+const ckp__tuning *ckp__tuning_for_device(cl_device_type type, cl_uint native_float_width);
 
 /* The row of q's device class (the host side of a context built without tuning overrides);
  * the CPU row when q is NULL or cannot be queried. */

@@ -138,5 +138,9 @@ set_tests_properties(test_cl_faults PROPERTIES TIMEOUT 300)
 ckp_add_ctest(test_alloc_faults unit unit/test_alloc_faults.c)
 set_tests_properties(test_alloc_faults PROPERTIES TIMEOUT 300)
 
+# Tuning never changes results: every row of lib/tuning.c (and odd tiles) bit-identical.
+ckp_add_ctest(test_tuning_rows opencl unit/test_tuning_rows.c)
+set_tests_properties(test_tuning_rows PROPERTIES TIMEOUT 300)
+
 # Every public status code produced by some test (the table names where).
 ckp_add_ctest(test_status_coverage unit unit/test_status_coverage.c)

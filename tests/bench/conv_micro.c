@@ -77,18 +77,18 @@ static int run_shape(ckp_context *ctx, cl_command_queue q, cl_kernel k, int reps
     for (size_t i = 0; i < nin; ++i) in[i] = urand();
     for (size_t i = 0; i < nw; ++i) wt[i] = urand() * ws;
     for (int i = 0; i < co; ++i) bias[i] = urand() * 0.1f;
-    if (ckp__conv_pack_weights(wt, co, ci, ks, ks, &packed, &np) != CKP_OK) goto out;
+    if (ckp__conv_pack_weights_block(wt, co, ci, ks, ks, ctx->tuning.conv_co, &packed, &np) != CKP_OK) goto out;
     bin = upload(ctx->cl, in, nin), bw = upload(ctx->cl, packed, np), bb = upload(ctx->cl, bias, (size_t)co);
     bo = upload(ctx->cl, NULL, nout);
     if (!bin || !bw || !bb || !bo) goto out;
     for (int i = -3; i < reps; ++i) {
         const double a = now_ms();
-        if (ckp__conv_enqueue(NULL, q, k, &d, bin, bw, bb, NULL, bo) != CKP_OK || clFinish(q) != CL_SUCCESS) goto out;
+        if (ckp__conv_enqueue(&ctx->tuning, q, k, &d, bin, bw, bb, NULL, bo) != CKP_OK || clFinish(q) != CL_SUCCESS) goto out;
         if (i >= 0) t[i] = now_ms() - a;
     }
     const double p0 = now_ms();
     for (int i = 0; i < reps; ++i)
-        if (ckp__conv_enqueue(NULL, q, k, &d, bin, bw, bb, NULL, bo) != CKP_OK) goto out;
+        if (ckp__conv_enqueue(&ctx->tuning, q, k, &d, bin, bw, bb, NULL, bo) != CKP_OK) goto out;
     if (clFinish(q) != CL_SUCCESS) goto out;
     const double pipelined = (now_ms() - p0) / reps;
     if (clEnqueueReadBuffer(q, bo, CL_TRUE, 0, nout * 4, res, 0, NULL, NULL) != CL_SUCCESS) goto out;
@@ -142,7 +142,10 @@ int main(int argc, char **argv)
     if (reps < 1 || reps > 100000) return 2;
     setvbuf(stdout, NULL, _IOLBF, 0);
     ckp_context *ctx = NULL;
-    ckp_status st = ckp_context_create(NULL, &ctx);
+    ckp_context_params cp;
+    ckp_context_params_init(&cp);
+    cp.extra_build_options = getenv("CKP_BUILD_OPTIONS"); /* e.g. "-DCKP_CONV_PX=6 -DCKP_CONV_CO=16" */
+    ckp_status st = ckp_context_create(&cp, &ctx);
     if (st != CKP_OK) {
         fprintf(stderr, "conv_micro: %s: %s\n", ckp_status_name(st), ckp_last_error_message());
         return 1;

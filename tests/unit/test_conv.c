@@ -129,8 +129,8 @@ static void check_shape(const ckp__conv_desc *d, int with_res)
 
     float *packed = NULL;
     size_t np = 0;
-    assert_int_equal(ckp__conv_pack_weights(wt, d->co, d->ci, d->kh, d->kw, &packed, &np), CKP_OK);
-    assert_int_equal(np, (size_t)(d->co + CKP__CONV_CO - 1) / CKP__CONV_CO * CKP__CONV_CO * d->ci * d->kh * d->kw);
+    assert_int_equal(ckp__conv_pack_weights_block(wt, d->co, d->ci, d->kh, d->kw, g_fx.ctx->tuning.conv_co, &packed, &np), CKP_OK);
+    assert_int_equal(np, (size_t)(d->co + g_fx.ctx->tuning.conv_co - 1) / g_fx.ctx->tuning.conv_co * g_fx.ctx->tuning.conv_co * d->ci * d->kh * d->kw);
 
     cl_context cl = g_fx.ctx->cl;
     cl_mem bin = make_buf(cl, in, nin), bw = make_buf(cl, packed, np), bb = make_buf(cl, bias, (size_t)d->co);
@@ -284,18 +284,18 @@ static void test_conv_bad_args(void **state)
     float w[4] = {1, 2, 3, 4};
     float *p = (float *)1;
     size_t n = 7;
-    expect(ckp__conv_pack_weights(NULL, 1, 1, 2, 2, &p, &n), CKP_E_INVALID_ARG, "NULL");
+    expect(ckp__conv_pack_weights_block(NULL, 1, 1, 2, 2, CKP__CONV_CO, &p, &n), CKP_E_INVALID_ARG, "NULL");
     assert_null(p);
     assert_int_equal(n, 0);
-    expect(ckp__conv_pack_weights(w, 0, 1, 2, 2, &p, &n), CKP_E_INVALID_ARG, "shape");
+    expect(ckp__conv_pack_weights_block(w, 0, 1, 2, 2, CKP__CONV_CO, &p, &n), CKP_E_INVALID_ARG, "shape");
     ckp__alloc_count = 0;
     ckp__alloc_fail_after = 0;
-    expect(ckp__conv_pack_weights(w, 1, 1, 2, 2, &p, &n), CKP_E_NOMEM, NULL);
+    expect(ckp__conv_pack_weights_block(w, 1, 1, 2, 2, CKP__CONV_CO, &p, &n), CKP_E_NOMEM, NULL);
     ckp__alloc_fail_after = -1;
     assert_null(p);
 
     /* packed layout: co=1, ci=1, 2x2 -> one block [ky][kx][ci][CKP__CONV_CO], lane 0 */
-    assert_int_equal(ckp__conv_pack_weights(w, 1, 1, 2, 2, &p, &n), CKP_OK);
+    assert_int_equal(ckp__conv_pack_weights_block(w, 1, 1, 2, 2, CKP__CONV_CO, &p, &n), CKP_OK);
     assert_int_equal(n, 4 * CKP__CONV_CO);
     for (int i = 0; i < 4; ++i) {
         assert_true(p[i * CKP__CONV_CO] == w[i]);
@@ -333,7 +333,7 @@ static int bench(int reps)
         const size_t nin = (size_t)hw * hw * ci, nout = (size_t)d.oh * d.ow * co, nw = (size_t)co * ci * k * k;
         float *in = rand_buf(nin, 1), *wt = rand_buf(nw, 0.05f), *bias = rand_buf((size_t)co, 0.1f), *packed = NULL;
         size_t np = 0;
-        if (ckp__conv_pack_weights(wt, co, ci, k, k, &packed, &np) != CKP_OK) return 1;
+        if (ckp__conv_pack_weights_block(wt, co, ci, k, k, g_fx.ctx->tuning.conv_co, &packed, &np) != CKP_OK) return 1;
         cl_mem bin = make_buf(g_fx.ctx->cl, in, nin), bw = make_buf(g_fx.ctx->cl, packed, np);
         cl_mem bb = make_buf(g_fx.ctx->cl, bias, (size_t)co), bo = make_buf(g_fx.ctx->cl, NULL, nout);
         double t[64];

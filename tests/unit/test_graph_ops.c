@@ -196,8 +196,8 @@ static void check_linear(int n, int ci, int co, int xpad, int out_off, int opad,
 
     float *packed = NULL;
     size_t np = 0;
-    ok(ckp__linear_pack_weights(w, co, ci, &packed, &np));
-    assert_int_equal(np, (size_t)(co + CKP__LIN_CO - 1) / CKP__LIN_CO * CKP__LIN_CO * ci);
+    ok(ckp__linear_pack_weights_block(w, co, ci, g_fx.ctx->tuning.lin_co, &packed, &np));
+    assert_int_equal(np, (size_t)(co + g_fx.ctx->tuning.lin_co - 1) / g_fx.ctx->tuning.lin_co * g_fx.ctx->tuning.lin_co * ci);
     cl_mem bx = make_buf(x, (size_t)n * ldx * sizeof(float)), bw = make_buf(packed, np * sizeof(float));
     cl_mem bb = b ? make_buf(b, (size_t)co * sizeof(float)) : NULL;
     cl_mem bo = make_buf(got, (size_t)n * ldo * sizeof(float));
@@ -254,7 +254,7 @@ static void test_linear_pack_and_args(void **state)
             w[o * 2 + c] = (float)(o * 10 + c);
     float *p = (float *)1;
     size_t n = 7;
-    assert_int_equal(ckp__linear_pack_weights(w, 33, 2, &p, &n), CKP_OK);
+    assert_int_equal(ckp__linear_pack_weights_block(w, 33, 2, CKP__LIN_CO, &p, &n), CKP_OK);
     assert_int_equal(n, 2 * 2 * CKP__LIN_CO);
     for (int b = 0; b < 2; ++b)
         for (int c = 0; c < 2; ++c)
@@ -264,13 +264,13 @@ static void test_linear_pack_and_args(void **state)
                 assert_true(p[(b * 2 + c) * CKP__LIN_CO + j] == want);
             }
     ckp__free(p);
-    expect(ckp__linear_pack_weights(NULL, 1, 1, &p, &n), CKP_E_INVALID_ARG, "NULL");
+    expect(ckp__linear_pack_weights_block(NULL, 1, 1, CKP__LIN_CO, &p, &n), CKP_E_INVALID_ARG, "NULL");
     assert_null(p);
     assert_int_equal(n, 0);
-    expect(ckp__linear_pack_weights(w, 0, 1, &p, &n), CKP_E_INVALID_ARG, "shape");
+    expect(ckp__linear_pack_weights_block(w, 0, 1, CKP__LIN_CO, &p, &n), CKP_E_INVALID_ARG, "shape");
     ckp__alloc_count = 0;
     ckp__alloc_fail_after = 0;
-    expect(ckp__linear_pack_weights(w, 1, 1, &p, &n), CKP_E_NOMEM, NULL);
+    expect(ckp__linear_pack_weights_block(w, 1, 1, CKP__LIN_CO, &p, &n), CKP_E_NOMEM, NULL);
     ckp__alloc_count = 0;
     expect(ckp__edgeconv_split_weights(w, 1, 1, &p), CKP_E_NOMEM, NULL);
     ckp__alloc_fail_after = -1;
@@ -434,7 +434,7 @@ static void check_edgeconv_literal(int n, int ci, int co, int kk, int out_off, i
         assert_true(wl[c] == wf[c]);
         assert_true(wl[(size_t)co * ci + c] == wf[ci + c] - wf[c]);
     }
-    ok(ckp__linear_pack_weights(wl, 2 * co, ci, &packed, &np));
+    ok(ckp__linear_pack_weights_block(wl, 2 * co, ci, g_fx.ctx->tuning.lin_co, &packed, &np));
     const int ldo = out_off + co + opad;
     float *got = fill_buf((size_t)n * ldo, FILL);
     cl_mem bx = make_buf(x, (size_t)n * ci * sizeof(float)), bw = make_buf(packed, np * sizeof(float));
@@ -721,7 +721,7 @@ static int bench(int reps)
         const int n = shapes[s][0], ci = shapes[s][1], co = shapes[s][2];
         float *x = rand_buf((size_t)n * ci, 1), *w = rand_buf((size_t)co * ci, 0.05f), *packed = NULL;
         size_t np = 0;
-        if (ckp__linear_pack_weights(w, co, ci, &packed, &np) != CKP_OK) return 1;
+        if (ckp__linear_pack_weights_block(w, co, ci, g_fx.ctx->tuning.lin_co, &packed, &np) != CKP_OK) return 1;
         cl_mem bx = make_buf(x, (size_t)n * ci * 4), bw = make_buf(packed, np * 4);
         cl_mem bo = make_buf(NULL, (size_t)n * co * 4);
         for (int i = -3; i < nrep; ++i) {

@@ -198,8 +198,8 @@ static void check_convt(int h, int w, int ci, int co, int with_bias, ckp__conv_a
 
     float *packed = NULL;
     size_t np = 0;
-    ok(ckp__convt_pack_weights(wt, ci, co, &packed, &np), "convt pack");
-    assert_int_equal(np, (size_t)(co + CKP__CONVT_CO - 1) / CKP__CONVT_CO * CKP__CONVT_CO * ci * 9);
+    ok(ckp__convt_pack_weights_block(wt, ci, co, g_fx.ctx->tuning.convt_co, &packed, &np), "convt pack");
+    assert_int_equal(np, (size_t)(co + g_fx.ctx->tuning.convt_co - 1) / g_fx.ctx->tuning.convt_co * g_fx.ctx->tuning.convt_co * ci * 9);
     cl_mem bin = make_buf(in, nin), bw = make_buf(packed, np), bo = make_nan_buf(nout);
     cl_mem bb = bias ? make_buf(bias, (size_t)co) : NULL;
     ok(ckp__convt_enqueue(NULL, g_fx.q, g_fx.k[K_CONVT], h, w, ci, co, bin, bw, bb, bo, act, slope), "convt enqueue");
@@ -449,18 +449,18 @@ static void test_bad_args(void **state)
     float wt[9] = {1, 2, 3, 4, 5, 6, 7, 8, 9};
     float *p = (float *)1;
     size_t n = 7;
-    expect(ckp__convt_pack_weights(NULL, 1, 1, &p, &n), CKP_E_INVALID_ARG, "NULL");
+    expect(ckp__convt_pack_weights_block(NULL, 1, 1, CKP__CONVT_CO, &p, &n), CKP_E_INVALID_ARG, "NULL");
     assert_null(p);
     assert_int_equal(n, 0);
-    expect(ckp__convt_pack_weights(wt, 0, 1, &p, &n), CKP_E_INVALID_ARG, "shape");
+    expect(ckp__convt_pack_weights_block(wt, 0, 1, CKP__CONVT_CO, &p, &n), CKP_E_INVALID_ARG, "shape");
     ckp__alloc_count = 0;
     ckp__alloc_fail_after = 0;
-    expect(ckp__convt_pack_weights(wt, 1, 1, &p, &n), CKP_E_NOMEM, NULL);
+    expect(ckp__convt_pack_weights_block(wt, 1, 1, CKP__CONVT_CO, &p, &n), CKP_E_NOMEM, NULL);
     ckp__alloc_fail_after = -1;
     assert_null(p);
 
     /* packed layout: ci=1, co=1 -> one block [ky][ci][kx][CKP__CONVT_CO], lane 0 */
-    assert_int_equal(ckp__convt_pack_weights(wt, 1, 1, &p, &n), CKP_OK);
+    assert_int_equal(ckp__convt_pack_weights_block(wt, 1, 1, CKP__CONVT_CO, &p, &n), CKP_OK);
     assert_int_equal(n, 9 * CKP__CONVT_CO);
     for (int i = 0; i < 9; ++i) {
         assert_true(p[i * CKP__CONVT_CO] == wt[i]);
@@ -506,7 +506,7 @@ static int bench(int reps)
         const size_t nin = (size_t)hw * hw * ci, nout = (size_t)4 * hw * hw * co;
         float *in = rand_buf(nin, 1, 0), *wt = rand_buf((size_t)ci * co * 9, 0.02f, 0), *packed = NULL;
         size_t np = 0;
-        if (ckp__convt_pack_weights(wt, ci, co, &packed, &np) != CKP_OK) return 1;
+        if (ckp__convt_pack_weights_block(wt, ci, co, g_fx.ctx->tuning.convt_co, &packed, &np) != CKP_OK) return 1;
         cl_mem bin = make_buf(in, nin), bw = make_buf(packed, np), bo = make_buf(NULL, nout);
         double t[256];
         const int n = reps < 256 ? (reps > 0 ? reps : 1) : 256;

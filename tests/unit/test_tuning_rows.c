@@ -1,0 +1,139 @@
+/*
+ * test_tuning_rows.c — tuning never changes results (lib/tuning.h): the same network pass under
+ * every row of the tuning table and a few odd ones must give bit-identical outputs.
+ *
+ * Two in-memory models (ckpw_builder: the hrnet_w18 small fixture at 64x64 and the resnet18
+ * small configuration at 128x128, random weights) run one ckp_session_run_tensor per row: the
+ * device's own row (no options), then the "cpu", "cpu-narrow" and "gpu" rows of lib/tuning.c
+ * forced through extra_build_options, then odd tiles (3 / 5 px, 48-wide blocks, odd vector
+ * widths and local sizes). A row changes which work-item computes an output and the packed
+ * weight layout, never the order of an output's terms, so every output (logits and ids) must
+ * equal the first row's byte for byte. Each context's tuning profile and values are printed.
+ */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "ckp_cl.h"
+#include "ckpw_builder.h"
+#include "test_util.h"
+
+static const char *const k_rows[] = {
+    NULL, /* the device's row */
+    "-DCKP_CONV_PX=8 -DCKP_CONV_CO=32 -DCKP_CONVT_PX=8 -DCKP_CONVT_CO=16 -DCKP_MAPS_PX=4 -DCKP_LIN_PT=8 "
+    "-DCKP_LIN_CO=32 -DCKP_EC_CH=32 -DCKP_UTIL_VEC=16", /* cpu */
+    "-DCKP_CONV_PX=4 -DCKP_CONV_CO=16 -DCKP_LIN_PT=4 -DCKP_LIN_CO=16 -DCKP_EC_CH=16", /* cpu-narrow */
+    "-DCKP_CONV_PX=2 -DCKP_CONV_CO=32 -DCKP_CONVT_PX=2 -DCKP_MAPS_PX=1 -DCKP_LIN_PT=2 -DCKP_LIN_CO=32 -DCKP_EC_CH=16 "
+    "-DCKP_UTIL_VEC=1 "
+    "-DCKP_WG_TILE=64 -DCKP_WG_MAP=64 -DCKP_WG_GATHER=64 -DCKP_WG_POINT=64 -DCKP_WG_UTIL=64", /* gpu */
+    "-DCKP_CONV_PX=3 -DCKP_CONV_CO=48 -DCKP_CONVT_PX=5 -DCKP_CONVT_CO=32 -DCKP_MAPS_PX=3 -DCKP_LIN_PT=5 "
+    "-DCKP_LIN_CO=48 -DCKP_EC_CH=48 -DCKP_UTIL_VEC=5 -DCKP_WG_TILE=3 -DCKP_WG_MAP=5", /* odd */
+    "-DCKP_CONV_PX=1 -DCKP_CONV_CO=64 -DCKP_LIN_PT=1 -DCKP_LIN_CO=64 -DCKP_EC_CH=64 -DCKP_WG_TILE=1", /* one */
+};
+#define N_ROWS (sizeof k_rows / sizeof k_rows[0])
+
+typedef struct outs {
+    float *roi, *xl, *yl, *seg;
+    int32_t *xi, *yi;
+    size_t n, nb, ng;
+} outs;
+
+static void outs_alloc(outs *o, const ckp_model_config *c)
+{
+    o->n = c->n_keypoints, o->nb = c->code_bits;
+    const size_t g = (size_t)1 << c->code_bits; /* seg_logits [2][G][G], G = 2^code_bits */
+    o->ng = 2 * g * g;
+    o->roi = calloc(o->n, sizeof(float)), o->xl = calloc(o->n * o->nb, sizeof(float));
+    o->yl = calloc(o->n * o->nb, sizeof(float)), o->seg = calloc(o->ng, sizeof(float));
+    o->xi = calloc(o->n, sizeof(int32_t)), o->yi = calloc(o->n, sizeof(int32_t));
+    assert_true(o->roi && o->xl && o->yl && o->seg && o->xi && o->yi);
+}
+
+static void outs_free(outs *o)
+{
+    free(o->roi), free(o->xl), free(o->yl), free(o->seg), free(o->xi), free(o->yi);
+}
+
+static void run_rows(const char *label, const ckp_model_config *cfg)
+{
+    ckpw_file f;
+    assert_int_equal(ckpw_build(cfg, NULL, 0, 11, &f), 0);
+    const size_t nin = 3u * (size_t)cfg->input_size * (size_t)cfg->input_size;
+    float *x = malloc(nin * sizeof(float));
+    assert_non_null(x);
+    uint32_t r = 7;
+    for (size_t i = 0; i < nin; ++i) {
+        r = r * 1664525u + 1013904223u;
+        x[i] = (float)((r >> 9) & 0xffff) / 32768.0f - 1.0f;
+    }
+    outs ref, got;
+    outs_alloc(&ref, cfg);
+    outs_alloc(&got, cfg);
+    for (size_t i = 0; i < N_ROWS; ++i) {
+        ckp_context_params p;
+        ckp_context_params_init(&p);
+        p.extra_build_options = k_rows[i];
+        ckp_context *ctx = NULL;
+        ckp_model *m = NULL;
+        ckp_session *s = NULL;
+        ckp_status st = ckp_context_create(&p, &ctx);
+        if (st == CKP_OK) st = ckp_model_load_memory(ctx, f.buf, f.size, 0, &m);
+        if (st == CKP_OK) st = ckp_session_create(m, &s);
+        outs *o = i ? &got : &ref;
+        ckp_net_outputs no = {o->roi, o->xl, o->yl, o->seg, o->xi, o->yi};
+        if (st == CKP_OK) st = ckp_session_run_tensor(s, x, 0, &no);
+        if (st != CKP_OK)
+            fail_msg("%s, row %zu (%s): %s: %s", label, i, k_rows[i] ? k_rows[i] : "device", ckp_status_name(st),
+                     ckp_last_error_message());
+        const ckp__tuning *t = &ctx->tuning;
+        printf("%-14s row %zu %-11s conv %dx%d convt %dx%d lin %dx%d ec %d maps %d util %d wg %d/%d/%d/%d/%d\n", label,
+               i, t->profile, t->conv_px, t->conv_co, t->convt_px, t->convt_co, t->lin_pt, t->lin_co, t->ec_ch,
+               t->maps_px, t->util_vec, t->wg_tile, t->wg_map, t->wg_gather, t->wg_point, t->wg_util);
+        if (i) {
+            const char *what = NULL;
+            if (memcmp(got.roi, ref.roi, ref.n * sizeof(float))) what = "roi_logits";
+            else if (memcmp(got.xl, ref.xl, ref.n * ref.nb * sizeof(float))) what = "x_logits";
+            else if (memcmp(got.yl, ref.yl, ref.n * ref.nb * sizeof(float))) what = "y_logits";
+            else if (memcmp(got.seg, ref.seg, ref.ng * sizeof(float))) what = "seg_logits";
+            else if (memcmp(got.xi, ref.xi, ref.n * sizeof(int32_t))) what = "x_id";
+            else if (memcmp(got.yi, ref.yi, ref.n * sizeof(int32_t))) what = "y_id";
+            if (what) fail_msg("%s: row %zu (%s): %s differs from the device row", label, i, k_rows[i], what);
+        }
+        ckp_session_free(s);
+        ckp_model_free(m);
+        ckp_context_free(ctx);
+    }
+    outs_free(&ref);
+    outs_free(&got);
+    free(x);
+    ckpw_free(&f);
+}
+
+static void test_hrnet_small(void **state)
+{
+    (void)state;
+    ckp_model_config cfg;
+    ckpw_small_config(&cfg);
+    cfg.input_size = 64, cfg.init_bits = 1, cfg.code_bits = 4;
+    run_rows("hrnet_w18 64", &cfg);
+}
+
+static void test_resnet18_small(void **state)
+{
+    (void)state;
+    ckp_model_config cfg;
+    ckpw_resnet18_small_config(&cfg);
+    run_rows("resnet18 128", &cfg);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {cmocka_unit_test(test_hrnet_small), cmocka_unit_test(test_resnet18_small)};
+    return cmocka_run_group_tests_name("tuning_rows", tests, NULL, NULL);
+}
