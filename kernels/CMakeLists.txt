@@ -6,6 +6,7 @@ set(CKP_KERNEL_FILES
   conv2d.cl
   graph.cl
   maps.cl
+  winograd.cl
 )
 set(CKP_KERNEL_FILES ${CKP_KERNEL_FILES} PARENT_SCOPE)
 set(CKP_KERNEL_DIR ${CMAKE_CURRENT_SOURCE_DIR} PARENT_SCOPE)

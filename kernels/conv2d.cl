@@ -18,7 +18,9 @@
  * Layouts:
  *   in        NHWC  [H][W][CI]                float32
  *   w         packed [CO_pad/CKP_CONV_CO][KH][KW][CI][CKP_CONV_CO], CO_pad = round_up(CO, CKP_CONV_CO),
- *             channels past CO are zero (host: ckp__conv_pack_weights); one panel per channel block
+ *             channels past CO are zero (host: ckp__conv_pack_weights_block); one panel per channel
+ *             block. wrow != 0: output row oy uses its own packed weights at w + oy*wrow (the
+ *             batched 1x1 product of a Winograd convolution, winograd.cl); 0 for a convolution.
  *   bias      [CO]
  *   residual  NHWC [OH][OW][CO], read only when has_res != 0 (may be a NULL buffer otherwise)
  *   out       NHWC [OH][OW][CO]
@@ -40,7 +42,7 @@ __kernel void ckp_conv2d_nhwc(__global const float *restrict in, __global const 
                               __global const float *restrict bias, __global const float *restrict residual,
                               __global float *restrict out, const int H, const int W, const int CI, const int OH,
                               const int OW, const int CO, const int KH, const int KW, const int S, const int pad_top,
-                              const int pad_left, const int has_res, const float slope)
+                              const int pad_left, const int has_res, const int wrow, const float slope)
 {
     const int bx = (int)get_global_id(0);
     const int oy = (int)get_global_id(1);
@@ -58,7 +60,7 @@ __kernel void ckp_conv2d_nhwc(__global const float *restrict in, __global const 
     const int ixl = ix0 + (CKP_CONV_PX - 1) * S; /* input x of the last pixel at kx = 0 */
     const int pstep = S * CI;                /* input stride between neighbouring output pixels */
     const int wpix = CI * CKP_CONV_CO;       /* packed weights per (ky, kx) */
-    const __global float *wcb = w + (size_t)cb * KH * KW * wpix;
+    const __global float *wcb = w + (size_t)oy * wrow + (size_t)cb * KH * KW * wpix;
 
     for (int ky = 0; ky < KH; ++ky) {
         const int iy = oy * S - pad_top + ky;

@@ -2,6 +2,7 @@
  * conv.c — host side of ckp_conv2d_nhwc: weight packing and launch (kernels/conv2d.cl).
  */
 #include <limits.h>
+#include <stdio.h>
 #include <string.h>
 
 #include "conv.h"
@@ -45,6 +46,7 @@ static ckp_status check_desc(const ckp__conv_desc *d, int32_t block)
         return ckp__fail(CKP_E_INVALID_ARG,
                          "conv: bad descriptor (in %dx%dx%d, out %dx%dx%d, k %dx%d, s %d, pad %d,%d)", d->h, d->w,
                          d->ci, d->oh, d->ow, d->co, d->kh, d->kw, d->stride, d->pad_top, d->pad_left);
+    if (d->w_row_stride < 0) return ckp__fail(CKP_E_INVALID_ARG, "conv: negative w_row_stride");
     if (d->act != CKP__ACT_NONE && d->act != CKP__ACT_RELU && d->act != CKP__ACT_LEAKY)
         return ckp__fail(CKP_E_INVALID_ARG, "conv: unknown activation %d", (int)d->act);
     /* the last output must start inside the input (otherwise a whole row/column would be padding only) */
@@ -66,8 +68,8 @@ ckp_status ckp__conv_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel
     if (!q || !k || !in || !w || !bias || !out) return ckp__fail(CKP_E_INVALID_ARG, "conv: NULL OpenCL object");
     const cl_int has_res = residual != NULL;
     const cl_float slope = d->act == CKP__ACT_NONE ? 1.0f : d->act == CKP__ACT_RELU ? 0.0f : d->slope;
-    const cl_int iargs[] = {d->h,  d->w,  d->ci,     d->oh,      d->ow,       d->co,
-                            d->kh, d->kw, d->stride, d->pad_top, d->pad_left, has_res};
+    const cl_int iargs[] = {d->h,  d->w,  d->ci,     d->oh,      d->ow,       d->co,           d->kh,
+                            d->kw, d->stride, d->pad_top, d->pad_left, has_res, d->w_row_stride};
     const cl_mem res_arg = residual ? residual : in; /* never read when has_res == 0; avoids a NULL buffer arg */
     const cl_mem mems[] = {in, w, bias, res_arg, out};
     cl_int err = CL_SUCCESS;
@@ -92,4 +94,123 @@ ckp_status ckp__conv_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel
     err = clEnqueueNDRangeKernel(q, k, 3, NULL, gsz, lsz, 0, NULL, NULL);
     if (err != CL_SUCCESS) return ckp__cl_fail(err, "clEnqueueNDRangeKernel(ckp_conv2d_nhwc)");
     return CKP_OK;
+}
+
+/* ---- Winograd F(2x2, 3x3) ------------------------------------------------------------------ */
+int ckp__wino_eligible(const ckp__conv_desc *d)
+{
+    return d && d->kh == 3 && d->kw == 3 && d->stride == 1 && d->pad_top == 1 && d->pad_left == 1 && d->oh == d->h &&
+           d->ow == d->w && d->ci % 16 == 0 && d->co % 16 == 0 && d->ci >= 32 && ckp__wino_tiles(d->h, d->w) >= 64 &&
+           d->w_row_stride == 0;
+}
+
+ckp_status ckp__wino_pack_weights(const float *oihw, int co, int ci, int block, float **packed, size_t *n,
+                                  int32_t *row_stride)
+{
+    *packed = NULL, *n = 0, *row_stride = 0;
+    if (!oihw || co <= 0 || ci <= 0 || (size_t)co * (size_t)ci > (size_t)INT_MAX / 16)
+        return ckp__fail(CKP_E_INVALID_ARG, "wino: bad weights (co %d, ci %d)", co, ci);
+    static const double G[4][3] = {{1, 0, 0}, {0.5, 0.5, 0.5}, {0.5, -0.5, 0.5}, {0, 0, 1}};
+    const size_t nm = (size_t)co * ci;
+    float *u = (float *)ckp__malloc(16 * nm * sizeof(float)); /* [16][co][ci] */
+    if (!u) return ckp__fail(CKP_E_NOMEM, "wino: out of memory");
+    for (size_t oc = 0; oc < nm; ++oc) {
+        const float *g = oihw + oc * 9;
+        double gt[4][3]; /* G g */
+        for (int a = 0; a < 4; ++a)
+            for (int j = 0; j < 3; ++j) gt[a][j] = G[a][0] * g[j] + G[a][1] * g[3 + j] + G[a][2] * g[6 + j];
+        for (int a = 0; a < 4; ++a)
+            for (int b = 0; b < 4; ++b)
+                u[(size_t)(4 * a + b) * nm + oc] = (float)(gt[a][0] * G[b][0] + gt[a][1] * G[b][1] + gt[a][2] * G[b][2]);
+    }
+    float *out = NULL;
+    size_t per = 0;
+    ckp_status st = CKP_OK;
+    for (int xi = 0; xi < 16 && st == CKP_OK; ++xi) {
+        float *one = NULL;
+        size_t m = 0;
+        st = ckp__conv_pack_weights_block(u + (size_t)xi * nm, co, ci, 1, 1, block, &one, &m);
+        if (st != CKP_OK) break;
+        if (!out) {
+            per = m;
+            out = (float *)ckp__malloc(16 * per * sizeof(float));
+            if (!out) st = ckp__fail(CKP_E_NOMEM, "wino: out of memory");
+        }
+        if (out) memcpy(out + (size_t)xi * per, one, per * sizeof(float));
+        ckp__free(one);
+    }
+    ckp__free(u);
+    if (st != CKP_OK) {
+        ckp__free(out);
+        return st;
+    }
+    if (per > (size_t)INT_MAX / 16) {
+        ckp__free(out);
+        return ckp__fail(CKP_E_LIMIT, "wino: weights too large for 32-bit indexing");
+    }
+    *packed = out, *n = 16 * per, *row_stride = (int32_t)per;
+    return CKP_OK;
+}
+
+static ckp_status set_args(cl_kernel k, const char *name, const cl_mem *mems, size_t nm, const cl_int *iargs, size_t ni,
+                           const cl_float *slope)
+{
+    cl_int err = CL_SUCCESS;
+    cl_uint a = 0;
+    for (size_t i = 0; i < nm && err == CL_SUCCESS; ++i, ++a) err = clSetKernelArg(k, a, sizeof(cl_mem), &mems[i]);
+    for (size_t i = 0; i < ni && err == CL_SUCCESS; ++i, ++a) err = clSetKernelArg(k, a, sizeof(cl_int), &iargs[i]);
+    if (slope && err == CL_SUCCESS) err = clSetKernelArg(k, a, sizeof(cl_float), slope);
+    if (err != CL_SUCCESS) {
+        char what[64];
+        snprintf(what, sizeof what, "clSetKernelArg(%s)", name);
+        return ckp__cl_fail(err, what);
+    }
+    return CKP_OK;
+}
+
+static ckp_status wino_launch(cl_command_queue q, cl_kernel k, const char *name, int32_t h, int32_t w, int32_t c)
+{
+    const size_t g[3] = {(size_t)(w + 1) / 2, (size_t)(h + 1) / 2, (size_t)c / 16};
+    cl_int err = clEnqueueNDRangeKernel(q, k, 3, NULL, g, NULL, 0, NULL, NULL);
+    if (err != CL_SUCCESS) {
+        char what[64];
+        snprintf(what, sizeof what, "clEnqueueNDRangeKernel(%s)", name);
+        return ckp__cl_fail(err, what);
+    }
+    return CKP_OK;
+}
+
+static ckp_status wino_check(const char *name, int32_t h, int32_t w, int32_t c)
+{
+    if (h <= 0 || w <= 0 || c <= 0 || c % 16 != 0)
+        return ckp__fail(CKP_E_INVALID_ARG, "%s: bad shape %dx%dx%d (channels a multiple of 16)", name, h, w, c);
+    if ((int64_t)16 * ckp__wino_tiles(h, w) * c > INT_MAX || (int64_t)h * w * c > INT_MAX)
+        return ckp__fail(CKP_E_LIMIT, "%s: tensor too large for 32-bit indexing", name);
+    return CKP_OK;
+}
+
+ckp_status ckp__wino_in_enqueue(cl_command_queue q, cl_kernel k, int32_t h, int32_t w, int32_t c, cl_mem in, cl_mem v)
+{
+    ckp_status st = wino_check("ckp_wino_in", h, w, c);
+    if (st != CKP_OK) return st;
+    if (!q || !k || !in || !v) return ckp__fail(CKP_E_INVALID_ARG, "ckp_wino_in: NULL OpenCL object");
+    const cl_mem mems[] = {in, v};
+    const cl_int iargs[] = {h, w, c, (h + 1) / 2, (w + 1) / 2};
+    st = set_args(k, "ckp_wino_in", mems, 2, iargs, 5, NULL);
+    return st == CKP_OK ? wino_launch(q, k, "ckp_wino_in", h, w, c) : st;
+}
+
+ckp_status ckp__wino_out_enqueue(cl_command_queue q, cl_kernel k, int32_t oh, int32_t ow, int32_t co, cl_mem m,
+                                 cl_mem bias, cl_mem residual, cl_mem out, ckp__conv_act act, float slope)
+{
+    ckp_status st = wino_check("ckp_wino_out", oh, ow, co);
+    if (st != CKP_OK) return st;
+    if (!q || !k || !m || !bias || !out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_wino_out: NULL OpenCL object");
+    if (act != CKP__ACT_NONE && act != CKP__ACT_RELU && act != CKP__ACT_LEAKY)
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_wino_out: unknown activation %d", (int)act);
+    const cl_float sl = act == CKP__ACT_NONE ? 1.0f : act == CKP__ACT_RELU ? 0.0f : slope;
+    const cl_mem mems[] = {m, bias, residual ? residual : m, out};
+    const cl_int iargs[] = {oh, ow, co, (oh + 1) / 2, (ow + 1) / 2, residual != NULL};
+    st = set_args(k, "ckp_wino_out", mems, 4, iargs, 6, &sl);
+    return st == CKP_OK ? wino_launch(q, k, "ckp_wino_out", oh, ow, co) : st;
 }

@@ -23,7 +23,9 @@ typedef struct ckp__conv_desc {
     int32_t stride;            /* 1 or 2 */
     int32_t pad_top, pad_left; /* >= 0 */
     ckp__conv_act act;
-    float slope; /* LeakyReLU negative slope (CKP__ACT_LEAKY only) */
+    float slope;          /* LeakyReLU negative slope (CKP__ACT_LEAKY only) */
+    int32_t w_row_stride; /* 0: one weight set; else output row oy uses w + oy * w_row_stride floats
+                             (the batched 1x1 product of a Winograd convolution) */
 } ckp__conv_desc;
 
 /* Output size of a symmetric-padding conv along one axis: (in + 2*pad - k) / stride + 1. */
@@ -40,6 +42,31 @@ static inline int32_t ckp__conv_out_size(int32_t in, int32_t k, int32_t stride, 
  * CKP_E_LIMIT (too large), CKP_E_NOMEM. */
 ckp_status ckp__conv_pack_weights_block(const float *oihw, int co, int ci, int kh, int kw, int block, float **packed,
                                         size_t *n);
+/* ---- Winograd F(2x2, 3x3) (kernels/winograd.cl) ----------------------------------------------
+ * A 3x3, stride 1, pad 1 convolution with ci and co multiples of 16 is run as: ckp_wino_in
+ * (input tiles -> V [16][T][ci]), ckp_conv2d_nhwc as a batched 1x1 product (H = 16 rows xi,
+ * W = T tiles, w_row_stride = one packed U[xi]) into M [16][T][co], and ckp_wino_out (M -> the
+ * output with bias, residual and activation). T = ceil(h/2) * ceil(w/2). */
+
+/* 1 when `d` is planned as a Winograd convolution: 3x3, stride 1, pad 1, same size out, ci and
+ * co multiples of 16, ci >= 32 and at least 64 output tiles (smaller layers gain nothing over
+ * the direct kernel). */
+int ckp__wino_eligible(const ckp__conv_desc *d);
+/* Tiles of an h x w map: ceil(h/2) * ceil(w/2). */
+static inline int32_t ckp__wino_tiles(int32_t h, int32_t w) { return ((h + 1) / 2) * ((w + 1) / 2); }
+/* Transforms OIHW 3x3 weights into U[xi] = (G g G^T)[a][b] (xi = 4a + b; float64, rounded to
+ * float32) and packs the 16 matrices as 1x1 layers of block `block`, one after another:
+ * *packed holds 16 * *row_stride floats (ckp__malloc). Errors as ckp__conv_pack_weights_block. */
+ckp_status ckp__wino_pack_weights(const float *oihw, int co, int ci, int block, float **packed, size_t *n,
+                                  int32_t *row_stride);
+/* Kernel ckp_wino_in: NHWC in [h][w][c] -> v [16][T][c]. */
+ckp_status ckp__wino_in_enqueue(cl_command_queue q, cl_kernel k, int32_t h, int32_t w, int32_t c, cl_mem in,
+                                cl_mem v);
+/* Kernel ckp_wino_out: m [16][T][co] -> out [oh][ow][co] = act(bias + residual + A^T M A);
+ * residual may be NULL. */
+ckp_status ckp__wino_out_enqueue(cl_command_queue q, cl_kernel k, int32_t oh, int32_t ow, int32_t co, cl_mem m,
+                                 cl_mem bias, cl_mem residual, cl_mem out, ckp__conv_act act, float slope);
+
 /* Sets the arguments of `k` (a ckp_conv2d_nhwc kernel object, not shared between threads) and
  * enqueues one launch on `q`, with the tile sizes and local size of tuning row `t` (the one the
  * program was built with: the context's; NULL = the row of q's device class). `w` holds weights

@@ -16,7 +16,7 @@
 const char *const ckp__op_kernel_names[CKP__OP_COUNT] = {
     "ckp_conv2d_nhwc", "ckp_convt3s2", "ckp_maxpool3s2", "ckp_add_upsample", "ckp_upsample_bilinear_concat",
     "ckp_chw_to_hwc", "ckp_hwc_to_chw", "ckp_linear_pm", "ckp_edgeconv_max", "ckp_patch_gather",
-    "ckp_transpose", "ckp_init_decode", "ckp_bit_update", "ckp_copy_cols"};
+    "ckp_transpose", "ckp_init_decode", "ckp_bit_update", "ckp_copy_cols", "ckp_wino_in", "ckp_wino_out"};
 
 const char *const ckp__op_group_names[CKP__G_COUNT] = {"backbone", "init head", "decoder 0", "decoder 1",
                                                        "decoder 2", "refine 0", "refine 1", "refine 2",
@@ -29,6 +29,7 @@ typedef struct builder {
     ckp__plan *p;
     int group;
     ckp_status st;
+    int wino_v, wino_m; /* the Winograd scratch buffers (shared by every Winograd layer), -1 = none */
 } builder;
 
 /* ---- plan storage ---------------------------------------------------------------------------- */
@@ -51,6 +52,20 @@ static int new_buf(builder *b, size_t floats)
     p->buf_bytes[p->n_bufs] = floats * sizeof(float);
     p->activation_bytes += floats * sizeof(float);
     return p->n_bufs++;
+}
+
+/* A buffer shared by several ops that use it one after another (scratch): created on first use,
+ * grown to the largest request. */
+static int scratch_buf(builder *b, int *id, size_t floats)
+{
+    if (b->st != CKP_OK) return -1;
+    if (*id < 0) return *id = new_buf(b, floats);
+    ckp__plan *p = b->p;
+    if (p->buf_bytes[*id] < floats * sizeof(float)) {
+        p->activation_bytes += floats * sizeof(float) - p->buf_bytes[*id];
+        p->buf_bytes[*id] = floats * sizeof(float);
+    }
+    return *id;
 }
 
 static ckp__op *new_op(builder *b, int kind)
@@ -135,6 +150,64 @@ typedef struct map {
     int32_t h, w, c;
 } map;
 
+/* A 3x3 stride-1 conv as Winograd F(2x2, 3x3) (conv.h): `o` (a CONV op with the layer's
+ * descriptor) becomes the batched 1x1 product between a WINO_IN and a WINO_OUT op; the bias,
+ * residual and activation move to WINO_OUT. */
+static map wino_conv(builder *b, const char *layer, const float *w, ckp__op *o, map in, int res_id)
+{
+    map out = {-1, 0, 0, 0};
+    const ckp__conv_desc d = o->conv;
+    const int32_t T = ckp__wino_tiles(d.h, d.w);
+    const int iv = b->p->n_ops - 1; /* o is the last op: re-fetched after each new_op (the array may move) */
+    float *packed = NULL;
+    size_t n = 0;
+    int32_t rs = 0;
+    ckp_status st = ckp__wino_pack_weights(w, d.co, d.ci, b->ctx->tuning.conv_co, &packed, &n, &rs);
+    if (st != CKP_OK) {
+        b->st = st;
+        return out;
+    }
+    /* the product: H = 16 rows (xi), W = T tiles, 1x1, no bias (a zero vector), no activation */
+    ckp__op *g = &b->p->ops[iv];
+    g->conv = (ckp__conv_desc){.h = 16, .w = T, .ci = d.ci, .oh = 16, .ow = T, .co = d.co, .kh = 1, .kw = 1,
+                               .stride = 1, .pad_top = 0, .pad_left = 0, .act = CKP__ACT_NONE, .slope = 0.f,
+                               .w_row_stride = rs};
+    char nm[96];
+    snprintf(nm, sizeof nm, "%s.weight (Winograd)", layer);
+    g->w = upload(b, packed, n * sizeof(float), nm);
+    ckp__free(packed);
+    float *zeros = (float *)ckp__calloc((size_t)d.co, sizeof(float));
+    if (!zeros && b->st == CKP_OK) b->st = ckp__fail(CKP_E_NOMEM, "plan: out of memory");
+    if (zeros) g->b = upload(b, zeros, (size_t)d.co * sizeof(float), "Winograd zero bias");
+    ckp__free(zeros);
+    const int v_id = scratch_buf(b, &b->wino_v, (size_t)16 * T * d.ci);
+    const int m_id = scratch_buf(b, &b->wino_m, (size_t)16 * T * d.co);
+    g->in = v_id, g->out = m_id;
+    /* WINO_IN before the product: move the product one slot down */
+    ckp__op *ti = new_op(b, CKP__OP_WINO_IN);
+    if (!ti) return out;
+    ckp__op prod = b->p->ops[iv];
+    ckp__op first = *ti;
+    first.in = in.id, first.out = v_id;
+    first.d[0] = d.h, first.d[1] = d.w, first.d[2] = d.ci;
+    b->p->ops[iv] = first;
+    b->p->ops[iv + 1] = prod;
+    ckp__op *to = new_op(b, CKP__OP_WINO_OUT);
+    if (!to) return out;
+    to->in = m_id, to->res = res_id;
+    to->d[0] = d.oh, to->d[1] = d.ow, to->d[2] = d.co;
+    to->act = d.act, to->slope = d.slope;
+    uint64_t bd[1];
+    snprintf(nm, sizeof nm, "%s.bias", layer);
+    const float *bias = tensor(b, nm, 1, bd);
+    if (bias && bd[0] != (uint64_t)d.co) b->st = ckp__fail(CKP_E_INTERNAL, "plan: '%s' has %llu entries", nm, (unsigned long long)bd[0]);
+    if (bias) to->b = upload(b, bias, (size_t)d.co * sizeof(float), nm);
+    out.h = d.oh, out.w = d.ow, out.c = d.co;
+    out.id = new_buf(b, (size_t)out.h * out.w * out.c);
+    to->out = out.id;
+    return out;
+}
+
 /* conv with folded BN: k from the weight shape; pad = k/2 except the 2x2 patch conv (pad 1, +1 output). */
 static map conv(builder *b, const char *layer, map in, int32_t stride, ckp__conv_act act, int res_id)
 {
@@ -163,6 +236,7 @@ static map conv(builder *b, const char *layer, map in, int32_t stride, ckp__conv
     }
     c->act = act;
     c->slope = 0.f;
+    if (b->ctx->tuning.wino && ckp__wino_eligible(c)) return wino_conv(b, layer, w, o, in, res_id);
     o->in = in.id;
     o->res = res_id;
     float *packed = NULL;
@@ -504,7 +578,7 @@ ckp_status ckp__plan_build(ckp_context *ctx, const ckp_weights *w, ckp__plan **o
     if (st != CKP_OK) return st;
     ckp__plan *p = (ckp__plan *)ckp__calloc(1, sizeof *p);
     if (!p) return ckp__fail(CKP_E_NOMEM, "plan: out of memory");
-    builder b = {ctx, w, &cfg, p, CKP__G_BACKBONE, CKP_OK};
+    builder b = {ctx, w, &cfg, p, CKP__G_BACKBONE, CKP_OK, -1, -1};
     const int32_t S = (int32_t)cfg.input_size, N = (int32_t)cfg.n_keypoints, G = 1 << cfg.code_bits;
     /* fixed ids: sizes of the outputs (input and knn are bound at run time) */
     const size_t fixed[CKP__B_FIXED] = {(size_t)3 * S * S, (size_t)N, (size_t)cfg.code_bits * N,

@@ -164,6 +164,11 @@ static ckp_status enqueue_op(ckp_session *s, const ckp__op *o)
         err = clEnqueueNDRangeKernel(q, k, 2, NULL, g, lx ? l : NULL, 0, NULL, NULL);
         return err == CL_SUCCESS ? CKP_OK : ckp__cl_fail(err, "clEnqueueNDRangeKernel(ckp_copy_cols)");
     }
+    case CKP__OP_WINO_IN:
+        return ckp__wino_in_enqueue(q, k, d[0], d[1], d[2], M(o->in), M(o->out));
+    case CKP__OP_WINO_OUT:
+        return ckp__wino_out_enqueue(q, k, d[0], d[1], d[2], M(o->in), o->b, M(o->res), M(o->out),
+                                     (ckp__conv_act)o->act, o->slope);
     default:
         return ckp__fail(CKP_E_INTERNAL, "unknown op kind %d", o->kind);
     }

@@ -18,6 +18,7 @@
  *   CKP_WG_GATHER    1      1        64    1          local size: edgeconv_max, patch_gather, transpose
  *   CKP_WG_POINT    16     16        64   16          local size: init_decode, bit_update
  *   CKP_WG_UTIL      0      0        64    0          local size: copy_cols (0: the runtime's choice)
+ *   CKP_WINO         1      1         1    1          3x3 stride-1 convs as Winograd F(2x2,3x3) (host only)
  *
  * The CPU rows are chosen by CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT: "cpu" for 16 lanes or more
  * (AVX-512), "cpu-narrow" below (AVX2, SSE, NEON).
@@ -53,7 +54,7 @@
         .profile = (name), .conv_px = (cpx), .conv_co = (cco), .convt_px = CKP__CONVT_PX,         \
         .convt_co = CKP__CONVT_CO, .maps_px = CKP__MAPS_PX, .lin_pt = (lpt), .lin_co = (lco),     \
         .ec_ch = (ec), .util_vec = CKP__UTIL_VEC, .wg_tile = 4, .wg_map = 8, .wg_gather = 1,      \
-        .wg_point = 16, .wg_util = 0,                                                             \
+        .wg_point = 16, .wg_util = 0, .wino = 1,                                                  \
     }
 
 /* 16-lane CPUs (AVX-512): the kernels' in-kernel defaults, 8 px x 32 channels = 16 zmm. */
@@ -83,6 +84,7 @@ static const ckp__tuning k_gpu = {
     .wg_gather = 64,
     .wg_point = 64,
     .wg_util = 64,
+    .wino = 1,
 };
 
 static const ckp__tuning k_accelerator =
@@ -109,6 +111,7 @@ static const field k_fields[] = {
     F("CKP_UTIL_VEC", util_vec, 1, 64, 1, 1),   F("CKP_WG_TILE", wg_tile, 1, 1024, 1, 0),
     F("CKP_WG_MAP", wg_map, 1, 1024, 1, 0),     F("CKP_WG_GATHER", wg_gather, 1, 1024, 1, 0),
     F("CKP_WG_POINT", wg_point, 1, 1024, 1, 0), F("CKP_WG_UTIL", wg_util, 0, 1024, 1, 0),
+    F("CKP_WINO", wino, 0, 1, 1, 0),
 };
 #undef F
 #define N_FIELDS (sizeof k_fields / sizeof k_fields[0])

@@ -114,8 +114,42 @@ static cl_mem make_buf(cl_context cl, const float *host, size_t n)
     return m;
 }
 
-/* Runs one shape on the device and against the reference; returns the max abs error. */
-static void check_shape(const ckp__conv_desc *d, int with_res)
+/* The Winograd F(2x2, 3x3) path (conv.h) of one eligible shape: ckp_wino_in, the batched 1x1
+ * product (ckp_conv2d_nhwc with per-row weights), ckp_wino_out; writes the output to bo. */
+static void run_wino(const ckp__conv_desc *d, const float *wt, cl_mem bin, cl_mem bb, cl_mem br, cl_mem bo)
+{
+    cl_int err;
+    cl_kernel kin = clCreateKernel(g_fx.ctx->program, "ckp_wino_in", &err);
+    assert_int_equal(err, CL_SUCCESS);
+    cl_kernel kout = clCreateKernel(g_fx.ctx->program, "ckp_wino_out", &err);
+    assert_int_equal(err, CL_SUCCESS);
+    const int32_t T = ckp__wino_tiles(d->h, d->w);
+    float *u = NULL;
+    size_t nu = 0;
+    int32_t rs = 0;
+    assert_int_equal(ckp__wino_pack_weights(wt, d->co, d->ci, g_fx.ctx->tuning.conv_co, &u, &nu, &rs), CKP_OK);
+    assert_int_equal(nu, 16 * (size_t)rs);
+    float *zeros = (float *)calloc((size_t)d->co, sizeof(float));
+    assert_non_null(zeros);
+    cl_context cl = g_fx.ctx->cl;
+    cl_mem bu = make_buf(cl, u, nu), bz = make_buf(cl, zeros, (size_t)d->co);
+    cl_mem bv = make_buf(cl, NULL, (size_t)16 * T * d->ci), bm = make_buf(cl, NULL, (size_t)16 * T * d->co);
+    ckp__conv_desc g = {.h = 16, .w = T, .ci = d->ci, .oh = 16, .ow = T, .co = d->co, .kh = 1, .kw = 1, .stride = 1,
+                        .act = CKP__ACT_NONE, .w_row_stride = rs};
+    ckp_status st = ckp__wino_in_enqueue(g_fx.q, kin, d->h, d->w, d->ci, bin, bv);
+    if (st == CKP_OK) st = ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &g, bv, bu, bz, NULL, bm);
+    if (st == CKP_OK) st = ckp__wino_out_enqueue(g_fx.q, kout, d->oh, d->ow, d->co, bm, bb, br, bo, d->act, d->slope);
+    if (st != CKP_OK) fail_msg("winograd enqueue: %s: %s", ckp_status_name(st), ckp_last_error_message());
+    assert_int_equal(clFinish(g_fx.q), CL_SUCCESS);
+    clReleaseMemObject(bu), clReleaseMemObject(bz), clReleaseMemObject(bv), clReleaseMemObject(bm);
+    clReleaseKernel(kin), clReleaseKernel(kout);
+    ckp__free(u);
+    free(zeros);
+}
+
+/* Runs one shape on the device (the direct kernel, or with `wino` the Winograd path) and
+ * against the float64 reference: |got - ref| <= 1e-5 * max|ref| + 1e-5 everywhere. */
+static void check_shape_algo(const ckp__conv_desc *d, int with_res, int wino)
 {
     const size_t nin = (size_t)d->h * d->w * d->ci, nout = (size_t)d->oh * d->ow * d->co;
     const size_t nw = (size_t)d->co * d->ci * d->kh * d->kw;
@@ -138,8 +172,12 @@ static void check_shape(const ckp__conv_desc *d, int with_res)
     const float nanf_ = NAN;
     assert_int_equal(clEnqueueFillBuffer(g_fx.q, bo, &nanf_, sizeof nanf_, 0, nout * sizeof(float), 0, NULL, NULL),
                      CL_SUCCESS);
-    ckp_status st = ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, d, bin, bw, bb, br, bo);
-    if (st != CKP_OK) fail_msg("enqueue: %s: %s", ckp_status_name(st), ckp_last_error_message());
+    if (wino) {
+        run_wino(d, wt, bin, bb, br, bo);
+    } else {
+        ckp_status st = ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, d, bin, bw, bb, br, bo);
+        if (st != CKP_OK) fail_msg("enqueue: %s: %s", ckp_status_name(st), ckp_last_error_message());
+    }
     assert_int_equal(clEnqueueReadBuffer(g_fx.q, bo, CL_TRUE, 0, nout * sizeof(float), got, 0, NULL, NULL), CL_SUCCESS);
 
     double maxref = 0, maxerr = 0;
@@ -156,10 +194,10 @@ static void check_shape(const ckp__conv_desc *d, int with_res)
         if (e > maxerr || e != e) maxerr = e;
     }
     if (bad)
-        fail_msg("k%dx%d s%d pad %d,%d in %dx%dx%d out %dx%dx%d act %d res %d: %zu bad, first at %zu: got %g ref %g "
+        fail_msg("%sk%dx%d s%d pad %d,%d in %dx%dx%d out %dx%dx%d act %d res %d: %zu bad, first at %zu: got %g ref %g "
                  "(tol %g, max err %g)",
-                 d->kh, d->kw, d->stride, d->pad_top, d->pad_left, d->h, d->w, d->ci, d->oh, d->ow, d->co, (int)d->act,
-                 with_res, bad, first, (double)got[first], (double)ref[first], tol, maxerr);
+                 wino ? "winograd " : "", d->kh, d->kw, d->stride, d->pad_top, d->pad_left, d->h, d->w, d->ci, d->oh,
+                 d->ow, d->co, (int)d->act, with_res, bad, first, (double)got[first], (double)ref[first], tol, maxerr);
 
     clReleaseMemObject(bin);
     clReleaseMemObject(bw);
@@ -175,6 +213,8 @@ static void check_shape(const ckp__conv_desc *d, int with_res)
     free(got);
 }
 
+static void check_shape(const ckp__conv_desc *d, int with_res) { check_shape_algo(d, with_res, 0); }
+
 static ckp__conv_desc mk(int h, int w, int ci, int co, int k, int s, int pad, ckp__conv_act act, float slope)
 {
     ckp__conv_desc d;
@@ -185,6 +225,37 @@ static ckp__conv_desc mk(int h, int w, int ci, int co, int k, int s, int pad, ck
     d.act = act;
     d.slope = slope;
     return d;
+}
+
+/* Winograd F(2x2, 3x3): odd sizes (partial edge tiles), residual, every activation, one and
+ * several channel blocks; the eligibility rule; and that the direct kernel gives the same
+ * figures on the same shapes. */
+static void test_conv_winograd(void **state)
+{
+    (void)state;
+    static const int shapes[][5] = {{17, 15, 32, 48, 0}, {16, 16, 64, 16, 1}, {9, 31, 48, 32, 2}, {32, 32, 128, 64, 1}};
+    for (size_t i = 0; i < sizeof shapes / sizeof shapes[0]; ++i) {
+        const ckp__conv_act act = (ckp__conv_act)shapes[i][4];
+        ckp__conv_desc d = mk(shapes[i][0], shapes[i][1], shapes[i][2], shapes[i][3], 3, 1, 1, act, 0.1f);
+        assert_true(ckp__wino_eligible(&d));
+        check_shape_algo(&d, (int)(i % 2), 1);
+        check_shape_algo(&d, (int)(i % 2), 0);
+    }
+    ckp__conv_desc d = mk(16, 16, 18, 32, 3, 1, 1, CKP__ACT_NONE, 0);
+    assert_false(ckp__wino_eligible(&d)); /* ci not a multiple of 16 */
+    d = mk(16, 16, 32, 32, 3, 2, 1, CKP__ACT_NONE, 0);
+    assert_false(ckp__wino_eligible(&d)); /* stride 2 */
+    d = mk(8, 8, 32, 32, 3, 1, 1, CKP__ACT_NONE, 0);
+    assert_false(ckp__wino_eligible(&d)); /* 16 tiles < 64 */
+    d = mk(16, 16, 32, 32, 1, 1, 0, CKP__ACT_NONE, 0);
+    assert_false(ckp__wino_eligible(&d)); /* 1x1 */
+    float *p = (float *)1;
+    size_t n = 7;
+    int32_t rs = 3;
+    expect(ckp__wino_pack_weights(NULL, 16, 16, 16, &p, &n, &rs), CKP_E_INVALID_ARG, "wino");
+    assert_null(p);
+    assert_int_equal(n, 0);
+    assert_int_equal(rs, 0);
 }
 
 static void test_conv_1x1(void **state)
@@ -368,6 +439,7 @@ int main(int argc, char **argv)
         cmocka_unit_test(test_conv_1x1),
         cmocka_unit_test(test_conv_2x2_patch),
         cmocka_unit_test(test_conv_3x3),
+        cmocka_unit_test(test_conv_winograd),
         cmocka_unit_test(test_conv_7x7),
         cmocka_unit_test(test_conv_resnet18_w32),
         cmocka_unit_test(test_conv_asymmetric_pad),
