@@ -272,7 +272,14 @@ typedef struct ckp_context_params {
                                         a CPU, then anything else within the mask */
     const char *kernel_dir;          /* NULL: embedded kernels; else read the same .cl files
                                         from this directory (kernel development) */
-    const char *extra_build_options; /* appended to the build options (e.g. "-DCKP_UTIL_VEC=8") */
+    const char *extra_build_options; /* appended to the build options (e.g. "-DCKP_UTIL_VEC=8");
+                                        a -D of a tuning value (CKP_CONV_PX, CKP_CONV_CO, ...,
+                                        CKP_WG_TILE, ..., CKP_WINO=0 for direct 3x3 convolutions
+                                        instead of Winograd F(2x2,3x3)) overrides the device
+                                        class's row, and the host follows it (decimal integers
+                                        in range, else CKP_E_INVALID_ARG); results do not change
+                                        with tile sizes, only with CKP_WINO (within float32
+                                        rounding) */
     uint32_t flags;                  /* CKP_CTX_* */
 } ckp_context_params;
 
