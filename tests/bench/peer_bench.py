@@ -27,7 +27,9 @@ on both sides (the script checks this from the inlier counts and says so).
 It reports medians and min-max of each, the per-round ratios C/ORT and C/PT (median of ratios),
 the C model load time with a cold (empty) and a warm PoCL kernel cache, the peak RSS of the C
 process against weight file + device buffers, and a conv micro-benchmark (the library's conv
-kernel vs torch conv2d and torch SGEMM of the im2col shape) on the model's largest conv layers.
+kernel vs torch conv2d and torch SGEMM of the im2col shape) on the model's largest conv layers,
+and the RANSAC-EPnP timing of tests/geometry/bench_pnp (ckp_solve_pnp_ransac vs
+cv::solvePnPRansac EPnP, 512 correspondences, 150 iterations, 2 px).
 
     .venv/bin/python tests/bench/peer_bench.py --build build --rounds 10 --json out/bench.json \
         [--backbone hrnet_w18|resnet34|resnet18|both] [--config official|small]
@@ -751,6 +753,37 @@ def worker(args):
     return 0
 
 
+def ransac_bench(pnp_exe: Path):
+    """tests/geometry/bench_pnp (C++: ckp_solve_pnp_ransac vs cv::solvePnPRansac EPnP in one process,
+    same correspondences, 2 px, 150 iterations at most); its medians per scenario."""
+    r = subprocess.run([str(pnp_exe)], capture_output=True, text=True)
+    if r.returncode != 0:
+        raise SystemExit(f"bench_pnp failed:\n{r.stdout}\n{r.stderr}")
+    out, cur = {"header": r.stdout.splitlines()[0] if r.stdout else ""}, None
+    for line in r.stdout.splitlines():
+        line = line.strip()
+        if line.startswith("[") and "]" in line:
+            cur = out.setdefault(line[1:line.index("]")], {"what": line[line.index("]") + 1:].strip()})
+        elif cur is not None and ": median" in line:
+            name = line.split(" : ")[0].strip()
+            cur[name + " us"] = float(line.split("median")[1].split()[0])
+    return out
+
+
+def print_ransac(rs):
+    print(f"\n== RANSAC-EPnP: {rs['header'].removeprefix('bench_pnp: ')}; median us ==")
+    print(f"{'scenario':<10} {'ours refine=1':>14} {'ours refine=0':>14} {'OpenCV EPNP':>12} {'ours/OpenCV':>12}  what")
+    for k, v in rs.items():
+        if k == "header":
+            continue
+        ours1 = v.get("ckp_solve_pnp_ransac refine=1 us")
+        ours0 = v.get("ckp_solve_pnp_ransac refine=0 us")
+        ocv = v.get("cv::solvePnPRansac EPNP us")
+        ratio = f"{ours1 / ocv:.3f}" if ours1 and ocv else "-"
+        print(f"{k:<10} {ours1 or float('nan'):>14.1f} {ours0 or float('nan'):>14.1f} {ocv or float('nan'):>12.1f} "
+              f"{ratio:>12}  {v.get('what', '')}")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--build", default="build", help="CMake build directory (has examples/checkerpose_bench_serve)")
@@ -777,6 +810,8 @@ def main(argv=None):
     ap.add_argument("--micro-shapes", type=int, default=3, help="how many of the largest conv shapes")
     ap.add_argument("--micro-reps", type=int, default=10)
     ap.add_argument("--micro-rounds", type=int, default=3, help="alternations C / torch")
+    ap.add_argument("--no-ransac", action="store_true",
+                    help="skip the RANSAC-EPnP timing (BUILD/tests/geometry/bench_pnp vs OpenCV)")
     ap.add_argument("--worker", choices=("ort", "torch"), help=argparse.SUPPRESS)
     ap.add_argument("--onnx", help=argparse.SUPPRESS)
     ap.add_argument("--input", help=argparse.SUPPRESS)
@@ -823,6 +858,14 @@ def main(argv=None):
         micro = conv_micro(args, micro_exe, conv_layers(model, x.unsqueeze(0)), work)
 
     print_report(results, micro)
+    ransac = None
+    pnp_exe = build / "tests" / "geometry" / "bench_pnp"
+    if not args.no_ransac:
+        if pnp_exe.exists():
+            ransac = ransac_bench(pnp_exe)
+            print_ransac(ransac)
+        else:
+            log(f"(no RANSAC timing: {pnp_exe} not built; it needs OpenCV's C++ development files)")
     doc = {
         "note": "peer benchmark; A B A B interleaved rounds; ratios are per round",
         "rounds": args.rounds, "warmup": args.warmup, "threads": args.threads, "config": args.config,
@@ -832,6 +875,7 @@ def main(argv=None):
         "host": {"machine": platform.machine(), "cpus": os.cpu_count(), "node": platform.node()},
         "results": results,
         "conv_micro": micro,
+        "ransac_epnp": ransac,
     }
     if args.json:
         p = Path(args.json)
