@@ -998,10 +998,14 @@ static int epnp_solve(const pnp_ctx *c, const int32_t *sel, int32_t k, int mode,
     int n_seen = 0;
     const int ncand = (nc == 4) ? 4 : 3;
     /* For a 5-point sample M is 10×(3·nc): its null space is exactly 2-D (non-planar), so the
-     * N = 1 solution (one kernel vector) cannot be right even for exact data; it is skipped
-     * there (measured: same RANSAC pass rates, 15 % less time). Larger subsets try all. */
-    const int first_cand = (k == SAMPLE_SIZE && nc == 4) ? 1 : 0;
-    for (int cand = first_cand; cand < ncand; ++cand) {
+     * N = 1 solution (one kernel vector) cannot be right even for exact data, and N = 3 mixes
+     * in a vector outside the null space; both are skipped there (measured: same RANSAC pass
+     * rates and no wrong pose in test_pnp's OpenCV comparison, 15 % + 20 % less time; dropping
+     * the N = 4 approximation as well let one wrong pose through at 2 px / 50 % outliers).
+     * Larger subsets try all. */
+    const int five = (k == SAMPLE_SIZE && nc == 4);
+    for (int cand = five ? 1 : 0; cand < ncand; ++cand) {
+        if (five && cand == 2) continue;
         double beta[4] = {0.0, 0.0, 0.0, 0.0};
         double L[6 * 6], sol[6];
         int nu; /* unknowns of the linearised system */
