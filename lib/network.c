@@ -124,7 +124,20 @@ static cl_mem upload(builder *b, const void *data, size_t bytes, const char *wha
     return m;
 }
 
-/* Attaches a weight/bias pair to an op: `packed` (ckp__malloc'ed, freed here) and the bias tensor. */
+/* Uploads the layer's bias tensor (`layer`.bias, nbias entries) as o->b. */
+static void attach_bias(builder *b, ckp__op *o, const char *layer, int32_t nbias)
+{
+    char nm[80];
+    uint64_t bd[1];
+    if (!o || b->st != CKP_OK) return;
+    snprintf(nm, sizeof nm, "%s.bias", layer);
+    const float *bias = tensor(b, nm, 1, bd);
+    if (bias && bd[0] != (uint64_t)nbias) b->st = ckp__fail(CKP_E_INTERNAL, "plan: '%s' has %llu entries", nm, (unsigned long long)bd[0]);
+    if (bias) o->b = upload(b, bias, (size_t)nbias * sizeof(float), nm);
+}
+
+/* Attaches a weight/bias pair to an op: `packed` (ckp__malloc'ed, freed here) and the bias tensor
+ * (none when nbias is 0). */
 static void attach(builder *b, ckp__op *o, float *packed, size_t n_floats, const char *layer, int32_t nbias)
 {
     char nm[80];
@@ -135,13 +148,7 @@ static void attach(builder *b, ckp__op *o, float *packed, size_t n_floats, const
     snprintf(nm, sizeof nm, "%s.weight", layer);
     o->w = upload(b, packed, n_floats * sizeof(float), nm);
     ckp__free(packed);
-    if (nbias > 0) {
-        uint64_t bd[1];
-        snprintf(nm, sizeof nm, "%s.bias", layer);
-        const float *bias = tensor(b, nm, 1, bd);
-        if (bias && bd[0] != (uint64_t)nbias) b->st = ckp__fail(CKP_E_INTERNAL, "plan: '%s' has %llu entries", nm, (unsigned long long)bd[0]);
-        if (bias) o->b = upload(b, bias, (size_t)nbias * sizeof(float), nm);
-    }
+    if (nbias > 0) attach_bias(b, o, layer, nbias);
 }
 
 /* ---- layer builders ------------------------------------------------------------------------------ */
@@ -150,61 +157,48 @@ typedef struct map {
     int32_t h, w, c;
 } map;
 
-/* A 3x3 stride-1 conv as Winograd F(2x2, 3x3) (conv.h): `o` (a CONV op with the layer's
- * descriptor) becomes the batched 1x1 product between a WINO_IN and a WINO_OUT op; the bias,
- * residual and activation move to WINO_OUT. */
-static map wino_conv(builder *b, const char *layer, const float *w, ckp__op *o, map in, int res_id)
+/* A 3x3 stride-1 conv (descriptor d) as Winograd F(2x2, 3x3) (conv.h): a WINO_IN op, the batched
+ * 1x1 product (a CONV op with per-row weights, zero bias, no activation) and a WINO_OUT op that
+ * adds the bias and the residual and applies the activation. */
+static map wino_conv(builder *b, const char *layer, const float *w, const ckp__conv_desc *d, map in, int res_id)
 {
     map out = {-1, 0, 0, 0};
-    const ckp__conv_desc d = o->conv;
-    const int32_t T = ckp__wino_tiles(d.h, d.w);
-    const int iv = b->p->n_ops - 1; /* o is the last op: re-fetched after each new_op (the array may move) */
+    const int32_t T = ckp__wino_tiles(d->h, d->w);
+    const int v_id = scratch_buf(b, &b->wino_v, (size_t)16 * T * d->ci);
+    const int m_id = scratch_buf(b, &b->wino_m, (size_t)16 * T * d->co);
+    ckp__op *o = new_op(b, CKP__OP_WINO_IN);
+    if (!o) return out;
+    o->in = in.id, o->out = v_id;
+    o->d[0] = d->h, o->d[1] = d->w, o->d[2] = d->ci;
     float *packed = NULL;
     size_t n = 0;
     int32_t rs = 0;
-    ckp_status st = ckp__wino_pack_weights(w, d.co, d.ci, b->ctx->tuning.conv_co, &packed, &n, &rs);
+    ckp_status st = ckp__wino_pack_weights(w, d->co, d->ci, b->ctx->tuning.conv_co, &packed, &n, &rs);
     if (st != CKP_OK) {
         b->st = st;
         return out;
     }
-    /* the product: H = 16 rows (xi), W = T tiles, 1x1, no bias (a zero vector), no activation */
-    ckp__op *g = &b->p->ops[iv];
-    g->conv = (ckp__conv_desc){.h = 16, .w = T, .ci = d.ci, .oh = 16, .ow = T, .co = d.co, .kh = 1, .kw = 1,
-                               .stride = 1, .pad_top = 0, .pad_left = 0, .act = CKP__ACT_NONE, .slope = 0.f,
-                               .w_row_stride = rs};
-    char nm[96];
-    snprintf(nm, sizeof nm, "%s.weight (Winograd)", layer);
-    g->w = upload(b, packed, n * sizeof(float), nm);
-    ckp__free(packed);
-    float *zeros = (float *)ckp__calloc((size_t)d.co, sizeof(float));
-    if (!zeros && b->st == CKP_OK) b->st = ckp__fail(CKP_E_NOMEM, "plan: out of memory");
-    if (zeros) g->b = upload(b, zeros, (size_t)d.co * sizeof(float), "Winograd zero bias");
+    o = new_op(b, CKP__OP_CONV);
+    if (o) {
+        o->conv = (ckp__conv_desc){.h = 16, .w = T, .ci = d->ci, .oh = 16, .ow = T, .co = d->co, .kh = 1, .kw = 1,
+                                   .stride = 1, .act = CKP__ACT_NONE, .w_row_stride = rs};
+        o->in = v_id, o->out = m_id;
+    }
+    attach(b, o, packed, n, layer, 0);
+    if (!o || b->st != CKP_OK) return out;
+    float *zeros = (float *)ckp__calloc((size_t)d->co, sizeof(float));
+    if (!zeros) b->st = ckp__fail(CKP_E_NOMEM, "plan: out of memory");
+    else o->b = upload(b, zeros, (size_t)d->co * sizeof(float), "Winograd zero bias");
     ckp__free(zeros);
-    const int v_id = scratch_buf(b, &b->wino_v, (size_t)16 * T * d.ci);
-    const int m_id = scratch_buf(b, &b->wino_m, (size_t)16 * T * d.co);
-    g->in = v_id, g->out = m_id;
-    /* WINO_IN before the product: move the product one slot down */
-    ckp__op *ti = new_op(b, CKP__OP_WINO_IN);
-    if (!ti) return out;
-    ckp__op prod = b->p->ops[iv];
-    ckp__op first = *ti;
-    first.in = in.id, first.out = v_id;
-    first.d[0] = d.h, first.d[1] = d.w, first.d[2] = d.ci;
-    b->p->ops[iv] = first;
-    b->p->ops[iv + 1] = prod;
-    ckp__op *to = new_op(b, CKP__OP_WINO_OUT);
-    if (!to) return out;
-    to->in = m_id, to->res = res_id;
-    to->d[0] = d.oh, to->d[1] = d.ow, to->d[2] = d.co;
-    to->act = d.act, to->slope = d.slope;
-    uint64_t bd[1];
-    snprintf(nm, sizeof nm, "%s.bias", layer);
-    const float *bias = tensor(b, nm, 1, bd);
-    if (bias && bd[0] != (uint64_t)d.co) b->st = ckp__fail(CKP_E_INTERNAL, "plan: '%s' has %llu entries", nm, (unsigned long long)bd[0]);
-    if (bias) to->b = upload(b, bias, (size_t)d.co * sizeof(float), nm);
-    out.h = d.oh, out.w = d.ow, out.c = d.co;
+    o = new_op(b, CKP__OP_WINO_OUT);
+    if (!o) return out;
+    o->in = m_id, o->res = res_id;
+    o->d[0] = d->oh, o->d[1] = d->ow, o->d[2] = d->co;
+    o->act = d->act, o->slope = d->slope;
+    attach_bias(b, o, layer, d->co);
+    out.h = d->oh, out.w = d->ow, out.c = d->co;
     out.id = new_buf(b, (size_t)out.h * out.w * out.c);
-    to->out = out.id;
+    o->out = out.id;
     return out;
 }
 
@@ -221,11 +215,9 @@ static map conv(builder *b, const char *layer, map in, int32_t stride, ckp__conv
         b->st = ckp__fail(CKP_E_INTERNAL, "plan: '%s' expects %llu input channels, map has %d", nm, (unsigned long long)d[1], in.c);
         return out;
     }
-    ckp__op *o = new_op(b, CKP__OP_CONV);
-    if (!o) return out;
-    ckp__conv_desc *c = &o->conv;
-    c->h = in.h, c->w = in.w, c->ci = in.c, c->co = (int32_t)d[0], c->kh = (int32_t)d[2], c->kw = (int32_t)d[3];
-    c->stride = stride;
+    ckp__conv_desc dc = {.h = in.h, .w = in.w, .ci = in.c, .co = (int32_t)d[0], .kh = (int32_t)d[2],
+                         .kw = (int32_t)d[3], .stride = stride, .act = act};
+    ckp__conv_desc *c = &dc;
     if (c->kh == 2) {
         c->pad_top = c->pad_left = 1;
         c->oh = in.h + 1, c->ow = in.w + 1;
@@ -234,9 +226,10 @@ static map conv(builder *b, const char *layer, map in, int32_t stride, ckp__conv
         c->oh = ckp__conv_out_size(in.h, c->kh, stride, c->kh / 2);
         c->ow = ckp__conv_out_size(in.w, c->kw, stride, c->kw / 2);
     }
-    c->act = act;
-    c->slope = 0.f;
-    if (b->ctx->tuning.wino && ckp__wino_eligible(c)) return wino_conv(b, layer, w, o, in, res_id);
+    if (b->ctx->tuning.wino && ckp__wino_eligible(c)) return wino_conv(b, layer, w, c, in, res_id);
+    ckp__op *o = new_op(b, CKP__OP_CONV);
+    if (!o) return out;
+    o->conv = dc;
     o->in = in.id;
     o->res = res_id;
     float *packed = NULL;
