@@ -39,6 +39,10 @@ const char *ckp__cl_error_name(cl_int code);
  * CL_OUT_OF_RESOURCES / CL_MEM_OBJECT_ALLOCATION_FAILURE / CL_INVALID_BUFFER_SIZE, CKP_E_CL
  * otherwise). */
 ckp_status ckp__cl_fail(cl_int code, const char *what);
+/* Sets mems[0..nm) then ints[0..ni) then (if fl) one float as the arguments of k, in that order;
+ * a failure is reported by ckp__cl_fail as "clSetKernelArg(name)". */
+ckp_status ckp__set_kernel_args(cl_kernel k, const char *name, const cl_mem *mems, size_t nm, const cl_int *ints,
+                                size_t ni, const cl_float *fl);
 /* Sends a message to the context's log callback if its level passes the filter. */
 void ckp__log(const ckp_context *ctx, ckp_log_level level, const char *fmt, ...) CKP__PRINTF(3, 4);
 

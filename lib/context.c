@@ -72,6 +72,24 @@ ckp_status ckp__cl_fail(cl_int code, const char *what)
     return st;
 }
 
+ckp_status ckp__set_kernel_args(cl_kernel k, const char *name, const cl_mem *mems, size_t nm, const cl_int *ints,
+                                size_t ni, const cl_float *fl)
+{
+    cl_int err = CL_SUCCESS;
+    cl_uint a = 0;
+    for (size_t i = 0; i < nm && err == CL_SUCCESS; ++i, ++a)
+        err = clSetKernelArg(k, a, sizeof(cl_mem), &mems[i]);
+    for (size_t i = 0; i < ni && err == CL_SUCCESS; ++i, ++a)
+        err = clSetKernelArg(k, a, sizeof(cl_int), &ints[i]);
+    if (fl && err == CL_SUCCESS) err = clSetKernelArg(k, a, sizeof(cl_float), fl);
+    if (err != CL_SUCCESS) {
+        char what[96];
+        (void)snprintf(what, sizeof what, "clSetKernelArg(%s)", name);
+        return ckp__cl_fail(err, what);
+    }
+    return CKP_OK;
+}
+
 void ckp__log(const ckp_context *ctx, ckp_log_level level, const char *fmt, ...)
 {
     if (!ctx || !ctx->log_fn || level > ctx->log_level) return;

@@ -37,6 +37,14 @@ ckp_status ckp__conv_pack_weights_block(const float *oihw, int co, int ci, int k
     return CKP_OK;
 }
 
+ckp_status ckp__act_slope(ckp__conv_act act, float slope, const char *who, cl_float *out)
+{
+    if (act != CKP__ACT_NONE && act != CKP__ACT_RELU && act != CKP__ACT_LEAKY)
+        return ckp__fail(CKP_E_INVALID_ARG, "%s: unknown activation %d", who, (int)act);
+    *out = act == CKP__ACT_NONE ? 1.0f : act == CKP__ACT_RELU ? 0.0f : slope;
+    return CKP_OK;
+}
+
 static ckp_status check_desc(const ckp__conv_desc *d, int32_t block)
 {
     if (!d) return ckp__fail(CKP_E_INVALID_ARG, "conv: NULL descriptor");
@@ -47,8 +55,6 @@ static ckp_status check_desc(const ckp__conv_desc *d, int32_t block)
                          "conv: bad descriptor (in %dx%dx%d, out %dx%dx%d, k %dx%d, s %d, pad %d,%d)", d->h, d->w,
                          d->ci, d->oh, d->ow, d->co, d->kh, d->kw, d->stride, d->pad_top, d->pad_left);
     if (d->w_row_stride < 0) return ckp__fail(CKP_E_INVALID_ARG, "conv: negative w_row_stride");
-    if (d->act != CKP__ACT_NONE && d->act != CKP__ACT_RELU && d->act != CKP__ACT_LEAKY)
-        return ckp__fail(CKP_E_INVALID_ARG, "conv: unknown activation %d", (int)d->act);
     /* the last output must start inside the input (otherwise a whole row/column would be padding only) */
     if ((int64_t)(d->oh - 1) * d->stride - d->pad_top >= d->h || (int64_t)(d->ow - 1) * d->stride - d->pad_left >= d->w)
         return ckp__fail(CKP_E_INVALID_ARG, "conv: output %dx%d too large for input %dx%d", d->oh, d->ow, d->h, d->w);
@@ -67,19 +73,16 @@ ckp_status ckp__conv_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel
     if (st != CKP_OK) return st;
     if (!q || !k || !in || !w || !bias || !out) return ckp__fail(CKP_E_INVALID_ARG, "conv: NULL OpenCL object");
     const cl_int has_res = residual != NULL;
-    const cl_float slope = d->act == CKP__ACT_NONE ? 1.0f : d->act == CKP__ACT_RELU ? 0.0f : d->slope;
+    cl_float slope;
+    if ((st = ckp__act_slope(d->act, d->slope, "conv", &slope)) != CKP_OK) return st;
     const cl_int iargs[] = {d->h,  d->w,  d->ci,     d->oh,      d->ow,       d->co,           d->kh,
                             d->kw, d->stride, d->pad_top, d->pad_left, has_res, d->w_row_stride};
     const cl_mem res_arg = residual ? residual : in; /* never read when has_res == 0; avoids a NULL buffer arg */
     const cl_mem mems[] = {in, w, bias, res_arg, out};
-    cl_int err = CL_SUCCESS;
-    cl_uint a = 0;
-    for (size_t i = 0; i < sizeof mems / sizeof mems[0] && err == CL_SUCCESS; ++i, ++a)
-        err = clSetKernelArg(k, a, sizeof(cl_mem), &mems[i]);
-    for (size_t i = 0; i < sizeof iargs / sizeof iargs[0] && err == CL_SUCCESS; ++i, ++a)
-        err = clSetKernelArg(k, a, sizeof(cl_int), &iargs[i]);
-    if (err == CL_SUCCESS) err = clSetKernelArg(k, a, sizeof(cl_float), &slope);
-    if (err != CL_SUCCESS) return ckp__cl_fail(err, "clSetKernelArg(ckp_conv2d_nhwc)");
+    st = ckp__set_kernel_args(k, "ckp_conv2d_nhwc", mems, sizeof mems / sizeof mems[0], iargs,
+                              sizeof iargs / sizeof iargs[0], &slope);
+    if (st != CKP_OK) return st;
+    cl_int err;
 
     /* explicit local size along the pixel-block axis (the row's wg_tile), capped by what the
      * kernel allows */
@@ -152,22 +155,6 @@ ckp_status ckp__wino_pack_weights(const float *oihw, int co, int ci, int block, 
     return CKP_OK;
 }
 
-static ckp_status set_args(cl_kernel k, const char *name, const cl_mem *mems, size_t nm, const cl_int *iargs, size_t ni,
-                           const cl_float *slope)
-{
-    cl_int err = CL_SUCCESS;
-    cl_uint a = 0;
-    for (size_t i = 0; i < nm && err == CL_SUCCESS; ++i, ++a) err = clSetKernelArg(k, a, sizeof(cl_mem), &mems[i]);
-    for (size_t i = 0; i < ni && err == CL_SUCCESS; ++i, ++a) err = clSetKernelArg(k, a, sizeof(cl_int), &iargs[i]);
-    if (slope && err == CL_SUCCESS) err = clSetKernelArg(k, a, sizeof(cl_float), slope);
-    if (err != CL_SUCCESS) {
-        char what[64];
-        snprintf(what, sizeof what, "clSetKernelArg(%s)", name);
-        return ckp__cl_fail(err, what);
-    }
-    return CKP_OK;
-}
-
 static ckp_status wino_launch(cl_command_queue q, cl_kernel k, const char *name, int32_t h, int32_t w, int32_t c)
 {
     const size_t g[3] = {(size_t)(w + 1) / 2, (size_t)(h + 1) / 2, (size_t)c / 16};
@@ -196,7 +183,7 @@ ckp_status ckp__wino_in_enqueue(cl_command_queue q, cl_kernel k, int32_t h, int3
     if (!q || !k || !in || !v) return ckp__fail(CKP_E_INVALID_ARG, "ckp_wino_in: NULL OpenCL object");
     const cl_mem mems[] = {in, v};
     const cl_int iargs[] = {h, w, c, (h + 1) / 2, (w + 1) / 2};
-    st = set_args(k, "ckp_wino_in", mems, 2, iargs, 5, NULL);
+    st = ckp__set_kernel_args(k, "ckp_wino_in", mems, 2, iargs, 5, NULL);
     return st == CKP_OK ? wino_launch(q, k, "ckp_wino_in", h, w, c) : st;
 }
 
@@ -206,11 +193,10 @@ ckp_status ckp__wino_out_enqueue(cl_command_queue q, cl_kernel k, int32_t oh, in
     ckp_status st = wino_check("ckp_wino_out", oh, ow, co);
     if (st != CKP_OK) return st;
     if (!q || !k || !m || !bias || !out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_wino_out: NULL OpenCL object");
-    if (act != CKP__ACT_NONE && act != CKP__ACT_RELU && act != CKP__ACT_LEAKY)
-        return ckp__fail(CKP_E_INVALID_ARG, "ckp_wino_out: unknown activation %d", (int)act);
-    const cl_float sl = act == CKP__ACT_NONE ? 1.0f : act == CKP__ACT_RELU ? 0.0f : slope;
+    cl_float sl;
+    if ((st = ckp__act_slope(act, slope, "ckp_wino_out", &sl)) != CKP_OK) return st;
     const cl_mem mems[] = {m, bias, residual ? residual : m, out};
     const cl_int iargs[] = {oh, ow, co, (oh + 1) / 2, (ow + 1) / 2, residual != NULL};
-    st = set_args(k, "ckp_wino_out", mems, 4, iargs, 6, &sl);
+    st = ckp__set_kernel_args(k, "ckp_wino_out", mems, 4, iargs, 6, &sl);
     return st == CKP_OK ? wino_launch(q, k, "ckp_wino_out", oh, ow, co) : st;
 }

@@ -28,6 +28,11 @@ typedef struct ckp__conv_desc {
                              (the batched 1x1 product of a Winograd convolution) */
 } ckp__conv_desc;
 
+/* The kernels' epilogue slope of an activation: act(v) = max(v,0) + slope*min(v,0), i.e. 1 for
+ * NONE, 0 for RELU, `slope` for LEAKY. An unknown activation is CKP_E_INVALID_ARG
+ * ("who: unknown activation N"). */
+ckp_status ckp__act_slope(ckp__conv_act act, float slope, const char *who, cl_float *out);
+
 /* Output size of a symmetric-padding conv along one axis: (in + 2*pad - k) / stride + 1. */
 static inline int32_t ckp__conv_out_size(int32_t in, int32_t k, int32_t stride, int32_t pad)
 {

@@ -85,8 +85,9 @@ ckp_status ckp__linear_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kern
     if (n <= 0 || ci <= 0 || co <= 0 || ldx < ci || out_off < 0 || ldo < 1 || (int64_t)out_off + co > ldo)
         return ckp__fail(CKP_E_INVALID_ARG, "linear: bad shape (n %d, ci %d, co %d, ldx %d, ldo %d, out_off %d)", n,
                          ci, co, ldx, ldo, out_off);
-    if (act != CKP__ACT_NONE && act != CKP__ACT_RELU && act != CKP__ACT_LEAKY)
-        return ckp__fail(CKP_E_INVALID_ARG, "linear: unknown activation %d", (int)act);
+    cl_float s;
+    ckp_status st = ckp__act_slope(act, slope, "linear", &s);
+    if (st != CKP_OK) return st;
     const ckp__tuning row = t ? *t : ckp__tuning_for_queue(q);
     const int64_t nb = ((int64_t)co + row.lin_co - 1) / row.lin_co;
     if ((int64_t)n * ldx > INT_MAX || (int64_t)n * ldo > INT_MAX || nb * ci * row.lin_co > INT_MAX)
@@ -94,11 +95,10 @@ ckp_status ckp__linear_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kern
 
     const cl_int has_bias = bias != NULL;
     const cl_mem bias_arg = bias ? bias : w_packed; /* never read when has_bias == 0 */
-    const cl_float s = act == CKP__ACT_NONE ? 1.0f : act == CKP__ACT_RELU ? 0.0f : slope;
     const cl_int N = n, CI = ci, CO = co, LDX = ldx, LDO = ldo, OFF = out_off;
     const karg args[] = {KARG(x),  KARG(w_packed), KARG(bias_arg), KARG(out), KARG(N),        KARG(CI),
                          KARG(CO), KARG(LDX),      KARG(LDO),      KARG(OFF), KARG(has_bias), KARG(s)};
-    ckp_status st = set_args(k, "ckp_linear_pm", args, sizeof args / sizeof args[0]);
+    st = set_args(k, "ckp_linear_pm", args, sizeof args / sizeof args[0]);
     if (st != CKP_OK) return st;
 
     const size_t npb = ((size_t)n + row.lin_pt - 1) / row.lin_pt;

@@ -38,25 +38,6 @@ ckp_status ckp__convt_pack_weights_block(const float *w_iokk, int32_t ci, int32_
     return CKP_OK;
 }
 
-/* Sets mems[0..nm) then ints[0..ni) then (if fl) one float as the arguments of k. */
-static ckp_status set_args(cl_kernel k, const char *name, const cl_mem *mems, size_t nm, const cl_int *ints, size_t ni,
-                           const cl_float *fl)
-{
-    cl_int err = CL_SUCCESS;
-    cl_uint a = 0;
-    for (size_t i = 0; i < nm && err == CL_SUCCESS; ++i, ++a)
-        err = clSetKernelArg(k, a, sizeof(cl_mem), &mems[i]);
-    for (size_t i = 0; i < ni && err == CL_SUCCESS; ++i, ++a)
-        err = clSetKernelArg(k, a, sizeof(cl_int), &ints[i]);
-    if (fl && err == CL_SUCCESS) err = clSetKernelArg(k, a, sizeof(cl_float), fl);
-    if (err != CL_SUCCESS) {
-        char what[96];
-        (void)snprintf(what, sizeof what, "clSetKernelArg(%s)", name);
-        return ckp__cl_fail(err, what);
-    }
-    return CKP_OK;
-}
-
 /* Enqueues k over items[0] x items[1] x items[2] work-items, with an explicit small local size
  * (up to `lx_max` along dim 0, 1 elsewhere, capped by the kernel's limit). */
 static ckp_status launch(cl_command_queue q, cl_kernel k, const char *name, cl_uint dims, const size_t items[3],
@@ -97,17 +78,17 @@ ckp_status ckp__convt_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kerne
     if (!q || !k || !in || !w_packed || !out) return ckp__fail(CKP_E_INVALID_ARG, "convt: NULL OpenCL object");
     if (h <= 0 || w <= 0 || ci <= 0 || co <= 0)
         return ckp__fail(CKP_E_INVALID_ARG, "convt: bad shape in %dx%dx%d co %d", h, w, ci, co);
-    if (act != CKP__ACT_NONE && act != CKP__ACT_RELU && act != CKP__ACT_LEAKY)
-        return ckp__fail(CKP_E_INVALID_ARG, "convt: unknown activation %d", (int)act);
+    cl_float sl;
+    ckp_status st = ckp__act_slope(act, slope, "convt", &sl);
+    if (st != CKP_OK) return st;
     const ckp__tuning row = t ? *t : ckp__tuning_for_queue(q);
     const int64_t nb = ((int64_t)co + row.convt_co - 1) / row.convt_co;
     if (!fits3(h, w, ci) || !fits3(2 * (int64_t)h, 2 * (int64_t)w, co) || !fits3(nb * 9, ci, row.convt_co))
         return ckp__fail(CKP_E_LIMIT, "convt: tensor too large for 32-bit indexing");
     const cl_int has_bias = bias != NULL;
-    const cl_float sl = act == CKP__ACT_NONE ? 1.0f : act == CKP__ACT_RELU ? 0.0f : slope;
     const cl_mem mems[] = {in, w_packed, bias ? bias : in, out}; /* bias never read when has_bias == 0 */
     const cl_int ints[] = {h, w, ci, co, has_bias};
-    ckp_status st = set_args(k, "ckp_convt3s2", mems, 4, ints, 5, &sl);
+    st = ckp__set_kernel_args(k, "ckp_convt3s2", mems, 4, ints, 5, &sl);
     if (st != CKP_OK) return st;
     const size_t items[3] = {((size_t)w + row.convt_px - 1) / row.convt_px, 2 * (size_t)h, (size_t)nb};
     return launch(q, k, "ckp_convt3s2", 3, items, (size_t)row.wg_tile);
@@ -122,7 +103,7 @@ ckp_status ckp__maxpool3s2_enqueue(const ckp__tuning *t, cl_command_queue q, cl_
     const cl_int oh = (h + 2 - 3) / 2 + 1, ow = (w + 2 - 3) / 2 + 1;
     const cl_mem mems[] = {in, out};
     const cl_int ints[] = {h, w, c, oh, ow};
-    ckp_status st = set_args(k, "ckp_maxpool3s2", mems, 2, ints, 5, NULL);
+    ckp_status st = ckp__set_kernel_args(k, "ckp_maxpool3s2", mems, 2, ints, 5, NULL);
     if (st != CKP_OK) return st;
     const ckp__tuning row = t ? *t : ckp__tuning_for_queue(q);
     const size_t items[3] = {(size_t)ow, (size_t)oh, 1};
@@ -140,7 +121,7 @@ ckp_status ckp__add_upsample_enqueue(const ckp__tuning *t, cl_command_queue q, c
     if (!fits3(h, w, c)) return ckp__fail(CKP_E_LIMIT, "add_upsample: tensor too large for 32-bit indexing");
     const cl_mem mems[] = {base, src, out};
     const cl_int ints[] = {h, w, c, shift, relu != 0};
-    ckp_status st = set_args(k, "ckp_add_upsample", mems, 3, ints, 5, NULL);
+    ckp_status st = ckp__set_kernel_args(k, "ckp_add_upsample", mems, 3, ints, 5, NULL);
     if (st != CKP_OK) return st;
     const ckp__tuning row = t ? *t : ckp__tuning_for_queue(q);
     const size_t items[3] = {((size_t)w + row.maps_px - 1) / row.maps_px, (size_t)h, 1};
@@ -158,7 +139,7 @@ ckp_status ckp__upsample_bilinear_concat_enqueue(const ckp__tuning *t, cl_comman
         return ckp__fail(CKP_E_LIMIT, "upsample_bilinear_concat: tensor too large for 32-bit indexing");
     const cl_mem mems[] = {a, b ? b : a, out}; /* b never read when cb == 0 */
     const cl_int ints[] = {h, w, ca, cb};
-    ckp_status st = set_args(k, "ckp_upsample_bilinear_concat", mems, 3, ints, 4, NULL);
+    ckp_status st = ckp__set_kernel_args(k, "ckp_upsample_bilinear_concat", mems, 3, ints, 4, NULL);
     if (st != CKP_OK) return st;
     const ckp__tuning row = t ? *t : ckp__tuning_for_queue(q);
     const size_t items[3] = {2 * (size_t)w, 2 * (size_t)h, 1};
@@ -173,7 +154,7 @@ static ckp_status reorder(const ckp__tuning *t, cl_command_queue q, cl_kernel k,
     if (!fits3(c, h, w)) return ckp__fail(CKP_E_LIMIT, "%s: tensor too large for 32-bit indexing", name);
     const cl_mem mems[] = {in, out};
     const cl_int ints[] = {c, h, w};
-    ckp_status st = set_args(k, name, mems, 2, ints, 3, NULL);
+    ckp_status st = ckp__set_kernel_args(k, name, mems, 2, ints, 3, NULL);
     if (st != CKP_OK) return st;
     const ckp__tuning row = t ? *t : ckp__tuning_for_queue(q);
     /* 16 pixels per work-item: fixed in the kernels (not a tuning macro) */
