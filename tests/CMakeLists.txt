@@ -33,9 +33,8 @@ file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/empty_icd_dir)
 set_tests_properties(test_context_noplatform PROPERTIES LABELS opencl
   ENVIRONMENT "${CKP_TEST_ENV};OCL_ICD_VENDORS=${CMAKE_CURRENT_BINARY_DIR}/empty_icd_dir")
 
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/geometry/CMakeLists.txt)
-  add_subdirectory(geometry)
-endif()
+add_subdirectory(geometry)
+add_subdirectory(bench)
 
 # The exported CMake package and the pkg-config file, used by a separate C++ project.
 add_test(NAME package_consumer

@@ -786,7 +786,7 @@ def print_ransac(rs):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--build", default="build", help="CMake build directory (has examples/checkerpose_bench_serve)")
+    ap.add_argument("--build", default="build", help="CMake build directory (has tests/bench/checkerpose_bench_serve)")
     ap.add_argument("--rounds", type=int, default=10, help="timed rounds per backbone (>= 10 for a report)")
     ap.add_argument("--warmup", type=int, default=2, help="untimed forward passes of each engine first")
     ap.add_argument("--backbone", choices=("hrnet_w18", "resnet34", "resnet18", "both"), default=None,
@@ -828,8 +828,8 @@ def main(argv=None):
         ap.error(f"--config {args.config} is a {own} model (got --backbone {args.backbone})")
 
     build = Path(args.build).resolve()
-    exe = build / "examples" / "checkerpose_bench_serve"
-    micro_exe = build / "examples" / "checkerpose_conv_micro"
+    exe = build / "tests" / "bench" / "checkerpose_bench_serve"
+    micro_exe = build / "tests" / "bench" / "checkerpose_conv_micro"
     if not exe.exists():
         ap.error(f"{exe} not found: cmake --build {args.build} --target checkerpose_bench_serve")
     if not args.no_micro and not micro_exe.exists():

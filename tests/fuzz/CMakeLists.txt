@@ -30,10 +30,10 @@ set(CKP_FUZZ_LIB_SOURCES status.c alloc.c crc32c.c schema.c weights.c image.c de
 list(TRANSFORM CKP_FUZZ_LIB_SOURCES PREPEND ${CKP_ROOT}/lib/)
 
 # The library sources under test, instrumented for coverage (fuzzer-no-link) + ASan + UBSan.
-# examples/json.c and examples/bop_io.c: the command-line tools' readers (corr.json, BOP files).
-add_library(ckp_fuzz_lib STATIC ${CKP_FUZZ_LIB_SOURCES} ${CKP_ROOT}/examples/json.c ${CKP_ROOT}/examples/bop_io.c)
+# programs/json.c and programs/bop_io.c: the command-line tools' readers (corr.json, BOP files).
+add_library(ckp_fuzz_lib STATIC ${CKP_FUZZ_LIB_SOURCES} ${CKP_ROOT}/programs/json.c ${CKP_ROOT}/programs/bop_io.c)
 target_include_directories(ckp_fuzz_lib PUBLIC ${CKP_ROOT}/include ${CMAKE_CURRENT_BINARY_DIR}/include
-                           ${CKP_ROOT}/lib ${CKP_ROOT}/examples)
+                           ${CKP_ROOT}/lib ${CKP_ROOT}/programs)
 target_compile_definitions(ckp_fuzz_lib PUBLIC FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION CKP_BUILDING)
 target_compile_options(ckp_fuzz_lib PUBLIC -g -O1 ${CKP_FUZZ_SAN} PRIVATE -fsanitize=fuzzer-no-link)
 target_link_options(ckp_fuzz_lib PUBLIC ${CKP_FUZZ_SAN})

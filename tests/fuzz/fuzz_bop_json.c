@@ -1,6 +1,6 @@
 /*
  * fuzz_bop_json.c — libFuzzer harness for the BOP dataset JSON readers of `checkerpose bop-run`
- * (examples/bop_io.c): models_info.json (bop_parse_models_info) and one scene's
+ * (programs/bop_io.c): models_info.json (bop_parse_models_info) and one scene's
  * scene_camera.json + scene_gt.json + scene_gt_info.json (bop_parse_scene).
  *
  * Input: byte 0 selects the reader (bit 0 clear: models_info, set: scene); the rest is the

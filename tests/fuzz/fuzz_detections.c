@@ -1,6 +1,6 @@
 /*
  * fuzz_detections.c — libFuzzer harness for the detection-file reader of `checkerpose bop-run`
- * (examples/bop_io.c, bop_parse_detections: both formats, the CheckerPose/GDR-Net dict and the
+ * (programs/bop_io.c, bop_parse_detections: both formats, the CheckerPose/GDR-Net dict and the
  * BOP'22 list). Invariants: on success n <= BOP_MAX_DETECTIONS, format is 1 (object) or 2
  * (list) as the top level says, every id in [0, BOP_MAX_ID], bbox and score finite, the array
  * sorted by (scene, image, object, descending score), and bop_best_detection finds each

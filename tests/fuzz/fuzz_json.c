@@ -1,6 +1,6 @@
 /*
  * fuzz_json.c — libFuzzer harness for the strict JSON reader of the command-line tools
- * (examples/json.c): json_parse on arbitrary bytes, then a walk of the whole tree (every
+ * (programs/json.c): json_parse on arbitrary bytes, then a walk of the whole tree (every
  * string NUL-terminated, counts consistent, json_get / json_numbers on every object/array).
  * On failure the error text must be non-empty and NUL-terminated within the buffer.
  */

@@ -1,6 +1,6 @@
 /*
  * fuzz_ply.c — libFuzzer harness for the model PLY vertex reader of `checkerpose bop-run`
- * (examples/bop_io.c, bop_parse_ply_vertices: the in-memory core of bop_read_ply_vertices).
+ * (programs/bop_io.c, bop_parse_ply_vertices: the in-memory core of bop_read_ply_vertices).
  * Invariants: on success 1 <= n <= BOP_PLY_MAX_VERTICES, the array is non-NULL and all 3n
  * coordinates are finite; on failure the outputs are NULL/0 and a NUL-terminated message that
  * names the input was written. Leaks are LSan findings.

@@ -102,10 +102,8 @@ target_compile_options(bench_pnp PRIVATE ${CKP_WARN_FLAGS})
 # test_gt_codes (issue acceptance, see its header) reads them through CKP_GT_CODES.
 if(CKP_PYTHON)
   set(_ckp_gtc_dir "${CMAKE_CURRENT_BINARY_DIR}/gt_codes_work")
-  add_executable(test_gt_codes test_gt_codes.cpp ${PROJECT_SOURCE_DIR}/examples/bop_io.c
-                               ${PROJECT_SOURCE_DIR}/examples/json.c)
-  target_include_directories(test_gt_codes PRIVATE ${PROJECT_SOURCE_DIR}/examples)
-  target_link_libraries(test_gt_codes PRIVATE checkerpose ${OpenCV_LIBS} m)
+  add_executable(test_gt_codes test_gt_codes.cpp)
+  target_link_libraries(test_gt_codes PRIVATE ckp_program_io checkerpose ${OpenCV_LIBS} m)
   target_compile_options(test_gt_codes PRIVATE
     $<$<COMPILE_LANGUAGE:CXX>:${CKP_WARN_FLAGS}> $<$<COMPILE_LANGUAGE:C>:${CKP_C_WARN_FLAGS}>)
   add_test(NAME gt_codes_data COMMAND sh -c

@@ -1,0 +1,12 @@
+# tests/bench — the peer benchmark's forward-pass server and conv micro-benchmark (peer_bench.py;
+# not installed, not tests). conv_micro calls the private conv launcher, so it needs the static
+# library (the shared one hides those symbols).
+add_executable(checkerpose_bench_serve bench_serve.c)
+target_link_libraries(checkerpose_bench_serve PRIVATE checkerpose::checkerpose)
+target_compile_options(checkerpose_bench_serve PRIVATE ${CKP_C_WARN_FLAGS})
+if(NOT BUILD_SHARED_LIBS)
+  add_executable(checkerpose_conv_micro conv_micro.c)
+  target_include_directories(checkerpose_conv_micro PRIVATE ${PROJECT_SOURCE_DIR}/lib)
+  target_link_libraries(checkerpose_conv_micro PRIVATE checkerpose::checkerpose m)
+  target_compile_options(checkerpose_conv_micro PRIVATE ${CKP_C_WARN_FLAGS})
+endif()
