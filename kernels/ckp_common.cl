@@ -9,6 +9,16 @@
  * Layouts used across kernels: activations are float32, batch 1; convolution activations NHWC
  * (channel fastest); graph tensors point-major [N][C].
  */
+
+/* Clang (PoCL's compiler) warns, on a CPU without AVX-512, at every builtin called with a
+ * 16-wide vector (fma, vload16, max on float16): passing such a vector by value "changes the
+ * ABI" (-Wpsabi). That concerns calls between separately compiled objects of different target
+ * features; here the program and PoCL's builtin library are compiled together for the one
+ * device and the builtins are inlined, so there is no such boundary. The 16-wide types are
+ * deliberate (a 16-channel register tile is two 8-lane registers on AVX2 or NEON). */
+#if defined(__clang__)
+#pragma clang diagnostic ignored "-Wpsabi"
+#endif
 #ifndef CKP_LEAKY
 #define CKP_LEAKY(x, s) ((x) > 0.0f ? (x) : (x) * (s))
 #endif

@@ -353,6 +353,10 @@ static ckp_status build_program(ckp_context *ctx, const ckp_context_params *p)
         /* the compiler took a tuning value the host cannot mirror (packing, global sizes) */
         st = ckp__fail(CKP_E_INVALID_ARG, "extra_build_options: %s must be a decimal integer (the host mirrors it)",
                        unparsed);
+    } else if (ckp_last_build_log()[strspn(ckp_last_build_log(), " \t\r\n")]) {
+        /* a successful build with diagnostics (e.g. from extra_build_options): the log callback
+         * gets them; the library never writes them anywhere itself */
+        ckp__log(ctx, CKP_LOG_WARN, "kernel build log:\n%s", ckp_last_build_log());
     }
     free(log);
 done:

@@ -82,6 +82,12 @@ if(CKP_PYTHON_TESTS)
     endforeach()
   endif()
 endif()
+# Every kernel file builds on the device with -Werror under each tuning row (no warnings reach
+# the terminal through the driver).
+ckp_add_ctest(test_kernel_warnings opencl unit/test_kernel_warnings.c)
+add_test(NAME first_run_quiet COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/integration/first_run_quiet.sh
+         $<TARGET_FILE:checkerpose_cli> ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/first_run_quiet)
+set_tests_properties(first_run_quiet PROPERTIES LABELS integration TIMEOUT 300)
 ckp_add_ctest(test_conv opencl unit/test_conv.c)
 ckp_add_ctest(test_graph_ops opencl unit/test_graph_ops.c)
 ckp_add_ctest(test_map_ops opencl unit/test_map_ops.c)

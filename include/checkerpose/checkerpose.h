@@ -291,7 +291,9 @@ CKP_API void ckp_context_params_init(ckp_context_params *p);
  * index that does not gives CKP_E_UNSUPPORTED (so does an automatic choice that finds only such
  * devices; the message names the device and what it lacks). Errors: CKP_E_INVALID_ARG,
  * CKP_E_CL_NO_PLATFORM, CKP_E_CL_NO_DEVICE (the message lists the platforms seen), CKP_E_UNSUPPORTED,
- * CKP_E_CL_BUILD (the log is in ckp_last_build_log() and sent to the log callback at ERROR),
+ * CKP_E_CL_BUILD (the log is in ckp_last_build_log() and sent to the log callback at ERROR;
+ * a successful build whose log is not empty sends it at WARN; the kernels build without
+ * warnings on every device class's tuning row, so only extra_build_options can cause that),
  * CKP_E_IO (kernel_dir unreadable), CKP_E_CL, CKP_E_NOMEM. */
 CKP_API ckp_status ckp_context_create(const ckp_context_params *p, ckp_context **out);
 /* Releases the context; every model and session created from it must be freed first. */
