@@ -4,12 +4,12 @@
 #   test_linalg   lib/linalg.c (compiled in directly: its symbols are hidden in the library)
 #                 against Eigen on random matrices
 #   test_pnp      ckp_solve_pnp_* against cv::solvePnPRansac on synthetic scenes; P1–P15, K1–K5
-#   test_metrics  ADD, ADD-S, proj, re, te, MSSD, MSPD against shared/data/golden_pose_metrics.json
+#   test_metrics  ADD, ADD-S, proj, re, te, MSSD, MSPD against tests/data/golden_pose_metrics.json
 #                 (BOP toolkit values on the pybullet duck mesh), AUC, pass rates
 #   bench_pnp     prints median times of ckp_solve_pnp_ransac and cv::solvePnPRansac
 #
 # test_metrics needs two data files and FAILS (does not skip) without them:
-#   - shared/ beside the repository root (golden_pose_metrics.json);
+#   - tests/data/golden_pose_metrics.json (committed);
 #   - the duck mesh of the golden cases, pybullet_data/duck.obj from the `pybullet` wheel
 #     (`pip install pybullet==3.2.7`; its licence forbids committing the mesh). It is located
 #     with CKP_DUCK_OBJ, or else through ${CKP_PYTHON} / python3 at configure time; the
@@ -21,8 +21,6 @@ if(NOT TARGET PkgConfig::CMOCKA)
   find_package(PkgConfig REQUIRED)
   pkg_check_modules(CMOCKA REQUIRED IMPORTED_TARGET cmocka)
 endif()
-
-get_filename_component(CKP_GEOM_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" ABSOLUTE)
 
 set(CKP_DUCK_OBJ "" CACHE FILEPATH "pybullet_data/duck.obj for test_metrics (empty: ask python)")
 set(_ckp_duck "${CKP_DUCK_OBJ}")
@@ -84,7 +82,7 @@ add_executable(test_metrics test_metrics.c)
 target_link_libraries(test_metrics PRIVATE checkerpose PkgConfig::CMOCKA m)
 target_compile_options(test_metrics PRIVATE ${CKP_C_WARN_FLAGS})
 target_compile_definitions(test_metrics PRIVATE
-  CKP_SHARED_DIR="${CKP_GEOM_SHARED_DIR}"
+  CKP_GOLDEN_METRICS="${PROJECT_SOURCE_DIR}/tests/data/golden_pose_metrics.json"
   CKP_DUCK_OBJ_PATH="${_ckp_duck}")
 if(NOT BUILD_SHARED_LIBS)
   target_compile_definitions(test_metrics PRIVATE CKP_TEST_ALLOC_HOOKS)

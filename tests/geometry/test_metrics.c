@@ -1,16 +1,15 @@
 /*
  * test_metrics.c — pose-error metrics against the BOP toolkit.
  *
- * Golden data: shared/data/golden_pose_metrics.json (located through CKP_SHARED_DIR, the shared/
- * folder beside the repository root) holds 10 pose pairs with the values the official
+ * Golden data: tests/data/golden_pose_metrics.json (its path is CKP_GOLDEN_METRICS) holds 10 pose pairs with the values the official
  * bop_toolkit_lib.pose_error functions give for the pybullet duck (duck.obj × 0.05 m → mm,
  * bbox-centred; one vertex per distinct (v, vt) pair of the OBJ faces, as trimesh loads it,
  * 2277 vertices), LINEMOD K, and a continuous symmetry about z sampled with 36 steps. The mesh
  * itself is not ours to commit: it comes from the pybullet wheel (CKP_DUCK_OBJ_PATH, or the
  * CKP_DUCK_OBJ environment variable). A missing JSON or mesh is a FAILURE, never a skip.
  *
- * Tolerance for golden values: |ours − bop| <= 1e-9 + 1e-9·|bop| (the BOP cross-check in
- * guides/data.md found 2.3e-12 between two independent implementations).
+ * Tolerance for golden values: |ours − bop| <= 1e-9 + 1e-9·|bop| (two independent
+ * implementations of these metrics agreed to 2.3e-12 on these cases).
  *
  * Also covered: ADD-S grid search == brute force, symmetry expansion rules, AUC (hand-computed
  * cases of the official compute_auc_posecnn), pass rates, argument errors.
@@ -28,8 +27,8 @@
 
 #include <checkerpose/checkerpose.h>
 
-#ifndef CKP_SHARED_DIR
-#define CKP_SHARED_DIR ""
+#ifndef CKP_GOLDEN_METRICS
+#define CKP_GOLDEN_METRICS ""
 #endif
 #ifndef CKP_DUCK_OBJ_PATH
 #define CKP_DUCK_OBJ_PATH ""
@@ -353,10 +352,9 @@ static void pose_from_json(const jval *R, const jval *t, ckp_pose *p)
 static void test_golden(void **state)
 {
     (void)state;
-    char path[4096];
-    snprintf(path, sizeof path, "%s/data/golden_pose_metrics.json", CKP_SHARED_DIR);
+    const char *path = CKP_GOLDEN_METRICS;
     jval *root = load_json(path);
-    if (!root) fail_msg("cannot read or parse %s (shared/ must sit beside the repository root)", path);
+    if (!root) fail_msg("cannot read or parse the golden metrics '%s'", path);
     const char *dp = duck_path();
     mesh duck = {NULL, 0};
     if (!*dp || load_duck(dp, &duck) != 0)
@@ -364,7 +362,7 @@ static void test_golden(void **state)
                  "CKP_DUCK_OBJ", dp);
     assert_int_equal(duck.n, 2277);
 
-    /* Sanity of the mesh interpretation: diameter 96.46 mm (guides/data.md). */
+    /* Sanity of the mesh interpretation: diameter 96.46 mm (the BOP toolkit value). */
     double d2max = 0.0;
     for (int i = 0; i < duck.n; ++i)
         for (int j = i + 1; j < duck.n; ++j) {

@@ -1,5 +1,5 @@
 """`.ckpw` writer and independent reader: round trip, determinism, and every rejection of
-FORMAT §8 with the code both readers must give (bad-inputs.md W1-W19)."""
+FORMAT §8 with the code both readers must give (doc/bad-inputs.md W1-W19)."""
 import json
 import math
 import os
@@ -14,8 +14,7 @@ from checkerpose_weights.ckpw_reader import CkpwError, read_bytes, read_file
 from checkerpose_weights.ckpw_writer import build_ckpw, write_ckpw
 from checkerpose_weights.convert import keypoint_arrays
 from checkerpose_weights.crc32c import crc32c
-
-LISTINGS = os.path.join(os.path.dirname(__file__), "..", "..", "..", "shared", "spec")
+from listings import read_listing
 
 # A small but complete config: hrnet_w18 backbone (fixed size), tiny heads, 2 stages, 2 objects.
 SMALL = dict(n_keypoints=8, graph_k=4, init_bits=1, code_bits=3, input_size=64, num_filters=4,
@@ -511,16 +510,7 @@ def test_writer_rejects(small):
 # ---- the schema itself ----------------------------------------------------------------------------
 
 def _listing(name):
-    path = os.path.join(LISTINGS, "official-state-dict-%s.txt" % name)
-    if not os.path.exists(path):
-        pytest.skip("shared/spec listing not found")
-    out = []
-    for line in open(path):
-        if line.startswith("#") or not line.strip():
-            continue
-        k, shape, dt = line.split()
-        out.append((k, () if shape == "scalar" else tuple(int(x) for x in shape.split("x")), dt))
-    return out
+    return read_listing(name)[0]
 
 
 @pytest.mark.parametrize("backbone,n_ckpw", [("hrnet_w18", 723), ("resnet34", 153)])

@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from checkerpose_weights import __main__ as cli
+from listings import read_listing
 from checkerpose_weights import schema
 from checkerpose_weights.ckpw_reader import read_file
 from checkerpose_weights.convert import ConvertError, convert, infer_config, pc_normalize
@@ -18,21 +19,9 @@ from checkerpose_weights.fps import farthest_point_sampling
 from checkerpose_weights.visibility import mesh_self_occlusion
 
 torch.set_num_threads(1)
-LISTINGS = os.path.join(os.path.dirname(__file__), "..", "..", "..", "shared", "spec")
-
-
 def listing(backbone):
-    """[(key, shape, dtype)] from shared/spec/official-state-dict-<backbone>.txt (or the schema)."""
-    path = os.path.join(LISTINGS, "official-state-dict-%s.txt" % backbone)
-    if not os.path.exists(path):
-        return schema.official_state_dict_spec(schema.default_config(backbone))
-    out = []
-    for line in open(path):
-        if line.startswith("#") or not line.strip():
-            continue
-        k, shape, dt = line.split()
-        out.append((k, () if shape == "scalar" else tuple(int(x) for x in shape.split("x")), dt))
-    return out
+    """[(key, shape, dtype)] of the official state-dict listing (tests/data)."""
+    return read_listing(backbone)[0]
 
 
 def random_state_dict(spec, seed):

@@ -15,30 +15,9 @@ from checkerpose_weights.reference import (  # noqa: E402
     config_from_state_dict,
     default_config,
 )
+from listings import read_listing  # noqa: E402
 
 torch.set_num_threads(min(2, torch.get_num_threads()))
-
-SHARED = Path(__file__).resolve().parents[2].parent / "shared"
-SPEC = SHARED / "spec"
-
-
-def parse_listing(path):
-    """[(key, shape tuple, dtype str)] and the header counts of a state-dict listing."""
-    entries, header = [], {}
-    for line in path.read_text().splitlines():
-        if not line.strip():
-            continue
-        if line.startswith("#"):
-            for tok in line[1:].split():
-                if tok.startswith("entries="):
-                    header["entries"] = int(tok.split("=")[1])
-                elif tok.startswith("parameters="):
-                    header["parameters"] = int(tok.split("=")[1])
-            continue
-        name, shape, dtype = line.split()
-        dims = () if shape == "scalar" else tuple(int(d) for d in shape.split("x"))
-        entries.append((name, dims, dtype))
-    return entries, header
 
 
 def sd_entries(sd):
@@ -49,18 +28,9 @@ def _keypoints(n=512, seed=0):
     return np.random.default_rng(seed).normal(size=(n, 3)) * 40.0
 
 
-def test_shared_spec_present():
-    # fail (not skip) when the reference listings are missing: shared/ must sit beside the repo
-    assert SPEC.is_dir(), f"shared spec folder not found at {SPEC}"
-    for bb in ("hrnet_w18", "resnet34"):
-        assert (SPEC / f"official-state-dict-{bb}.txt").is_file()
-
-
 @pytest.mark.parametrize("backbone", ["hrnet_w18", "resnet34"])
 def test_state_dict_matches_listing(backbone):
-    listing = SPEC / f"official-state-dict-{backbone}.txt"
-    assert listing.is_file(), f"missing {listing}"
-    ref, header = parse_listing(listing)
+    ref, header = read_listing(backbone)
     model = build_model(backbone, [_keypoints()])
     sd = model.state_dict()
     got = sd_entries(sd)
@@ -102,7 +72,7 @@ def test_official_defaults():
 
 def test_small_config_keeps_key_names():
     """A small config has the same key names as the official one; only shapes change."""
-    ref, _ = parse_listing(SPEC / "official-state-dict-resnet34.txt")
+    ref, _ = read_listing("resnet34")
     small = build_model("resnet34", [_keypoints(64)], n_keypoints=64, graph_k=8, input_size=128,
                         code_bits=5, num_filters=32, query_dims=(32, 16, 8))
     got = sd_entries(small.state_dict())
