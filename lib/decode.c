@@ -1,5 +1,5 @@
 /*
- * decode.c — network outputs to 2D keypoints (official-network.md §4.3–4.4).
+ * decode.c — network outputs to 2D keypoints (doc/network.md §4.3–4.4).
  *
  * u = B_x + x_id · B_w / G, v = B_y + y_id · B_h / G with G = 2^code_bits: the top-left corner
  * of the cell, as the official code decodes (its training encoding is x_id = int((u − B_x) /

@@ -1,6 +1,6 @@
 /*
  * estimate.c — image + detection + camera -> pose: crop, resize, normalise, network, decode,
- * RANSAC-EPnP (official-network.md §4). Host buffers are allocated per call (a few MB).
+ * RANSAC-EPnP (doc/network.md §4). Host buffers are allocated per call (a few MB).
  */
 #include <math.h>
 #include <string.h>

@@ -1,5 +1,5 @@
 /*
- * knn.c — exact static k-NN graph over the normalised 3D keypoints (official-network.md §2.3).
+ * knn.c — exact static k-NN graph over the normalised 3D keypoints (doc/network.md §2.3).
  *
  * The reference computes the graph once with torch.topk of −‖p_i−p_j‖² over float32 points,
  * self included; the converter stores that table (`keypoints.knn`). This file recomputes it so

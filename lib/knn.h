@@ -1,6 +1,6 @@
 /*
- * knn.h — exact k-nearest-neighbour graph over 3D points (the static EdgeConv graph, spec
- * official-network.md §2.3), used at model load to cross-check the stored `keypoints.knn`.
+ * knn.h — exact k-nearest-neighbour graph over 3D points (the static EdgeConv graph,
+ * doc/network.md §2.3), used at model load to cross-check the stored `keypoints.knn`.
  *
  * Ordering is fully deterministic and independent of the search backend (FLANN linear index
  * when built with CKP_WITH_FLANN, a brute-force loop otherwise): row i starts with i itself,

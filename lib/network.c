@@ -1,7 +1,7 @@
 /*
  * network.c — builds the execution plan of the CheckerPose network (hrnet_w18, or a timm
  * resnet18 / resnet34 of any validated width) from a validated weight file: the layer sequence
- * of official-network.md §2, with every weight packed for its kernel and uploaded once. The
+ * of doc/network.md §2, with every weight packed for its kernel and uploaded once. The
  * plan is immutable and shared by sessions.
  *
  * Layouts: conv maps NHWC, graph tensors point-major [N][C] (see the kernel banners).

@@ -26,7 +26,7 @@
 static const unsigned char k_magic[8] = {0x89, 'C', 'K', 'W', '\r', '\n', 0x1a, '\n'};
 
 /* Test-only hook (hidden symbol): called between fstat() and the first read, so that a test can
- * shrink the file in that window (bad-inputs W20). NULL in normal use. */
+ * shrink the file in that window (doc/bad-inputs.md W20). NULL in normal use. */
 
 void (*ckp__io_after_stat_hook)(int fd) = NULL;
 

@@ -1,7 +1,7 @@
 /*
  * bop_io.h — BOP dataset files for the `checkerpose bop-run` tool (and the geometry tests):
  * models_info.json, scene_camera.json / scene_gt.json / scene_gt_info.json, model PLY vertices
- * and detection files in the two formats in use (ecosystem-conventions.md "Detections").
+ * and detection files in the two formats in use (doc/conventions.md §6).
  *
  * Every reader treats its input as untrusted: on failure it returns 0 and writes a one-line
  * message naming the file and the field into err (cap bytes); nothing is left allocated and

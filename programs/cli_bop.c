@@ -7,7 +7,7 @@
  *                       [--obj-id N] [--max-images K] [--min-score S] [--mask-filter M]
  *                       [--cell-centre] [--ransac-px P] [--ransac-iters N]
  *
- * Test instances (official-network.md §4.1): every GT instance with visib_fract > 0.1 whose
+ * Test instances (doc/network.md §4.1): every GT instance with visib_fract > 0.1 whose
  * obj_id the model has (only N with --obj-id). Its box: the highest-scoring detection of that
  * obj_id in the image with score >= S (default 0; both detection formats, bop_io.h), or the GT
  * bbox_obj with --gt-boxes (score 1). ckp_session_estimate_pose (official crop, decoding and

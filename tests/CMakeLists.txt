@@ -36,6 +36,10 @@ set_tests_properties(test_context_noplatform PROPERTIES LABELS opencl
 add_subdirectory(geometry)
 add_subdirectory(bench)
 
+# No tracked file refers to material outside the repository (tests/check_standalone.sh).
+add_test(NAME repo_standalone COMMAND bash ${PROJECT_SOURCE_DIR}/tests/check_standalone.sh)
+set_tests_properties(repo_standalone PROPERTIES LABELS unit)
+
 # The exported CMake package and the pkg-config file, used by a separate C++ project.
 add_test(NAME package_consumer
   COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${CMAKE_BINARY_DIR} -DSRC=${CMAKE_CURRENT_SOURCE_DIR}/package_consumer
@@ -120,11 +124,11 @@ if(CKP_PYTHON_TESTS AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/integration)
   ckp_add_cli_pytest(bop_integration test_bop.py bop_work 300)
 endif()
 
-# Malformed weight files and PNGs (bad-inputs.md §3.1/§3.2), generated in memory.
+# Malformed weight files and PNGs (doc/bad-inputs.md §3.1/§3.2), generated in memory.
 ckp_add_ctest(test_malformed unit unit/test_malformed.c unit/malformed_gen.c)
 target_link_libraries(test_malformed PRIVATE PNG::PNG)
 
-# Fault injection at every OpenCL call site of the library (bad-inputs.md O5): every cl* function
+# Fault injection at every OpenCL call site of the library (doc/bad-inputs.md O5): every cl* function
 # lib/ calls is wrapped (--wrap works because the test links the static library).
 ckp_add_ctest(test_cl_faults opencl unit/test_cl_faults.c)
 target_link_options(test_cl_faults PRIVATE

@@ -39,7 +39,7 @@ typedef struct ckp_camera {
     double skew;   /* K[0][1] (px); 0 for every common camera; |skew| <= fx required     */
 } ckp_camera;
 
-/* Checks intrinsics (bad-inputs.md §3.4). CKP_E_INTRINSICS for: K1 fx or fy <= 0 / NaN / Inf;
+/* Checks intrinsics (doc/bad-inputs.md §3.4). CKP_E_INTRINSICS for: K1 fx or fy <= 0 / NaN / Inf;
  * K2 fx or fy outside [1, 1e6]; K3 |cx − W/2| > 2·W or |cy − H/2| > 2·H (a dimension of 0
  * skips its check; cx, cy must be finite anyway); K4 skew not finite or |skew| > fx.
  * CKP_E_INVALID_ARG for K5 cam == NULL or a negative image size. Every function here that
@@ -200,7 +200,7 @@ CKP_API ckp_status ckp_reprojection_stats(const double *pts3d_mm, const double *
  * Inputs: estimated and ground-truth poses, model points pts_mm (n×3; BOP uses all vertices
  * of models/obj_XXXXXX.ply). Errors: CKP_E_INVALID_ARG (NULL, n <= 0), CKP_E_LIMIT, CKP_E_NUMERIC
  * (an input or the result not finite; the official evaluation maps NaN to 10000 mm),
- * CKP_E_INTRINSICS. test_metrics.c matches golden_pose_metrics.json to ~1e-14 relative. */
+ * CKP_E_INTRINSICS. test_metrics.c matches tests/data/golden_pose_metrics.json to ~1e-14 relative. */
 
 /* ADD (Hinterstoisser et al.): mean over the points of ||(R_e·p + t_e) − (R_g·p + t_g)||, mm. */
 CKP_API ckp_status ckp_add(const ckp_pose *est, const ckp_pose *gt, const double *pts_mm,

@@ -9,7 +9,7 @@
  * text (ckp_last_error_message) names the offending field.
  *
  * The preprocessing of one detection, exactly as the official CheckerPose test code does it
- * (official-network.md §4.1–4.2):
+ * (doc/network.md §4.1–4.2):
  *
  *     ckp_bbox det = {x, y, w, h};                  // the detector's box, float pixels
  *     ckp_bbox_truncate(&det, &det);                // int() of each component (§4.1)
@@ -145,20 +145,20 @@ typedef struct ckp_crop {
 #define CKP_MAX_BBOX_COORD 1e7
 
 /* Truncates each component toward zero, as the official detection reader does (`int()` of x,
- * y, w, h separately, official-network.md §4.1): 12.9 → 12, −3.7 → −3. `in` and `out` may be
+ * y, w, h separately, doc/network.md §4.1): 12.9 → 12, −3.7 → −3. `in` and `out` may be
  * the same. Errors: CKP_E_INVALID_ARG (NULL), CKP_E_BBOX (a component not finite, or with
  * |value| > CKP_MAX_BBOX_COORD). Zero or negative sizes are left for ckp_crop_from_bbox. */
 CKP_API ckp_status ckp_bbox_truncate(const ckp_bbox *in, ckp_bbox *out);
 
 /* The official square RoI around a detection (padding_Bbox + crop_square_resize,
- * official-network.md §4.2), with Python's int() (truncation toward zero) where it uses it:
+ * doc/network.md §4.2), with Python's int() (truncation toward zero) where it uses it:
  *   1. x1 = x, x2 = x + w, cx = (x1 + x2)/2; pw = int(padding_ratio·w); px = int(cx − pw/2);
  *      same for y (ph, py).
  *   2. side = max(pw, ph); centre recomputed from [px, py, pw, ph]; only the shorter dimension
  *      is re-centred to `side` (x when ph > pw, else y); then int() of x1, y1, x2, y2.
  *   The longer dimension is exactly `side` wide; the shorter one is side or side − 1 (the
  *   latter when a half-integer edge is negative).
- * Policy (bad-inputs.md §3.3):
+ * Policy (doc/bad-inputs.md §3.3):
  *   B1 width or height ≤ 0                      CKP_E_BBOX "bbox.width" / "bbox.height"
  *   B2 a component NaN or ±Inf                  CKP_E_BBOX naming the component
  *   B6 |component| > CKP_MAX_BBOX_COORD (1e7)   CKP_E_BBOX, checked before any float→int cast

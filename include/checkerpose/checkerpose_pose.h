@@ -1,7 +1,7 @@
 /*
  * checkerpose_pose.h — image + detection + camera -> 6-DoF pose (part of checkerpose.h).
  *
- * The whole CheckerPose pipeline of official-network.md §4: the official square RoI around
+ * The whole CheckerPose pipeline of doc/network.md §4: the official square RoI around
  * the detection (ckp_crop_from_bbox), the byte-exact crop + resize (ckp_crop_resize), the
  * model's normalisation (ckp_normalize_roi), the network (ckp_session_run_tensor), decoding
  * (ckp_decode_keypoints) and RANSAC-EPnP (ckp_solve_pnp_ransac) with the model's 3D keypoints.

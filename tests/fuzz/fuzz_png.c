@@ -3,7 +3,7 @@
  * caps; libpng itself is not instrumented for coverage, only our glue is).
  *
  * Inputs whose IHDR declares more than FUZZ_MAX_PIXELS (but not more than our caps) are
- * skipped: decoding them is legal and only slow (bad-inputs I9), which would drown the run in
+ * skipped: decoding them is legal and only slow (doc/bad-inputs.md I9), which would drown the run in
  * timeouts. Everything else goes through; on CKP_OK the image must be RGB8, within the caps,
  * with stride = 3·width; on error the output must be zeroed.
  */

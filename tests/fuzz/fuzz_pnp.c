@@ -4,7 +4,7 @@
  * The input picks n, the camera, the RANSAC parameters and, per point, either a projection
  * of a model point under a pose read from the input (so that CKP_OK is reachable), a
  * perturbed one (noise / outlier), or raw bit patterns (NaN, Inf, huge, zero, ...).
- * Asserts bad-inputs P14 on every CKP_OK: ||RᵀR − I||_F < 1e-6, det R = +1, R and t finite,
+ * Asserts doc/bad-inputs.md P14 on every CKP_OK: ||RᵀR − I||_F < 1e-6, det R = +1, R and t finite,
  * t_z > 0, counts consistent with the inlier mask; on every error the outputs are zeroed.
  */
 #include <math.h>

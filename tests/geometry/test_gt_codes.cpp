@@ -15,7 +15,7 @@
 // Code conditions (the roi bit is never changed; only the 6 x + 6 y code bits):
 //   exact       the GT codes
 //   bit p       every one of the 12 code bits of every keypoint flipped independently with
-//               probability p (p = 0.05, 0.10): the "random bit flips" of the guides/data.md sweep,
+//               probability p (p = 0.05, 0.10): the "random bit flips" of the doc/data.md §5 sweep,
 //               whose numbers (99.5 % / 82 %) the acceptance thresholds come from. With p = 0.05,
 //               1 − 0.95^12 = 46 % of the keypoints have at least one wrong bit.
 //   kp q        each bit flipped with p_bit = 1 − (1 − q)^(1/12), so that a fraction q of the

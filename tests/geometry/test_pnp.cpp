@@ -1,7 +1,7 @@
 /*
  * test_pnp.cpp — ckp_solve_pnp_ransac / ckp_solve_pnp_epnp on synthetic scenes, against
  * cv::solvePnPRansac(SOLVEPNP_EPNP, 150 iterations, 2 px, 0.99), and every PnP row of
- * bad-inputs.md (P1–P15) plus the intrinsics rows (K1–K5).
+ * doc/bad-inputs.md (P1–P15) plus the intrinsics rows (K1–K5).
  *
  * Scenes: 512 "keypoints" on a perturbed ellipsoid of duck size (radii 41/38/29 mm), a uniformly
  * random rotation, t = (±100, ±80, 400…900) mm, LINEMOD intrinsics. 2D points are exact

@@ -1,5 +1,5 @@
 /*
- * malformed_gen.h — deterministic generator of malformed .ckpw and PNG files (bad-inputs.md
+ * malformed_gen.h — deterministic generator of malformed .ckpw and PNG files (doc/bad-inputs.md
  * §3.1 / §3.2), each with the status the loaders must return, derived from FORMAT.md §8's
  * validation order. Files are produced one at a time through a callback (the weights base file
  * is ~44 MB: each case is a mutation of one buffer, reverted after the callback), so the whole

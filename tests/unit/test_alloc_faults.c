@@ -1,6 +1,6 @@
 /*
  * test_alloc_faults.c — allocation-failure injection along the model, session and estimate
- * paths (bad-inputs.md W21 extended past the loader, sanitizers-and-fuzzing.md §4.6).
+ * paths (doc/bad-inputs.md W21 extended past the loader, and §4).
  *
  * Every host allocation of the library goes through ckp__malloc / ckp__calloc (lib/alloc.c).
  * For each stage below the call is run with allocation k failing (ckp__alloc_fail_after = k)

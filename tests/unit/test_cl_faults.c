@@ -1,6 +1,6 @@
 /*
- * test_cl_faults.c — fault injection at every OpenCL call site of the library (bad-inputs.md
- * O5, sanitizers-and-fuzzing.md §4.6).
+ * test_cl_faults.c — fault injection at every OpenCL call site of the library (doc/bad-inputs.md
+ * O5 and §4).
  *
  * The executable is linked with -Wl,--wrap=clX for every cl* function that lib/ calls (the
  * test links the static library, so the library's references resolve to the __wrap_clX

@@ -2,7 +2,7 @@
  * test_context.c — OpenCL context and model upload on the real platform (PoCL in CI), a forward
  * pass of the small resnet18 config, the default mask policy (CKP_MASK_AUTO from the stored
  * self-occlusion) through ckp_session_estimate_pose, and the OpenCL failure cases O1–O3, O10 of
- * bad-inputs.md. A missing platform is a failure here, not a skip: these tests exist to run the
+ * doc/bad-inputs.md. A missing platform is a failure here, not a skip: these tests exist to run the
  * kernels.
  *
  * Usage: test_context            the main suite

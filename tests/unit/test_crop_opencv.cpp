@@ -1,5 +1,5 @@
 // test_crop_opencv.cpp — ckp_crop_from_bbox / ckp_crop_resize / ckp_normalize_roi against the
-// official pipeline (official-network.md §4.1–4.2) written here with OpenCV as the oracle:
+// official pipeline (doc/network.md §4.1–4.2) written here with OpenCV as the oracle:
 //   int() of the detection box, padding_Bbox, crop_square_resize (numpy zero canvas + copy,
 //   cv::resize INTER_LINEAR on uint8), BGR ImageNet normalisation.
 // The crop rectangle is compared with a reference of the official formulas written below with

@@ -1,5 +1,5 @@
 /*
- * test_image.c — image views, the PNG loader/saver and detection boxes against bad-inputs.md
+ * test_image.c — image views, the PNG loader/saver and detection boxes against doc/bad-inputs.md
  * §3.2 (I1–I10) and §3.3 (B1–B6). Test PNGs are written here with libpng (every colour type ×
  * bit depth, interlaced or not) and the decoded pixels compared with values computed from the
  * samples written; then the files are truncated at every length, their CRCs broken, and IHDR

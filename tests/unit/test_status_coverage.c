@@ -217,7 +217,7 @@ static void test_cl_codes(const ckpw_file *f)
     produced(CKP_E_CL_BUILD, ckp_context_create(&p, &ctx));
 
     /* A kernel directory whose files are all empty: the program builds, holds no kernel, and
-     * the session's clCreateKernel fails with CL_INVALID_KERNEL_NAME (bad-inputs.md O7). */
+     * the session's clCreateKernel fails with CL_INVALID_KERNEL_NAME (doc/bad-inputs.md O7). */
     char dir[200], path[300];
     tmp_template(dir, sizeof dir, "ckp_status_kdir");
     assert_non_null(mkdtemp(dir));

@@ -1,5 +1,5 @@
 /*
- * test_weights.c — the .ckpw reader against every weights-file case of bad-inputs.md (W1–W22),
+ * test_weights.c — the .ckpw reader against every weights-file case of doc/bad-inputs.md (W1–W22),
  * plus an exhaustive truncation test. Fixtures are built in memory by ckpw_builder from the
  * library's schema, then mutated one field at a time (CRCs recomputed where the case is not
  * about CRCs, so that each check is reached on its own).

@@ -9,7 +9,7 @@ With s = gamma / sqrt(running_var + eps) and b = beta - s * running_mean:
 
 eps: PyTorch keeps a BatchNorm's eps in the module, not in the state_dict, so a checkpoint
 does not carry it. Every BatchNorm of the official CheckerPose model uses the PyTorch default
-1e-5 (official-network.md §2.2), which is `DEFAULT_EPS`. `fold_state_dict` takes either one
+1e-5 (doc/network.md §2.2), which is `DEFAULT_EPS`. `fold_state_dict` takes either one
 eps for all layers or a dict {bn_prefix: eps} (missing prefixes fall back to DEFAULT_EPS).
 
 Which layer feeds a BN is decided by the naming rule in `schema.bn_source_layer`; the

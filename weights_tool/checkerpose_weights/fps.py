@@ -1,6 +1,6 @@
 """Farthest point sampling of model vertices, as the official CheckerPose preprocessing does it.
 
-Official behaviour (official-network.md §5, `preprocess_data/get_fps_points.py`):
+Official behaviour (doc/network.md §5, `preprocess_data/get_fps_points.py`):
 
 * the vertices of `models/obj_XXXXXX.ply` as float64 (x, y, z), in file order;
 * the seed is the bounding-box centre (min + max) / 2, which is usually not a vertex and is

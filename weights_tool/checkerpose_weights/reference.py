@@ -1,6 +1,6 @@
 """PyTorch reference of the official CheckerPose network (``PoseNet_GNNskip``).
 
-Written from ``shared/spec/official-network.md`` (§2).  The module tree reproduces the
+Written from ``doc/network.md`` (§2).  The module tree reproduces the
 official state_dict key names, shapes, dtypes and order exactly (both the timm
 ``hrnet_w18`` features backbone with ``feature_location='incre'`` and the timm
 ``resnet34`` features backbone), so official checkpoints load with
@@ -306,7 +306,7 @@ def edgeconv_literal(x: torch.Tensor, idx: torch.Tensor, conv: nn.Conv2d, bn: nn
 def edgeconv_factorised(x: torch.Tensor, idx: torch.Tensor, weight: torch.Tensor,
                         gamma: torch.Tensor, beta: torch.Tensor, mean: torch.Tensor,
                         var: torch.Tensor, slope: float, eps: float = BN_EPS) -> torch.Tensor:
-    """The exact cheaper form of spec §2.3 (eval-mode BN).
+    """The exact cheaper form of doc/network.md §2.3 (eval-mode BN).
 
     W = [Wa | Wb]; A = Wa·X, B = (Wb − Wa)·X; s = γ/√(σ²+eps);
     x'_ic = LReLU(s_c·(M_ic + B_ic − μ_c) + β_c), M = max_j A_jc if s_c ≥ 0 else min_j A_jc.

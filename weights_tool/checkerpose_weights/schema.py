@@ -5,7 +5,7 @@ Two lists are derived from a config dict:
 * `official_state_dict_spec(config)`: the state_dict of the official PyTorch model
   (`PoseNet_GNNskip`, keys with the `init_net.img_backbone.` prefix, BatchNorm layers with their
   five entries) as (key, shape, dtype) with dtype "float32" / "int64". For the two official
-  configurations it reproduces `shared/spec/official-state-dict-*.txt` line for line; it is
+  configurations it reproduces `tests/data/official-state-dict-*.txt` line for line; it is
   what converter tests build fake checkpoints from.
 * `expected_tensors(config)`: what the `.ckpw` file must hold, as (name, dtype_id, shape),
   in directory order: the official list with the renaming and BN-folding rules of FORMAT §6
@@ -36,7 +36,7 @@ def resnet_width(config):
 
 
 def feature_channels(config):
-    """Channels of the backbone feature maps F1..F4 (official-network.md §2.2)."""
+    """Channels of the backbone feature maps F1..F4 (doc/network.md §2.2)."""
     if config["backbone"] == BACKBONE_HRNET_W18:
         return (128, 256, 512, 1024)
     w = resnet_width(config)
@@ -49,7 +49,7 @@ OFFICIAL_STD = (0.229, 0.224, 0.225)
 
 
 def default_config(backbone="hrnet_w18", **overrides):
-    """The official CheckerPose configuration (official-network.md §1) as a config dict."""
+    """The official CheckerPose configuration (doc/network.md §1) as a config dict."""
     if isinstance(backbone, str):
         backbone = BACKBONE_IDS[backbone]
     cfg = {

@@ -23,7 +23,7 @@ Conventions (also written to DIR/README.md):
   instances with visib_fract < --min-visib (0.2) are re-drawn.
 - Poses: LINEMOD-like upper hemisphere: viewpoint azimuth uniform, elevation 0-75 deg above the model's
   ground plane (up axis: duck +y, mug +z, lego +y, can / can_plain +z), in-plane rotation +-30 deg,
-  distance Z 350-800 mm (the range in guides/data.md), object bbox centre projected within +-15 % of the
+  distance Z 350-800 mm (the range in doc/data.md §2), object bbox centre projected within +-15 % of the
   image size of (cx, cy).
 - Shading: duck / can = texture (bilinear, perspective-correct UV) x Lambert; mug / lego / can_plain = flat
   colour (URDF colour; can_plain 0.8 grey, the MTL's Kd) x Lambert; one random directional light,

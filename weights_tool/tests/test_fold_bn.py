@@ -91,7 +91,7 @@ def test_edgeconv_bn():
     w, b = fold_edgeconv(conv.weight.detach().float().numpy(), *_params(bn))
     out = act(F.conv2d(e, torch.from_numpy(w).double(), torch.from_numpy(b).double())).max(dim=-1)[0]
     assert _rel(out, ref) <= 1e-6
-    # the factorised form of official-network.md §2.3 follows from the folded weights:
+    # the factorised form of doc/network.md §2.3 follows from the folded weights:
     # W' = [Wa | Wb]: y_ij = Wa x_j + (Wb - Wa) x_i + b, max_j is monotone after LeakyReLU
     wa, wb = torch.from_numpy(w[:, :c_in, 0, 0]).double(), torch.from_numpy(w[:, c_in:, 0, 0]).double()
     a = wa @ x

@@ -1,4 +1,4 @@
-"""Small but real checks of the reference network's semantics (spec §2)."""
+"""Small but real checks of the reference network's semantics (doc/network.md §2)."""
 
 import argparse
 import json

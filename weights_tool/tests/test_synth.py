@@ -15,7 +15,7 @@ from checkerpose_weights.__main__ import main  # noqa: E402
 from checkerpose_weights.fps import read_ply_vertices  # noqa: E402
 
 W, H = 160, 120
-DIAMETERS = {"duck": 96.5, "mug": 137.7, "lego": 48.8, "can": 92.6, "can_plain": 92.6}  # guides/data.md
+DIAMETERS = {"duck": 96.5, "mug": 137.7, "lego": 48.8, "can": 92.6, "can_plain": 92.6}  # doc/data.md §1
 NAMES = {v: k for k, v in M.OBJECT_IDS.items()}
 
 
@@ -406,7 +406,7 @@ def test_can_ply_in_mm_and_models_info(tmp_path):
         np.testing.assert_array_equal(xyz, m.verts.astype(np.float32))
         np.testing.assert_array_equal(f, m.faces)
         assert ("red" in v) == m.textured
-        # metres -> mm, origin at the bbox centre: 50 x 50 x 80 mm, diameter 92.6 mm (guides/data.md)
+        # metres -> mm, origin at the bbox centre: 50 x 50 x 80 mm, diameter 92.6 mm (doc/data.md §1)
         np.testing.assert_allclose(np.ptp(xyz, 0), [50.0, 50.0, 80.0], atol=0.05)
         np.testing.assert_allclose((xyz.min(0) + xyz.max(0)) / 2, 0, atol=1e-3)
         d = M.diameter(xyz)
