@@ -22,10 +22,19 @@ checkpoint (`--graph-k`, official 20); BN eps neither (`--bn-eps`, official 1e-5
 
 Keypoints: one set per `--keypoints` (official FPS pickle, read by the restricted unpickler
 `safe_pickle.load_fps_pkl`) or per `--model-ply` (FPS computed here as the official
-preprocessing does, `fps.py`). Several sets make an LM multi-object file (n_objects > 1,
-obj ids default 1..n). Stored: `keypoints.mm` (first N points, f32), `keypoints.normalized`
-(pc_normalize in float64, stored f32) and `keypoints.knn` (torch topk of -squared distance
-over the float32 normalised points, as the official `knn()` computes it, self included).
+preprocessing does, `fps.py`). Several sets make an LM multi-object file (n_objects > 1).
+Stored: `keypoints.mm` (first N points, f32), `keypoints.normalized` (pc_normalize in
+float64, stored f32) and `keypoints.knn` (torch topk of -squared distance over the float32
+normalised points, as the official `knn()` computes it, self included).
+
+Object ids are never guessed (`object_slots`): each set's id is its `--obj-id` (one per set,
+in order; explicit ids win) or else comes from the file's base name when that is the official
+`obj_NNNNNN.pkl` / `obj_NNNNNN.ply` (leading zeros allowed, id >= 1). A single set with
+neither is the per-object model and gets id 1. With several sets, a set without an id or an id
+given twice is refused, naming the files. The slots are stored in ascending id order whatever
+the order of the arguments (the official LM model indexes its per-object graphs with
+obj_id - 1: a full LM conversion puts id k at slot k - 1), each set's diameter and mesh kept
+with it; so permuted arguments give the same file, byte for byte.
 
 Self-occlusion: with a mesh per object (`--model-ply`, or `--visibility-ply` beside
 `--keypoints`, one per keypoint set), the paper's self-occlusion measure r_so at τ = 0.2, 0.3,
@@ -39,6 +48,7 @@ computed": the official, unfiltered decoding).
 import hashlib
 import io
 import math
+import os
 import re
 
 import numpy as np
@@ -48,8 +58,8 @@ from . import (BACKBONE_HRNET_W18, BACKBONE_NAMES, MAX_OBJECTS, RESNET_BLOCKS, R
 from . import schema
 
 __all__ = ["ConvertError", "CHECKPOINT_SAFE_GLOBALS", "load_checkpoint_bytes", "infer_config",
-           "keypoint_arrays", "pc_normalize", "knn_graph", "convert", "add_convert_args",
-           "run_convert"]
+           "keypoint_arrays", "pc_normalize", "knn_graph", "obj_id_from_name", "object_slots", "convert",
+           "add_convert_args", "run_convert"]
 
 
 class ConvertError(Exception):
@@ -233,20 +243,23 @@ def knn_graph(normalized, k):
     return idx[0].numpy().astype(np.int32)
 
 
-def keypoint_arrays(xyz_sets, n, k):
-    """(mm, normalized, knn) arrays [n_objects, n, .] from full FPS point sets (float64, mm)."""
+def keypoint_arrays(xyz_sets, n, k, names=None):
+    """(mm, normalized, knn) arrays [n_objects, n, .] from full FPS point sets (float64, mm).
+
+    `names` (one per set, e.g. the source files) label the sets in errors; default the index."""
     mm, nrm, knn = [], [], []
     for i, xyz in enumerate(xyz_sets):
+        what = "keypoint set %s" % (names[i] if names else i)
         xyz = np.asarray(xyz, dtype=np.float64)
         if xyz.ndim != 2 or xyz.shape[1] != 3:
-            raise ConvertError("keypoint set %d has shape %s, expected [M, 3]" % (i, list(xyz.shape)))
+            raise ConvertError("%s has shape %s, expected [M, 3]" % (what, list(xyz.shape)))
         if xyz.shape[0] < n:
-            raise ConvertError("keypoint set %d has %d points, the model needs %d" % (i, xyz.shape[0], n))
+            raise ConvertError("%s has %d points, the model needs %d" % (what, xyz.shape[0], n))
         p = xyz[:n]
         if not np.isfinite(p).all():
-            raise ConvertError("keypoint set %d has non-finite coordinates" % i)
+            raise ConvertError("%s has non-finite coordinates" % what)
         if np.abs(p).max() > 10000.0:
-            raise ConvertError("keypoint set %d has coordinates beyond 10 000 mm (wrong unit?)" % i)
+            raise ConvertError("%s has coordinates beyond 10 000 mm (wrong unit?)" % what)
         q = pc_normalize(p)
         mm.append(p.astype(np.float32))
         nrm.append(q.astype(np.float32))
@@ -275,14 +288,14 @@ def _read_visibility_meshes(kp_inputs, visibility_ply):
     return None
 
 
-def _self_occlusion(meshes, n_viewpoints, jobs):
+def _self_occlusion(meshes, n_viewpoints, jobs, ids):
     from .visibility import overall_visibility, self_occlusion
     out = []
-    for i, pts in enumerate(meshes):
+    for oid, pts in zip(ids, meshes):
         try:
             out.append(self_occlusion(overall_visibility(pts, n_viewpoints, jobs=jobs)))
         except ValueError as e:
-            raise ConvertError("self-occlusion of object %d: %s" % (i, e)) from None
+            raise ConvertError("self-occlusion of object %d: %s" % (oid, e)) from None
     return out
 
 
@@ -321,6 +334,62 @@ def _keypoint_sets(items, n):
     return sets
 
 
+# ---- object ids ---------------------------------------------------------------------------
+
+OBJ_ID_MAX = 2 ** 31 - 1  # obj_ids are i32 (FORMAT §4)
+_OBJ_NAME = re.compile(r"obj_([0-9]+)\.(pkl|ply)")
+
+
+def obj_id_from_name(path):
+    """The object id in an official file name (`obj_000005.pkl`, `obj_5.ply`: 5), else None.
+
+    The whole base name must be `obj_<digits>.pkl` or `.ply`; the id may be out of range (0)."""
+    m = _OBJ_NAME.fullmatch(os.path.basename(str(path)))
+    return int(m.group(1)) if m else None
+
+
+def object_slots(paths, obj_ids=None):
+    """[(obj_id, index, path, how)] of the keypoint sets in stored slot order (ascending id);
+    `index` is the set's position in `paths`.
+
+    `paths`: the keypoint files as given; `obj_ids`: the explicit ids, one per path in order
+    (they win), or none. Else the id is the file name's (`obj_id_from_name`); a single set
+    with neither gets 1. `how` says where the id came from, for the printed table. Raises
+    ConvertError for a missing, out-of-range or repeated id, naming the files.
+    """
+    paths = [str(p) for p in paths]
+    named = [obj_id_from_name(p) for p in paths]
+    if obj_ids:
+        if len(obj_ids) != len(paths):
+            raise ConvertError("%d --obj-id values for %d keypoint sets" % (len(obj_ids), len(paths)))
+        ids = [int(i) for i in obj_ids]
+        for i, p in zip(ids, paths):
+            if not 1 <= i <= OBJ_ID_MAX:
+                raise ConvertError("--obj-id %d for %s: object ids are 1 .. %d" % (i, p, OBJ_ID_MAX))
+        hows = ["--obj-id" if n in (None, i) else "--obj-id; the file name says %d" % n
+                for i, n in zip(ids, named)]
+        origin = "from --obj-id"
+    else:
+        for n, p in zip(named, paths):
+            if n is not None and not 1 <= n <= OBJ_ID_MAX:
+                raise ConvertError("%s: the file name gives object id %d, not in 1 .. %d: give --obj-id"
+                                   % (p, n, OBJ_ID_MAX))
+        if len(paths) == 1 and named[0] is None:
+            return [(1, 0, paths[0], "default: a single object")]
+        missing = [p for n, p in zip(named, paths) if n is None]
+        if missing:
+            raise ConvertError("no object id for %s: name each file obj_NNNNNN.pkl (or .ply) or give "
+                               "--obj-id, one per keypoint set, in order" % ", ".join(missing))
+        ids, hows = named, ["file name"] * len(paths)
+        origin = "from the file names"
+    for i in sorted(set(ids)):
+        same = [p for j, p in zip(ids, paths) if j == i]
+        if len(same) > 1:
+            raise ConvertError("object id %d given to %d keypoint sets (%s): %s; each object needs its "
+                               "own id" % (i, len(same), origin, ", ".join(same)))
+    return sorted(zip(ids, range(len(paths)), paths, hows))
+
+
 # ---- the conversion -----------------------------------------------------------------------
 
 def convert(checkpoint, out, keypoints=None, model_ply=None, obj_ids=None, diameters=None,
@@ -328,6 +397,9 @@ def convert(checkpoint, out, keypoints=None, model_ply=None, obj_ids=None, diame
             visibility_viewpoints=2562, jobs=1):
     """Convert; returns (config, n_tensors). Raises ConvertError or ckpw_reader.CkpwError.
 
+    `obj_ids`: one per keypoint set in the order given, or None for the ids of the file names
+    (`object_slots`); the sets are stored in ascending id order, `diameters` and
+    `visibility_ply` (given in the order of the sets) going with them.
     `self_occlusion=False` skips the r_so computation (stored as 0, "not computed");
     `visibility_viewpoints` (an icosphere vertex count, the paper's 2562) and `jobs` (worker
     processes) tune it.
@@ -336,6 +408,15 @@ def convert(checkpoint, out, keypoints=None, model_ply=None, obj_ids=None, diame
     from .ckpw_writer import write_ckpw
     from .fold_bn import FoldError, fold_state_dict
     kp_inputs = _read_keypoint_inputs(keypoints or [], model_ply or [])  # cheap checks first
+    n_obj = len(kp_inputs)
+    if n_obj > MAX_OBJECTS:
+        raise ConvertError("%d keypoint sets: at most %d objects" % (n_obj, MAX_OBJECTS))
+    slots = object_slots([p for _, p, _ in kp_inputs], obj_ids)  # before the costly steps
+    diam = list(diameters) if diameters else [0.0] * n_obj
+    if len(diam) != n_obj:
+        raise ConvertError("%d --diameter-mm values for %d keypoint sets" % (len(diam), n_obj))
+    if not all(math.isfinite(d) and d >= 0 for d in diam):
+        raise ConvertError("diameters %s must be finite and >= 0" % diam)
     meshes = _read_visibility_meshes(kp_inputs, visibility_ply or [])
     if not self_occlusion:
         meshes = None
@@ -345,19 +426,13 @@ def convert(checkpoint, out, keypoints=None, model_ply=None, obj_ids=None, diame
             viewpoints(visibility_viewpoints)
         except ValueError as e:
             raise ConvertError(str(e)) from None
-    n_obj = len(kp_inputs)
-    if n_obj > MAX_OBJECTS:
-        raise ConvertError("%d keypoint sets: at most %d objects" % (n_obj, MAX_OBJECTS))
-    ids = list(obj_ids) if obj_ids else list(range(1, n_obj + 1))
-    if len(ids) != n_obj:
-        raise ConvertError("%d --obj-id values for %d keypoint sets" % (len(ids), n_obj))
-    if any(i < 1 for i in ids) or len(set(ids)) != len(ids):
-        raise ConvertError("object ids %s must be >= 1 and unique" % ids)
-    diam = list(diameters) if diameters else [0.0] * n_obj
-    if len(diam) != n_obj:
-        raise ConvertError("%d --diameter-mm values for %d keypoint sets" % (len(diam), n_obj))
-    if not all(math.isfinite(d) and d >= 0 for d in diam):
-        raise ConvertError("diameters %s must be finite and >= 0" % diam)
+    # slot order = ascending object id (the official obj_id - 1 rule); the per-set inputs follow
+    perm = [i for _, i, _, _ in slots]
+    ids = [oid for oid, _, _, _ in slots]
+    kp_inputs = [kp_inputs[i] for i in perm]
+    diam = [diam[i] for i in perm]
+    if meshes is not None:
+        meshes = [meshes[i] for i in perm]
     try:
         with open(checkpoint, "rb") as f:
             raw = f.read()
@@ -387,8 +462,8 @@ def convert(checkpoint, out, keypoints=None, model_ply=None, obj_ids=None, diame
         raise ConvertError(str(e)) from None
 
     sets = _keypoint_sets(kp_inputs, cfg["n_keypoints"])
-    mm, nrm, knn = keypoint_arrays(sets, cfg["n_keypoints"], graph_k)
-    occl = _self_occlusion(meshes, visibility_viewpoints, jobs) if meshes is not None else None
+    mm, nrm, knn = keypoint_arrays(sets, cfg["n_keypoints"], graph_k, names=[p for _, p, _ in kp_inputs])
+    occl = _self_occlusion(meshes, visibility_viewpoints, jobs, ids) if meshes is not None else None
 
     cfg.update(n_objects=n_obj, obj_ids=ids, diameter_mm=diam, self_occlusion=occl,
                converter_version=("checkerpose-weights " + __version__)[:32],
@@ -401,11 +476,14 @@ def convert(checkpoint, out, keypoints=None, model_ply=None, obj_ids=None, diame
 def add_convert_args(p):
     p.add_argument("--checkpoint", required=True, help="official checkpoint (torch zip) or bare state_dict")
     p.add_argument("--keypoints", action="extend", nargs="+", default=[], metavar="FPS.pkl",
-                   help="official FPS pickle; repeat for an LM multi-object model")
+                   help="official FPS pickle (obj_NNNNNN.pkl: object id NNNNNN); several for an LM "
+                        "multi-object model, stored in ascending id order")
     p.add_argument("--model-ply", action="extend", nargs="+", default=[], metavar="OBJ.ply",
                    help="model mesh (mm) to sample keypoints from instead of --keypoints")
     p.add_argument("--obj-id", action="extend", nargs="+", type=int, default=[], metavar="N",
-                   help="object id of each keypoint set (default 1..n)")
+                   help="object id of each keypoint set, in order (wins over the file names); default: "
+                        "the id in each file name obj_NNNNNN.pkl / .ply, or 1 for a single set "
+                        "without one; several sets must each have an id, all different")
     p.add_argument("--diameter-mm", action="extend", nargs="+", type=float, default=[], metavar="D",
                    help="object diameter of each keypoint set (default 0 = unknown)")
     p.add_argument("--visibility-ply", action="extend", nargs="+", default=[], metavar="OBJ.ply",
@@ -430,6 +508,8 @@ def run_convert(args):
                      visibility_viewpoints=args.visibility_viewpoints, jobs=args.jobs)
     print("%s: %s, %d keypoints x %d object(s), %d tensors" % (
         args.out, BACKBONE_NAMES[cfg["backbone"]], cfg["n_keypoints"], cfg["n_objects"], n))
+    for slot, (oid, _, path, how) in enumerate(object_slots(args.keypoints or args.model_ply, args.obj_id)):
+        print("  slot %d: obj_id %d <- %s (%s)" % (slot, oid, path, how))
     if cfg["self_occlusion"]:
         from .visibility import SEVERE_FRACTION
         for oid, r in zip(cfg["obj_ids"], cfg["self_occlusion"]):

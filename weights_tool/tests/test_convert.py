@@ -3,6 +3,7 @@ import hashlib
 import io
 import os
 import pickle
+import re
 import zipfile
 
 import numpy as np
@@ -365,3 +366,155 @@ def test_ckpw_unfolds_into_the_reference(tmp_path, backbone):
     # a wrong fold (BN eps ignored) would show: the check above is sensitive to the BN statistics
     assert any(float(m.running_var.sub(1).abs().max()) > 0.05 for m in model.modules()
                if isinstance(m, torch.nn.BatchNorm2d))
+
+
+# ---- object ids (issue 19): from --obj-id or the file name, slots in ascending id order ---
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """A tiny resnet18 checkpoint (width 8, 64², 16 keypoints) and FPS pickles of objects 1, 5, 9."""
+    d = tmp_path_factory.mktemp("ids")
+    cfg = schema.default_config("resnet18", backbone_width=8, n_keypoints=16, init_bits=1, code_bits=2,
+                                input_size=64, num_filters=4, query_dims=[4, 4, 4], init_gnn_layers=1,
+                                refine_gnn_layers=1)
+    save_official(random_state_dict(schema.official_state_dict_spec(cfg), 5), d / "ckpt")
+    xyz = {i: write_fps_pkl(d / ("obj_%06d.pkl" % i), 100 + i, n=64) for i in (1, 5, 9)}
+    return d, xyz
+
+
+def _kp(d, *ids):
+    return [str(d / ("obj_%06d.pkl" % i)) for i in ids]
+
+
+def test_obj_ids_from_pkl_names_sorted_with_their_inputs(tiny, tmp_path):
+    """Ids from obj_NNNNNN.pkl; slots ascending whatever the argument order, each set's
+    keypoints, diameter and visibility mesh kept with it; permuted arguments: the same bytes."""
+    d, xyz = tiny
+    core = {1: 60, 5: 20, 9: 5}  # hidden points: r_so(0.2) = core / (642 + core), told apart by object
+    for i, n_core in core.items():
+        _write_ply(tmp_path / ("mesh%d.ply" % i), _shell_with_core(n_core, i))
+
+    def run(out, names, ids, perm, meshes=True):
+        folder, pattern = names
+        return convert(str(d / "ckpt"), str(out), keypoints=[str(folder / (pattern % i)) for i in perm],
+                       obj_ids=list(perm) if ids else None, graph_k=4, diameters=[10.0 * i for i in perm],
+                       visibility_ply=[str(tmp_path / ("mesh%d.ply" % i)) for i in perm] if meshes else None,
+                       visibility_viewpoints=12)[0]
+
+    for perm in ((1, 5, 9), (9, 1, 5)):
+        cfg = run(tmp_path / ("m_%d%d%d.ckpw" % perm), (d, "obj_%06d.pkl"), False, perm)
+        assert cfg["obj_ids"] == [1, 5, 9] and cfg["diameter_mm"] == [10.0, 50.0, 90.0]
+    assert (tmp_path / "m_159.ckpw").read_bytes() == (tmp_path / "m_915.ckpw").read_bytes()
+    f = read_file(str(tmp_path / "m_915.ckpw"))
+    assert f.config["obj_ids"] == [1, 5, 9] and f.config["diameter_mm"] == [10.0, 50.0, 90.0]
+    for slot, i in enumerate((1, 5, 9)):
+        np.testing.assert_array_equal(f.array("keypoints.mm")[slot], xyz[i][:16].astype(np.float32))
+        row = f.config["self_occlusion"][slot]
+        assert row[0] == row[1] == float(np.float32(core[i] / (642 + core[i]))) <= row[2]
+    # without meshes, and with explicit ids on files whose names hold none: the same rule
+    for i in (1, 5, 9):
+        (tmp_path / ("kp%d.pkl" % i)).write_bytes((d / ("obj_%06d.pkl" % i)).read_bytes())
+    outs = set()
+    for names, ids, perm in (((d, "obj_%06d.pkl"), False, (5, 9, 1)), ((d, "obj_%06d.pkl"), False, (1, 5, 9)),
+                             ((tmp_path, "kp%d.pkl"), True, (9, 5, 1)), ((tmp_path, "kp%d.pkl"), True, (1, 5, 9))):
+        assert run(tmp_path / "x.ckpw", names, ids, perm, meshes=False)["obj_ids"] == [1, 5, 9]
+        outs.add((tmp_path / "x.ckpw").read_bytes())
+    assert len(outs) == 1
+
+
+def test_obj_ids_from_ply_names(tiny, tmp_path):
+    d, _ = tiny
+    pts = {i: np.random.default_rng(i).normal(0, 30, (200, 3)).astype(np.float32) for i in (3, 12)}
+    for i, p in pts.items():
+        _write_ply(tmp_path / ("obj_%06d.ply" % i), p)
+    _write_ply(tmp_path / "obj_7.ply", pts[3] + 1)  # no leading zeros: id 7
+    plys = [str(tmp_path / n) for n in ("obj_000012.ply", "obj_7.ply", "obj_000003.ply")]
+    cfg, _ = convert(str(d / "ckpt"), str(tmp_path / "p.ckpw"), model_ply=plys, graph_k=4, self_occlusion=False)
+    assert cfg["obj_ids"] == [3, 7, 12]
+    mm = read_file(str(tmp_path / "p.ckpw")).array("keypoints.mm")
+    for slot, p in enumerate((pts[3], pts[3] + 1, pts[12])):
+        np.testing.assert_array_equal(mm[slot], farthest_point_sampling(p.astype(np.float64), 16)[1].astype(np.float32))
+
+
+def test_explicit_obj_ids_win_and_the_printed_table(tiny, tmp_path, capsys):
+    d, xyz = tiny
+    out = tmp_path / "e.ckpw"
+    kp = _kp(d, 1, 5)
+    assert cli.main(["convert", "--checkpoint", str(d / "ckpt"), "--keypoints", *kp, "--obj-id", "9", "4",
+                     "--graph-k", "4", "--out", str(out)]) == 0
+    f = read_file(str(out))
+    assert f.config["obj_ids"] == [4, 9]
+    np.testing.assert_array_equal(f.array("keypoints.mm")[0], xyz[5][:16].astype(np.float32))
+    assert capsys.readouterr().out.splitlines() == [
+        "%s: resnet18, 16 keypoints x 2 object(s), 71 tensors" % out,
+        "  slot 0: obj_id 4 <- %s (--obj-id; the file name says 5)" % kp[1],
+        "  slot 1: obj_id 9 <- %s (--obj-id; the file name says 1)" % kp[0]]
+    # from the names, given out of order
+    kp = _kp(d, 9, 1, 5)
+    assert cli.main(["convert", "--checkpoint", str(d / "ckpt"), "--keypoints", *kp, "--graph-k", "4",
+                     "--out", str(out)]) == 0
+    assert capsys.readouterr().out.splitlines()[1:] == [
+        "  slot 0: obj_id 1 <- %s (file name)" % kp[1], "  slot 1: obj_id 5 <- %s (file name)" % kp[2],
+        "  slot 2: obj_id 9 <- %s (file name)" % kp[0]]
+    # a single set: the name's id, an explicit one, or 1 for a name without an id (today's default)
+    (tmp_path / "kp.pkl").write_bytes((d / "obj_000005.pkl").read_bytes())
+    for keypoints, ids, want, how in ((_kp(d, 5), [], 5, "file name"), (_kp(d, 5), ["2"], 2, "--obj-id; the file name says 5"),
+                                      ([str(tmp_path / "kp.pkl")], [], 1, "default: a single object"),
+                                      ([str(tmp_path / "kp.pkl")], ["7"], 7, "--obj-id")):
+        args = ["convert", "--checkpoint", str(d / "ckpt"), "--keypoints", *keypoints, "--graph-k", "4", "--out", str(out)]
+        assert cli.main(args + (["--obj-id", *ids] if ids else [])) == 0
+        assert read_file(str(out)).config["obj_ids"] == [want]
+        assert capsys.readouterr().out.splitlines()[1:] == ["  slot 0: obj_id %d <- %s (%s)" % (want, keypoints[0], how)]
+
+
+def test_missing_obj_id_refused_naming_the_file(tiny, tmp_path, capsys):
+    d, _ = tiny
+    for name in ("kp.pkl", "myobj_000003.pkl", "obj_000003.pkl.bak", "obj_.pkl", "obj_3.npy"):
+        (tmp_path / name).write_bytes((d / "obj_000005.pkl").read_bytes())
+    # the ids are checked before the checkpoint is read
+    with pytest.raises(ConvertError) as e:
+        convert(str(tmp_path / "no.pth"), str(tmp_path / "x.ckpw"), keypoints=_kp(d, 1) + [str(tmp_path / "kp.pkl")])
+    assert str(e.value) == ("no object id for %s: name each file obj_NNNNNN.pkl (or .ply) or give --obj-id, one per "
+                            "keypoint set, in order" % (tmp_path / "kp.pkl"))
+    for name in ("myobj_000003.pkl", "obj_000003.pkl.bak", "obj_.pkl", "obj_3.npy"):
+        with pytest.raises(ConvertError, match="no object id for %s: " % re.escape(str(tmp_path / name))):
+            convert(str(d / "ckpt"), str(tmp_path / "x.ckpw"), keypoints=[str(tmp_path / name)] + _kp(d, 5))
+    with pytest.raises(ConvertError, match="no object id for .*kp.pkl, .*obj_.pkl: "):
+        convert(str(d / "ckpt"), str(tmp_path / "x.ckpw"), keypoints=[str(tmp_path / "kp.pkl"), str(tmp_path / "obj_.pkl")])
+    (tmp_path / "obj_000000.pkl").write_bytes((d / "obj_000005.pkl").read_bytes())
+    with pytest.raises(ConvertError, match=r"obj_000000.pkl: the file name gives object id 0, not in 1 \.\. 2147483647"):
+        convert(str(d / "ckpt"), str(tmp_path / "x.ckpw"), keypoints=[str(tmp_path / "obj_000000.pkl")])
+    with pytest.raises(ConvertError, match=r"--obj-id 0 for .*obj_000005.pkl: object ids are 1 \.\. 2147483647"):
+        convert(str(d / "ckpt"), str(tmp_path / "x.ckpw"), keypoints=_kp(d, 1, 5), obj_ids=[1, 0])
+    assert cli.main(["convert", "--checkpoint", str(d / "ckpt"), "--keypoints", str(tmp_path / "kp.pkl"),
+                     *_kp(d, 9), "--out", str(tmp_path / "x.ckpw")]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("checkerpose_weights convert: error: no object id for ") and err.count("\n") == 1
+    assert str(tmp_path / "kp.pkl") in err and "obj_000009" not in err
+    assert not (tmp_path / "x.ckpw").exists()
+
+
+def test_duplicate_obj_id_refused_naming_both_files(tiny, tmp_path, capsys):
+    d, _ = tiny
+    (tmp_path / "b").mkdir()
+    dup = tmp_path / "b" / "obj_000005.pkl"
+    dup.write_bytes((d / "obj_000001.pkl").read_bytes())
+    (tmp_path / "obj_5.pkl").write_bytes((d / "obj_000001.pkl").read_bytes())
+    kp5 = _kp(d, 5)[0]
+    # from the names (also obj_5 = obj_000005), from --obj-id; explicit ids also settle a clash of names
+    for keypoints, ids, origin, files in (
+            (_kp(d, 1, 5) + [str(dup)], None, "from the file names", [kp5, str(dup)]),
+            ([str(tmp_path / "obj_5.pkl")] + _kp(d, 9, 5), None, "from the file names", [str(tmp_path / "obj_5.pkl"), kp5]),
+            (_kp(d, 1, 5, 9), [3, 7, 3], "from --obj-id", _kp(d, 1, 9))):
+        with pytest.raises(ConvertError) as e:
+            convert(str(tmp_path / "no.pth"), str(tmp_path / "x.ckpw"), keypoints=keypoints, obj_ids=ids)
+        oid = ids[0] if ids else 5
+        assert str(e.value) == ("object id %d given to 2 keypoint sets (%s): %s; each object needs its own id"
+                                % (oid, origin, ", ".join(files)))
+    cfg, _ = convert(str(d / "ckpt"), str(tmp_path / "x.ckpw"), keypoints=[kp5, str(dup)], obj_ids=[5, 6], graph_k=4)
+    assert cfg["obj_ids"] == [5, 6]
+    assert cli.main(["convert", "--checkpoint", str(d / "ckpt"), "--keypoints", kp5, str(dup), "--out",
+                     str(tmp_path / "y.ckpw")]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "object id 5 given to 2 keypoint sets" in err and kp5 in err and str(dup) in err
+    assert not (tmp_path / "y.ckpw").exists()
