@@ -8,7 +8,7 @@ target_include_directories(ckp_program_io PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(ckp_program_io PUBLIC checkerpose::checkerpose m)
 target_compile_options(ckp_program_io PRIVATE ${CKP_C_WARN_FLAGS})
 
-add_executable(checkerpose_cli checkerpose_cli.c cli_pnp.c cli_estimate.c cli_bop.c)
+add_executable(checkerpose_cli checkerpose_cli.c cli_options.c cli_pnp.c cli_estimate.c cli_bop.c)
 set_target_properties(checkerpose_cli PROPERTIES OUTPUT_NAME checkerpose)
 target_link_libraries(checkerpose_cli PRIVATE ckp_program_io checkerpose::checkerpose m)
 target_compile_options(checkerpose_cli PRIVATE ${CKP_C_WARN_FLAGS})

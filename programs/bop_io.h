@@ -128,9 +128,6 @@ const bop_detection *bop_best_detection(const bop_detections *d, int32_t scene_i
                                         double min_score);
 void bop_detections_free(bop_detections *d);
 
-/* `checkerpose bop-run` (cli_bop.c). */
-int cli_bop_run(int argc, char **argv);
-
 #ifdef __cplusplus
 }
 #endif

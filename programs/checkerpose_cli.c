@@ -1,121 +1,90 @@
 #define _POSIX_C_SOURCE 200809L
 /*
- * checkerpose — command-line tool.
+ * checkerpose — command-line tool: the dispatcher, the shared decoding / RANSAC option tables,
+ * and the commands that need no file of their own (the option parser and help generator are in
+ * cli_options.c):
  *
  *   checkerpose inspect [--json] M.ckpw      header, config and tensor table of a weight file
- *   checkerpose devices                      the OpenCL platforms/devices and the automatic choice
- *   checkerpose load [--device-index I] M.ckpw  validate, create a context, upload the model
+ *   checkerpose devices                      the automatic OpenCL device choice
+ *   checkerpose load [--platform-index P] [--device-index D] [--cpu|--gpu] M.ckpw
+ *                                            validate, create a context, upload the model
  *   checkerpose version
- *
  *   checkerpose predict --weights M --input-tensor X.f32 [--obj-id N] --out DIR   raw network outputs
  *   checkerpose bench --weights M [--runs N]   per-stage timing of the forward pass
+ *   checkerpose help [CMD | --man]           the usage (of one command), or a manual page (roff)
  *
+ * estimate (cli_estimate.c), solve-pnp (cli_pnp.c) and bop-run (cli_bop.c) have their own files.
  * Exit codes: 0 success, 1 the library reported an error (its status name and message are
- * printed on stderr), 2 usage error.
+ * printed on stderr) or an input/output file is unusable, 2 usage error.
  */
+#include <errno.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <time.h>
 
 #include "checkerpose/checkerpose.h"
 #include "cli_common.h"
-#include "bop_io.h"
 
-int cli_usage(void)
-{
-    fprintf(stderr,
-            "usage: checkerpose inspect [--json] M.ckpw\n"
-            "       checkerpose load [--platform-index P] [--device-index D] [--cpu|--gpu] M.ckpw\n"
-            "       checkerpose predict --weights M.ckpw --input-tensor X.f32 [--obj-id N] --out DIR [--build-options S]\n"
-            "       checkerpose bench --weights M.ckpw [--runs N] [--obj-id N] [--build-options S]\n"
-            "       checkerpose estimate --weights M.ckpw --image I.png --bbox x,y,w,h --K fx,fy,cx,cy [--obj-id N]\n"
-            "                            [--gt-R r0,...,r8 --gt-t x,y,z] [--json out.json] [--overlay out.png]\n"
-            "                            [--mask-filter auto|none|visible|full]\n"
-            "       checkerpose solve-pnp --in corr.json --K fx,fy,cx,cy [--json out.json]\n"
-            "       checkerpose bop-run --dataset DIR [--split test] (--detections FILE | --gt-boxes) --weights M.ckpw\n"
-            "                           --csv out.csv --metrics out.json [--obj-id N] [--max-images K] [--min-score S]\n"
-            "                           [--mask-filter auto|none|visible|full]\n"
-            "  --mask-filter: keypoints kept by decoding; auto (default): the visible-mask filter for an object\n"
-            "                 whose stored self-occlusion r_so(0.4) is >= 0.5, none otherwise (official)\n"
-            "       checkerpose devices\n"
-            "       checkerpose version\n");
-    return 2;
-}
+/* ==== shared tables and helpers (cli_common.h) ================================================= */
 
-static const struct {
-    int32_t value;
-    const char *name;
-} k_mask_filters[] = {{CKP_MASK_AUTO, "auto"}, {CKP_MASK_NONE, "none"}, {CKP_MASK_VISIBLE, "visible"},
-                      {CKP_MASK_FULL, "full"}};
+static const cli_choice k_mask_filters[] = {{"auto", CKP_MASK_AUTO}, {"none", CKP_MASK_NONE},
+                                            {"visible", CKP_MASK_VISIBLE}, {"full", CKP_MASK_FULL}, {NULL, 0}};
+static const cli_choice k_zero_one[] = {{"0", 0}, {"1", 1}, {NULL, 0}};
 
-int cli_parse_mask_filter(const char *s, int32_t *out)
-{
-    for (size_t i = 0; i < sizeof k_mask_filters / sizeof k_mask_filters[0]; ++i)
-        if (!strcmp(s, k_mask_filters[i].name)) {
-            *out = k_mask_filters[i].value;
-            return 1;
-        }
-    return 0;
-}
+const cli_option cli_decode_options[] = {
+    {.name = "--cell-centre", .kind = CLI_FLAG, .offset = offsetof(ckp_decode_params, cell_centre),
+     .help = "Decode a keypoint to the centre of its cell instead of the official top-left corner."},
+    {.name = "--mask-filter", .kind = CLI_CHOICE, .metavar = "F", .choices = k_mask_filters,
+     .offset = offsetof(ckp_decode_params, mask_filter),
+     .help = "The keypoints decoding keeps. none (official): every keypoint whose roi bit is set; visible / full: "
+             "also require the visible / full mask logit > 0 at the keypoint's cell; auto: visible for an object "
+             "whose stored self-occlusion r_so(0.4) is >= 0.5 (see inspect), none otherwise."},
+    {.kind = CLI_END}};
 
-int cli_decode_option(int argc, char **argv, int *i, ckp_estimate_params *ep)
-{
-    const char *a = argv[*i], *v = *i + 1 < argc ? argv[*i + 1] : NULL;
-    if (!strcmp(a, "--cell-centre")) {
-        ep->decode.cell_centre = 1;
-        return 1;
-    }
-    if (!strcmp(a, "--mask-filter")) {
-        if (!v || !cli_parse_mask_filter(v, &ep->decode.mask_filter)) return -1;
-        ++*i;
-        return 1;
-    }
-    if (!strcmp(a, "--ransac-iters")) {
-        char *end;
-        const long n = v ? strtol(v, &end, 10) : 0;
-        if (!v || *end || n < 1 || n > 1000000) return -1;
-        ep->ransac.max_iterations = (int32_t)n;
-        ++*i;
-        return 1;
-    }
-    if (!strcmp(a, "--ransac-refine")) {
-        if (!v || (strcmp(v, "0") && strcmp(v, "1"))) return -1;
-        ep->ransac.refine = v[0] == '1';
-        ++*i;
-        return 1;
-    }
-    if (!strcmp(a, "--ransac-confidence")) {
-        char *end;
-        const double c = v ? strtod(v, &end) : 0.0;
-        if (!v || *end || !(c > 0.0 && c < 1.0)) return -1;
-        ep->ransac.confidence = c;
-        ++*i;
-        return 1;
-    }
-    if (!strcmp(a, "--ransac-px")) {
-        char *end;
-        const double px = v ? strtod(v, &end) : 0.0;
-        if (!v || *end || !(px > 0.0) || px > 1e4) return -1;
-        ep->ransac.reproj_threshold_px = px;
-        ++*i;
-        return 1;
-    }
-    return 0;
-}
+const cli_option cli_ransac_options[] = {
+    {.name = "--ransac-px", .kind = CLI_NUMBER, .metavar = "P", .unit = "px", .lo = 0, .hi = 1e4,
+     .flags = CLI_GT_LO | CLI_LE_HI, .offset = offsetof(ckp_ransac_params, reproj_threshold_px),
+     .help = "RANSAC inlier threshold: a correspondence is an inlier when its reprojection error is below P."},
+    {.name = "--ransac-iters", .kind = CLI_INT, .metavar = "N", .lo = 1, .hi = 1000000,
+     .offset = offsetof(ckp_ransac_params, max_iterations),
+     .help = "The most RANSAC iterations (the adaptive rule stops earlier once --ransac-confidence is reached)."},
+    {.name = "--ransac-confidence", .kind = CLI_NUMBER, .metavar = "C", .lo = 0, .hi = 1,
+     .flags = CLI_GT_LO | CLI_LT_HI, .offset = offsetof(ckp_ransac_params, confidence),
+     .help = "RANSAC stops when an outlier-free sample has been drawn with this probability."},
+    {.name = "--ransac-refine", .kind = CLI_CHOICE, .metavar = "0|1", .choices = k_zero_one,
+     .offset = offsetof(ckp_ransac_params, refine),
+     .help = "1: refine the pose on the inliers (Levenberg-Marquardt); 0: EPnP on the inliers only."},
+    {.kind = CLI_END}};
 
 const char *cli_mask_filter_name(int32_t f)
 {
-    for (size_t i = 0; i < sizeof k_mask_filters / sizeof k_mask_filters[0]; ++i)
-        if (k_mask_filters[i].value == f) return k_mask_filters[i].name;
+    for (const cli_choice *c = k_mask_filters; c->name; ++c)
+        if (c->value == f) return c->name;
     return "?";
 }
 
-static int fail(ckp_status st)
+int cli_fail(ckp_status st)
 {
     fprintf(stderr, "checkerpose: %s: %s\n", ckp_status_name(st), ckp_last_error_message());
     return 1;
 }
+
+void cli_print_json_string(FILE *f, const char *s)
+{
+    fputc('"', f);
+    for (; *s; ++s) {
+        const unsigned char c = (unsigned char)*s;
+        if (c == '"' || c == '\\') fprintf(f, "\\%c", c);
+        else if (c < 0x20 || c >= 0x7f) fprintf(f, "\\u%04x", c);
+        else fputc(c, f);
+    }
+    fputc('"', f);
+}
+
+/* ==== inspect ================================================================================== */
 
 static const char *dtype_str(ckp_dtype d)
 {
@@ -125,20 +94,6 @@ static const char *dtype_str(ckp_dtype d)
 static void hex32(char *out, const uint8_t *b)
 {
     for (int i = 0; i < 32; ++i) sprintf(out + 2 * i, "%02x", b[i]);
-}
-
-/* Prints a string as a JSON string literal (the library only returns printable ASCII, but
- * escape defensively). */
-static void json_str(const char *s)
-{
-    putchar('"');
-    for (; *s; ++s) {
-        unsigned char c = (unsigned char)*s;
-        if (c == '"' || c == '\\') printf("\\%c", c);
-        else if (c < 0x20 || c >= 0x7f) printf("\\u%04x", c);
-        else putchar(c);
-    }
-    putchar('"');
 }
 
 static void print_json(const ckp_weights *w)
@@ -177,9 +132,9 @@ static void print_json(const ckp_weights *w)
         printf("%s[%.9g, %.9g, %.9g]", i ? ", " : "", (double)c.self_occlusion[i][0], (double)c.self_occlusion[i][1],
                (double)c.self_occlusion[i][2]);
     printf("], \"converter_version\": ");
-    json_str(c.converter_version);
+    cli_print_json_string(stdout, c.converter_version);
     printf(", \"torch_version\": ");
-    json_str(c.torch_version);
+    cli_print_json_string(stdout, c.torch_version);
     printf(", \"source_sha256\": \"%s\"},\n \"tensors\": [\n", sha);
     for (int32_t i = 0; i < ckp_weights_tensor_count(w); ++i) {
         ckp_tensor_info t;
@@ -217,7 +172,8 @@ static void print_text(const ckp_weights *w)
     printf("normalise   : mean %.9g %.9g %.9g, std %.9g %.9g %.9g\n", (double)c.mean[0], (double)c.mean[1],
            (double)c.mean[2], (double)c.std[0], (double)c.std[1], (double)c.std[2]);
     printf("objects     :");
-    for (uint32_t i = 0; i < c.n_objects; ++i) printf(" id %d (diameter %.9g mm)", c.obj_ids[i], (double)c.diameter_mm[i]);
+    for (uint32_t i = 0; i < c.n_objects; ++i)
+        printf(" id %d (diameter %.9g mm)", c.obj_ids[i], (double)c.diameter_mm[i]);
     printf("\nself-occl.  :");
     for (uint32_t i = 0; i < c.n_objects; ++i) {
         const float *r = c.self_occlusion[i];
@@ -237,67 +193,84 @@ static void print_text(const ckp_weights *w)
         size_t o = 0;
         for (int32_t d = 0; d < t.ndim; ++d)
             o += (size_t)snprintf(shape + o, sizeof shape - o, d ? "x%llu" : "%llu", (unsigned long long)t.dims[d]);
-        printf("%-64s %-4s %-22s %12llu %12llu 0x%08x\n", t.name, dtype_str(t.dtype), shape, (unsigned long long)t.offset,
-               (unsigned long long)t.nbytes, t.crc32c);
+        printf("%-64s %-4s %-22s %12llu %12llu 0x%08x\n", t.name, dtype_str(t.dtype), shape,
+               (unsigned long long)t.offset, (unsigned long long)t.nbytes, t.crc32c);
     }
 }
 
-static int cmd_inspect(int argc, char **argv)
+typedef struct inspect_args {
+    int32_t json;
+    const char *path;
+} inspect_args;
+
+static const cli_option k_inspect_options[] = {
+    {.name = "--json", .kind = CLI_FLAG, .offset = offsetof(inspect_args, json),
+     .help = "Print the same as one JSON document (the keys of `python -m checkerpose_weights inspect --json`)."},
+    {.kind = CLI_END}};
+
+static int run_inspect(void *args)
 {
-    int json = 0;
-    const char *path = NULL;
-    for (int i = 0; i < argc; ++i) {
-        if (strcmp(argv[i], "--json") == 0) json = 1;
-        else if (argv[i][0] == '-') return cli_usage();
-        else if (!path) path = argv[i];
-        else return cli_usage();
-    }
-    if (!path) return cli_usage();
+    const inspect_args *a = (const inspect_args *)args;
     ckp_weights *w = NULL;
-    ckp_status st = ckp_weights_open_file(path, CKP_LOAD_CHECK_FINITE, &w);
-    if (st != CKP_OK) return fail(st);
-    if (json) print_json(w);
+    ckp_status st = ckp_weights_open_file(a->path, CKP_LOAD_CHECK_FINITE, &w);
+    if (st != CKP_OK) return cli_fail(st);
+    if (a->json) print_json(w);
     else print_text(w);
     ckp_weights_free(w);
     return 0;
 }
 
-static int parse_int(const char *s, int32_t *out)
+const cli_command cli_cmd_inspect = {
+    .name = "inspect",
+    .summary = "header, config and tensor table of a weight file",
+    .description = "Reads a .ckpw weight file, checks it (checksums, every value finite) and prints its header, "
+                   "model config (network, keypoints, objects, self-occlusion and the mask filter auto gives each "
+                   "object, provenance) and tensor table.",
+    .options = k_inspect_options,
+    .operand = "M.ckpw",
+    .operand_help = "The weight file.",
+    .operand_offset = offsetof(inspect_args, path),
+    .args_size = sizeof(inspect_args),
+    .run = run_inspect,
+};
+
+/* ==== load ===================================================================================== */
+
+typedef struct load_args {
+    ckp_context_params cp;
+    int32_t cpu, gpu;
+    const char *path;
+} load_args;
+
+static const cli_option k_load_options[] = {
+    {.name = "--platform-index", .kind = CLI_INT, .metavar = "P", .lo = -1, .hi = 1000,
+     .offset = offsetof(load_args, cp.platform_index),
+     .help = "The OpenCL platform, by its index in the platform list; -1: the automatic choice."},
+    {.name = "--device-index", .kind = CLI_INT, .metavar = "D", .lo = -1, .hi = 1000,
+     .offset = offsetof(load_args, cp.device_index),
+     .help = "The device, by its index among the platform's devices of the allowed kinds (see --cpu, --gpu); "
+             "-1: the automatic choice (a GPU first, then a CPU)."},
+    {.name = "--cpu", .kind = CLI_FLAG, .offset = offsetof(load_args, cpu), .help = "Allow CPU devices only."},
+    {.name = "--gpu", .kind = CLI_FLAG, .offset = offsetof(load_args, gpu), .help = "Allow GPU devices only."},
+    {.kind = CLI_END}};
+
+static void init_load(void *args)
 {
-    char *end;
-    long v = strtol(s, &end, 10);
-    if (*s == '\0' || *end != '\0' || v < -1 || v > 1000) return 0;
-    *out = (int32_t)v;
-    return 1;
+    ckp_context_params_init(&((load_args *)args)->cp);
 }
 
-static int cmd_load(int argc, char **argv)
+static int run_load(void *args)
 {
-    ckp_context_params p;
-    ckp_context_params_init(&p);
-    const char *path = NULL;
-    for (int i = 0; i < argc; ++i) {
-        if (strcmp(argv[i], "--platform-index") == 0 && i + 1 < argc) {
-            if (!parse_int(argv[++i], &p.platform_index)) return cli_usage();
-        } else if (strcmp(argv[i], "--device-index") == 0 && i + 1 < argc) {
-            if (!parse_int(argv[++i], &p.device_index)) return cli_usage();
-        } else if (strcmp(argv[i], "--cpu") == 0) {
-            p.device_types = CKP_DEVICE_CPU;
-        } else if (strcmp(argv[i], "--gpu") == 0) {
-            p.device_types = CKP_DEVICE_GPU;
-        } else if (argv[i][0] == '-' || path) {
-            return cli_usage();
-        } else {
-            path = argv[i];
-        }
-    }
-    if (!path) return cli_usage();
+    load_args *a = (load_args *)args;
+    if (a->cpu && a->gpu) return cli_usage_error("load", "--cpu and --gpu exclude each other");
+    if (a->cpu) a->cp.device_types = CKP_DEVICE_CPU;
+    if (a->gpu) a->cp.device_types = CKP_DEVICE_GPU;
     ckp_context *ctx = NULL;
     ckp_model *m = NULL;
-    ckp_status st = ckp_context_create(&p, &ctx);
-    if (st == CKP_OK) st = ckp_model_load_file(ctx, path, CKP_LOAD_CHECK_FINITE, &m);
+    ckp_status st = ckp_context_create(&a->cp, &ctx);
+    if (st == CKP_OK) st = ckp_model_load_file(ctx, a->path, CKP_LOAD_CHECK_FINITE, &m);
     if (st != CKP_OK) {
-        int rc = fail(st);
+        int rc = cli_fail(st);
         ckp_context_free(ctx);
         return rc;
     }
@@ -311,7 +284,7 @@ static int cmd_load(int argc, char **argv)
     int32_t knn_diff = -1;
     st = ckp_model_knn_check(m, &knn_diff);
     if (st != CKP_OK) {
-        int rc = fail(st);
+        int rc = cli_fail(st);
         ckp_model_free(m);
         ckp_context_free(ctx);
         return rc;
@@ -324,32 +297,44 @@ static int cmd_load(int argc, char **argv)
     return 0;
 }
 
-/* ---- network: predict and bench -------------------------------------------------------------- */
+const cli_command cli_cmd_load = {
+    .name = "load",
+    .summary = "validate a weight file, create an OpenCL context and upload the model",
+    .description = "Creates an OpenCL context on the chosen device, uploads the model and checks its k-NN graph "
+                   "(the FLANN neighbour sets against the stored torch top-k sets).",
+    .options = k_load_options,
+    .operand = "M.ckpw",
+    .operand_help = "The weight file.",
+    .operand_offset = offsetof(load_args, path),
+    .args_size = sizeof(load_args),
+    .init = init_load,
+    .run = run_load,
+};
+
+/* ==== network: predict and bench =============================================================== */
+
 typedef struct net_args {
     const char *weights, *input, *out_dir;
-    const char *build_options; /* ckp_context_params.extra_build_options (tuning overrides) */
+    const char *build_options; /* appended to the OpenCL build options (tuning overrides) */
     int32_t obj_id;            /* -1: the first object */
     int32_t runs;
 } net_args;
 
-static int parse_net_args(int argc, char **argv, net_args *a)
+static const cli_option k_net_options[] = {
+    {.name = "--weights", .kind = CLI_STRING, .metavar = "M.ckpw", .flags = CLI_REQUIRED,
+     .offset = offsetof(net_args, weights), .help = "The weight file."},
+    {.name = "--obj-id", .kind = CLI_INT, .metavar = "N", .lo = 1, .hi = INT32_MAX, .def = "the model's first object",
+     .offset = offsetof(net_args, obj_id), .help = "The object (BOP obj_id) to run the network for."},
+    {.name = "--build-options", .kind = CLI_STRING, .metavar = "S", .offset = offsetof(net_args, build_options),
+     .help = "Appended to the OpenCL kernel build options: -D overrides of the tuning values, e.g. "
+             "'-DCKP_WINO=0' (direct 3x3 convolutions instead of Winograd) or '-DCKP_CONV_PX=4'."},
+    {.kind = CLI_END}};
+
+static void init_net(void *args)
 {
-    memset(a, 0, sizeof *a);
+    net_args *a = (net_args *)args;
     a->obj_id = -1;
     a->runs = 10;
-    for (int i = 0; i < argc; ++i) {
-        const char *v = i + 1 < argc ? argv[i + 1] : NULL;
-        if (!strcmp(argv[i], "--weights") && v) a->weights = argv[++i];
-        else if (!strcmp(argv[i], "--input-tensor") && v) a->input = argv[++i];
-        else if (!strcmp(argv[i], "--out") && v) a->out_dir = argv[++i];
-        else if (!strcmp(argv[i], "--build-options") && v) a->build_options = argv[++i];
-        else if (!strcmp(argv[i], "--obj-id") && v) {
-            if (!parse_int(argv[++i], &a->obj_id) || a->obj_id < 1) return 0;
-        } else if (!strcmp(argv[i], "--runs") && v) {
-            if (!parse_int(argv[++i], &a->runs) || a->runs < 1) return 0;
-        } else return 0;
-    }
-    return a->weights != NULL;
 }
 
 typedef struct net_env {
@@ -378,7 +363,7 @@ static int net_open(const net_args *a, net_env *e)
     if (st == CKP_OK) st = ckp_model_get_config(e->model, &e->cfg);
     if (st == CKP_OK) st = ckp_session_create(e->model, &e->sess);
     if (st != CKP_OK) {
-        int rc = fail(st);
+        int rc = cli_fail(st);
         net_close(e);
         return rc;
     }
@@ -428,15 +413,52 @@ static int write_raw(const char *dir, const char *file, const void *p, size_t by
     return fclose(f) == 0;
 }
 
-static int cmd_predict(int argc, char **argv)
+/* mkdir -p for predict --out: creates dir and its missing parents (mode 0777 & ~umask); 0, with
+ * a message, when that fails or dir exists and is not a directory. */
+static int make_dirs(const char *dir)
 {
-    net_args a;
-    if (!parse_net_args(argc, argv, &a) || !a.input || !a.out_dir) return cli_usage();
+    struct stat sb;
+    if (stat(dir, &sb) == 0 && !S_ISDIR(sb.st_mode)) {
+        fprintf(stderr, "checkerpose predict: --out: %s exists and is not a directory\n", cli_quote(dir));
+        return 0;
+    }
+    char *p = strdup(dir);
+    if (!p) {
+        fprintf(stderr, "checkerpose: out of memory\n");
+        return 0;
+    }
+    for (char *s = p;; ++s) {
+        if ((*s == '/' && s > p) || !*s) {
+            const char c = *s;
+            *s = '\0';
+            if (mkdir(p, 0777) != 0 && errno != EEXIST) {
+                fprintf(stderr, "checkerpose predict: --out: cannot create the directory %s: %s\n", cli_quote(p),
+                        strerror(errno));
+                free(p);
+                return 0;
+            }
+            *s = c;
+            if (!c) break;
+        }
+    }
+    free(p);
+    if (stat(dir, &sb) != 0 || !S_ISDIR(sb.st_mode)) {
+        fprintf(stderr, "checkerpose predict: --out: %s exists and is not a directory\n", cli_quote(dir));
+        return 0;
+    }
+    return 1;
+}
+
+static int run_predict(void *args)
+{
+    const net_args *a = (const net_args *)args;
+    const char *d = a->out_dir;
     net_env e;
-    int rc = net_open(&a, &e);
+    int rc = net_open(a, &e);
     if (rc) return rc;
     const size_t S = e.cfg.input_size, N = e.cfg.n_keypoints, B = e.cfg.code_bits, G = (size_t)1 << B;
-    float *x = read_tensor(a.input, 3 * S * S);
+    float *x = read_tensor(a->input, 3 * S * S);
+    if (x && !make_dirs(a->out_dir)) free(x), x = NULL;
     float *roi = malloc(N * 4), *xl = malloc(B * N * 4), *yl = malloc(B * N * 4), *seg = malloc(2 * G * G * 4);
     int32_t *xi = malloc(N * 4), *yi = malloc(N * 4);
     rc = 1;
@@ -444,13 +466,13 @@ static int cmd_predict(int argc, char **argv)
         ckp_net_outputs o = {roi, xl, yl, seg, xi, yi};
         ckp_status st = ckp_session_run_tensor(e.sess, x, e.obj_index, &o);
         if (st != CKP_OK) {
-            rc = fail(st);
-        } else if (write_raw(a.out_dir, "input.f32", x, 3 * S * S * 4) && write_raw(a.out_dir, "roi_logits.f32", roi, N * 4) &&
-                   write_raw(a.out_dir, "x_logits.f32", xl, B * N * 4) && write_raw(a.out_dir, "y_logits.f32", yl, B * N * 4) &&
-                   write_raw(a.out_dir, "seg_logits.f32", seg, 2 * G * G * 4) && write_raw(a.out_dir, "x_id.i32", xi, N * 4) &&
-                   write_raw(a.out_dir, "y_id.i32", yi, N * 4)) {
+            rc = cli_fail(st);
+        } else if (write_raw(d, "input.f32", x, 3 * S * S * 4) && write_raw(d, "roi_logits.f32", roi, N * 4) &&
+                   write_raw(d, "x_logits.f32", xl, B * N * 4) && write_raw(d, "y_logits.f32", yl, B * N * 4) &&
+                   write_raw(d, "seg_logits.f32", seg, 2 * G * G * 4) && write_raw(d, "x_id.i32", xi, N * 4) &&
+                   write_raw(d, "y_id.i32", yi, N * 4)) {
             char path[4096];
-            snprintf(path, sizeof path, "%s/index.json", a.out_dir);
+            snprintf(path, sizeof path, "%s/index.json", a->out_dir);
             FILE *f = fopen(path, "w");
             if (f) {
                 fprintf(f,
@@ -459,7 +481,8 @@ static int cmd_predict(int argc, char **argv)
                         "  \"roi_logits\": {\"file\": \"roi_logits.f32\", \"dtype\": \"float32\", \"shape\": [%zu]},\n"
                         "  \"x_logits\": {\"file\": \"x_logits.f32\", \"dtype\": \"float32\", \"shape\": [%zu, %zu]},\n"
                         "  \"y_logits\": {\"file\": \"y_logits.f32\", \"dtype\": \"float32\", \"shape\": [%zu, %zu]},\n"
-                        "  \"seg_logits\": {\"file\": \"seg_logits.f32\", \"dtype\": \"float32\", \"shape\": [2, %zu, %zu]},\n"
+                        "  \"seg_logits\": {\"file\": \"seg_logits.f32\", \"dtype\": \"float32\", "
+                        "\"shape\": [2, %zu, %zu]},\n"
                         "  \"x_id\": {\"file\": \"x_id.i32\", \"dtype\": \"int32\", \"shape\": [%zu]},\n"
                         "  \"y_id\": {\"file\": \"y_id.i32\", \"dtype\": \"int32\", \"shape\": [%zu]}\n"
                         "}}\n",
@@ -482,16 +505,15 @@ static int cmp_double(const void *a, const void *b)
     return x < y ? -1 : x > y;
 }
 
-static int cmd_bench(int argc, char **argv)
+static int run_bench(void *args)
 {
-    net_args a;
-    if (!parse_net_args(argc, argv, &a)) return cli_usage();
+    const net_args *a = (const net_args *)args;
     net_env e;
-    int rc = net_open(&a, &e);
+    int rc = net_open(a, &e);
     if (rc) return rc;
     const size_t S = e.cfg.input_size;
     float *x = (float *)malloc(3 * S * S * sizeof(float));
-    const int runs = a.runs;
+    const int runs = a->runs;
     double *samples = (double *)malloc(sizeof(double) * (size_t)runs * 17);
     if (!x || !samples) {
         free(x), free(samples);
@@ -521,7 +543,7 @@ static int cmd_bench(int argc, char **argv)
         plain[r] = (double)(t1.tv_sec - t0.tv_sec) * 1e3 + (double)(t1.tv_nsec - t0.tv_nsec) * 1e-6;
     }
     if (st != CKP_OK) {
-        rc = fail(st);
+        rc = cli_fail(st);
     } else {
         char dev[300];
         ckp_context_device_name(e.ctx, dev, sizeof dev);
@@ -539,20 +561,68 @@ static int cmd_bench(int argc, char **argv)
         qsort(plain, (size_t)runs, sizeof *plain, cmp_double);
         printf("%-12s %10.2f %10.2f %10.2f\n", "forward", plain[runs / 2], plain[0], plain[runs - 1]);
         printf("device memory: weights %.1f MiB, activations %.1f MiB\n",
-               (double)ckp_model_device_bytes(e.model) / 1048576.0, (double)ckp_session_device_bytes(e.sess) / 1048576.0);
+               (double)ckp_model_device_bytes(e.model) / 1048576.0,
+               (double)ckp_session_device_bytes(e.sess) / 1048576.0);
     }
     free(plain), free(x), free(samples);
     net_close(&e);
     return rc;
 }
 
-static int cmd_devices(void)
+static const cli_option k_predict_options[] = {
+    {.kind = CLI_INCLUDE, .sub = k_net_options},
+    {.name = "--input-tensor", .kind = CLI_STRING, .metavar = "X.f32", .flags = CLI_REQUIRED,
+     .offset = offsetof(net_args, input),
+     .help = "The network input: 3 x S x S little-endian float32 values (channel-major; S, the channel order and "
+             "the normalisation as `checkerpose inspect` shows them)."},
+    {.name = "--out", .kind = CLI_STRING, .metavar = "DIR", .flags = CLI_REQUIRED,
+     .offset = offsetof(net_args, out_dir),
+     .help = "Directory for the outputs (created, with missing parents, when it does not exist): input.f32, "
+             "roi_logits.f32, x_logits.f32, y_logits.f32, seg_logits.f32, x_id.i32, y_id.i32 and index.json "
+             "(their dtypes and shapes)."},
+    {.kind = CLI_END}};
+
+const cli_command cli_cmd_predict = {
+    .name = "predict",
+    .summary = "raw network outputs for one input tensor",
+    .description = "Runs the network on one prepared input tensor and writes its raw outputs (logits and decoded "
+                   "code ids) as binary files, e.g. to compare them with the PyTorch reference "
+                   "(`python -m checkerpose_weights compare`).",
+    .options = k_predict_options,
+    .args_size = sizeof(net_args),
+    .init = init_net,
+    .run = run_predict,
+};
+
+static const cli_option k_bench_options[] = {
+    {.kind = CLI_INCLUDE, .sub = k_net_options},
+    {.name = "--runs", .kind = CLI_INT, .metavar = "N", .lo = 1, .hi = 1000, .offset = offsetof(net_args, runs),
+     .help = "Timed forward passes (after one warm-up); the median, minimum and maximum are printed."},
+    {.kind = CLI_END}};
+
+const cli_command cli_cmd_bench = {
+    .name = "bench",
+    .summary = "per-stage timing of the forward pass",
+    .description = "Times the forward pass on a pseudo-random input: per stage (with a barrier after each) and "
+                   "whole (without), and prints the device memory the model and a session use.",
+    .options = k_bench_options,
+    .args_size = sizeof(net_args),
+    .init = init_net,
+    .run = run_bench,
+};
+
+/* ==== devices, version ========================================================================= */
+
+static const cli_option k_no_options[] = {{.kind = CLI_END}};
+
+static int run_devices(void *args)
 {
+    (void)args;
     ckp_context_params p;
     ckp_context_params_init(&p);
     ckp_context *ctx = NULL;
     ckp_status st = ckp_context_create(&p, &ctx);
-    if (st != CKP_OK) return fail(st);
+    if (st != CKP_OK) return cli_fail(st);
     char dev[300];
     ckp_context_device_name(ctx, dev, sizeof dev);
     printf("automatic choice: %s\n", dev);
@@ -560,20 +630,35 @@ static int cmd_devices(void)
     return 0;
 }
 
-int main(int argc, char **argv)
+const cli_command cli_cmd_devices = {
+    .name = "devices",
+    .summary = "the OpenCL device the library chooses automatically",
+    .description = "Creates an OpenCL context with the automatic choice (a GPU first, then a CPU, among the devices "
+                   "with OpenCL C 1.2 and an online compiler) and prints its platform and device name.",
+    .options = k_no_options,
+    .run = run_devices,
+};
+
+static int run_version(void *args)
 {
-    if (argc < 2) return cli_usage();
-    if (strcmp(argv[1], "inspect") == 0) return cmd_inspect(argc - 2, argv + 2);
-    if (strcmp(argv[1], "load") == 0) return cmd_load(argc - 2, argv + 2);
-    if (strcmp(argv[1], "devices") == 0) return cmd_devices();
-    if (strcmp(argv[1], "predict") == 0) return cmd_predict(argc - 2, argv + 2);
-    if (strcmp(argv[1], "bench") == 0) return cmd_bench(argc - 2, argv + 2);
-    if (strcmp(argv[1], "estimate") == 0) return cli_estimate(argc - 2, argv + 2);
-    if (strcmp(argv[1], "solve-pnp") == 0) return cli_solve_pnp(argc - 2, argv + 2);
-    if (strcmp(argv[1], "bop-run") == 0) return cli_bop_run(argc - 2, argv + 2);
-    if (strcmp(argv[1], "version") == 0) {
-        printf("checkerpose %s\n", ckp_version_string());
-        return 0;
-    }
-    return cli_usage();
+    (void)args;
+    printf("checkerpose %s\n", ckp_version_string());
+    return 0;
 }
+
+const cli_command cli_cmd_version = {
+    .name = "version",
+    .summary = "the library version",
+    .description = "Prints the version of the checkerpose library the tool runs on.",
+    .options = k_no_options,
+    .run = run_version,
+};
+
+/* ==== the command table ======================================================================= */
+
+static const cli_command *const k_commands[] = {&cli_cmd_inspect,   &cli_cmd_devices,  &cli_cmd_load,
+                                                &cli_cmd_version,   &cli_cmd_predict,  &cli_cmd_bench,
+                                                &cli_cmd_estimate,  &cli_cmd_solve_pnp, &cli_cmd_bop_run};
+#define N_COMMANDS (sizeof k_commands / sizeof k_commands[0])
+
+int main(int argc, char **argv) { return cli_dispatch(k_commands, N_COMMANDS, argc, argv); }

@@ -4,8 +4,8 @@
  *
  *   checkerpose bop-run --dataset DIR --split test (--detections FILE | --gt-boxes)
  *                       --weights M.ckpw --csv out.csv --metrics out.json
- *                       [--obj-id N] [--max-images K] [--min-score S] [--mask-filter M]
- *                       [--cell-centre] [--ransac-px P] [--ransac-iters N]
+ *                       [--obj-id N] [--max-images K] [--min-score S]
+ *                       [decoding and RANSAC options: `checkerpose help bop-run`]
  *
  * Test instances (doc/network.md §4.1): every GT instance with visib_fract > 0.1 whose
  * obj_id the model has (only N with --obj-id). Its box: the highest-scoring detection of that
@@ -37,6 +37,7 @@
  */
 #include <math.h>
 #include <stdarg.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -81,15 +82,6 @@ static double now_s(void)
 static const char *fail_name(int slot)
 {
     return slot == 0 ? "NO_DETECTION" : ckp_status_name((ckp_status)(-slot));
-}
-
-static int parse_long(const char *s, long lo, long hi, long *out)
-{
-    char *end;
-    long v = strtol(s, &end, 10);
-    if (!*s || *end || v < lo || v > hi) return 0;
-    *out = v;
-    return 1;
 }
 
 /* Rotation/translation error against the closest symmetric GT (min rotation error). */
@@ -176,64 +168,67 @@ static void print_row(const char *name, const obj_eval *o)
 
 typedef struct run_args {
     const char *dataset, *split, *detections, *weights, *csv, *metrics;
-    ckp_estimate_params ep; /* decoding / RANSAC (cli_decode_option); mask filter default AUTO */
-    int gt_boxes;
-    long obj_id, max_images;
+    ckp_estimate_params ep; /* decoding / RANSAC; mask filter default AUTO */
+    int32_t gt_boxes;
+    int32_t obj_id, max_images; /* -1: every object / image */
     double min_score;
 } run_args;
 
-static int parse_args(int argc, char **argv, run_args *a)
+static const cli_option k_bop_options[] = {
+    {.name = "--dataset", .kind = CLI_STRING, .metavar = "DIR", .flags = CLI_REQUIRED,
+     .offset = offsetof(run_args, dataset),
+     .help = "The BOP dataset: models_info.json, models/obj_NNNNNN.ply and SPLIT/NNNNNN/ (scene_camera.json, "
+             "scene_gt.json, scene_gt_info.json, rgb/)."},
+    {.name = "--split", .kind = CLI_STRING, .metavar = "NAME", .flags = CLI_NAME, .offset = offsetof(run_args, split),
+     .help = "The split directory in the dataset."},
+    {.name = "--detections", .kind = CLI_STRING, .metavar = "FILE", .offset = offsetof(run_args, detections),
+     .help = "The boxes: the highest-scoring detection of each instance's object in its image, from a CheckerPose / "
+             "GDR-Net dict {\"SCENE/IMAGE\": [{\"obj_id\", \"bbox_est\", \"score\"}, ...]} or a BOP COCO-style list "
+             "[{\"scene_id\", \"image_id\", \"category_id\", \"bbox\", \"score\"}, ...]. Exactly one of "
+             "--detections and --gt-boxes."},
+    {.name = "--gt-boxes", .kind = CLI_FLAG, .offset = offsetof(run_args, gt_boxes),
+     .help = "The boxes: the ground-truth bbox_obj of each instance (score 1)."},
+    {.name = "--weights", .kind = CLI_STRING, .metavar = "M.ckpw", .flags = CLI_REQUIRED,
+     .offset = offsetof(run_args, weights), .help = "The weight file."},
+    {.name = "--csv", .kind = CLI_STRING, .metavar = "out.csv", .flags = CLI_REQUIRED,
+     .offset = offsetof(run_args, csv),
+     .help = "The BOP19 results: scene_id,im_id,obj_id,score,R,t,time; one row per successful estimate (R "
+             "row-major and t in mm, space-separated; time: the seconds spent on the image)."},
+    {.name = "--metrics", .kind = CLI_STRING, .metavar = "out.json", .flags = CLI_REQUIRED,
+     .offset = offsetof(run_args, metrics),
+     .help = "The metrics, per object and over all instances: ADD(-S) pass rates at 0.02/0.05/0.1 of the diameter, "
+             "the 5 deg / 5 cm rate, mean errors, mean keypoint error and inlier ratio, failures by status."},
+    {.name = "--obj-id", .kind = CLI_INT, .metavar = "N", .lo = 1, .hi = INT32_MAX,
+     .def = "every object of the model", .offset = offsetof(run_args, obj_id),
+     .help = "Evaluate this object (BOP obj_id) only."},
+    {.name = "--max-images", .kind = CLI_INT, .metavar = "K", .lo = 1, .hi = 1000000000, .def = "all",
+     .offset = offsetof(run_args, max_images), .help = "Stop after K images that have a test instance."},
+    {.name = "--min-score", .kind = CLI_NUMBER, .metavar = "S", .offset = offsetof(run_args, min_score),
+     .help = "Ignore detections scoring below S."},
+    {.kind = CLI_INCLUDE, .sub = cli_decode_options, .offset = offsetof(run_args, ep.decode)},
+    {.kind = CLI_INCLUDE, .sub = cli_ransac_options, .offset = offsetof(run_args, ep.ransac)},
+    {.kind = CLI_END}};
+
+static void init_bop(void *args)
 {
-    memset(a, 0, sizeof *a);
+    run_args *a = (run_args *)args;
     a->split = "test";
     a->obj_id = -1;
     a->max_images = -1;
     ckp_estimate_params_init(&a->ep);
-    for (int i = 0; i < argc; ++i) {
-        const int d = cli_decode_option(argc, argv, &i, &a->ep);
-        if (d < 0) return 0;
-        if (d > 0) continue;
-        const char *v = i + 1 < argc ? argv[i + 1] : NULL;
-        if (!strcmp(argv[i], "--gt-boxes")) {
-            a->gt_boxes = 1;
-            continue;
-        }
-        if (!v) return 0;
-        if (!strcmp(argv[i], "--dataset")) a->dataset = v;
-        else if (!strcmp(argv[i], "--split")) a->split = v;
-        else if (!strcmp(argv[i], "--detections")) a->detections = v;
-        else if (!strcmp(argv[i], "--weights")) a->weights = v;
-        else if (!strcmp(argv[i], "--csv")) a->csv = v;
-        else if (!strcmp(argv[i], "--metrics")) a->metrics = v;
-        else if (!strcmp(argv[i], "--obj-id")) {
-            if (!parse_long(v, 0, 1000000000, &a->obj_id)) return 0;
-        } else if (!strcmp(argv[i], "--max-images")) {
-            if (!parse_long(v, 1, 1000000000, &a->max_images)) return 0;
-        } else if (!strcmp(argv[i], "--min-score")) {
-            char *end;
-            a->min_score = strtod(v, &end);
-            if (*end || !isfinite(a->min_score)) return 0;
-        } else return 0;
-        ++i;
-    }
-    if (!a->dataset || !a->weights || !a->csv || !a->metrics || !a->split[0]) return 0;
-    if (!!a->gt_boxes == !!a->detections) return 0; /* exactly one box source */
-    /* an output must not overwrite an input or the other output (same path string) */
-    if (!strcmp(a->csv, a->metrics) || (a->detections && (!strcmp(a->csv, a->detections) ||
-                                                          !strcmp(a->metrics, a->detections))))
-        return 0;
-    if (strchr(a->split, '/')) return 0;
-    return 1;
 }
 
-int cli_bop_run(int argc, char **argv)
+static int run_bop(void *args)
 {
-    run_args a;
-    if (!parse_args(argc, argv, &a)) {
-        fprintf(stderr, "checkerpose bop-run: needs --dataset, --weights, --csv, --metrics and exactly one of "
-                        "--detections FILE / --gt-boxes\n");
-        return cli_usage();
-    }
+    const run_args a = *(const run_args *)args;
+    if (!!a.gt_boxes == !!a.detections)
+        return cli_usage_error("bop-run", "exactly one of --detections FILE and --gt-boxes is needed");
+    /* an output must not overwrite an input or the other output (same path string) */
+    if (!strcmp(a.csv, a.metrics))
+        return cli_usage_error("bop-run", "--csv and --metrics name the same file %s", cli_quote(a.csv));
+    if (a.detections && (!strcmp(a.csv, a.detections) || !strcmp(a.metrics, a.detections)))
+        return cli_usage_error("bop-run", "%s would overwrite --detections %s",
+                               !strcmp(a.csv, a.detections) ? "--csv" : "--metrics", cli_quote(a.detections));
     char err[1024];
     int rc = 1;
     bop_models_info mi = {0};
@@ -302,7 +297,7 @@ int cli_bop_run(int argc, char **argv)
         if (!bop_read_ply_vertices(ply, &o->verts, &o->n_verts, err, sizeof err)) goto input_error;
     }
     if (n_objs == 0) {
-        set_err(err, sizeof err, "the model has no object id %ld", a.obj_id);
+        set_err(err, sizeof err, "the model has no object id %d", (int)a.obj_id);
         goto input_error;
     }
 
@@ -538,3 +533,17 @@ cleanup:
     bop_models_info_free(&mi);
     return rc;
 }
+
+const cli_command cli_cmd_bop_run = {
+    .name = "bop-run",
+    .summary = "a model over a BOP split: BOP19 results CSV and ADD(-S) metrics",
+    .description = "Estimates the pose of every test instance of a BOP split: every ground-truth instance with "
+                   "visib_fract > 0.1 whose object the model has (only N with --obj-id), in its box (--detections "
+                   "or --gt-boxes), with the official crop, decoding and RANSAC-EPnP. Writes the BOP19 results and "
+                   "the metrics; failures and missing detections count as misses. stdout: the metrics as a table; "
+                   "stderr: the mask filter each object gets, and progress.",
+    .options = k_bop_options,
+    .args_size = sizeof(run_args),
+    .init = init_bop,
+    .run = run_bop,
+};

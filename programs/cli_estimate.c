@@ -1,7 +1,7 @@
 /*
  * cli_estimate.c — `checkerpose estimate --weights M --image I.png --bbox x,y,w,h
  *   --K fx,fy,cx,cy [--obj-id N] [--gt-R r0,..,r8 --gt-t x,y,z] [--json out.json] [--overlay out.png]
- *   [--mask-filter auto|none|visible|full] [--cell-centre] [--ransac-px P] [--ransac-iters N]`
+ *   [decoding and RANSAC options]`
  * One image -> pose (decoding with --mask-filter, default auto: the visible-mask filter for a
  * severely self-occluded object, see ckp_resolve_mask_filter); optionally prints the errors
  * against a ground-truth pose and writes an overlay (decoded keypoints: inliers green, other
@@ -9,24 +9,13 @@
  * --gt-R/--gt-t, the ground-truth axes white).
  */
 #include <math.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "checkerpose/checkerpose.h"
 #include "cli_common.h"
-
-static int parse_list(const char *s, double *v, int n)
-{
-    char *end;
-    const char *p = s;
-    for (int i = 0; i < n; ++i) {
-        v[i] = strtod(p, &end);
-        if (end == p || (i < n - 1 && *end != ',') || (i == n - 1 && *end != '\0')) return 0;
-        p = end + 1;
-    }
-    return 1;
-}
 
 static void put_px(ckp_image *im, int x, int y, const uint8_t c[3])
 {
@@ -72,51 +61,70 @@ static void draw_axes(ckp_image *im, const ckp_camera *cam, const ckp_pose *p, d
     }
 }
 
-int cli_estimate(int argc, char **argv)
-{
-    const char *weights = NULL, *image = NULL, *bbox_s = NULL, *K = NULL, *json_out = NULL, *overlay = NULL;
-    const char *gtR_s = NULL, *gtt_s = NULL;
-    long obj_id = -1;
+typedef struct est_args {
+    const char *weights, *image, *json_out, *overlay;
+    cli_list bbox, K, gt_R, gt_t;
+    int32_t obj_id; /* -1: the first object */
     ckp_estimate_params ep;
-    ckp_estimate_params_init(&ep);
-    for (int i = 0; i < argc; ++i) {
-        const int d = cli_decode_option(argc, argv, &i, &ep);
-        if (d < 0) return cli_usage();
-        if (d > 0) continue;
-        const char *v = i + 1 < argc ? argv[i + 1] : NULL;
-        if (!v) return cli_usage();
-        if (!strcmp(argv[i], "--weights")) weights = argv[++i];
-        else if (!strcmp(argv[i], "--image")) image = argv[++i];
-        else if (!strcmp(argv[i], "--bbox")) bbox_s = argv[++i];
-        else if (!strcmp(argv[i], "--K")) K = argv[++i];
-        else if (!strcmp(argv[i], "--json")) json_out = argv[++i];
-        else if (!strcmp(argv[i], "--overlay")) overlay = argv[++i];
-        else if (!strcmp(argv[i], "--gt-R")) gtR_s = argv[++i];
-        else if (!strcmp(argv[i], "--gt-t")) gtt_s = argv[++i];
-        else if (!strcmp(argv[i], "--obj-id")) obj_id = strtol(argv[++i], NULL, 10);
-        else return cli_usage();
-    }
-    double bb[4];
+} est_args;
+
+static const cli_option k_estimate_options[] = {
+    {.name = "--weights", .kind = CLI_STRING, .metavar = "M.ckpw", .flags = CLI_REQUIRED,
+     .offset = offsetof(est_args, weights), .help = "The weight file."},
+    {.name = "--image", .kind = CLI_STRING, .metavar = "I.png", .flags = CLI_REQUIRED,
+     .offset = offsetof(est_args, image), .help = "The image (PNG)."},
+    {.name = "--bbox", .kind = CLI_LIST, .metavar = "x,y,w,h", .count = 4, .unit = "px", .flags = CLI_REQUIRED,
+     .offset = offsetof(est_args, bbox),
+     .help = "The detection box: top-left corner, width and height (int()-truncated first, as the official "
+             "detection reader does)."},
+    {.kind = CLI_INCLUDE, .sub = cli_camera_option, .offset = offsetof(est_args, K)},
+    {.name = "--obj-id", .kind = CLI_INT, .metavar = "N", .lo = 1, .hi = INT32_MAX, .def = "the model's first object",
+     .offset = offsetof(est_args, obj_id), .help = "The object (BOP obj_id) to estimate."},
+    {.name = "--gt-R", .kind = CLI_LIST, .metavar = "r0,...,r8", .count = 9, .offset = offsetof(est_args, gt_R),
+     .help = "The ground-truth rotation (model -> camera, row-major), with --gt-t: prints the errors of the "
+             "estimate and draws the ground-truth axes on the overlay."},
+    {.name = "--gt-t", .kind = CLI_LIST, .metavar = "x,y,z", .count = 3, .unit = "mm",
+     .offset = offsetof(est_args, gt_t),
+     .help = "The ground-truth translation, with --gt-R."},
+    {.name = "--json", .kind = CLI_STRING, .metavar = "out.json", .offset = offsetof(est_args, json_out),
+     .help = "Also write the result to this file: status, R, t_mm, n_valid, n_inliers, reproj_rmse_px, crop."},
+    {.name = "--overlay", .kind = CLI_STRING, .metavar = "out.png", .offset = offsetof(est_args, overlay),
+     .help = "Write the image with the decoded keypoints (RANSAC inliers green, other valid ones red), the crop "
+             "square (yellow) and the model axes (estimated: red/green/blue; ground truth: white)."},
+    {.kind = CLI_INCLUDE, .sub = cli_decode_options, .offset = offsetof(est_args, ep.decode)},
+    {.kind = CLI_INCLUDE, .sub = cli_ransac_options, .offset = offsetof(est_args, ep.ransac)},
+    {.kind = CLI_END}};
+
+static void init_estimate(void *args)
+{
+    est_args *a = (est_args *)args;
+    a->obj_id = -1;
+    ckp_estimate_params_init(&a->ep);
+}
+
+static int run_estimate(void *args)
+{
+    const est_args *a = (const est_args *)args;
+    const ckp_estimate_params ep = a->ep;
+    const double *bb = a->bbox.v;
+    const int32_t obj_id = a->obj_id;
+    const char *json_out = a->json_out, *overlay = a->overlay;
     ckp_camera cam;
     ckp_pose gt;
-    if (!weights || !image || !bbox_s || !K) return cli_usage();
-    if (!parse_list(bbox_s, bb, 4) || !cli_parse_K(K, &cam)) {
-        fprintf(stderr, "checkerpose: --bbox must be x,y,w,h and --K fx,fy,cx,cy\n");
-        return 2;
-    }
-    const int have_gt = gtR_s && gtt_s;
-    if ((gtR_s || gtt_s) && (!have_gt || !parse_list(gtR_s, gt.R, 9) || !parse_list(gtt_s, gt.t, 3))) {
-        fprintf(stderr, "checkerpose: --gt-R takes 9 numbers and --gt-t 3\n");
-        return 2;
-    }
+    if (a->gt_R.given != a->gt_t.given)
+        return cli_usage_error("estimate", a->gt_R.given ? "--gt-R needs --gt-t too" : "--gt-t needs --gt-R too");
+    const int have_gt = a->gt_R.given;
+    cli_camera_from_list(&a->K, &cam);
+    memcpy(gt.R, a->gt_R.v, sizeof gt.R);
+    memcpy(gt.t, a->gt_t.v, sizeof gt.t);
     ckp_context *ctx = NULL;
     ckp_model *m = NULL;
     ckp_session *s = NULL;
     ckp_image img = {0};
     ckp_status st = ckp_context_create(NULL, &ctx);
-    if (st == CKP_OK) st = ckp_model_load_file(ctx, weights, CKP_LOAD_CHECK_FINITE, &m);
+    if (st == CKP_OK) st = ckp_model_load_file(ctx, a->weights, CKP_LOAD_CHECK_FINITE, &m);
     if (st == CKP_OK) st = ckp_session_create(m, &s);
-    if (st == CKP_OK) st = ckp_image_load_png(image, &img);
+    if (st == CKP_OK) st = ckp_image_load_png(a->image, &img);
     ckp_model_config cfg;
     int32_t obj_index = 0;
     if (st == CKP_OK) {
@@ -126,7 +134,7 @@ int cli_estimate(int argc, char **argv)
             for (uint32_t i = 0; i < cfg.n_objects; ++i)
                 if (cfg.obj_ids[i] == obj_id) obj_index = (int32_t)i;
             if (obj_index < 0) {
-                fprintf(stderr, "checkerpose: the model has no object id %ld\n", obj_id);
+                fprintf(stderr, "checkerpose: the model has no object id %d\n", obj_id);
                 st = CKP_E_INVALID_ARG;
             }
         }
@@ -148,7 +156,8 @@ int cli_estimate(int argc, char **argv)
                    "  t = [%.2f %.2f %.2f] mm\n",
                    p->R[0], p->R[1], p->R[2], p->R[3], p->R[4], p->R[5], p->R[6], p->R[7], p->R[8], p->t[0], p->t[1],
                    p->t[2]);
-            printf("correspondences: %d valid of %d keypoints, %d inliers, reprojection RMSE %.2f px; crop [%d, %d, %d, %d]\n",
+            printf("correspondences: %d valid of %d keypoints, %d inliers, reprojection RMSE %.2f px; "
+                   "crop [%d, %d, %d, %d]\n",
                    res.n_valid, N, res.pnp.n_inliers, res.pnp.reproj_rmse_px, res.crop.x1, res.crop.y1,
                    res.crop.x2 - res.crop.x1, res.crop.y2 - res.crop.y1);
             printf("mask filter: %s%s\n", cli_mask_filter_name(res.mask_filter),
@@ -215,3 +224,16 @@ int cli_estimate(int argc, char **argv)
     ckp_context_free(ctx);
     return rc;
 }
+
+const cli_command cli_cmd_estimate = {
+    .name = "estimate",
+    .summary = "one image + detection box + camera -> pose",
+    .description = "Estimates the pose (model -> camera) of one object in one image: the official square crop around "
+                   "the box, the network, decoding and RANSAC-EPnP with the model's 3D keypoints. Prints the pose, "
+                   "the correspondence counts, the crop and the mask filter used; with --gt-R/--gt-t also the "
+                   "rotation and translation errors.",
+    .options = k_estimate_options,
+    .args_size = sizeof(est_args),
+    .init = init_estimate,
+    .run = run_estimate,
+};

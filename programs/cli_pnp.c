@@ -1,11 +1,15 @@
+#define _POSIX_C_SOURCE 200809L
 /*
- * cli_pnp.c — `checkerpose solve-pnp --in corr.json --K fx,fy,cx,cy [--json out.json]`:
+ * cli_pnp.c — `checkerpose solve-pnp --in corr.json --K fx,fy,cx,cy [--json out.json] [RANSAC options]`:
  * RANSAC-EPnP on correspondences from elsewhere. corr.json =
- * {"points3d_mm": [[x,y,z],...], "points2d_px": [[u,v],...]}.
+ * {"points3d_mm": [[x,y,z],...], "points2d_px": [[u,v],...]}. Also the --K option shared with
+ * estimate.
  */
+#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "checkerpose/checkerpose.h"
 #include "cli_common.h"
@@ -13,19 +17,15 @@
 
 #define MAX_CORR 1000000
 
-int cli_parse_K(const char *s, ckp_camera *cam)
+const cli_option cli_camera_option[] = {
+    {.name = "--K", .kind = CLI_LIST, .metavar = "fx,fy,cx,cy", .count = 4, .unit = "px", .flags = CLI_REQUIRED,
+     .help = "The camera intrinsics: focal lengths and principal point (skew 0)."},
+    {.kind = CLI_END}};
+
+void cli_camera_from_list(const cli_list *K, ckp_camera *cam)
 {
-    double v[4];
-    char *end;
-    const char *p = s;
-    for (int i = 0; i < 4; ++i) {
-        v[i] = strtod(p, &end);
-        if (end == p || (i < 3 && *end != ',') || (i == 3 && *end != '\0')) return 0;
-        p = end + 1;
-    }
     memset(cam, 0, sizeof *cam);
-    cam->fx = v[0], cam->fy = v[1], cam->cx = v[2], cam->cy = v[3];
-    return 1;
+    cam->fx = K->v[0], cam->fy = K->v[1], cam->cx = K->v[2], cam->cy = K->v[3];
 }
 
 void cli_print_pose_json(FILE *f, const ckp_pose *pose)
@@ -58,23 +58,43 @@ static int read_points(const json_value *arr, size_t dim, double **out, size_t *
     return 1;
 }
 
-int cli_solve_pnp(int argc, char **argv)
+typedef struct pnp_args {
+    const char *in, *json_out;
+    cli_list K;
+    ckp_ransac_params rp;
+} pnp_args;
+
+static const cli_option k_pnp_options[] = {
+    {.name = "--in", .kind = CLI_STRING, .metavar = "corr.json", .flags = CLI_REQUIRED,
+     .offset = offsetof(pnp_args, in),
+     .help = "The correspondences: {\"points3d_mm\": [[x, y, z], ...], \"points2d_px\": [[u, v], ...]} (at most "
+             "1000000 pairs)."},
+    {.kind = CLI_INCLUDE, .sub = cli_camera_option, .offset = offsetof(pnp_args, K)},
+    {.name = "--json", .kind = CLI_STRING, .metavar = "out.json", .offset = offsetof(pnp_args, json_out),
+     .help = "Also write the result to this file: status, message (on failure), R, t_mm, n_valid, n_inliers, "
+             "reproj_rmse_px, iterations, time_ms."},
+    {.kind = CLI_INCLUDE, .sub = cli_ransac_options, .offset = offsetof(pnp_args, rp)},
+    {.kind = CLI_END}};
+
+static void init_pnp(void *args)
 {
-    const char *in = NULL, *K = NULL, *json_out = NULL;
-    for (int i = 0; i < argc; ++i) {
-        if (!strcmp(argv[i], "--in") && i + 1 < argc) in = argv[++i];
-        else if (!strcmp(argv[i], "--K") && i + 1 < argc) K = argv[++i];
-        else if (!strcmp(argv[i], "--json") && i + 1 < argc) json_out = argv[++i];
-        else return cli_usage();
-    }
+    ckp_ransac_params_init(&((pnp_args *)args)->rp);
+}
+
+static double now_ms(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec * 1e3 + (double)t.tv_nsec * 1e-6;
+}
+
+static int run_solve_pnp(void *args)
+{
+    const pnp_args *a = (const pnp_args *)args;
     ckp_camera cam;
-    if (!in || !K) return cli_usage();
-    if (!cli_parse_K(K, &cam)) {
-        fprintf(stderr, "checkerpose: --K must be fx,fy,cx,cy\n");
-        return 2;
-    }
+    cli_camera_from_list(&a->K, &cam);
     char err[256];
-    json_value *root = json_parse_file(in, err, sizeof err);
+    json_value *root = json_parse_file(a->in, err, sizeof err);
     if (!root) {
         fprintf(stderr, "checkerpose: %s\n", err);
         return 1;
@@ -87,10 +107,10 @@ int cli_solve_pnp(int argc, char **argv)
         if (n3 != n2) {
             fprintf(stderr, "checkerpose: corr.json: %zu 3D points but %zu 2D points\n", n3, n2);
         } else {
-            ckp_ransac_params rp;
-            ckp_ransac_params_init(&rp);
             ckp_pnp_result res;
-            ckp_status st = ckp_solve_pnp_ransac(p3, p2, NULL, (int32_t)n3, &cam, &rp, &res, NULL);
+            const double t0 = now_ms();
+            ckp_status st = ckp_solve_pnp_ransac(p3, p2, NULL, (int32_t)n3, &cam, &a->rp, &res, NULL);
+            const double solve_ms = now_ms() - t0;
             if (st != CKP_OK) {
                 printf("%s\n", ckp_status_name(st));
                 fprintf(stderr, "checkerpose: %s: %s\n", ckp_status_name(st), ckp_last_error_message());
@@ -102,17 +122,26 @@ int cli_solve_pnp(int argc, char **argv)
                        res.pose.R[7], res.pose.R[8], res.pose.t[0], res.pose.t[1], res.pose.t[2]);
                 rc = 0;
             }
-            if (json_out) {
-                FILE *f = fopen(json_out, "w");
+            if (a->json_out) {
+                FILE *f = fopen(a->json_out, "w");
                 if (!f) {
-                    fprintf(stderr, "checkerpose: cannot write '%s'\n", json_out);
+                    fprintf(stderr, "checkerpose: cannot write '%s'\n", a->json_out);
                     rc = 1;
                 } else {
                     fprintf(f, "{\"status\": \"%s\", ", ckp_status_name(st));
+                    if (st != CKP_OK) {
+                        fprintf(f, "\"message\": ");
+                        cli_print_json_string(f, ckp_last_error_message());
+                        fprintf(f, ", ");
+                    }
                     cli_print_pose_json(f, &res.pose);
-                    fprintf(f, ", \"n_valid\": %d, \"n_inliers\": %d, \"reproj_rmse_px\": %.9g}\n", res.n_valid,
-                            res.n_inliers, res.reproj_rmse_px);
-                    fclose(f);
+                    fprintf(f, ", \"n_valid\": %d, \"n_inliers\": %d, \"reproj_rmse_px\": %.9g, \"iterations\": %d, "
+                               "\"time_ms\": %.6f}\n",
+                            res.n_valid, res.n_inliers, res.reproj_rmse_px, res.iterations, solve_ms);
+                    if (fclose(f) != 0) {
+                        fprintf(stderr, "checkerpose: cannot write '%s'\n", a->json_out);
+                        rc = 1;
+                    }
                 }
             }
         }
@@ -122,3 +151,15 @@ int cli_solve_pnp(int argc, char **argv)
     json_free(root);
     return rc;
 }
+
+const cli_command cli_cmd_solve_pnp = {
+    .name = "solve-pnp",
+    .summary = "RANSAC-EPnP on your own 2D-3D correspondences",
+    .description = "Estimates the pose (model -> camera) from 2D-3D correspondences with the library's RANSAC-EPnP "
+                   "(at least 6 usable points; a final pose must explain at least 10 % of them) and prints it with "
+                   "the inlier count and reprojection RMSE; a failure prints its status name.",
+    .options = k_pnp_options,
+    .args_size = sizeof(pnp_args),
+    .init = init_pnp,
+    .run = run_solve_pnp,
+};

@@ -81,7 +81,7 @@ if(CKP_PYTHON_TESTS)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/integration)
     # One ctest entry per integration file (they run in parallel under ctest -j), each with its
     # own scratch directory.
-    foreach(_it roundtrip network knn_fixtures obj_ids)
+    foreach(_it roundtrip network knn_fixtures obj_ids cli_usage)
       ckp_add_cli_pytest(python_c_${_it} test_${_it}.py work_${_it} 0)
     endforeach()
   endif()
