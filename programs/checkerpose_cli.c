@@ -66,6 +66,24 @@ const char *cli_mask_filter_name(int32_t f)
     return "?";
 }
 
+int32_t cli_object_slot(const char *cmd, const char *path, const ckp_model_config *cfg, int32_t obj_id)
+{
+    char ids[CKP_MAX_OBJECTS * 12 + 1] = "";
+    size_t o = 0;
+    for (uint32_t i = 0; i < cfg->n_objects && i < CKP_MAX_OBJECTS; ++i) {
+        if (obj_id >= 0 && cfg->obj_ids[i] == obj_id) return (int32_t)i;
+        o += (size_t)snprintf(ids + o, sizeof ids - o, "%s%d", i ? ", " : "", (int)cfg->obj_ids[i]);
+    }
+    if (obj_id < 0 && cfg->n_objects == 1) return 0;
+    if (obj_id < 0)
+        fprintf(stderr, "checkerpose %s: %s holds %u objects (ids %s): name one with --obj-id\n", cmd,
+                cli_quote(path), cfg->n_objects, ids);
+    else
+        fprintf(stderr, "checkerpose %s: %s has no object id %d (its ids: %s)\n", cmd, cli_quote(path), (int)obj_id,
+                ids);
+    return -1;
+}
+
 int cli_fail(ckp_status st)
 {
     fprintf(stderr, "checkerpose: %s: %s\n", ckp_status_name(st), ckp_last_error_message());
@@ -316,15 +334,17 @@ const cli_command cli_cmd_load = {
 typedef struct net_args {
     const char *weights, *input, *out_dir;
     const char *build_options; /* appended to the OpenCL build options (tuning overrides) */
-    int32_t obj_id;            /* -1: the first object */
+    int32_t obj_id;            /* -1: not given (a single-object file's object) */
     int32_t runs;
+    const char *cmd;           /* "predict" or "bench", for messages */
 } net_args;
 
 static const cli_option k_net_options[] = {
     {.name = "--weights", .kind = CLI_STRING, .metavar = "M.ckpw", .flags = CLI_REQUIRED,
      .offset = offsetof(net_args, weights), .help = "The weight file."},
-    {.name = "--obj-id", .kind = CLI_INT, .metavar = "N", .lo = 1, .hi = INT32_MAX, .def = "the model's first object",
-     .offset = offsetof(net_args, obj_id), .help = "The object (BOP obj_id) to run the network for."},
+    {.name = "--obj-id", .kind = CLI_INT, .metavar = "N", .lo = 1, .hi = INT32_MAX, .def = "the only object of a single-object file",
+     .offset = offsetof(net_args, obj_id),
+     .help = "The object (BOP obj_id) to run the network for; required when the file holds several objects."},
     {.name = "--build-options", .kind = CLI_STRING, .metavar = "S", .offset = offsetof(net_args, build_options),
      .help = "Appended to the OpenCL kernel build options: -D overrides of the tuning values, e.g. "
              "'-DCKP_WINO=0' (direct 3x3 convolutions instead of Winograd) or '-DCKP_CONV_PX=4'."},
@@ -335,6 +355,18 @@ static void init_net(void *args)
     net_args *a = (net_args *)args;
     a->obj_id = -1;
     a->runs = 10;
+}
+
+static void init_predict(void *args)
+{
+    init_net(args);
+    ((net_args *)args)->cmd = "predict";
+}
+
+static void init_bench(void *args)
+{
+    init_net(args);
+    ((net_args *)args)->cmd = "bench";
 }
 
 typedef struct net_env {
@@ -367,16 +399,10 @@ static int net_open(const net_args *a, net_env *e)
         net_close(e);
         return rc;
     }
-    e->obj_index = 0;
-    if (a->obj_id >= 0) {
-        e->obj_index = -1;
-        for (uint32_t i = 0; i < e->cfg.n_objects; ++i)
-            if (e->cfg.obj_ids[i] == a->obj_id) e->obj_index = (int32_t)i;
-        if (e->obj_index < 0) {
-            fprintf(stderr, "checkerpose: the model has no object id %d\n", a->obj_id);
-            net_close(e);
-            return 1;
-        }
+    e->obj_index = cli_object_slot(a->cmd, a->weights, &e->cfg, a->obj_id);
+    if (e->obj_index < 0) {
+        net_close(e);
+        return 1;
     }
     return 0;
 }
@@ -590,7 +616,7 @@ const cli_command cli_cmd_predict = {
                    "(`python -m checkerpose_weights compare`).",
     .options = k_predict_options,
     .args_size = sizeof(net_args),
-    .init = init_net,
+    .init = init_predict,
     .run = run_predict,
 };
 
@@ -607,7 +633,7 @@ const cli_command cli_cmd_bench = {
                    "whole (without), and prints the device memory the model and a session use.",
     .options = k_bench_options,
     .args_size = sizeof(net_args),
-    .init = init_net,
+    .init = init_bench,
     .run = run_bench,
 };
 

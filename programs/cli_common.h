@@ -13,6 +13,11 @@ void cli_print_pose_json(FILE *f, const ckp_pose *pose);
 void cli_print_json_string(FILE *f, const char *s);
 /* CKP_MASK_* -> its --mask-filter name ("?" for others). */
 const char *cli_mask_filter_name(int32_t f);
+/* The object slot of --obj-id `obj_id` (-1: not given) in a model file: the slot of that id;
+ * without --obj-id the only object of a single-object file. Never guesses: a file with several
+ * objects needs --obj-id, and an id the file does not hold is refused; both messages (stderr,
+ * "checkerpose CMD: ...") name the file and list the ids it holds. Returns the slot, or -1. */
+int32_t cli_object_slot(const char *cmd, const char *path, const ckp_model_config *cfg, int32_t obj_id);
 /* The library's error: "checkerpose: STATUS: message" on stderr; returns 1. */
 int cli_fail(ckp_status st);
 #endif

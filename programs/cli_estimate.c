@@ -64,7 +64,7 @@ static void draw_axes(ckp_image *im, const ckp_camera *cam, const ckp_pose *p, d
 typedef struct est_args {
     const char *weights, *image, *json_out, *overlay;
     cli_list bbox, K, gt_R, gt_t;
-    int32_t obj_id; /* -1: the first object */
+    int32_t obj_id; /* -1: not given (a single-object file's object) */
     ckp_estimate_params ep;
 } est_args;
 
@@ -78,8 +78,9 @@ static const cli_option k_estimate_options[] = {
      .help = "The detection box: top-left corner, width and height (int()-truncated first, as the official "
              "detection reader does)."},
     {.kind = CLI_INCLUDE, .sub = cli_camera_option, .offset = offsetof(est_args, K)},
-    {.name = "--obj-id", .kind = CLI_INT, .metavar = "N", .lo = 1, .hi = INT32_MAX, .def = "the model's first object",
-     .offset = offsetof(est_args, obj_id), .help = "The object (BOP obj_id) to estimate."},
+    {.name = "--obj-id", .kind = CLI_INT, .metavar = "N", .lo = 1, .hi = INT32_MAX, .def = "the only object of a single-object file",
+     .offset = offsetof(est_args, obj_id),
+     .help = "The object (BOP obj_id) to estimate; required when the file holds several objects."},
     {.name = "--gt-R", .kind = CLI_LIST, .metavar = "r0,...,r8", .count = 9, .offset = offsetof(est_args, gt_R),
      .help = "The ground-truth rotation (model -> camera, row-major), with --gt-t: prints the errors of the "
              "estimate and draws the ground-truth axes on the overlay."},
@@ -129,15 +130,8 @@ static int run_estimate(void *args)
     int32_t obj_index = 0;
     if (st == CKP_OK) {
         ckp_model_get_config(m, &cfg);
-        if (obj_id >= 0) {
-            obj_index = -1;
-            for (uint32_t i = 0; i < cfg.n_objects; ++i)
-                if (cfg.obj_ids[i] == obj_id) obj_index = (int32_t)i;
-            if (obj_index < 0) {
-                fprintf(stderr, "checkerpose: the model has no object id %d\n", obj_id);
-                st = CKP_E_INVALID_ARG;
-            }
-        }
+        obj_index = cli_object_slot("estimate", a->weights, &cfg, obj_id);
+        if (obj_index < 0) st = CKP_E_INVALID_ARG;
     }
     int rc = 1;
     const int32_t N = st == CKP_OK ? (int32_t)cfg.n_keypoints : 0;
@@ -180,7 +174,8 @@ static int run_estimate(void *args)
             printf("%s\n", ckp_status_name(st));
         }
     }
-    if (st != CKP_OK) fprintf(stderr, "checkerpose: %s: %s\n", ckp_status_name(st), ckp_last_error_message());
+    if (st != CKP_OK && obj_index >= 0) /* (a bad --obj-id has its own message) */
+        fprintf(stderr, "checkerpose: %s: %s\n", ckp_status_name(st), ckp_last_error_message());
     if (json_out && N) {
         FILE *f = fopen(json_out, "w");
         if (f) {

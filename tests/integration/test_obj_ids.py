@@ -19,7 +19,9 @@ import json
 import os
 import random
 import shutil
+import struct
 import tempfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -114,3 +116,41 @@ def test_each_id_predicts_the_same_from_subset_and_full(work, models):
         outs[i] = a
     for i, j in ((1, 5), (5, 9), (1, 9)):
         assert outs[i]["x_logits.f32"] != outs[j]["x_logits.f32"], f"objects {i} and {j} ran the same graph"
+
+
+def write_gray_png(path, w, h, value=128):
+    """A w x h 8-bit gray PNG (filter 0 rows), written without an image library."""
+    def chunk(tag, data):
+        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
+    raw = b"".join(b"\x00" + bytes([value]) * w for _ in range(h))
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 0, 0, 0, 0))
+                     + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b""))
+
+
+@pytest.mark.parametrize("cmd", ["predict", "bench"])
+def test_multi_object_file_needs_obj_id(work, models, cmd):
+    """A file with several objects never runs a guessed one: without --obj-id, or with an id the
+    file does not hold, the tool exits 1 naming the file and listing the ids it holds."""
+    subset, _ = models
+    base = [CLI, cmd, "--weights", subset]
+    if cmd == "predict":
+        base += ["--input-tensor", work / "x.f32", "--out", work / "out_refused"]
+    else:
+        base += ["--runs", 1]
+    for extra, want in (((), "holds 3 objects (ids 1, 5, 9): name one with --obj-id"),
+                        (("--obj-id", 2), "has no object id 2 (its ids: 1, 5, 9)")):
+        r = run(base + list(extra), check=False)
+        assert r.returncode == 1, (extra, r.returncode, r.stdout, r.stderr)
+        assert want in r.stderr and str(subset) in r.stderr, r.stderr
+        assert r.stderr.count("\n") == 1, r.stderr  # one message, no library status line after it
+        assert not (work / "out_refused").exists()
+
+
+def test_estimate_multi_object_file_needs_obj_id(work, models):
+    subset, _ = models
+    img = work / "gray.png"
+    write_gray_png(img, 64, 64)
+    r = run([CLI, "estimate", "--weights", subset, "--image", img, "--bbox", "8,8,40,40", "--K", "500,500,32,32"],
+            check=False)
+    assert r.returncode == 1 and "holds 3 objects (ids 1, 5, 9): name one with --obj-id" in r.stderr, r.stderr
+    assert "CKP_" not in r.stderr and "pose" not in r.stdout, (r.stdout, r.stderr)
