@@ -23,7 +23,7 @@
 #define CKP_LEAKY(x, s) ((x) > 0.0f ? (x) : (x) * (s))
 #endif
 
-/* Number of float elements handled by one work-item in the elementwise utility kernels. */
+/* Number of floats (columns) copied by one work-item of ckp_copy_cols (util.cl). */
 #ifndef CKP_UTIL_VEC
 #define CKP_UTIL_VEC 16
 #endif

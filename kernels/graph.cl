@@ -16,7 +16,8 @@
  *   CKP_LIN_CO output channels (cb*CKP_LIN_CO ...) in float16 accumulators; dim 0 walks point
  *   blocks so consecutive work-items reuse one weight panel. Rows past N are clamped for loads and
  *   never stored.
- *   w      packed [ceil(CO/CKP_LIN_CO)][CI][CKP_LIN_CO], channels past CO zero (ckp__linear_pack_weights)
+ *   w      packed [ceil(CO/CKP_LIN_CO)][CI][CKP_LIN_CO], channels past CO zero
+ *          (host: ckp__linear_pack_weights_block)
  *   bias   [CO], read only when has_bias != 0
  *
  * Kernel: ckp_edgeconv_max

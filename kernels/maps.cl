@@ -21,8 +21,8 @@
  *   float16 accumulators (even and odd columns separately); loops over row taps and ci inside.
  * Layouts:
  *   in    NHWC [H][W][CI]
- *   w     packed [CO_pad/CKP_CONVT_CO][ky 3][CI][kx 3][CKP_CONVT_CO] (host: ckp__convt_pack_weights),
- *         channels past CO are zero
+ *   w     packed [CO_pad/CKP_CONVT_CO][ky 3][CI][kx 3][CKP_CONVT_CO], channels past CO are zero
+ *         (host: ckp__convt_pack_weights_block)
  *   bias  [CO], read only when has_bias != 0
  *   out   NHWC [2H][2W][CO]
  * Tuning macros: CKP_CONVT_PX (input columns per work-item, default 8), CKP_CONVT_CO (output

@@ -1,33 +1,16 @@
 /*
- * util.cl — elementwise utility kernels (buffer fill and copy).
+ * util.cl — utility kernels: ckp_copy_cols, a column-block copy between point-major buffers.
  *
- * NDRange: 1-D, global = ceil(n / CKP_UTIL_VEC); each work-item handles CKP_UTIL_VEC
- * consecutive floats (the tail work-item handles fewer). Local size: any (host picks).
- * Layout: flat float32 arrays.
+ * Kernel: ckp_copy_cols
+ *   dst[n*ldd + off + c] = src[n*lds + c] for n < N, c < C: places a [N][C] point-major block in
+ *   columns [off, off+C) of a [N][ldd] buffer (in each refinement stage, the graph feature next
+ *   to the patch features, before pre_graph_module).
+ * NDRange: 2-D, global = (round_up(N, lx), ceil(C / CKP_UTIL_VEC)); work-item (n, cb) copies the
+ *   CKP_UTIL_VEC consecutive columns cb*CKP_UTIL_VEC ... of row n (the tail work-item fewer); rows
+ *   past N return. Local size (lx, 1) from the host's tuning row (CKP_WG_UTIL; 0 = the runtime's
+ *   choice); no __local, no barriers, so any grouping is valid.
+ * Layout: flat float32 arrays with explicit row strides ldd, lds (in floats).
  * Tuning macros: CKP_UTIL_VEC (from ckp_common.cl).
- */
-__kernel void ckp_fill_f32(__global float *dst, const uint n, const float value)
-{
-    const uint base = (uint)get_global_id(0) * CKP_UTIL_VEC;
-    for (uint k = 0; k < CKP_UTIL_VEC; ++k) {
-        const uint i = base + k;
-        if (i < n) dst[i] = value;
-    }
-}
-
-__kernel void ckp_copy_f32(__global float *dst, __global const float *src, const uint n)
-{
-    const uint base = (uint)get_global_id(0) * CKP_UTIL_VEC;
-    for (uint k = 0; k < CKP_UTIL_VEC; ++k) {
-        const uint i = base + k;
-        if (i < n) dst[i] = src[i];
-    }
-}
-
-/*
- * ckp_copy_cols — copies a [N][C] point-major block into columns [off, off+C) of a [N][ldd]
- * buffer (used to place a graph feature next to the patch features before pre_graph_module).
- * NDRange: 2-D, global = (N, ceil(C / CKP_UTIL_VEC)).
  */
 __kernel void ckp_copy_cols(__global float *dst, const int ldd, const int off, __global const float *src,
                             const int lds, const int N, const int C)

@@ -9,8 +9,8 @@
  * the tile's output is Y = A^T [ (G g G^T) ⊙ (B^T d B) ] A. Summed over input channels, the 16
  * products per tile are 16 matrix products V[xi] (T x CI) x U[xi] (CI x CO), xi = 4a + b:
  *   ckp_wino_in    in -> V       V[xi][t][c] = (B^T d_t,c B)[a][b]       (t = ty*TW + tx)
- *   ckp_conv2d_nhwc, H = 16, W = T, 1x1, per-row weights U[xi] (host: G g G^T in float64,
- *                  rounded to float32, packed as 16 1x1 layers): M[xi][t][o]
+ *   ckp_conv2d_nhwc, H = 16, W = T, 1x1, per-row weights U[xi] (host: ckp__wino_pack_weights,
+ *                  G g G^T in float64, rounded to float32, packed as 16 1x1 layers): M[xi][t][o]
  *   ckp_wino_out   M -> out      out = act(bias + residual + A^T M_t,o A), cropped to OH x OW
  *
  * NDRange (both): 3-D, global = (TW, TH, C / 16) with C = CI (in) or CO (out), local = the

@@ -35,6 +35,7 @@ set_tests_properties(test_context_noplatform PROPERTIES LABELS opencl
 
 add_subdirectory(geometry)
 add_subdirectory(bench)
+add_subdirectory(headers)
 
 # No tracked file refers to material outside the repository (tests/check_standalone.sh).
 add_test(NAME repo_standalone COMMAND bash ${PROJECT_SOURCE_DIR}/tests/check_standalone.sh)

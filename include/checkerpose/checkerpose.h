@@ -5,6 +5,10 @@
  * the CheckerPose network (Lian & Ling, ICCV 2023), running converted official checkpoints
  * (`.ckpw` files written by weights_tool) through hand-written OpenCL kernels.
  *
+ * This header is the whole C API: after its own declarations it includes checkerpose_geometry.h,
+ * checkerpose_image.h and checkerpose_pose.h (each of which can also be included on its own).
+ * The optional OpenCL interop is checkerpose_cl.h.
+ *
  * ---------------------------------------------------------------------------------------------
  * Conventions that hold for every function
  * ---------------------------------------------------------------------------------------------
@@ -86,7 +90,7 @@ typedef enum ckp_status {
     CKP_E_PNP_NO_CONSENSUS = -32, /* RANSAC found no pose supported by enough inliers */
     CKP_E_CL_NO_PLATFORM = -40,   /* no OpenCL platform (ICD) found */
     CKP_E_CL_NO_DEVICE = -41,     /* no OpenCL device of the requested kind/index */
-    CKP_E_CL_BUILD = -42,         /* kernel compilation failed; see ckp_context_build_log() */
+    CKP_E_CL_BUILD = -42,         /* kernel compilation failed; see ckp_last_build_log() */
     CKP_E_CL_RESOURCES = -43,     /* the device cannot hold a buffer/work size we need */
     CKP_E_CL = -44,               /* any other OpenCL error; ckp_last_cl_error() has the cl_int */
     CKP_E_INTERNAL = -99          /* a bug in checkerpose; please report it */
@@ -437,8 +441,9 @@ CKP_API ckp_status ckp_decode_keypoints(const ckp_net_outputs *net, int32_t n_ke
 }
 #endif
 
+/* The rest of the API, each part once and in dependency order: geometry and images need only the
+ * declarations above; the pose pipeline needs all three. */
 #include "checkerpose/checkerpose_geometry.h"
-#include "checkerpose/checkerpose_image.h"
 #include "checkerpose/checkerpose_image.h"
 #include "checkerpose/checkerpose_pose.h"
 

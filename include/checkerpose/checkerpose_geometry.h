@@ -1,7 +1,7 @@
 /*
  * checkerpose_geometry.h — cameras, poses, RANSAC-EPnP and pose-error metrics; part of the
  * public C API of checkerpose, and its manual. Included by checkerpose.h; it can also be
- * included on its own.
+ * included on its own (it then includes checkerpose.h, so the whole C API).
  *
  * Nothing here needs OpenCL, a context or a model: every function is plain C on caller-owned
  * arrays, reentrant, touches no global state but the thread-local error text, and may be
@@ -10,16 +10,20 @@
  * Conventions (besides those of checkerpose.h): mm and pixels (pixel centres at integers); the
  * camera frame is x right, y down, z forward. Points are interleaved doubles, n×3 (3D) and n×2
  * (2D); a `valid` mask is n bytes, non-zero = use. R is row-major (cv::Mat CV_64F, BOP
- * `cam_R_m2c`; Eigen needs a RowMajor map). n < 0 is CKP_E_INVALID_ARG, n > CKP_GEOMETRY_MAX_
- * POINTS CKP_E_LIMIT. On error every output (masks included) is zeroed and the error text names
- * the argument. Only scratch memory is allocated (CKP_E_NOMEM) and no caller pointer is kept.
+ * `cam_R_m2c`; Eigen needs a RowMajor map). n < 0 is CKP_E_INVALID_ARG, n >
+ * CKP_GEOMETRY_MAX_POINTS CKP_E_LIMIT. On error every output (masks included) is zeroed and the
+ * error text names the argument. Only scratch memory is allocated (CKP_E_NOMEM) and no caller
+ * pointer is kept.
  */
+/* Before the include guard on purpose: checkerpose.h defines CKP_API and ckp_status, then includes
+ * this header and checkerpose_pose.h (which needs this one) itself. Entering through it puts the
+ * API in dependency order (checkerpose.h, geometry, image, pose) whichever header comes first. */
+#include "checkerpose/checkerpose.h"
+
 #ifndef CHECKERPOSE_GEOMETRY_H
 #define CHECKERPOSE_GEOMETRY_H
 
 #include <stdint.h>
-
-#include "checkerpose/checkerpose.h"
 
 #ifdef __cplusplus
 extern "C" {
@@ -200,7 +204,8 @@ CKP_API ckp_status ckp_reprojection_stats(const double *pts3d_mm, const double *
  * Inputs: estimated and ground-truth poses, model points pts_mm (n×3; BOP uses all vertices
  * of models/obj_XXXXXX.ply). Errors: CKP_E_INVALID_ARG (NULL, n <= 0), CKP_E_LIMIT, CKP_E_NUMERIC
  * (an input or the result not finite; the official evaluation maps NaN to 10000 mm),
- * CKP_E_INTRINSICS. test_metrics.c matches tests/data/golden_pose_metrics.json to ~1e-14 relative. */
+ * CKP_E_INTRINSICS. tests/geometry/test_metrics.c matches tests/data/golden_pose_metrics.json
+ * to ~1e-14 relative. */
 
 /* ADD (Hinterstoisser et al.): mean over the points of ||(R_e·p + t_e) − (R_g·p + t_g)||, mm. */
 CKP_API ckp_status ckp_add(const ckp_pose *est, const ckp_pose *gt, const double *pts_mm,

@@ -1,7 +1,7 @@
 /*
  * checkerpose_image.h — images, PNG files, detection boxes and the RoI crop; part of the public
  * C API of checkerpose, and its manual. Included by checkerpose.h; it can also be included on
- * its own.
+ * its own (it then includes checkerpose.h, so the whole C API).
  *
  * Nothing here needs OpenCL, a context or a model: every function is plain C on caller-owned
  * memory, reentrant, touches no global state but the thread-local error text, and may be
@@ -21,13 +21,16 @@
  *                       chw);                       // CHW float32 for ckp_session_run_tensor
  *     // decode keypoints against B = [crop.x1, crop.y1, crop.x2 - crop.x1, crop.y2 - crop.y1]
  */
+/* Before the include guard on purpose: checkerpose.h defines CKP_API and ckp_status, then includes
+ * this header and checkerpose_pose.h (which needs this one) itself. Entering through it puts the
+ * API in dependency order (checkerpose.h, geometry, image, pose) whichever header comes first. */
+#include "checkerpose/checkerpose.h"
+
 #ifndef CHECKERPOSE_IMAGE_H
 #define CHECKERPOSE_IMAGE_H
 
 #include <stddef.h>
 #include <stdint.h>
-
-#include "checkerpose/checkerpose.h"
 
 #ifdef __cplusplus
 extern "C" {

@@ -1,5 +1,6 @@
 /*
- * checkerpose_pose.h — image + detection + camera -> 6-DoF pose (part of checkerpose.h).
+ * checkerpose_pose.h — image + detection + camera -> 6-DoF pose (part of checkerpose.h, which
+ * includes it last; it can also be included on its own).
  *
  * The whole CheckerPose pipeline of doc/network.md §4: the official square RoI around
  * the detection (ckp_crop_from_bbox), the byte-exact crop + resize (ckp_crop_resize), the
@@ -10,7 +11,11 @@
 #ifndef CHECKERPOSE_POSE_H
 #define CHECKERPOSE_POSE_H
 
-#include "checkerpose/checkerpose.h"
+#include <stdint.h>
+
+#include "checkerpose/checkerpose.h"          /* ckp_session, ckp_decode_params, ckp_status */
+#include "checkerpose/checkerpose_geometry.h" /* ckp_camera, ckp_ransac_params, ckp_pnp_result */
+#include "checkerpose/checkerpose_image.h"    /* ckp_image_view, ckp_bbox, ckp_crop */
 
 #ifdef __cplusplus
 extern "C" {
