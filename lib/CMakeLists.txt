@@ -21,7 +21,7 @@ set(CKP_LIB_SOURCES
 # Images, PNG files (libpng) and the RoI crop.
 list(APPEND CKP_LIB_SOURCES image.c crop.c)
 # Geometry and metrics (pure C, no OpenCL).
-foreach(f linalg.c pnp.c metrics.c)
+foreach(f linalg.c camera.c epnp.c ransac.c metrics.c)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${f})
     list(APPEND CKP_LIB_SOURCES ${f})
   endif()

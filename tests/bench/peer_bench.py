@@ -293,7 +293,7 @@ def ran_all_iterations(reply: dict) -> bool:
     if "iterations" in reply and reply["status"] == "CKP_OK":
         return int(reply["iterations"]) >= RANSAC["iterations"]
     if reply["status"] == "CKP_E_PNP_NO_CONSENSUS" and "iterations" in reply:
-        # best ratio < 6/n, or final < 10 % after <= 4 refits that each keep >= 90 % (lib/pnp.c)
+        # best ratio < 6/n, or final < 10 % after <= 4 refits that each keep >= 90 % (lib/ransac.c)
         return ransac_iterations_bound(max(6.0 / n, 0.1 / 0.9 ** 4)) >= RANSAC["iterations"]
     return ransac_iterations_bound(int(reply["n_inliers"]) / n) >= RANSAC["iterations"]
 
