@@ -1,5 +1,5 @@
 /*
- * ckp_cl.h — private OpenCL helpers: the context struct and checked-call helpers.
+ * ckp_cl.h — private OpenCL helpers: the context struct, the kernel launcher and logging.
  */
 #ifndef CKP_CL_H
 #define CKP_CL_H
@@ -32,17 +32,26 @@ struct ckp_context {
     char device_name[128];
 };
 
-/* Symbolic name of an OpenCL error code ("CL_OUT_OF_RESOURCES"). */
-const char *ckp__cl_error_name(cl_int code);
-/* Records a failing call: sets the last cl error and a message "what: CL_NAME (code)" and returns
- * the mapped status (CKP_E_NOMEM for CL_OUT_OF_HOST_MEMORY, CKP_E_CL_RESOURCES for
- * CL_OUT_OF_RESOURCES / CL_MEM_OBJECT_ALLOCATION_FAILURE / CL_INVALID_BUFFER_SIZE, CKP_E_CL
- * otherwise). */
-ckp_status ckp__cl_fail(cl_int code, const char *what);
-/* Sets mems[0..nm) then ints[0..ni) then (if fl) one float as the arguments of k, in that order;
- * a failure is reported by ckp__cl_fail as "clSetKernelArg(name)". */
-ckp_status ckp__set_kernel_args(cl_kernel k, const char *name, const cl_mem *mems, size_t nm, const cl_int *ints,
-                                size_t ni, const cl_float *fl);
+/* One kernel argument, as clSetKernelArg takes it: its size and address. */
+typedef struct ckp__karg {
+    size_t size;
+    const void *value;
+} ckp__karg;
+/* The argument held in the lvalue v (a cl_mem, cl_int / int32_t or cl_float object). */
+#define CKP__KARG(v) {sizeof(v), &(v)}
+/* The number of entries of an array (of arguments, of sizes). */
+#define CKP__COUNT(a) (sizeof(a) / sizeof((a)[0]))
+
+/* The one kernel launch of the library: sets args[0..n_args) as the arguments 0.. of `k` (a
+ * kernel object not shared between threads, named `name` in messages), then enqueues one
+ * `dims`-dimensional launch of items[0..dims) work-items on `q` and does not wait. Local size:
+ * with wg > 0, (lx, 1, 1) with lx = ckp__tuning_local_size(q, k, items[0], wg), and the global
+ * size along dim 0 rounded up to a multiple of lx (the kernels return past their range); with
+ * wg == 0, the runtime's choice (a NULL local size, global = items). Errors via ckp__cl_fail,
+ * prefixed with the kernel: "ckp_linear_pm: clSetKernelArg(arg 3) failed: CL_INVALID_ARG_SIZE
+ * (-51)", likewise clGetKernelWorkGroupInfo and clEnqueueNDRangeKernel. */
+ckp_status ckp__launch(cl_command_queue q, cl_kernel k, const char *name, const ckp__karg *args, size_t n_args,
+                       cl_uint dims, const size_t *items, int32_t wg);
 /* Sends a message to the context's log callback if its level passes the filter. */
 void ckp__log(const ckp_context *ctx, ckp_log_level level, const char *fmt, ...) CKP__PRINTF(3, 4);
 

@@ -19,7 +19,7 @@
 #  define CKP__PRINTF(f, a)
 #endif
 
-/* ---- status.c: thread-local error text --------------------------------------------------- */
+/* ---- status.c: thread-local error text, OpenCL error codes ---------------------------------- */
 
 /* Records `s` and a printf-style message as the calling thread's last error; returns `s` so
  * that callers can write `return ckp__fail(CKP_E_FORMAT, "...", ...);`. */
@@ -32,6 +32,13 @@ void ckp__error_prefix(const char *fmt, ...) CKP__PRINTF(1, 2);
 void ckp__clear_error(void);
 /* Records the raw OpenCL code of a failing call. */
 void ckp__set_cl_error(int32_t code);
+/* Symbolic name of an OpenCL error code (a cl_int: "CL_OUT_OF_RESOURCES"). */
+const char *ckp__cl_error_name(int32_t code);
+/* Records a failing OpenCL call: sets the last cl error and a message "what failed: CL_NAME (code)"
+ * and returns the mapped status (CKP_E_NOMEM for CL_OUT_OF_HOST_MEMORY, CKP_E_CL_RESOURCES for
+ * CL_OUT_OF_RESOURCES / CL_MEM_OBJECT_ALLOCATION_FAILURE / CL_INVALID_BUFFER_SIZE, CKP_E_CL
+ * otherwise). */
+ckp_status ckp__cl_fail(int32_t code, const char *what);
 
 /* Writes `n` bytes of `src` into `dst` (capacity `cap`) with every byte outside printable ASCII
  * escaped as \xNN; always NUL-terminates. Used to quote untrusted names in messages. */

@@ -1,5 +1,6 @@
 /*
- * context.c — OpenCL platform/device choice, context creation, program build, logging.
+ * context.c — OpenCL platform/device choice, context creation, program build, the kernel
+ * launcher, logging.
  *
  * Device choice: with platform_index/device_index = -1 the first GPU of any platform wins,
  * then the first CPU, then any other device kind allowed by the mask. An explicit index
@@ -33,61 +34,28 @@ static void set_build_log(const char *s, size_t n)
     tl_build_log[n] = '\0';
 }
 
-const char *ckp__cl_error_name(cl_int c)
+ckp_status ckp__launch(cl_command_queue q, cl_kernel k, const char *name, const ckp__karg *args, size_t n_args,
+                       cl_uint dims, const size_t *items, int32_t wg)
 {
-    switch (c) {
-#define E(x) case x: return #x;
-    E(CL_SUCCESS) E(CL_DEVICE_NOT_FOUND) E(CL_DEVICE_NOT_AVAILABLE) E(CL_COMPILER_NOT_AVAILABLE)
-    E(CL_MEM_OBJECT_ALLOCATION_FAILURE) E(CL_OUT_OF_RESOURCES) E(CL_OUT_OF_HOST_MEMORY)
-    E(CL_PROFILING_INFO_NOT_AVAILABLE) E(CL_MEM_COPY_OVERLAP) E(CL_IMAGE_FORMAT_MISMATCH)
-    E(CL_IMAGE_FORMAT_NOT_SUPPORTED) E(CL_BUILD_PROGRAM_FAILURE) E(CL_MAP_FAILURE)
-    E(CL_MISALIGNED_SUB_BUFFER_OFFSET) E(CL_EXEC_STATUS_ERROR_FOR_EVENTS_IN_WAIT_LIST)
-    E(CL_COMPILE_PROGRAM_FAILURE) E(CL_LINKER_NOT_AVAILABLE) E(CL_LINK_PROGRAM_FAILURE)
-    E(CL_DEVICE_PARTITION_FAILED) E(CL_KERNEL_ARG_INFO_NOT_AVAILABLE) E(CL_INVALID_VALUE)
-    E(CL_INVALID_DEVICE_TYPE) E(CL_INVALID_PLATFORM) E(CL_INVALID_DEVICE) E(CL_INVALID_CONTEXT)
-    E(CL_INVALID_QUEUE_PROPERTIES) E(CL_INVALID_COMMAND_QUEUE) E(CL_INVALID_HOST_PTR)
-    E(CL_INVALID_MEM_OBJECT) E(CL_INVALID_IMAGE_FORMAT_DESCRIPTOR) E(CL_INVALID_IMAGE_SIZE)
-    E(CL_INVALID_SAMPLER) E(CL_INVALID_BINARY) E(CL_INVALID_BUILD_OPTIONS) E(CL_INVALID_PROGRAM)
-    E(CL_INVALID_PROGRAM_EXECUTABLE) E(CL_INVALID_KERNEL_NAME) E(CL_INVALID_KERNEL_DEFINITION)
-    E(CL_INVALID_KERNEL) E(CL_INVALID_ARG_INDEX) E(CL_INVALID_ARG_VALUE) E(CL_INVALID_ARG_SIZE)
-    E(CL_INVALID_KERNEL_ARGS) E(CL_INVALID_WORK_DIMENSION) E(CL_INVALID_WORK_GROUP_SIZE)
-    E(CL_INVALID_WORK_ITEM_SIZE) E(CL_INVALID_GLOBAL_OFFSET) E(CL_INVALID_EVENT_WAIT_LIST)
-    E(CL_INVALID_EVENT) E(CL_INVALID_OPERATION) E(CL_INVALID_GL_OBJECT) E(CL_INVALID_BUFFER_SIZE)
-    E(CL_INVALID_MIP_LEVEL) E(CL_INVALID_GLOBAL_WORK_SIZE) E(CL_INVALID_PROPERTY)
-#undef E
-    case -1001: return "CL_PLATFORM_NOT_FOUND_KHR";
-    default: return "CL_UNKNOWN_ERROR";
+    ckp_status st = CKP_OK;
+    cl_int err;
+    for (size_t i = 0; st == CKP_OK && i < n_args; ++i)
+        if ((err = clSetKernelArg(k, (cl_uint)i, args[i].size, args[i].value)) != CL_SUCCESS) {
+            char what[48];
+            (void)snprintf(what, sizeof what, "clSetKernelArg(arg %zu)", i);
+            st = ckp__cl_fail(err, what);
+        }
+    size_t lx = 0;
+    if (st == CKP_OK && wg > 0) st = ckp__tuning_local_size(q, k, items[0], wg, &lx);
+    if (st == CKP_OK) {
+        size_t gsz[3] = {1, 1, 1}, lsz[3] = {lx, 1, 1};
+        for (cl_uint d = 0; d < dims; ++d) gsz[d] = items[d];
+        if (lx) gsz[0] = (items[0] + lx - 1) / lx * lx;
+        if ((err = clEnqueueNDRangeKernel(q, k, dims, NULL, gsz, lx ? lsz : NULL, 0, NULL, NULL)) != CL_SUCCESS)
+            st = ckp__cl_fail(err, "clEnqueueNDRangeKernel");
     }
-}
-
-ckp_status ckp__cl_fail(cl_int code, const char *what)
-{
-    ckp_status st = CKP_E_CL;
-    if (code == CL_OUT_OF_HOST_MEMORY) st = CKP_E_NOMEM;
-    else if (code == CL_OUT_OF_RESOURCES || code == CL_MEM_OBJECT_ALLOCATION_FAILURE ||
-             code == CL_INVALID_BUFFER_SIZE)
-        st = CKP_E_CL_RESOURCES;
-    ckp__set_cl_error(code);
-    ckp__fail(st, "%s failed: %s (%d)", what, ckp__cl_error_name(code), (int)code);
+    if (st != CKP_OK) ckp__error_prefix("%s", name);
     return st;
-}
-
-ckp_status ckp__set_kernel_args(cl_kernel k, const char *name, const cl_mem *mems, size_t nm, const cl_int *ints,
-                                size_t ni, const cl_float *fl)
-{
-    cl_int err = CL_SUCCESS;
-    cl_uint a = 0;
-    for (size_t i = 0; i < nm && err == CL_SUCCESS; ++i, ++a)
-        err = clSetKernelArg(k, a, sizeof(cl_mem), &mems[i]);
-    for (size_t i = 0; i < ni && err == CL_SUCCESS; ++i, ++a)
-        err = clSetKernelArg(k, a, sizeof(cl_int), &ints[i]);
-    if (fl && err == CL_SUCCESS) err = clSetKernelArg(k, a, sizeof(cl_float), fl);
-    if (err != CL_SUCCESS) {
-        char what[96];
-        (void)snprintf(what, sizeof what, "clSetKernelArg(%s)", name);
-        return ckp__cl_fail(err, what);
-    }
-    return CKP_OK;
 }
 
 void ckp__log(const ckp_context *ctx, ckp_log_level level, const char *fmt, ...)

@@ -1,8 +1,8 @@
 /*
- * conv.c — host side of ckp_conv2d_nhwc: weight packing and launch (kernels/conv2d.cl).
+ * conv.c — host side of ckp_conv2d_nhwc and of the Winograd transforms: weight packing and
+ * launches (kernels/conv2d.cl, kernels/winograd.cl).
  */
 #include <limits.h>
-#include <stdio.h>
 #include <string.h>
 
 #include "conv.h"
@@ -75,28 +75,18 @@ ckp_status ckp__conv_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel
     const cl_int has_res = residual != NULL;
     cl_float slope;
     if ((st = ckp__act_slope(d->act, d->slope, "conv", &slope)) != CKP_OK) return st;
-    const cl_int iargs[] = {d->h,  d->w,  d->ci,     d->oh,      d->ow,       d->co,           d->kh,
-                            d->kw, d->stride, d->pad_top, d->pad_left, has_res, d->w_row_stride};
     const cl_mem res_arg = residual ? residual : in; /* never read when has_res == 0; avoids a NULL buffer arg */
-    const cl_mem mems[] = {in, w, bias, res_arg, out};
-    st = ckp__set_kernel_args(k, "ckp_conv2d_nhwc", mems, sizeof mems / sizeof mems[0], iargs,
-                              sizeof iargs / sizeof iargs[0], &slope);
-    if (st != CKP_OK) return st;
-    cl_int err;
-
-    /* explicit local size along the pixel-block axis (the row's wg_tile), capped by what the
-     * kernel allows */
-    const size_t nbx = ((size_t)d->ow + row.conv_px - 1) / row.conv_px;
-    size_t lx = 1;
-    if ((st = ckp__tuning_local_size(q, k, nbx, row.wg_tile, &lx)) != CKP_OK) {
-        ckp__error_prefix("ckp_conv2d_nhwc");
-        return st;
-    }
-    const size_t gsz[3] = {(nbx + lx - 1) / lx * lx, (size_t)d->oh, ((size_t)d->co + row.conv_co - 1) / row.conv_co};
-    const size_t lsz[3] = {lx, 1, 1};
-    err = clEnqueueNDRangeKernel(q, k, 3, NULL, gsz, lsz, 0, NULL, NULL);
-    if (err != CL_SUCCESS) return ckp__cl_fail(err, "clEnqueueNDRangeKernel(ckp_conv2d_nhwc)");
-    return CKP_OK;
+    const ckp__karg args[] = {CKP__KARG(in),          CKP__KARG(w),         CKP__KARG(bias),
+                              CKP__KARG(res_arg),     CKP__KARG(out),       CKP__KARG(d->h),
+                              CKP__KARG(d->w),        CKP__KARG(d->ci),     CKP__KARG(d->oh),
+                              CKP__KARG(d->ow),       CKP__KARG(d->co),     CKP__KARG(d->kh),
+                              CKP__KARG(d->kw),       CKP__KARG(d->stride), CKP__KARG(d->pad_top),
+                              CKP__KARG(d->pad_left), CKP__KARG(has_res),   CKP__KARG(d->w_row_stride),
+                              CKP__KARG(slope)};
+    /* explicit local size along the pixel-block axis (the row's wg_tile) */
+    const size_t items[3] = {((size_t)d->ow + row.conv_px - 1) / row.conv_px, (size_t)d->oh,
+                             ((size_t)d->co + row.conv_co - 1) / row.conv_co};
+    return ckp__launch(q, k, "ckp_conv2d_nhwc", args, CKP__COUNT(args), 3, items, row.wg_tile);
 }
 
 /* ---- Winograd F(2x2, 3x3) ------------------------------------------------------------------ */
@@ -155,18 +145,6 @@ ckp_status ckp__wino_pack_weights(const float *oihw, int co, int ci, int block, 
     return CKP_OK;
 }
 
-static ckp_status wino_launch(cl_command_queue q, cl_kernel k, const char *name, int32_t h, int32_t w, int32_t c)
-{
-    const size_t g[3] = {(size_t)(w + 1) / 2, (size_t)(h + 1) / 2, (size_t)c / 16};
-    cl_int err = clEnqueueNDRangeKernel(q, k, 3, NULL, g, NULL, 0, NULL, NULL);
-    if (err != CL_SUCCESS) {
-        char what[64];
-        snprintf(what, sizeof what, "clEnqueueNDRangeKernel(%s)", name);
-        return ckp__cl_fail(err, what);
-    }
-    return CKP_OK;
-}
-
 static ckp_status wino_check(const char *name, int32_t h, int32_t w, int32_t c)
 {
     if (h <= 0 || w <= 0 || c <= 0 || c % 16 != 0)
@@ -176,15 +154,23 @@ static ckp_status wino_check(const char *name, int32_t h, int32_t w, int32_t c)
     return CKP_OK;
 }
 
+/* One work-item per 2x2 output tile and 16 channels; the runtime's local size. */
+static ckp_status wino_launch(cl_command_queue q, cl_kernel k, const char *name, const ckp__karg *args, size_t n_args,
+                              int32_t h, int32_t w, int32_t c)
+{
+    const size_t items[3] = {(size_t)(w + 1) / 2, (size_t)(h + 1) / 2, (size_t)c / 16};
+    return ckp__launch(q, k, name, args, n_args, 3, items, 0);
+}
+
 ckp_status ckp__wino_in_enqueue(cl_command_queue q, cl_kernel k, int32_t h, int32_t w, int32_t c, cl_mem in, cl_mem v)
 {
     ckp_status st = wino_check("ckp_wino_in", h, w, c);
     if (st != CKP_OK) return st;
     if (!q || !k || !in || !v) return ckp__fail(CKP_E_INVALID_ARG, "ckp_wino_in: NULL OpenCL object");
-    const cl_mem mems[] = {in, v};
-    const cl_int iargs[] = {h, w, c, (h + 1) / 2, (w + 1) / 2};
-    st = ckp__set_kernel_args(k, "ckp_wino_in", mems, 2, iargs, 5, NULL);
-    return st == CKP_OK ? wino_launch(q, k, "ckp_wino_in", h, w, c) : st;
+    const cl_int th = (h + 1) / 2, tw = (w + 1) / 2;
+    const ckp__karg args[] = {CKP__KARG(in), CKP__KARG(v),  CKP__KARG(h), CKP__KARG(w),
+                              CKP__KARG(c),  CKP__KARG(th), CKP__KARG(tw)};
+    return wino_launch(q, k, "ckp_wino_in", args, CKP__COUNT(args), h, w, c);
 }
 
 ckp_status ckp__wino_out_enqueue(cl_command_queue q, cl_kernel k, int32_t oh, int32_t ow, int32_t co, cl_mem m,
@@ -195,8 +181,10 @@ ckp_status ckp__wino_out_enqueue(cl_command_queue q, cl_kernel k, int32_t oh, in
     if (!q || !k || !m || !bias || !out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_wino_out: NULL OpenCL object");
     cl_float sl;
     if ((st = ckp__act_slope(act, slope, "ckp_wino_out", &sl)) != CKP_OK) return st;
-    const cl_mem mems[] = {m, bias, residual ? residual : m, out};
-    const cl_int iargs[] = {oh, ow, co, (oh + 1) / 2, (ow + 1) / 2, residual != NULL};
-    st = ckp__set_kernel_args(k, "ckp_wino_out", mems, 4, iargs, 6, &sl);
-    return st == CKP_OK ? wino_launch(q, k, "ckp_wino_out", oh, ow, co) : st;
+    const cl_mem res_arg = residual ? residual : m;
+    const cl_int th = (oh + 1) / 2, tw = (ow + 1) / 2, has_res = residual != NULL;
+    const ckp__karg args[] = {CKP__KARG(m),  CKP__KARG(bias),    CKP__KARG(res_arg), CKP__KARG(out),
+                              CKP__KARG(oh), CKP__KARG(ow),      CKP__KARG(co),      CKP__KARG(th),
+                              CKP__KARG(tw), CKP__KARG(has_res), CKP__KARG(sl)};
+    return wino_launch(q, k, "ckp_wino_out", args, CKP__COUNT(args), oh, ow, co);
 }

@@ -7,50 +7,6 @@
 
 #include "graph_ops.h"
 
-/* One kernel argument: its size and address (as clSetKernelArg takes them). */
-typedef struct karg {
-    size_t size;
-    const void *value;
-} karg;
-
-#define KARG(v) {sizeof(v), &(v)}
-
-/* Sets args 0..n-1 of `k`; `name` labels the error. */
-static ckp_status set_args(cl_kernel k, const char *name, const karg *args, size_t n)
-{
-    for (size_t i = 0; i < n; ++i) {
-        const cl_int err = clSetKernelArg(k, (cl_uint)i, args[i].size, args[i].value);
-        if (err != CL_SUCCESS) {
-            ckp_status st = ckp__cl_fail(err, "clSetKernelArg");
-            ckp__error_prefix("%s arg %zu", name, i);
-            return st;
-        }
-    }
-    return CKP_OK;
-}
-
-static ckp_status launch(cl_command_queue q, cl_kernel k, const char *name, cl_uint dims, const size_t *gsz,
-                         const size_t *lsz)
-{
-    for (cl_uint d = 0; d < dims; ++d)
-        if (gsz[d] == 0) return CKP_OK; /* nothing to do */
-    const cl_int err = clEnqueueNDRangeKernel(q, k, dims, NULL, gsz, lsz, 0, NULL, NULL);
-    if (err != CL_SUCCESS) {
-        ckp_status st = ckp__cl_fail(err, "clEnqueueNDRangeKernel");
-        ckp__error_prefix("%s", name);
-        return st;
-    }
-    return CKP_OK;
-}
-
-/* Local size along dim 0 for `items` work-items: the row's `wg`, capped (tuning.h). */
-static ckp_status local_size(cl_command_queue q, cl_kernel k, const char *name, size_t items, int32_t wg, size_t *out)
-{
-    ckp_status st = ckp__tuning_local_size(q, k, items, wg, out);
-    if (st != CKP_OK) ckp__error_prefix("%s", name);
-    return st;
-}
-
 /* ---- Linear ------------------------------------------------------------------------------ */
 
 ckp_status ckp__linear_pack_weights_block(const float *w_oi, int32_t co, int32_t ci, int32_t block, float **packed,
@@ -96,17 +52,11 @@ ckp_status ckp__linear_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kern
     const cl_int has_bias = bias != NULL;
     const cl_mem bias_arg = bias ? bias : w_packed; /* never read when has_bias == 0 */
     const cl_int N = n, CI = ci, CO = co, LDX = ldx, LDO = ldo, OFF = out_off;
-    const karg args[] = {KARG(x),  KARG(w_packed), KARG(bias_arg), KARG(out), KARG(N),        KARG(CI),
-                         KARG(CO), KARG(LDX),      KARG(LDO),      KARG(OFF), KARG(has_bias), KARG(s)};
-    st = set_args(k, "ckp_linear_pm", args, sizeof args / sizeof args[0]);
-    if (st != CKP_OK) return st;
-
-    const size_t npb = ((size_t)n + row.lin_pt - 1) / row.lin_pt;
-    size_t lx = 1;
-    if ((st = local_size(q, k, "ckp_linear_pm", npb, row.wg_tile, &lx)) != CKP_OK) return st;
-    const size_t gsz[2] = {(npb + lx - 1) / lx * lx, (size_t)nb};
-    const size_t lsz[2] = {lx, 1};
-    return launch(q, k, "ckp_linear_pm", 2, gsz, lsz);
+    const ckp__karg args[] = {CKP__KARG(x),   CKP__KARG(w_packed), CKP__KARG(bias_arg), CKP__KARG(out),
+                              CKP__KARG(N),   CKP__KARG(CI),       CKP__KARG(CO),       CKP__KARG(LDX),
+                              CKP__KARG(LDO), CKP__KARG(OFF),      CKP__KARG(has_bias), CKP__KARG(s)};
+    const size_t items[2] = {((size_t)n + row.lin_pt - 1) / row.lin_pt, (size_t)nb};
+    return ckp__launch(q, k, "ckp_linear_pm", args, CKP__COUNT(args), 2, items, row.wg_tile);
 }
 
 /* ---- EdgeConv ------------------------------------------------------------------------------ */
@@ -148,16 +98,12 @@ ckp_status ckp__edgeconv_max_enqueue(const ckp__tuning *t, cl_command_queue q, c
     const cl_mem bias_arg = bias ? bias : ab; /* never read when has_bias == 0 */
     const cl_float s = slope;
     const cl_int N = n, C = c, K = kk, LDO = ldo, OFF = out_off;
-    const karg args[] = {KARG(ab), KARG(knn), KARG(bias_arg), KARG(out), KARG(N),        KARG(C),
-                         KARG(K),  KARG(LDO), KARG(OFF),      KARG(has_bias), KARG(s)};
-    ckp_status st = set_args(k, "ckp_edgeconv_max", args, sizeof args / sizeof args[0]);
-    if (st != CKP_OK) return st;
+    const ckp__karg args[] = {CKP__KARG(ab),  CKP__KARG(knn),      CKP__KARG(bias_arg), CKP__KARG(out),
+                              CKP__KARG(N),   CKP__KARG(C),        CKP__KARG(K),        CKP__KARG(LDO),
+                              CKP__KARG(OFF), CKP__KARG(has_bias), CKP__KARG(s)};
     const ckp__tuning row = t ? *t : ckp__tuning_for_queue(q);
-    size_t lx = 1;
-    if ((st = local_size(q, k, "ckp_edgeconv_max", (size_t)n, row.wg_gather, &lx)) != CKP_OK) return st;
-    const size_t gsz[2] = {((size_t)n + lx - 1) / lx * lx, ((size_t)c + row.ec_ch - 1) / row.ec_ch};
-    const size_t lsz[2] = {lx, 1};
-    return launch(q, k, "ckp_edgeconv_max", 2, gsz, lsz);
+    const size_t items[2] = {(size_t)n, ((size_t)c + row.ec_ch - 1) / row.ec_ch};
+    return ckp__launch(q, k, "ckp_edgeconv_max", args, CKP__COUNT(args), 2, items, row.wg_gather);
 }
 
 /* ---- patch gather, transpose, decode ----------------------------------------------------------- */
@@ -173,15 +119,11 @@ ckp_status ckp__patch_gather_enqueue(const ckp__tuning *t, cl_command_queue q, c
     if ((int64_t)(grid + 1) * (grid + 1) * p > INT_MAX || (int64_t)n * ldo > INT_MAX)
         return ckp__fail(CKP_E_LIMIT, "patch gather: tensor too large for 32-bit indexing");
     const cl_int N = n, G = grid, P = p, LDO = ldo;
-    const karg args[] = {KARG(pmap), KARG(x_id), KARG(y_id), KARG(roi), KARG(out),
-                         KARG(N),    KARG(G),    KARG(P),    KARG(LDO)};
-    ckp_status st = set_args(k, "ckp_patch_gather", args, sizeof args / sizeof args[0]);
-    if (st != CKP_OK) return st;
+    const ckp__karg args[] = {CKP__KARG(pmap), CKP__KARG(x_id), CKP__KARG(y_id), CKP__KARG(roi), CKP__KARG(out),
+                              CKP__KARG(N),    CKP__KARG(G),    CKP__KARG(P),    CKP__KARG(LDO)};
     const ckp__tuning row = t ? *t : ckp__tuning_for_queue(q);
-    size_t lx = 1;
-    if ((st = local_size(q, k, "ckp_patch_gather", (size_t)n, row.wg_gather, &lx)) != CKP_OK) return st;
-    const size_t gsz[2] = {((size_t)n + lx - 1) / lx * lx, 4}, lsz[2] = {lx, 1};
-    return launch(q, k, "ckp_patch_gather", 2, gsz, lsz);
+    const size_t items[2] = {(size_t)n, 4};
+    return ckp__launch(q, k, "ckp_patch_gather", args, CKP__COUNT(args), 2, items, row.wg_gather);
 }
 
 ckp_status ckp__transpose_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t rows, int32_t cols,
@@ -191,26 +133,20 @@ ckp_status ckp__transpose_enqueue(const ckp__tuning *t, cl_command_queue q, cl_k
     if (rows <= 0 || cols <= 0) return ckp__fail(CKP_E_INVALID_ARG, "transpose: bad shape %dx%d", rows, cols);
     if ((int64_t)rows * cols > INT_MAX) return ckp__fail(CKP_E_LIMIT, "transpose: %dx%d too large", rows, cols);
     const cl_int R = rows, C = cols;
-    const karg args[] = {KARG(in), KARG(out), KARG(R), KARG(C)};
-    ckp_status st = set_args(k, "ckp_transpose", args, sizeof args / sizeof args[0]);
-    if (st != CKP_OK) return st;
+    const ckp__karg args[] = {CKP__KARG(in), CKP__KARG(out), CKP__KARG(R), CKP__KARG(C)};
     const ckp__tuning row = t ? *t : ckp__tuning_for_queue(q);
-    size_t lx = 1;
-    if ((st = local_size(q, k, "ckp_transpose", (size_t)cols, row.wg_gather, &lx)) != CKP_OK) return st;
     /* 16 rows per work-item: fixed in the kernel (not a tuning macro) */
-    const size_t gsz[2] = {((size_t)cols + lx - 1) / lx * lx, ((size_t)rows + 15) / 16}, lsz[2] = {lx, 1};
-    return launch(q, k, "ckp_transpose", 2, gsz, lsz);
+    const size_t items[2] = {(size_t)cols, ((size_t)rows + 15) / 16};
+    return ckp__launch(q, k, "ckp_transpose", args, CKP__COUNT(args), 2, items, row.wg_gather);
 }
 
-/* 1-D launch over n points with a small explicit local size. */
-static ckp_status launch_points(const ckp__tuning *t, cl_command_queue q, cl_kernel k, const char *name, int32_t n)
+/* 1-D launch over n points with the row's small explicit local size. */
+static ckp_status launch_points(const ckp__tuning *t, cl_command_queue q, cl_kernel k, const char *name,
+                                const ckp__karg *args, size_t n_args, int32_t n)
 {
     const ckp__tuning row = t ? *t : ckp__tuning_for_queue(q);
-    size_t lx = 1;
-    ckp_status st = local_size(q, k, name, (size_t)n, row.wg_point, &lx);
-    if (st != CKP_OK) return st;
-    const size_t gsz = ((size_t)n + lx - 1) / lx * lx;
-    return launch(q, k, name, 1, &gsz, &lx);
+    const size_t items = (size_t)n;
+    return ckp__launch(q, k, name, args, n_args, 1, &items, row.wg_point);
 }
 
 ckp_status ckp__init_decode_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t n, int32_t b,
@@ -222,11 +158,10 @@ ckp_status ckp__init_decode_enqueue(const ckp__tuning *t, cl_command_queue q, cl
     if (n <= 0 || b < 1 || b > 30) return ckp__fail(CKP_E_INVALID_ARG, "init decode: bad shape (n %d, b %d)", n, b);
     if ((int64_t)n * (1 + 2 * b) > INT_MAX) return ckp__fail(CKP_E_LIMIT, "init decode: n %d too large", n);
     const cl_int N = n, B = b;
-    const karg args[] = {KARG(logits), KARG(roi_logits), KARG(x_logits), KARG(y_logits), KARG(x_id),
-                         KARG(y_id),   KARG(roi),        KARG(N),        KARG(B)};
-    ckp_status st = set_args(k, "ckp_init_decode", args, sizeof args / sizeof args[0]);
-    if (st != CKP_OK) return st;
-    return launch_points(t, q, k, "ckp_init_decode", n);
+    const ckp__karg args[] = {CKP__KARG(logits),   CKP__KARG(roi_logits), CKP__KARG(x_logits),
+                              CKP__KARG(y_logits), CKP__KARG(x_id),       CKP__KARG(y_id),
+                              CKP__KARG(roi),      CKP__KARG(N),          CKP__KARG(B)};
+    return launch_points(t, q, k, "ckp_init_decode", args, CKP__COUNT(args), n);
 }
 
 ckp_status ckp__bit_update_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t n, int32_t level,
@@ -238,8 +173,7 @@ ckp_status ckp__bit_update_enqueue(const ckp__tuning *t, cl_command_queue q, cl_
     if ((int64_t)n * (level + 1) > INT_MAX || (int64_t)n * 2 > INT_MAX)
         return ckp__fail(CKP_E_LIMIT, "bit update: n %d, level %d too large", n, level);
     const cl_int N = n, L = level;
-    const karg args[] = {KARG(logits), KARG(x_logits), KARG(y_logits), KARG(x_id), KARG(y_id), KARG(N), KARG(L)};
-    ckp_status st = set_args(k, "ckp_bit_update", args, sizeof args / sizeof args[0]);
-    if (st != CKP_OK) return st;
-    return launch_points(t, q, k, "ckp_bit_update", n);
+    const ckp__karg args[] = {CKP__KARG(logits), CKP__KARG(x_logits), CKP__KARG(y_logits), CKP__KARG(x_id),
+                              CKP__KARG(y_id),   CKP__KARG(N),        CKP__KARG(L)};
+    return launch_points(t, q, k, "ckp_bit_update", args, CKP__COUNT(args), n);
 }

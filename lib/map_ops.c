@@ -3,7 +3,6 @@
  * launches of the feature-map kernels.
  */
 #include <limits.h>
-#include <stdio.h>
 #include <string.h>
 
 #include "map_ops.h"
@@ -38,33 +37,6 @@ ckp_status ckp__convt_pack_weights_block(const float *w_iokk, int32_t ci, int32_
     return CKP_OK;
 }
 
-/* Enqueues k over items[0] x items[1] x items[2] work-items, with an explicit small local size
- * (up to `lx_max` along dim 0, 1 elsewhere, capped by the kernel's limit). */
-static ckp_status launch(cl_command_queue q, cl_kernel k, const char *name, cl_uint dims, const size_t items[3],
-                         size_t lx_max)
-{
-    char what[96];
-    size_t max_wg = 0;
-    cl_device_id dev = NULL;
-    cl_int err = clGetCommandQueueInfo(q, CL_QUEUE_DEVICE, sizeof dev, &dev, NULL);
-    if (err == CL_SUCCESS) err = clGetKernelWorkGroupInfo(k, dev, CL_KERNEL_WORK_GROUP_SIZE, sizeof max_wg, &max_wg, NULL);
-    if (err != CL_SUCCESS) {
-        (void)snprintf(what, sizeof what, "clGetKernelWorkGroupInfo(%s)", name);
-        return ckp__cl_fail(err, what);
-    }
-    size_t lx = items[0] < lx_max ? items[0] : lx_max;
-    if (max_wg > 0 && lx > max_wg) lx = max_wg;
-    if (lx == 0) lx = 1;
-    const size_t gsz[3] = {(items[0] + lx - 1) / lx * lx, items[1], items[2]};
-    const size_t lsz[3] = {lx, 1, 1};
-    err = clEnqueueNDRangeKernel(q, k, dims, NULL, gsz, lsz, 0, NULL, NULL);
-    if (err != CL_SUCCESS) {
-        (void)snprintf(what, sizeof what, "clEnqueueNDRangeKernel(%s)", name);
-        return ckp__cl_fail(err, what);
-    }
-    return CKP_OK;
-}
-
 /* a*b*c <= INT_MAX (all positive) */
 static int fits3(int64_t a, int64_t b, int64_t c)
 {
@@ -86,12 +58,12 @@ ckp_status ckp__convt_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kerne
     if (!fits3(h, w, ci) || !fits3(2 * (int64_t)h, 2 * (int64_t)w, co) || !fits3(nb * 9, ci, row.convt_co))
         return ckp__fail(CKP_E_LIMIT, "convt: tensor too large for 32-bit indexing");
     const cl_int has_bias = bias != NULL;
-    const cl_mem mems[] = {in, w_packed, bias ? bias : in, out}; /* bias never read when has_bias == 0 */
-    const cl_int ints[] = {h, w, ci, co, has_bias};
-    st = ckp__set_kernel_args(k, "ckp_convt3s2", mems, 4, ints, 5, &sl);
-    if (st != CKP_OK) return st;
+    const cl_mem bias_arg = bias ? bias : in; /* never read when has_bias == 0 */
+    const ckp__karg args[] = {CKP__KARG(in),       CKP__KARG(w_packed), CKP__KARG(bias_arg), CKP__KARG(out),
+                              CKP__KARG(h),        CKP__KARG(w),        CKP__KARG(ci),       CKP__KARG(co),
+                              CKP__KARG(has_bias), CKP__KARG(sl)};
     const size_t items[3] = {((size_t)w + row.convt_px - 1) / row.convt_px, 2 * (size_t)h, (size_t)nb};
-    return launch(q, k, "ckp_convt3s2", 3, items, (size_t)row.wg_tile);
+    return ckp__launch(q, k, "ckp_convt3s2", args, CKP__COUNT(args), 3, items, row.wg_tile);
 }
 
 ckp_status ckp__maxpool3s2_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t h, int32_t w,
@@ -101,13 +73,11 @@ ckp_status ckp__maxpool3s2_enqueue(const ckp__tuning *t, cl_command_queue q, cl_
     if (h <= 0 || w <= 0 || c <= 0) return ckp__fail(CKP_E_INVALID_ARG, "maxpool: bad shape %dx%dx%d", h, w, c);
     if (!fits3(h, w, c)) return ckp__fail(CKP_E_LIMIT, "maxpool: tensor too large for 32-bit indexing");
     const cl_int oh = (h + 2 - 3) / 2 + 1, ow = (w + 2 - 3) / 2 + 1;
-    const cl_mem mems[] = {in, out};
-    const cl_int ints[] = {h, w, c, oh, ow};
-    ckp_status st = ckp__set_kernel_args(k, "ckp_maxpool3s2", mems, 2, ints, 5, NULL);
-    if (st != CKP_OK) return st;
+    const ckp__karg args[] = {CKP__KARG(in), CKP__KARG(out), CKP__KARG(h), CKP__KARG(w),
+                              CKP__KARG(c),  CKP__KARG(oh),  CKP__KARG(ow)};
     const ckp__tuning row = t ? *t : ckp__tuning_for_queue(q);
-    const size_t items[3] = {(size_t)ow, (size_t)oh, 1};
-    return launch(q, k, "ckp_maxpool3s2", 2, items, (size_t)row.wg_map);
+    const size_t items[2] = {(size_t)ow, (size_t)oh};
+    return ckp__launch(q, k, "ckp_maxpool3s2", args, CKP__COUNT(args), 2, items, row.wg_map);
 }
 
 ckp_status ckp__add_upsample_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t h, int32_t w,
@@ -119,13 +89,12 @@ ckp_status ckp__add_upsample_enqueue(const ckp__tuning *t, cl_command_queue q, c
     if ((h & ((1 << shift) - 1)) != 0 || (w & ((1 << shift) - 1)) != 0)
         return ckp__fail(CKP_E_INVALID_ARG, "add_upsample: %dx%d is not a multiple of 2^%d", h, w, shift);
     if (!fits3(h, w, c)) return ckp__fail(CKP_E_LIMIT, "add_upsample: tensor too large for 32-bit indexing");
-    const cl_mem mems[] = {base, src, out};
-    const cl_int ints[] = {h, w, c, shift, relu != 0};
-    ckp_status st = ckp__set_kernel_args(k, "ckp_add_upsample", mems, 3, ints, 5, NULL);
-    if (st != CKP_OK) return st;
+    const cl_int do_relu = relu != 0;
+    const ckp__karg args[] = {CKP__KARG(base), CKP__KARG(src), CKP__KARG(out),   CKP__KARG(h),
+                              CKP__KARG(w),    CKP__KARG(c),   CKP__KARG(shift), CKP__KARG(do_relu)};
     const ckp__tuning row = t ? *t : ckp__tuning_for_queue(q);
-    const size_t items[3] = {((size_t)w + row.maps_px - 1) / row.maps_px, (size_t)h, 1};
-    return launch(q, k, "ckp_add_upsample", 2, items, (size_t)row.wg_map);
+    const size_t items[2] = {((size_t)w + row.maps_px - 1) / row.maps_px, (size_t)h};
+    return ckp__launch(q, k, "ckp_add_upsample", args, CKP__COUNT(args), 2, items, row.wg_map);
 }
 
 ckp_status ckp__upsample_bilinear_concat_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t h,
@@ -137,13 +106,12 @@ ckp_status ckp__upsample_bilinear_concat_enqueue(const ckp__tuning *t, cl_comman
         return ckp__fail(CKP_E_INVALID_ARG, "upsample_bilinear_concat: bad shape %dx%d ca %d cb %d", h, w, ca, cb);
     if (!fits3(2 * (int64_t)h, 2 * (int64_t)w, (int64_t)ca + cb))
         return ckp__fail(CKP_E_LIMIT, "upsample_bilinear_concat: tensor too large for 32-bit indexing");
-    const cl_mem mems[] = {a, b ? b : a, out}; /* b never read when cb == 0 */
-    const cl_int ints[] = {h, w, ca, cb};
-    ckp_status st = ckp__set_kernel_args(k, "ckp_upsample_bilinear_concat", mems, 3, ints, 4, NULL);
-    if (st != CKP_OK) return st;
+    const cl_mem b_arg = b ? b : a; /* never read when cb == 0 */
+    const ckp__karg args[] = {CKP__KARG(a), CKP__KARG(b_arg), CKP__KARG(out), CKP__KARG(h),
+                              CKP__KARG(w), CKP__KARG(ca),    CKP__KARG(cb)};
     const ckp__tuning row = t ? *t : ckp__tuning_for_queue(q);
-    const size_t items[3] = {2 * (size_t)w, 2 * (size_t)h, 1};
-    return launch(q, k, "ckp_upsample_bilinear_concat", 2, items, (size_t)row.wg_map);
+    const size_t items[2] = {2 * (size_t)w, 2 * (size_t)h};
+    return ckp__launch(q, k, "ckp_upsample_bilinear_concat", args, CKP__COUNT(args), 2, items, row.wg_map);
 }
 
 static ckp_status reorder(const ckp__tuning *t, cl_command_queue q, cl_kernel k, const char *name, int32_t c, int32_t h,
@@ -152,14 +120,11 @@ static ckp_status reorder(const ckp__tuning *t, cl_command_queue q, cl_kernel k,
     if (!q || !k || !in || !out) return ckp__fail(CKP_E_INVALID_ARG, "%s: NULL OpenCL object", name);
     if (c <= 0 || h <= 0 || w <= 0) return ckp__fail(CKP_E_INVALID_ARG, "%s: bad shape %dx%dx%d", name, c, h, w);
     if (!fits3(c, h, w)) return ckp__fail(CKP_E_LIMIT, "%s: tensor too large for 32-bit indexing", name);
-    const cl_mem mems[] = {in, out};
-    const cl_int ints[] = {c, h, w};
-    ckp_status st = ckp__set_kernel_args(k, name, mems, 2, ints, 3, NULL);
-    if (st != CKP_OK) return st;
+    const ckp__karg args[] = {CKP__KARG(in), CKP__KARG(out), CKP__KARG(c), CKP__KARG(h), CKP__KARG(w)};
     const ckp__tuning row = t ? *t : ckp__tuning_for_queue(q);
     /* 16 pixels per work-item: fixed in the kernels (not a tuning macro) */
-    const size_t items[3] = {((size_t)w + 15) / 16, (size_t)h, 1};
-    return launch(q, k, name, 2, items, (size_t)row.wg_tile);
+    const size_t items[2] = {((size_t)w + 15) / 16, (size_t)h};
+    return ckp__launch(q, k, name, args, CKP__COUNT(args), 2, items, row.wg_tile);
 }
 
 ckp_status ckp__chw_to_hwc_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t c, int32_t h,

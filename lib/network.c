@@ -13,14 +13,13 @@
 #include "map_ops.h"
 #include "network.h"
 
-const char *const ckp__op_kernel_names[CKP__OP_COUNT] = {
-    "ckp_conv2d_nhwc", "ckp_convt3s2", "ckp_maxpool3s2", "ckp_add_upsample", "ckp_upsample_bilinear_concat",
-    "ckp_chw_to_hwc", "ckp_hwc_to_chw", "ckp_linear_pm", "ckp_edgeconv_max", "ckp_patch_gather",
-    "ckp_transpose", "ckp_init_decode", "ckp_bit_update", "ckp_copy_cols", "ckp_wino_in", "ckp_wino_out"};
+#define CKP__OP_KERNEL(KIND, member, params, kernel) kernel,
+const char *const ckp__op_kernel_names[CKP__OP_COUNT] = {CKP__OP_KINDS(CKP__OP_KERNEL)};
+#undef CKP__OP_KERNEL
 
-const char *const ckp__op_group_names[CKP__G_COUNT] = {"backbone", "init head", "decoder 0", "decoder 1",
-                                                       "decoder 2", "refine 0", "refine 1", "refine 2",
-                                                       "seg head"};
+#define CKP__G_NAME(GROUP, name) name,
+const char *const ckp__op_group_names[CKP__G_COUNT] = {CKP__OP_GROUPS(CKP__G_NAME)};
+#undef CKP__G_NAME
 
 typedef struct builder {
     ckp_context *ctx;
@@ -169,7 +168,7 @@ static map wino_conv(builder *b, const char *layer, const float *w, const ckp__c
     ckp__op *o = new_op(b, CKP__OP_WINO_IN);
     if (!o) return out;
     o->in = in.id, o->out = v_id;
-    o->d[0] = d->h, o->d[1] = d->w, o->d[2] = d->ci;
+    o->wino_in = (ckp__map_op){.h = d->h, .w = d->w, .c = d->ci};
     float *packed = NULL;
     size_t n = 0;
     int32_t rs = 0;
@@ -193,8 +192,7 @@ static map wino_conv(builder *b, const char *layer, const float *w, const ckp__c
     o = new_op(b, CKP__OP_WINO_OUT);
     if (!o) return out;
     o->in = m_id, o->res = res_id;
-    o->d[0] = d->oh, o->d[1] = d->ow, o->d[2] = d->co;
-    o->act = d->act, o->slope = d->slope;
+    o->wino_out = (ckp__wino_out_op){.oh = d->oh, .ow = d->ow, .co = d->co, .act = d->act, .slope = d->slope};
     attach_bias(b, o, layer, d->co);
     out.h = d->oh, out.w = d->ow, out.c = d->co;
     out.id = new_buf(b, (size_t)out.h * out.w * out.c);
@@ -252,9 +250,48 @@ static map add_up(builder *b, map base, map src, int shift, int relu, int out_id
     map out = base;
     if (!o) return out;
     o->in = base.id, o->in2 = src.id;
-    o->d[0] = base.h, o->d[1] = base.w, o->d[2] = base.c, o->d[3] = shift, o->d[4] = relu;
+    o->addup = (ckp__addup_op){.h = base.h, .w = base.w, .c = base.c, .shift = shift, .relu = relu};
     out.id = out_id >= 0 ? out_id : new_buf(b, (size_t)base.h * base.w * base.c);
     o->out = out.id;
+    return out;
+}
+
+/* ConvTranspose2d k3 s2 p1 + ReLU: in [h][w][ci] -> new [2h][2w][co] (co from the weight shape
+ * [ci][co][3][3]). */
+static map convt(builder *b, const char *layer, map in)
+{
+    char nm[80];
+    uint64_t d[4];
+    map out = {-1, 0, 0, 0};
+    snprintf(nm, sizeof nm, "%s.weight", layer);
+    const float *w = tensor(b, nm, 4, d);
+    ckp__op *o = new_op(b, CKP__OP_CONVT);
+    if (!w || !o) return out;
+    const int32_t co = (int32_t)d[1];
+    float *packed = NULL;
+    size_t nf = 0;
+    ckp_status st = ckp__convt_pack_weights_block(w, (int32_t)d[0], co, b->ctx->tuning.convt_co, &packed, &nf);
+    if (st != CKP_OK) {
+        b->st = st;
+        return out;
+    }
+    o->in = in.id;
+    o->convt = (ckp__convt_op){.h = in.h, .w = in.w, .ci = in.c, .co = co, .act = CKP__ACT_RELU};
+    attach(b, o, packed, nf, layer, co);
+    out = (map){new_buf(b, (size_t)4 * in.h * in.w * co), 2 * in.h, 2 * in.w, co};
+    o->out = out.id;
+    return out;
+}
+
+/* Bilinear x2 upsampling of concat[x, skip] along channels: new [2h][2w][x.c + skip.c]. */
+static map upsample_concat(builder *b, map x, map skip)
+{
+    ckp__op *o = new_op(b, CKP__OP_BILINEAR);
+    map out = {-1, 2 * x.h, 2 * x.w, x.c + skip.c};
+    if (!o) return out;
+    o->in = x.id, o->in2 = skip.id;
+    o->bilinear = (ckp__bilinear_op){.h = x.h, .w = x.w, .ca = x.c, .cb = skip.c};
+    out.id = o->out = new_buf(b, (size_t)out.h * out.w * out.c);
     return out;
 }
 
@@ -265,9 +302,7 @@ static int linear_w(builder *b, const float *wt, int32_t co, int32_t ci, const c
     ckp__op *o = new_op(b, CKP__OP_LINEAR);
     if (!o) return -1;
     o->in = in_id;
-    o->d[0] = n, o->d[1] = ci, o->d[2] = co, o->d[3] = ldx;
-    o->act = act;
-    o->slope = slope;
+    o->linear = (ckp__linear_op){.n = n, .ci = ci, .co = co, .ldx = ldx, .act = act, .slope = slope};
     float *packed = NULL;
     size_t nf = 0;
     ckp_status st = ckp__linear_pack_weights_block(wt, co, ci, b->ctx->tuning.lin_co, &packed, &nf);
@@ -317,8 +352,7 @@ static int edgeconv(builder *b, const char *layer, int g_id, int32_t n, int32_t 
     if (!o) return -1;
     o->in = ab;
     o->in2 = CKP__B_KNN;
-    o->d[0] = n, o->d[1] = co, o->d[2] = (int32_t)b->cfg->graph_k;
-    o->slope = b->cfg->edge_slope;
+    o->edgeconv = (ckp__edgeconv_op){.n = n, .c = co, .k = (int32_t)b->cfg->graph_k, .slope = b->cfg->edge_slope};
     uint64_t bd[1];
     snprintf(nm, sizeof nm, "%s.bias", layer);
     const float *bias = tensor(b, nm, 1, bd);
@@ -368,7 +402,7 @@ static void resnet(builder *b, const int blocks[4], map x, map feats[5])
     ckp__op *o = new_op(b, CKP__OP_MAXPOOL);
     if (!o) return;
     o->in = x.id;
-    o->d[0] = x.h, o->d[1] = x.w, o->d[2] = x.c;
+    o->maxpool = (ckp__map_op){.h = x.h, .w = x.w, .c = x.c};
     x.h = (x.h - 1) / 2 + 1, x.w = (x.w - 1) / 2 + 1;
     x.id = new_buf(b, (size_t)x.h * x.w * x.c);
     o->out = x.id;
@@ -447,120 +481,126 @@ static void hrnet_w18(builder *b, map x, map feats[5])
     }
 }
 
-/* ---- the CheckerPose head, decoder and refinement ------------------------------------------------------ */
-static void head(builder *b, map feats[5])
+/* ---- the CheckerPose heads (doc/network.md §2.1, §2.4, §2.5, §2.7) ------------------------------------- */
+/* A point-major graph tensor [N][c]: one node per keypoint. */
+typedef struct graph {
+    int id;
+    int32_t c;
+} graph;
+
+/* Init head (init_net): the 1x1 conv on the stride-32 map f4 turned into the graph G0 [N][D0]
+ * (D0 = the pixels of f4), EdgeConvs and init_net.mlp, decoded into the roi bit and the first
+ * init_bits of each code. Returns the graph features. */
+static graph init_head(builder *b, map f4)
 {
     const ckp_model_config *c = b->cfg;
-    const int32_t N = (int32_t)c->n_keypoints, F = (int32_t)c->num_filters, P = F / 4;
-    const int32_t S = (int32_t)(c->code_bits - c->init_bits);
+    const int32_t N = (int32_t)c->n_keypoints, D0 = f4.h * f4.w;
     char nm[96];
-    map f4 = feats[4];
-    const int32_t D0 = f4.h * f4.w;
-
-    /* init net: conv1x1 -> [pixels][N] -> G0 [N][D0] -> EdgeConvs -> 7 logits per keypoint */
+    graph g = {-1, D0};
     b->group = CKP__G_INIT;
     map e = conv(b, "init_net.conv1x1", f4, 1, CKP__ACT_NONE, -1);
     ckp__op *o = new_op(b, CKP__OP_TRANSPOSE);
-    if (!o) return;
+    if (!o) return g;
     o->in = e.id;
-    o->d[0] = D0, o->d[1] = N;
-    int g = o->out = new_buf(b, (size_t)N * D0);
-    int32_t gc = D0;
+    o->transpose = (ckp__transpose_op){.rows = D0, .cols = N};
+    g.id = o->out = new_buf(b, (size_t)N * D0);
     for (uint32_t l = 0; l < c->init_gnn_layers; ++l) {
         snprintf(nm, sizeof nm, "init_net.pre_query_block.%u.conv.0", l);
-        g = edgeconv(b, nm, g, N, gc, &gc);
+        g.id = edgeconv(b, nm, g.id, N, g.c, &g.c);
     }
-    int32_t n7;
-    int lg = linear(b, "init_net.mlp", g, gc, N, CKP__ACT_NONE, 0.f, &n7);
+    int32_t n_logits;
+    const int lg = linear(b, "init_net.mlp", g.id, g.c, N, CKP__ACT_NONE, 0.f, &n_logits);
     o = new_op(b, CKP__OP_INITDEC);
-    if (!o) return;
+    if (!o) return g;
     o->in = lg;
-    o->d[0] = N, o->d[1] = (int32_t)c->init_bits;
+    o->initdec = (ckp__initdec_op){.n = N, .bits = (int32_t)c->init_bits};
+    return g;
+}
 
-    /* decoder stage 0 */
-    b->group = CKP__G_DEC0;
-    o = new_op(b, CKP__OP_CONVT);
-    if (!o) return;
-    {
-        uint64_t d[4];
-        const float *w = tensor(b, "up_net.0.0.weight", 4, d);
-        if (!w) return;
-        float *packed = NULL;
-        size_t nf = 0;
-        ckp_status st =
-            ckp__convt_pack_weights_block(w, (int32_t)d[0], (int32_t)d[1], b->ctx->tuning.convt_co, &packed, &nf);
-        if (st != CKP_OK) {
-            b->st = st;
-            return;
-        }
-        o->in = f4.id;
-        o->d[0] = f4.h, o->d[1] = f4.w, o->d[2] = f4.c, o->d[3] = (int32_t)d[1];
-        o->act = CKP__ACT_RELU;
-        attach(b, o, packed, nf, "up_net.0.0", (int32_t)d[1]);
-    }
-    map dec = {new_buf(b, (size_t)4 * f4.h * f4.w * F), 2 * f4.h, 2 * f4.w, F};
-    o->out = dec.id;
-    dec = conv(b, "up_net.0.3", dec, 1, CKP__ACT_RELU, -1);
-    dec = conv(b, "up_net.0.6", dec, 1, CKP__ACT_RELU, -1);
+/* Decoder stage s (up_net.s) on the decoder map `dec` (stage 0: the stride-32 map f4): stage 0
+ * upsamples with the transposed conv, stage s > 0 concatenates the backbone skip feats[4 - s]
+ * and upsamples bilinearly; then two 3x3 convs. Returns the map of twice the grid. */
+static map decoder_stage(builder *b, int32_t s, map dec, const map feats[5])
+{
+    char nm[96];
+    b->group = CKP__G_DEC0 + s; /* s < 3: the schema allows 1..3 stages */
+    map x = s == 0 ? convt(b, "up_net.0.0", dec) : upsample_concat(b, dec, feats[4 - s]);
+    snprintf(nm, sizeof nm, "up_net.%d.%d", s, s == 0 ? 3 : 1);
+    x = conv(b, nm, x, 1, CKP__ACT_RELU, -1);
+    snprintf(nm, sizeof nm, "up_net.%d.%d", s, s == 0 ? 6 : 4);
+    return conv(b, nm, x, 1, CKP__ACT_RELU, -1);
+}
 
-    for (int32_t s = 0; s < S; ++s) {
-        if (s > 0) {
-            b->group = CKP__G_DEC0 + (s < 3 ? s : 2);
-            map skip = feats[4 - s];
-            o = new_op(b, CKP__OP_BILINEAR);
-            if (!o) return;
-            o->in = dec.id, o->in2 = skip.id;
-            o->d[0] = dec.h, o->d[1] = dec.w, o->d[2] = dec.c, o->d[3] = skip.c;
-            map up = {new_buf(b, (size_t)4 * dec.h * dec.w * (dec.c + skip.c)), 2 * dec.h, 2 * dec.w, dec.c + skip.c};
-            o->out = up.id;
-            snprintf(nm, sizeof nm, "up_net.%d.1", s);
-            dec = conv(b, nm, up, 1, CKP__ACT_RELU, -1);
-            snprintf(nm, sizeof nm, "up_net.%d.4", s);
-            dec = conv(b, nm, dec, 1, CKP__ACT_RELU, -1);
-        }
-        /* refinement stage s on the grid dec.h */
-        b->group = CKP__G_REF0 + (s < 3 ? s : 2);
-        snprintf(nm, sizeof nm, "refine_net.%d.local_feat_ext_block.patch_generator", s);
-        map pm = conv(b, nm, dec, 1, CKP__ACT_NONE, -1);
-        const int32_t ldc = 4 * P + gc;
-        int cat = new_buf(b, (size_t)N * ldc);
-        o = new_op(b, CKP__OP_PATCH);
-        if (!o) return;
-        o->in = pm.id;
-        o->out = cat;
-        o->d[0] = N, o->d[1] = dec.h, o->d[2] = P, o->d[3] = ldc;
-        o = new_op(b, CKP__OP_COPYCOLS);
-        if (!o) return;
-        o->in = g;
-        o->out = cat;
-        o->d[0] = N, o->d[1] = gc, o->d[2] = ldc, o->d[3] = 4 * P;
-        int32_t w1, w2;
-        snprintf(nm, sizeof nm, "refine_net.%d.pre_graph_module.0", s);
-        g = linear(b, nm, cat, ldc, N, CKP__ACT_LEAKY, c->mlp_slope, &w1);
-        snprintf(nm, sizeof nm, "refine_net.%d.pre_graph_module.2", s);
-        g = linear(b, nm, g, w1, N, CKP__ACT_LEAKY, c->mlp_slope, &gc);
-        for (uint32_t l = 0; l < c->refine_gnn_layers; ++l) {
-            snprintf(nm, sizeof nm, "refine_net.%d.pre_query_block.%u.conv.0", s, l);
-            g = edgeconv(b, nm, g, N, gc, &gc);
-        }
-        snprintf(nm, sizeof nm, "refine_net.%d.query_block.mlps.0", s);
-        int q = linear(b, nm, g, gc, N, CKP__ACT_LEAKY, c->mlp_slope, &w1);
-        snprintf(nm, sizeof nm, "refine_net.%d.query_block.mlps.2", s);
-        q = linear(b, nm, q, w1, N, CKP__ACT_LEAKY, c->mlp_slope, &w2);
-        snprintf(nm, sizeof nm, "refine_net.%d.query_block.mlps.4", s);
-        q = linear(b, nm, q, w2, N, CKP__ACT_NONE, 0.f, &w1);
-        o = new_op(b, CKP__OP_BITUPD);
-        if (!o) return;
-        o->in = q;
-        o->d[0] = N, o->d[1] = (int32_t)c->init_bits + s;
+/* Refinement stage s (refine_net.s) on the decoder map `dec` of grid dec.h: the 2x2 patch conv,
+ * each keypoint's four patches at its current cell next to its graph features g,
+ * pre_graph_module, EdgeConvs and query_block, decoded into one more bit of each code. Returns
+ * the new graph features. */
+static graph refinement_stage(builder *b, int32_t s, map dec, graph g)
+{
+    const ckp_model_config *c = b->cfg;
+    const int32_t N = (int32_t)c->n_keypoints, P = (int32_t)c->num_filters / 4, ldc = 4 * P + g.c;
+    char nm[96];
+    b->group = CKP__G_REF0 + s;
+    snprintf(nm, sizeof nm, "refine_net.%d.local_feat_ext_block.patch_generator", s);
+    map pm = conv(b, nm, dec, 1, CKP__ACT_NONE, -1);
+    const int cat = new_buf(b, (size_t)N * ldc);
+    ckp__op *o = new_op(b, CKP__OP_PATCH);
+    if (!o) return g;
+    o->in = pm.id;
+    o->out = cat;
+    o->patch = (ckp__patch_op){.n = N, .grid = dec.h, .p = P, .ldo = ldc};
+    o = new_op(b, CKP__OP_COPYCOLS);
+    if (!o) return g;
+    o->in = g.id;
+    o->out = cat;
+    o->copycols = (ckp__copycols_op){.n = N, .c = g.c, .ldd = ldc, .off = 4 * P};
+    int32_t w1 = 0, w2 = 0;
+    snprintf(nm, sizeof nm, "refine_net.%d.pre_graph_module.0", s);
+    g.id = linear(b, nm, cat, ldc, N, CKP__ACT_LEAKY, c->mlp_slope, &w1);
+    snprintf(nm, sizeof nm, "refine_net.%d.pre_graph_module.2", s);
+    g.id = linear(b, nm, g.id, w1, N, CKP__ACT_LEAKY, c->mlp_slope, &g.c);
+    for (uint32_t l = 0; l < c->refine_gnn_layers; ++l) {
+        snprintf(nm, sizeof nm, "refine_net.%d.pre_query_block.%u.conv.0", s, l);
+        g.id = edgeconv(b, nm, g.id, N, g.c, &g.c);
     }
+    snprintf(nm, sizeof nm, "refine_net.%d.query_block.mlps.0", s);
+    int q = linear(b, nm, g.id, g.c, N, CKP__ACT_LEAKY, c->mlp_slope, &w1);
+    snprintf(nm, sizeof nm, "refine_net.%d.query_block.mlps.2", s);
+    q = linear(b, nm, q, w1, N, CKP__ACT_LEAKY, c->mlp_slope, &w2);
+    snprintf(nm, sizeof nm, "refine_net.%d.query_block.mlps.4", s);
+    q = linear(b, nm, q, w2, N, CKP__ACT_NONE, 0.f, &w1);
+    o = new_op(b, CKP__OP_BITUPD);
+    if (!o) return g;
+    o->in = q;
+    o->bitupd = (ckp__bitupd_op){.n = N, .level = (int32_t)c->init_bits + s};
+    return g;
+}
+
+/* Mask head (seg_block): the 1x1 conv on the last decoder map, reordered into the CHW seg logits. */
+static void mask_head(builder *b, map dec)
+{
     b->group = CKP__G_SEG;
     map seg = conv(b, "seg_block", dec, 1, CKP__ACT_NONE, -1);
-    o = new_op(b, CKP__OP_HWC2CHW);
+    ckp__op *o = new_op(b, CKP__OP_HWC2CHW);
     if (!o) return;
     o->in = seg.id;
     o->out = CKP__B_SEG;
-    o->d[0] = seg.c, o->d[1] = seg.h, o->d[2] = seg.w;
+    o->hwc2chw = (ckp__map_op){.c = seg.c, .h = seg.h, .w = seg.w};
+}
+
+/* Everything after the backbone, as in the paper's figure: the init head on the stride-32
+ * features, then per code stage a decoder stage (twice the grid) and a refinement stage (one
+ * more bit per axis), and the mask head on the last decoder map. */
+static void heads(builder *b, const map feats[5])
+{
+    const int32_t S = (int32_t)(b->cfg->code_bits - b->cfg->init_bits);
+    graph g = init_head(b, feats[4]);
+    map dec = feats[4];
+    for (int32_t s = 0; s < S; ++s) {
+        dec = decoder_stage(b, s, dec, feats);
+        g = refinement_stage(b, s, dec, g);
+    }
+    mask_head(b, dec);
 }
 
 ckp_status ckp__plan_build(ckp_context *ctx, const ckp_weights *w, ckp__plan **out)
@@ -582,7 +622,7 @@ ckp_status ckp__plan_build(ckp_context *ctx, const ckp_weights *w, ckp__plan **o
     ckp__op *o = new_op(&b, CKP__OP_CHW2HWC);
     if (o) {
         o->in = CKP__B_INPUT;
-        o->d[0] = 3, o->d[1] = S, o->d[2] = S;
+        o->chw2hwc = (ckp__map_op){.c = 3, .h = S, .w = S};
         x.id = o->out = new_buf(&b, (size_t)3 * S * S);
     }
     map feats[5] = {{0}};
@@ -591,7 +631,7 @@ ckp_status ckp__plan_build(ckp_context *ctx, const ckp_weights *w, ckp__plan **o
     else hrnet_w18(&b, x, feats);
     if (b.st == CKP_OK && (feats[4].h * 32 != S || feats[4].c != (int32_t)ckp__backbone_channels(&cfg, 4)))
         b.st = ckp__fail(CKP_E_INTERNAL, "plan: backbone produced %dx%dx%d", feats[4].h, feats[4].w, feats[4].c);
-    if (b.st == CKP_OK) head(&b, feats);
+    if (b.st == CKP_OK) heads(&b, feats);
     /* k-NN tables, one buffer per object */
     if (b.st == CKP_OK) {
         p->n_objects = (int32_t)cfg.n_objects;

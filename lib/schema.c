@@ -4,7 +4,8 @@
  * Given a validated config, this enumerates every tensor (name, dtype, exact shape) that a
  * `.ckpw` file of that architecture must hold: the official backbone keys (renamed
  * `init_net.img_backbone.` → `backbone.`, BatchNorm folded into the preceding layer as a
- * `.bias`) and the CheckerPose head, decoder and refinement stages (FORMAT.md §6.1).
+ * `.bias`) and the CheckerPose head, decoder and refinement stages (FORMAT.md §6.1). Also the
+ * backbones' names, ResNet block counts and feature widths.
  */
 #include <math.h>
 #include <stdio.h>
@@ -139,6 +140,16 @@ static void resnet(emitter *e, const int blocks[4], uint32_t w)
             if (b == 0 && l > 0) conv(e, ch, in_b, 1, 1, ch, NAME("backbone.layer%d.0.downsample.0", l + 1));
         }
         inp = ch;
+    }
+}
+
+const char *ckp_backbone_name(uint32_t backbone)
+{
+    switch (backbone) {
+    case CKP_BACKBONE_HRNET_W18: return "hrnet_w18";
+    case CKP_BACKBONE_RESNET34: return "resnet34";
+    case CKP_BACKBONE_RESNET18: return "resnet18";
+    default: return "unknown";
     }
 }
 

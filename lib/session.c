@@ -2,7 +2,9 @@
 /*
  * session.c — per-thread inference state: a command queue, the session's own kernel objects
  * (clSetKernelArg is the one OpenCL call that is not thread-safe on a shared kernel), and every
- * intermediate buffer of the model's plan, allocated once. A forward pass only enqueues.
+ * intermediate buffer of the model's plan, allocated once. A forward pass only enqueues: one
+ * enqueue function per op kind passes the op's named parameters (network.h) to its kernel's host
+ * side.
  */
 #include <stdio.h>
 #include <string.h>
@@ -100,80 +102,130 @@ ckp_status ckp_session_create(ckp_model *m, ckp_session **out)
 
 size_t ckp_session_device_bytes(const ckp_session *s) { return s ? s->device_bytes : 0; }
 
-static ckp_status enqueue_op(ckp_session *s, const ckp__op *o)
+/* ---- one enqueue function per op kind (network.h), over the session's buffers ------------------ */
+static cl_mem buf(const ckp_session *s, int32_t id) { return id >= 0 ? s->bufs[id] : NULL; }
+
+static ckp_status enqueue_conv(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
-    cl_mem *B = s->bufs;
-    cl_command_queue q = s->q;
-    cl_kernel k = s->k[o->kind];
-    const int32_t *d = o->d;
-    const ckp__tuning *t = &s->ctx->tuning;
-#define M(id) ((id) >= 0 ? B[(id)] : NULL)
-    switch (o->kind) {
-    case CKP__OP_CONV:
-        return ckp__conv_enqueue(t, q, k, &o->conv, M(o->in), o->w, o->b, M(o->res), M(o->out));
-    case CKP__OP_CONVT:
-        return ckp__convt_enqueue(t, q, k, d[0], d[1], d[2], d[3], M(o->in), o->w, o->b, M(o->out),
-                                  (ckp__conv_act)o->act, o->slope);
-    case CKP__OP_MAXPOOL:
-        return ckp__maxpool3s2_enqueue(t, q, k, d[0], d[1], d[2], M(o->in), M(o->out));
-    case CKP__OP_ADDUP:
-        return ckp__add_upsample_enqueue(t, q, k, d[0], d[1], d[2], d[3], M(o->in), M(o->in2), M(o->out), d[4]);
-    case CKP__OP_BILINEAR:
-        return ckp__upsample_bilinear_concat_enqueue(t, q, k, d[0], d[1], d[2], d[3], M(o->in), M(o->in2), M(o->out));
-    case CKP__OP_CHW2HWC:
-        return ckp__chw_to_hwc_enqueue(t, q, k, d[0], d[1], d[2], M(o->in), M(o->out));
-    case CKP__OP_HWC2CHW:
-        return ckp__hwc_to_chw_enqueue(t, q, k, d[0], d[1], d[2], M(o->in), M(o->out));
-    case CKP__OP_LINEAR:
-        return ckp__linear_enqueue(t, q, k, d[0], d[1], d[2], M(o->in), d[3], o->w, o->b, M(o->out), d[2], 0,
-                                   (ckp__conv_act)o->act, o->slope);
-    case CKP__OP_EDGE:
-        return ckp__edgeconv_max_enqueue(t, q, k, d[0], d[1], d[2], M(o->in), M(o->in2), o->b, o->slope, M(o->out),
-                                         d[1], 0);
-    case CKP__OP_PATCH:
-        return ckp__patch_gather_enqueue(t, q, k, d[0], d[1], d[2], M(o->in), B[CKP__B_X_ID], B[CKP__B_Y_ID],
-                                         B[CKP__B_ROI], M(o->out), d[3]);
-    case CKP__OP_TRANSPOSE:
-        return ckp__transpose_enqueue(t, q, k, d[0], d[1], M(o->in), M(o->out));
-    case CKP__OP_INITDEC:
-        return ckp__init_decode_enqueue(t, q, k, d[0], d[1], M(o->in), B[CKP__B_ROI_LOGITS], B[CKP__B_X_LOGITS],
-                                        B[CKP__B_Y_LOGITS], B[CKP__B_X_ID], B[CKP__B_Y_ID], B[CKP__B_ROI]);
-    case CKP__OP_BITUPD:
-        return ckp__bit_update_enqueue(t, q, k, d[0], d[1], M(o->in), B[CKP__B_X_LOGITS], B[CKP__B_Y_LOGITS],
-                                       B[CKP__B_X_ID], B[CKP__B_Y_ID]);
-    case CKP__OP_COPYCOLS: {
-        const cl_int n = d[0], c = d[1], ldd = d[2], off = d[3];
-        const cl_mem dst = M(o->out), src = M(o->in);
-        cl_int err = clSetKernelArg(k, 0, sizeof dst, &dst);
-        if (err == CL_SUCCESS) err = clSetKernelArg(k, 1, sizeof ldd, &ldd);
-        if (err == CL_SUCCESS) err = clSetKernelArg(k, 2, sizeof off, &off);
-        if (err == CL_SUCCESS) err = clSetKernelArg(k, 3, sizeof src, &src);
-        if (err == CL_SUCCESS) err = clSetKernelArg(k, 4, sizeof c, &c);
-        if (err == CL_SUCCESS) err = clSetKernelArg(k, 5, sizeof n, &n);
-        if (err == CL_SUCCESS) err = clSetKernelArg(k, 6, sizeof c, &c);
-        if (err != CL_SUCCESS) return ckp__cl_fail(err, "clSetKernelArg(ckp_copy_cols)");
-        /* CKP_UTIL_VEC columns per work-item; local size t->wg_util along dim 0 (0: NULL) */
-        size_t lx = 0;
-        if (t->wg_util > 0) {
-            ckp_status st = ckp__tuning_local_size(q, k, (size_t)n, t->wg_util, &lx);
-            if (st != CKP_OK) return st;
-        }
-        const size_t g[2] = {lx ? ((size_t)n + lx - 1) / lx * lx : (size_t)n,
-                             ((size_t)c + t->util_vec - 1) / t->util_vec};
-        const size_t l[2] = {lx, 1};
-        err = clEnqueueNDRangeKernel(q, k, 2, NULL, g, lx ? l : NULL, 0, NULL, NULL);
-        return err == CL_SUCCESS ? CKP_OK : ckp__cl_fail(err, "clEnqueueNDRangeKernel(ckp_copy_cols)");
-    }
-    case CKP__OP_WINO_IN:
-        return ckp__wino_in_enqueue(q, k, d[0], d[1], d[2], M(o->in), M(o->out));
-    case CKP__OP_WINO_OUT:
-        return ckp__wino_out_enqueue(q, k, d[0], d[1], d[2], M(o->in), o->b, M(o->res), M(o->out),
-                                     (ckp__conv_act)o->act, o->slope);
-    default:
-        return ckp__fail(CKP_E_INTERNAL, "unknown op kind %d", o->kind);
-    }
-#undef M
+    return ckp__conv_enqueue(&s->ctx->tuning, s->q, k, &o->conv, buf(s, o->in), o->w, o->b, buf(s, o->res),
+                             buf(s, o->out));
 }
+
+static ckp_status enqueue_convt(const ckp_session *s, cl_kernel k, const ckp__op *o)
+{
+    const ckp__convt_op *p = &o->convt;
+    return ckp__convt_enqueue(&s->ctx->tuning, s->q, k, p->h, p->w, p->ci, p->co, buf(s, o->in), o->w, o->b,
+                              buf(s, o->out), p->act, p->slope);
+}
+
+static ckp_status enqueue_maxpool(const ckp_session *s, cl_kernel k, const ckp__op *o)
+{
+    const ckp__map_op *p = &o->maxpool;
+    return ckp__maxpool3s2_enqueue(&s->ctx->tuning, s->q, k, p->h, p->w, p->c, buf(s, o->in), buf(s, o->out));
+}
+
+static ckp_status enqueue_addup(const ckp_session *s, cl_kernel k, const ckp__op *o)
+{
+    const ckp__addup_op *p = &o->addup;
+    return ckp__add_upsample_enqueue(&s->ctx->tuning, s->q, k, p->h, p->w, p->c, p->shift, buf(s, o->in),
+                                     buf(s, o->in2), buf(s, o->out), p->relu);
+}
+
+static ckp_status enqueue_bilinear(const ckp_session *s, cl_kernel k, const ckp__op *o)
+{
+    const ckp__bilinear_op *p = &o->bilinear;
+    return ckp__upsample_bilinear_concat_enqueue(&s->ctx->tuning, s->q, k, p->h, p->w, p->ca, p->cb, buf(s, o->in),
+                                                 buf(s, o->in2), buf(s, o->out));
+}
+
+static ckp_status enqueue_chw2hwc(const ckp_session *s, cl_kernel k, const ckp__op *o)
+{
+    const ckp__map_op *p = &o->chw2hwc;
+    return ckp__chw_to_hwc_enqueue(&s->ctx->tuning, s->q, k, p->c, p->h, p->w, buf(s, o->in), buf(s, o->out));
+}
+
+static ckp_status enqueue_hwc2chw(const ckp_session *s, cl_kernel k, const ckp__op *o)
+{
+    const ckp__map_op *p = &o->hwc2chw;
+    return ckp__hwc_to_chw_enqueue(&s->ctx->tuning, s->q, k, p->c, p->h, p->w, buf(s, o->in), buf(s, o->out));
+}
+
+static ckp_status enqueue_linear(const ckp_session *s, cl_kernel k, const ckp__op *o)
+{
+    const ckp__linear_op *p = &o->linear;
+    return ckp__linear_enqueue(&s->ctx->tuning, s->q, k, p->n, p->ci, p->co, buf(s, o->in), p->ldx, o->w, o->b,
+                               buf(s, o->out), p->co, 0, p->act, p->slope);
+}
+
+static ckp_status enqueue_edgeconv(const ckp_session *s, cl_kernel k, const ckp__op *o)
+{
+    const ckp__edgeconv_op *p = &o->edgeconv;
+    return ckp__edgeconv_max_enqueue(&s->ctx->tuning, s->q, k, p->n, p->c, p->k, buf(s, o->in), buf(s, o->in2), o->b,
+                                     p->slope, buf(s, o->out), p->c, 0);
+}
+
+static ckp_status enqueue_patch(const ckp_session *s, cl_kernel k, const ckp__op *o)
+{
+    const ckp__patch_op *p = &o->patch;
+    cl_mem const *B = s->bufs;
+    return ckp__patch_gather_enqueue(&s->ctx->tuning, s->q, k, p->n, p->grid, p->p, buf(s, o->in), B[CKP__B_X_ID],
+                                     B[CKP__B_Y_ID], B[CKP__B_ROI], buf(s, o->out), p->ldo);
+}
+
+static ckp_status enqueue_transpose(const ckp_session *s, cl_kernel k, const ckp__op *o)
+{
+    const ckp__transpose_op *p = &o->transpose;
+    return ckp__transpose_enqueue(&s->ctx->tuning, s->q, k, p->rows, p->cols, buf(s, o->in), buf(s, o->out));
+}
+
+static ckp_status enqueue_initdec(const ckp_session *s, cl_kernel k, const ckp__op *o)
+{
+    const ckp__initdec_op *p = &o->initdec;
+    cl_mem const *B = s->bufs;
+    return ckp__init_decode_enqueue(&s->ctx->tuning, s->q, k, p->n, p->bits, buf(s, o->in), B[CKP__B_ROI_LOGITS],
+                                    B[CKP__B_X_LOGITS], B[CKP__B_Y_LOGITS], B[CKP__B_X_ID], B[CKP__B_Y_ID],
+                                    B[CKP__B_ROI]);
+}
+
+static ckp_status enqueue_bitupd(const ckp_session *s, cl_kernel k, const ckp__op *o)
+{
+    const ckp__bitupd_op *p = &o->bitupd;
+    cl_mem const *B = s->bufs;
+    return ckp__bit_update_enqueue(&s->ctx->tuning, s->q, k, p->n, p->level, buf(s, o->in), B[CKP__B_X_LOGITS],
+                                   B[CKP__B_Y_LOGITS], B[CKP__B_X_ID], B[CKP__B_Y_ID]);
+}
+
+/* ckp_copy_cols (kernels/util.cl): CKP_UTIL_VEC columns per work-item, local size t->wg_util
+ * along dim 0 (0: the runtime's choice). */
+static ckp_status enqueue_copycols(const ckp_session *s, cl_kernel k, const ckp__op *o)
+{
+    const ckp__copycols_op *p = &o->copycols;
+    const ckp__tuning *t = &s->ctx->tuning;
+    const cl_mem dst = buf(s, o->out), src = buf(s, o->in);
+    const ckp__karg args[] = {CKP__KARG(dst),  CKP__KARG(p->ldd), CKP__KARG(p->off), CKP__KARG(src),
+                              CKP__KARG(p->c), CKP__KARG(p->n),   CKP__KARG(p->c)};
+    const size_t items[2] = {(size_t)p->n, ((size_t)p->c + t->util_vec - 1) / t->util_vec};
+    return ckp__launch(s->q, k, "ckp_copy_cols", args, CKP__COUNT(args), 2, items, t->wg_util);
+}
+
+static ckp_status enqueue_wino_in(const ckp_session *s, cl_kernel k, const ckp__op *o)
+{
+    const ckp__map_op *p = &o->wino_in;
+    return ckp__wino_in_enqueue(s->q, k, p->h, p->w, p->c, buf(s, o->in), buf(s, o->out));
+}
+
+static ckp_status enqueue_wino_out(const ckp_session *s, cl_kernel k, const ckp__op *o)
+{
+    const ckp__wino_out_op *p = &o->wino_out;
+    return ckp__wino_out_enqueue(s->q, k, p->oh, p->ow, p->co, buf(s, o->in), o->b, buf(s, o->res), buf(s, o->out),
+                                 p->act, p->slope);
+}
+
+/* The dispatch, from the op table (network.h). */
+typedef ckp_status enqueue_fn(const ckp_session *s, cl_kernel k, const ckp__op *o);
+#define CKP__OP_ENQUEUE(KIND, member, params, kernel) enqueue_##member,
+static enqueue_fn *const k_enqueue[CKP__OP_COUNT] = {CKP__OP_KINDS(CKP__OP_ENQUEUE)};
+#undef CKP__OP_ENQUEUE
 
 static double now_ms(void)
 {
@@ -212,10 +264,11 @@ ckp_status ckp__session_forward(ckp_session *s, const float *chw, int32_t obj_in
             t0 = t1;
             cur_group = p->ops[i].group;
         }
-        ckp_status st = enqueue_op(s, &p->ops[i]);
+        const ckp__op *o = &p->ops[i];
+        ckp_status st = k_enqueue[o->kind](s, s->k[o->kind], o);
         if (st != CKP_OK) {
             clFinish(s->q);
-            ckp__error_prefix("op %d (%s)", i, ckp__op_kernel_names[p->ops[i].kind]);
+            ckp__error_prefix("op %d (%s)", i, ckp__op_kernel_names[o->kind]);
             return st;
         }
     }

@@ -43,7 +43,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "ckp_cl.h"
 #include "tuning.h"
 
 /* The CPU rows: local sizes PoCL's CPU device runs best with, and the register tiles of conv2d

@@ -620,13 +620,3 @@ const void *ckp_weights_tensor_data(const ckp_weights *w, int32_t index)
     if (!w || index < 0 || index >= w->n) return NULL;
     return w->data + w->tensors[index].offset;
 }
-
-const char *ckp_backbone_name(uint32_t backbone)
-{
-    switch (backbone) {
-    case CKP_BACKBONE_HRNET_W18: return "hrnet_w18";
-    case CKP_BACKBONE_RESNET34: return "resnet34";
-    case CKP_BACKBONE_RESNET18: return "resnet18";
-    default: return "unknown";
-    }
-}
