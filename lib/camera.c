@@ -2,7 +2,8 @@
  * camera.c — the pinhole camera of the PnP solvers: validation of the intrinsics
  * (doc/bad-inputs.md §3.4, checks K1–K5), ckp_camera from a 3×3 matrix, and the back-projection
  * of an image point to normalised coordinates, K⁻¹·(u, v, 1), with the range checks that decide
- * whether a correspondence is usable at all.
+ * whether a correspondence is usable at all, and the reprojection cost of a pose over a set of
+ * correspondences (squared pixel errors), which EPnP and RANSAC both rank poses by.
  */
 #include <math.h>
 #include <string.h>
@@ -85,4 +86,23 @@ int ckp__pnp_usable_point(const double *p3, const double *p2, const ckp_camera *
     *xn = x;
     *yn = y;
     return 1;
+}
+
+/* Sum of squared pixel errors of (R, t) over a subset (sel NULL: all); +Inf if a point is at
+ * depth <= 0 (EPnP ranks its candidates with it, RANSAC its refits). */
+double ckp__pnp_subset_cost(const ckp__pnp_ctx *c, const int32_t *sel, int32_t k, const double *R,
+                            const double *t)
+{
+    double sum = 0.0;
+    for (int32_t j = 0; j < k; ++j) {
+        int32_t i = sel ? sel[j] : j;
+        double xc = R[0] * c->X[i] + R[1] * c->Y[i] + R[2] * c->Z[i] + t[0];
+        double yc = R[3] * c->X[i] + R[4] * c->Y[i] + R[5] * c->Z[i] + t[1];
+        double zc = R[6] * c->X[i] + R[7] * c->Y[i] + R[8] * c->Z[i] + t[2];
+        if (!(zc > 0.0)) return INFINITY;
+        double dx = xc / zc - c->xn[i], dy = yc / zc - c->yn[i];
+        double ex = c->fx * dx + c->skew * dy, ey = c->fy * dy;
+        sum += ex * ex + ey * ey;
+    }
+    return sum;
 }

@@ -56,6 +56,10 @@ static inline void ckp__cov3_symmetrize(double *cov)
  * (the outputs are then untouched). */
 int ckp__pnp_usable_point(const double *p3, const double *p2, const ckp_camera *cam, double *xn,
                           double *yn);
+/* Sum of squared pixel errors of (R, t) (normalised frame) over the subset sel[0..k) (sel NULL:
+ * the first k points); +Inf if a point is at depth <= 0. */
+double ckp__pnp_subset_cost(const ckp__pnp_ctx *c, const int32_t *sel, int32_t k, const double *R,
+                            const double *t);
 
 /* ---- epnp.c ---------------------------------------------------------------------------------- */
 
@@ -72,12 +76,5 @@ int ckp__epnp_solve(const ckp__pnp_ctx *c, const int32_t *sel, int32_t k, int mo
 /* The rotation maximising tr(Rᵀ·H) by SVD: R = U·diag(1, 1, ±1)·Vᵀ for H = U·S·Vᵀ (det R = +1).
  * H may be R itself (then R is re-orthonormalised: its polar factor). */
 void ckp__pnp_svd_rotation(const double H[9], double R[9]);
-
-/* ---- ransac.c -------------------------------------------------------------------------------- */
-
-/* Sum of squared pixel errors of (R, t) (normalised frame) over the subset sel[0..k) (sel NULL:
- * the first k points); +Inf if a point is at depth <= 0. */
-double ckp__pnp_subset_cost(const ckp__pnp_ctx *c, const int32_t *sel, int32_t k, const double *R,
-                            const double *t);
 
 #endif /* CKP_PNP_INTERNAL_H */

@@ -325,25 +325,6 @@ static int32_t score_pose(const ckp__pnp_ctx *c, const double *R, const double *
     return cnt;
 }
 
-/* Sum of squared pixel errors of (R, t) over a subset (sel NULL: all); +Inf if a point is at
- * depth <= 0 (declared in pnp_internal.h: EPnP ranks its candidates with it). */
-double ckp__pnp_subset_cost(const ckp__pnp_ctx *c, const int32_t *sel, int32_t k, const double *R,
-                            const double *t)
-{
-    double sum = 0.0;
-    for (int32_t j = 0; j < k; ++j) {
-        int32_t i = sel ? sel[j] : j;
-        double xc = R[0] * c->X[i] + R[1] * c->Y[i] + R[2] * c->Z[i] + t[0];
-        double yc = R[3] * c->X[i] + R[4] * c->Y[i] + R[5] * c->Z[i] + t[1];
-        double zc = R[6] * c->X[i] + R[7] * c->Y[i] + R[8] * c->Z[i] + t[2];
-        if (!(zc > 0.0)) return INFINITY;
-        double dx = xc / zc - c->xn[i], dy = yc / zc - c->yn[i];
-        double ex = c->fx * dx + c->skew * dy, ey = c->fy * dy;
-        sum += ex * ex + ey * ey;
-    }
-    return sum;
-}
-
 /* ============================================================================================
  * Levenberg-Marquardt on (rotation, t), left-multiplicative rotation update R <- exp([w])·R
  * ========================================================================================== */
