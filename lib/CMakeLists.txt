@@ -1,31 +1,6 @@
 # lib/ — the checkerpose library (C11). OpenCL is PUBLIC (the interop header exposes cl_* types).
-set(CKP_LIB_SOURCES
-  status.c
-  alloc.c
-  version.c
-  crc32c.c
-  schema.c
-  weights.c
-  context.c
-  tuning.c
-  model.c
-  network.c
-  session.c
-  decode.c
-  estimate.c
-  conv.c
-  graph_ops.c
-  map_ops.c
-  knn.c
-)
-# Images, PNG files (libpng) and the RoI crop.
-list(APPEND CKP_LIB_SOURCES image.c crop.c)
-# Geometry and metrics (pure C, no OpenCL).
-foreach(f linalg.c camera.c epnp.c ransac.c metrics.c)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${f})
-    list(APPEND CKP_LIB_SOURCES ${f})
-  endif()
-endforeach()
+include(${CMAKE_CURRENT_SOURCE_DIR}/sources.cmake)
+find_package(PNG REQUIRED)
 
 # FLANN for the k-NN cross-check at model load (lib/knn.c); OFF: the same exact float64
 # brute force, identical results. Debian: libflann-dev (its C library libflann.so).
@@ -54,7 +29,20 @@ endif()
 configure_file(${PROJECT_SOURCE_DIR}/include/checkerpose/checkerpose_version.h.in
                ${PROJECT_BINARY_DIR}/include/checkerpose/checkerpose_version.h @ONLY)
 
-add_library(checkerpose ${CKP_LIB_SOURCES} ${CKP_KERNELS_C})
+# The OpenCL-free sources as one object library: compiled once, part of the library, and linked
+# directly by tests that need its hidden (non-exported) functions.
+add_library(ckp_core OBJECT ${CKP_CORE_SOURCES})
+target_include_directories(ckp_core
+  PUBLIC ${PROJECT_SOURCE_DIR}/include ${PROJECT_BINARY_DIR}/include ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_definitions(ckp_core PUBLIC CL_TARGET_OPENCL_VERSION=120 PRIVATE CKP_BUILDING)
+target_compile_options(ckp_core PRIVATE $<$<COMPILE_LANGUAGE:C>:${CKP_C_WARN_FLAGS}>)
+target_link_libraries(ckp_core PUBLIC OpenCL::OpenCL PNG::PNG m)
+set_target_properties(ckp_core PROPERTIES C_VISIBILITY_PRESET hidden POSITION_INDEPENDENT_CODE ON)
+if(BUILD_SHARED_LIBS)
+  target_compile_definitions(ckp_core PUBLIC CKP_SHARED)
+endif()
+
+add_library(checkerpose ${CKP_CL_SOURCES} $<TARGET_OBJECTS:ckp_core> ${CKP_KERNELS_C})
 add_library(checkerpose::checkerpose ALIAS checkerpose)
 add_dependencies(checkerpose ckp_kernels_embed)
 target_include_directories(checkerpose
@@ -69,8 +57,7 @@ if(BUILD_SHARED_LIBS)
 endif()
 target_compile_options(checkerpose PRIVATE $<$<COMPILE_LANGUAGE:C>:${CKP_C_WARN_FLAGS}>)
 target_link_libraries(checkerpose PUBLIC OpenCL::OpenCL PRIVATE m)
-# PNG loading (lib/image.c).
-find_package(PNG REQUIRED)
+# PNG loading (lib/image.c, in ckp_core).
 target_link_libraries(checkerpose PRIVATE PNG::PNG)
 # FLANN (C API, exact linear index) recomputes the static k-NN graph at model load to
 # cross-check the stored table (lib/knn.c). PRIVATE: a static build's consumers get it through

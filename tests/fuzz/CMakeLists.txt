@@ -26,8 +26,8 @@ configure_file(${CKP_ROOT}/include/checkerpose/checkerpose_version.h.in
 find_package(PNG REQUIRED)
 
 set(CKP_FUZZ_SAN -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
-set(CKP_FUZZ_LIB_SOURCES status.c alloc.c crc32c.c schema.c weights.c image.c decode.c linalg.c
-                         camera.c epnp.c ransac.c)
+include(${CKP_ROOT}/lib/sources.cmake)  # CKP_CORE_SOURCES: the OpenCL-free part of the library
+set(CKP_FUZZ_LIB_SOURCES ${CKP_CORE_SOURCES})
 list(TRANSFORM CKP_FUZZ_LIB_SOURCES PREPEND ${CKP_ROOT}/lib/)
 
 # The library sources under test, instrumented for coverage (fuzzer-no-link) + ASan + UBSan.

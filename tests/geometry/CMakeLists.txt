@@ -1,7 +1,7 @@
 # tests/geometry — linear algebra, RANSAC-EPnP and pose-metric tests (label: unit), plus the
 # PnP benchmark (an executable only, not a test).
 #
-#   test_linalg   lib/linalg.c (compiled in directly: its symbols are hidden in the library)
+#   test_linalg   lib/linalg.c (through the ckp_core objects: its symbols are hidden in the library)
 #                 against Eigen on random matrices
 #   test_pnp      ckp_solve_pnp_* against cv::solvePnPRansac on synthetic scenes; P1–P15, K1–K5
 #   test_metrics  ADD, ADD-S, proj, re, te, MSSD, MSPD against tests/data/golden_pose_metrics.json
@@ -60,9 +60,8 @@ function(ckp_geometry_test name)
 endfunction()
 
 # ---- test_linalg -------------------------------------------------------------------------------
-add_executable(test_linalg test_linalg.cpp ${PROJECT_SOURCE_DIR}/lib/linalg.c)
-target_include_directories(test_linalg PRIVATE ${PROJECT_SOURCE_DIR}/lib)
-target_link_libraries(test_linalg PRIVATE Eigen3::Eigen PkgConfig::CMOCKA m)
+add_executable(test_linalg test_linalg.cpp)
+target_link_libraries(test_linalg PRIVATE ckp_core Eigen3::Eigen PkgConfig::CMOCKA m)
 target_compile_options(test_linalg PRIVATE
   $<$<COMPILE_LANGUAGE:CXX>:${CKP_WARN_FLAGS}> $<$<COMPILE_LANGUAGE:C>:${CKP_C_WARN_FLAGS}>)
 ckp_geometry_test(test_linalg)
