@@ -20,7 +20,8 @@
 
 #include "checkerpose/checkerpose.h"
 
-namespace {
+namespace
+{
 
 bool parse_list(const char *s, double *v, int n)
 {
@@ -39,8 +40,10 @@ bool parse_list(const char *s, double *v, int n)
 
 int usage()
 {
-    std::fprintf(stderr, "usage: checkerpose_demo --weights M.ckpw --image I.png --bbox x,y,w,h --K fx,fy,cx,cy "
-                         "[--obj-id N] [--out result.png]\n");
+    std::fprintf(
+        stderr,
+        "usage: checkerpose_demo --weights M.ckpw --image I.png --bbox x,y,w,h --K fx,fy,cx,cy "
+        "[--obj-id N] [--out result.png]\n");
     return 2;
 }
 
@@ -58,7 +61,8 @@ struct Handles {
 
 int fail(ckp_status st)
 {
-    std::fprintf(stderr, "checkerpose_demo: %s: %s\n", ckp_status_name(st), ckp_last_error_message());
+    std::fprintf(stderr, "checkerpose_demo: %s: %s\n", ckp_status_name(st),
+                 ckp_last_error_message());
     return 1;
 }
 
@@ -66,21 +70,31 @@ int fail(ckp_status st)
 
 int main(int argc, char **argv)
 {
-    const char *weights = nullptr, *image = nullptr, *bbox_s = nullptr, *K_s = nullptr, *out = "result.png";
+    const char *weights = nullptr, *image = nullptr, *bbox_s = nullptr, *K_s = nullptr,
+               *out = "result.png";
     long obj_id = -1;
     for (int i = 1; i < argc; ++i) {
         if (i + 1 >= argc) return usage();
         const char *v = argv[++i];
-        if (!std::strcmp(argv[i - 1], "--weights")) weights = v;
-        else if (!std::strcmp(argv[i - 1], "--image")) image = v;
-        else if (!std::strcmp(argv[i - 1], "--bbox")) bbox_s = v;
-        else if (!std::strcmp(argv[i - 1], "--K")) K_s = v;
-        else if (!std::strcmp(argv[i - 1], "--out")) out = v;
-        else if (!std::strcmp(argv[i - 1], "--obj-id")) obj_id = std::strtol(v, nullptr, 10);
-        else return usage();
+        if (!std::strcmp(argv[i - 1], "--weights"))
+            weights = v;
+        else if (!std::strcmp(argv[i - 1], "--image"))
+            image = v;
+        else if (!std::strcmp(argv[i - 1], "--bbox"))
+            bbox_s = v;
+        else if (!std::strcmp(argv[i - 1], "--K"))
+            K_s = v;
+        else if (!std::strcmp(argv[i - 1], "--out"))
+            out = v;
+        else if (!std::strcmp(argv[i - 1], "--obj-id"))
+            obj_id = std::strtol(v, nullptr, 10);
+        else
+            return usage();
     }
     double bb[4], k[4];
-    if (!weights || !image || !bbox_s || !K_s || !parse_list(bbox_s, bb, 4) || !parse_list(K_s, k, 4)) return usage();
+    if (!weights || !image || !bbox_s || !K_s || !parse_list(bbox_s, bb, 4) ||
+        !parse_list(K_s, k, 4))
+        return usage();
 
     cv::Mat img = cv::imread(image, cv::IMREAD_COLOR);
     if (img.empty()) {
@@ -122,10 +136,12 @@ int main(int argc, char **argv)
         std::printf("no pose: %s (%s)\n", ckp_status_name(st), ckp_last_error_message());
     } else {
         const ckp_pose &p = res.pnp.pose;
-        std::printf("R = [%.6f %.6f %.6f; %.6f %.6f %.6f; %.6f %.6f %.6f]\nt = [%.3f %.3f %.3f] mm\n", p.R[0], p.R[1],
-                    p.R[2], p.R[3], p.R[4], p.R[5], p.R[6], p.R[7], p.R[8], p.t[0], p.t[1], p.t[2]);
-        std::printf("%d of %d keypoints valid, %d inliers, RMSE %.2f px\n", res.n_valid, res.n_keypoints,
-                    res.pnp.n_inliers, res.pnp.reproj_rmse_px);
+        std::printf(
+            "R = [%.6f %.6f %.6f; %.6f %.6f %.6f; %.6f %.6f %.6f]\nt = [%.3f %.3f %.3f] mm\n",
+            p.R[0], p.R[1], p.R[2], p.R[3], p.R[4], p.R[5], p.R[6], p.R[7], p.R[8], p.t[0], p.t[1],
+            p.t[2]);
+        std::printf("%d of %d keypoints valid, %d inliers, RMSE %.2f px\n", res.n_valid,
+                    res.n_keypoints, res.pnp.n_inliers, res.pnp.reproj_rmse_px);
         const double L = cfg.diameter_mm[slot] > 0 ? 0.5 * cfg.diameter_mm[slot] : 50.0;
         std::vector<cv::Point3d> axes = {{0, 0, 0}, {L, 0, 0}, {0, L, 0}, {0, 0, L}};
         cv::Mat R(3, 3, CV_64F, const_cast<double *>(p.R)), rvec;
@@ -134,8 +150,10 @@ int main(int argc, char **argv)
         cv::Mat Km(3, 3, CV_64F, const_cast<double *>(K));
         std::vector<cv::Point2d> uv;
         cv::projectPoints(axes, rvec, tvec, Km, cv::noArray(), uv);
-        const cv::Scalar colour[3] = {cv::Scalar(0, 0, 255), cv::Scalar(0, 255, 0), cv::Scalar(255, 0, 0)};
-        for (int a = 0; a < 3; ++a) cv::line(img, uv[0], uv[static_cast<size_t>(a) + 1], colour[a], 2, cv::LINE_AA);
+        const cv::Scalar colour[3] = {cv::Scalar(0, 0, 255), cv::Scalar(0, 255, 0),
+                                      cv::Scalar(255, 0, 0)};
+        for (int a = 0; a < 3; ++a)
+            cv::line(img, uv[0], uv[static_cast<size_t>(a) + 1], colour[a], 2, cv::LINE_AA);
     }
     if (!cv::imwrite(out, img)) {
         std::fprintf(stderr, "checkerpose_demo: cannot write '%s'\n", out);

@@ -41,10 +41,10 @@ int main(int argc, char **argv)
         st = ckp_session_estimate_pose(session, &view, &det, &cam, 0, NULL, &r);
         if (st == CKP_OK) {
             const double *R = r.pnp.pose.R, *t = r.pnp.pose.t;
-            printf("R = [%.6f %.6f %.6f; %.6f %.6f %.6f; %.6f %.6f %.6f]\n", R[0], R[1], R[2], R[3], R[4], R[5],
-                   R[6], R[7], R[8]);
-            printf("t = [%.3f %.3f %.3f] mm, %d of %d keypoints inliers\n", t[0], t[1], t[2], r.pnp.n_inliers,
-                   r.n_keypoints);
+            printf("R = [%.6f %.6f %.6f; %.6f %.6f %.6f; %.6f %.6f %.6f]\n", R[0], R[1], R[2], R[3],
+                   R[4], R[5], R[6], R[7], R[8]);
+            printf("t = [%.3f %.3f %.3f] mm, %d of %d keypoints inliers\n", t[0], t[1], t[2],
+                   r.pnp.n_inliers, r.n_keypoints);
         }
     }
     const int rc = st == CKP_OK ? 0 : report(st);

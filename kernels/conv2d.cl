@@ -3,9 +3,9 @@
  *
  * Kernel: ckp_conv2d_nhwc
  *   out[oy][ox][o] = act( bias[o] + residual[oy][ox][o]
- *                        + sum_{ky,kx,c} in[oy*S - pad_top + ky][ox*S - pad_left + kx][c] * W[o][c][ky][kx] )
- *   Input positions outside [0,H)x[0,W) read as zero (zero padding). The output size OH x OW is
- *   an argument, so the bottom/right padding is implied and may differ from top/left.
+ *                        + sum_{ky,kx,c} in[oy*S - pad_top + ky][ox*S - pad_left + kx][c] *
+ * W[o][c][ky][kx] ) Input positions outside [0,H)x[0,W) read as zero (zero padding). The output
+ * size OH x OW is an argument, so the bottom/right padding is implied and may differ from top/left.
  *   act(v) = max(v,0) + slope*min(v,0): slope 1 = none, 0 = ReLU, s = LeakyReLU(s).
  *
  * NDRange: 3-D, global = (round_up(ceil(OW / CKP_CONV_PX), lx), OH, ceil(CO / CKP_CONV_CO)).
@@ -17,13 +17,12 @@
  *
  * Layouts:
  *   in        NHWC  [H][W][CI]                float32
- *   w         packed [CO_pad/CKP_CONV_CO][KH][KW][CI][CKP_CONV_CO], CO_pad = round_up(CO, CKP_CONV_CO),
- *             channels past CO are zero (host: ckp__conv_pack_weights_block); one panel per channel
- *             block. wrow != 0: output row oy uses its own packed weights at w + oy*wrow (the
- *             batched 1x1 product of a Winograd convolution, winograd.cl); 0 for a convolution.
- *   bias      [CO]
- *   residual  NHWC [OH][OW][CO], read only when has_res != 0 (may be a NULL buffer otherwise)
- *   out       NHWC [OH][OW][CO]
+ *   w         packed [CO_pad/CKP_CONV_CO][KH][KW][CI][CKP_CONV_CO], CO_pad = round_up(CO,
+ * CKP_CONV_CO), channels past CO are zero (host: ckp__conv_pack_weights_block); one panel per
+ * channel block. wrow != 0: output row oy uses its own packed weights at w + oy*wrow (the batched
+ * 1x1 product of a Winograd convolution, winograd.cl); 0 for a convolution. bias      [CO] residual
+ * NHWC [OH][OW][CO], read only when has_res != 0 (may be a NULL buffer otherwise) out       NHWC
+ * [OH][OW][CO]
  *
  * Tuning macros (defaults here = the CPU row; the host passes its per-device-class row of
  * lib/tuning.c as -D and sizes the NDRange and the weight packing from the same row):
@@ -39,10 +38,12 @@
 #define CKP_CONV_NV (CKP_CONV_CO / 16)
 
 __kernel void ckp_conv2d_nhwc(__global const float *restrict in, __global const float *restrict w,
-                              __global const float *restrict bias, __global const float *restrict residual,
-                              __global float *restrict out, const int H, const int W, const int CI, const int OH,
-                              const int OW, const int CO, const int KH, const int KW, const int S, const int pad_top,
-                              const int pad_left, const int has_res, const int wrow, const float slope)
+                              __global const float *restrict bias,
+                              __global const float *restrict residual, __global float *restrict out,
+                              const int H, const int W, const int CI, const int OH, const int OW,
+                              const int CO, const int KH, const int KW, const int S,
+                              const int pad_top, const int pad_left, const int has_res,
+                              const int wrow, const float slope)
 {
     const int bx = (int)get_global_id(0);
     const int oy = (int)get_global_id(1);
@@ -54,12 +55,13 @@ __kernel void ckp_conv2d_nhwc(__global const float *restrict in, __global const 
 #pragma unroll
     for (int p = 0; p < CKP_CONV_PX; ++p)
 #pragma unroll
-        for (int v = 0; v < CKP_CONV_NV; ++v) acc[p][v] = (float16)(0.0f);
+        for (int v = 0; v < CKP_CONV_NV; ++v)
+            acc[p][v] = (float16)(0.0f);
 
-    const int ix0 = ox0 * S - pad_left;      /* input x of pixel 0 at kx = 0 */
+    const int ix0 = ox0 * S - pad_left;          /* input x of pixel 0 at kx = 0 */
     const int ixl = ix0 + (CKP_CONV_PX - 1) * S; /* input x of the last pixel at kx = 0 */
-    const int pstep = S * CI;                /* input stride between neighbouring output pixels */
-    const int wpix = CI * CKP_CONV_CO;       /* packed weights per (ky, kx) */
+    const int pstep = S * CI;          /* input stride between neighbouring output pixels */
+    const int wpix = CI * CKP_CONV_CO; /* packed weights per (ky, kx) */
     const __global float *wcb = w + (size_t)oy * wrow + (size_t)cb * KH * KW * wpix;
 
     for (int ky = 0; ky < KH; ++ky) {
@@ -74,12 +76,14 @@ __kernel void ckp_conv2d_nhwc(__global const float *restrict in, __global const 
                 for (int c = 0; c < CI; ++c) {
                     float16 wv[CKP_CONV_NV];
 #pragma unroll
-                    for (int v = 0; v < CKP_CONV_NV; ++v) wv[v] = vload16(0, wp + c * CKP_CONV_CO + v * 16);
+                    for (int v = 0; v < CKP_CONV_NV; ++v)
+                        wv[v] = vload16(0, wp + c * CKP_CONV_CO + v * 16);
 #pragma unroll
                     for (int p = 0; p < CKP_CONV_PX; ++p) {
                         const float16 a = (float16)(ip[p * pstep + c]);
 #pragma unroll
-                        for (int v = 0; v < CKP_CONV_NV; ++v) acc[p][v] = fma(a, wv[v], acc[p][v]);
+                        for (int v = 0; v < CKP_CONV_NV; ++v)
+                            acc[p][v] = fma(a, wv[v], acc[p][v]);
                     }
                 }
             } else {
@@ -96,12 +100,14 @@ __kernel void ckp_conv2d_nhwc(__global const float *restrict in, __global const 
                 for (int c = 0; c < CI; ++c) {
                     float16 wv[CKP_CONV_NV];
 #pragma unroll
-                    for (int v = 0; v < CKP_CONV_NV; ++v) wv[v] = vload16(0, wp + c * CKP_CONV_CO + v * 16);
+                    for (int v = 0; v < CKP_CONV_NV; ++v)
+                        wv[v] = vload16(0, wp + c * CKP_CONV_CO + v * 16);
 #pragma unroll
                     for (int p = 0; p < CKP_CONV_PX; ++p) {
                         const float16 a = (float16)(irow[off[p] + c] * msk[p]);
 #pragma unroll
-                        for (int v = 0; v < CKP_CONV_NV; ++v) acc[p][v] = fma(a, wv[v], acc[p][v]);
+                        for (int v = 0; v < CKP_CONV_NV; ++v)
+                            acc[p][v] = fma(a, wv[v], acc[p][v]);
                     }
                 }
             }
@@ -113,7 +119,8 @@ __kernel void ckp_conv2d_nhwc(__global const float *restrict in, __global const 
     if (co0 + CKP_CONV_CO <= CO) {
         float16 bv[CKP_CONV_NV];
 #pragma unroll
-        for (int v = 0; v < CKP_CONV_NV; ++v) bv[v] = vload16(0, bias + co0 + v * 16);
+        for (int v = 0; v < CKP_CONV_NV; ++v)
+            bv[v] = vload16(0, bias + co0 + v * 16);
 #pragma unroll
         for (int p = 0; p < CKP_CONV_PX; ++p) {
             const int ox = ox0 + p;
@@ -138,7 +145,8 @@ __kernel void ckp_conv2d_nhwc(__global const float *restrict in, __global const 
                 const size_t o = ((size_t)oy * OW + ox) * CO + co0;
                 float tmp[CKP_CONV_CO];
 #pragma unroll
-                for (int v = 0; v < CKP_CONV_NV; ++v) vstore16(acc[p][v], 0, tmp + v * 16);
+                for (int v = 0; v < CKP_CONV_NV; ++v)
+                    vstore16(acc[p][v], 0, tmp + v * 16);
                 for (int j = 0; j < nc; ++j) {
                     float r = tmp[j] + bias[co0 + j];
                     if (has_res) r += residual[o + j];

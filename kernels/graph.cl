@@ -11,8 +11,8 @@
  *
  * Kernel: ckp_linear_pm
  *   out[n*ldo + out_off + o] = act(bias[o] + sum_c x[n*ldx + c] * W[o][c]),  n < N, o < CO
- *   NDRange 2-D, global = (round_up(ceil(N / CKP_LIN_PT), lx), ceil(CO / CKP_LIN_CO)), local (lx, 1)
- *   with lx <= 4. Work-item (pb, cb) computes CKP_LIN_PT points (pb*CKP_LIN_PT ...) times
+ *   NDRange 2-D, global = (round_up(ceil(N / CKP_LIN_PT), lx), ceil(CO / CKP_LIN_CO)), local (lx,
+ * 1) with lx <= 4. Work-item (pb, cb) computes CKP_LIN_PT points (pb*CKP_LIN_PT ...) times
  *   CKP_LIN_CO output channels (cb*CKP_LIN_CO ...) in float16 accumulators; dim 0 walks point
  *   blocks so consecutive work-items reuse one weight panel. Rows past N are clamped for loads and
  *   never stored.
@@ -52,7 +52,8 @@
  *   CKP_LIN_CO  output channels per work-item = packed block width, a multiple of 16 (default 32)
  *   CKP_EC_CH   channels per ckp_edgeconv_max work-item, a multiple of 16 (default 32)
  * lx is the host's local size along dim 0, from the same row (CPU: <= 4 for ckp_linear_pm, 1 for
- * the gather kernels, 16 for the 1-D ones); no kernel uses __local memory, so any grouping is valid.
+ * the gather kernels, 16 for the 1-D ones); no kernel uses __local memory, so any grouping is
+ * valid.
  */
 #ifndef CKP_LIN_PT
 #define CKP_LIN_PT 8
@@ -67,9 +68,9 @@
 #define CKP_EC_NV (CKP_EC_CH / 16)
 
 __kernel void ckp_linear_pm(__global const float *restrict x, __global const float *restrict w,
-                            __global const float *restrict bias, __global float *restrict out, const int N,
-                            const int CI, const int CO, const int ldx, const int ldo, const int out_off,
-                            const int has_bias, const float slope)
+                            __global const float *restrict bias, __global float *restrict out,
+                            const int N, const int CI, const int CO, const int ldx, const int ldo,
+                            const int out_off, const int has_bias, const float slope)
 {
     const int pb = (int)get_global_id(0);
     const int cb = (int)get_global_id(1);
@@ -79,24 +80,28 @@ __kernel void ckp_linear_pm(__global const float *restrict x, __global const flo
     /* row pointers; rows past N repeat the last row (loaded, never stored) */
     const __global float *xr[CKP_LIN_PT];
 #pragma unroll
-    for (int p = 0; p < CKP_LIN_PT; ++p) xr[p] = x + (size_t)min(n0 + p, N - 1) * ldx;
+    for (int p = 0; p < CKP_LIN_PT; ++p)
+        xr[p] = x + (size_t)min(n0 + p, N - 1) * ldx;
 
     float16 acc[CKP_LIN_PT][CKP_LIN_NV];
 #pragma unroll
     for (int p = 0; p < CKP_LIN_PT; ++p)
 #pragma unroll
-        for (int v = 0; v < CKP_LIN_NV; ++v) acc[p][v] = (float16)(0.0f);
+        for (int v = 0; v < CKP_LIN_NV; ++v)
+            acc[p][v] = (float16)(0.0f);
 
     const __global float *wp = w + (size_t)cb * CI * CKP_LIN_CO;
     for (int c = 0; c < CI; ++c) {
         float16 wv[CKP_LIN_NV];
 #pragma unroll
-        for (int v = 0; v < CKP_LIN_NV; ++v) wv[v] = vload16(0, wp + c * CKP_LIN_CO + v * 16);
+        for (int v = 0; v < CKP_LIN_NV; ++v)
+            wv[v] = vload16(0, wp + c * CKP_LIN_CO + v * 16);
 #pragma unroll
         for (int p = 0; p < CKP_LIN_PT; ++p) {
             const float16 a = (float16)(xr[p][c]);
 #pragma unroll
-            for (int v = 0; v < CKP_LIN_NV; ++v) acc[p][v] = fma(a, wv[v], acc[p][v]);
+            for (int v = 0; v < CKP_LIN_NV; ++v)
+                acc[p][v] = fma(a, wv[v], acc[p][v]);
         }
     }
 
@@ -105,7 +110,8 @@ __kernel void ckp_linear_pm(__global const float *restrict x, __global const flo
     if (co0 + CKP_LIN_CO <= CO) {
         float16 bv[CKP_LIN_NV];
 #pragma unroll
-        for (int v = 0; v < CKP_LIN_NV; ++v) bv[v] = has_bias ? vload16(0, bias + co0 + v * 16) : (float16)(0.0f);
+        for (int v = 0; v < CKP_LIN_NV; ++v)
+            bv[v] = has_bias ? vload16(0, bias + co0 + v * 16) : (float16)(0.0f);
 #pragma unroll
         for (int p = 0; p < CKP_LIN_PT; ++p) {
             if (n0 + p < N) {
@@ -113,7 +119,8 @@ __kernel void ckp_linear_pm(__global const float *restrict x, __global const flo
 #pragma unroll
                 for (int v = 0; v < CKP_LIN_NV; ++v) {
                     const float16 r = acc[p][v] + bv[v];
-                    vstore16(fmax(r, (float16)(0.0f)) + slope * fmin(r, (float16)(0.0f)), 0, o + v * 16);
+                    vstore16(fmax(r, (float16)(0.0f)) + slope * fmin(r, (float16)(0.0f)), 0,
+                             o + v * 16);
                 }
             }
         }
@@ -126,7 +133,8 @@ __kernel void ckp_linear_pm(__global const float *restrict x, __global const flo
                 __global float *o = out + (size_t)(n0 + p) * ldo + out_off + co0;
                 float tmp[CKP_LIN_CO];
 #pragma unroll
-                for (int v = 0; v < CKP_LIN_NV; ++v) vstore16(acc[p][v], 0, tmp + v * 16);
+                for (int v = 0; v < CKP_LIN_NV; ++v)
+                    vstore16(acc[p][v], 0, tmp + v * 16);
                 for (int j = 0; j < nc; ++j) {
                     const float r = tmp[j] + (has_bias ? bias[co0 + j] : 0.0f);
                     o[j] = fmax(r, 0.0f) + slope * fmin(r, 0.0f);
@@ -137,9 +145,9 @@ __kernel void ckp_linear_pm(__global const float *restrict x, __global const flo
 }
 
 __kernel void ckp_edgeconv_max(__global const float *restrict ab, __global const int *restrict knn,
-                               __global const float *restrict bias, __global float *restrict out, const int N,
-                               const int C, const int K, const int ldo, const int out_off, const int has_bias,
-                               const float slope)
+                               __global const float *restrict bias, __global float *restrict out,
+                               const int N, const int C, const int K, const int ldo,
+                               const int out_off, const int has_bias, const float slope)
 {
     const int i = (int)get_global_id(0);
     const int cb = (int)get_global_id(1);
@@ -153,18 +161,21 @@ __kernel void ckp_edgeconv_max(__global const float *restrict ab, __global const
     if (c0 + CKP_EC_CH <= C) {
         float16 m[CKP_EC_NV];
 #pragma unroll
-        for (int v = 0; v < CKP_EC_NV; ++v) m[v] = (float16)(-INFINITY);
+        for (int v = 0; v < CKP_EC_NV; ++v)
+            m[v] = (float16)(-INFINITY);
         for (int k = 0; k < K; ++k) {
             const int j = clamp(nb[k], 0, N - 1);
             const __global float *arow = ab + (size_t)j * lda + c0;
 #pragma unroll
-            for (int v = 0; v < CKP_EC_NV; ++v) m[v] = fmax(m[v], vload16(0, arow + v * 16));
+            for (int v = 0; v < CKP_EC_NV; ++v)
+                m[v] = fmax(m[v], vload16(0, arow + v * 16));
         }
 #pragma unroll
         for (int v = 0; v < CKP_EC_NV; ++v) {
             float16 r = m[v] + vload16(0, brow + c0 + v * 16);
             if (has_bias) r += vload16(0, bias + c0 + v * 16);
-            vstore16(fmax(r, (float16)(0.0f)) + slope * fmin(r, (float16)(0.0f)), 0, o + c0 + v * 16);
+            vstore16(fmax(r, (float16)(0.0f)) + slope * fmin(r, (float16)(0.0f)), 0,
+                     o + c0 + v * 16);
         }
     } else {
         /* channel tail: one channel at a time */
@@ -180,9 +191,10 @@ __kernel void ckp_edgeconv_max(__global const float *restrict ab, __global const
     }
 }
 
-__kernel void ckp_patch_gather(__global const float *restrict pmap, __global const int *restrict x_id,
-                               __global const int *restrict y_id, __global const int *restrict roi,
-                               __global float *restrict out, const int N, const int G, const int P, const int ldo)
+__kernel void ckp_patch_gather(__global const float *restrict pmap,
+                               __global const int *restrict x_id, __global const int *restrict y_id,
+                               __global const int *restrict roi, __global float *restrict out,
+                               const int N, const int G, const int P, const int ldo)
 {
     const int i = (int)get_global_id(0);
     const int q = (int)get_global_id(1);
@@ -196,25 +208,29 @@ __kernel void ckp_patch_gather(__global const float *restrict pmap, __global con
     const __global float *src = pmap + ((size_t)Y * (G + 1) + X) * P;
     __global float *dst = out + (size_t)i * ldo + q * P;
     int c = 0;
-    for (; c + 16 <= P; c += 16) vstore16(r * vload16(0, src + c), 0, dst + c);
-    for (; c < P; ++c) dst[c] = r * src[c];
+    for (; c + 16 <= P; c += 16)
+        vstore16(r * vload16(0, src + c), 0, dst + c);
+    for (; c < P; ++c)
+        dst[c] = r * src[c];
 }
 
-__kernel void ckp_transpose(__global const float *restrict in, __global float *restrict out, const int rows,
-                            const int cols)
+__kernel void ckp_transpose(__global const float *restrict in, __global float *restrict out,
+                            const int rows, const int cols)
 {
     const int c = (int)get_global_id(0);
     const int r0 = (int)get_global_id(1) * 16;
     if (c >= cols || r0 >= rows) return;
     const int nr = min(16, rows - r0);
     __global float *dst = out + (size_t)c * rows + r0;
-    for (int t = 0; t < nr; ++t) dst[t] = in[(size_t)(r0 + t) * cols + c];
+    for (int t = 0; t < nr; ++t)
+        dst[t] = in[(size_t)(r0 + t) * cols + c];
 }
 
-__kernel void ckp_init_decode(__global const float *restrict logits, __global float *restrict roi_logits,
+__kernel void ckp_init_decode(__global const float *restrict logits,
+                              __global float *restrict roi_logits,
                               __global float *restrict x_logits, __global float *restrict y_logits,
-                              __global int *restrict x_id, __global int *restrict y_id, __global int *restrict roi,
-                              const int N, const int B)
+                              __global int *restrict x_id, __global int *restrict y_id,
+                              __global int *restrict roi, const int N, const int B)
 {
     const int i = (int)get_global_id(0);
     if (i >= N) return;
@@ -234,9 +250,10 @@ __kernel void ckp_init_decode(__global const float *restrict logits, __global fl
     y_id[i] = yi;
 }
 
-__kernel void ckp_bit_update(__global const float *restrict logits, __global float *restrict x_logits,
-                             __global float *restrict y_logits, __global int *restrict x_id,
-                             __global int *restrict y_id, const int N, const int level)
+__kernel void ckp_bit_update(__global const float *restrict logits,
+                             __global float *restrict x_logits, __global float *restrict y_logits,
+                             __global int *restrict x_id, __global int *restrict y_id, const int N,
+                             const int level)
 {
     const int i = (int)get_global_id(0);
     if (i >= N) return;

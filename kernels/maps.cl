@@ -64,34 +64,35 @@
 
 /* One row tap of ckp_convt3s2: accumulates input row `irow` with the packed weights of one ky
  * (`wk`, [CI][3][CKP_CONVT_CO]). a[q] is input column n0+q times msk[q]. */
-#define CKP__CONVT_TAP(LOADA)                                                                          \
-    for (int c = 0; c < CI; ++c) {                                                                     \
-        const __global float *wc = wk + c * 3 * CKP_CONVT_CO;                                          \
-        float16 w0[CKP_CONVT_NV], w1[CKP_CONVT_NV], w2[CKP_CONVT_NV];                                  \
-        _Pragma("unroll") for (int v = 0; v < CKP_CONVT_NV; ++v)                                       \
-        {                                                                                              \
-            w0[v] = vload16(0, wc + v * 16);                                                           \
-            w1[v] = vload16(0, wc + CKP_CONVT_CO + v * 16);                                            \
-            w2[v] = vload16(0, wc + 2 * CKP_CONVT_CO + v * 16);                                        \
-        }                                                                                              \
-        float acur = LOADA(0);                                                                         \
-        _Pragma("unroll") for (int p = 0; p < CKP_CONVT_PX; ++p)                                       \
-        {                                                                                              \
-            const float anext = LOADA(p + 1);                                                          \
-            const float16 a = (float16)(acur), an = (float16)(anext);                                  \
-            _Pragma("unroll") for (int v = 0; v < CKP_CONVT_NV; ++v)                                   \
-            {                                                                                          \
-                ae[p][v] = fma(a, w1[v], ae[p][v]);                                                    \
-                ao[p][v] = fma(a, w2[v], ao[p][v]);                                                    \
-                ao[p][v] = fma(an, w0[v], ao[p][v]);                                                   \
-            }                                                                                          \
-            acur = anext;                                                                              \
-        }                                                                                              \
+#define CKP__CONVT_TAP(LOADA)                                                                      \
+    for (int c = 0; c < CI; ++c) {                                                                 \
+        const __global float *wc = wk + c * 3 * CKP_CONVT_CO;                                      \
+        float16 w0[CKP_CONVT_NV], w1[CKP_CONVT_NV], w2[CKP_CONVT_NV];                              \
+        _Pragma("unroll") for (int v = 0; v < CKP_CONVT_NV; ++v)                                   \
+        {                                                                                          \
+            w0[v] = vload16(0, wc + v * 16);                                                       \
+            w1[v] = vload16(0, wc + CKP_CONVT_CO + v * 16);                                        \
+            w2[v] = vload16(0, wc + 2 * CKP_CONVT_CO + v * 16);                                    \
+        }                                                                                          \
+        float acur = LOADA(0);                                                                     \
+        _Pragma("unroll") for (int p = 0; p < CKP_CONVT_PX; ++p)                                   \
+        {                                                                                          \
+            const float anext = LOADA(p + 1);                                                      \
+            const float16 a = (float16)(acur), an = (float16)(anext);                              \
+            _Pragma("unroll") for (int v = 0; v < CKP_CONVT_NV; ++v)                               \
+            {                                                                                      \
+                ae[p][v] = fma(a, w1[v], ae[p][v]);                                                \
+                ao[p][v] = fma(a, w2[v], ao[p][v]);                                                \
+                ao[p][v] = fma(an, w0[v], ao[p][v]);                                               \
+            }                                                                                      \
+            acur = anext;                                                                          \
+        }                                                                                          \
     }
 
 __kernel void ckp_convt3s2(__global const float *restrict in, __global const float *restrict w,
-                           __global const float *restrict bias, __global float *restrict out, const int H,
-                           const int W, const int CI, const int CO, const int has_bias, const float slope)
+                           __global const float *restrict bias, __global float *restrict out,
+                           const int H, const int W, const int CI, const int CO, const int has_bias,
+                           const float slope)
 {
     const int bx = (int)get_global_id(0);
     const int oy = (int)get_global_id(1);
@@ -103,7 +104,8 @@ __kernel void ckp_convt3s2(__global const float *restrict in, __global const flo
 #pragma unroll
     for (int p = 0; p < CKP_CONVT_PX; ++p)
 #pragma unroll
-        for (int v = 0; v < CKP_CONVT_NV; ++v) ae[p][v] = ao[p][v] = (float16)(0.0f);
+        for (int v = 0; v < CKP_CONVT_NV; ++v)
+            ae[p][v] = ao[p][v] = (float16)(0.0f);
 
     /* row taps of this output row */
     const int m = oy >> 1;
@@ -132,7 +134,7 @@ __kernel void ckp_convt3s2(__global const float *restrict in, __global const flo
             /* full tile: only column n0+PX may be past the edge */
             const float mlast = msk[CKP_CONVT_PX];
             const __global float *ip = irow + n0 * CI, *il = irow + off[CKP_CONVT_PX];
-#define CKP__LOAD_FULL(q) ((q) < CKP_CONVT_PX ? ip[(q) * CI + c] : il[c] * mlast)
+#define CKP__LOAD_FULL(q) ((q) < CKP_CONVT_PX ? ip[(q)*CI + c] : il[c] * mlast)
             CKP__CONVT_TAP(CKP__LOAD_FULL)
 #undef CKP__LOAD_FULL
         } else {
@@ -191,8 +193,8 @@ __kernel void ckp_convt3s2(__global const float *restrict in, __global const flo
 }
 #undef CKP__CONVT_TAP
 
-__kernel void ckp_maxpool3s2(__global const float *restrict in, __global float *restrict out, const int H,
-                             const int W, const int C, const int OH, const int OW)
+__kernel void ckp_maxpool3s2(__global const float *restrict in, __global float *restrict out,
+                             const int H, const int W, const int C, const int OH, const int OW)
 {
     const int ox = (int)get_global_id(0);
     const int oy = (int)get_global_id(1);
@@ -204,26 +206,30 @@ __kernel void ckp_maxpool3s2(__global const float *restrict in, __global float *
     for (; c + 16 <= C; c += 16) {
         float16 m = (float16)(-INFINITY);
         for (int y = y0; y <= y1; ++y)
-            for (int x = x0; x <= x1; ++x) m = fmax(m, vload16(0, in + ((size_t)y * W + x) * C + c));
+            for (int x = x0; x <= x1; ++x)
+                m = fmax(m, vload16(0, in + ((size_t)y * W + x) * C + c));
         vstore16(m, 0, o + c);
     }
     for (; c + 4 <= C; c += 4) {
         float4 m = (float4)(-INFINITY);
         for (int y = y0; y <= y1; ++y)
-            for (int x = x0; x <= x1; ++x) m = fmax(m, vload4(0, in + ((size_t)y * W + x) * C + c));
+            for (int x = x0; x <= x1; ++x)
+                m = fmax(m, vload4(0, in + ((size_t)y * W + x) * C + c));
         vstore4(m, 0, o + c);
     }
     for (; c < C; ++c) {
         float m = -INFINITY;
         for (int y = y0; y <= y1; ++y)
-            for (int x = x0; x <= x1; ++x) m = fmax(m, in[((size_t)y * W + x) * C + c]);
+            for (int x = x0; x <= x1; ++x)
+                m = fmax(m, in[((size_t)y * W + x) * C + c]);
         o[c] = m;
     }
 }
 
 /* base and out may be the same buffer: no restrict on them. */
-__kernel void ckp_add_upsample(__global const float *base, __global const float *restrict src, __global float *out,
-                               const int H, const int W, const int C, const int shift, const int relu)
+__kernel void ckp_add_upsample(__global const float *base, __global const float *restrict src,
+                               __global float *out, const int H, const int W, const int C,
+                               const int shift, const int relu)
 {
     const int x0 = (int)get_global_id(0) * CKP_MAPS_PX;
     const int y = (int)get_global_id(1);
@@ -236,41 +242,44 @@ __kernel void ckp_add_upsample(__global const float *base, __global const float 
         const __global float *s = src + ((size_t)(y >> shift) * SW + (x >> shift)) * C;
         int c = 0;
         for (; c + 16 <= C; c += 16)
-            vstore16(fmax(vload16(0, base + o + c) + vload16(0, s + c), (float16)(lo)), 0, out + o + c);
+            vstore16(fmax(vload16(0, base + o + c) + vload16(0, s + c), (float16)(lo)), 0,
+                     out + o + c);
         for (; c + 4 <= C; c += 4)
             vstore4(fmax(vload4(0, base + o + c) + vload4(0, s + c), (float4)(lo)), 0, out + o + c);
-        for (; c < C; ++c) out[o + c] = fmax(base[o + c] + s[c], lo);
+        for (; c < C; ++c)
+            out[o + c] = fmax(base[o + c] + s[c], lo);
     }
 }
 
 /* One source of the bilinear concat: channels [0, CS) of `s` ([H][W][CS]) into o[0 .. CS). */
-#define CKP__BILIN_COPY(s, CS, o)                                                                    \
-    {                                                                                                \
-        const __global float *p00 = (s) + ((size_t)y0 * W + x0) * (CS);                              \
-        const __global float *p01 = (s) + ((size_t)y0 * W + x1) * (CS);                              \
-        const __global float *p10 = (s) + ((size_t)y1 * W + x0) * (CS);                              \
-        const __global float *p11 = (s) + ((size_t)y1 * W + x1) * (CS);                              \
-        int c = 0;                                                                                   \
-        for (; c + 16 <= (CS); c += 16) {                                                            \
-            const float16 top = gx0 * vload16(0, p00 + c) + gx1 * vload16(0, p01 + c);              \
-            const float16 bot = gx0 * vload16(0, p10 + c) + gx1 * vload16(0, p11 + c);              \
-            vstore16(gy0 * top + gy1 * bot, 0, (o) + c);                                             \
-        }                                                                                            \
-        for (; c + 4 <= (CS); c += 4) {                                                              \
-            const float4 top = gx0 * vload4(0, p00 + c) + gx1 * vload4(0, p01 + c);                  \
-            const float4 bot = gx0 * vload4(0, p10 + c) + gx1 * vload4(0, p11 + c);                  \
-            vstore4(gy0 * top + gy1 * bot, 0, (o) + c);                                              \
-        }                                                                                            \
-        for (; c < (CS); ++c) {                                                                      \
-            const float top = gx0 * p00[c] + gx1 * p01[c];                                           \
-            const float bot = gx0 * p10[c] + gx1 * p11[c];                                           \
-            (o)[c] = gy0 * top + gy1 * bot;                                                          \
-        }                                                                                            \
+#define CKP__BILIN_COPY(s, CS, o)                                                                  \
+    {                                                                                              \
+        const __global float *p00 = (s) + ((size_t)y0 * W + x0) * (CS);                            \
+        const __global float *p01 = (s) + ((size_t)y0 * W + x1) * (CS);                            \
+        const __global float *p10 = (s) + ((size_t)y1 * W + x0) * (CS);                            \
+        const __global float *p11 = (s) + ((size_t)y1 * W + x1) * (CS);                            \
+        int c = 0;                                                                                 \
+        for (; c + 16 <= (CS); c += 16) {                                                          \
+            const float16 top = gx0 * vload16(0, p00 + c) + gx1 * vload16(0, p01 + c);             \
+            const float16 bot = gx0 * vload16(0, p10 + c) + gx1 * vload16(0, p11 + c);             \
+            vstore16(gy0 *top + gy1 * bot, 0, (o) + c);                                            \
+        }                                                                                          \
+        for (; c + 4 <= (CS); c += 4) {                                                            \
+            const float4 top = gx0 * vload4(0, p00 + c) + gx1 * vload4(0, p01 + c);                \
+            const float4 bot = gx0 * vload4(0, p10 + c) + gx1 * vload4(0, p11 + c);                \
+            vstore4(gy0 *top + gy1 * bot, 0, (o) + c);                                             \
+        }                                                                                          \
+        for (; c < (CS); ++c) {                                                                    \
+            const float top = gx0 * p00[c] + gx1 * p01[c];                                         \
+            const float bot = gx0 * p10[c] + gx1 * p11[c];                                         \
+            (o)[c] = gy0 * top + gy1 * bot;                                                        \
+        }                                                                                          \
     }
 
-__kernel void ckp_upsample_bilinear_concat(__global const float *restrict a, __global const float *restrict b,
-                                           __global float *restrict out, const int H, const int W, const int CA,
-                                           const int CB)
+__kernel void ckp_upsample_bilinear_concat(__global const float *restrict a,
+                                           __global const float *restrict b,
+                                           __global float *restrict out, const int H, const int W,
+                                           const int CA, const int CB)
 {
     const int ox = (int)get_global_id(0);
     const int oy = (int)get_global_id(1);
@@ -290,8 +299,8 @@ __kernel void ckp_upsample_bilinear_concat(__global const float *restrict a, __g
 }
 #undef CKP__BILIN_COPY
 
-__kernel void ckp_chw_to_hwc(__global const float *restrict in, __global float *restrict out, const int C,
-                             const int H, const int W)
+__kernel void ckp_chw_to_hwc(__global const float *restrict in, __global float *restrict out,
+                             const int C, const int H, const int W)
 {
     const int x0 = (int)get_global_id(0) * 16;
     const int y = (int)get_global_id(1);
@@ -302,19 +311,21 @@ __kernel void ckp_chw_to_hwc(__global const float *restrict in, __global float *
             float t[16];
             vstore16(vload16(0, in + ((size_t)k * H + y) * W + x0), 0, t);
 #pragma unroll
-            for (int p = 0; p < 16; ++p) o[p * C + k] = t[p];
+            for (int p = 0; p < 16; ++p)
+                o[p * C + k] = t[p];
         }
     } else {
         const int n = W - x0;
         for (int k = 0; k < C; ++k) {
             const __global float *i = in + ((size_t)k * H + y) * W + x0;
-            for (int p = 0; p < n; ++p) o[p * C + k] = i[p];
+            for (int p = 0; p < n; ++p)
+                o[p * C + k] = i[p];
         }
     }
 }
 
-__kernel void ckp_hwc_to_chw(__global const float *restrict in, __global float *restrict out, const int C,
-                             const int H, const int W)
+__kernel void ckp_hwc_to_chw(__global const float *restrict in, __global float *restrict out,
+                             const int C, const int H, const int W)
 {
     const int x0 = (int)get_global_id(0) * 16;
     const int y = (int)get_global_id(1);
@@ -324,14 +335,16 @@ __kernel void ckp_hwc_to_chw(__global const float *restrict in, __global float *
         for (int k = 0; k < C; ++k) {
             float t[16];
 #pragma unroll
-            for (int p = 0; p < 16; ++p) t[p] = i[p * C + k];
+            for (int p = 0; p < 16; ++p)
+                t[p] = i[p * C + k];
             vstore16(vload16(0, t), 0, out + ((size_t)k * H + y) * W + x0);
         }
     } else {
         const int n = W - x0;
         for (int k = 0; k < C; ++k) {
             __global float *o = out + ((size_t)k * H + y) * W + x0;
-            for (int p = 0; p < n; ++p) o[p] = i[p * C + k];
+            for (int p = 0; p < n; ++p)
+                o[p] = i[p * C + k];
         }
     }
 }

@@ -12,8 +12,8 @@
  * Layout: flat float32 arrays with explicit row strides ldd, lds (in floats).
  * Tuning macros: CKP_UTIL_VEC (from ckp_common.cl).
  */
-__kernel void ckp_copy_cols(__global float *dst, const int ldd, const int off, __global const float *src,
-                            const int lds, const int N, const int C)
+__kernel void ckp_copy_cols(__global float *dst, const int ldd, const int off,
+                            __global const float *src, const int lds, const int N, const int C)
 {
     const int n = (int)get_global_id(0);
     const int c0 = (int)get_global_id(1) * CKP_UTIL_VEC;

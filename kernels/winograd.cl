@@ -26,8 +26,8 @@
  * No tuning macros: the work per work-item is fixed by the transform.
  */
 
-__kernel void ckp_wino_in(__global const float *restrict in, __global float *restrict v, const int H, const int W,
-                          const int C, const int TH, const int TW)
+__kernel void ckp_wino_in(__global const float *restrict in, __global float *restrict v,
+                          const int H, const int W, const int C, const int TH, const int TW)
 {
     const int tx = (int)get_global_id(0);
     const int ty = (int)get_global_id(1);
@@ -41,8 +41,9 @@ __kernel void ckp_wino_in(__global const float *restrict in, __global float *res
 #pragma unroll
         for (int s = 0; s < 4; ++s) {
             const int ix = 2 * tx - 1 + s;
-            d[r][s] = (iy >= 0 && iy < H && ix >= 0 && ix < W) ? vload16(0, in + ((size_t)iy * W + ix) * C + c0)
-                                                                 : (float16)(0.0f);
+            d[r][s] = (iy >= 0 && iy < H && ix >= 0 && ix < W)
+                          ? vload16(0, in + ((size_t)iy * W + ix) * C + c0)
+                          : (float16)(0.0f);
         }
     }
     /* t = B^T d (rows) */
@@ -67,9 +68,9 @@ __kernel void ckp_wino_in(__global const float *restrict in, __global float *res
 }
 
 __kernel void ckp_wino_out(__global const float *restrict m, __global const float *restrict bias,
-                           __global const float *restrict residual, __global float *restrict out, const int OH,
-                           const int OW, const int CO, const int TH, const int TW, const int has_res,
-                           const float slope)
+                           __global const float *restrict residual, __global float *restrict out,
+                           const int OH, const int OW, const int CO, const int TH, const int TW,
+                           const int has_res, const float slope)
 {
     const int tx = (int)get_global_id(0);
     const int ty = (int)get_global_id(1);

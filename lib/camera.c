@@ -11,8 +11,8 @@
 #include "ckp_internal.h"
 #include "pnp_internal.h"
 
-#define MAX_ABS_3D 1e100      /* mm */
-#define MAX_ABS_RAY 1e6       /* normalised image coordinate */
+#define MAX_ABS_3D 1e100 /* mm */
+#define MAX_ABS_RAY 1e6  /* normalised image coordinate */
 
 /* ============================================================================================
  * Intrinsics

@@ -18,7 +18,7 @@ struct ckp_context {
     cl_device_id device;
     cl_context cl;
     cl_program program;
-    int owns_cl;           /* 0 when adopted from the caller */
+    int owns_cl; /* 0 when adopted from the caller */
     ckp_log_fn log_fn;
     void *log_user;
     ckp_log_level log_level;
@@ -38,7 +38,10 @@ typedef struct ckp__karg {
     const void *value;
 } ckp__karg;
 /* The argument held in the lvalue v (a cl_mem, cl_int / int32_t or cl_float object). */
-#define CKP__KARG(v) {sizeof(v), &(v)}
+#define CKP__KARG(v)                                                                               \
+    {                                                                                              \
+        sizeof(v), &(v)                                                                            \
+    }
 /* The number of entries of an array (of arguments, of sizes). */
 #define CKP__COUNT(a) (sizeof(a) / sizeof((a)[0]))
 
@@ -50,8 +53,8 @@ typedef struct ckp__karg {
  * wg == 0, the runtime's choice (a NULL local size, global = items). Errors via ckp__cl_fail,
  * prefixed with the kernel: "ckp_linear_pm: clSetKernelArg(arg 3) failed: CL_INVALID_ARG_SIZE
  * (-51)", likewise clGetKernelWorkGroupInfo and clEnqueueNDRangeKernel. */
-ckp_status ckp__launch(cl_command_queue q, cl_kernel k, const char *name, const ckp__karg *args, size_t n_args,
-                       cl_uint dims, const size_t *items, int32_t wg);
+ckp_status ckp__launch(cl_command_queue q, cl_kernel k, const char *name, const ckp__karg *args,
+                       size_t n_args, cl_uint dims, const size_t *items, int32_t wg);
 /* Sends a message to the context's log callback if its level passes the filter. */
 void ckp__log(const ckp_context *ctx, ckp_log_level level, const char *fmt, ...) CKP__PRINTF(3, 4);
 

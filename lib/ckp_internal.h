@@ -14,9 +14,9 @@
 #include "checkerpose/checkerpose.h"
 
 #if defined(__GNUC__)
-#  define CKP__PRINTF(f, a) __attribute__((format(printf, f, a)))
+#define CKP__PRINTF(f, a) __attribute__((format(printf, f, a)))
 #else
-#  define CKP__PRINTF(f, a)
+#define CKP__PRINTF(f, a)
 #endif
 
 /* ---- status.c: thread-local error text, OpenCL error codes ---------------------------------- */

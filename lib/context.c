@@ -23,7 +23,10 @@
 
 static _Thread_local char *tl_build_log;
 
-const char *ckp_last_build_log(void) { return tl_build_log ? tl_build_log : ""; }
+const char *ckp_last_build_log(void)
+{
+    return tl_build_log ? tl_build_log : "";
+}
 
 static void set_build_log(const char *s, size_t n)
 {
@@ -34,8 +37,8 @@ static void set_build_log(const char *s, size_t n)
     tl_build_log[n] = '\0';
 }
 
-ckp_status ckp__launch(cl_command_queue q, cl_kernel k, const char *name, const ckp__karg *args, size_t n_args,
-                       cl_uint dims, const size_t *items, int32_t wg)
+ckp_status ckp__launch(cl_command_queue q, cl_kernel k, const char *name, const ckp__karg *args,
+                       size_t n_args, cl_uint dims, const size_t *items, int32_t wg)
 {
     ckp_status st = CKP_OK;
     cl_int err;
@@ -49,9 +52,11 @@ ckp_status ckp__launch(cl_command_queue q, cl_kernel k, const char *name, const 
     if (st == CKP_OK && wg > 0) st = ckp__tuning_local_size(q, k, items[0], wg, &lx);
     if (st == CKP_OK) {
         size_t gsz[3] = {1, 1, 1}, lsz[3] = {lx, 1, 1};
-        for (cl_uint d = 0; d < dims; ++d) gsz[d] = items[d];
+        for (cl_uint d = 0; d < dims; ++d)
+            gsz[d] = items[d];
         if (lx) gsz[0] = (items[0] + lx - 1) / lx * lx;
-        if ((err = clEnqueueNDRangeKernel(q, k, dims, NULL, gsz, lx ? lsz : NULL, 0, NULL, NULL)) != CL_SUCCESS)
+        if ((err = clEnqueueNDRangeKernel(q, k, dims, NULL, gsz, lx ? lsz : NULL, 0, NULL, NULL)) !=
+            CL_SUCCESS)
             st = ckp__cl_fail(err, "clEnqueueNDRangeKernel");
     }
     if (st != CKP_OK) ckp__error_prefix("%s", name);
@@ -115,24 +120,31 @@ static ckp_status device_support(cl_device_id d, char *why, size_t cap)
     if (err != CL_SUCCESS) return ckp__cl_fail(err, "clGetDeviceInfo(CL_DEVICE_OPENCL_C_VERSION)");
     cl_bool compiler = CL_FALSE;
     err = clGetDeviceInfo(d, CL_DEVICE_COMPILER_AVAILABLE, sizeof compiler, &compiler, NULL);
-    if (err != CL_SUCCESS) return ckp__cl_fail(err, "clGetDeviceInfo(CL_DEVICE_COMPILER_AVAILABLE)");
+    if (err != CL_SUCCESS)
+        return ckp__cl_fail(err, "clGetDeviceInfo(CL_DEVICE_COMPILER_AVAILABLE)");
     clGetDeviceInfo(d, CL_DEVICE_NAME, sizeof name - 1, name, NULL);
     int major = 0, minor = 0;
     cver[sizeof cver - 1] = '\0';
-    if (sscanf(cver, "OpenCL C %d.%d", &major, &minor) != 2 || major < 1 || (major == 1 && minor < 2)) {
-        snprintf(why, cap, "device '%s' reports OpenCL C version '%s'; checkerpose needs OpenCL C 1.2 or later",
-                 name, cver);
+    if (sscanf(cver, "OpenCL C %d.%d", &major, &minor) != 2 || major < 1 ||
+        (major == 1 && minor < 2)) {
+        snprintf(
+            why, cap,
+            "device '%s' reports OpenCL C version '%s'; checkerpose needs OpenCL C 1.2 or later",
+            name, cver);
         return CKP_E_UNSUPPORTED;
     }
     if (!compiler) {
-        snprintf(why, cap, "device '%s' has no OpenCL C compiler (CL_DEVICE_COMPILER_AVAILABLE is false); "
-                           "checkerpose builds its kernels from source", name);
+        snprintf(why, cap,
+                 "device '%s' has no OpenCL C compiler (CL_DEVICE_COMPILER_AVAILABLE is false); "
+                 "checkerpose builds its kernels from source",
+                 name);
         return CKP_E_UNSUPPORTED;
     }
     return CKP_OK;
 }
 
-static ckp_status choose_device(const ckp_context_params *p, cl_platform_id *out_plat, cl_device_id *out_dev)
+static ckp_status choose_device(const ckp_context_params *p, cl_platform_id *out_plat,
+                                cl_device_id *out_dev)
 {
     cl_platform_id plats[MAX_PLATFORMS];
     cl_uint np = 0;
@@ -149,7 +161,8 @@ static ckp_status choose_device(const ckp_context_params *p, cl_platform_id *out
     char first_unsupported[400] = "";
 
     if (p->platform_index >= 0 && (cl_uint)p->platform_index >= np)
-        return ckp__fail(CKP_E_CL_NO_DEVICE, "platform index %d does not exist; platforms: %s", p->platform_index, seen);
+        return ckp__fail(CKP_E_CL_NO_DEVICE, "platform index %d does not exist; platforms: %s",
+                         p->platform_index, seen);
 
     /* Preference rounds: GPU, CPU, then anything in the mask. */
     const cl_device_type rounds[3] = {CL_DEVICE_TYPE_GPU, CL_DEVICE_TYPE_CPU,
@@ -178,7 +191,8 @@ static ckp_status choose_device(const ckp_context_params *p, cl_platform_id *out
                 char why[400];
                 ckp_status st = device_support(devs[di], why, sizeof why);
                 if (st == CKP_E_UNSUPPORTED) {
-                    if (!first_unsupported[0]) snprintf(first_unsupported, sizeof first_unsupported, "%s", why);
+                    if (!first_unsupported[0])
+                        snprintf(first_unsupported, sizeof first_unsupported, "%s", why);
                     continue;
                 }
                 if (st != CKP_OK) return st;
@@ -190,10 +204,12 @@ static ckp_status choose_device(const ckp_context_params *p, cl_platform_id *out
         if (p->device_index >= 0) break;
     }
     if (first_unsupported[0])
-        return ckp__fail(CKP_E_UNSUPPORTED, "no supported OpenCL device (platform %d, device %d, kinds 0x%x): %s",
+        return ckp__fail(CKP_E_UNSUPPORTED,
+                         "no supported OpenCL device (platform %d, device %d, kinds 0x%x): %s",
                          p->platform_index, p->device_index, p->device_types, first_unsupported);
     ckp__set_cl_error(CL_DEVICE_NOT_FOUND);
-    return ckp__fail(CKP_E_CL_NO_DEVICE, "no OpenCL device matches (platform %d, device %d, kinds 0x%x); platforms: %s",
+    return ckp__fail(CKP_E_CL_NO_DEVICE,
+                     "no OpenCL device matches (platform %d, device %d, kinds 0x%x); platforms: %s",
                      p->platform_index, p->device_index, p->device_types, seen);
 }
 
@@ -280,11 +296,11 @@ static ckp_status build_program(ckp_context *ctx, const ckp_context_params *p)
         goto done;
     }
     char opts[4096];
-    int w =
-        snprintf(opts, sizeof opts, "-cl-std=CL1.2%s%s %s%s%s",
-                 (ctx->flags & CKP_CTX_FAST_MATH) ? " -cl-mad-enable -cl-fast-relaxed-math" : "",
-                 ctx->device_type & CL_DEVICE_TYPE_GPU ? " -DCKP_DEVICE_GPU=1" : " -DCKP_DEVICE_CPU=1", tune,
-                 p->extra_build_options ? " " : "", p->extra_build_options ? p->extra_build_options : "");
+    int w = snprintf(
+        opts, sizeof opts, "-cl-std=CL1.2%s%s %s%s%s",
+        (ctx->flags & CKP_CTX_FAST_MATH) ? " -cl-mad-enable -cl-fast-relaxed-math" : "",
+        ctx->device_type & CL_DEVICE_TYPE_GPU ? " -DCKP_DEVICE_GPU=1" : " -DCKP_DEVICE_CPU=1", tune,
+        p->extra_build_options ? " " : "", p->extra_build_options ? p->extra_build_options : "");
     if (w < 0 || (size_t)w >= sizeof opts) {
         st = ckp__fail(CKP_E_INVALID_ARG, "extra_build_options is too long (%zu bytes)",
                        p->extra_build_options ? strlen(p->extra_build_options) : (size_t)0);
@@ -297,7 +313,8 @@ static ckp_status build_program(ckp_context *ctx, const ckp_context_params *p)
     clGetProgramBuildInfo(ctx->program, ctx->device, CL_PROGRAM_BUILD_LOG, 0, NULL, &log_len);
     char *log = log_len ? (char *)malloc(log_len + 1) : NULL;
     if (log) {
-        if (clGetProgramBuildInfo(ctx->program, ctx->device, CL_PROGRAM_BUILD_LOG, log_len, log, NULL) != CL_SUCCESS)
+        if (clGetProgramBuildInfo(ctx->program, ctx->device, CL_PROGRAM_BUILD_LOG, log_len, log,
+                                  NULL) != CL_SUCCESS)
             log_len = 0;
         log[log_len] = '\0';
         set_build_log(log, strlen(log));
@@ -315,11 +332,14 @@ static ckp_status build_program(ckp_context *ctx, const ckp_context_params *p)
             ++k;
         }
         first[k] = '\0';
-        st = ckp__fail(CKP_E_CL_BUILD, "clBuildProgram failed: %s (%d); first log line: %s (full log: ckp_last_build_log())",
-                       ckp__cl_error_name(err), (int)err, first);
+        st = ckp__fail(
+            CKP_E_CL_BUILD,
+            "clBuildProgram failed: %s (%d); first log line: %s (full log: ckp_last_build_log())",
+            ckp__cl_error_name(err), (int)err, first);
     } else if (unparsed[0]) {
         /* the compiler took a tuning value the host cannot mirror (packing, global sizes) */
-        st = ckp__fail(CKP_E_INVALID_ARG, "extra_build_options: %s must be a decimal integer (the host mirrors it)",
+        st = ckp__fail(CKP_E_INVALID_ARG,
+                       "extra_build_options: %s must be a decimal integer (the host mirrors it)",
                        unparsed);
     } else if (ckp_last_build_log()[strspn(ckp_last_build_log(), " \t\r\n")]) {
         /* a successful build with diagnostics (e.g. from extra_build_options): the log callback
@@ -328,23 +348,31 @@ static ckp_status build_program(ckp_context *ctx, const ckp_context_params *p)
     }
     free(log);
 done:
-    for (size_t i = 0; i < ns; ++i) ckp__free(owned[i]);
+    for (size_t i = 0; i < ns; ++i)
+        ckp__free(owned[i]);
     return st;
 }
 
 static ckp_status query_device(ckp_context *ctx)
 {
-    cl_int err = clGetDeviceInfo(ctx->device, CL_DEVICE_TYPE, sizeof ctx->device_type, &ctx->device_type, NULL);
+    cl_int err = clGetDeviceInfo(ctx->device, CL_DEVICE_TYPE, sizeof ctx->device_type,
+                                 &ctx->device_type, NULL);
     if (err != CL_SUCCESS) return ckp__cl_fail(err, "clGetDeviceInfo(CL_DEVICE_TYPE)");
-    err = clGetDeviceInfo(ctx->device, CL_DEVICE_MAX_MEM_ALLOC_SIZE, sizeof ctx->max_alloc, &ctx->max_alloc, NULL);
-    if (err != CL_SUCCESS) return ckp__cl_fail(err, "clGetDeviceInfo(CL_DEVICE_MAX_MEM_ALLOC_SIZE)");
-    err = clGetDeviceInfo(ctx->device, CL_DEVICE_GLOBAL_MEM_SIZE, sizeof ctx->global_mem, &ctx->global_mem, NULL);
+    err = clGetDeviceInfo(ctx->device, CL_DEVICE_MAX_MEM_ALLOC_SIZE, sizeof ctx->max_alloc,
+                          &ctx->max_alloc, NULL);
+    if (err != CL_SUCCESS)
+        return ckp__cl_fail(err, "clGetDeviceInfo(CL_DEVICE_MAX_MEM_ALLOC_SIZE)");
+    err = clGetDeviceInfo(ctx->device, CL_DEVICE_GLOBAL_MEM_SIZE, sizeof ctx->global_mem,
+                          &ctx->global_mem, NULL);
     if (err != CL_SUCCESS) return ckp__cl_fail(err, "clGetDeviceInfo(CL_DEVICE_GLOBAL_MEM_SIZE)");
-    err = clGetDeviceInfo(ctx->device, CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT, sizeof ctx->native_float_width,
-                          &ctx->native_float_width, NULL);
-    if (err != CL_SUCCESS) return ckp__cl_fail(err, "clGetDeviceInfo(CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT)");
-    clGetPlatformInfo(ctx->platform, CL_PLATFORM_NAME, sizeof ctx->platform_name - 1, ctx->platform_name, NULL);
-    clGetDeviceInfo(ctx->device, CL_DEVICE_NAME, sizeof ctx->device_name - 1, ctx->device_name, NULL);
+    err = clGetDeviceInfo(ctx->device, CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT,
+                          sizeof ctx->native_float_width, &ctx->native_float_width, NULL);
+    if (err != CL_SUCCESS)
+        return ckp__cl_fail(err, "clGetDeviceInfo(CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT)");
+    clGetPlatformInfo(ctx->platform, CL_PLATFORM_NAME, sizeof ctx->platform_name - 1,
+                      ctx->platform_name, NULL);
+    clGetDeviceInfo(ctx->device, CL_DEVICE_NAME, sizeof ctx->device_name - 1, ctx->device_name,
+                    NULL);
     char why[400];
     ckp_status st = device_support(ctx->device, why, sizeof why);
     if (st == CKP_E_UNSUPPORTED) return ckp__fail(st, "%s", why);
@@ -354,15 +382,20 @@ static ckp_status query_device(ckp_context *ctx)
 static ckp_status check_params(const ckp_context_params *p)
 {
     if (p->struct_size != sizeof *p)
-        return ckp__fail(CKP_E_INVALID_ARG, "ckp_context_params.struct_size is %u, expected %zu (call ckp_context_params_init)",
-                         p->struct_size, sizeof *p);
+        return ckp__fail(
+            CKP_E_INVALID_ARG,
+            "ckp_context_params.struct_size is %u, expected %zu (call ckp_context_params_init)",
+            p->struct_size, sizeof *p);
     if ((p->device_types & CKP_DEVICE_ANY) == 0 || (p->device_types & ~CKP_DEVICE_ANY))
-        return ckp__fail(CKP_E_INVALID_ARG, "device_types 0x%x is not a non-empty CKP_DEVICE_* mask", p->device_types);
+        return ckp__fail(CKP_E_INVALID_ARG,
+                         "device_types 0x%x is not a non-empty CKP_DEVICE_* mask", p->device_types);
     if (p->flags & ~(CKP_CTX_FAST_MATH | CKP_CTX_PROFILING))
         return ckp__fail(CKP_E_INVALID_ARG, "unknown context flags 0x%x", p->flags);
     if (p->platform_index < -1 || p->device_index < -1)
-        return ckp__fail(CKP_E_INVALID_ARG, "platform_index/device_index must be -1 (automatic) or >= 0");
-    if ((unsigned)p->log_level > CKP_LOG_DEBUG) return ckp__fail(CKP_E_INVALID_ARG, "log_level out of range");
+        return ckp__fail(CKP_E_INVALID_ARG,
+                         "platform_index/device_index must be -1 (automatic) or >= 0");
+    if ((unsigned)p->log_level > CKP_LOG_DEBUG)
+        return ckp__fail(CKP_E_INVALID_ARG, "log_level out of range");
     return CKP_OK;
 }
 
@@ -380,7 +413,8 @@ static ckp_status context_init(ckp_context *ctx, const ckp_context_params *p)
 
 /* Shared start of both create functions: defaults for a NULL `*p`, parameter checks, and the
  * zeroed handle. */
-static ckp_status new_context(const ckp_context_params **p, ckp_context_params *defaults, ckp_context **ctx)
+static ckp_status new_context(const ckp_context_params **p, ckp_context_params *defaults,
+                              ckp_context **ctx)
 {
     if (!*p) {
         ckp_context_params_init(defaults);
@@ -406,7 +440,8 @@ ckp_status ckp_context_create(const ckp_context_params *p, ckp_context **out)
     st = choose_device(p, &ctx->platform, &ctx->device);
     if (st == CKP_OK) {
         cl_int err;
-        cl_context_properties props[] = {CL_CONTEXT_PLATFORM, (cl_context_properties)ctx->platform, 0};
+        cl_context_properties props[] = {CL_CONTEXT_PLATFORM, (cl_context_properties)ctx->platform,
+                                         0};
         ctx->cl = clCreateContext(props, 1, &ctx->device, NULL, NULL, &err);
         if (err != CL_SUCCESS) {
             ctx->cl = NULL;
@@ -422,12 +457,14 @@ ckp_status ckp_context_create(const ckp_context_params *p, ckp_context **out)
     return CKP_OK;
 }
 
-ckp_status ckp_context_create_from_cl(const ckp_context_params *p, cl_context c, cl_device_id d, ckp_context **out)
+ckp_status ckp_context_create_from_cl(const ckp_context_params *p, cl_context c, cl_device_id d,
+                                      ckp_context **out)
 {
     ckp_context_params defaults;
     if (out) *out = NULL;
     ckp__clear_error();
-    if (!out || !c || !d) return ckp__fail(CKP_E_INVALID_ARG, "ckp_context_create_from_cl: NULL argument");
+    if (!out || !c || !d)
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_context_create_from_cl: NULL argument");
     ckp_context *ctx = NULL;
     ckp_status st = new_context(&p, &defaults, &ctx);
     if (st != CKP_OK) return st;
@@ -463,7 +500,8 @@ void ckp_context_free(ckp_context *ctx)
 
 ckp_status ckp_context_device_name(const ckp_context *ctx, char *buf, size_t cap)
 {
-    if (!ctx || !buf || cap == 0) return ckp__fail(CKP_E_INVALID_ARG, "ckp_context_device_name: bad argument");
+    if (!ctx || !buf || cap == 0)
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_context_device_name: bad argument");
     snprintf(buf, cap, "%s / %s", ctx->platform_name, ctx->device_name);
     return CKP_OK;
 }

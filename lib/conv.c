@@ -7,20 +7,23 @@
 
 #include "conv.h"
 
-ckp_status ckp__conv_pack_weights_block(const float *oihw, int co, int ci, int kh, int kw, int block, float **packed,
-                                        size_t *n)
+ckp_status ckp__conv_pack_weights_block(const float *oihw, int co, int ci, int kh, int kw,
+                                        int block, float **packed, size_t *n)
 {
     if (packed) *packed = NULL;
     if (n) *n = 0;
     if (!oihw || !packed || !n) return ckp__fail(CKP_E_INVALID_ARG, "conv pack: NULL argument");
     if (co <= 0 || ci <= 0 || kh <= 0 || kw <= 0 || block <= 0 || block % 16 != 0)
-        return ckp__fail(CKP_E_INVALID_ARG, "conv pack: bad shape %dx%dx%dx%d (block %d)", co, ci, kh, kw, block);
+        return ckp__fail(CKP_E_INVALID_ARG, "conv pack: bad shape %dx%dx%dx%d (block %d)", co, ci,
+                         kh, kw, block);
     const int64_t nb = ((int64_t)co + block - 1) / block;
     const int64_t total = nb * kh * kw * ci * block;
     if (total > INT_MAX)
-        return ckp__fail(CKP_E_LIMIT, "conv pack: %lld packed floats exceed INT_MAX", (long long)total);
+        return ckp__fail(CKP_E_LIMIT, "conv pack: %lld packed floats exceed INT_MAX",
+                         (long long)total);
     float *p = (float *)ckp__malloc((size_t)total * sizeof(float));
-    if (!p) return ckp__fail(CKP_E_NOMEM, "conv pack: out of memory for %lld floats", (long long)total);
+    if (!p)
+        return ckp__fail(CKP_E_NOMEM, "conv pack: out of memory for %lld floats", (long long)total);
     memset(p, 0, (size_t)total * sizeof(float));
     for (int o = 0; o < co; ++o) {
         const int b = o / block, j = o % block;
@@ -48,16 +51,20 @@ ckp_status ckp__act_slope(ckp__conv_act act, float slope, const char *who, cl_fl
 static ckp_status check_desc(const ckp__conv_desc *d, int32_t block)
 {
     if (!d) return ckp__fail(CKP_E_INVALID_ARG, "conv: NULL descriptor");
-    if (d->h <= 0 || d->w <= 0 || d->ci <= 0 || d->oh <= 0 || d->ow <= 0 || d->co <= 0 || d->kh <= 0 || d->kw <= 0 ||
-        (d->stride != 1 && d->stride != 2) || d->pad_top < 0 || d->pad_left < 0 || d->pad_top >= d->kh ||
-        d->pad_left >= d->kw)
-        return ckp__fail(CKP_E_INVALID_ARG,
-                         "conv: bad descriptor (in %dx%dx%d, out %dx%dx%d, k %dx%d, s %d, pad %d,%d)", d->h, d->w,
-                         d->ci, d->oh, d->ow, d->co, d->kh, d->kw, d->stride, d->pad_top, d->pad_left);
+    if (d->h <= 0 || d->w <= 0 || d->ci <= 0 || d->oh <= 0 || d->ow <= 0 || d->co <= 0 ||
+        d->kh <= 0 || d->kw <= 0 || (d->stride != 1 && d->stride != 2) || d->pad_top < 0 ||
+        d->pad_left < 0 || d->pad_top >= d->kh || d->pad_left >= d->kw)
+        return ckp__fail(
+            CKP_E_INVALID_ARG,
+            "conv: bad descriptor (in %dx%dx%d, out %dx%dx%d, k %dx%d, s %d, pad %d,%d)", d->h,
+            d->w, d->ci, d->oh, d->ow, d->co, d->kh, d->kw, d->stride, d->pad_top, d->pad_left);
     if (d->w_row_stride < 0) return ckp__fail(CKP_E_INVALID_ARG, "conv: negative w_row_stride");
-    /* the last output must start inside the input (otherwise a whole row/column would be padding only) */
-    if ((int64_t)(d->oh - 1) * d->stride - d->pad_top >= d->h || (int64_t)(d->ow - 1) * d->stride - d->pad_left >= d->w)
-        return ckp__fail(CKP_E_INVALID_ARG, "conv: output %dx%d too large for input %dx%d", d->oh, d->ow, d->h, d->w);
+    /* the last output must start inside the input (otherwise a whole row/column would be padding
+     * only) */
+    if ((int64_t)(d->oh - 1) * d->stride - d->pad_top >= d->h ||
+        (int64_t)(d->ow - 1) * d->stride - d->pad_left >= d->w)
+        return ckp__fail(CKP_E_INVALID_ARG, "conv: output %dx%d too large for input %dx%d", d->oh,
+                         d->ow, d->h, d->w);
     const int64_t nb = ((int64_t)d->co + block - 1) / block;
     if ((int64_t)d->h * d->w * d->ci > INT_MAX || (int64_t)d->oh * d->ow * d->co > INT_MAX ||
         nb * d->kh * d->kw * d->ci * block > INT_MAX)
@@ -65,24 +72,28 @@ static ckp_status check_desc(const ckp__conv_desc *d, int32_t block)
     return CKP_OK;
 }
 
-ckp_status ckp__conv_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, const ckp__conv_desc *d, cl_mem in,
-                             cl_mem w, cl_mem bias, cl_mem residual, cl_mem out)
+ckp_status ckp__conv_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k,
+                             const ckp__conv_desc *d, cl_mem in, cl_mem w, cl_mem bias,
+                             cl_mem residual, cl_mem out)
 {
     const ckp__tuning row = t ? *t : ckp__tuning_for_queue(q);
     ckp_status st = check_desc(d, row.conv_co);
     if (st != CKP_OK) return st;
-    if (!q || !k || !in || !w || !bias || !out) return ckp__fail(CKP_E_INVALID_ARG, "conv: NULL OpenCL object");
+    if (!q || !k || !in || !w || !bias || !out)
+        return ckp__fail(CKP_E_INVALID_ARG, "conv: NULL OpenCL object");
     const cl_int has_res = residual != NULL;
     cl_float slope;
     if ((st = ckp__act_slope(d->act, d->slope, "conv", &slope)) != CKP_OK) return st;
-    const cl_mem res_arg = residual ? residual : in; /* never read when has_res == 0; avoids a NULL buffer arg */
-    const ckp__karg args[] = {CKP__KARG(in),          CKP__KARG(w),         CKP__KARG(bias),
-                              CKP__KARG(res_arg),     CKP__KARG(out),       CKP__KARG(d->h),
-                              CKP__KARG(d->w),        CKP__KARG(d->ci),     CKP__KARG(d->oh),
-                              CKP__KARG(d->ow),       CKP__KARG(d->co),     CKP__KARG(d->kh),
-                              CKP__KARG(d->kw),       CKP__KARG(d->stride), CKP__KARG(d->pad_top),
-                              CKP__KARG(d->pad_left), CKP__KARG(has_res),   CKP__KARG(d->w_row_stride),
-                              CKP__KARG(slope)};
+    const cl_mem res_arg =
+        residual ? residual : in; /* never read when has_res == 0; avoids a NULL buffer arg */
+    const ckp__karg args[] = {
+        CKP__KARG(in),          CKP__KARG(w),         CKP__KARG(bias),
+        CKP__KARG(res_arg),     CKP__KARG(out),       CKP__KARG(d->h),
+        CKP__KARG(d->w),        CKP__KARG(d->ci),     CKP__KARG(d->oh),
+        CKP__KARG(d->ow),       CKP__KARG(d->co),     CKP__KARG(d->kh),
+        CKP__KARG(d->kw),       CKP__KARG(d->stride), CKP__KARG(d->pad_top),
+        CKP__KARG(d->pad_left), CKP__KARG(has_res),   CKP__KARG(d->w_row_stride),
+        CKP__KARG(slope)};
     /* explicit local size along the pixel-block axis (the row's wg_tile) */
     const size_t items[3] = {((size_t)d->ow + row.conv_px - 1) / row.conv_px, (size_t)d->oh,
                              ((size_t)d->co + row.conv_co - 1) / row.conv_co};
@@ -92,13 +103,13 @@ ckp_status ckp__conv_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel
 /* ---- Winograd F(2x2, 3x3) ------------------------------------------------------------------ */
 int ckp__wino_eligible(const ckp__conv_desc *d)
 {
-    return d && d->kh == 3 && d->kw == 3 && d->stride == 1 && d->pad_top == 1 && d->pad_left == 1 && d->oh == d->h &&
-           d->ow == d->w && d->ci % 16 == 0 && d->co % 16 == 0 && d->ci >= 32 && ckp__wino_tiles(d->h, d->w) >= 64 &&
-           d->w_row_stride == 0;
+    return d && d->kh == 3 && d->kw == 3 && d->stride == 1 && d->pad_top == 1 && d->pad_left == 1 &&
+           d->oh == d->h && d->ow == d->w && d->ci % 16 == 0 && d->co % 16 == 0 && d->ci >= 32 &&
+           ckp__wino_tiles(d->h, d->w) >= 64 && d->w_row_stride == 0;
 }
 
-ckp_status ckp__wino_pack_weights(const float *oihw, int co, int ci, int block, float **packed, size_t *n,
-                                  int32_t *row_stride)
+ckp_status ckp__wino_pack_weights(const float *oihw, int co, int ci, int block, float **packed,
+                                  size_t *n, int32_t *row_stride)
 {
     *packed = NULL, *n = 0, *row_stride = 0;
     if (!oihw || co <= 0 || ci <= 0 || (size_t)co * (size_t)ci > (size_t)INT_MAX / 16)
@@ -111,10 +122,12 @@ ckp_status ckp__wino_pack_weights(const float *oihw, int co, int ci, int block, 
         const float *g = oihw + oc * 9;
         double gt[4][3]; /* G g */
         for (int a = 0; a < 4; ++a)
-            for (int j = 0; j < 3; ++j) gt[a][j] = G[a][0] * g[j] + G[a][1] * g[3 + j] + G[a][2] * g[6 + j];
+            for (int j = 0; j < 3; ++j)
+                gt[a][j] = G[a][0] * g[j] + G[a][1] * g[3 + j] + G[a][2] * g[6 + j];
         for (int a = 0; a < 4; ++a)
             for (int b = 0; b < 4; ++b)
-                u[(size_t)(4 * a + b) * nm + oc] = (float)(gt[a][0] * G[b][0] + gt[a][1] * G[b][1] + gt[a][2] * G[b][2]);
+                u[(size_t)(4 * a + b) * nm + oc] =
+                    (float)(gt[a][0] * G[b][0] + gt[a][1] * G[b][1] + gt[a][2] * G[b][2]);
     }
     float *out = NULL;
     size_t per = 0;
@@ -148,37 +161,42 @@ ckp_status ckp__wino_pack_weights(const float *oihw, int co, int ci, int block, 
 static ckp_status wino_check(const char *name, int32_t h, int32_t w, int32_t c)
 {
     if (h <= 0 || w <= 0 || c <= 0 || c % 16 != 0)
-        return ckp__fail(CKP_E_INVALID_ARG, "%s: bad shape %dx%dx%d (channels a multiple of 16)", name, h, w, c);
+        return ckp__fail(CKP_E_INVALID_ARG, "%s: bad shape %dx%dx%d (channels a multiple of 16)",
+                         name, h, w, c);
     if ((int64_t)16 * ckp__wino_tiles(h, w) * c > INT_MAX || (int64_t)h * w * c > INT_MAX)
         return ckp__fail(CKP_E_LIMIT, "%s: tensor too large for 32-bit indexing", name);
     return CKP_OK;
 }
 
 /* One work-item per 2x2 output tile and 16 channels; the runtime's local size. */
-static ckp_status wino_launch(cl_command_queue q, cl_kernel k, const char *name, const ckp__karg *args, size_t n_args,
-                              int32_t h, int32_t w, int32_t c)
+static ckp_status wino_launch(cl_command_queue q, cl_kernel k, const char *name,
+                              const ckp__karg *args, size_t n_args, int32_t h, int32_t w, int32_t c)
 {
     const size_t items[3] = {(size_t)(w + 1) / 2, (size_t)(h + 1) / 2, (size_t)c / 16};
     return ckp__launch(q, k, name, args, n_args, 3, items, 0);
 }
 
-ckp_status ckp__wino_in_enqueue(cl_command_queue q, cl_kernel k, int32_t h, int32_t w, int32_t c, cl_mem in, cl_mem v)
+ckp_status ckp__wino_in_enqueue(cl_command_queue q, cl_kernel k, int32_t h, int32_t w, int32_t c,
+                                cl_mem in, cl_mem v)
 {
     ckp_status st = wino_check("ckp_wino_in", h, w, c);
     if (st != CKP_OK) return st;
-    if (!q || !k || !in || !v) return ckp__fail(CKP_E_INVALID_ARG, "ckp_wino_in: NULL OpenCL object");
+    if (!q || !k || !in || !v)
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_wino_in: NULL OpenCL object");
     const cl_int th = (h + 1) / 2, tw = (w + 1) / 2;
     const ckp__karg args[] = {CKP__KARG(in), CKP__KARG(v),  CKP__KARG(h), CKP__KARG(w),
                               CKP__KARG(c),  CKP__KARG(th), CKP__KARG(tw)};
     return wino_launch(q, k, "ckp_wino_in", args, CKP__COUNT(args), h, w, c);
 }
 
-ckp_status ckp__wino_out_enqueue(cl_command_queue q, cl_kernel k, int32_t oh, int32_t ow, int32_t co, cl_mem m,
-                                 cl_mem bias, cl_mem residual, cl_mem out, ckp__conv_act act, float slope)
+ckp_status ckp__wino_out_enqueue(cl_command_queue q, cl_kernel k, int32_t oh, int32_t ow,
+                                 int32_t co, cl_mem m, cl_mem bias, cl_mem residual, cl_mem out,
+                                 ckp__conv_act act, float slope)
 {
     ckp_status st = wino_check("ckp_wino_out", oh, ow, co);
     if (st != CKP_OK) return st;
-    if (!q || !k || !m || !bias || !out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_wino_out: NULL OpenCL object");
+    if (!q || !k || !m || !bias || !out)
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_wino_out: NULL OpenCL object");
     cl_float sl;
     if ((st = ckp__act_slope(act, slope, "ckp_wino_out", &sl)) != CKP_OK) return st;
     const cl_mem res_arg = residual ? residual : m;

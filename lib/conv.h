@@ -11,7 +11,11 @@
 #include "tuning.h" /* the tile sizes (CKP__CONV_CO, CKP__CONV_PX: the CPU row) */
 
 /* Epilogue activation. */
-typedef enum ckp__conv_act { CKP__ACT_NONE = 0, CKP__ACT_RELU = 1, CKP__ACT_LEAKY = 2 } ckp__conv_act;
+typedef enum ckp__conv_act {
+    CKP__ACT_NONE = 0,
+    CKP__ACT_RELU = 1,
+    CKP__ACT_LEAKY = 2
+} ckp__conv_act;
 
 /* One convolution call: batch 1, NHWC in [h][w][ci] -> NHWC out [oh][ow][co]. Input position
  * (oy*stride - pad_top + ky, ox*stride - pad_left + kx); outside the input reads zero, so the
@@ -45,8 +49,8 @@ static inline int32_t ckp__conv_out_size(int32_t in, int32_t k, int32_t stride, 
  * *packed is allocated with ckp__malloc (free with ckp__free); *n is its length in floats.
  * Errors: CKP_E_INVALID_ARG (NULL or non-positive sizes, block not a multiple of 16),
  * CKP_E_LIMIT (too large), CKP_E_NOMEM. */
-ckp_status ckp__conv_pack_weights_block(const float *oihw, int co, int ci, int kh, int kw, int block, float **packed,
-                                        size_t *n);
+ckp_status ckp__conv_pack_weights_block(const float *oihw, int co, int ci, int kh, int kw,
+                                        int block, float **packed, size_t *n);
 /* ---- Winograd F(2x2, 3x3) (kernels/winograd.cl) ----------------------------------------------
  * A 3x3, stride 1, pad 1 convolution with ci and co multiples of 16 is run as: ckp_wino_in
  * (input tiles -> V [16][T][ci]), ckp_conv2d_nhwc as a batched 1x1 product (H = 16 rows xi,
@@ -58,19 +62,23 @@ ckp_status ckp__conv_pack_weights_block(const float *oihw, int co, int ci, int k
  * the direct kernel). */
 int ckp__wino_eligible(const ckp__conv_desc *d);
 /* Tiles of an h x w map: ceil(h/2) * ceil(w/2). */
-static inline int32_t ckp__wino_tiles(int32_t h, int32_t w) { return ((h + 1) / 2) * ((w + 1) / 2); }
+static inline int32_t ckp__wino_tiles(int32_t h, int32_t w)
+{
+    return ((h + 1) / 2) * ((w + 1) / 2);
+}
 /* Transforms OIHW 3x3 weights into U[xi] = (G g G^T)[a][b] (xi = 4a + b; float64, rounded to
  * float32) and packs the 16 matrices as 1x1 layers of block `block`, one after another:
  * *packed holds 16 * *row_stride floats (ckp__malloc). Errors as ckp__conv_pack_weights_block. */
-ckp_status ckp__wino_pack_weights(const float *oihw, int co, int ci, int block, float **packed, size_t *n,
-                                  int32_t *row_stride);
+ckp_status ckp__wino_pack_weights(const float *oihw, int co, int ci, int block, float **packed,
+                                  size_t *n, int32_t *row_stride);
 /* Kernel ckp_wino_in: NHWC in [h][w][c] -> v [16][T][c]. */
-ckp_status ckp__wino_in_enqueue(cl_command_queue q, cl_kernel k, int32_t h, int32_t w, int32_t c, cl_mem in,
-                                cl_mem v);
+ckp_status ckp__wino_in_enqueue(cl_command_queue q, cl_kernel k, int32_t h, int32_t w, int32_t c,
+                                cl_mem in, cl_mem v);
 /* Kernel ckp_wino_out: m [16][T][co] -> out [oh][ow][co] = act(bias + residual + A^T M A);
  * residual may be NULL. */
-ckp_status ckp__wino_out_enqueue(cl_command_queue q, cl_kernel k, int32_t oh, int32_t ow, int32_t co, cl_mem m,
-                                 cl_mem bias, cl_mem residual, cl_mem out, ckp__conv_act act, float slope);
+ckp_status ckp__wino_out_enqueue(cl_command_queue q, cl_kernel k, int32_t oh, int32_t ow,
+                                 int32_t co, cl_mem m, cl_mem bias, cl_mem residual, cl_mem out,
+                                 ckp__conv_act act, float slope);
 
 /* Sets the arguments of `k` (a ckp_conv2d_nhwc kernel object, not shared between threads) and
  * enqueues one launch on `q`, with the tile sizes and local size of tuning row `t` (the one the
@@ -78,7 +86,8 @@ ckp_status ckp__wino_out_enqueue(cl_command_queue q, cl_kernel k, int32_t oh, in
  * packed with block t->conv_co, `bias` co floats, `residual` (NULL for none) and `out` oh*ow*co
  * floats. Does not wait. Errors: CKP_E_INVALID_ARG (bad descriptor), CKP_E_LIMIT (index range
  * over INT_MAX), CKP_E_CL / CKP_E_CL_RESOURCES via ckp__cl_fail. */
-ckp_status ckp__conv_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, const ckp__conv_desc *d, cl_mem in,
-                             cl_mem w, cl_mem bias, cl_mem residual, cl_mem out);
+ckp_status ckp__conv_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k,
+                             const ckp__conv_desc *d, cl_mem in, cl_mem w, cl_mem bias,
+                             cl_mem residual, cl_mem out);
 
 #endif /* CKP_CONV_H */

@@ -13,7 +13,8 @@ static void init_tables(void)
 {
     for (uint32_t i = 0; i < 256; ++i) {
         uint32_t c = i;
-        for (int k = 0; k < 8; ++k) c = (c & 1u) ? (c >> 1) ^ 0x82F63B78u : c >> 1;
+        for (int k = 0; k < 8; ++k)
+            c = (c & 1u) ? (c >> 1) ^ 0x82F63B78u : c >> 1;
         k_table[0][i] = c;
     }
     for (uint32_t i = 0; i < 256; ++i) {
@@ -40,10 +41,10 @@ uint32_t ckp_crc32c(uint32_t crc, const void *data, size_t n)
     uint32_t c = ~crc;
     ckp__crc32c_init();
     while (n >= 8) {
-        uint32_t lo = (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 |
-                      (uint32_t)p[3] << 24;
-        uint32_t hi = (uint32_t)p[4] | (uint32_t)p[5] << 8 | (uint32_t)p[6] << 16 |
-                      (uint32_t)p[7] << 24;
+        uint32_t lo =
+            (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
+        uint32_t hi =
+            (uint32_t)p[4] | (uint32_t)p[5] << 8 | (uint32_t)p[6] << 16 | (uint32_t)p[7] << 24;
         lo ^= c;
         c = k_table[7][lo & 0xffu] ^ k_table[6][(lo >> 8) & 0xffu] ^
             k_table[5][(lo >> 16) & 0xffu] ^ k_table[4][lo >> 24] ^ k_table[3][hi & 0xffu] ^
@@ -51,6 +52,7 @@ uint32_t ckp_crc32c(uint32_t crc, const void *data, size_t n)
         p += 8;
         n -= 8;
     }
-    while (n--) c = k_table[0][(c ^ *p++) & 0xffu] ^ (c >> 8);
+    while (n--)
+        c = k_table[0][(c ^ *p++) & 0xffu] ^ (c >> 8);
     return ~c;
 }

@@ -61,26 +61,31 @@ ckp_status ckp_bbox_truncate(const ckp_bbox *in, ckp_bbox *out)
 }
 
 /* Python int() of a double already known to be finite and small (|v| < 2^31): truncation. */
-static int32_t py_int(double v) { return (int32_t)v; }
+static int32_t py_int(double v)
+{
+    return (int32_t)v;
+}
 
-ckp_status ckp_crop_from_bbox(const ckp_bbox *det, double padding_ratio, int32_t img_w, int32_t img_h,
-                              ckp_crop *out)
+ckp_status ckp_crop_from_bbox(const ckp_bbox *det, double padding_ratio, int32_t img_w,
+                              int32_t img_h, ckp_crop *out)
 {
     if (out) memset(out, 0, sizeof *out);
     if (!det || !out) return ckp__fail(CKP_E_INVALID_ARG, "%s is NULL", !det ? "det" : "out");
     if (!isfinite(padding_ratio) || !(padding_ratio > 0.0) || padding_ratio > 100.0)
         return ckp__fail(CKP_E_INVALID_ARG, "padding_ratio %g must be in (0, 100]", padding_ratio);
     if (img_w <= 0 || img_h <= 0)
-        return ckp__fail(CKP_E_IMAGE, "image %s %d must be positive", img_w <= 0 ? "img_w" : "img_h",
-                         (int)(img_w <= 0 ? img_w : img_h));
+        return ckp__fail(CKP_E_IMAGE, "image %s %d must be positive",
+                         img_w <= 0 ? "img_w" : "img_h", (int)(img_w <= 0 ? img_w : img_h));
     if (img_w > CKP_MAX_IMAGE_SIDE || img_h > CKP_MAX_IMAGE_SIDE)
         return ckp__fail(CKP_E_LIMIT, "image %s %d exceeds CKP_MAX_IMAGE_SIDE",
                          img_w > CKP_MAX_IMAGE_SIDE ? "img_w" : "img_h",
                          (int)(img_w > CKP_MAX_IMAGE_SIDE ? img_w : img_h));
     ckp_status s = check_bbox(det);
     if (s != CKP_OK) return s;
-    if (!(det->width > 0.0)) return ckp__fail(CKP_E_BBOX, "bbox.width %g must be positive", det->width);
-    if (!(det->height > 0.0)) return ckp__fail(CKP_E_BBOX, "bbox.height %g must be positive", det->height);
+    if (!(det->width > 0.0))
+        return ckp__fail(CKP_E_BBOX, "bbox.width %g must be positive", det->width);
+    if (!(det->height > 0.0))
+        return ckp__fail(CKP_E_BBOX, "bbox.height %g must be positive", det->height);
 
     /* 1. padding_Bbox. All values are below 1e7·100·2 < 2^31 in magnitude: the casts are safe. */
     double x1 = det->x, x2 = det->x + det->width, cx = (x1 + x2) / 2.0;
@@ -105,14 +110,15 @@ ckp_status ckp_crop_from_bbox(const ckp_bbox *det, double padding_ratio, int32_t
     }
     ckp_crop c = {py_int(bx1), py_int(by1), py_int(bx2), py_int(by2)};
     if (c.x2 <= c.x1 || c.y2 <= c.y1)
-        return ckp__fail(CKP_E_BBOX, "bbox %gx%g gives an empty crop [%d,%d)x[%d,%d)", det->width, det->height,
-                         (int)c.x1, (int)c.x2, (int)c.y1, (int)c.y2);
+        return ckp__fail(CKP_E_BBOX, "bbox %gx%g gives an empty crop [%d,%d)x[%d,%d)", det->width,
+                         det->height, (int)c.x1, (int)c.x2, (int)c.y1, (int)c.y2);
     if (c.x2 <= 0 || c.y2 <= 0 || c.x1 >= img_w || c.y1 >= img_h)
-        return ckp__fail(CKP_E_BBOX,
-                         "bbox (x %g, y %g, width %g, height %g) is entirely outside the image %dx%d after "
-                         "padding (crop [%d,%d)x[%d,%d))",
-                         det->x, det->y, det->width, det->height, (int)img_w, (int)img_h, (int)c.x1, (int)c.x2,
-                         (int)c.y1, (int)c.y2);
+        return ckp__fail(
+            CKP_E_BBOX,
+            "bbox (x %g, y %g, width %g, height %g) is entirely outside the image %dx%d after "
+            "padding (crop [%d,%d)x[%d,%d))",
+            det->x, det->y, det->width, det->height, (int)img_w, (int)img_h, (int)c.x1, (int)c.x2,
+            (int)c.y1, (int)c.y2);
     *out = c;
     return CKP_OK;
 }
@@ -125,10 +131,10 @@ ckp_status ckp_crop_from_bbox(const ckp_bbox *det, double padding_ratio, int32_t
 typedef struct virt_canvas {
     const ckp_image_view *img;
     int32_t bpp;
-    int32_t ch[3];           /* byte offsets of the three output channels within a pixel */
-    int64_t x1, y1;          /* canvas origin in image pixels */
-    int64_t u_lo, u_hi;      /* canvas columns [u_lo, u_hi) hold image pixels */
-    int64_t v_lo, v_hi;      /* canvas rows    [v_lo, v_hi) hold image pixels */
+    int32_t ch[3];      /* byte offsets of the three output channels within a pixel */
+    int64_t x1, y1;     /* canvas origin in image pixels */
+    int64_t u_lo, u_hi; /* canvas columns [u_lo, u_hi) hold image pixels */
+    int64_t v_lo, v_hi; /* canvas rows    [v_lo, v_hi) hold image pixels */
     int32_t side;
 } virt_canvas;
 
@@ -136,7 +142,8 @@ typedef struct virt_canvas {
 static const uint8_t *canvas_px(const virt_canvas *c, int64_t u, int64_t v)
 {
     if (u < c->u_lo || u >= c->u_hi || v < c->v_lo || v >= c->v_hi) return NULL;
-    return c->img->data + (size_t)(c->y1 + v) * c->img->stride_bytes + (size_t)(c->x1 + u) * (size_t)c->bpp;
+    return c->img->data + (size_t)(c->y1 + v) * c->img->stride_bytes +
+           (size_t)(c->x1 + u) * (size_t)c->bpp;
 }
 
 static int canvas_get(const virt_canvas *c, int64_t u, int64_t v, int k)
@@ -153,7 +160,10 @@ static int32_t saturate_coef(float v)
     return (int32_t)r;
 }
 
-static uint8_t sat_u8(int v) { return (uint8_t)(v < 0 ? 0 : v > 255 ? 255 : v); }
+static uint8_t sat_u8(int v)
+{
+    return (uint8_t)(v < 0 ? 0 : v > 255 ? 255 : v);
+}
 
 static ckp_status resize_linear(const virt_canvas *c, int32_t out_size, uint8_t *out)
 {
@@ -177,7 +187,7 @@ static ckp_status resize_linear(const virt_canvas *c, int32_t out_size, uint8_t 
             s = S - 1;
             alpha[2 * d] = CKP__COEF_ONE; /* OpenCV: S[x]·ONE past xmax */
             alpha[2 * d + 1] = 0;
-            xofs[d] = -(s + 1);            /* negative: one-tap */
+            xofs[d] = -(s + 1); /* negative: one-tap */
             continue;
         }
         xofs[d] = s;
@@ -188,7 +198,8 @@ static ckp_status resize_linear(const virt_canvas *c, int32_t out_size, uint8_t 
         float f = (float)((dy + 0.5) * scale - 0.5);
         int32_t sy = (int32_t)floorf(f);
         f -= (float)sy;
-        int32_t b0 = saturate_coef((1.f - f) * CKP__COEF_ONE), b1 = saturate_coef(f * CKP__COEF_ONE);
+        int32_t b0 = saturate_coef((1.f - f) * CKP__COEF_ONE),
+                b1 = saturate_coef(f * CKP__COEF_ONE);
         const int32_t *src[2];
         for (int k = 0; k < 2; k++) {
             int64_t r = (int64_t)sy + k; /* rows clamped, weights unchanged */
@@ -233,18 +244,20 @@ static void resize_area2(const virt_canvas *c, int32_t out_size, uint8_t *out)
         for (int32_t x = 0; x < W; x++) {
             int64_t u = 2 * (int64_t)(x / 3), v = 2 * (int64_t)dy;
             int k = x % 3;
-            int sum = canvas_get(c, u, v, k) + canvas_get(c, u + 1, v, k) + canvas_get(c, u, v + 1, k) +
-                      canvas_get(c, u + 1, v + 1, k);
+            int sum = canvas_get(c, u, v, k) + canvas_get(c, u + 1, v, k) +
+                      canvas_get(c, u, v + 1, k) + canvas_get(c, u + 1, v + 1, k);
             o[x] = (uint8_t)((sum + 2) >> 2);
         }
     }
 }
 
-ckp_status ckp_crop_resize(const ckp_image_view *img, const ckp_crop *crop, int32_t out_size, uint8_t *out)
+ckp_status ckp_crop_resize(const ckp_image_view *img, const ckp_crop *crop, int32_t out_size,
+                           uint8_t *out)
 {
     if (!crop || !out) return ckp__fail(CKP_E_INVALID_ARG, "%s is NULL", !crop ? "crop" : "out");
     if (out_size < 1 || out_size > CKP_MAX_ROI_SIZE)
-        return ckp__fail(CKP_E_INVALID_ARG, "out_size %d must be in 1..%d", (int)out_size, CKP_MAX_ROI_SIZE);
+        return ckp__fail(CKP_E_INVALID_ARG, "out_size %d must be in 1..%d", (int)out_size,
+                         CKP_MAX_ROI_SIZE);
     ckp_status s = ckp_image_view_validate(img);
     if (s != CKP_OK) return s;
     int64_t cw = (int64_t)crop->x2 - crop->x1, chh = (int64_t)crop->y2 - crop->y1;
@@ -252,14 +265,17 @@ ckp_status ckp_crop_resize(const ckp_image_view *img, const ckp_crop *crop, int3
         return ckp__fail(CKP_E_BBOX, "crop [%d,%d)x[%d,%d) is empty", (int)crop->x1, (int)crop->x2,
                          (int)crop->y1, (int)crop->y2);
     int64_t side = cw > chh ? cw : chh;
-    if (side > INT32_MAX) return ckp__fail(CKP_E_LIMIT, "crop side %lld is too large", (long long)side);
+    if (side > INT32_MAX)
+        return ckp__fail(CKP_E_LIMIT, "crop side %lld is too large", (long long)side);
 
     virt_canvas c;
     memset(&c, 0, sizeof c);
     c.img = img;
     c.bpp = ckp_pixel_format_bytes(img->format);
-    if (img->format == CKP_PIXEL_GRAY8) c.ch[0] = c.ch[1] = c.ch[2] = 0;
-    else c.ch[0] = 0, c.ch[1] = 1, c.ch[2] = 2;
+    if (img->format == CKP_PIXEL_GRAY8)
+        c.ch[0] = c.ch[1] = c.ch[2] = 0;
+    else
+        c.ch[0] = 0, c.ch[1] = 1, c.ch[2] = 2;
     c.x1 = crop->x1;
     c.y1 = crop->y1;
     c.side = (int32_t)side;
@@ -281,20 +297,28 @@ ckp_status ckp_crop_resize(const ckp_image_view *img, const ckp_crop *crop, int3
 /* ---- normalisation -------------------------------------------------------------------------- */
 
 ckp_status ckp_normalize_roi(const uint8_t *roi_hwc, int32_t size, ckp_pixel_format src_format,
-                             uint32_t channel_order, const float mean[3], const float std[3], float *out_chw)
+                             uint32_t channel_order, const float mean[3], const float std[3],
+                             float *out_chw)
 {
     if (!roi_hwc || !mean || !std || !out_chw)
         return ckp__fail(CKP_E_INVALID_ARG, "%s is NULL",
-                         !roi_hwc ? "roi_hwc" : !mean ? "mean" : !std ? "std" : "out_chw");
+                         !roi_hwc ? "roi_hwc"
+                         : !mean  ? "mean"
+                         : !std   ? "std"
+                                  : "out_chw");
     if (size < 1 || size > CKP_MAX_ROI_SIZE)
-        return ckp__fail(CKP_E_INVALID_ARG, "size %d must be in 1..%d", (int)size, CKP_MAX_ROI_SIZE);
-    if (channel_order > 1) return ckp__fail(CKP_E_INVALID_ARG, "channel_order %u must be 0 or 1", channel_order);
+        return ckp__fail(CKP_E_INVALID_ARG, "size %d must be in 1..%d", (int)size,
+                         CKP_MAX_ROI_SIZE);
+    if (channel_order > 1)
+        return ckp__fail(CKP_E_INVALID_ARG, "channel_order %u must be 0 or 1", channel_order);
     if (ckp_pixel_format_bytes(src_format) == 0)
-        return ckp__fail(CKP_E_INVALID_ARG, "src_format %d is not a ckp_pixel_format", (int)src_format);
+        return ckp__fail(CKP_E_INVALID_ARG, "src_format %d is not a ckp_pixel_format",
+                         (int)src_format);
     for (int c = 0; c < 3; c++) {
         if (!isfinite(mean[c])) return ckp__fail(CKP_E_INVALID_ARG, "mean[%d] is not finite", c);
         if (!isfinite(std[c]) || !(std[c] > 0.f))
-            return ckp__fail(CKP_E_INVALID_ARG, "std[%d] = %g must be finite and positive", c, (double)std[c]);
+            return ckp__fail(CKP_E_INVALID_ARG, "std[%d] = %g must be finite and positive", c,
+                             (double)std[c]);
     }
     /* Is the RoI stored B, G, R? Then byte k of a pixel is B for k = 0. */
     int src_bgr = src_format == CKP_PIXEL_BGR8 || src_format == CKP_PIXEL_BGRA8;

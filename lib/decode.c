@@ -25,40 +25,49 @@ void ckp_decode_params_init(ckp_decode_params *p)
 int32_t ckp_resolve_mask_filter(const ckp_model_config *cfg, int32_t obj_index, int32_t mask_filter)
 {
     if (mask_filter != CKP_MASK_AUTO) return mask_filter;
-    if (!cfg || obj_index < 0 || (uint32_t)obj_index >= cfg->n_objects || obj_index >= CKP_MAX_OBJECTS)
+    if (!cfg || obj_index < 0 || (uint32_t)obj_index >= cfg->n_objects ||
+        obj_index >= CKP_MAX_OBJECTS)
         return CKP_MASK_NONE;
     /* >= fails for NaN (a validated config has none) */
-    return cfg->self_occlusion[obj_index][CKP_SELF_OCCLUSION_POLICY_INDEX] >= CKP_SELF_OCCLUSION_SEVERE
+    return cfg->self_occlusion[obj_index][CKP_SELF_OCCLUSION_POLICY_INDEX] >=
+                   CKP_SELF_OCCLUSION_SEVERE
                ? CKP_MASK_VISIBLE
                : CKP_MASK_NONE;
 }
 
-ckp_status ckp_decode_keypoints(const ckp_net_outputs *net, int32_t n, int32_t code_bits, const double box[4],
-                                const ckp_decode_params *p, double *uv, uint8_t *valid, int32_t *n_valid)
+ckp_status ckp_decode_keypoints(const ckp_net_outputs *net, int32_t n, int32_t code_bits,
+                                const double box[4], const ckp_decode_params *p, double *uv,
+                                uint8_t *valid, int32_t *n_valid)
 {
     ckp_decode_params defaults;
     if (n_valid) *n_valid = 0;
-    if (n < 1 || n > (1 << 20)) return ckp__fail(CKP_E_INVALID_ARG, "n_keypoints %d out of range", n);
+    if (n < 1 || n > (1 << 20))
+        return ckp__fail(CKP_E_INVALID_ARG, "n_keypoints %d out of range", n);
     if (uv) memset(uv, 0, sizeof(double) * 2 * (size_t)n);
     if (valid) memset(valid, 0, (size_t)n);
     if (!net || !box || !uv || !valid || !n_valid || !net->roi_logits || !net->x_id || !net->y_id)
         return ckp__fail(CKP_E_INVALID_ARG, "ckp_decode_keypoints: NULL argument");
-    if (code_bits < 1 || code_bits > 12) return ckp__fail(CKP_E_INVALID_ARG, "code_bits %d out of range", code_bits);
+    if (code_bits < 1 || code_bits > 12)
+        return ckp__fail(CKP_E_INVALID_ARG, "code_bits %d out of range", code_bits);
     if (!p) {
         ckp_decode_params_init(&defaults);
         p = &defaults;
     }
-    if (p->struct_size != sizeof *p) return ckp__fail(CKP_E_INVALID_ARG, "ckp_decode_params.struct_size is wrong");
+    if (p->struct_size != sizeof *p)
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_decode_params.struct_size is wrong");
     if (p->mask_filter < CKP_MASK_NONE || p->mask_filter > CKP_MASK_AUTO)
-        return ckp__fail(CKP_E_INVALID_ARG, "mask_filter %d is not a CKP_MASK_* value", p->mask_filter);
+        return ckp__fail(CKP_E_INVALID_ARG, "mask_filter %d is not a CKP_MASK_* value",
+                         p->mask_filter);
     /* AUTO without a model (no self-occlusion to resolve it with) is the official NONE */
     const int32_t filter = p->mask_filter == CKP_MASK_AUTO ? CKP_MASK_NONE : p->mask_filter;
     if (filter != CKP_MASK_NONE && !net->seg_logits)
         return ckp__fail(CKP_E_INVALID_ARG, "a mask filter needs seg_logits");
     for (int i = 0; i < 4; ++i)
         if (!isfinite(box[i]) || fabs(box[i]) > CKP_MAX_BBOX_COORD)
-            return ckp__fail(CKP_E_BBOX, "crop box[%d] is not finite or beyond %g px", i, CKP_MAX_BBOX_COORD);
-    if (!(box[2] > 0) || !(box[3] > 0)) return ckp__fail(CKP_E_BBOX, "crop box width/height must be > 0");
+            return ckp__fail(CKP_E_BBOX, "crop box[%d] is not finite or beyond %g px", i,
+                             CKP_MAX_BBOX_COORD);
+    if (!(box[2] > 0) || !(box[3] > 0))
+        return ckp__fail(CKP_E_BBOX, "crop box width/height must be > 0");
     const int32_t G = 1 << code_bits;
     const double cw = box[2] / G, ch = box[3] / G, off = p->cell_centre ? 0.5 : 0.0;
     const float *seg = filter == CKP_MASK_FULL ? net->seg_logits + (size_t)G * G : net->seg_logits;

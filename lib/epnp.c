@@ -36,12 +36,12 @@
  * ========================================================================================== */
 
 typedef struct epnp_sys {
-    int nc;             /* control points: 4, or 3 for a planar subset                       */
-    int npairs;         /* 6 or 3                                                            */
-    double cw[4][3];    /* control points, normalised model frame                            */
-    double kv[4][12];   /* null-space basis, ascending eigenvalue; entry 3j+d = coord d of c_j */
-    double rho[6];      /* squared control-point distances                                   */
-    double D[6][4][4];  /* per pair: dot products of the kernel-vector differences          */
+    int nc;            /* control points: 4, or 3 for a planar subset                       */
+    int npairs;        /* 6 or 3                                                            */
+    double cw[4][3];   /* control points, normalised model frame                            */
+    double kv[4][12];  /* null-space basis, ascending eigenvalue; entry 3j+d = coord d of c_j */
+    double rho[6];     /* squared control-point distances                                   */
+    double D[6][4][4]; /* per pair: dot products of the kernel-vector differences          */
 } epnp_sys;
 
 static const int k_pairs4[6][2] = {{0, 1}, {0, 2}, {0, 3}, {1, 2}, {1, 3}, {2, 3}};
@@ -113,8 +113,8 @@ static void epnp_gauss_newton(const epnp_sys *s, double beta[4])
         double tr = a00 + a11 + a22 + a33;
         if (!(tr > 0.0) || !isfinite(tr)) return;
         double eps = 1e-12 * tr;
-        double jtj[16] = {a00 + eps, a01, a02, a03, a01, a11 + eps, a12, a13,
-                          a02,       a12, a22 + eps, a23, a03, a13, a23, a33 + eps};
+        double jtj[16] = {a00 + eps, a01, a02,       a03, a01, a11 + eps, a12, a13,
+                          a02,       a12, a22 + eps, a23, a03, a13,       a23, a33 + eps};
         double jtr[4] = {-0.5 * g0, -0.5 * g1, -0.5 * g2, -0.5 * g3};
         if (solve_spd4(jtj, jtr) != 0) return;
         double step = 0.0, bn = 0.0;
@@ -149,7 +149,8 @@ void ckp__pnp_svd_rotation(const double H[9], double R[9])
     ckp__svd3(H, U, S, V);
     ckp__mat3_mul_bt(U, V, R);
     if (ckp__det3(R) < 0.0) {
-        for (int r = 0; r < 3; ++r) U[r * 3 + 2] = -U[r * 3 + 2];
+        for (int r = 0; r < 3; ++r)
+            U[r * 3 + 2] = -U[r * 3 + 2];
         ckp__mat3_mul_bt(U, V, R);
     }
 }
@@ -157,8 +158,8 @@ void ckp__pnp_svd_rotation(const double H[9], double R[9])
 static void procrustes_rotation(const double H[9], double R[9])
 {
     /* S[x][y] = H[y][x]: Horn's sums Σ b_x·a_y (b: model side, a: camera side). */
-    const double sxx = H[0], sxy = H[3], sxz = H[6], syx = H[1], syy = H[4], syz = H[7],
-                 szx = H[2], szy = H[5], szz = H[8];
+    const double sxx = H[0], sxy = H[3], sxz = H[6], syx = H[1], syy = H[4], syz = H[7], szx = H[2],
+                 szy = H[5], szz = H[8];
     double N[4][4] = {
         {sxx + syy + szz, syz - szy, szx - sxz, sxy - syx},
         {syz - szy, sxx - syy - szz, sxy + syx, szx + sxz},
@@ -166,7 +167,8 @@ static void procrustes_rotation(const double H[9], double R[9])
         {sxy - syx, szx + sxz, syz + szy, -sxx - syy + szz},
     };
     double f2 = 0.0;
-    for (int i = 0; i < 9; ++i) f2 += H[i] * H[i];
+    for (int i = 0; i < 9; ++i)
+        f2 += H[i] * H[i];
     if (!(f2 > 0.0)) {
         ckp__pnp_svd_rotation(H, R);
         return;
@@ -190,7 +192,8 @@ static void procrustes_rotation(const double H[9], double R[9])
         lam -= step;
         if (fabs(step) <= 1e-15 * fabs(lam)) break;
     }
-    for (int i = 0; i < 4; ++i) N[i][i] -= lam;
+    for (int i = 0; i < 4; ++i)
+        N[i][i] -= lam;
     /* Columns of adj(N − λI): column j, entry i = (−1)^(i+j)·minor(j, i). Keep the largest. */
     double q[4] = {0, 0, 0, 0}, best = 0.0;
     for (int j = 0; j < 4; ++j) {
@@ -243,12 +246,14 @@ static int epnp_pose(const epnp_sys *s, const double beta[4], double R[9], doubl
     for (int j = 0; j < s->nc; ++j)
         for (int d = 0; d < 3; ++d) {
             double v = 0.0;
-            for (int k = 0; k < s->nc; ++k) v += beta[k] * s->kv[k][3 * j + d];
+            for (int k = 0; k < s->nc; ++k)
+                v += beta[k] * s->kv[k][3 * j + d];
             cc[j][d] = v;
         }
     if (cc[0][2] < 0.0) /* the centroid must be in front of the camera */
         for (int j = 0; j < s->nc; ++j)
-            for (int d = 0; d < 3; ++d) cc[j][d] = -cc[j][d];
+            for (int d = 0; d < 3; ++d)
+                cc[j][d] = -cc[j][d];
     double H[9] = {0};
     for (int j = 1; j < s->nc; ++j) {
         double a[3], b[3];
@@ -257,7 +262,8 @@ static int epnp_pose(const epnp_sys *s, const double beta[4], double R[9], doubl
             b[d] = s->cw[j][d] - s->cw[0][d];
         }
         for (int r = 0; r < 3; ++r)
-            for (int q = 0; q < 3; ++q) H[r * 3 + q] += a[r] * b[q];
+            for (int q = 0; q < 3; ++q)
+                H[r * 3 + q] += a[r] * b[q];
     }
     double hn = 0.0;
     for (int i = 0; i < 9; ++i) {
@@ -267,8 +273,8 @@ static int epnp_pose(const epnp_sys *s, const double beta[4], double R[9], doubl
     if (!(hn > 0.0)) return -1;
     procrustes_rotation(H, R);
     for (int d = 0; d < 3; ++d)
-        t[d] = cc[0][d] -
-               (R[d * 3 + 0] * s->cw[0][0] + R[d * 3 + 1] * s->cw[0][1] + R[d * 3 + 2] * s->cw[0][2]);
+        t[d] = cc[0][d] - (R[d * 3 + 0] * s->cw[0][0] + R[d * 3 + 1] * s->cw[0][1] +
+                           R[d * 3 + 2] * s->cw[0][2]);
     for (int i = 0; i < 9; ++i)
         if (!isfinite(R[i])) return -1;
     return (isfinite(t[0]) && isfinite(t[1]) && isfinite(t[2])) ? 0 : -1;
@@ -289,12 +295,14 @@ static int rank2_eig4(const double Q[16], double ev[16])
     }
     if (!(cn[j1] > 0.0) || !isfinite(cn[j1])) return -1;
     double u1[4], u2[4], in1 = 1.0 / sqrt(cn[j1]);
-    for (int i = 0; i < 4; ++i) u1[i] = Q[i * 4 + j1] * in1;
+    for (int i = 0; i < 4; ++i)
+        u1[i] = Q[i * 4 + j1] * in1;
     double best = -1.0;
     for (int j = 0; j < 4; ++j) {
         if (j == j1) continue;
         double c[4], d = 0.0, nrm = 0.0;
-        for (int i = 0; i < 4; ++i) d += u1[i] * Q[i * 4 + j];
+        for (int i = 0; i < 4; ++i)
+            d += u1[i] * Q[i * 4 + j];
         for (int i = 0; i < 4; ++i) {
             c[i] = Q[i * 4 + j] - d * u1[i];
             nrm += c[i] * c[i];
@@ -306,12 +314,15 @@ static int rank2_eig4(const double Q[16], double ev[16])
     }
     if (!(best > 1e-16 * cn[j1])) return -1; /* second direction lost in rounding */
     double in2 = 1.0 / sqrt(best);
-    for (int i = 0; i < 4; ++i) u2[i] *= in2;
+    for (int i = 0; i < 4; ++i)
+        u2[i] *= in2;
     /* B = [u1 u2]ᵀ·Q·[u1 u2] */
     double qu1[4], qu2[4];
     for (int i = 0; i < 4; ++i) {
-        qu1[i] = Q[i * 4] * u1[0] + Q[i * 4 + 1] * u1[1] + Q[i * 4 + 2] * u1[2] + Q[i * 4 + 3] * u1[3];
-        qu2[i] = Q[i * 4] * u2[0] + Q[i * 4 + 1] * u2[1] + Q[i * 4 + 2] * u2[2] + Q[i * 4 + 3] * u2[3];
+        qu1[i] =
+            Q[i * 4] * u1[0] + Q[i * 4 + 1] * u1[1] + Q[i * 4 + 2] * u1[2] + Q[i * 4 + 3] * u1[3];
+        qu2[i] =
+            Q[i * 4] * u2[0] + Q[i * 4 + 1] * u2[1] + Q[i * 4 + 2] * u2[2] + Q[i * 4 + 3] * u2[3];
     }
     double b11 = 0, b12 = 0, b22 = 0;
     for (int i = 0; i < 4; ++i) {
@@ -327,7 +338,8 @@ static int rank2_eig4(const double Q[16], double ev[16])
         c = 1.0 / sqrt(t * t + 1.0);
         sn = t * c;
     }
-    double l1 = b11 - (b12 != 0.0 ? (sn / c) * b12 : 0.0), l2 = b22 + (b12 != 0.0 ? (sn / c) * b12 : 0.0);
+    double l1 = b11 - (b12 != 0.0 ? (sn / c) * b12 : 0.0),
+           l2 = b22 + (b12 != 0.0 ? (sn / c) * b12 : 0.0);
     double e_a[4], e_b[4]; /* eigenvectors for l1 and l2 */
     for (int i = 0; i < 4; ++i) {
         e_a[i] = c * u1[i] - sn * u2[i];
@@ -339,7 +351,8 @@ static int rank2_eig4(const double Q[16], double ev[16])
     double nul[2][4];
     int have = 0;
     double res[4];
-    for (int e = 0; e < 4; ++e) res[e] = 1.0 - u1[e] * u1[e] - u2[e] * u2[e];
+    for (int e = 0; e < 4; ++e)
+        res[e] = 1.0 - u1[e] * u1[e] - u2[e] * u2[e];
     for (int pick = 0; pick < 2; ++pick) {
         int be = -1;
         double bn = 0.0, bv[4] = {0, 0, 0, 0};
@@ -349,8 +362,10 @@ static int rank2_eig4(const double Q[16], double ev[16])
             v[e] = 1.0;
             const double *basis[3] = {u1, u2, have ? nul[0] : NULL};
             for (int q = 0; q < 2 + have; ++q) {
-                double d = v[0] * basis[q][0] + v[1] * basis[q][1] + v[2] * basis[q][2] + v[3] * basis[q][3];
-                for (int i = 0; i < 4; ++i) v[i] -= d * basis[q][i];
+                double d = v[0] * basis[q][0] + v[1] * basis[q][1] + v[2] * basis[q][2] +
+                           v[3] * basis[q][3];
+                for (int i = 0; i < 4; ++i)
+                    v[i] -= d * basis[q][i];
             }
             double nn = v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + v[3] * v[3];
             if (nn > bn) {
@@ -361,7 +376,8 @@ static int rank2_eig4(const double Q[16], double ev[16])
         }
         if (be < 0 || !(bn > 1e-6)) return -1;
         double inn = 1.0 / sqrt(bn);
-        for (int i = 0; i < 4; ++i) nul[have][i] = bv[i] * inn;
+        for (int i = 0; i < 4; ++i)
+            nul[have][i] = bv[i] * inn;
         res[be] = 0.0;
         ++have;
     }
@@ -382,17 +398,21 @@ static int beta_lsq(const double *L, int m, int nu, const double *rho, double *x
     double a[36], b[6];
     for (int i = 0; i < nu; ++i) {
         double v = 0.0;
-        for (int p = 0; p < m; ++p) v += L[p * nu + i] * rho[p];
+        for (int p = 0; p < m; ++p)
+            v += L[p * nu + i] * rho[p];
         b[i] = v;
         for (int j = i; j < nu; ++j) {
             double w = 0.0;
-            for (int p = 0; p < m; ++p) w += L[p * nu + i] * L[p * nu + j];
+            for (int p = 0; p < m; ++p)
+                w += L[p * nu + i] * L[p * nu + j];
             a[i * nu + j] = a[j * nu + i] = w;
         }
     }
     double tr = 0.0;
-    for (int i = 0; i < nu; ++i) tr += a[i * nu + i];
-    for (int i = 0; i < nu; ++i) a[i * nu + i] += 1e-14 * tr;
+    for (int i = 0; i < nu; ++i)
+        tr += a[i * nu + i];
+    for (int i = 0; i < nu; ++i)
+        a[i * nu + i] += 1e-14 * tr;
     if (ckp__cholesky_solve(a, nu, b) != 0) return -1;
     memcpy(x, b, sizeof(double) * (size_t)nu);
     return 0;
@@ -430,7 +450,8 @@ static int epnp_control_points(const ckp__pnp_ctx *c, const int32_t *sel, int32_
         c0[1] += c->Y[i];
         c0[2] += c->Z[i];
     }
-    for (int d = 0; d < 3; ++d) c0[d] /= k;
+    for (int d = 0; d < 3; ++d)
+        c0[d] /= k;
     double cov[9] = {0};
     for (int32_t j = 0; j < k; ++j) {
         int32_t i = sel ? sel[j] : j;
@@ -441,18 +462,22 @@ static int epnp_control_points(const ckp__pnp_ctx *c, const int32_t *sel, int32_
     double ev[3], evec[9];
     if (ckp__sym_eig(cov, 3, ev, evec) != 0) return -1;
     double l1 = fmax(ev[2], 0.0), l2 = fmax(ev[1], 0.0), l3 = fmax(ev[0], 0.0);
-    if (!(l1 > 0.0) || !(l2 > CKP__PNP_DEGENERATE_RATIO * CKP__PNP_DEGENERATE_RATIO * l1)) return -1;
+    if (!(l1 > 0.0) || !(l2 > CKP__PNP_DEGENERATE_RATIO * CKP__PNP_DEGENERATE_RATIO * l1))
+        return -1;
     const int nc = (l3 < PLANAR_RATIO * PLANAR_RATIO * l1) ? 3 : 4;
     s->nc = nc;
     s->npairs = (nc == 4) ? 6 : 3;
     const double lam[3] = {l1, l2, l3};
     for (int a = 0; a < 3; ++a) {
-        for (int d = 0; d < 3; ++d) f->axis[a][d] = evec[d * 3 + (2 - a)];
+        for (int d = 0; d < 3; ++d)
+            f->axis[a][d] = evec[d * 3 + (2 - a)];
         f->ext[a] = sqrt(lam[a] / k);
     }
-    for (int d = 0; d < 3; ++d) s->cw[0][d] = c0[d];
+    for (int d = 0; d < 3; ++d)
+        s->cw[0][d] = c0[d];
     for (int a = 0; a < nc - 1; ++a)
-        for (int d = 0; d < 3; ++d) s->cw[a + 1][d] = c0[d] + f->ext[a] * f->axis[a][d];
+        for (int d = 0; d < 3; ++d)
+            s->cw[a + 1][d] = c0[d] + f->ext[a] * f->axis[a][d];
     return 0;
 }
 
@@ -515,11 +540,13 @@ static int epnp_null_space_full(const epnp_moments *mo, epnp_sys *s)
                    wv = mo->W[a * nc + b];
             double blk[9] = {sv, 0.0, -bx, 0.0, sv, -by, -bx, -by, wv};
             for (int r = 0; r < 3; ++r)
-                for (int q = 0; q < 3; ++q) mtm[(3 * a + r) * n3 + 3 * b + q] = blk[r * 3 + q];
+                for (int q = 0; q < 3; ++q)
+                    mtm[(3 * a + r) * n3 + 3 * b + q] = blk[r * 3 + q];
         }
     if (ckp__sym_eig(mtm, n3, evals, evecs) != 0) return -1;
     for (int kk = 0; kk < nc; ++kk)
-        for (int e = 0; e < n3; ++e) s->kv[kk][e] = evecs[e * n3 + kk];
+        for (int e = 0; e < n3; ++e)
+            s->kv[kk][e] = evecs[e * n3 + kk];
     return 0;
 }
 
@@ -550,13 +577,15 @@ static int epnp_null_space_reduced(const epnp_moments *mo, int32_t k, epnp_sys *
             Q[r * nc + q] = v;
         }
     for (int r = 0; r < nc; ++r) /* symmetrise against rounding */
-        for (int q = 0; q < r; ++q) Q[r * nc + q] = Q[q * nc + r] = 0.5 * (Q[r * nc + q] + Q[q * nc + r]);
+        for (int q = 0; q < r; ++q)
+            Q[r * nc + q] = Q[q * nc + r] = 0.5 * (Q[r * nc + q] + Q[q * nc + r]);
     double evals[4], evecs[16];
     if (!(k == CKP__PNP_SAMPLE_SIZE && nc == 4 && rank2_eig4(Q, evecs) == 0))
         if (ckp__sym_eig(Q, nc, evals, evecs) != 0) return -1;
     for (int kk = 0; kk < nc; ++kk) {
         double zc[4];
-        for (int j = 0; j < nc; ++j) zc[j] = evecs[j * nc + kk];
+        for (int j = 0; j < nc; ++j)
+            zc[j] = evecs[j * nc + kk];
         double nrm = 0.0;
         for (int j = 0; j < nc; ++j) {
             double xv = 0.0, yv = 0.0;
@@ -571,7 +600,8 @@ static int epnp_null_space_reduced(const epnp_moments *mo, int32_t k, epnp_sys *
         }
         nrm = sqrt(nrm);
         if (!(nrm > 0.0) || !isfinite(nrm)) return -1;
-        for (int e = 0; e < 3 * nc; ++e) s->kv[kk][e] /= nrm;
+        for (int e = 0; e < 3 * nc; ++e)
+            s->kv[kk][e] /= nrm;
     }
     return 0;
 }
@@ -588,14 +618,15 @@ static void epnp_distance_constraints(epnp_sys *s)
         for (int d = 0; d < 3; ++d) {
             double w = s->cw[i0][d] - s->cw[i1][d];
             r += w * w;
-            for (int kk = 0; kk < nc; ++kk) dv[kk][d] = s->kv[kk][3 * i0 + d] - s->kv[kk][3 * i1 + d];
+            for (int kk = 0; kk < nc; ++kk)
+                dv[kk][d] = s->kv[kk][3 * i0 + d] - s->kv[kk][3 * i1 + d];
         }
         s->rho[p] = r;
         for (int a = 0; a < 4; ++a)
             for (int b = 0; b < 4; ++b)
-                s->D[p][a][b] = (a < nc && b < nc)
-                                    ? dv[a][0] * dv[b][0] + dv[a][1] * dv[b][1] + dv[a][2] * dv[b][2]
-                                    : 0.0;
+                s->D[p][a][b] = (a < nc && b < nc) ? dv[a][0] * dv[b][0] + dv[a][1] * dv[b][1] +
+                                                         dv[a][2] * dv[b][2]
+                                                   : 0.0;
     }
 }
 
@@ -659,12 +690,14 @@ static int epnp_beta_approx(const epnp_sys *s, double beta[4])
     double L[6 * 6], sol[6];
     for (int p = 0; p < s->npairs; ++p) {
         L[p * nu + 0] = s->D[p][0][0];
-        for (int kk = 1; kk < nc; ++kk) L[p * nu + kk] = 2.0 * s->D[p][0][kk];
+        for (int kk = 1; kk < nc; ++kk)
+            L[p * nu + kk] = 2.0 * s->D[p][0][kk];
     }
     if (beta_lsq(L, s->npairs, nu, s->rho, sol) != 0) return 0;
     beta[0] = sqrt(fabs(sol[0]));
     if (!(beta[0] > 0.0)) return 0;
-    for (int kk = 1; kk < nc; ++kk) beta[kk] = sol[kk] / beta[0];
+    for (int kk = 1; kk < nc; ++kk)
+        beta[kk] = sol[kk] / beta[0];
     return 1;
 }
 

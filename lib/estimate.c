@@ -38,8 +38,8 @@ static void zero_result(ckp_estimate_result *r)
 }
 
 ckp_status ckp_session_estimate_pose(ckp_session *s, const ckp_image_view *img, const ckp_bbox *det,
-                                     const ckp_camera *cam, int32_t obj_index, const ckp_estimate_params *p,
-                                     ckp_estimate_result *out)
+                                     const ckp_camera *cam, int32_t obj_index,
+                                     const ckp_estimate_params *p, ckp_estimate_result *out)
 {
     ckp_estimate_params defaults;
     ckp__clear_error();
@@ -52,18 +52,22 @@ ckp_status ckp_session_estimate_pose(ckp_session *s, const ckp_image_view *img, 
     const ckp_model *m = ckp__session_model(s);
     ckp_model_config cfg;
     ckp_model_get_config(m, &cfg);
-    const int32_t N = (int32_t)cfg.n_keypoints, S = (int32_t)cfg.input_size, B = (int32_t)cfg.code_bits;
+    const int32_t N = (int32_t)cfg.n_keypoints, S = (int32_t)cfg.input_size,
+                  B = (int32_t)cfg.code_bits;
     const int32_t G = 1 << B;
     out->n_keypoints = N;
     zero_result(out);
-    if (!cam) return ckp__fail(CKP_E_INVALID_ARG, "camera intrinsics are required (no default camera)");
+    if (!cam)
+        return ckp__fail(CKP_E_INVALID_ARG, "camera intrinsics are required (no default camera)");
     if (!p) {
         ckp_estimate_params_init(&defaults);
         p = &defaults;
     }
-    if (p->struct_size != sizeof *p) return ckp__fail(CKP_E_INVALID_ARG, "ckp_estimate_params.struct_size is wrong");
+    if (p->struct_size != sizeof *p)
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_estimate_params.struct_size is wrong");
     if (obj_index < 0 || (uint32_t)obj_index >= cfg.n_objects)
-        return ckp__fail(CKP_E_INVALID_ARG, "obj_index %d is not in 0..%u", obj_index, cfg.n_objects - 1);
+        return ckp__fail(CKP_E_INVALID_ARG, "obj_index %d is not in 0..%u", obj_index,
+                         cfg.n_objects - 1);
     ckp_status st = ckp_image_view_validate(img);
     if (st != CKP_OK) return st;
     st = ckp_camera_validate(cam, img->width, img->height);
@@ -71,12 +75,15 @@ ckp_status ckp_session_estimate_pose(ckp_session *s, const ckp_image_view *img, 
     ckp_bbox box = *det;
     if (p->truncate_bbox && (st = ckp_bbox_truncate(det, &box)) != CKP_OK) return st;
     ckp_crop crop;
-    if ((st = ckp_crop_from_bbox(&box, cfg.padding_ratio, img->width, img->height, &crop)) != CKP_OK) return st;
+    if ((st = ckp_crop_from_bbox(&box, cfg.padding_ratio, img->width, img->height, &crop)) !=
+        CKP_OK)
+        return st;
 
     /* one host block: roi bytes, input tensor, outputs, 2D/3D points */
     const size_t n_roi = (size_t)S * S * 3, n_in = (size_t)3 * S * S;
-    const size_t bytes = n_roi + sizeof(float) * (n_in + (size_t)N * (1 + 2 * B) + (size_t)2 * G * G) +
-                         sizeof(int32_t) * 2 * (size_t)N + sizeof(double) * 5 * (size_t)N + 2 * (size_t)N + 64;
+    const size_t bytes =
+        n_roi + sizeof(float) * (n_in + (size_t)N * (1 + 2 * B) + (size_t)2 * G * G) +
+        sizeof(int32_t) * 2 * (size_t)N + sizeof(double) * 5 * (size_t)N + 2 * (size_t)N + 64;
     unsigned char *blk = (unsigned char *)ckp__malloc(bytes);
     if (!blk) return ckp__fail(CKP_E_NOMEM, "out of memory for the estimate buffers");
     double *uv = (double *)blk, *p3 = uv + 2 * (size_t)N;
@@ -86,10 +93,12 @@ ckp_status ckp_session_estimate_pose(ckp_session *s, const ckp_image_view *img, 
     uint8_t *valid = (uint8_t *)(yi + N), *inl = valid + N, *roi = inl + N;
 
     st = ckp_crop_resize(img, &crop, S, roi);
-    if (st == CKP_OK) st = ckp_normalize_roi(roi, S, img->format, cfg.channel_order, cfg.mean, cfg.std, x);
+    if (st == CKP_OK)
+        st = ckp_normalize_roi(roi, S, img->format, cfg.channel_order, cfg.mean, cfg.std, x);
     ckp_net_outputs net = {roi_l, xl, yl, seg, xi, yi};
     if (st == CKP_OK) st = ckp_session_run_tensor(s, x, obj_index, &net);
-    const double bxywh[4] = {crop.x1, crop.y1, (double)crop.x2 - crop.x1, (double)crop.y2 - crop.y1};
+    const double bxywh[4] = {crop.x1, crop.y1, (double)crop.x2 - crop.x1,
+                             (double)crop.y2 - crop.y1};
     int32_t n_valid = 0;
     /* CKP_MASK_AUTO: the visible-mask filter for a severely self-occluded object slot */
     ckp_decode_params dp = p->decode;
@@ -97,7 +106,8 @@ ckp_status ckp_session_estimate_pose(ckp_session *s, const ckp_image_view *img, 
     if (st == CKP_OK) st = ckp_decode_keypoints(&net, N, B, bxywh, &dp, uv, valid, &n_valid);
     if (st == CKP_OK) {
         const float *kp = ckp_model_keypoints_mm(m, obj_index);
-        for (size_t i = 0; i < 3 * (size_t)N; ++i) p3[i] = (double)kp[i];
+        for (size_t i = 0; i < 3 * (size_t)N; ++i)
+            p3[i] = (double)kp[i];
         out->crop = crop;
         out->n_valid = n_valid;
         out->mask_filter = dp.mask_filter;

@@ -19,7 +19,7 @@
 #include <string.h>
 
 #ifdef CKP_WITH_FLANN
-#  include <flann/flann.h>
+#include <flann/flann.h>
 #endif
 
 /* Relative bound on FLANN's float L2² error (a few ulps: 3 differences, squares, 2 adds). */
@@ -28,7 +28,8 @@
 static double dist2(const float *pts, int32_t i, int32_t j)
 {
     const float *a = pts + 3 * (size_t)i, *b = pts + 3 * (size_t)j;
-    double dx = (double)a[0] - (double)b[0], dy = (double)a[1] - (double)b[1], dz = (double)a[2] - (double)b[2];
+    double dx = (double)a[0] - (double)b[0], dy = (double)a[1] - (double)b[1],
+           dz = (double)a[2] - (double)b[2];
     return dx * dx + dy * dy + dz * dz;
 }
 
@@ -61,7 +62,8 @@ static void row_insert(knn_row *r, double d, int32_t j)
 static void row_emit(const knn_row *r, int32_t i, int32_t *out)
 {
     out[0] = i;
-    for (int32_t t = 0; t < r->len; ++t) out[1 + t] = r->j[t];
+    for (int32_t t = 0; t < r->len; ++t)
+        out[1 + t] = r->j[t];
 }
 
 static void row_brute(const float *pts, int32_t n, int32_t i, knn_row *r)
@@ -74,9 +76,12 @@ static void row_brute(const float *pts, int32_t n, int32_t i, knn_row *r)
 static ckp_status check_args(const float *pts, int32_t n, int32_t k, const int32_t *out)
 {
     if (!pts || !out) return ckp__fail(CKP_E_INVALID_ARG, "knn: NULL argument");
-    if (n < 1 || k < 1 || k > n) return ckp__fail(CKP_E_INVALID_ARG, "knn: need 1 <= k <= n (n=%d, k=%d)", n, k);
+    if (n < 1 || k < 1 || k > n)
+        return ckp__fail(CKP_E_INVALID_ARG, "knn: need 1 <= k <= n (n=%d, k=%d)", n, k);
     for (size_t t = 0; t < 3 * (size_t)n; ++t)
-        if (!isfinite(pts[t])) return ckp__fail(CKP_E_INVALID_ARG, "knn: point %zu has a non-finite coordinate", t / 3);
+        if (!isfinite(pts[t]))
+            return ckp__fail(CKP_E_INVALID_ARG, "knn: point %zu has a non-finite coordinate",
+                             t / 3);
     return CKP_OK;
 }
 
@@ -138,7 +143,10 @@ int ckp__knn_same_sets(const int32_t *a, const int32_t *b, int32_t n, int32_t k)
 
 #ifndef CKP_WITH_FLANN
 
-const char *ckp__knn_backend(void) { return "brute"; }
+const char *ckp__knn_backend(void)
+{
+    return "brute";
+}
 
 ckp_status ckp__knn_build(const float *pts, int32_t n, int32_t k, int32_t *out)
 {
@@ -147,13 +155,17 @@ ckp_status ckp__knn_build(const float *pts, int32_t n, int32_t k, int32_t *out)
 
 #else /* CKP_WITH_FLANN */
 
-const char *ckp__knn_backend(void) { return "flann"; }
+const char *ckp__knn_backend(void)
+{
+    return "flann";
+}
 
 /* Re-ranks FLANN's `kc` candidates of row i into r. Returns 1 when the row is proven equal to
  * the brute-force row, 0 when more candidates are needed, -1 when FLANN's answer does not look
  * like float L2² (then only a brute-force row is trustworthy). `seen` is n stamps. */
-static int row_from_candidates(const float *pts, int32_t n, int32_t i, const int *idx, const float *dst,
-                               int32_t kc, int32_t *seen, int32_t stamp, knn_row *r)
+static int row_from_candidates(const float *pts, int32_t n, int32_t i, const int *idx,
+                               const float *dst, int32_t kc, int32_t *seen, int32_t stamp,
+                               knn_row *r)
 {
     r->len = 0;
     double bound = 0.0;
@@ -194,7 +206,8 @@ ckp_status ckp__knn_build(const float *pts, int32_t n, int32_t k, int32_t *out)
     fp.cores = 1;
     fp.log_level = FLANN_LOG_NONE;
     fp.random_seed = 1;
-    if (!data || !idx || !dst || !idx1 || !dst1 || !seen) st = ckp__fail(CKP_E_NOMEM, "knn: out of memory");
+    if (!data || !idx || !dst || !idx1 || !dst1 || !seen)
+        st = ckp__fail(CKP_E_NOMEM, "knn: out of memory");
     if (st == CKP_OK) st = row_alloc(&r, k);
     if (st == CKP_OK) {
         memcpy(data, pts, sizeof(float) * 3 * (size_t)n);
@@ -202,16 +215,20 @@ ckp_status ckp__knn_build(const float *pts, int32_t n, int32_t k, int32_t *out)
         index = flann_build_index_float(data, n, 3, &speedup, &fp);
         if (!index) st = ckp__fail(CKP_E_INTERNAL, "knn: flann_build_index_float failed");
     }
-    if (st == CKP_OK && flann_find_nearest_neighbors_index_float(index, data, n, idx, dst, kc0, &fp) < 0)
+    if (st == CKP_OK &&
+        flann_find_nearest_neighbors_index_float(index, data, n, idx, dst, kc0, &fp) < 0)
         st = ckp__fail(CKP_E_INTERNAL, "knn: flann_find_nearest_neighbors_index_float failed");
     int32_t stamp = 0;
     for (int32_t i = 0; st == CKP_OK && i < n; ++i) {
         int32_t kc = kc0;
-        int ok = row_from_candidates(pts, n, i, idx + (size_t)i * kc0, dst + (size_t)i * kc0, kc, seen, ++stamp, &r);
+        int ok = row_from_candidates(pts, n, i, idx + (size_t)i * kc0, dst + (size_t)i * kc0, kc,
+                                     seen, ++stamp, &r);
         while (ok == 0 && kc < n) {
             kc = kc > n / 2 ? n : 2 * kc;
-            if (flann_find_nearest_neighbors_index_float(index, data + 3 * (size_t)i, 1, idx1, dst1, kc, &fp) < 0) {
-                st = ckp__fail(CKP_E_INTERNAL, "knn: flann_find_nearest_neighbors_index_float failed");
+            if (flann_find_nearest_neighbors_index_float(index, data + 3 * (size_t)i, 1, idx1, dst1,
+                                                         kc, &fp) < 0) {
+                st = ckp__fail(CKP_E_INTERNAL,
+                               "knn: flann_find_nearest_neighbors_index_float failed");
                 break;
             }
             ok = row_from_candidates(pts, n, i, idx1, dst1, kc, seen, ++stamp, &r);

@@ -24,12 +24,14 @@ int ckp__sym_eig(double *a, int n, double *evals, double *evecs)
         if (!isfinite(a[i])) return -1;
 
     for (int i = 0; i < n; ++i)
-        for (int j = 0; j < n; ++j) evecs[i * n + j] = (i == j) ? 1.0 : 0.0;
+        for (int j = 0; j < n; ++j)
+            evecs[i * n + j] = (i == j) ? 1.0 : 0.0;
 
     /* Off-diagonal elements at or below tol no longer matter: the eigenvectors they would
      * rotate are then accurate to tol/gap, i.e. to working precision relative to ||A||. */
     double fro = 0.0;
-    for (int i = 0; i < n * n; ++i) fro += a[i] * a[i];
+    for (int i = 0; i < n * n; ++i)
+        fro += a[i] * a[i];
     const double tol = 1e-18 * sqrt(fro);
     int converged = 0;
     for (int sweep = 0; sweep < 64 && !converged; ++sweep) {
@@ -81,7 +83,8 @@ int ckp__sym_eig(double *a, int n, double *evals, double *evecs)
     }
     if (!converged) return -1;
 
-    for (int i = 0; i < n; ++i) evals[i] = a[i * n + i];
+    for (int i = 0; i < n; ++i)
+        evals[i] = a[i * n + i];
     /* Selection sort, ascending, moving eigenvector columns along. */
     for (int i = 0; i < n - 1; ++i) {
         int m = i;
@@ -110,14 +113,18 @@ static void cross3(const double a[3], const double b[3], double c[3])
     c[2] = a[0] * b[1] - a[1] * b[0];
 }
 
-static double norm3(const double a[3]) { return sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]); }
+static double norm3(const double a[3])
+{
+    return sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+}
 
 void ckp__svd3(const double a[9], double u[9], double s[3], double v[9])
 {
     /* w holds the columns of A·V as they are orthogonalised: w[k][i] = (A·V)[i][k]. A is
      * scaled by its largest entry first so that no square or product can overflow/underflow. */
     double amax = 0.0;
-    for (int i = 0; i < 9; ++i) amax = fmax(amax, fabs(a[i]));
+    for (int i = 0; i < 9; ++i)
+        amax = fmax(amax, fabs(a[i]));
     const double sc = (amax > 0.0 && isfinite(amax)) ? amax : 1.0;
     double w[3][3], vc[3][3];
     for (int k = 0; k < 3; ++k)
@@ -158,7 +165,8 @@ void ckp__svd3(const double a[9], double u[9], double s[3], double v[9])
     }
     double sig[3];
     int ord[3] = {0, 1, 2};
-    for (int k = 0; k < 3; ++k) sig[k] = norm3(w[k]);
+    for (int k = 0; k < 3; ++k)
+        sig[k] = norm3(w[k]);
     for (int i = 0; i < 2; ++i)
         for (int j = i + 1; j < 3; ++j)
             if (sig[ord[j]] > sig[ord[i]]) {
@@ -171,16 +179,19 @@ void ckp__svd3(const double a[9], double u[9], double s[3], double v[9])
     for (int k = 0; k < 3; ++k) {
         int o = ord[k];
         s[k] = sig[o] * sc;
-        for (int i = 0; i < 3; ++i) v[i * 3 + k] = vc[o][i];
+        for (int i = 0; i < 3; ++i)
+            v[i * 3 + k] = vc[o][i];
         if (sig[o] > 0.0 && sig[o] > sig[ord[0]] * 1e-150 && rank == k) {
-            for (int i = 0; i < 3; ++i) uc[k][i] = w[o][i] / sig[o];
+            for (int i = 0; i < 3; ++i)
+                uc[k][i] = w[o][i] / sig[o];
             ++rank;
         }
     }
     /* Complete U for rank-deficient A. */
     if (rank == 0) {
         for (int k = 0; k < 3; ++k)
-            for (int i = 0; i < 3; ++i) uc[k][i] = (i == k) ? 1.0 : 0.0;
+            for (int i = 0; i < 3; ++i)
+                uc[k][i] = (i == k) ? 1.0 : 0.0;
     } else if (rank == 1) {
         int m = 0;
         for (int i = 1; i < 3; ++i)
@@ -188,15 +199,18 @@ void ckp__svd3(const double a[9], double u[9], double s[3], double v[9])
         double e[3] = {0.0, 0.0, 0.0};
         e[m] = 1.0;
         double d = uc[0][m];
-        for (int i = 0; i < 3; ++i) e[i] -= d * uc[0][i];
+        for (int i = 0; i < 3; ++i)
+            e[i] -= d * uc[0][i];
         double ne = norm3(e);
-        for (int i = 0; i < 3; ++i) uc[1][i] = e[i] / ne;
+        for (int i = 0; i < 3; ++i)
+            uc[1][i] = e[i] / ne;
         cross3(uc[0], uc[1], uc[2]);
     } else if (rank == 2) {
         cross3(uc[0], uc[1], uc[2]);
     }
     for (int k = 0; k < 3; ++k)
-        for (int i = 0; i < 3; ++i) u[i * 3 + k] = uc[k][i];
+        for (int i = 0; i < 3; ++i)
+            u[i * 3 + k] = uc[k][i];
 }
 
 /* ---- Cholesky ------------------------------------------------------------------------------ */
@@ -206,24 +220,28 @@ int ckp__cholesky_solve(double *a, int n, double *b)
     if (!a || !b || n < 1 || n > N_MAX) return -1;
     for (int j = 0; j < n; ++j) {
         double d = a[j * n + j];
-        for (int k = 0; k < j; ++k) d -= a[j * n + k] * a[j * n + k];
+        for (int k = 0; k < j; ++k)
+            d -= a[j * n + k] * a[j * n + k];
         if (!(d > 0.0) || !isfinite(d)) return -1;
         double l = sqrt(d);
         a[j * n + j] = l;
         for (int i = j + 1; i < n; ++i) {
             double x = a[i * n + j];
-            for (int k = 0; k < j; ++k) x -= a[i * n + k] * a[j * n + k];
+            for (int k = 0; k < j; ++k)
+                x -= a[i * n + k] * a[j * n + k];
             a[i * n + j] = x / l;
         }
     }
     for (int i = 0; i < n; ++i) { /* L·y = b */
         double x = b[i];
-        for (int k = 0; k < i; ++k) x -= a[i * n + k] * b[k];
+        for (int k = 0; k < i; ++k)
+            x -= a[i * n + k] * b[k];
         b[i] = x / a[i * n + i];
     }
     for (int i = n - 1; i >= 0; --i) { /* Lᵀ·x = y */
         double x = b[i];
-        for (int k = i + 1; k < n; ++k) x -= a[k * n + i] * b[k];
+        for (int k = i + 1; k < n; ++k)
+            x -= a[k * n + i] * b[k];
         b[i] = x / a[i * n + i];
     }
     for (int i = 0; i < n; ++i)
@@ -237,12 +255,14 @@ int ckp__spd_inverse(const double *a, int n, double *out)
     if (!a || !out || n < 1 || n > N_MAX) return -1;
     for (int j = 0; j < n; ++j) {
         double d = a[j * n + j];
-        for (int k = 0; k < j; ++k) d -= l[j * n + k] * l[j * n + k];
+        for (int k = 0; k < j; ++k)
+            d -= l[j * n + k] * l[j * n + k];
         if (!(d > 0.0) || !isfinite(d)) return -1;
         l[j * n + j] = sqrt(d);
         for (int i = j + 1; i < n; ++i) {
             double x = a[i * n + j];
-            for (int k = 0; k < j; ++k) x -= l[i * n + k] * l[j * n + k];
+            for (int k = 0; k < j; ++k)
+                x -= l[i * n + k] * l[j * n + k];
             l[i * n + j] = x / l[j * n + j];
         }
     }
@@ -250,12 +270,14 @@ int ckp__spd_inverse(const double *a, int n, double *out)
         double y[N_MAX];
         for (int i = 0; i < n; ++i) { /* L·y = e_col */
             double x = (i == col) ? 1.0 : 0.0;
-            for (int k = 0; k < i; ++k) x -= l[i * n + k] * y[k];
+            for (int k = 0; k < i; ++k)
+                x -= l[i * n + k] * y[k];
             y[i] = x / l[i * n + i];
         }
         for (int i = n - 1; i >= 0; --i) { /* Lᵀ·x = y */
             double x = y[i];
-            for (int k = i + 1; k < n; ++k) x -= l[k * n + i] * y[k];
+            for (int k = i + 1; k < n; ++k)
+                x -= l[k * n + i] * y[k];
             y[i] = x / l[i * n + i];
         }
         for (int i = 0; i < n; ++i) {
@@ -279,7 +301,8 @@ int ckp__lstsq(const double *a, int m, int n, const double *b, double *x)
     double rmax = 0.0;
     for (int k = 0; k < n; ++k) {
         double nrm = 0.0;
-        for (int i = k; i < m; ++i) nrm += r[i * n + k] * r[i * n + k];
+        for (int i = k; i < m; ++i)
+            nrm += r[i * n + k] * r[i * n + k];
         nrm = sqrt(nrm);
         if (!isfinite(nrm)) return -1;
         if (nrm == 0.0) return -1;
@@ -287,19 +310,24 @@ int ckp__lstsq(const double *a, int m, int n, const double *b, double *x)
         /* v = x − alpha·e1, stored in place of column k (below and on the diagonal). */
         double vk = r[k * n + k] - alpha;
         double vtv = vk * vk;
-        for (int i = k + 1; i < m; ++i) vtv += r[i * n + k] * r[i * n + k];
+        for (int i = k + 1; i < m; ++i)
+            vtv += r[i * n + k] * r[i * n + k];
         r[k * n + k] = vk;
         if (vtv > 0.0) {
             for (int j = k + 1; j < n; ++j) {
                 double dot = 0.0;
-                for (int i = k; i < m; ++i) dot += r[i * n + k] * r[i * n + j];
+                for (int i = k; i < m; ++i)
+                    dot += r[i * n + k] * r[i * n + j];
                 double f = 2.0 * dot / vtv;
-                for (int i = k; i < m; ++i) r[i * n + j] -= f * r[i * n + k];
+                for (int i = k; i < m; ++i)
+                    r[i * n + j] -= f * r[i * n + k];
             }
             double dot = 0.0;
-            for (int i = k; i < m; ++i) dot += r[i * n + k] * y[i];
+            for (int i = k; i < m; ++i)
+                dot += r[i * n + k] * y[i];
             double f = 2.0 * dot / vtv;
-            for (int i = k; i < m; ++i) y[i] -= f * r[i * n + k];
+            for (int i = k; i < m; ++i)
+                y[i] -= f * r[i * n + k];
         }
         r[k * n + k] = alpha; /* R_kk; the rest of column k is no longer needed */
         if (fabs(alpha) > rmax) rmax = fabs(alpha);
@@ -308,7 +336,8 @@ int ckp__lstsq(const double *a, int m, int n, const double *b, double *x)
         if (fabs(r[k * n + k]) <= 1e-12 * rmax) return -1;
     for (int i = n - 1; i >= 0; --i) {
         double s = y[i];
-        for (int j = i + 1; j < n; ++j) s -= r[i * n + j] * x[j];
+        for (int j = i + 1; j < n; ++j)
+            s -= r[i * n + j] * x[j];
         x[i] = s / r[i * n + i];
         if (!isfinite(x[i])) return -1;
     }
@@ -361,7 +390,8 @@ void ckp__mat3_mul_bt(const double a[9], const double b[9], double c[9])
                            a[i * 3 + 2] * b[j * 3 + 2];
 }
 
-/* ---- rotations --------------------------------------------------------------------------------- */
+/* ---- rotations ---------------------------------------------------------------------------------
+ */
 
 void ckp__rodrigues_to_mat(const double r[3], double rot[9])
 {
@@ -419,9 +449,11 @@ void ckp__mat_to_rodrigues(const double rot[9], double r[3])
         r[0] = r[1] = r[2] = 0.0;
         return;
     }
-    for (int i = 0; i < 3; ++i) ax[i] /= na;
+    for (int i = 0; i < 3; ++i)
+        ax[i] /= na;
     if (ax[0] * w[0] + ax[1] * w[1] + ax[2] * w[2] < 0.0)
-        for (int i = 0; i < 3; ++i) ax[i] = -ax[i];
+        for (int i = 0; i < 3; ++i)
+            ax[i] = -ax[i];
     r[0] = th * ax[0];
     r[1] = th * ax[1];
     r[2] = th * ax[2];

@@ -30,35 +30,38 @@
  * convt_co, a multiple of 16).
  * *packed is allocated with ckp__malloc (free with ckp__free); *n_floats is its length.
  * Errors: CKP_E_INVALID_ARG (NULL or non-positive sizes), CKP_E_LIMIT (too large), CKP_E_NOMEM. */
-ckp_status ckp__convt_pack_weights_block(const float *w_iokk, int32_t ci, int32_t co, int32_t block, float **packed,
-                                         size_t *n_floats);
+ckp_status ckp__convt_pack_weights_block(const float *w_iokk, int32_t ci, int32_t co, int32_t block,
+                                         float **packed, size_t *n_floats);
 /* Kernel ckp_convt3s2. `bias` may be NULL (no bias); `act`/`slope` as in ckp__conv_desc. */
-ckp_status ckp__convt_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t h, int32_t w, int32_t ci,
-                              int32_t co, cl_mem in, cl_mem w_packed, cl_mem bias, cl_mem out, ckp__conv_act act,
-                              float slope);
+ckp_status ckp__convt_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t h,
+                              int32_t w, int32_t ci, int32_t co, cl_mem in, cl_mem w_packed,
+                              cl_mem bias, cl_mem out, ckp__conv_act act, float slope);
 
-/* Max-pool 3x3 stride 2 pad 1 (ResNet stem; padding never wins: -inf): in [h][w][c] -> out [oh][ow][c],
- * oh = (h + 2 - 3)/2 + 1. Kernel ckp_maxpool3s2. */
-ckp_status ckp__maxpool3s2_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t h, int32_t w,
-                                   int32_t c, cl_mem in, cl_mem out);
+/* Max-pool 3x3 stride 2 pad 1 (ResNet stem; padding never wins: -inf): in [h][w][c] -> out
+ * [oh][ow][c], oh = (h + 2 - 3)/2 + 1. Kernel ckp_maxpool3s2. */
+ckp_status ckp__maxpool3s2_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t h,
+                                   int32_t w, int32_t c, cl_mem in, cl_mem out);
 
-/* HRNet fuse term: out[y][x][c] = base[y][x][c] + src[y >> shift][x >> shift][c], then ReLU if relu != 0.
- * base and out are [h][w][c], src is [h >> shift][w >> shift][c] (h, w multiples of 2^shift, shift 0..15);
- * shift 0 = plain add. out may be the same buffer as base (in-place accumulation). Kernel ckp_add_upsample. */
-ckp_status ckp__add_upsample_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t h, int32_t w,
-                                     int32_t c, int32_t shift, cl_mem base, cl_mem src, cl_mem out, int32_t relu);
+/* HRNet fuse term: out[y][x][c] = base[y][x][c] + src[y >> shift][x >> shift][c], then ReLU if relu
+ * != 0. base and out are [h][w][c], src is [h >> shift][w >> shift][c] (h, w multiples of 2^shift,
+ * shift 0..15); shift 0 = plain add. out may be the same buffer as base (in-place accumulation).
+ * Kernel ckp_add_upsample. */
+ckp_status ckp__add_upsample_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k,
+                                     int32_t h, int32_t w, int32_t c, int32_t shift, cl_mem base,
+                                     cl_mem src, cl_mem out, int32_t relu);
 
-/* Decoder: out [2h][2w][ca+cb] = bilinear x2 (align_corners=True: src coordinate = dst * (h-1)/(2h-1), same
- * for x) of concat[a [h][w][ca], b [h][w][cb]] along channels (a first). cb may be 0 (b unused, may be NULL).
- * Kernel ckp_upsample_bilinear_concat. */
-ckp_status ckp__upsample_bilinear_concat_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t h,
-                                                 int32_t w, int32_t ca, int32_t cb, cl_mem a, cl_mem b, cl_mem out);
+/* Decoder: out [2h][2w][ca+cb] = bilinear x2 (align_corners=True: src coordinate = dst *
+ * (h-1)/(2h-1), same for x) of concat[a [h][w][ca], b [h][w][cb]] along channels (a first). cb may
+ * be 0 (b unused, may be NULL). Kernel ckp_upsample_bilinear_concat. */
+ckp_status ckp__upsample_bilinear_concat_enqueue(const ckp__tuning *t, cl_command_queue q,
+                                                 cl_kernel k, int32_t h, int32_t w, int32_t ca,
+                                                 int32_t cb, cl_mem a, cl_mem b, cl_mem out);
 
 /* CHW float [c][h][w] -> HWC [h][w][c] (network input; kernel ckp_chw_to_hwc), and HWC -> CHW
  * (for the seg logits output; kernel ckp_hwc_to_chw). */
-ckp_status ckp__chw_to_hwc_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t c, int32_t h,
-                                   int32_t w, cl_mem in, cl_mem out);
-ckp_status ckp__hwc_to_chw_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t c, int32_t h,
-                                   int32_t w, cl_mem in, cl_mem out);
+ckp_status ckp__chw_to_hwc_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t c,
+                                   int32_t h, int32_t w, cl_mem in, cl_mem out);
+ckp_status ckp__hwc_to_chw_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t c,
+                                   int32_t h, int32_t w, cl_mem in, cl_mem out);
 
 #endif /* CKP_MAP_OPS_H */

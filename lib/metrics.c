@@ -35,10 +35,14 @@ static ckp_status check_points(const char *who, const ckp_pose *est, const ckp_p
 {
     if (!est || !gt || !pts || !out)
         return ckp__fail(CKP_E_INVALID_ARG, "%s: %s is NULL", who,
-                         !est ? "est" : !gt ? "gt" : !pts ? "pts_mm" : "out");
+                         !est   ? "est"
+                         : !gt  ? "gt"
+                         : !pts ? "pts_mm"
+                                : "out");
     if (n <= 0) return ckp__fail(CKP_E_INVALID_ARG, "%s: n = %d must be >= 1", who, (int)n);
     if (n > CKP_GEOMETRY_MAX_POINTS)
-        return ckp__fail(CKP_E_LIMIT, "%s: n = %d exceeds %d", who, (int)n, CKP_GEOMETRY_MAX_POINTS);
+        return ckp__fail(CKP_E_LIMIT, "%s: n = %d exceeds %d", who, (int)n,
+                         CKP_GEOMETRY_MAX_POINTS);
     if (!pose_finite(est)) return ckp__fail(CKP_E_NUMERIC, "%s: est pose is not finite", who);
     if (!pose_finite(gt)) return ckp__fail(CKP_E_NUMERIC, "%s: gt pose is not finite", who);
     for (int32_t i = 0; i < 3 * n; ++i)
@@ -79,8 +83,10 @@ ckp_status ckp_add(const ckp_pose *est, const ckp_pose *gt, const double *pts_mm
     ckp_status st = check_points("add", est, gt, pts_mm, n, out_mm);
     if (st != CKP_OK) return st;
     double dR[9], dt[3];
-    for (int i = 0; i < 9; ++i) dR[i] = est->R[i] - gt->R[i];
-    for (int i = 0; i < 3; ++i) dt[i] = est->t[i] - gt->t[i];
+    for (int i = 0; i < 9; ++i)
+        dR[i] = est->R[i] - gt->R[i];
+    for (int i = 0; i < 3; ++i)
+        dt[i] = est->t[i] - gt->t[i];
     double sum = 0.0;
     for (int32_t i = 0; i < n; ++i) {
         double q[3];
@@ -90,7 +96,8 @@ ckp_status ckp_add(const ckp_pose *est, const ckp_pose *gt, const double *pts_mm
     return finish("add", sum / n, out_mm);
 }
 
-/* ---- ADD-S: exact nearest neighbours on a uniform grid ---------------------------------------- */
+/* ---- ADD-S: exact nearest neighbours on a uniform grid ----------------------------------------
+ */
 
 typedef struct nn_grid {
     const double *pts; /* 3n, the indexed points               */
@@ -119,7 +126,8 @@ static void grid_plan(const double *pts, int32_t n, nn_grid *g)
             if (v > hi[d]) hi[d] = v;
         }
     double ext = 0.0;
-    for (int d = 0; d < 3; ++d) ext = fmax(ext, hi[d] - lo[d]);
+    for (int d = 0; d < 3; ++d)
+        ext = fmax(ext, hi[d] - lo[d]);
     double h = (ext > 0.0) ? ext / cbrt((double)n) : 1.0;
     if (!(h > 0.0) || !isfinite(h)) h = 1.0;
     for (;;) {
@@ -132,12 +140,16 @@ static void grid_plan(const double *pts, int32_t n, nn_grid *g)
         if (cells <= 4.0 * n + 64.0) break;
         h *= 1.26;
     }
-    for (int d = 0; d < 3; ++d) g->lo[d] = lo[d];
+    for (int d = 0; d < 3; ++d)
+        g->lo[d] = lo[d];
     g->h = h;
     g->pts = pts;
 }
 
-static int64_t grid_cells(const nn_grid *g) { return (int64_t)g->dim[0] * g->dim[1] * g->dim[2]; }
+static int64_t grid_cells(const nn_grid *g)
+{
+    return (int64_t)g->dim[0] * g->dim[1] * g->dim[2];
+}
 
 static void grid_fill(nn_grid *g, int32_t n)
 {
@@ -145,21 +157,23 @@ static void grid_fill(nn_grid *g, int32_t n)
     memset(g->start, 0, sizeof(int32_t) * (size_t)(nc + 1));
     for (int32_t i = 0; i < n; ++i) {
         const double *p = g->pts + 3 * (size_t)i;
-        int64_t c = ((int64_t)cell_coord(g, 2, p[2]) * g->dim[1] + cell_coord(g, 1, p[1])) *
-                        g->dim[0] +
-                    cell_coord(g, 0, p[0]);
+        int64_t c =
+            ((int64_t)cell_coord(g, 2, p[2]) * g->dim[1] + cell_coord(g, 1, p[1])) * g->dim[0] +
+            cell_coord(g, 0, p[0]);
         g->start[c + 1]++;
     }
-    for (int64_t c = 0; c < nc; ++c) g->start[c + 1] += g->start[c];
+    for (int64_t c = 0; c < nc; ++c)
+        g->start[c + 1] += g->start[c];
     /* Counting sort; use `order` itself with a running cursor per cell kept in start[c]. */
     for (int32_t i = 0; i < n; ++i) {
         const double *p = g->pts + 3 * (size_t)i;
-        int64_t c = ((int64_t)cell_coord(g, 2, p[2]) * g->dim[1] + cell_coord(g, 1, p[1])) *
-                        g->dim[0] +
-                    cell_coord(g, 0, p[0]);
+        int64_t c =
+            ((int64_t)cell_coord(g, 2, p[2]) * g->dim[1] + cell_coord(g, 1, p[1])) * g->dim[0] +
+            cell_coord(g, 0, p[0]);
         g->order[g->start[c]++] = i;
     }
-    for (int64_t c = nc; c > 0; --c) g->start[c] = g->start[c - 1];
+    for (int64_t c = nc; c > 0; --c)
+        g->start[c] = g->start[c - 1];
     g->start[0] = 0;
 }
 
@@ -177,11 +191,14 @@ static void scan_cell(const nn_grid *g, int64_t c, const double q[3], double *be
 static double grid_nearest2(const nn_grid *g, const double q[3])
 {
     int32_t home[3];
-    for (int d = 0; d < 3; ++d) home[d] = cell_coord(g, d, q[d]);
+    for (int d = 0; d < 3; ++d)
+        home[d] = cell_coord(g, d, q[d]);
     double best = INFINITY;
     for (int32_t r = 0;; ++r) {
-        int32_t x0 = home[0] - r < 0 ? 0 : home[0] - r, x1 = home[0] + r >= g->dim[0] ? g->dim[0] - 1 : home[0] + r;
-        int32_t y0 = home[1] - r < 0 ? 0 : home[1] - r, y1 = home[1] + r >= g->dim[1] ? g->dim[1] - 1 : home[1] + r;
+        int32_t x0 = home[0] - r < 0 ? 0 : home[0] - r,
+                x1 = home[0] + r >= g->dim[0] ? g->dim[0] - 1 : home[0] + r;
+        int32_t y0 = home[1] - r < 0 ? 0 : home[1] - r,
+                y1 = home[1] + r >= g->dim[1] ? g->dim[1] - 1 : home[1] + r;
         for (int32_t x = x0; x <= x1; ++x)
             for (int32_t y = y0; y <= y1; ++y) {
                 int edge = (abs(x - home[0]) == r) || (abs(y - home[1]) == r);
@@ -193,9 +210,11 @@ static double grid_nearest2(const nn_grid *g, const double q[3])
                         scan_cell(g, (int64_t)z * g->dim[0] * g->dim[1] + base, q, &best);
                 } else {
                     if (home[2] - r >= 0)
-                        scan_cell(g, (int64_t)(home[2] - r) * g->dim[0] * g->dim[1] + base, q, &best);
+                        scan_cell(g, (int64_t)(home[2] - r) * g->dim[0] * g->dim[1] + base, q,
+                                  &best);
                     if (r > 0 && home[2] + r < g->dim[2])
-                        scan_cell(g, (int64_t)(home[2] + r) * g->dim[0] * g->dim[1] + base, q, &best);
+                        scan_cell(g, (int64_t)(home[2] + r) * g->dim[0] * g->dim[1] + base, q,
+                                  &best);
                 }
             }
         /* Lower bound on the distance to any cell outside the visited box. */
@@ -224,8 +243,10 @@ ckp_status ckp_adds(const ckp_pose *est, const ckp_pose *gt, const double *pts_m
     if (st != CKP_OK) return st;
     size_t un = (size_t)n;
     double *pe = (double *)ckp__malloc(sizeof(double) * 3 * un);
-    if (!pe) return ckp__fail(CKP_E_NOMEM, "adds: cannot allocate %zu bytes", sizeof(double) * 3 * un);
-    for (size_t i = 0; i < un; ++i) transform(est->R, est->t, pts_mm + 3 * i, pe + 3 * i);
+    if (!pe)
+        return ckp__fail(CKP_E_NOMEM, "adds: cannot allocate %zu bytes", sizeof(double) * 3 * un);
+    for (size_t i = 0; i < un; ++i)
+        transform(est->R, est->t, pts_mm + 3 * i, pe + 3 * i);
     nn_grid g;
     grid_plan(pe, n, &g);
     int64_t nc = grid_cells(&g);
@@ -311,7 +332,8 @@ ckp_status ckp_translation_error_mm(const double t_est[3], const double t_gt[3],
     return finish("translation_error_mm", sqrt(s), out_mm);
 }
 
-/* ---- symmetries ------------------------------------------------------------------------------- */
+/* ---- symmetries -------------------------------------------------------------------------------
+ */
 
 #define SYM_MAX_COUNT CKP_GEOMETRY_MAX_POINTS
 #define SYM_MAX_STEPS 1000000
@@ -319,8 +341,8 @@ ckp_status ckp_translation_error_mm(const double t_est[3], const double t_gt[3],
 static ckp_status sym_steps(double max_step, int32_t *steps)
 {
     if (!isfinite(max_step) || !(max_step > 0.0))
-        return ckp__fail(CKP_E_INVALID_ARG, "symmetries: max_sym_disc_step = %g must be finite and > 0",
-                         max_step);
+        return ckp__fail(CKP_E_INVALID_ARG,
+                         "symmetries: max_sym_disc_step = %g must be finite and > 0", max_step);
     double k = ceil(3.14159265358979323846 / max_step);
     if (!(k <= SYM_MAX_STEPS))
         return ckp__fail(CKP_E_LIMIT, "symmetries: %g steps per continuous symmetry exceed %d", k,
@@ -378,8 +400,8 @@ ckp_status ckp_bop_symmetries(const double *discrete_4x4, int32_t n_discrete,
         const double *m = discrete_4x4 + 16 * (size_t)s;
         for (int i = 0; i < 16; ++i)
             if (!isfinite(m[i]))
-                return ckp__fail(CKP_E_INVALID_ARG, "bop_symmetries: discrete[%d][%d] is not finite",
-                                 (int)s, i);
+                return ckp__fail(CKP_E_INVALID_ARG,
+                                 "bop_symmetries: discrete[%d][%d] is not finite", (int)s, i);
         if (fabs(m[12]) > 1e-6 || fabs(m[13]) > 1e-6 || fabs(m[14]) > 1e-6 ||
             fabs(m[15] - 1.0) > 1e-6)
             return ckp__fail(CKP_E_INVALID_ARG,
@@ -387,10 +409,12 @@ ckp_status ckp_bop_symmetries(const double *discrete_4x4, int32_t n_discrete,
         double R[9] = {m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]}, RtR[9];
         ckp__mat3_mul_bt(R, R, RtR);
         double dev = 0.0;
-        for (int i = 0; i < 9; ++i) dev = fmax(dev, fabs(RtR[i] - ((i % 4 == 0) ? 1.0 : 0.0)));
+        for (int i = 0; i < 9; ++i)
+            dev = fmax(dev, fabs(RtR[i] - ((i % 4 == 0) ? 1.0 : 0.0)));
         if (dev > 1e-3 || ckp__det3(R) <= 0.0)
             return ckp__fail(CKP_E_INVALID_ARG,
-                             "bop_symmetries: discrete[%d] rotation block is not a rotation", (int)s);
+                             "bop_symmetries: discrete[%d] rotation block is not a rotation",
+                             (int)s);
     }
     for (int32_t s = 0; s < n_continuous; ++s) {
         const double *a = cont_axis + 3 * (size_t)s;
@@ -400,7 +424,8 @@ ckp_status ckp_bop_symmetries(const double *discrete_4x4, int32_t n_discrete,
                 return ckp__fail(CKP_E_INVALID_ARG,
                                  "bop_symmetries: continuous[%d] axis/offset not finite", (int)s);
         if (!(a[0] * a[0] + a[1] * a[1] + a[2] * a[2] > 0.0))
-            return ckp__fail(CKP_E_INVALID_ARG, "bop_symmetries: continuous[%d] axis is zero", (int)s);
+            return ckp__fail(CKP_E_INVALID_ARG, "bop_symmetries: continuous[%d] axis is zero",
+                             (int)s);
     }
 
     int32_t steps = 0;
@@ -434,11 +459,13 @@ ckp_status ckp_bop_symmetries(const double *discrete_4x4, int32_t n_discrete,
                 double Rc[9], tc[3];
                 ckp__axis_angle_to_mat(a, i * step, Rc);
                 for (int r = 0; r < 3; ++r)
-                    tc[r] = off[r] - (Rc[r * 3] * off[0] + Rc[r * 3 + 1] * off[1] + Rc[r * 3 + 2] * off[2]);
+                    tc[r] = off[r] -
+                            (Rc[r * 3] * off[0] + Rc[r * 3 + 1] * off[1] + Rc[r * 3 + 2] * off[2]);
                 ckp_pose *o = &out_syms[w++];
                 ckp__mat3_mul(Rc, Rd, o->R);
                 for (int r = 0; r < 3; ++r)
-                    o->t[r] = Rc[r * 3] * td[0] + Rc[r * 3 + 1] * td[1] + Rc[r * 3 + 2] * td[2] + tc[r];
+                    o->t[r] =
+                        Rc[r * 3] * td[0] + Rc[r * 3 + 1] * td[1] + Rc[r * 3 + 2] * td[2] + tc[r];
             }
         }
     }
@@ -446,11 +473,13 @@ ckp_status ckp_bop_symmetries(const double *discrete_4x4, int32_t n_discrete,
     return CKP_OK;
 }
 
-/* ---- MSSD / MSPD ------------------------------------------------------------------------------ */
+/* ---- MSSD / MSPD ------------------------------------------------------------------------------
+ */
 
 static ckp_status check_syms(const char *who, const ckp_pose *syms, int32_t n_syms)
 {
-    if (n_syms < 0) return ckp__fail(CKP_E_INVALID_ARG, "%s: n_syms = %d is negative", who, (int)n_syms);
+    if (n_syms < 0)
+        return ckp__fail(CKP_E_INVALID_ARG, "%s: n_syms = %d is negative", who, (int)n_syms);
     if (n_syms > 0 && !syms) return ckp__fail(CKP_E_INVALID_ARG, "%s: syms is NULL", who);
     for (int32_t s = 0; s < n_syms; ++s)
         if (!pose_finite(&syms[s]))
@@ -483,8 +512,10 @@ ckp_status ckp_mssd(const ckp_pose *est, const ckp_pose *gt, const double *pts_m
     for (int32_t s = 0; s < ns; ++s) {
         double Rg[9], tg[3], dR[9], dt[3];
         gt_sym(gt, n_syms > 0 ? &syms[s] : NULL, Rg, tg);
-        for (int i = 0; i < 9; ++i) dR[i] = est->R[i] - Rg[i];
-        for (int i = 0; i < 3; ++i) dt[i] = est->t[i] - tg[i];
+        for (int i = 0; i < 9; ++i)
+            dR[i] = est->R[i] - Rg[i];
+        for (int i = 0; i < 3; ++i)
+            dt[i] = est->t[i] - tg[i];
         double mx = 0.0;
         for (int32_t i = 0; i < n; ++i) {
             double q[3];
@@ -513,7 +544,8 @@ ckp_status ckp_mspd(const ckp_pose *est, const ckp_pose *gt, const ckp_camera *c
     }
     size_t un = (size_t)n;
     double *ue = (double *)ckp__malloc(sizeof(double) * 2 * un);
-    if (!ue) return ckp__fail(CKP_E_NOMEM, "mspd: cannot allocate %zu bytes", sizeof(double) * 2 * un);
+    if (!ue)
+        return ckp__fail(CKP_E_NOMEM, "mspd: cannot allocate %zu bytes", sizeof(double) * 2 * un);
     for (size_t i = 0; i < un; ++i) {
         double q[3];
         transform(est->R, est->t, pts_mm + 3 * i, q);
@@ -539,7 +571,8 @@ ckp_status ckp_mspd(const ckp_pose *est, const ckp_pose *gt, const ckp_camera *c
     return finish("mspd", sqrt(best), out_px);
 }
 
-/* ---- aggregate scores ------------------------------------------------------------------------- */
+/* ---- aggregate scores -------------------------------------------------------------------------
+ */
 
 static int cmp_double(const void *a, const void *b)
 {
@@ -554,9 +587,11 @@ ckp_status ckp_auc_posecnn(const double *errors_mm, int32_t n, double max_mm, do
     if (!errors_mm || !out_auc) return ckp__fail(CKP_E_INVALID_ARG, "auc_posecnn: NULL argument");
     if (n <= 0) return ckp__fail(CKP_E_INVALID_ARG, "auc_posecnn: n = %d must be >= 1", (int)n);
     if (n > CKP_GEOMETRY_MAX_POINTS)
-        return ckp__fail(CKP_E_LIMIT, "auc_posecnn: n = %d exceeds %d", (int)n, CKP_GEOMETRY_MAX_POINTS);
+        return ckp__fail(CKP_E_LIMIT, "auc_posecnn: n = %d exceeds %d", (int)n,
+                         CKP_GEOMETRY_MAX_POINTS);
     if (!isfinite(max_mm) || !(max_mm > 0.0))
-        return ckp__fail(CKP_E_INVALID_ARG, "auc_posecnn: max_mm = %g must be finite and > 0", max_mm);
+        return ckp__fail(CKP_E_INVALID_ARG, "auc_posecnn: max_mm = %g must be finite and > 0",
+                         max_mm);
     /* Work in metres like the official code (errors / 1000, cap 0.1 m for max_mm = 100). */
     const double cap = max_mm / 1000.0;
     double *d = (double *)ckp__malloc(sizeof(double) * (size_t)n);
@@ -593,14 +628,16 @@ ckp_status ckp_pass_rate(const double *errors_mm, int32_t n, double diameter_mm,
     if (!errors_mm || !out_rate) return ckp__fail(CKP_E_INVALID_ARG, "pass_rate: NULL argument");
     if (n <= 0) return ckp__fail(CKP_E_INVALID_ARG, "pass_rate: n = %d must be >= 1", (int)n);
     if (n > CKP_GEOMETRY_MAX_POINTS)
-        return ckp__fail(CKP_E_LIMIT, "pass_rate: n = %d exceeds %d", (int)n, CKP_GEOMETRY_MAX_POINTS);
+        return ckp__fail(CKP_E_LIMIT, "pass_rate: n = %d exceeds %d", (int)n,
+                         CKP_GEOMETRY_MAX_POINTS);
     if (!isfinite(diameter_mm) || !(diameter_mm > 0.0) || !isfinite(fraction) || !(fraction > 0.0))
         return ckp__fail(CKP_E_INVALID_ARG,
                          "pass_rate: diameter_mm = %g and fraction = %g must be finite and > 0",
                          diameter_mm, fraction);
     const double thr = fraction * diameter_mm;
     int32_t pass = 0;
-    for (int32_t i = 0; i < n; ++i) pass += (errors_mm[i] < thr);
+    for (int32_t i = 0; i < n; ++i)
+        pass += (errors_mm[i] < thr);
     *out_rate = (double)pass / n;
     return CKP_OK;
 }

@@ -16,8 +16,8 @@ struct ckp_model {
     ckp_context *ctx;
     ckp_model_config cfg;
     ckp__plan *plan;
-    float *keypoints_mm; /* n_objects × N × 3 */
-    int32_t *knn;        /* n_objects × N × k */
+    float *keypoints_mm;        /* n_objects × N × 3 */
+    int32_t *knn;               /* n_objects × N × k */
     int32_t knn_rows_differing; /* rows whose recomputed k-NN set differs from the stored one */
 };
 
@@ -56,7 +56,8 @@ static ckp_status check_knn(ckp_context *ctx, const ckp_weights *w, ckp_model *m
         return ckp__fail(CKP_E_INTERNAL, "validated weights lack 'keypoints.normalized'");
     float *pts = (float *)ckp__malloc((size_t)n * 3 * sizeof(float));
     int32_t *graph = (int32_t *)ckp__malloc((size_t)n * (size_t)k * sizeof(int32_t));
-    ckp_status st = pts && graph ? CKP_OK : ckp__fail(CKP_E_NOMEM, "out of memory for the k-NN check");
+    ckp_status st =
+        pts && graph ? CKP_OK : ckp__fail(CKP_E_NOMEM, "out of memory for the k-NN check");
     const unsigned char *src = (const unsigned char *)ckp_weights_tensor_data(w, ti);
     m->knn_rows_differing = 0;
     for (uint32_t o = 0; st == CKP_OK && o < m->cfg.n_objects; ++o) {
@@ -101,7 +102,8 @@ ckp_status ckp_model_create(ckp_context *ctx, const ckp_weights *w, ckp_model **
         return st;
     }
     ckp__log(ctx, CKP_LOG_INFO, "model: %s, %d ops, %.1f MiB of packed weights on the device",
-             ckp_backbone_name(m->cfg.backbone), m->plan->n_ops, (double)m->plan->weight_bytes / 1048576.0);
+             ckp_backbone_name(m->cfg.backbone), m->plan->n_ops,
+             (double)m->plan->weight_bytes / 1048576.0);
     *out = m;
     return CKP_OK;
 }
@@ -117,7 +119,8 @@ ckp_status ckp_model_load_file(ckp_context *ctx, const char *path, uint32_t flag
     return st;
 }
 
-ckp_status ckp_model_load_memory(ckp_context *ctx, const void *data, size_t size, uint32_t flags, ckp_model **out)
+ckp_status ckp_model_load_memory(ckp_context *ctx, const void *data, size_t size, uint32_t flags,
+                                 ckp_model **out)
 {
     if (out) *out = NULL;
     if (!ctx || !out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_model_load_memory: NULL argument");
@@ -135,12 +138,21 @@ ckp_status ckp_model_get_config(const ckp_model *m, ckp_model_config *out)
     return CKP_OK;
 }
 
-size_t ckp_model_device_bytes(const ckp_model *m) { return m ? m->plan->weight_bytes : 0; }
+size_t ckp_model_device_bytes(const ckp_model *m)
+{
+    return m ? m->plan->weight_bytes : 0;
+}
 
 const ckp__plan *ckp__model_plan(const ckp_model *m);
-const ckp__plan *ckp__model_plan(const ckp_model *m) { return m->plan; }
+const ckp__plan *ckp__model_plan(const ckp_model *m)
+{
+    return m->plan;
+}
 ckp_context *ckp__model_context(const ckp_model *m);
-ckp_context *ckp__model_context(const ckp_model *m) { return m->ctx; }
+ckp_context *ckp__model_context(const ckp_model *m)
+{
+    return m->ctx;
+}
 
 const float *ckp_model_keypoints_mm(const ckp_model *m, int32_t obj_index)
 {
@@ -157,7 +169,8 @@ const int32_t *ckp_model_knn(const ckp_model *m, int32_t obj_index)
 ckp_status ckp_model_knn_check(const ckp_model *m, int32_t *n_rows_differing)
 {
     if (n_rows_differing) *n_rows_differing = -1;
-    if (!m || !n_rows_differing) return ckp__fail(CKP_E_INVALID_ARG, "ckp_model_knn_check: NULL argument");
+    if (!m || !n_rows_differing)
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_model_knn_check: NULL argument");
     *n_rows_differing = m->knn_rows_differing;
     return CKP_OK;
 }

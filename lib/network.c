@@ -28,7 +28,8 @@ typedef struct builder {
     ckp__plan *p;
     int group;
     ckp_status st;
-    int wino_v, wino_m; /* the Winograd scratch buffers (shared by every Winograd layer), -1 = none */
+    int wino_v,
+        wino_m; /* the Winograd scratch buffers (shared by every Winograd layer), -1 = none */
 } builder;
 
 /* ---- plan storage ---------------------------------------------------------------------------- */
@@ -100,7 +101,8 @@ static const float *tensor(builder *b, const char *name, int32_t ndim, uint64_t 
         b->st = ckp__fail(CKP_E_INTERNAL, "plan: tensor '%s' missing after validation", name);
         return NULL;
     }
-    for (int32_t d = 0; d < ndim; ++d) dims[d] = t.dims[d];
+    for (int32_t d = 0; d < ndim; ++d)
+        dims[d] = t.dims[d];
     return (const float *)ckp_weights_tensor_data(b->w, i);
 }
 
@@ -108,12 +110,14 @@ static cl_mem upload(builder *b, const void *data, size_t bytes, const char *wha
 {
     if (b->st != CKP_OK) return NULL;
     if (bytes > b->ctx->max_alloc) {
-        b->st = ckp__fail(CKP_E_CL_RESOURCES, "'%s' needs %.1f MiB, device max allocation is %.1f MiB", what,
-                          (double)bytes / 1048576.0, (double)b->ctx->max_alloc / 1048576.0);
+        b->st =
+            ckp__fail(CKP_E_CL_RESOURCES, "'%s' needs %.1f MiB, device max allocation is %.1f MiB",
+                      what, (double)bytes / 1048576.0, (double)b->ctx->max_alloc / 1048576.0);
         return NULL;
     }
     cl_int err;
-    cl_mem m = clCreateBuffer(b->ctx->cl, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, bytes, (void *)data, &err);
+    cl_mem m = clCreateBuffer(b->ctx->cl, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, bytes,
+                              (void *)data, &err);
     if (err != CL_SUCCESS) {
         b->st = ckp__cl_fail(err, "clCreateBuffer");
         ckp__error_prefix("uploading '%s'", what);
@@ -131,13 +135,16 @@ static void attach_bias(builder *b, ckp__op *o, const char *layer, int32_t nbias
     if (!o || b->st != CKP_OK) return;
     snprintf(nm, sizeof nm, "%s.bias", layer);
     const float *bias = tensor(b, nm, 1, bd);
-    if (bias && bd[0] != (uint64_t)nbias) b->st = ckp__fail(CKP_E_INTERNAL, "plan: '%s' has %llu entries", nm, (unsigned long long)bd[0]);
+    if (bias && bd[0] != (uint64_t)nbias)
+        b->st =
+            ckp__fail(CKP_E_INTERNAL, "plan: '%s' has %llu entries", nm, (unsigned long long)bd[0]);
     if (bias) o->b = upload(b, bias, (size_t)nbias * sizeof(float), nm);
 }
 
 /* Attaches a weight/bias pair to an op: `packed` (ckp__malloc'ed, freed here) and the bias tensor
  * (none when nbias is 0). */
-static void attach(builder *b, ckp__op *o, float *packed, size_t n_floats, const char *layer, int32_t nbias)
+static void attach(builder *b, ckp__op *o, float *packed, size_t n_floats, const char *layer,
+                   int32_t nbias)
 {
     char nm[80];
     if (!o || b->st != CKP_OK) {
@@ -150,7 +157,8 @@ static void attach(builder *b, ckp__op *o, float *packed, size_t n_floats, const
     if (nbias > 0) attach_bias(b, o, layer, nbias);
 }
 
-/* ---- layer builders ------------------------------------------------------------------------------ */
+/* ---- layer builders
+ * ------------------------------------------------------------------------------ */
 typedef struct map {
     int id;
     int32_t h, w, c;
@@ -159,7 +167,8 @@ typedef struct map {
 /* A 3x3 stride-1 conv (descriptor d) as Winograd F(2x2, 3x3) (conv.h): a WINO_IN op, the batched
  * 1x1 product (a CONV op with per-row weights, zero bias, no activation) and a WINO_OUT op that
  * adds the bias and the residual and applies the activation. */
-static map wino_conv(builder *b, const char *layer, const float *w, const ckp__conv_desc *d, map in, int res_id)
+static map wino_conv(builder *b, const char *layer, const float *w, const ckp__conv_desc *d, map in,
+                     int res_id)
 {
     map out = {-1, 0, 0, 0};
     const int32_t T = ckp__wino_tiles(d->h, d->w);
@@ -172,27 +181,40 @@ static map wino_conv(builder *b, const char *layer, const float *w, const ckp__c
     float *packed = NULL;
     size_t n = 0;
     int32_t rs = 0;
-    ckp_status st = ckp__wino_pack_weights(w, d->co, d->ci, b->ctx->tuning.conv_co, &packed, &n, &rs);
+    ckp_status st =
+        ckp__wino_pack_weights(w, d->co, d->ci, b->ctx->tuning.conv_co, &packed, &n, &rs);
     if (st != CKP_OK) {
         b->st = st;
         return out;
     }
     o = new_op(b, CKP__OP_CONV);
     if (o) {
-        o->conv = (ckp__conv_desc){.h = 16, .w = T, .ci = d->ci, .oh = 16, .ow = T, .co = d->co, .kh = 1, .kw = 1,
-                                   .stride = 1, .act = CKP__ACT_NONE, .w_row_stride = rs};
+        o->conv = (ckp__conv_desc){.h = 16,
+                                   .w = T,
+                                   .ci = d->ci,
+                                   .oh = 16,
+                                   .ow = T,
+                                   .co = d->co,
+                                   .kh = 1,
+                                   .kw = 1,
+                                   .stride = 1,
+                                   .act = CKP__ACT_NONE,
+                                   .w_row_stride = rs};
         o->in = v_id, o->out = m_id;
     }
     attach(b, o, packed, n, layer, 0);
     if (!o || b->st != CKP_OK) return out;
     float *zeros = (float *)ckp__calloc((size_t)d->co, sizeof(float));
-    if (!zeros) b->st = ckp__fail(CKP_E_NOMEM, "plan: out of memory");
-    else o->b = upload(b, zeros, (size_t)d->co * sizeof(float), "Winograd zero bias");
+    if (!zeros)
+        b->st = ckp__fail(CKP_E_NOMEM, "plan: out of memory");
+    else
+        o->b = upload(b, zeros, (size_t)d->co * sizeof(float), "Winograd zero bias");
     ckp__free(zeros);
     o = new_op(b, CKP__OP_WINO_OUT);
     if (!o) return out;
     o->in = m_id, o->res = res_id;
-    o->wino_out = (ckp__wino_out_op){.oh = d->oh, .ow = d->ow, .co = d->co, .act = d->act, .slope = d->slope};
+    o->wino_out =
+        (ckp__wino_out_op){.oh = d->oh, .ow = d->ow, .co = d->co, .act = d->act, .slope = d->slope};
     attach_bias(b, o, layer, d->co);
     out.h = d->oh, out.w = d->ow, out.c = d->co;
     out.id = new_buf(b, (size_t)out.h * out.w * out.c);
@@ -200,8 +222,10 @@ static map wino_conv(builder *b, const char *layer, const float *w, const ckp__c
     return out;
 }
 
-/* conv with folded BN: k from the weight shape; pad = k/2 except the 2x2 patch conv (pad 1, +1 output). */
-static map conv(builder *b, const char *layer, map in, int32_t stride, ckp__conv_act act, int res_id)
+/* conv with folded BN: k from the weight shape; pad = k/2 except the 2x2 patch conv (pad 1, +1
+ * output). */
+static map conv(builder *b, const char *layer, map in, int32_t stride, ckp__conv_act act,
+                int res_id)
 {
     char nm[80];
     uint64_t d[4];
@@ -210,11 +234,18 @@ static map conv(builder *b, const char *layer, map in, int32_t stride, ckp__conv
     const float *w = tensor(b, nm, 4, d);
     if (!w) return out;
     if (d[1] != (uint64_t)in.c) {
-        b->st = ckp__fail(CKP_E_INTERNAL, "plan: '%s' expects %llu input channels, map has %d", nm, (unsigned long long)d[1], in.c);
+        b->st = ckp__fail(CKP_E_INTERNAL, "plan: '%s' expects %llu input channels, map has %d", nm,
+                          (unsigned long long)d[1], in.c);
         return out;
     }
-    ckp__conv_desc dc = {.h = in.h, .w = in.w, .ci = in.c, .co = (int32_t)d[0], .kh = (int32_t)d[2],
-                         .kw = (int32_t)d[3], .stride = stride, .act = act};
+    ckp__conv_desc dc = {.h = in.h,
+                         .w = in.w,
+                         .ci = in.c,
+                         .co = (int32_t)d[0],
+                         .kh = (int32_t)d[2],
+                         .kw = (int32_t)d[3],
+                         .stride = stride,
+                         .act = act};
     ckp__conv_desc *c = &dc;
     if (c->kh == 2) {
         c->pad_top = c->pad_left = 1;
@@ -232,7 +263,8 @@ static map conv(builder *b, const char *layer, map in, int32_t stride, ckp__conv
     o->res = res_id;
     float *packed = NULL;
     size_t n = 0;
-    ckp_status st = ckp__conv_pack_weights_block(w, c->co, c->ci, c->kh, c->kw, b->ctx->tuning.conv_co, &packed, &n);
+    ckp_status st = ckp__conv_pack_weights_block(w, c->co, c->ci, c->kh, c->kw,
+                                                 b->ctx->tuning.conv_co, &packed, &n);
     if (st != CKP_OK) {
         b->st = st;
         return out;
@@ -270,7 +302,8 @@ static map convt(builder *b, const char *layer, map in)
     const int32_t co = (int32_t)d[1];
     float *packed = NULL;
     size_t nf = 0;
-    ckp_status st = ckp__convt_pack_weights_block(w, (int32_t)d[0], co, b->ctx->tuning.convt_co, &packed, &nf);
+    ckp_status st =
+        ckp__convt_pack_weights_block(w, (int32_t)d[0], co, b->ctx->tuning.convt_co, &packed, &nf);
     if (st != CKP_OK) {
         b->st = st;
         return out;
@@ -295,14 +328,16 @@ static map upsample_concat(builder *b, map x, map skip)
     return out;
 }
 
-/* Point-major linear layer: x [N][ci] (row stride ldx) -> new [N][co]; weights [co][ci] from `layer` or given. */
-static int linear_w(builder *b, const float *wt, int32_t co, int32_t ci, const char *layer, int has_bias, int in_id,
-                    int32_t ldx, int32_t n, ckp__conv_act act, float slope)
+/* Point-major linear layer: x [N][ci] (row stride ldx) -> new [N][co]; weights [co][ci] from
+ * `layer` or given. */
+static int linear_w(builder *b, const float *wt, int32_t co, int32_t ci, const char *layer,
+                    int has_bias, int in_id, int32_t ldx, int32_t n, ckp__conv_act act, float slope)
 {
     ckp__op *o = new_op(b, CKP__OP_LINEAR);
     if (!o) return -1;
     o->in = in_id;
-    o->linear = (ckp__linear_op){.n = n, .ci = ci, .co = co, .ldx = ldx, .act = act, .slope = slope};
+    o->linear =
+        (ckp__linear_op){.n = n, .ci = ci, .co = co, .ldx = ldx, .act = act, .slope = slope};
     float *packed = NULL;
     size_t nf = 0;
     ckp_status st = ckp__linear_pack_weights_block(wt, co, ci, b->ctx->tuning.lin_co, &packed, &nf);
@@ -315,8 +350,8 @@ static int linear_w(builder *b, const float *wt, int32_t co, int32_t ci, const c
     return o->out;
 }
 
-static int linear(builder *b, const char *layer, int in_id, int32_t ldx, int32_t n, ckp__conv_act act, float slope,
-                  int32_t *co_out)
+static int linear(builder *b, const char *layer, int in_id, int32_t ldx, int32_t n,
+                  ckp__conv_act act, float slope, int32_t *co_out)
 {
     char nm[80];
     uint64_t d[2];
@@ -327,7 +362,8 @@ static int linear(builder *b, const char *layer, int in_id, int32_t ldx, int32_t
     return linear_w(b, w, (int32_t)d[0], (int32_t)d[1], layer, 1, in_id, ldx, n, act, slope);
 }
 
-/* EdgeConv on the static graph: g [N][c] -> new [N][c'] (factorised: one linear to [N][2c'], gather-max). */
+/* EdgeConv on the static graph: g [N][c] -> new [N][c'] (factorised: one linear to [N][2c'],
+ * gather-max). */
 static int edgeconv(builder *b, const char *layer, int g_id, int32_t n, int32_t c, int32_t *c_out)
 {
     char nm[80];
@@ -352,7 +388,8 @@ static int edgeconv(builder *b, const char *layer, int g_id, int32_t n, int32_t 
     if (!o) return -1;
     o->in = ab;
     o->in2 = CKP__B_KNN;
-    o->edgeconv = (ckp__edgeconv_op){.n = n, .c = co, .k = (int32_t)b->cfg->graph_k, .slope = b->cfg->edge_slope};
+    o->edgeconv = (ckp__edgeconv_op){
+        .n = n, .c = co, .k = (int32_t)b->cfg->graph_k, .slope = b->cfg->edge_slope};
     uint64_t bd[1];
     snprintf(nm, sizeof nm, "%s.bias", layer);
     const float *bias = tensor(b, nm, 1, bd);
@@ -362,7 +399,8 @@ static int edgeconv(builder *b, const char *layer, int g_id, int32_t n, int32_t 
     return o->out;
 }
 
-/* ---- backbones ------------------------------------------------------------------------------------- */
+/* ---- backbones
+ * ------------------------------------------------------------------------------------- */
 static map basic_block(builder *b, const char *pfx, map x, int32_t stride, int has_ds)
 {
     char n1[80], n2[80], nd[80];
@@ -441,8 +479,10 @@ static void hr_stage(builder *b, const char *stage, int n_modules, int nb, map *
                 } else {
                     term = xs[j];
                     for (int k = 0; k < i - j; ++k) {
-                        snprintf(nm, sizeof nm, "backbone.%s.%d.fuse_layers.%d.%d.%d.0", stage, m, i, j, k);
-                        term = conv(b, nm, term, 2, k < i - j - 1 ? CKP__ACT_RELU : CKP__ACT_NONE, -1);
+                        snprintf(nm, sizeof nm, "backbone.%s.%d.fuse_layers.%d.%d.%d.0", stage, m,
+                                 i, j, k);
+                        term =
+                            conv(b, nm, term, 2, k < i - j - 1 ? CKP__ACT_RELU : CKP__ACT_NONE, -1);
                     }
                 }
                 if (j == 0) {
@@ -454,7 +494,8 @@ static void hr_stage(builder *b, const char *stage, int n_modules, int nb, map *
             }
             ys[i] = cur;
         }
-        for (int i = 0; i < nb; ++i) xs[i] = ys[i];
+        for (int i = 0; i < nb; ++i)
+            xs[i] = ys[i];
     }
 }
 
@@ -481,7 +522,8 @@ static void hrnet_w18(builder *b, map x, map feats[5])
     }
 }
 
-/* ---- the CheckerPose heads (doc/network.md §2.1, §2.4, §2.5, §2.7) ------------------------------------- */
+/* ---- the CheckerPose heads (doc/network.md §2.1, §2.4, §2.5, §2.7)
+ * ------------------------------------- */
 /* A point-major graph tensor [N][c]: one node per keypoint. */
 typedef struct graph {
     int id;
@@ -576,7 +618,8 @@ static graph refinement_stage(builder *b, int32_t s, map dec, graph g)
     return g;
 }
 
-/* Mask head (seg_block): the 1x1 conv on the last decoder map, reordered into the CHW seg logits. */
+/* Mask head (seg_block): the 1x1 conv on the last decoder map, reordered into the CHW seg logits.
+ */
 static void mask_head(builder *b, map dec)
 {
     b->group = CKP__G_SEG;
@@ -614,9 +657,17 @@ ckp_status ckp__plan_build(ckp_context *ctx, const ckp_weights *w, ckp__plan **o
     builder b = {ctx, w, &cfg, p, CKP__G_BACKBONE, CKP_OK, -1, -1};
     const int32_t S = (int32_t)cfg.input_size, N = (int32_t)cfg.n_keypoints, G = 1 << cfg.code_bits;
     /* fixed ids: sizes of the outputs (input and knn are bound at run time) */
-    const size_t fixed[CKP__B_FIXED] = {(size_t)3 * S * S, (size_t)N, (size_t)cfg.code_bits * N,
-                                        (size_t)cfg.code_bits * N, (size_t)2 * G * G, (size_t)N, (size_t)N, (size_t)N, 0};
-    for (int i = 0; i < CKP__B_FIXED; ++i) new_buf(&b, fixed[i]);
+    const size_t fixed[CKP__B_FIXED] = {(size_t)3 * S * S,
+                                        (size_t)N,
+                                        (size_t)cfg.code_bits * N,
+                                        (size_t)cfg.code_bits * N,
+                                        (size_t)2 * G * G,
+                                        (size_t)N,
+                                        (size_t)N,
+                                        (size_t)N,
+                                        0};
+    for (int i = 0; i < CKP__B_FIXED; ++i)
+        new_buf(&b, fixed[i]);
     p->activation_bytes -= fixed[CKP__B_INPUT] * sizeof(float);
     map x = {-1, S, S, 3};
     ckp__op *o = new_op(&b, CKP__OP_CHW2HWC);
@@ -627,10 +678,14 @@ ckp_status ckp__plan_build(ckp_context *ctx, const ckp_weights *w, ckp__plan **o
     }
     map feats[5] = {{0}};
     const int *blocks = ckp__resnet_blocks(cfg.backbone);
-    if (blocks) resnet(&b, blocks, x, feats);
-    else hrnet_w18(&b, x, feats);
-    if (b.st == CKP_OK && (feats[4].h * 32 != S || feats[4].c != (int32_t)ckp__backbone_channels(&cfg, 4)))
-        b.st = ckp__fail(CKP_E_INTERNAL, "plan: backbone produced %dx%dx%d", feats[4].h, feats[4].w, feats[4].c);
+    if (blocks)
+        resnet(&b, blocks, x, feats);
+    else
+        hrnet_w18(&b, x, feats);
+    if (b.st == CKP_OK &&
+        (feats[4].h * 32 != S || feats[4].c != (int32_t)ckp__backbone_channels(&cfg, 4)))
+        b.st = ckp__fail(CKP_E_INTERNAL, "plan: backbone produced %dx%dx%d", feats[4].h, feats[4].w,
+                         feats[4].c);
     if (b.st == CKP_OK) heads(&b, feats);
     /* k-NN tables, one buffer per object */
     if (b.st == CKP_OK) {

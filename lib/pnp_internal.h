@@ -13,21 +13,21 @@
 
 #include "ckp_internal.h"
 
-#define CKP__PNP_SAMPLE_SIZE 5          /* points per RANSAC hypothesis (minimal EPnP sample) */
-#define CKP__PNP_DEGENERATE_RATIO 1e-6  /* σ2/σ1 below this: rank <= 1                     */
+#define CKP__PNP_SAMPLE_SIZE 5         /* points per RANSAC hypothesis (minimal EPnP sample) */
+#define CKP__PNP_DEGENERATE_RATIO 1e-6 /* σ2/σ1 below this: rank <= 1                     */
 
 typedef struct ckp__pnp_ctx {
-    int32_t m;                /* usable correspondences                              */
-    int32_t *orig;            /* m: index in the caller's arrays                     */
-    double *X, *Y, *Z;        /* m: normalised model points (centred, unit RMS)      */
-    double *xn, *yn;          /* m: normalised image points K⁻¹·(u, v, 1)            */
-    double *alpha;            /* 4m: EPnP barycentric coordinates (scratch)          */
-    int32_t *sel;             /* m: index list of a subset (scratch)                 */
+    int32_t m;                 /* usable correspondences                              */
+    int32_t *orig;             /* m: index in the caller's arrays                     */
+    double *X, *Y, *Z;         /* m: normalised model points (centred, unit RMS)      */
+    double *xn, *yn;           /* m: normalised image points K⁻¹·(u, v, 1)            */
+    double *alpha;             /* 4m: EPnP barycentric coordinates (scratch)          */
+    int32_t *sel;              /* m: index list of a subset (scratch)                 */
     uint8_t *inl, *tmp, *best; /* m: inlier flags (scratch)                          */
-    double centre[3], scale;  /* model point = scale·normalised + centre             */
-    double fx, fy, skew;      /* pixel error = [fx skew; 0 fy]·(normalised error)    */
-    double thr2;              /* squared inlier threshold, px²                       */
-    void *block;              /* the single allocation                               */
+    double centre[3], scale;   /* model point = scale·normalised + centre             */
+    double fx, fy, skew;       /* pixel error = [fx skew; 0 fy]·(normalised error)    */
+    double thr2;               /* squared inlier threshold, px²                       */
+    void *block;               /* the single allocation                               */
 } ckp__pnp_ctx;
 
 /* Accumulates the upper triangle of a 3×3 scatter matrix (row-major). */

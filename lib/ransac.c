@@ -45,11 +45,13 @@ void ckp_ransac_params_init(ckp_ransac_params *p)
 static ckp_status check_params(const ckp_ransac_params *p)
 {
     if (p->struct_size != sizeof *p)
-        return ckp__fail(CKP_E_INVALID_ARG,
-                         "ransac_params.struct_size = %u, expected %u (call ckp_ransac_params_init)",
-                         (unsigned)p->struct_size, (unsigned)sizeof *p);
+        return ckp__fail(
+            CKP_E_INVALID_ARG,
+            "ransac_params.struct_size = %u, expected %u (call ckp_ransac_params_init)",
+            (unsigned)p->struct_size, (unsigned)sizeof *p);
     if (p->max_iterations < 1 || p->max_iterations > 1000000)
-        return ckp__fail(CKP_E_INVALID_ARG, "ransac_params.max_iterations = %d outside [1, 1000000]",
+        return ckp__fail(CKP_E_INVALID_ARG,
+                         "ransac_params.max_iterations = %d outside [1, 1000000]",
                          (int)p->max_iterations);
     if (!isfinite(p->reproj_threshold_px) || !(p->reproj_threshold_px > 0.0))
         return ckp__fail(CKP_E_INVALID_ARG,
@@ -89,12 +91,16 @@ static uint64_t splitmix64_next(uint64_t *state)
     return z ^ (z >> 31);
 }
 
-static uint64_t rotl64(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
+static uint64_t rotl64(uint64_t x, int k)
+{
+    return (x << k) | (x >> (64 - k));
+}
 
 static void rng_seed(ckp_rng *r, uint64_t seed)
 {
     uint64_t st = seed;
-    for (int i = 0; i < 4; ++i) r->s[i] = splitmix64_next(&st);
+    for (int i = 0; i < 4; ++i)
+        r->s[i] = splitmix64_next(&st);
 }
 
 static uint64_t rng_next(ckp_rng *r)
@@ -148,8 +154,8 @@ static ckp_status ctx_build(ckp__pnp_ctx *c, const double *pts3d, const double *
     }
     if (n_sel > 0 && m == 0)
         return ckp__fail(CKP_E_NUMERIC,
-                         "%s: all %d selected correspondences are non-finite or out of range",
-                         who, (int)n_sel);
+                         "%s: all %d selected correspondences are non-finite or out of range", who,
+                         (int)n_sel);
     if (m < min_points)
         return ckp__fail(CKP_E_PNP_TOO_FEW,
                          "%s: %d usable correspondences (%d selected of n = %d), need >= %d", who,
@@ -158,8 +164,7 @@ static ckp_status ctx_build(ckp__pnp_ctx *c, const double *pts3d, const double *
     size_t um = (size_t)m;
     size_t bytes = um * (9 * sizeof(double) + 2 * sizeof(int32_t) + 3);
     unsigned char *blk = (unsigned char *)ckp__malloc(bytes);
-    if (!blk)
-        return ckp__fail(CKP_E_NOMEM, "%s: cannot allocate %zu bytes of scratch", who, bytes);
+    if (!blk) return ckp__fail(CKP_E_NOMEM, "%s: cannot allocate %zu bytes of scratch", who, bytes);
     c->block = blk;
     double *d = (double *)(void *)blk;
     c->X = d;
@@ -266,9 +271,9 @@ static int32_t score_block(const double *restrict X, const double *restrict Y,
                            const double *restrict yn, uint8_t *restrict inl, int32_t n,
                            const double *restrict pr)
 {
-    const double r0 = pr[0], r1 = pr[1], r2 = pr[2], r3 = pr[3], r4 = pr[4], r5 = pr[5],
-                 r6 = pr[6], r7 = pr[7], r8 = pr[8], t0 = pr[9], t1 = pr[10], t2 = pr[11],
-                 fx = pr[12], fy = pr[13], sk = pr[14], thr2 = pr[15];
+    const double r0 = pr[0], r1 = pr[1], r2 = pr[2], r3 = pr[3], r4 = pr[4], r5 = pr[5], r6 = pr[6],
+                 r7 = pr[7], r8 = pr[8], t0 = pr[9], t1 = pr[10], t2 = pr[11], fx = pr[12],
+                 fy = pr[13], sk = pr[14], thr2 = pr[15];
     int32_t cnt = 0, i = 0;
     for (; i + LANES <= n; i += LANES) {
         double margin[LANES], depth[LANES];
@@ -318,8 +323,8 @@ static int32_t score_pose(const ckp__pnp_ctx *c, const double *R, const double *
     int32_t cnt = 0;
     for (int32_t i0 = 0; i0 < c->m; i0 += SCORE_BLOCK) {
         int32_t len = c->m - i0 < SCORE_BLOCK ? c->m - i0 : SCORE_BLOCK;
-        cnt += score_block(c->X + i0, c->Y + i0, c->Z + i0, c->xn + i0, c->yn + i0, inl + i0, len,
-                           pr);
+        cnt +=
+            score_block(c->X + i0, c->Y + i0, c->Z + i0, c->xn + i0, c->yn + i0, inl + i0, len, pr);
         if (need > 0 && cnt + (c->m - i0 - len) < need) return -1;
     }
     return cnt;
@@ -356,7 +361,8 @@ static int lm_normal_eq(const ckp__pnp_ctx *c, const int32_t *sel, int32_t k, co
         }
         int idx = 0;
         for (int a = 0; a < 6; ++a) {
-            for (int b = a; b < 6; ++b) A[idx++] += je[0][a] * je[0][b] + je[1][a] * je[1][b];
+            for (int b = a; b < 6; ++b)
+                A[idx++] += je[0][a] * je[0][b] + je[1][a] * je[1][b];
             g[a] += je[0][a] * ex + je[1][a] * ey;
         }
     }
@@ -370,7 +376,8 @@ static int lm_normal_eq(const ckp__pnp_ctx *c, const int32_t *sel, int32_t k, co
     return isfinite(sum) ? 0 : -1;
 }
 
-static void lm_refine(const ckp__pnp_ctx *c, const int32_t *sel, int32_t k, double R[9], double t[3])
+static void lm_refine(const ckp__pnp_ctx *c, const int32_t *sel, int32_t k, double R[9],
+                      double t[3])
 {
     double lambda = 1e-3;
     for (int it = 0; it < LM_MAX_ITERS; ++it) {
@@ -404,7 +411,8 @@ static void lm_refine(const ckp__pnp_ctx *c, const int32_t *sel, int32_t k, doub
                 memcpy(t, tn, sizeof tn);
                 lambda = fmax(lambda * 0.1, 1e-12);
                 double step = 0.0;
-                for (int q = 0; q < 6; ++q) step += d[q] * d[q];
+                for (int q = 0; q < 6; ++q)
+                    step += d[q] * d[q];
                 if (step < 1e-24) return;
             } else {
                 lambda *= 10.0;
@@ -440,15 +448,15 @@ static void gather(const uint8_t *flags, int32_t m, int32_t *sel, int32_t *k)
 }
 
 /* Converts a normalised-frame pose to the caller's frame and fills the result. */
-static void finish_result(const ckp__pnp_ctx *c, const double R[9], const double t[3], int32_t n_inl,
-                          double sse, int32_t iterations, ckp_pnp_result *out)
+static void finish_result(const ckp__pnp_ctx *c, const double R[9], const double t[3],
+                          int32_t n_inl, double sse, int32_t iterations, ckp_pnp_result *out)
 {
     memset(out, 0, sizeof *out);
     memcpy(out->pose.R, R, 9 * sizeof(double));
     for (int d = 0; d < 3; ++d)
-        out->pose.t[d] = c->scale * t[d] - (R[d * 3 + 0] * c->centre[0] +
-                                            R[d * 3 + 1] * c->centre[1] +
-                                            R[d * 3 + 2] * c->centre[2]);
+        out->pose.t[d] =
+            c->scale * t[d] - (R[d * 3 + 0] * c->centre[0] + R[d * 3 + 1] * c->centre[1] +
+                               R[d * 3 + 2] * c->centre[2]);
     out->n_valid = c->m;
     out->n_inliers = n_inl;
     out->reproj_rmse_px = n_inl > 0 ? sqrt(sse / n_inl) : 0.0;
@@ -470,7 +478,9 @@ static ckp_status check_common(const double *pts3d, const double *pts2d, int32_t
 {
     if (!pts3d || !pts2d || !out)
         return ckp__fail(CKP_E_INVALID_ARG, "%s: %s is NULL", who,
-                         !pts3d ? "pts3d_mm" : !pts2d ? "pts2d_px" : "out");
+                         !pts3d   ? "pts3d_mm"
+                         : !pts2d ? "pts2d_px"
+                                  : "out");
     if (n < 0) return ckp__fail(CKP_E_INVALID_ARG, "%s: n = %d is negative", who, (int)n);
     if (n > CKP_GEOMETRY_MAX_POINTS)
         return ckp__fail(CKP_E_LIMIT, "%s: n = %d exceeds %d", who, (int)n,
@@ -519,7 +529,8 @@ ckp_status ckp_solve_pnp_ransac(const double *pts3d_mm, const double *pts2d_px,
             do {
                 smp[a] = (int32_t)rng_below(&rng, (uint32_t)m);
                 dup = 0;
-                for (int b = 0; b < a; ++b) dup |= (smp[b] == smp[a]);
+                for (int b = 0; b < a; ++b)
+                    dup |= (smp[b] == smp[a]);
             } while (dup);
         }
         double R[9], t[3];
@@ -615,14 +626,14 @@ ckp_status ckp_solve_pnp_ransac(const double *pts3d_mm, const double *pts2d_px,
                          who, (int)cnt, (int)m, (int)p->min_points, p->min_inlier_ratio, tz);
     }
     if (out_inlier_mask)
-        for (int32_t j = 0; j < k; ++j) out_inlier_mask[c.orig[c.sel[j]]] = 1;
+        for (int32_t j = 0; j < k; ++j)
+            out_inlier_mask[c.orig[c.sel[j]]] = 1;
     ctx_free(&c);
     return CKP_OK;
 }
 
-ckp_status ckp_solve_pnp_epnp(const double *pts3d_mm, const double *pts2d_px,
-                              const uint8_t *valid, int32_t n, const ckp_camera *cam,
-                              int32_t refine, ckp_pnp_result *out)
+ckp_status ckp_solve_pnp_epnp(const double *pts3d_mm, const double *pts2d_px, const uint8_t *valid,
+                              int32_t n, const ckp_camera *cam, int32_t refine, ckp_pnp_result *out)
 {
     static const char who[] = "solve_pnp_epnp";
     ckp__clear_error();
@@ -695,7 +706,8 @@ ckp_status ckp_reprojection_stats(const double *pts3d_mm, const double *pts2d_px
         double err = NAN;
         double xn, yn;
         const double *p3 = pts3d_mm + 3 * (size_t)i;
-        if ((!valid || valid[i]) && ckp__pnp_usable_point(p3, pts2d_px + 2 * (size_t)i, cam, &xn, &yn)) {
+        if ((!valid || valid[i]) &&
+            ckp__pnp_usable_point(p3, pts2d_px + 2 * (size_t)i, cam, &xn, &yn)) {
             ++s.n_valid;
             double xc = R[0] * p3[0] + R[1] * p3[1] + R[2] * p3[2] + t[0];
             double yc = R[3] * p3[0] + R[4] * p3[1] + R[5] * p3[2] + t[1];

@@ -18,11 +18,10 @@ typedef struct emitter {
     ckp_status st;
 } emitter;
 
-static void emit(emitter *e, ckp_dtype dt, int32_t ndim, const uint64_t *dims, const char *fmt,
-                 ...) CKP__PRINTF(5, 6);
+static void emit(emitter *e, ckp_dtype dt, int32_t ndim, const uint64_t *dims, const char *fmt, ...)
+    CKP__PRINTF(5, 6);
 
-static void emit(emitter *e, ckp_dtype dt, int32_t ndim, const uint64_t *dims, const char *fmt,
-                 ...)
+static void emit(emitter *e, ckp_dtype dt, int32_t ndim, const uint64_t *dims, const char *fmt, ...)
 {
     if (e->st != CKP_OK) return;
     ckp__schema *s = e->s;
@@ -46,7 +45,8 @@ static void emit(emitter *e, ckp_dtype dt, int32_t ndim, const uint64_t *dims, c
     va_end(ap);
     t->dtype = dt;
     t->ndim = ndim;
-    for (int32_t i = 0; i < ndim; ++i) t->dims[i] = dims[i];
+    for (int32_t i = 0; i < ndim; ++i)
+        t->dims[i] = dims[i];
 }
 
 /* A layer with weight [o, i, kh, kw] (or [i, o, kh, kw] for transposed) and a bias [o]. */
@@ -111,9 +111,11 @@ static void hrnet_w18(emitter *e)
     conv(e, 36, 256, 3, 3, 36, "backbone.transition1.1.0.0");
     hr_module(e, "stage2", 0, 2, ch);
     conv(e, 72, 36, 3, 3, 72, "backbone.transition2.2.0.0");
-    for (int m = 0; m < 4; ++m) hr_module(e, "stage3", m, 3, ch);
+    for (int m = 0; m < 4; ++m)
+        hr_module(e, "stage3", m, 3, ch);
     conv(e, 144, 72, 3, 3, 144, "backbone.transition3.3.0.0");
-    for (int m = 0; m < 3; ++m) hr_module(e, "stage4", m, 4, ch);
+    for (int m = 0; m < 3; ++m)
+        hr_module(e, "stage4", m, 4, ch);
     static const uint32_t planes[4] = {32, 64, 128, 256};
     for (int b = 0; b < 4; ++b) {
         uint32_t p = planes[b];
@@ -137,7 +139,8 @@ static void resnet(emitter *e, const int blocks[4], uint32_t w)
             const uint32_t in_b = b == 0 ? inp : ch;
             conv(e, ch, in_b, 3, 3, ch, NAME("backbone.layer%d.%d.conv1", l + 1, b));
             conv(e, ch, ch, 3, 3, ch, NAME("backbone.layer%d.%d.conv2", l + 1, b));
-            if (b == 0 && l > 0) conv(e, ch, in_b, 1, 1, ch, NAME("backbone.layer%d.0.downsample.0", l + 1));
+            if (b == 0 && l > 0)
+                conv(e, ch, in_b, 1, 1, ch, NAME("backbone.layer%d.0.downsample.0", l + 1));
         }
         inp = ch;
     }
@@ -146,10 +149,14 @@ static void resnet(emitter *e, const int blocks[4], uint32_t w)
 const char *ckp_backbone_name(uint32_t backbone)
 {
     switch (backbone) {
-    case CKP_BACKBONE_HRNET_W18: return "hrnet_w18";
-    case CKP_BACKBONE_RESNET34: return "resnet34";
-    case CKP_BACKBONE_RESNET18: return "resnet18";
-    default: return "unknown";
+    case CKP_BACKBONE_HRNET_W18:
+        return "hrnet_w18";
+    case CKP_BACKBONE_RESNET34:
+        return "resnet34";
+    case CKP_BACKBONE_RESNET18:
+        return "resnet18";
+    default:
+        return "unknown";
     }
 }
 
@@ -178,7 +185,10 @@ uint32_t ckp__backbone_channels(const ckp_model_config *c, int level)
     return ckp__resnet_width(c) << (level - 1); /* 0 for an unknown backbone */
 }
 
-static int is_pow2(uint32_t v) { return v && !(v & (v - 1)); }
+static int is_pow2(uint32_t v)
+{
+    return v && !(v & (v - 1));
+}
 
 static ckp_status check_config(const ckp_model_config *c)
 {
@@ -188,8 +198,10 @@ static ckp_status check_config(const ckp_model_config *c)
     if (c->backbone != CKP_BACKBONE_HRNET_W18 && !resnet)
         BAD("unknown backbone %u (1 = hrnet_w18, 2 = resnet34, 3 = resnet18)", c->backbone);
     if (!resnet && c->backbone_width)
-        BAD("backbone_width %u is not allowed for %s (must be 0)", c->backbone_width, ckp_backbone_name(c->backbone));
-    if (c->backbone_width && (c->backbone_width % 8 || c->backbone_width < 8 || c->backbone_width > 256))
+        BAD("backbone_width %u is not allowed for %s (must be 0)", c->backbone_width,
+            ckp_backbone_name(c->backbone));
+    if (c->backbone_width &&
+        (c->backbone_width % 8 || c->backbone_width < 8 || c->backbone_width > 256))
         BAD("backbone_width %u is not 0 or a multiple of 8 in 8..256 (%s)", c->backbone_width,
             ckp_backbone_name(c->backbone));
     if (!is_pow2(c->n_keypoints) || c->n_keypoints < 8 || c->n_keypoints > 4096)
@@ -202,9 +214,11 @@ static ckp_status check_config(const ckp_model_config *c)
     if (c->code_bits < c->init_bits || c->code_bits > 10)
         BAD("code_bits %u is not in init_bits..10", c->code_bits);
     uint32_t stages = c->code_bits - c->init_bits;
-    if (stages < 1 || stages > 3) BAD("%u refinement stages (code_bits - init_bits); v1 supports 1..3", stages);
+    if (stages < 1 || stages > 3)
+        BAD("%u refinement stages (code_bits - init_bits); v1 supports 1..3", stages);
     if ((1u << c->init_bits) != c->input_size / 32)
-        BAD("2^init_bits = %u must equal input_size/32 = %u", 1u << c->init_bits, c->input_size / 32);
+        BAD("2^init_bits = %u must equal input_size/32 = %u", 1u << c->init_bits,
+            c->input_size / 32);
     if (c->local_k != 2) BAD("local_k %u (v1 supports 2)", c->local_k);
     if (c->num_filters < 4 || c->num_filters > 4096 || c->num_filters % 4)
         BAD("num_filters %u is not a multiple of 4 in 4..4096", c->num_filters);
@@ -233,7 +247,8 @@ static ckp_status check_config(const ckp_model_config *c)
         if (i < c->n_objects) {
             if (c->obj_ids[i] < 1) BAD("obj_ids[%u] = %d is not >= 1", i, c->obj_ids[i]);
             for (uint32_t j = 0; j < i; ++j)
-                if (c->obj_ids[j] == c->obj_ids[i]) BAD("obj_ids[%u] = %d repeats", i, c->obj_ids[i]);
+                if (c->obj_ids[j] == c->obj_ids[i])
+                    BAD("obj_ids[%u] = %d repeats", i, c->obj_ids[i]);
             if (!isfinite(c->diameter_mm[i]) || c->diameter_mm[i] < 0.f)
                 BAD("diameter_mm[%u] is not finite and >= 0", i);
         } else if (c->obj_ids[i] != 0 || c->diameter_mm[i] != 0.f) {
@@ -249,8 +264,10 @@ static ckp_status check_config(const ckp_model_config *c)
             } else if (!isfinite(v) || v < 0.f || v > 1.f) {
                 BAD("self_occlusion[%u][%d] = %g is not a finite value in [0, 1]", i, j, (double)v);
             } else if (j > 0 && v < c->self_occlusion[i][j - 1]) {
-                BAD("self_occlusion[%u][%d] = %g is below self_occlusion[%u][%d] = %g (must not decrease "
-                    "with the threshold)", i, j, (double)v, i, j - 1, (double)c->self_occlusion[i][j - 1]);
+                BAD("self_occlusion[%u][%d] = %g is below self_occlusion[%u][%d] = %g (must not "
+                    "decrease "
+                    "with the threshold)",
+                    i, j, (double)v, i, j - 1, (double)c->self_occlusion[i][j - 1]);
             }
         }
 #undef BAD
@@ -269,8 +286,10 @@ ckp_status ckp__schema_build(const ckp_model_config *c, ckp__schema *out)
     const uint64_t C4 = ckp__backbone_channels(c, 4);
     const int *blocks = ckp__resnet_blocks(c->backbone);
 
-    if (blocks) resnet(&e, blocks, ckp__resnet_width(c));
-    else hrnet_w18(&e);
+    if (blocks)
+        resnet(&e, blocks, ckp__resnet_width(c));
+    else
+        hrnet_w18(&e);
 
     conv(&e, N, C4, 1, 1, N, "init_net.conv1x1");
     for (uint32_t l = 0; l < c->init_gnn_layers; ++l)

@@ -58,7 +58,8 @@ ckp_status ckp_session_create(ckp_model *m, ckp_session **out)
     ckp_status st = CKP_OK;
     cl_int err;
     s->q = clCreateCommandQueue(s->ctx->cl, s->ctx->device,
-                                (s->ctx->flags & CKP_CTX_PROFILING) ? CL_QUEUE_PROFILING_ENABLE : 0, &err);
+                                (s->ctx->flags & CKP_CTX_PROFILING) ? CL_QUEUE_PROFILING_ENABLE : 0,
+                                &err);
     if (err != CL_SUCCESS) {
         s->q = NULL;
         st = ckp__cl_fail(err, "clCreateCommandQueue");
@@ -73,14 +74,18 @@ ckp_status ckp_session_create(ckp_model *m, ckp_session **out)
     }
     if (st == CKP_OK) {
         s->bufs = (cl_mem *)ckp__calloc((size_t)p->n_bufs, sizeof *s->bufs);
-        if (!s->bufs) st = ckp__fail(CKP_E_NOMEM, "out of memory");
-        else s->n_bufs = p->n_bufs;
+        if (!s->bufs)
+            st = ckp__fail(CKP_E_NOMEM, "out of memory");
+        else
+            s->n_bufs = p->n_bufs;
     }
     for (int32_t i = 0; st == CKP_OK && i < p->n_bufs; ++i) {
         if (i == CKP__B_KNN || p->buf_bytes[i] == 0) continue;
         if (p->buf_bytes[i] > s->ctx->max_alloc) {
-            st = ckp__fail(CKP_E_CL_RESOURCES, "activation buffer %d needs %.1f MiB, device max allocation is %.1f MiB", i,
-                           (double)p->buf_bytes[i] / 1048576.0, (double)s->ctx->max_alloc / 1048576.0);
+            st = ckp__fail(CKP_E_CL_RESOURCES,
+                           "activation buffer %d needs %.1f MiB, device max allocation is %.1f MiB",
+                           i, (double)p->buf_bytes[i] / 1048576.0,
+                           (double)s->ctx->max_alloc / 1048576.0);
             break;
         }
         s->bufs[i] = clCreateBuffer(s->ctx->cl, CL_MEM_READ_WRITE, p->buf_bytes[i], NULL, &err);
@@ -100,99 +105,112 @@ ckp_status ckp_session_create(ckp_model *m, ckp_session **out)
     return CKP_OK;
 }
 
-size_t ckp_session_device_bytes(const ckp_session *s) { return s ? s->device_bytes : 0; }
+size_t ckp_session_device_bytes(const ckp_session *s)
+{
+    return s ? s->device_bytes : 0;
+}
 
-/* ---- one enqueue function per op kind (network.h), over the session's buffers ------------------ */
-static cl_mem buf(const ckp_session *s, int32_t id) { return id >= 0 ? s->bufs[id] : NULL; }
+/* ---- one enqueue function per op kind (network.h), over the session's buffers ------------------
+ */
+static cl_mem buf(const ckp_session *s, int32_t id)
+{
+    return id >= 0 ? s->bufs[id] : NULL;
+}
 
 static ckp_status enqueue_conv(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
-    return ckp__conv_enqueue(&s->ctx->tuning, s->q, k, &o->conv, buf(s, o->in), o->w, o->b, buf(s, o->res),
-                             buf(s, o->out));
+    return ckp__conv_enqueue(&s->ctx->tuning, s->q, k, &o->conv, buf(s, o->in), o->w, o->b,
+                             buf(s, o->res), buf(s, o->out));
 }
 
 static ckp_status enqueue_convt(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__convt_op *p = &o->convt;
-    return ckp__convt_enqueue(&s->ctx->tuning, s->q, k, p->h, p->w, p->ci, p->co, buf(s, o->in), o->w, o->b,
-                              buf(s, o->out), p->act, p->slope);
+    return ckp__convt_enqueue(&s->ctx->tuning, s->q, k, p->h, p->w, p->ci, p->co, buf(s, o->in),
+                              o->w, o->b, buf(s, o->out), p->act, p->slope);
 }
 
 static ckp_status enqueue_maxpool(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__map_op *p = &o->maxpool;
-    return ckp__maxpool3s2_enqueue(&s->ctx->tuning, s->q, k, p->h, p->w, p->c, buf(s, o->in), buf(s, o->out));
+    return ckp__maxpool3s2_enqueue(&s->ctx->tuning, s->q, k, p->h, p->w, p->c, buf(s, o->in),
+                                   buf(s, o->out));
 }
 
 static ckp_status enqueue_addup(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__addup_op *p = &o->addup;
-    return ckp__add_upsample_enqueue(&s->ctx->tuning, s->q, k, p->h, p->w, p->c, p->shift, buf(s, o->in),
-                                     buf(s, o->in2), buf(s, o->out), p->relu);
+    return ckp__add_upsample_enqueue(&s->ctx->tuning, s->q, k, p->h, p->w, p->c, p->shift,
+                                     buf(s, o->in), buf(s, o->in2), buf(s, o->out), p->relu);
 }
 
 static ckp_status enqueue_bilinear(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__bilinear_op *p = &o->bilinear;
-    return ckp__upsample_bilinear_concat_enqueue(&s->ctx->tuning, s->q, k, p->h, p->w, p->ca, p->cb, buf(s, o->in),
-                                                 buf(s, o->in2), buf(s, o->out));
+    return ckp__upsample_bilinear_concat_enqueue(&s->ctx->tuning, s->q, k, p->h, p->w, p->ca, p->cb,
+                                                 buf(s, o->in), buf(s, o->in2), buf(s, o->out));
 }
 
 static ckp_status enqueue_chw2hwc(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__map_op *p = &o->chw2hwc;
-    return ckp__chw_to_hwc_enqueue(&s->ctx->tuning, s->q, k, p->c, p->h, p->w, buf(s, o->in), buf(s, o->out));
+    return ckp__chw_to_hwc_enqueue(&s->ctx->tuning, s->q, k, p->c, p->h, p->w, buf(s, o->in),
+                                   buf(s, o->out));
 }
 
 static ckp_status enqueue_hwc2chw(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__map_op *p = &o->hwc2chw;
-    return ckp__hwc_to_chw_enqueue(&s->ctx->tuning, s->q, k, p->c, p->h, p->w, buf(s, o->in), buf(s, o->out));
+    return ckp__hwc_to_chw_enqueue(&s->ctx->tuning, s->q, k, p->c, p->h, p->w, buf(s, o->in),
+                                   buf(s, o->out));
 }
 
 static ckp_status enqueue_linear(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__linear_op *p = &o->linear;
-    return ckp__linear_enqueue(&s->ctx->tuning, s->q, k, p->n, p->ci, p->co, buf(s, o->in), p->ldx, o->w, o->b,
-                               buf(s, o->out), p->co, 0, p->act, p->slope);
+    return ckp__linear_enqueue(&s->ctx->tuning, s->q, k, p->n, p->ci, p->co, buf(s, o->in), p->ldx,
+                               o->w, o->b, buf(s, o->out), p->co, 0, p->act, p->slope);
 }
 
 static ckp_status enqueue_edgeconv(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__edgeconv_op *p = &o->edgeconv;
-    return ckp__edgeconv_max_enqueue(&s->ctx->tuning, s->q, k, p->n, p->c, p->k, buf(s, o->in), buf(s, o->in2), o->b,
-                                     p->slope, buf(s, o->out), p->c, 0);
+    return ckp__edgeconv_max_enqueue(&s->ctx->tuning, s->q, k, p->n, p->c, p->k, buf(s, o->in),
+                                     buf(s, o->in2), o->b, p->slope, buf(s, o->out), p->c, 0);
 }
 
 static ckp_status enqueue_patch(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__patch_op *p = &o->patch;
     cl_mem const *B = s->bufs;
-    return ckp__patch_gather_enqueue(&s->ctx->tuning, s->q, k, p->n, p->grid, p->p, buf(s, o->in), B[CKP__B_X_ID],
-                                     B[CKP__B_Y_ID], B[CKP__B_ROI], buf(s, o->out), p->ldo);
+    return ckp__patch_gather_enqueue(&s->ctx->tuning, s->q, k, p->n, p->grid, p->p, buf(s, o->in),
+                                     B[CKP__B_X_ID], B[CKP__B_Y_ID], B[CKP__B_ROI], buf(s, o->out),
+                                     p->ldo);
 }
 
 static ckp_status enqueue_transpose(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__transpose_op *p = &o->transpose;
-    return ckp__transpose_enqueue(&s->ctx->tuning, s->q, k, p->rows, p->cols, buf(s, o->in), buf(s, o->out));
+    return ckp__transpose_enqueue(&s->ctx->tuning, s->q, k, p->rows, p->cols, buf(s, o->in),
+                                  buf(s, o->out));
 }
 
 static ckp_status enqueue_initdec(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__initdec_op *p = &o->initdec;
     cl_mem const *B = s->bufs;
-    return ckp__init_decode_enqueue(&s->ctx->tuning, s->q, k, p->n, p->bits, buf(s, o->in), B[CKP__B_ROI_LOGITS],
-                                    B[CKP__B_X_LOGITS], B[CKP__B_Y_LOGITS], B[CKP__B_X_ID], B[CKP__B_Y_ID],
-                                    B[CKP__B_ROI]);
+    return ckp__init_decode_enqueue(&s->ctx->tuning, s->q, k, p->n, p->bits, buf(s, o->in),
+                                    B[CKP__B_ROI_LOGITS], B[CKP__B_X_LOGITS], B[CKP__B_Y_LOGITS],
+                                    B[CKP__B_X_ID], B[CKP__B_Y_ID], B[CKP__B_ROI]);
 }
 
 static ckp_status enqueue_bitupd(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__bitupd_op *p = &o->bitupd;
     cl_mem const *B = s->bufs;
-    return ckp__bit_update_enqueue(&s->ctx->tuning, s->q, k, p->n, p->level, buf(s, o->in), B[CKP__B_X_LOGITS],
-                                   B[CKP__B_Y_LOGITS], B[CKP__B_X_ID], B[CKP__B_Y_ID]);
+    return ckp__bit_update_enqueue(&s->ctx->tuning, s->q, k, p->n, p->level, buf(s, o->in),
+                                   B[CKP__B_X_LOGITS], B[CKP__B_Y_LOGITS], B[CKP__B_X_ID],
+                                   B[CKP__B_Y_ID]);
 }
 
 /* ckp_copy_cols (kernels/util.cl): CKP_UTIL_VEC columns per work-item, local size t->wg_util
@@ -217,8 +235,8 @@ static ckp_status enqueue_wino_in(const ckp_session *s, cl_kernel k, const ckp__
 static ckp_status enqueue_wino_out(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__wino_out_op *p = &o->wino_out;
-    return ckp__wino_out_enqueue(s->q, k, p->oh, p->ow, p->co, buf(s, o->in), o->b, buf(s, o->res), buf(s, o->out),
-                                 p->act, p->slope);
+    return ckp__wino_out_enqueue(s->q, k, p->oh, p->ow, p->co, buf(s, o->in), o->b, buf(s, o->res),
+                                 buf(s, o->out), p->act, p->slope);
 }
 
 /* The dispatch, from the op table (network.h). */
@@ -241,19 +259,21 @@ static ckp_status read_out(ckp_session *s, int id, void *dst, size_t bytes)
     return err == CL_SUCCESS ? CKP_OK : ckp__cl_fail(err, "clEnqueueReadBuffer");
 }
 
-ckp_status ckp__session_forward(ckp_session *s, const float *chw, int32_t obj_index, ckp_net_outputs *out,
-                                int timed);
+ckp_status ckp__session_forward(ckp_session *s, const float *chw, int32_t obj_index,
+                                ckp_net_outputs *out, int timed);
 
-ckp_status ckp__session_forward(ckp_session *s, const float *chw, int32_t obj_index, ckp_net_outputs *out, int timed)
+ckp_status ckp__session_forward(ckp_session *s, const float *chw, int32_t obj_index,
+                                ckp_net_outputs *out, int timed)
 {
     const ckp__plan *p = ckp__model_plan(s->model);
     const ckp_model_config *c = &s->cfg;
     const size_t S = c->input_size, N = c->n_keypoints, G = (size_t)1 << c->code_bits;
-    cl_int err = clEnqueueWriteBuffer(s->q, s->bufs[CKP__B_INPUT], CL_FALSE, 0, 3 * S * S * sizeof(float), chw, 0,
-                                      NULL, NULL);
+    cl_int err = clEnqueueWriteBuffer(s->q, s->bufs[CKP__B_INPUT], CL_FALSE, 0,
+                                      3 * S * S * sizeof(float), chw, 0, NULL, NULL);
     if (err != CL_SUCCESS) return ckp__cl_fail(err, "clEnqueueWriteBuffer(input)");
     s->bufs[CKP__B_KNN] = p->knn[obj_index];
-    for (int g = 0; g < CKP__G_COUNT; ++g) s->group_ms[g] = 0;
+    for (int g = 0; g < CKP__G_COUNT; ++g)
+        s->group_ms[g] = 0;
     double t0 = timed ? now_ms() : 0;
     int cur_group = p->n_ops ? p->ops[0].group : 0;
     for (int32_t i = 0; i < p->n_ops; ++i) {
@@ -291,20 +311,24 @@ ckp_status ckp__session_forward(ckp_session *s, const float *chw, int32_t obj_in
     return st;
 }
 
-ckp_status ckp_session_run_tensor(ckp_session *s, const float *chw, int32_t obj_index, ckp_net_outputs *out)
+ckp_status ckp_session_run_tensor(ckp_session *s, const float *chw, int32_t obj_index,
+                                  ckp_net_outputs *out)
 {
     ckp__clear_error();
-    if (!s || !chw || !out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_session_run_tensor: NULL argument");
+    if (!s || !chw || !out)
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_session_run_tensor: NULL argument");
     if (obj_index < 0 || (uint32_t)obj_index >= s->cfg.n_objects)
-        return ckp__fail(CKP_E_INVALID_ARG, "obj_index %d is not in 0..%u (model has %u object(s))", obj_index,
-                         s->cfg.n_objects - 1, s->cfg.n_objects);
+        return ckp__fail(CKP_E_INVALID_ARG, "obj_index %d is not in 0..%u (model has %u object(s))",
+                         obj_index, s->cfg.n_objects - 1, s->cfg.n_objects);
     return ckp__session_forward(s, chw, obj_index, out, 0);
 }
 
-ckp_status ckp_session_profile(ckp_session *s, const float *chw, int32_t obj_index, ckp_profile *out)
+ckp_status ckp_session_profile(ckp_session *s, const float *chw, int32_t obj_index,
+                               ckp_profile *out)
 {
     ckp__clear_error();
-    if (!s || !chw || !out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_session_profile: NULL argument");
+    if (!s || !chw || !out)
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_session_profile: NULL argument");
     if (obj_index < 0 || (uint32_t)obj_index >= s->cfg.n_objects)
         return ckp__fail(CKP_E_INVALID_ARG, "obj_index %d out of range", obj_index);
     memset(out, 0, sizeof *out);
@@ -320,4 +344,7 @@ ckp_status ckp_session_profile(ckp_session *s, const float *chw, int32_t obj_ind
 }
 
 const ckp_model *ckp__session_model(const ckp_session *s);
-const ckp_model *ckp__session_model(const ckp_session *s) { return s->model; }
+const ckp_model *ckp__session_model(const ckp_session *s)
+{
+    return s->model;
+}

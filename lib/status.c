@@ -68,9 +68,15 @@ const char *ckp_status_string(ckp_status s)
     return e ? e->text : "unknown status code";
 }
 
-const char *ckp_last_error_message(void) { return tl_message; }
+const char *ckp_last_error_message(void)
+{
+    return tl_message;
+}
 
-int32_t ckp_last_cl_error(void) { return tl_cl_error; }
+int32_t ckp_last_cl_error(void)
+{
+    return tl_cl_error;
+}
 
 void ckp__clear_error(void)
 {
@@ -78,7 +84,10 @@ void ckp__clear_error(void)
     tl_cl_error = 0;
 }
 
-void ckp__set_cl_error(int32_t code) { tl_cl_error = code; }
+void ckp__set_cl_error(int32_t code)
+{
+    tl_cl_error = code;
+}
 
 ckp_status ckp__vfail(ckp_status s, const char *fmt, va_list ap)
 {
@@ -119,34 +128,77 @@ void ckp__error_prefix(const char *fmt, ...)
 const char *ckp__cl_error_name(int32_t c)
 {
     switch (c) {
-#define E(x) case x: return #x;
-    E(CL_SUCCESS) E(CL_DEVICE_NOT_FOUND) E(CL_DEVICE_NOT_AVAILABLE) E(CL_COMPILER_NOT_AVAILABLE)
-    E(CL_MEM_OBJECT_ALLOCATION_FAILURE) E(CL_OUT_OF_RESOURCES) E(CL_OUT_OF_HOST_MEMORY)
-    E(CL_PROFILING_INFO_NOT_AVAILABLE) E(CL_MEM_COPY_OVERLAP) E(CL_IMAGE_FORMAT_MISMATCH)
-    E(CL_IMAGE_FORMAT_NOT_SUPPORTED) E(CL_BUILD_PROGRAM_FAILURE) E(CL_MAP_FAILURE)
-    E(CL_MISALIGNED_SUB_BUFFER_OFFSET) E(CL_EXEC_STATUS_ERROR_FOR_EVENTS_IN_WAIT_LIST)
-    E(CL_COMPILE_PROGRAM_FAILURE) E(CL_LINKER_NOT_AVAILABLE) E(CL_LINK_PROGRAM_FAILURE)
-    E(CL_DEVICE_PARTITION_FAILED) E(CL_KERNEL_ARG_INFO_NOT_AVAILABLE) E(CL_INVALID_VALUE)
-    E(CL_INVALID_DEVICE_TYPE) E(CL_INVALID_PLATFORM) E(CL_INVALID_DEVICE) E(CL_INVALID_CONTEXT)
-    E(CL_INVALID_QUEUE_PROPERTIES) E(CL_INVALID_COMMAND_QUEUE) E(CL_INVALID_HOST_PTR)
-    E(CL_INVALID_MEM_OBJECT) E(CL_INVALID_IMAGE_FORMAT_DESCRIPTOR) E(CL_INVALID_IMAGE_SIZE)
-    E(CL_INVALID_SAMPLER) E(CL_INVALID_BINARY) E(CL_INVALID_BUILD_OPTIONS) E(CL_INVALID_PROGRAM)
-    E(CL_INVALID_PROGRAM_EXECUTABLE) E(CL_INVALID_KERNEL_NAME) E(CL_INVALID_KERNEL_DEFINITION)
-    E(CL_INVALID_KERNEL) E(CL_INVALID_ARG_INDEX) E(CL_INVALID_ARG_VALUE) E(CL_INVALID_ARG_SIZE)
-    E(CL_INVALID_KERNEL_ARGS) E(CL_INVALID_WORK_DIMENSION) E(CL_INVALID_WORK_GROUP_SIZE)
-    E(CL_INVALID_WORK_ITEM_SIZE) E(CL_INVALID_GLOBAL_OFFSET) E(CL_INVALID_EVENT_WAIT_LIST)
-    E(CL_INVALID_EVENT) E(CL_INVALID_OPERATION) E(CL_INVALID_GL_OBJECT) E(CL_INVALID_BUFFER_SIZE)
-    E(CL_INVALID_MIP_LEVEL) E(CL_INVALID_GLOBAL_WORK_SIZE) E(CL_INVALID_PROPERTY)
+#define E(x)                                                                                       \
+    case x:                                                                                        \
+        return #x
+        E(CL_SUCCESS);
+        E(CL_DEVICE_NOT_FOUND);
+        E(CL_DEVICE_NOT_AVAILABLE);
+        E(CL_COMPILER_NOT_AVAILABLE);
+        E(CL_MEM_OBJECT_ALLOCATION_FAILURE);
+        E(CL_OUT_OF_RESOURCES);
+        E(CL_OUT_OF_HOST_MEMORY);
+        E(CL_PROFILING_INFO_NOT_AVAILABLE);
+        E(CL_MEM_COPY_OVERLAP);
+        E(CL_IMAGE_FORMAT_MISMATCH);
+        E(CL_IMAGE_FORMAT_NOT_SUPPORTED);
+        E(CL_BUILD_PROGRAM_FAILURE);
+        E(CL_MAP_FAILURE);
+        E(CL_MISALIGNED_SUB_BUFFER_OFFSET);
+        E(CL_EXEC_STATUS_ERROR_FOR_EVENTS_IN_WAIT_LIST);
+        E(CL_COMPILE_PROGRAM_FAILURE);
+        E(CL_LINKER_NOT_AVAILABLE);
+        E(CL_LINK_PROGRAM_FAILURE);
+        E(CL_DEVICE_PARTITION_FAILED);
+        E(CL_KERNEL_ARG_INFO_NOT_AVAILABLE);
+        E(CL_INVALID_VALUE);
+        E(CL_INVALID_DEVICE_TYPE);
+        E(CL_INVALID_PLATFORM);
+        E(CL_INVALID_DEVICE);
+        E(CL_INVALID_CONTEXT);
+        E(CL_INVALID_QUEUE_PROPERTIES);
+        E(CL_INVALID_COMMAND_QUEUE);
+        E(CL_INVALID_HOST_PTR);
+        E(CL_INVALID_MEM_OBJECT);
+        E(CL_INVALID_IMAGE_FORMAT_DESCRIPTOR);
+        E(CL_INVALID_IMAGE_SIZE);
+        E(CL_INVALID_SAMPLER);
+        E(CL_INVALID_BINARY);
+        E(CL_INVALID_BUILD_OPTIONS);
+        E(CL_INVALID_PROGRAM);
+        E(CL_INVALID_PROGRAM_EXECUTABLE);
+        E(CL_INVALID_KERNEL_NAME);
+        E(CL_INVALID_KERNEL_DEFINITION);
+        E(CL_INVALID_KERNEL);
+        E(CL_INVALID_ARG_INDEX);
+        E(CL_INVALID_ARG_VALUE);
+        E(CL_INVALID_ARG_SIZE);
+        E(CL_INVALID_KERNEL_ARGS);
+        E(CL_INVALID_WORK_DIMENSION);
+        E(CL_INVALID_WORK_GROUP_SIZE);
+        E(CL_INVALID_WORK_ITEM_SIZE);
+        E(CL_INVALID_GLOBAL_OFFSET);
+        E(CL_INVALID_EVENT_WAIT_LIST);
+        E(CL_INVALID_EVENT);
+        E(CL_INVALID_OPERATION);
+        E(CL_INVALID_GL_OBJECT);
+        E(CL_INVALID_BUFFER_SIZE);
+        E(CL_INVALID_MIP_LEVEL);
+        E(CL_INVALID_GLOBAL_WORK_SIZE);
+        E(CL_INVALID_PROPERTY);
 #undef E
-    case -1001: return "CL_PLATFORM_NOT_FOUND_KHR";
-    default: return "CL_UNKNOWN_ERROR";
+    case -1001:
+        return "CL_PLATFORM_NOT_FOUND_KHR";
+    default:
+        return "CL_UNKNOWN_ERROR";
     }
 }
 
 ckp_status ckp__cl_fail(int32_t code, const char *what)
 {
     ckp_status st = CKP_E_CL;
-    if (code == CL_OUT_OF_HOST_MEMORY) st = CKP_E_NOMEM;
+    if (code == CL_OUT_OF_HOST_MEMORY)
+        st = CKP_E_NOMEM;
     else if (code == CL_OUT_OF_RESOURCES || code == CL_MEM_OBJECT_ALLOCATION_FAILURE ||
              code == CL_INVALID_BUFFER_SIZE)
         st = CKP_E_CL_RESOURCES;

@@ -5,20 +5,21 @@
  *
  *   macro          cpu  cpu-narrow  gpu  accelerator  what it sets
  *   CKP_CONV_PX      8      4         2    8          output pixels per conv2d work-item
- *   CKP_CONV_CO     32     16        32   32          output channels per conv2d work-item (packed block)
- *   CKP_CONVT_PX     8      8         2    8          input columns per convt3s2 work-item
- *   CKP_CONVT_CO    16     16        16   16          output channels per convt3s2 work-item (packed block)
- *   CKP_MAPS_PX      4      4         1    4          pixels per add_upsample work-item
- *   CKP_LIN_PT       8      4         2    8          points per linear_pm work-item
- *   CKP_LIN_CO      32     16        32   32          output channels per linear_pm work-item (packed block)
- *   CKP_EC_CH       32     16        16   32          channels per edgeconv_max work-item
- *   CKP_UTIL_VEC    16     16         1   16          floats per fill / copy / copy_cols work-item
- *   CKP_WG_TILE      4      4        64    4          local size: conv2d, convt3s2, linear_pm, reorders
- *   CKP_WG_MAP       8      8        64    8          local size: maxpool, add_upsample, bilinear concat
- *   CKP_WG_GATHER    1      1        64    1          local size: edgeconv_max, patch_gather, transpose
- *   CKP_WG_POINT    16     16        64   16          local size: init_decode, bit_update
- *   CKP_WG_UTIL      0      0        64    0          local size: copy_cols (0: the runtime's choice)
- *   CKP_WINO         1      1         1    1          3x3 stride-1 convs as Winograd F(2x2,3x3) (host only)
+ *   CKP_CONV_CO     32     16        32   32          output channels per conv2d work-item (packed
+ * block) CKP_CONVT_PX     8      8         2    8          input columns per convt3s2 work-item
+ *   CKP_CONVT_CO    16     16        16   16          output channels per convt3s2 work-item
+ * (packed block) CKP_MAPS_PX      4      4         1    4          pixels per add_upsample
+ * work-item CKP_LIN_PT       8      4         2    8          points per linear_pm work-item
+ *   CKP_LIN_CO      32     16        32   32          output channels per linear_pm work-item
+ * (packed block) CKP_EC_CH       32     16        16   32          channels per edgeconv_max
+ * work-item CKP_UTIL_VEC    16     16         1   16          floats per fill / copy / copy_cols
+ * work-item CKP_WG_TILE      4      4        64    4          local size: conv2d, convt3s2,
+ * linear_pm, reorders CKP_WG_MAP       8      8        64    8          local size: maxpool,
+ * add_upsample, bilinear concat CKP_WG_GATHER    1      1        64    1          local size:
+ * edgeconv_max, patch_gather, transpose CKP_WG_POINT    16     16        64   16          local
+ * size: init_decode, bit_update CKP_WG_UTIL      0      0        64    0          local size:
+ * copy_cols (0: the runtime's choice) CKP_WINO         1      1         1    1          3x3
+ * stride-1 convs as Winograd F(2x2,3x3) (host only)
  *
  * The CPU rows are chosen by CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT: "cpu" for 16 lanes or more
  * (AVX-512), "cpu-narrow" below (AVX2, SSE, NEON).
@@ -48,12 +49,12 @@
 /* The CPU rows: local sizes PoCL's CPU device runs best with, and the register tiles of conv2d
  * and linear_pm (pixels / points x channel block) and the edgeconv_max channel count, which
  * depend on the vector width. Accelerator-class devices get the 16-lane CPU row. */
-#define CKP__CPU_ROW(name, cpx, cco, lpt, lco, ec)                                                \
-    {                                                                                             \
-        .profile = (name), .conv_px = (cpx), .conv_co = (cco), .convt_px = CKP__CONVT_PX,         \
-        .convt_co = CKP__CONVT_CO, .maps_px = CKP__MAPS_PX, .lin_pt = (lpt), .lin_co = (lco),     \
-        .ec_ch = (ec), .util_vec = CKP__UTIL_VEC, .wg_tile = 4, .wg_map = 8, .wg_gather = 1,      \
-        .wg_point = 16, .wg_util = 0, .wino = 1,                                                  \
+#define CKP__CPU_ROW(name, cpx, cco, lpt, lco, ec)                                                 \
+    {                                                                                              \
+        .profile = (name), .conv_px = (cpx), .conv_co = (cco), .convt_px = CKP__CONVT_PX,          \
+        .convt_co = CKP__CONVT_CO, .maps_px = CKP__MAPS_PX, .lin_pt = (lpt), .lin_co = (lco),      \
+        .ec_ch = (ec), .util_vec = CKP__UTIL_VEC, .wg_tile = 4, .wg_map = 8, .wg_gather = 1,       \
+        .wg_point = 16, .wg_util = 0, .wino = 1,                                                   \
     }
 
 /* 16-lane CPUs (AVX-512): the kernels' in-kernel defaults, 8 px x 32 channels = 16 zmm. */
@@ -98,18 +99,25 @@ typedef struct field {
     int kernel;
 } field;
 
-#define F(name, member, lo, hi, step, kernel)                                                                          \
-    {                                                                                                                  \
-        name, offsetof(ckp__tuning, member), lo, hi, step, kernel                                                      \
+#define F(name, member, lo, hi, step, kernel)                                                      \
+    {                                                                                              \
+        name, offsetof(ckp__tuning, member), lo, hi, step, kernel                                  \
     }
 static const field k_fields[] = {
-    F("CKP_CONV_PX", conv_px, 1, 16, 1, 1),     F("CKP_CONV_CO", conv_co, 16, 64, 16, 1),
-    F("CKP_CONVT_PX", convt_px, 1, 16, 1, 1),   F("CKP_CONVT_CO", convt_co, 16, 64, 16, 1),
-    F("CKP_MAPS_PX", maps_px, 1, 16, 1, 1),     F("CKP_LIN_PT", lin_pt, 1, 16, 1, 1),
-    F("CKP_LIN_CO", lin_co, 16, 64, 16, 1),     F("CKP_EC_CH", ec_ch, 16, 64, 16, 1),
-    F("CKP_UTIL_VEC", util_vec, 1, 64, 1, 1),   F("CKP_WG_TILE", wg_tile, 1, 1024, 1, 0),
-    F("CKP_WG_MAP", wg_map, 1, 1024, 1, 0),     F("CKP_WG_GATHER", wg_gather, 1, 1024, 1, 0),
-    F("CKP_WG_POINT", wg_point, 1, 1024, 1, 0), F("CKP_WG_UTIL", wg_util, 0, 1024, 1, 0),
+    F("CKP_CONV_PX", conv_px, 1, 16, 1, 1),
+    F("CKP_CONV_CO", conv_co, 16, 64, 16, 1),
+    F("CKP_CONVT_PX", convt_px, 1, 16, 1, 1),
+    F("CKP_CONVT_CO", convt_co, 16, 64, 16, 1),
+    F("CKP_MAPS_PX", maps_px, 1, 16, 1, 1),
+    F("CKP_LIN_PT", lin_pt, 1, 16, 1, 1),
+    F("CKP_LIN_CO", lin_co, 16, 64, 16, 1),
+    F("CKP_EC_CH", ec_ch, 16, 64, 16, 1),
+    F("CKP_UTIL_VEC", util_vec, 1, 64, 1, 1),
+    F("CKP_WG_TILE", wg_tile, 1, 1024, 1, 0),
+    F("CKP_WG_MAP", wg_map, 1, 1024, 1, 0),
+    F("CKP_WG_GATHER", wg_gather, 1, 1024, 1, 0),
+    F("CKP_WG_POINT", wg_point, 1, 1024, 1, 0),
+    F("CKP_WG_UTIL", wg_util, 0, 1024, 1, 0),
     F("CKP_WINO", wino, 0, 1, 1, 0),
 };
 #undef F
@@ -138,7 +146,8 @@ ckp__tuning ckp__tuning_for_queue(cl_command_queue q)
     cl_uint width = 16;
     if (!q || clGetCommandQueueInfo(q, CL_QUEUE_DEVICE, sizeof dev, &dev, NULL) != CL_SUCCESS ||
         clGetDeviceInfo(dev, CL_DEVICE_TYPE, sizeof type, &type, NULL) != CL_SUCCESS ||
-        clGetDeviceInfo(dev, CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT, sizeof width, &width, NULL) != CL_SUCCESS)
+        clGetDeviceInfo(dev, CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT, sizeof width, &width, NULL) !=
+            CL_SUCCESS)
         type = CL_DEVICE_TYPE_CPU, width = 16;
     return *ckp__tuning_for_device(type, width);
 }
@@ -163,8 +172,9 @@ static ckp_status apply_one(ckp__tuning *t, const char *def, size_t len, char *u
         const long v = strtol(val, &end, 10);
         if (end == val || *end != '\0' || errno == ERANGE) goto not_integer;
         if (v < f->lo || v > f->hi || v % f->step != 0)
-            return ckp__fail(CKP_E_INVALID_ARG, "extra_build_options: %s=%ld is outside %d..%d%s", f->name, v,
-                             (int)f->lo, (int)f->hi, f->step > 1 ? " (a multiple of 16)" : "");
+            return ckp__fail(CKP_E_INVALID_ARG, "extra_build_options: %s=%ld is outside %d..%d%s",
+                             f->name, v, (int)f->lo, (int)f->hi,
+                             f->step > 1 ? " (a multiple of 16)" : "");
         *slot(t, f) = (int32_t)v;
         return CKP_OK;
     not_integer:
@@ -174,7 +184,8 @@ static ckp_status apply_one(ckp__tuning *t, const char *def, size_t len, char *u
     return CKP_OK; /* not a tuning macro: the compiler's business */
 }
 
-ckp_status ckp__tuning_apply_options(ckp__tuning *t, const char *options, char *unparsed, size_t cap)
+ckp_status ckp__tuning_apply_options(ckp__tuning *t, const char *options, char *unparsed,
+                                     size_t cap)
 {
     if (unparsed && cap) unparsed[0] = '\0';
     if (!t) return ckp__fail(CKP_E_INTERNAL, "tuning: NULL row");
@@ -211,14 +222,16 @@ int ckp__tuning_build_options(const ckp__tuning *t, char *buf, size_t cap)
     for (size_t i = 0; i < N_FIELDS; ++i) {
         const field *f = &k_fields[i];
         if (!f->kernel) continue;
-        const int w = snprintf(buf + o, cap - o, "%s-D%s=%d", o ? " " : "", f->name, (int)value(t, f));
+        const int w =
+            snprintf(buf + o, cap - o, "%s-D%s=%d", o ? " " : "", f->name, (int)value(t, f));
         if (w < 0 || (size_t)w >= cap - o) return -1;
         o += (size_t)w;
     }
     return (int)o;
 }
 
-ckp_status ckp__tuning_local_size(cl_command_queue q, cl_kernel k, size_t items, int32_t wg, size_t *out)
+ckp_status ckp__tuning_local_size(cl_command_queue q, cl_kernel k, size_t items, int32_t wg,
+                                  size_t *out)
 {
     if (wg <= 1 || items <= 1) { /* nothing to cap: no query */
         *out = 1;
@@ -228,7 +241,8 @@ ckp_status ckp__tuning_local_size(cl_command_queue q, cl_kernel k, size_t items,
     cl_device_id dev = NULL;
     cl_int err = clGetCommandQueueInfo(q, CL_QUEUE_DEVICE, sizeof dev, &dev, NULL);
     if (err == CL_SUCCESS)
-        err = clGetKernelWorkGroupInfo(k, dev, CL_KERNEL_WORK_GROUP_SIZE, sizeof max_wg, &max_wg, NULL);
+        err = clGetKernelWorkGroupInfo(k, dev, CL_KERNEL_WORK_GROUP_SIZE, sizeof max_wg, &max_wg,
+                                       NULL);
     if (err != CL_SUCCESS) return ckp__cl_fail(err, "clGetKernelWorkGroupInfo");
     size_t lx = (size_t)wg;
     if (items < lx) lx = items;

@@ -38,7 +38,8 @@
 #define CKP__LIN_PT 8    /* CKP_LIN_PT: points per linear_pm work-item (kernels/graph.cl) */
 #define CKP__LIN_CO 32   /* CKP_LIN_CO: output channels per linear_pm work-item = packed block */
 #define CKP__EC_CH 32    /* CKP_EC_CH: channels per edgeconv_max work-item (kernels/graph.cl) */
-#define CKP__UTIL_VEC 16 /* CKP_UTIL_VEC: floats per fill/copy/copy_cols work-item (ckp_common.cl) */
+#define CKP__UTIL_VEC                                                                              \
+    16 /* CKP_UTIL_VEC: floats per fill/copy/copy_cols work-item (ckp_common.cl) */
 
 /* One row: the kernel macros (names in the comments; passed as -D) and the host-only local
  * sizes along dim 0 (1 elsewhere; each is capped by the kernel's CL_KERNEL_WORK_GROUP_SIZE and
@@ -62,7 +63,8 @@ typedef struct ckp__tuning {
     int32_t wg_gather;   /* CKP_WG_GATHER  edgeconv_max, patch_gather, transpose */
     int32_t wg_point;    /* CKP_WG_POINT   init_decode, bit_update */
     int32_t wg_util;     /* CKP_WG_UTIL    copy_cols; 0 = the runtime's choice (NULL local size) */
-    int32_t wino;        /* CKP_WINO       1: eligible 3x3 convs as Winograd F(2x2,3x3) (conv.h); 0: direct */
+    int32_t
+        wino; /* CKP_WINO       1: eligible 3x3 convs as Winograd F(2x2,3x3) (conv.h); 0: direct */
 } ckp__tuning;
 
 /* The table row for a device (CL_DEVICE_TYPE_GPU -> "gpu", CL_DEVICE_TYPE_ACCELERATOR ->
@@ -80,7 +82,8 @@ ckp__tuning ckp__tuning_for_queue(cl_command_queue q);
  * not a decimal integer is not applied; its name is copied into `unparsed` (cap bytes, may be
  * NULL) so that the caller can refuse it once the compiler has accepted it: the host could not
  * mirror it. NULL options: no-op. */
-ckp_status ckp__tuning_apply_options(ckp__tuning *t, const char *options, char *unparsed, size_t cap);
+ckp_status ckp__tuning_apply_options(ckp__tuning *t, const char *options, char *unparsed,
+                                     size_t cap);
 
 /* Writes the row's kernel macros as build options ("-DCKP_CONV_PX=8 -DCKP_CONV_CO=32 ...").
  * Returns the length written (excluding the NUL), or -1 if cap is too small. */
@@ -89,6 +92,7 @@ int ckp__tuning_build_options(const ckp__tuning *t, char *buf, size_t cap);
 /* Local size along dim 0 for `items` work-items with at most `wg` per group: min(items, wg),
  * capped by the kernel's CL_KERNEL_WORK_GROUP_SIZE on q's device (not queried when that gives
  * 1 anyway: wg <= 1 or items <= 1), at least 1. Errors: the failing query (ckp__cl_fail). */
-ckp_status ckp__tuning_local_size(cl_command_queue q, cl_kernel k, size_t items, int32_t wg, size_t *out);
+ckp_status ckp__tuning_local_size(cl_command_queue q, cl_kernel k, size_t items, int32_t wg,
+                                  size_t *out);
 
 #endif /* CKP_TUNING_H */

@@ -49,8 +49,9 @@ typedef struct source {
 static ckp_status src_read(const source *s, uint64_t off, size_t len, void *dst)
 {
     if (off > s->size || len > s->size - off)
-        return ckp__fail(CKP_E_FORMAT, "read of %zu bytes at offset %llu is beyond the end (%llu bytes)",
-                         len, (unsigned long long)off, (unsigned long long)s->size);
+        return ckp__fail(CKP_E_FORMAT,
+                         "read of %zu bytes at offset %llu is beyond the end (%llu bytes)", len,
+                         (unsigned long long)off, (unsigned long long)s->size);
     if (s->mem) {
         if (len) memcpy(dst, s->mem + off, len);
         return CKP_OK;
@@ -65,7 +66,8 @@ static ckp_status src_read(const source *s, uint64_t off, size_t len, void *dst)
                              strerror(errno));
         }
         if (r == 0)
-            return ckp__fail(CKP_E_IO, "short read at offset %llu: the file shrank while being read",
+            return ckp__fail(CKP_E_IO,
+                             "short read at offset %llu: the file shrank while being read",
                              (unsigned long long)off);
         p += r;
         off += (uint64_t)r;
@@ -75,12 +77,18 @@ static ckp_status src_read(const source *s, uint64_t off, size_t len, void *dst)
 }
 
 /* ---- little-endian field access --------------------------------------------------------- */
-static uint16_t rd16(const unsigned char *p) { return (uint16_t)(p[0] | p[1] << 8); }
+static uint16_t rd16(const unsigned char *p)
+{
+    return (uint16_t)(p[0] | p[1] << 8);
+}
 static uint32_t rd32(const unsigned char *p)
 {
     return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
 }
-static uint64_t rd64(const unsigned char *p) { return (uint64_t)rd32(p) | (uint64_t)rd32(p + 4) << 32; }
+static uint64_t rd64(const unsigned char *p)
+{
+    return (uint64_t)rd32(p) | (uint64_t)rd32(p + 4) << 32;
+}
 static float rdf32(const unsigned char *p)
 {
     uint32_t u = rd32(p);
@@ -112,7 +120,8 @@ static ckp_status sniff(const unsigned char *b, size_t n)
 {
     const char *what = NULL;
     if (n >= 4 && memcmp(b, "PK\x03\x04", 4) == 0)
-        what = "a zip archive (a PyTorch checkpoint?): convert it with `python -m checkerpose_weights convert`";
+        what = "a zip archive (a PyTorch checkpoint?): convert it with `python -m "
+               "checkerpose_weights convert`";
     else if (n >= 1 && b[0] == 0x80)
         what = "a Python pickle: convert it with `python -m checkerpose_weights convert`";
     else if (n >= 4 && memcmp(b, "\x89PNG", 4) == 0)
@@ -133,16 +142,19 @@ static ckp_status sniff(const unsigned char *b, size_t n)
 static ckp_status parse_header(const unsigned char *h, uint64_t real_size, ckp_file_header *o)
 {
     uint32_t tag = rd32(h + 8);
-    if (tag == 0x04030201u) return ckp__fail(CKP_E_FORMAT, "byte-swapped file (big-endian writer?)");
+    if (tag == 0x04030201u)
+        return ckp__fail(CKP_E_FORMAT, "byte-swapped file (big-endian writer?)");
     if (tag != 0x01020304u) return ckp__fail(CKP_E_FORMAT, "bad endianness marker 0x%08x", tag);
     o->version_major = rd16(h + 12);
     o->version_minor = rd16(h + 14);
-    if (o->version_major == 0) return ckp__fail(CKP_E_VERSION, "file version 0.%u is invalid", o->version_minor);
+    if (o->version_major == 0)
+        return ckp__fail(CKP_E_VERSION, "file version 0.%u is invalid", o->version_minor);
     if (o->version_major > 1)
         return ckp__fail(CKP_E_VERSION, "file is v%u.%u, this library supports v1.x",
                          o->version_major, o->version_minor);
     o->header_crc32c = rd32(h + 124);
-    if (!crc_ok(o->header_crc32c, h, 124)) return ckp__fail(CKP_E_CHECKSUM, "header CRC32C mismatch");
+    if (!crc_ok(o->header_crc32c, h, 124))
+        return ckp__fail(CKP_E_CHECKSUM, "header CRC32C mismatch");
     o->header_size = rd32(h + 16);
     o->alignment = rd32(h + 20);
     o->file_size = rd64(h + 24);
@@ -161,11 +173,13 @@ static ckp_status parse_header(const unsigned char *h, uint64_t real_size, ckp_f
     uint32_t a = o->alignment;
     if (a < 64 || a > 4096 || (a & (a - 1)))
         return ckp__fail(CKP_E_FORMAT, "alignment %u is not a power of two in 64..4096", a);
-    if (o->flags) return ckp__fail(CKP_E_FORMAT, "reserved header flags 0x%08x are not zero", o->flags);
+    if (o->flags)
+        return ckp__fail(CKP_E_FORMAT, "reserved header flags 0x%08x are not zero", o->flags);
     if (!all_zero(h + 92, 32)) return ckp__fail(CKP_E_FORMAT, "reserved header bytes are not zero");
     if (o->n_tensors == 0) return ckp__fail(CKP_E_FORMAT, "n_tensors is 0");
     if (o->n_tensors > CKP_MAX_TENSORS)
-        return ckp__fail(CKP_E_LIMIT, "n_tensors %u exceeds the limit %u", o->n_tensors, CKP_MAX_TENSORS);
+        return ckp__fail(CKP_E_LIMIT, "n_tensors %u exceeds the limit %u", o->n_tensors,
+                         CKP_MAX_TENSORS);
     if (o->config_size > CKP_MAX_CONFIG_SIZE)
         return ckp__fail(CKP_E_FORMAT, "config_size %llu exceeds the limit %u",
                          (unsigned long long)o->config_size, CKP_MAX_CONFIG_SIZE);
@@ -173,10 +187,12 @@ static ckp_status parse_header(const unsigned char *h, uint64_t real_size, ckp_f
         return ckp__fail(CKP_E_LIMIT, "data_size %llu exceeds the limit %llu",
                          (unsigned long long)o->data_size, (unsigned long long)CKP_MAX_DATA_SIZE);
     if (o->dir_offset != HDR_SIZE)
-        return ckp__fail(CKP_E_FORMAT, "dir_offset %llu, expected %u", (unsigned long long)o->dir_offset, HDR_SIZE);
+        return ckp__fail(CKP_E_FORMAT, "dir_offset %llu, expected %u",
+                         (unsigned long long)o->dir_offset, HDR_SIZE);
     if (o->dir_size != (uint64_t)o->n_tensors * REC_SIZE)
         return ckp__fail(CKP_E_FORMAT, "dir_size %llu, expected n_tensors × 128 = %llu",
-                         (unsigned long long)o->dir_size, (unsigned long long)o->n_tensors * REC_SIZE);
+                         (unsigned long long)o->dir_size,
+                         (unsigned long long)o->n_tensors * REC_SIZE);
     if (o->config_offset != o->dir_offset + o->dir_size)
         return ckp__fail(CKP_E_FORMAT, "config_offset %llu, expected %llu",
                          (unsigned long long)o->config_offset,
@@ -193,7 +209,8 @@ static ckp_status parse_header(const unsigned char *h, uint64_t real_size, ckp_f
         return ckp__fail(CKP_E_FORMAT, "file_size field says %llu bytes but the file has %llu",
                          (unsigned long long)o->file_size, (unsigned long long)real_size);
     if (o->data_offset > real_size || o->data_size != real_size - o->data_offset)
-        return ckp__fail(CKP_E_FORMAT, "data section [%llu, +%llu) does not end at the file end %llu",
+        return ckp__fail(CKP_E_FORMAT,
+                         "data section [%llu, +%llu) does not end at the file end %llu",
                          (unsigned long long)o->data_offset, (unsigned long long)o->data_size,
                          (unsigned long long)real_size);
     return CKP_OK;
@@ -203,10 +220,14 @@ static ckp_status parse_header(const unsigned char *h, uint64_t real_size, ckp_f
 static size_t dtype_size(uint32_t dt)
 {
     switch (dt) {
-    case CKP_DTYPE_F32: return 4;
-    case CKP_DTYPE_F16: return 2;
-    case CKP_DTYPE_I32: return 4;
-    default: return 0;
+    case CKP_DTYPE_F32:
+        return 4;
+    case CKP_DTYPE_F16:
+        return 2;
+    case CKP_DTYPE_I32:
+        return 4;
+    default:
+        return 0;
     }
 }
 
@@ -215,28 +236,36 @@ static ckp_status parse_record(const unsigned char *r, uint32_t idx, const ckp_f
 {
     char esc[300];
     size_t len = 0;
-    while (len < 64 && r[len]) ++len;
+    while (len < 64 && r[len])
+        ++len;
     if (len == 0) return ckp__fail(CKP_E_FORMAT, "tensor %u: empty name", idx);
     if (len == 64) {
         ckp__escape(esc, sizeof esc, r, 64);
-        return ckp__fail(CKP_E_FORMAT, "tensor %u: name \"%s\" is not NUL-terminated within 64 bytes", idx, esc);
+        return ckp__fail(CKP_E_FORMAT,
+                         "tensor %u: name \"%s\" is not NUL-terminated within 64 bytes", idx, esc);
     }
     for (size_t i = 0; i < len; ++i) {
         unsigned char c = r[i];
         if (!((c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_' || c == '.')) {
             ckp__escape(esc, sizeof esc, r, len);
-            return ckp__fail(CKP_E_FORMAT, "tensor %u: name \"%s\" has a byte outside [a-z0-9_.]", idx, esc);
+            return ckp__fail(CKP_E_FORMAT, "tensor %u: name \"%s\" has a byte outside [a-z0-9_.]",
+                             idx, esc);
         }
     }
     if (!all_zero(r + len, 64 - len))
-        return ckp__fail(CKP_E_FORMAT, "tensor %u ('%.*s'): bytes after the name's NUL are not zero", idx, (int)len, (const char *)r);
+        return ckp__fail(CKP_E_FORMAT,
+                         "tensor %u ('%.*s'): bytes after the name's NUL are not zero", idx,
+                         (int)len, (const char *)r);
     memset(t, 0, sizeof *t);
     memcpy(t->name, r, len);
     const char *nm = t->name;
     uint32_t dt = rd32(r + 64), ndim = rd32(r + 68);
     size_t es = dtype_size(dt);
-    if (!es) return ckp__fail(CKP_E_FORMAT, "tensor '%s': unknown dtype %u (1 = F32, 2 = F16, 3 = I32)", nm, dt);
-    if (ndim < 1 || ndim > 4) return ckp__fail(CKP_E_FORMAT, "tensor '%s': ndim %u is not in 1..4", nm, ndim);
+    if (!es)
+        return ckp__fail(CKP_E_FORMAT, "tensor '%s': unknown dtype %u (1 = F32, 2 = F16, 3 = I32)",
+                         nm, dt);
+    if (ndim < 1 || ndim > 4)
+        return ckp__fail(CKP_E_FORMAT, "tensor '%s': ndim %u is not in 1..4", nm, ndim);
     uint64_t count = 1;
     for (uint32_t d = 0; d < 4; ++d) {
         uint64_t v = rd64(r + 72 + 8 * d);
@@ -244,10 +273,11 @@ static ckp_status parse_record(const unsigned char *r, uint32_t idx, const ckp_f
         if (d < ndim) {
             if (v == 0) return ckp__fail(CKP_E_FORMAT, "tensor '%s': dims[%u] is 0", nm, d);
             if (!ckp__mul_u64(count, v, &count))
-                return ckp__fail(CKP_E_FORMAT, "tensor '%s': the product of dims overflows 64 bits", nm);
+                return ckp__fail(CKP_E_FORMAT, "tensor '%s': the product of dims overflows 64 bits",
+                                 nm);
         } else if (v != 0) {
-            return ckp__fail(CKP_E_FORMAT, "tensor '%s': dims[%u] beyond ndim is %llu, not 0", nm, d,
-                             (unsigned long long)v);
+            return ckp__fail(CKP_E_FORMAT, "tensor '%s': dims[%u] beyond ndim is %llu, not 0", nm,
+                             d, (unsigned long long)v);
         }
     }
     uint64_t want;
@@ -258,25 +288,31 @@ static ckp_status parse_record(const unsigned char *r, uint32_t idx, const ckp_f
     t->offset = rd64(r + 104);
     t->nbytes = rd64(r + 112);
     t->crc32c = rd32(r + 120);
-    if (rd32(r + 124)) return ckp__fail(CKP_E_FORMAT, "tensor '%s': reserved field is not zero", nm);
+    if (rd32(r + 124))
+        return ckp__fail(CKP_E_FORMAT, "tensor '%s': reserved field is not zero", nm);
     if (t->nbytes != want)
-        return ckp__fail(CKP_E_FORMAT, "tensor '%s': nbytes %llu, expected prod(dims) × %zu = %llu", nm,
-                         (unsigned long long)t->nbytes, es, (unsigned long long)want);
+        return ckp__fail(CKP_E_FORMAT, "tensor '%s': nbytes %llu, expected prod(dims) × %zu = %llu",
+                         nm, (unsigned long long)t->nbytes, es, (unsigned long long)want);
     if (t->offset % h->alignment)
-        return ckp__fail(CKP_E_FORMAT, "tensor '%s': offset %llu is not a multiple of the alignment %u", nm,
+        return ckp__fail(CKP_E_FORMAT,
+                         "tensor '%s': offset %llu is not a multiple of the alignment %u", nm,
                          (unsigned long long)t->offset, h->alignment);
     if (t->offset != expect_off)
-        return ckp__fail(CKP_E_FORMAT, "tensor '%s': offset %llu, expected %llu (tensors must tile the data section in order)",
-                         nm, (unsigned long long)t->offset, (unsigned long long)expect_off);
+        return ckp__fail(
+            CKP_E_FORMAT,
+            "tensor '%s': offset %llu, expected %llu (tensors must tile the data section in order)",
+            nm, (unsigned long long)t->offset, (unsigned long long)expect_off);
     if (t->offset > h->data_size || t->nbytes > h->data_size - t->offset)
-        return ckp__fail(CKP_E_FORMAT, "tensor '%s': [%llu, +%llu) runs past the data section (%llu bytes)", nm,
+        return ckp__fail(CKP_E_FORMAT,
+                         "tensor '%s': [%llu, +%llu) runs past the data section (%llu bytes)", nm,
                          (unsigned long long)t->offset, (unsigned long long)t->nbytes,
                          (unsigned long long)h->data_size);
     (void)idx;
     return CKP_OK;
 }
 
-static ckp_status parse_directory(const unsigned char *dir, const ckp_file_header *h, ckp_tensor_info *ts)
+static ckp_status parse_directory(const unsigned char *dir, const ckp_file_header *h,
+                                  ckp_tensor_info *ts)
 {
     uint64_t expect = 0;
     const uint64_t a = h->alignment;
@@ -289,7 +325,8 @@ static ckp_status parse_directory(const unsigned char *dir, const ckp_file_heade
     for (uint32_t i = 1; i < h->n_tensors; ++i)
         for (uint32_t j = 0; j < i; ++j)
             if (strcmp(ts[i].name, ts[j].name) == 0)
-                return ckp__fail(CKP_E_FORMAT, "tensor name '%s' appears twice (records %u and %u)", ts[i].name, j, i);
+                return ckp__fail(CKP_E_FORMAT, "tensor name '%s' appears twice (records %u and %u)",
+                                 ts[i].name, j, i);
     if (expect != h->data_size)
         return ckp__fail(CKP_E_FORMAT, "the tensors end at %llu (padded) but data_size is %llu",
                          (unsigned long long)expect, (unsigned long long)h->data_size);
@@ -300,22 +337,38 @@ static ckp_status parse_directory(const unsigned char *dir, const ckp_file_heade
 static void copy_text(char *dst, const unsigned char *src)
 {
     size_t n = 0;
-    while (n < 32 && src[n]) ++n;
+    while (n < 32 && src[n])
+        ++n;
     ckp__escape(dst, 33, src, n);
 }
 
-static ckp_status parse_config(const unsigned char *c, const ckp_file_header *h, ckp_model_config *o)
+static ckp_status parse_config(const unsigned char *c, const ckp_file_header *h,
+                               ckp_model_config *o)
 {
     memset(o, 0, sizeof *o);
     o->config_size = rd32(c + 0);
     if (o->config_size != h->config_size)
         return ckp__fail(CKP_E_SCHEMA, "config: its size field says %u bytes, the header %llu",
                          o->config_size, (unsigned long long)h->config_size);
-    uint32_t *u[] = {&o->arch, &o->backbone, &o->n_keypoints, &o->graph_k, &o->init_bits,
-                     &o->code_bits, &o->local_k, &o->num_filters, &o->init_gnn_layers,
-                     &o->refine_gnn_layers, &o->query_dims[0], &o->query_dims[1],
-                     &o->query_dims[2], &o->input_size, &o->channel_order, &o->n_objects, &o->flags};
-    for (size_t i = 0; i < sizeof u / sizeof u[0]; ++i) *u[i] = rd32(c + 4 + 4 * i);
+    uint32_t *u[] = {&o->arch,
+                     &o->backbone,
+                     &o->n_keypoints,
+                     &o->graph_k,
+                     &o->init_bits,
+                     &o->code_bits,
+                     &o->local_k,
+                     &o->num_filters,
+                     &o->init_gnn_layers,
+                     &o->refine_gnn_layers,
+                     &o->query_dims[0],
+                     &o->query_dims[1],
+                     &o->query_dims[2],
+                     &o->input_size,
+                     &o->channel_order,
+                     &o->n_objects,
+                     &o->flags};
+    for (size_t i = 0; i < sizeof u / sizeof u[0]; ++i)
+        *u[i] = rd32(c + 4 + 4 * i);
     o->edge_slope = rdf32(c + 72);
     o->mlp_slope = rdf32(c + 76);
     o->padding_ratio = rdf32(c + 80);
@@ -332,9 +385,11 @@ static ckp_status parse_config(const unsigned char *c, const ckp_file_header *h,
     copy_text(o->torch_version, c + 400);
     memcpy(o->source_sha256, c + 432, 32);
     for (int i = 0; i < CKP_MAX_OBJECTS; ++i) /* checked with the other rules (schema.c) */
-        for (int j = 0; j < 3; ++j) o->self_occlusion[i][j] = rdf32(c + CFG_SELF_OCCLUSION + 12 * i + 4 * j);
+        for (int j = 0; j < 3; ++j)
+            o->self_occlusion[i][j] = rdf32(c + CFG_SELF_OCCLUSION + 12 * i + 4 * j);
     if (!all_zero(c + CFG_RESERVED, CFG_V1_SIZE - CFG_RESERVED))
-        return ckp__fail(CKP_E_SCHEMA, "config: reserved bytes [%u, %u) are not zero", CFG_RESERVED, CFG_V1_SIZE);
+        return ckp__fail(CKP_E_SCHEMA, "config: reserved bytes [%u, %u) are not zero", CFG_RESERVED,
+                         CFG_V1_SIZE);
     return CKP_OK;
 }
 
@@ -349,7 +404,10 @@ static void fmt_shape(char *buf, size_t cap, int32_t ndim, const uint64_t *dims)
 
 static const char *dtype_name(ckp_dtype d)
 {
-    return d == CKP_DTYPE_F32 ? "F32" : d == CKP_DTYPE_F16 ? "F16" : d == CKP_DTYPE_I32 ? "I32" : "?";
+    return d == CKP_DTYPE_F32   ? "F32"
+           : d == CKP_DTYPE_F16 ? "F16"
+           : d == CKP_DTYPE_I32 ? "I32"
+                                : "?";
 }
 
 static ckp_status check_schema(const ckp_model_config *cfg, const ckp_tensor_info *ts, int32_t n)
@@ -376,27 +434,29 @@ static ckp_status check_schema(const ckp_model_config *cfg, const ckp_tensor_inf
             }
         if (match[i] < 0) {
             fmt_shape(a, sizeof a, sc.items[i].ndim, sc.items[i].dims);
-            st = ckp__fail(CKP_E_SCHEMA, "tensor '%s' is missing (expected %s %s for %s)", sc.items[i].name,
-                           dtype_name(sc.items[i].dtype), a, ckp_backbone_name(cfg->backbone));
+            st = ckp__fail(CKP_E_SCHEMA, "tensor '%s' is missing (expected %s %s for %s)",
+                           sc.items[i].name, dtype_name(sc.items[i].dtype), a,
+                           ckp_backbone_name(cfg->backbone));
             goto done;
         }
     }
     for (int32_t j = 0; j < n; ++j)
         if (!used[j]) {
-            st = ckp__fail(CKP_E_SCHEMA, "unexpected tensor '%s' (not part of the %s architecture)", ts[j].name,
-                           ckp_backbone_name(cfg->backbone));
+            st = ckp__fail(CKP_E_SCHEMA, "unexpected tensor '%s' (not part of the %s architecture)",
+                           ts[j].name, ckp_backbone_name(cfg->backbone));
             goto done;
         }
     for (int32_t i = 0; i < sc.n; ++i) {
         const ckp__tensor_spec *e = &sc.items[i];
         const ckp_tensor_info *t = &ts[match[i]];
         int same = e->ndim == t->ndim;
-        for (int32_t d = 0; same && d < e->ndim; ++d) same = e->dims[d] == t->dims[d];
+        for (int32_t d = 0; same && d < e->ndim; ++d)
+            same = e->dims[d] == t->dims[d];
         if (e->dtype != t->dtype || !same) {
             fmt_shape(a, sizeof a, e->ndim, e->dims);
             fmt_shape(b, sizeof b, t->ndim, t->dims);
-            st = ckp__fail(CKP_E_SCHEMA, "tensor '%s': expected %s %s, found %s %s", e->name, dtype_name(e->dtype),
-                           a, dtype_name(t->dtype), b);
+            st = ckp__fail(CKP_E_SCHEMA, "tensor '%s': expected %s %s, found %s %s", e->name,
+                           dtype_name(e->dtype), a, dtype_name(t->dtype), b);
             goto done;
         }
     }
@@ -433,9 +493,11 @@ static ckp_status check_data(ckp_weights *w, uint32_t flags)
         for (size_t k = 0; k < cnt; ++k) {
             float v;
             memcpy(&v, p + k, sizeof v);
-            if (!isfinite(v)) return ckp__fail(CKP_E_NUMERIC, "tensor '%s': element %zu is not finite", name, k);
+            if (!isfinite(v))
+                return ckp__fail(CKP_E_NUMERIC, "tensor '%s': element %zu is not finite", name, k);
             if (fabsf(v) > (pass ? 1.0001f : 10000.f))
-                return ckp__fail(CKP_E_SCHEMA, "tensor '%s': element %zu = %g is out of range", name, k, (double)v);
+                return ckp__fail(CKP_E_SCHEMA, "tensor '%s': element %zu = %g is out of range",
+                                 name, k, (double)v);
         }
     }
     {
@@ -447,12 +509,17 @@ static ckp_status check_data(ckp_weights *w, uint32_t flags)
                 for (uint32_t k = 0; k < K; ++k) {
                     int32_t v = (int32_t)rd32(p + 4 * (((size_t)o * N + i) * K + k));
                     if (v < 0 || (uint32_t)v >= N)
-                        return ckp__fail(CKP_E_SCHEMA, "tensor 'keypoints.knn': object %u row %u has index %d outside [0, %u)",
-                                         o, i, v, N);
+                        return ckp__fail(
+                            CKP_E_SCHEMA,
+                            "tensor 'keypoints.knn': object %u row %u has index %d outside [0, %u)",
+                            o, i, v, N);
                     if ((uint32_t)v == i) self = 1;
                 }
                 if (!self)
-                    return ckp__fail(CKP_E_SCHEMA, "tensor 'keypoints.knn': object %u row %u does not contain the point itself", o, i);
+                    return ckp__fail(CKP_E_SCHEMA,
+                                     "tensor 'keypoints.knn': object %u row %u does not contain "
+                                     "the point itself",
+                                     o, i);
             }
     }
     if (flags & CKP_LOAD_CHECK_FINITE) {
@@ -463,8 +530,8 @@ static ckp_status check_data(ckp_weights *w, uint32_t flags)
             for (uint64_t k = 0; k < t->nbytes / 4; ++k) {
                 float v = rdf32(p + 4 * k);
                 if (!isfinite(v))
-                    return ckp__fail(CKP_E_NUMERIC, "tensor '%s': element %llu is not finite", t->name,
-                                     (unsigned long long)k);
+                    return ckp__fail(CKP_E_NUMERIC, "tensor '%s': element %llu is not finite",
+                                     t->name, (unsigned long long)k);
             }
         }
     }
@@ -479,12 +546,14 @@ static ckp_status parse(const source *src, uint32_t flags, ckp_weights **out)
     ckp_status st;
     ckp__crc32c_init();
     if (src->size < 8)
-        return ckp__fail(CKP_E_FORMAT, "file too small (%llu bytes): not a .ckpw file", (unsigned long long)src->size);
+        return ckp__fail(CKP_E_FORMAT, "file too small (%llu bytes): not a .ckpw file",
+                         (unsigned long long)src->size);
     size_t first = src->size < HDR_SIZE ? (size_t)src->size : HDR_SIZE;
     if ((st = src_read(src, 0, first, h)) != CKP_OK) return st;
     if (memcmp(h, k_magic, 8) != 0) return sniff(h, first);
     if (src->size < HDR_SIZE)
-        return ckp__fail(CKP_E_FORMAT, "truncated header: the file has %llu bytes, the header needs 128",
+        return ckp__fail(CKP_E_FORMAT,
+                         "truncated header: the file has %llu bytes, the header needs 128",
                          (unsigned long long)src->size);
     w = (ckp_weights *)ckp__calloc(1, sizeof *w);
     if (!w) return ckp__fail(CKP_E_NOMEM, "out of memory");
@@ -522,11 +591,13 @@ static ckp_status parse(const source *src, uint32_t flags, ckp_weights **out)
     /* Data: data_size is capped (≤ 1 GiB) and equals the remaining file bytes. */
     w->data_alloc = ckp__malloc((size_t)w->hdr.data_size + 64);
     if (!w->data_alloc) {
-        st = ckp__fail(CKP_E_NOMEM, "out of memory for %llu bytes of weights", (unsigned long long)w->hdr.data_size);
+        st = ckp__fail(CKP_E_NOMEM, "out of memory for %llu bytes of weights",
+                       (unsigned long long)w->hdr.data_size);
         goto fail;
     }
     w->data = (unsigned char *)(((uintptr_t)w->data_alloc + 63) & ~(uintptr_t)63);
-    if ((st = src_read(src, w->hdr.data_offset, (size_t)w->hdr.data_size, w->data)) != CKP_OK) goto fail;
+    if ((st = src_read(src, w->hdr.data_offset, (size_t)w->hdr.data_size, w->data)) != CKP_OK)
+        goto fail;
     if ((st = check_data(w, flags)) != CKP_OK) goto fail;
     *out = w;
     return CKP_OK;
@@ -540,8 +611,10 @@ ckp_status ckp_weights_open_memory(const void *data, size_t size, uint32_t flags
 {
     if (out) *out = NULL;
     ckp__clear_error();
-    if (!out || (!data && size)) return ckp__fail(CKP_E_INVALID_ARG, "ckp_weights_open_memory: NULL argument");
-    if (flags & ~CKP_LOAD_CHECK_FINITE) return ckp__fail(CKP_E_INVALID_ARG, "unknown load flags 0x%x", flags);
+    if (!out || (!data && size))
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_weights_open_memory: NULL argument");
+    if (flags & ~CKP_LOAD_CHECK_FINITE)
+        return ckp__fail(CKP_E_INVALID_ARG, "unknown load flags 0x%x", flags);
     source s = {(const unsigned char *)(data ? data : ""), -1, size};
     return parse(&s, flags, out);
 }
@@ -551,7 +624,8 @@ ckp_status ckp_weights_open_file(const char *path, uint32_t flags, ckp_weights *
     if (out) *out = NULL;
     ckp__clear_error();
     if (!out || !path) return ckp__fail(CKP_E_INVALID_ARG, "ckp_weights_open_file: NULL argument");
-    if (flags & ~CKP_LOAD_CHECK_FINITE) return ckp__fail(CKP_E_INVALID_ARG, "unknown load flags 0x%x", flags);
+    if (flags & ~CKP_LOAD_CHECK_FINITE)
+        return ckp__fail(CKP_E_INVALID_ARG, "unknown load flags 0x%x", flags);
     /* O_NONBLOCK so that opening a FIFO cannot block; it is refused right after by fstat. */
     int fd = open(path, O_RDONLY | O_NONBLOCK | O_CLOEXEC);
     if (fd < 0) return ckp__fail(CKP_E_IO, "cannot open '%s': %s", path, strerror(errno));
@@ -595,7 +669,10 @@ ckp_status ckp_weights_config(const ckp_weights *w, ckp_model_config *out)
     return CKP_OK;
 }
 
-int32_t ckp_weights_tensor_count(const ckp_weights *w) { return w ? w->n : 0; }
+int32_t ckp_weights_tensor_count(const ckp_weights *w)
+{
+    return w ? w->n : 0;
+}
 
 ckp_status ckp_weights_tensor(const ckp_weights *w, int32_t index, ckp_tensor_info *out)
 {

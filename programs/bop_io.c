@@ -37,8 +37,8 @@ static void pathf(char *buf, size_t cap, const char *fmt, ...)
 
 static int as_int(const json_value *v, int32_t lo, int32_t hi, int32_t *out)
 {
-    if (!v || v->type != JSON_NUMBER || !isfinite(v->number) || v->number != floor(v->number) || v->number < lo ||
-        v->number > hi)
+    if (!v || v->type != JSON_NUMBER || !isfinite(v->number) || v->number != floor(v->number) ||
+        v->number < lo || v->number > hi)
         return 0;
     *out = (int32_t)v->number;
     return 1;
@@ -54,8 +54,8 @@ static int as_num(const json_value *v, double *out)
 /* Field readers for error messages that name the field: each returns NULL when obj[key] is
  * valid (and stores it), else the problem as text that follows the key ("cam_t_m2c" + "[2] is
  * not finite"), in buf (cap bytes). */
-static const char *field_numbers(const json_value *obj, const char *key, double *out, size_t n, char *buf,
-                                 size_t cap)
+static const char *field_numbers(const json_value *obj, const char *key, double *out, size_t n,
+                                 char *buf, size_t cap)
 {
     const json_value *a = json_get(obj, key);
     if (!a) return " is missing";
@@ -77,8 +77,8 @@ static const char *field_numbers(const json_value *obj, const char *key, double 
     return NULL;
 }
 
-static const char *field_int(const json_value *obj, const char *key, int32_t lo, int32_t hi, int32_t *out,
-                             char *buf, size_t cap)
+static const char *field_int(const json_value *obj, const char *key, int32_t lo, int32_t hi,
+                             int32_t *out, char *buf, size_t cap)
 {
     const json_value *v = json_get(obj, key);
     if (!v) return " is missing";
@@ -124,11 +124,12 @@ static int cmp_key(const void *a, const void *b)
     return x->idx < y->idx ? -1 : x->idx > y->idx;
 }
 
-/* ============================================================================================ PLY */
+/* ============================================================================================ PLY
+ */
 
 typedef struct ply_prop {
     char name[64];
-    int type;      /* size code: index into the type table */
+    int type; /* size code: index into the type table */
     int is_list;
     int count_type; /* for lists */
 } ply_prop;
@@ -143,8 +144,9 @@ typedef struct ply_elem {
 static const struct {
     const char *name;
     int size;
-} ply_types[] = {{"char", 1},  {"int8", 1},  {"uchar", 1},  {"uint8", 1},   {"short", 2},   {"int16", 2},
-                 {"ushort", 2}, {"uint16", 2}, {"int", 4},    {"int32", 4},   {"uint", 4},    {"uint32", 4},
+} ply_types[] = {{"char", 1},  {"int8", 1},    {"uchar", 1},  {"uint8", 1},
+                 {"short", 2}, {"int16", 2},   {"ushort", 2}, {"uint16", 2},
+                 {"int", 4},   {"int32", 4},   {"uint", 4},   {"uint32", 4},
                  {"float", 4}, {"float32", 4}, {"double", 8}, {"float64", 8}};
 #define PLY_NTYPES ((int)(sizeof ply_types / sizeof ply_types[0]))
 
@@ -160,13 +162,15 @@ static double ply_get(const unsigned char *p, int t)
 {
     const char *n = ply_types[t].name;
     switch (ply_types[t].size) {
-    case 1: return (n[0] == 'u') ? (double)p[0] : (double)(signed char)p[0];
+    case 1:
+        return (n[0] == 'u') ? (double)p[0] : (double)(signed char)p[0];
     case 2: {
         uint16_t u = (uint16_t)(p[0] | (p[1] << 8));
         return n[0] == 'u' ? (double)u : (double)(int16_t)u;
     }
     case 4: {
-        uint32_t u = (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
+        uint32_t u = (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) |
+                     ((uint32_t)p[3] << 24);
         if (n[0] == 'f') {
             float f;
             memcpy(&f, &u, 4);
@@ -176,7 +180,8 @@ static double ply_get(const unsigned char *p, int t)
     }
     default: {
         uint64_t u = 0;
-        for (int i = 7; i >= 0; --i) u = (u << 8) | p[i];
+        for (int i = 7; i >= 0; --i)
+            u = (u << 8) | p[i];
         double d;
         memcpy(&d, &u, 8);
         return d;
@@ -184,7 +189,8 @@ static double ply_get(const unsigned char *p, int t)
     }
 }
 
-static unsigned char *read_file(const char *path, size_t max, size_t *out_len, char *err, size_t cap)
+static unsigned char *read_file(const char *path, size_t max, size_t *out_len, char *err,
+                                size_t cap)
 {
     struct stat st;
     if (stat(path, &st) != 0) {
@@ -222,7 +228,8 @@ static unsigned char *read_file(const char *path, size_t max, size_t *out_len, c
 static int next_token(const unsigned char **p, const unsigned char *end, double *out)
 {
     const unsigned char *q = *p;
-    while (q < end && (*q == ' ' || *q == '\t' || *q == '\r' || *q == '\n')) ++q;
+    while (q < end && (*q == ' ' || *q == '\t' || *q == '\r' || *q == '\n'))
+        ++q;
     if (q >= end) return 0;
     char tok[64];
     size_t k = 0;
@@ -242,8 +249,8 @@ static int next_token(const unsigned char **p, const unsigned char *end, double 
  * scalar value (binary lists: 0; ASCII lists: the last entry). Returns 0 when the data ends
  * early or a list count is not an integer in [0, 1e9] (NaN included: an ASCII count may be
  * any token strtod accepts; float/double count types are rejected in the header). */
-static int ply_read_prop(const unsigned char **pp, const unsigned char *end, const ply_prop *pr, int binary,
-                         double *v)
+static int ply_read_prop(const unsigned char **pp, const unsigned char *end, const ply_prop *pr,
+                         int binary, double *v)
 {
     const unsigned char *p = *pp;
     long long cnt = 1;
@@ -262,7 +269,8 @@ static int ply_read_prop(const unsigned char **pp, const unsigned char *end, con
         p += cnt * ply_types[pr->type].size;
     } else {
         if (pr->is_list) {
-            if (!next_token(&p, end, v) || !(*v >= 0 && *v <= 1e9) || *v != floor(*v)) return 0; /* NaN too */
+            if (!next_token(&p, end, v) || !(*v >= 0 && *v <= 1e9) || *v != floor(*v))
+                return 0; /* NaN too */
             cnt = (long long)*v;
         }
         for (long long q = 0; q < cnt; ++q)
@@ -272,14 +280,15 @@ static int ply_read_prop(const unsigned char **pp, const unsigned char *end, con
     return 1;
 }
 
-int bop_parse_ply_vertices(const void *data, size_t len, const char *path, double **out_xyz, int32_t *out_n,
-                           char *err, size_t cap)
+int bop_parse_ply_vertices(const void *data, size_t len, const char *path, double **out_xyz,
+                           int32_t *out_n, char *err, size_t cap)
 {
     *out_xyz = NULL;
     *out_n = 0;
     if (!data && len) return fail(err, cap, "'%s': no data", path);
     if (len > BOP_PLY_MAX_FILE_BYTES)
-        return fail(err, cap, "'%s' is larger than %llu bytes", path, (unsigned long long)BOP_PLY_MAX_FILE_BYTES);
+        return fail(err, cap, "'%s' is larger than %llu bytes", path,
+                    (unsigned long long)BOP_PLY_MAX_FILE_BYTES);
     const unsigned char *buf = data ? (const unsigned char *)data : (const unsigned char *)"";
     int ok = 0, binary = -1, n_el = 0;
     ply_elem *els = (ply_elem *)calloc(16, sizeof(ply_elem));
@@ -312,13 +321,18 @@ int bop_parse_ply_vertices(const void *data, size_t len, const char *path, doubl
         p = nl + 1;
         char a[64] = "", b[64] = "", c[64] = "", d[64] = "", e[64] = "";
         int nt = sscanf(line, "%63s %63s %63s %63s %63s", a, b, c, d, e);
-        if (nt <= 0 || !strcmp(a, "comment") || !strcmp(a, "obj_info") || !strcmp(a, "ply")) continue;
+        if (nt <= 0 || !strcmp(a, "comment") || !strcmp(a, "obj_info") || !strcmp(a, "ply"))
+            continue;
         if (!strcmp(a, "end_header")) break;
         if (!strcmp(a, "format")) {
-            if (!strcmp(b, "ascii")) binary = 0;
-            else if (!strcmp(b, "binary_little_endian")) binary = 1;
+            if (!strcmp(b, "ascii"))
+                binary = 0;
+            else if (!strcmp(b, "binary_little_endian"))
+                binary = 1;
             else {
-                fail(err, cap, "'%s': unsupported PLY format '%s' (ascii and binary_little_endian only)", path, b);
+                fail(err, cap,
+                     "'%s': unsupported PLY format '%s' (ascii and binary_little_endian only)",
+                     path, b);
                 goto done;
             }
         } else if (!strcmp(a, "element") && nt == 3) {
@@ -329,7 +343,9 @@ int bop_parse_ply_vertices(const void *data, size_t len, const char *path, doubl
                 goto done;
             }
             if (*ep || cnt < 0 || cnt > (long long)1 << 40) {
-                fail(err, cap, "'%s': bad element line '%s' (the count must be an integer in [0, 2^40])", path, line);
+                fail(err, cap,
+                     "'%s': bad element line '%s' (the count must be an integer in [0, 2^40])",
+                     path, line);
                 goto done;
             }
             snprintf(els[n_el].name, sizeof els[n_el].name, "%s", b);
@@ -346,7 +362,8 @@ int bop_parse_ply_vertices(const void *data, size_t len, const char *path, doubl
                 pr->count_type = ply_type(c);
                 pr->type = ply_type(d);
                 snprintf(pr->name, sizeof pr->name, "%s", e);
-                if (pr->count_type < 0 || pr->type < 0 || ply_types[pr->count_type].name[0] == 'f' ||
+                if (pr->count_type < 0 || pr->type < 0 ||
+                    ply_types[pr->count_type].name[0] == 'f' ||
                     ply_types[pr->count_type].name[0] == 'd') {
                     fail(err, cap, "'%s': bad list property '%s'", path, line);
                     goto done;
@@ -419,17 +436,19 @@ int bop_parse_ply_vertices(const void *data, size_t len, const char *path, doubl
         min_stride += (size_t)ply_types[pr->is_list ? pr->count_type : pr->type].size;
     }
     if (binary && fixed && (size_t)nv * stride > (size_t)(end - p)) {
-        fail(err, cap, "'%s': %lld vertices need %zu bytes but the file holds %zu after the header", path, nv,
-             (size_t)nv * stride, (size_t)(end - p));
+        fail(err, cap, "'%s': %lld vertices need %zu bytes but the file holds %zu after the header",
+             path, nv, (size_t)nv * stride, (size_t)(end - p));
         goto done;
     }
     if (binary && !fixed && (size_t)nv * min_stride > (size_t)(end - p)) {
-        fail(err, cap, "'%s': %lld vertices need at least %zu bytes but the file holds %zu after the header", path,
-             nv, (size_t)nv * min_stride, (size_t)(end - p));
+        fail(err, cap,
+             "'%s': %lld vertices need at least %zu bytes but the file holds %zu after the header",
+             path, nv, (size_t)nv * min_stride, (size_t)(end - p));
         goto done;
     }
     if (!binary && (size_t)nv * (size_t)els[vi].n_props * 2 > remaining + 1) {
-        fail(err, cap, "'%s': %lld vertices cannot fit in the %zu bytes after the header", path, nv, remaining);
+        fail(err, cap, "'%s': %lld vertices cannot fit in the %zu bytes after the header", path, nv,
+             remaining);
         goto done;
     }
     xyz = (double *)malloc((size_t)nv * 3 * sizeof(double));
@@ -448,9 +467,12 @@ int bop_parse_ply_vertices(const void *data, size_t len, const char *path, doubl
         for (int k = 0; k < els[vi].n_props; ++k) {
             double v = 0;
             if (!ply_read_prop(&p, end, &els[vi].props[k], binary, &v)) goto truncated;
-            if (k == ix) xyz[3 * r] = v;
-            else if (k == iy) xyz[3 * r + 1] = v;
-            else if (k == iz) xyz[3 * r + 2] = v;
+            if (k == ix)
+                xyz[3 * r] = v;
+            else if (k == iy)
+                xyz[3 * r + 1] = v;
+            else if (k == iz)
+                xyz[3 * r + 2] = v;
         }
     }
     for (long long i = 0; i < 3 * nv; ++i)
@@ -511,8 +533,8 @@ static int file_exists(const char *path)
 }
 
 /* models_info.json parsed into `out` (names messages by `path`). */
-static int models_info_from_json(const json_value *root, const char *path, bop_models_info *out, char *err,
-                                 size_t cap)
+static int models_info_from_json(const json_value *root, const char *path, bop_models_info *out,
+                                 char *err, size_t cap)
 {
     char wb[64];
     const char *why;
@@ -546,8 +568,9 @@ static int models_info_from_json(const json_value *root, const char *path, bop_m
         const json_value *sd = json_get(v, "symmetries_discrete");
         if (sd) {
             if (sd->type != JSON_ARRAY || sd->n > BOP_MAX_SYM_DISCRETE) {
-                fail(err, cap, "%s: object %s: symmetries_discrete must be a list of at most %d entries", path, key,
-                     BOP_MAX_SYM_DISCRETE);
+                fail(err, cap,
+                     "%s: object %s: symmetries_discrete must be a list of at most %d entries",
+                     path, key, BOP_MAX_SYM_DISCRETE);
                 goto bad;
             }
             m->sym_discrete = (double *)calloc(sd->n ? sd->n * 16 : 1, sizeof(double));
@@ -555,14 +578,16 @@ static int models_info_from_json(const json_value *root, const char *path, bop_m
             for (size_t k = 0; k < sd->n; ++k) {
                 const json_value *a = &sd->items[k];
                 if (a->type != JSON_ARRAY || a->n != 16) {
-                    fail(err, cap, "%s: object %s: symmetries_discrete[%zu] must be a list of 16 numbers", path,
-                         key, k);
+                    fail(err, cap,
+                         "%s: object %s: symmetries_discrete[%zu] must be a list of 16 numbers",
+                         path, key, k);
                     goto bad;
                 }
                 for (size_t q = 0; q < 16; ++q)
                     if (!as_num(&a->items[q], m->sym_discrete + 16 * k + q)) {
-                        fail(err, cap, "%s: object %s: symmetries_discrete[%zu][%zu] is not a finite number", path,
-                             key, k, q);
+                        fail(err, cap,
+                             "%s: object %s: symmetries_discrete[%zu][%zu] is not a finite number",
+                             path, key, k, q);
                         goto bad;
                     }
             }
@@ -571,8 +596,9 @@ static int models_info_from_json(const json_value *root, const char *path, bop_m
         const json_value *sc = json_get(v, "symmetries_continuous");
         if (sc) {
             if (sc->type != JSON_ARRAY || sc->n > BOP_MAX_SYM_CONTINUOUS) {
-                fail(err, cap, "%s: object %s: symmetries_continuous must be a list of at most %d entries", path,
-                     key, BOP_MAX_SYM_CONTINUOUS);
+                fail(err, cap,
+                     "%s: object %s: symmetries_continuous must be a list of at most %d entries",
+                     path, key, BOP_MAX_SYM_CONTINUOUS);
                 goto bad;
             }
             m->sym_axis = (double *)calloc(sc->n ? sc->n * 3 : 1, sizeof(double));
@@ -582,15 +608,19 @@ static int models_info_from_json(const json_value *root, const char *path, bop_m
                 const json_value *e = &sc->items[k];
                 double *ax = m->sym_axis + 3 * k;
                 if ((why = field_numbers(e, "axis", ax, 3, wb, sizeof wb))) {
-                    fail(err, cap, "%s: object %s: symmetries_continuous[%zu].axis%s", path, key, k, why);
+                    fail(err, cap, "%s: object %s: symmetries_continuous[%zu].axis%s", path, key, k,
+                         why);
                     goto bad;
                 }
                 if (!(ax[0] * ax[0] + ax[1] * ax[1] + ax[2] * ax[2] > 0)) {
-                    fail(err, cap, "%s: object %s: symmetries_continuous[%zu].axis is zero", path, key, k);
+                    fail(err, cap, "%s: object %s: symmetries_continuous[%zu].axis is zero", path,
+                         key, k);
                     goto bad;
                 }
-                if (json_get(e, "offset") && (why = field_numbers(e, "offset", m->sym_offset + 3 * k, 3, wb, sizeof wb))) {
-                    fail(err, cap, "%s: object %s: symmetries_continuous[%zu].offset%s", path, key, k, why);
+                if (json_get(e, "offset") &&
+                    (why = field_numbers(e, "offset", m->sym_offset + 3 * k, 3, wb, sizeof wb))) {
+                    fail(err, cap, "%s: object %s: symmetries_continuous[%zu].offset%s", path, key,
+                         k, why);
                     goto bad;
                 }
             }
@@ -614,8 +644,8 @@ bad:
     return 0;
 }
 
-int bop_parse_models_info(const char *text, size_t len, const char *name, bop_models_info *out, char *err,
-                          size_t cap)
+int bop_parse_models_info(const char *text, size_t len, const char *name, bop_models_info *out,
+                          char *err, size_t cap)
 {
     memset(out, 0, sizeof *out);
     char jerr[256];
@@ -648,15 +678,16 @@ static int cmp_i32(const void *a, const void *b)
     return x < y ? -1 : x > y;
 }
 
-int bop_list_scenes(const char *dataset_dir, const char *split, int32_t **out_ids, int32_t *out_n, char *err,
-                    size_t cap)
+int bop_list_scenes(const char *dataset_dir, const char *split, int32_t **out_ids, int32_t *out_n,
+                    char *err, size_t cap)
 {
     *out_ids = NULL;
     *out_n = 0;
     char path[4096];
     pathf(path, sizeof path, "%s/%s", dataset_dir, split);
     DIR *d = opendir(path);
-    if (!d) return fail(err, cap, "cannot open the split directory '%s': %s", path, strerror(errno));
+    if (!d)
+        return fail(err, cap, "cannot open the split directory '%s': %s", path, strerror(errno));
     int32_t *ids = NULL, n = 0, capn = 0;
     struct dirent *e;
     while ((e = readdir(d)) != NULL) {
@@ -724,45 +755,51 @@ static const json_value *id_lookup(const json_value *obj, const key_idx *t, long
     long lo = 0, hi = n;
     while (lo < hi) {
         const long mid = lo + (hi - lo) / 2;
-        if (t[mid].id < id) lo = mid + 1;
-        else hi = mid;
+        if (t[mid].id < id)
+            lo = mid + 1;
+        else
+            hi = mid;
     }
     return lo < n && t[lo].id == id ? &obj->items[t[lo].idx] : NULL;
 }
 
 /* One scene from its three parsed files js[] (scene_camera, scene_gt, scene_gt_info), messages
  * naming path[]. */
-static int scene_from_json(json_value *const js[3], const char *const path[3], bop_scene *out, char *err,
-                           size_t cap)
+static int scene_from_json(json_value *const js[3], const char *const path[3], bop_scene *out,
+                           char *err, size_t cap)
 {
     char wb[64];
     const char *why;
     key_idx *keys = NULL, *cam_ix = NULL, *info_ix = NULL;
     for (int i = 0; i < 3; ++i)
-        if (js[i]->type != JSON_OBJECT) return fail(err, cap, "%s: expected an object keyed by image id", path[i]);
+        if (js[i]->type != JSON_OBJECT)
+            return fail(err, cap, "%s: expected an object keyed by image id", path[i]);
     const json_value *cam = js[0], *gt = js[1], *info = js[2];
     if (gt->n > BOP_SCENE_MAX_IMAGES)
-        return fail(err, cap, "%s: %zu images (at most %d per scene)", path[1], gt->n, BOP_SCENE_MAX_IMAGES);
+        return fail(err, cap, "%s: %zu images (at most %d per scene)", path[1], gt->n,
+                    BOP_SCENE_MAX_IMAGES);
     size_t n_inst = 0;
     keys = (key_idx *)calloc(gt->n ? gt->n : 1, sizeof *keys);
     if (!keys) goto oom;
     for (size_t i = 0; i < gt->n; ++i) {
         if (!parse_id(gt->keys[i], &keys[i].id) || gt->items[i].type != JSON_ARRAY) {
-            fail(err, cap, "%s: bad entry '%s' (keys are image ids, values lists)", path[1], gt->keys[i]);
+            fail(err, cap, "%s: bad entry '%s' (keys are image ids, values lists)", path[1],
+                 gt->keys[i]);
             goto bad;
         }
         keys[i].idx = i;
         n_inst += gt->items[i].n;
         if (n_inst > BOP_SCENE_MAX_INSTANCES) {
-            fail(err, cap, "%s: more than %d GT instances in the scene", path[1], BOP_SCENE_MAX_INSTANCES);
+            fail(err, cap, "%s: more than %d GT instances in the scene", path[1],
+                 BOP_SCENE_MAX_INSTANCES);
             goto bad;
         }
     }
     qsort(keys, gt->n, sizeof *keys, cmp_key);
     for (size_t k = 1; k < gt->n; ++k)
         if (keys[k].id == keys[k - 1].id) {
-            fail(err, cap, "%s: image %d appears twice (keys '%s' and '%s')", path[1], (int)keys[k].id,
-                 gt->keys[keys[k - 1].idx], gt->keys[keys[k].idx]);
+            fail(err, cap, "%s: image %d appears twice (keys '%s' and '%s')", path[1],
+                 (int)keys[k].id, gt->keys[keys[k - 1].idx], gt->keys[keys[k].idx]);
             goto bad;
         }
     const long n_cam = index_ids(cam, &cam_ix), n_info = index_ids(info, &info_ix);
@@ -787,8 +824,8 @@ static int scene_from_json(json_value *const js[3], const char *const path[3], b
         }
         const json_value *gi = id_lookup(info, info_ix, n_info, im);
         if (!gi || gi->type != JSON_ARRAY || gi->n != g->n) {
-            fail(err, cap, "%s: image %d: expected a list of %zu entries (one per GT instance)", path[2], (int)im,
-                 g->n);
+            fail(err, cap, "%s: image %d: expected a list of %zu entries (one per GT instance)",
+                 path[2], (int)im, g->n);
             goto bad;
         }
         for (size_t j = 0; j < g->n; ++j) {
@@ -797,7 +834,8 @@ static int scene_from_json(json_value *const js[3], const char *const path[3], b
             in->gt_index = (int32_t)j;
             const json_value *e = &g->items[j], *f = &gi->items[j];
             if (e->type != JSON_OBJECT) {
-                fail(err, cap, "%s: image %d, instance %zu: expected an object", path[1], (int)im, j);
+                fail(err, cap, "%s: image %d, instance %zu: expected an object", path[1], (int)im,
+                     j);
                 goto bad;
             }
             const char *field = "obj_id";
@@ -808,7 +846,8 @@ static int scene_from_json(json_value *const js[3], const char *const path[3], b
                 goto bad;
             }
             if (f->type != JSON_OBJECT) {
-                fail(err, cap, "%s: image %d, instance %zu: expected an object", path[2], (int)im, j);
+                fail(err, cap, "%s: image %d, instance %zu: expected an object", path[2], (int)im,
+                     j);
                 goto bad;
             }
             in->visib_fract = 1.0;
@@ -818,8 +857,8 @@ static int scene_from_json(json_value *const js[3], const char *const path[3], b
                 goto bad;
             }
             if (!(in->visib_fract >= 0 && in->visib_fract <= 1)) {
-                fail(err, cap, "%s: image %d, instance %zu: visib_fract %g is outside [0, 1]", path[2], (int)im, j,
-                     in->visib_fract);
+                fail(err, cap, "%s: image %d, instance %zu: visib_fract %g is outside [0, 1]",
+                     path[2], (int)im, j, in->visib_fract);
                 goto bad;
             }
             out->n_inst++;
@@ -840,17 +879,19 @@ bad:
     return 0;
 }
 
-static const char *const scene_file[3] = {"scene_camera.json", "scene_gt.json", "scene_gt_info.json"};
+static const char *const scene_file[3] = {"scene_camera.json", "scene_gt.json",
+                                          "scene_gt_info.json"};
 
-int bop_read_scene(const char *dataset_dir, const char *split, int32_t scene_id, bop_scene *out, char *err,
-                   size_t cap)
+int bop_read_scene(const char *dataset_dir, const char *split, int32_t scene_id, bop_scene *out,
+                   char *err, size_t cap)
 {
     memset(out, 0, sizeof *out);
     json_value *js[3] = {NULL, NULL, NULL};
     char path[3][4096], jerr[256];
     int ok = 0;
     for (int i = 0; i < 3; ++i) {
-        pathf(path[i], sizeof path[i], "%s/%s/%06d/%s", dataset_dir, split, (int)scene_id, scene_file[i]);
+        pathf(path[i], sizeof path[i], "%s/%s/%06d/%s", dataset_dir, split, (int)scene_id,
+              scene_file[i]);
         js[i] = json_parse_file(path[i], jerr, sizeof jerr);
         if (!js[i]) {
             fail(err, cap, "%s: %s", path[i], jerr);
@@ -861,12 +902,13 @@ int bop_read_scene(const char *dataset_dir, const char *split, int32_t scene_id,
     ok = scene_from_json(js, names, out, err, cap);
     if (ok) out->scene_id = scene_id;
 done:
-    for (int i = 0; i < 3; ++i) json_free(js[i]);
+    for (int i = 0; i < 3; ++i)
+        json_free(js[i]);
     return ok;
 }
 
-int bop_parse_scene(const char *const text[3], const size_t len[3], const char *const name[3], int32_t scene_id,
-                    bop_scene *out, char *err, size_t cap)
+int bop_parse_scene(const char *const text[3], const size_t len[3], const char *const name[3],
+                    int32_t scene_id, bop_scene *out, char *err, size_t cap)
 {
     memset(out, 0, sizeof *out);
     json_value *js[3] = {NULL, NULL, NULL};
@@ -880,12 +922,14 @@ int bop_parse_scene(const char *const text[3], const size_t len[3], const char *
             goto done;
         }
     }
-    const char *const names[3] = {name && name[0] ? name[0] : scene_file[0], name && name[1] ? name[1] : scene_file[1],
+    const char *const names[3] = {name && name[0] ? name[0] : scene_file[0],
+                                  name && name[1] ? name[1] : scene_file[1],
                                   name && name[2] ? name[2] : scene_file[2]};
     ok = scene_from_json(js, names, out, err, cap);
     if (ok) out->scene_id = scene_id;
 done:
-    for (int i = 0; i < 3; ++i) json_free(js[i]);
+    for (int i = 0; i < 3; ++i)
+        json_free(js[i]);
     return ok;
 }
 
@@ -908,8 +952,8 @@ static int cmp_det(const void *a, const void *b)
 }
 
 /* One detection record; returns NULL or the problem, prefixed with the field's name, in buf. */
-static const char *read_det(const json_value *e, const char *bbox_key, const char *obj_key, bop_detection *d,
-                            char *buf, size_t cap)
+static const char *read_det(const json_value *e, const char *bbox_key, const char *obj_key,
+                            bop_detection *d, char *buf, size_t cap)
 {
     char wb[64];
     const char *why;
@@ -930,8 +974,8 @@ static const char *read_det(const json_value *e, const char *bbox_key, const cha
     return NULL;
 }
 
-static int detections_from_json(const json_value *root, const char *path, bop_detections *out, char *err,
-                                size_t cap)
+static int detections_from_json(const json_value *root, const char *path, bop_detections *out,
+                                char *err, size_t cap)
 {
     char wb[96], wb2[64];
     const char *why;
@@ -940,7 +984,8 @@ static int detections_from_json(const json_value *root, const char *path, bop_de
         out->format = 1;
         for (size_t i = 0; i < root->n; ++i) {
             if (root->items[i].type != JSON_ARRAY) {
-                fail(err, cap, "detections %s: value of '%s' must be a list of detections", path, root->keys[i]);
+                fail(err, cap, "detections %s: value of '%s' must be a list of detections", path,
+                     root->keys[i]);
                 goto bad;
             }
             n += root->items[i].n;
@@ -950,7 +995,9 @@ static int detections_from_json(const json_value *root, const char *path, bop_de
         out->format = 2;
         n = root->n;
     } else {
-        fail(err, cap, "detections %s: top level must be an object (CheckerPose/GDR-Net) or a list (BOP)", path);
+        fail(err, cap,
+             "detections %s: top level must be an object (CheckerPose/GDR-Net) or a list (BOP)",
+             path);
         goto bad;
     }
     if (n > BOP_MAX_DETECTIONS) {
@@ -975,7 +1022,8 @@ static int detections_from_json(const json_value *root, const char *path, bop_de
                 bop_detection *d = &out->det[out->n];
                 d->scene_id = sc;
                 d->im_id = im;
-                if ((why = read_det(&root->items[i].items[j], "bbox_est", "obj_id", d, wb, sizeof wb))) {
+                if ((why = read_det(&root->items[i].items[j], "bbox_est", "obj_id", d, wb,
+                                    sizeof wb))) {
                     fail(err, cap, "detections %s: '%s'[%zu]: %s", path, k, j, why);
                     goto bad;
                 }
@@ -996,7 +1044,8 @@ static int detections_from_json(const json_value *root, const char *path, bop_de
                 goto bad;
             }
             if ((why = field_int(e, field, 0, BOP_MAX_ID, &d->scene_id, wb2, sizeof wb2)) ||
-                (why = field_int(e, field = "image_id", 0, BOP_MAX_ID, &d->im_id, wb2, sizeof wb2))) {
+                (why =
+                     field_int(e, field = "image_id", 0, BOP_MAX_ID, &d->im_id, wb2, sizeof wb2))) {
                 fail(err, cap, "detections %s: entry %zu: %s%s", path, i, field, why);
                 goto bad;
             }
@@ -1010,8 +1059,8 @@ bad:
     return 0;
 }
 
-int bop_parse_detections(const char *text, size_t len, const char *name, bop_detections *out, char *err,
-                         size_t cap)
+int bop_parse_detections(const char *text, size_t len, const char *name, bop_detections *out,
+                         char *err, size_t cap)
 {
     memset(out, 0, sizeof *out);
     char jerr[256];
@@ -1033,8 +1082,8 @@ int bop_read_detections(const char *path, bop_detections *out, char *err, size_t
     return ok;
 }
 
-const bop_detection *bop_best_detection(const bop_detections *d, int32_t scene_id, int32_t im_id, int32_t obj_id,
-                                        double min_score)
+const bop_detection *bop_best_detection(const bop_detections *d, int32_t scene_id, int32_t im_id,
+                                        int32_t obj_id, double min_score)
 {
     if (!d || d->n == 0) return NULL;
     /* first entry >= (scene, im, obj) ignoring score */
@@ -1046,8 +1095,10 @@ const bop_detection *bop_best_detection(const bop_detections *d, int32_t scene_i
                 : m->im_id != im_id     ? (m->im_id < im_id ? -1 : 1)
                 : m->obj_id != obj_id   ? (m->obj_id < obj_id ? -1 : 1)
                                         : 0;
-        if (c < 0) lo = mid + 1;
-        else hi = mid;
+        if (c < 0)
+            lo = mid + 1;
+        else
+            hi = mid;
     }
     for (int32_t i = lo; i < d->n; ++i) {
         const bop_detection *m = &d->det[i];

@@ -28,18 +28,19 @@ extern "C" {
  * it, and capped at BOP_PLY_MAX_VERTICES. */
 #define BOP_PLY_MAX_VERTICES 10000000
 #define BOP_PLY_MAX_FILE_BYTES (2ull << 30)
-int bop_read_ply_vertices(const char *path, double **out_xyz, int32_t *out_n, char *err, size_t cap);
-int bop_parse_ply_vertices(const void *data, size_t len, const char *name, double **out_xyz, int32_t *out_n,
-                           char *err, size_t cap);
+int bop_read_ply_vertices(const char *path, double **out_xyz, int32_t *out_n, char *err,
+                          size_t cap);
+int bop_parse_ply_vertices(const void *data, size_t len, const char *name, double **out_xyz,
+                           int32_t *out_n, char *err, size_t cap);
 
 /* Caps of the JSON readers (and the id range: object, scene and image ids). */
 #define BOP_MAX_ID 1000000000
-#define BOP_MAX_MODELS 100000          /* objects in models_info.json */
-#define BOP_MAX_SYM_DISCRETE 10000     /* symmetries_discrete per object */
-#define BOP_MAX_SYM_CONTINUOUS 100     /* symmetries_continuous per object */
-#define BOP_SCENE_MAX_IMAGES 100000    /* images in one scene_gt.json */
+#define BOP_MAX_MODELS 100000           /* objects in models_info.json */
+#define BOP_MAX_SYM_DISCRETE 10000      /* symmetries_discrete per object */
+#define BOP_MAX_SYM_CONTINUOUS 100      /* symmetries_continuous per object */
+#define BOP_SCENE_MAX_IMAGES 100000     /* images in one scene_gt.json */
 #define BOP_SCENE_MAX_INSTANCES 1000000 /* GT instances in one scene */
-#define BOP_MAX_DETECTIONS 5000000     /* detections in one file */
+#define BOP_MAX_DETECTIONS 5000000      /* detections in one file */
 
 /* ---- models_info.json --------------------------------------------------------------------------
  * Keys are obj_ids (each at most once); every object needs a diameter > 0. */
@@ -60,12 +61,13 @@ typedef struct bop_models_info {
 
 /* Reads DIR/models_info.json, or DIR/models/models_info.json when the first does not exist. */
 int bop_read_models_info(const char *dataset_dir, bop_models_info *out, char *err, size_t cap);
-int bop_parse_models_info(const char *text, size_t len, const char *name, bop_models_info *out, char *err,
-                          size_t cap);
+int bop_parse_models_info(const char *text, size_t len, const char *name, bop_models_info *out,
+                          char *err, size_t cap);
 const bop_model_info *bop_models_info_find(const bop_models_info *mi, int32_t obj_id);
 void bop_models_info_free(bop_models_info *mi);
 
-/* ---- one scene of a split ----------------------------------------------------------------------- */
+/* ---- one scene of a split -----------------------------------------------------------------------
+ */
 typedef struct bop_instance {
     int32_t im_id;
     int32_t gt_index; /* index in the image's scene_gt.json list */
@@ -77,7 +79,7 @@ typedef struct bop_instance {
 
 typedef struct bop_image {
     int32_t im_id;
-    double K[9]; /* cam_K, row-major */
+    double K[9];          /* cam_K, row-major */
     int32_t first, count; /* its instances: scene->inst[first .. first+count) */
 } bop_image;
 
@@ -90,17 +92,17 @@ typedef struct bop_scene {
 } bop_scene;
 
 /* The numeric subdirectories of DIR/SPLIT, sorted. */
-int bop_list_scenes(const char *dataset_dir, const char *split, int32_t **out_ids, int32_t *out_n, char *err,
-                    size_t cap);
+int bop_list_scenes(const char *dataset_dir, const char *split, int32_t **out_ids, int32_t *out_n,
+                    char *err, size_t cap);
 /* Reads scene_camera.json, scene_gt.json and scene_gt_info.json of DIR/SPLIT/%06d. Every image
  * of scene_gt.json (each image id at most once) must have a cam_K, and scene_gt_info.json the
  * same number of entries. */
-int bop_read_scene(const char *dataset_dir, const char *split, int32_t scene_id, bop_scene *out, char *err,
-                   size_t cap);
+int bop_read_scene(const char *dataset_dir, const char *split, int32_t scene_id, bop_scene *out,
+                   char *err, size_t cap);
 /* The same from the three texts in that order (text[i] of len[i] bytes; name[i] in messages, or
  * the file's usual name when name or name[i] is NULL). */
-int bop_parse_scene(const char *const text[3], const size_t len[3], const char *const name[3], int32_t scene_id,
-                    bop_scene *out, char *err, size_t cap);
+int bop_parse_scene(const char *const text[3], const size_t len[3], const char *const name[3],
+                    int32_t scene_id, bop_scene *out, char *err, size_t cap);
 void bop_scene_free(bop_scene *s);
 
 /* ---- detections --------------------------------------------------------------------------------
@@ -121,11 +123,11 @@ typedef struct bop_detections {
 } bop_detections;
 
 int bop_read_detections(const char *path, bop_detections *out, char *err, size_t cap);
-int bop_parse_detections(const char *text, size_t len, const char *name, bop_detections *out, char *err,
-                         size_t cap);
+int bop_parse_detections(const char *text, size_t len, const char *name, bop_detections *out,
+                         char *err, size_t cap);
 /* The highest-scoring detection of obj_id in (scene, image) with score >= min_score, or NULL. */
-const bop_detection *bop_best_detection(const bop_detections *d, int32_t scene_id, int32_t im_id, int32_t obj_id,
-                                        double min_score);
+const bop_detection *bop_best_detection(const bop_detections *d, int32_t scene_id, int32_t im_id,
+                                        int32_t obj_id, double min_score);
 void bop_detections_free(bop_detections *d);
 
 #ifdef __cplusplus

@@ -9,8 +9,8 @@
  *   checkerpose load [--platform-index P] [--device-index D] [--cpu|--gpu] M.ckpw
  *                                            validate, create a context, upload the model
  *   checkerpose version
- *   checkerpose predict --weights M --input-tensor X.f32 [--obj-id N] --out DIR   raw network outputs
- *   checkerpose bench --weights M [--runs N]   per-stage timing of the forward pass
+ *   checkerpose predict --weights M --input-tensor X.f32 [--obj-id N] --out DIR   raw network
+ * outputs checkerpose bench --weights M [--runs N]   per-stage timing of the forward pass
  *   checkerpose help [CMD | --man]           the usage (of one command), or a manual page (roff)
  *
  * estimate (cli_estimate.c), solve-pnp (cli_pnp.c) and bop-run (cli_bop.c) have their own files.
@@ -28,35 +28,68 @@
 #include "checkerpose/checkerpose.h"
 #include "cli_common.h"
 
-/* ==== shared tables and helpers (cli_common.h) ================================================= */
+/* ==== shared tables and helpers (cli_common.h) =================================================
+ */
 
-static const cli_choice k_mask_filters[] = {{"auto", CKP_MASK_AUTO}, {"none", CKP_MASK_NONE},
-                                            {"visible", CKP_MASK_VISIBLE}, {"full", CKP_MASK_FULL}, {NULL, 0}};
+static const cli_choice k_mask_filters[] = {{"auto", CKP_MASK_AUTO},
+                                            {"none", CKP_MASK_NONE},
+                                            {"visible", CKP_MASK_VISIBLE},
+                                            {"full", CKP_MASK_FULL},
+                                            {NULL, 0}};
 static const cli_choice k_zero_one[] = {{"0", 0}, {"1", 1}, {NULL, 0}};
 
 const cli_option cli_decode_options[] = {
-    {.name = "--cell-centre", .kind = CLI_FLAG, .offset = offsetof(ckp_decode_params, cell_centre),
-     .help = "Decode a keypoint to the centre of its cell instead of the official top-left corner."},
-    {.name = "--mask-filter", .kind = CLI_CHOICE, .metavar = "F", .choices = k_mask_filters,
+    {.name = "--cell-centre",
+     .kind = CLI_FLAG,
+     .offset = offsetof(ckp_decode_params, cell_centre),
+     .help =
+         "Decode a keypoint to the centre of its cell instead of the official top-left corner."},
+    {.name = "--mask-filter",
+     .kind = CLI_CHOICE,
+     .metavar = "F",
+     .choices = k_mask_filters,
      .offset = offsetof(ckp_decode_params, mask_filter),
-     .help = "The keypoints decoding keeps. none (official): every keypoint whose roi bit is set; visible / full: "
-             "also require the visible / full mask logit > 0 at the keypoint's cell; auto: visible for an object "
+     .help = "The keypoints decoding keeps. none (official): every keypoint whose roi bit is set; "
+             "visible / full: "
+             "also require the visible / full mask logit > 0 at the keypoint's cell; auto: visible "
+             "for an object "
              "whose stored self-occlusion r_so(0.4) is >= 0.5 (see inspect), none otherwise."},
     {.kind = CLI_END}};
 
 const cli_option cli_ransac_options[] = {
-    {.name = "--ransac-px", .kind = CLI_NUMBER, .metavar = "P", .unit = "px", .lo = 0, .hi = 1e4,
-     .flags = CLI_GT_LO | CLI_LE_HI, .offset = offsetof(ckp_ransac_params, reproj_threshold_px),
-     .help = "RANSAC inlier threshold: a correspondence is an inlier when its reprojection error is below P."},
-    {.name = "--ransac-iters", .kind = CLI_INT, .metavar = "N", .lo = 1, .hi = 1000000,
+    {.name = "--ransac-px",
+     .kind = CLI_NUMBER,
+     .metavar = "P",
+     .unit = "px",
+     .lo = 0,
+     .hi = 1e4,
+     .flags = CLI_GT_LO | CLI_LE_HI,
+     .offset = offsetof(ckp_ransac_params, reproj_threshold_px),
+     .help = "RANSAC inlier threshold: a correspondence is an inlier when its reprojection error "
+             "is below P."},
+    {.name = "--ransac-iters",
+     .kind = CLI_INT,
+     .metavar = "N",
+     .lo = 1,
+     .hi = 1000000,
      .offset = offsetof(ckp_ransac_params, max_iterations),
-     .help = "The most RANSAC iterations (the adaptive rule stops earlier once --ransac-confidence is reached)."},
-    {.name = "--ransac-confidence", .kind = CLI_NUMBER, .metavar = "C", .lo = 0, .hi = 1,
-     .flags = CLI_GT_LO | CLI_LT_HI, .offset = offsetof(ckp_ransac_params, confidence),
+     .help = "The most RANSAC iterations (the adaptive rule stops earlier once --ransac-confidence "
+             "is reached)."},
+    {.name = "--ransac-confidence",
+     .kind = CLI_NUMBER,
+     .metavar = "C",
+     .lo = 0,
+     .hi = 1,
+     .flags = CLI_GT_LO | CLI_LT_HI,
+     .offset = offsetof(ckp_ransac_params, confidence),
      .help = "RANSAC stops when an outlier-free sample has been drawn with this probability."},
-    {.name = "--ransac-refine", .kind = CLI_CHOICE, .metavar = "0|1", .choices = k_zero_one,
+    {.name = "--ransac-refine",
+     .kind = CLI_CHOICE,
+     .metavar = "0|1",
+     .choices = k_zero_one,
      .offset = offsetof(ckp_ransac_params, refine),
-     .help = "1: refine the pose on the inliers (Levenberg-Marquardt); 0: EPnP on the inliers only."},
+     .help =
+         "1: refine the pose on the inliers (Levenberg-Marquardt); 0: EPnP on the inliers only."},
     {.kind = CLI_END}};
 
 const char *cli_mask_filter_name(int32_t f)
@@ -66,7 +99,8 @@ const char *cli_mask_filter_name(int32_t f)
     return "?";
 }
 
-int32_t cli_object_slot(const char *cmd, const char *path, const ckp_model_config *cfg, int32_t obj_id)
+int32_t cli_object_slot(const char *cmd, const char *path, const ckp_model_config *cfg,
+                        int32_t obj_id)
 {
     char ids[CKP_MAX_OBJECTS * 12 + 1] = "";
     size_t o = 0;
@@ -76,11 +110,11 @@ int32_t cli_object_slot(const char *cmd, const char *path, const ckp_model_confi
     }
     if (obj_id < 0 && cfg->n_objects == 1) return 0;
     if (obj_id < 0)
-        fprintf(stderr, "checkerpose %s: %s holds %u objects (ids %s): name one with --obj-id\n", cmd,
-                cli_quote(path), cfg->n_objects, ids);
+        fprintf(stderr, "checkerpose %s: %s holds %u objects (ids %s): name one with --obj-id\n",
+                cmd, cli_quote(path), cfg->n_objects, ids);
     else
-        fprintf(stderr, "checkerpose %s: %s has no object id %d (its ids: %s)\n", cmd, cli_quote(path), (int)obj_id,
-                ids);
+        fprintf(stderr, "checkerpose %s: %s has no object id %d (its ids: %s)\n", cmd,
+                cli_quote(path), (int)obj_id, ids);
     return -1;
 }
 
@@ -95,23 +129,31 @@ void cli_print_json_string(FILE *f, const char *s)
     fputc('"', f);
     for (; *s; ++s) {
         const unsigned char c = (unsigned char)*s;
-        if (c == '"' || c == '\\') fprintf(f, "\\%c", c);
-        else if (c < 0x20 || c >= 0x7f) fprintf(f, "\\u%04x", c);
-        else fputc(c, f);
+        if (c == '"' || c == '\\')
+            fprintf(f, "\\%c", c);
+        else if (c < 0x20 || c >= 0x7f)
+            fprintf(f, "\\u%04x", c);
+        else
+            fputc(c, f);
     }
     fputc('"', f);
 }
 
-/* ==== inspect ================================================================================== */
+/* ==== inspect ==================================================================================
+ */
 
 static const char *dtype_str(ckp_dtype d)
 {
-    return d == CKP_DTYPE_F32 ? "F32" : d == CKP_DTYPE_F16 ? "F16" : d == CKP_DTYPE_I32 ? "I32" : "?";
+    return d == CKP_DTYPE_F32   ? "F32"
+           : d == CKP_DTYPE_F16 ? "F16"
+           : d == CKP_DTYPE_I32 ? "I32"
+                                : "?";
 }
 
 static void hex32(char *out, const uint8_t *b)
 {
-    for (int i = 0; i < 32; ++i) sprintf(out + 2 * i, "%02x", b[i]);
+    for (int i = 0; i < 32; ++i)
+        sprintf(out + 2 * i, "%02x", b[i]);
 }
 
 static void print_json(const ckp_weights *w)
@@ -122,33 +164,44 @@ static void print_json(const ckp_weights *w)
     ckp_weights_config(w, &c);
     char sha[65];
     hex32(sha, c.source_sha256);
-    printf("{\"header\": {\"version_major\": %u, \"version_minor\": %u, \"header_size\": %u, \"alignment\": %u, "
-           "\"file_size\": %llu, \"n_tensors\": %u, \"flags\": %u, \"dir_offset\": %llu, \"dir_size\": %llu, "
-           "\"config_offset\": %llu, \"config_size\": %llu, \"data_offset\": %llu, \"data_size\": %llu, "
+    printf("{\"header\": {\"version_major\": %u, \"version_minor\": %u, \"header_size\": %u, "
+           "\"alignment\": %u, "
+           "\"file_size\": %llu, \"n_tensors\": %u, \"flags\": %u, \"dir_offset\": %llu, "
+           "\"dir_size\": %llu, "
+           "\"config_offset\": %llu, \"config_size\": %llu, \"data_offset\": %llu, \"data_size\": "
+           "%llu, "
            "\"meta_crc32c\": %u, \"header_crc32c\": %u},\n",
-           h.version_major, h.version_minor, h.header_size, h.alignment, (unsigned long long)h.file_size,
-           h.n_tensors, h.flags, (unsigned long long)h.dir_offset, (unsigned long long)h.dir_size,
-           (unsigned long long)h.config_offset, (unsigned long long)h.config_size,
-           (unsigned long long)h.data_offset, (unsigned long long)h.data_size, h.meta_crc32c, h.header_crc32c);
-    printf(" \"config\": {\"config_size\": %u, \"arch\": %u, \"backbone\": \"%s\", \"backbone_width\": %u, "
-           "\"n_keypoints\": %u, \"graph_k\": %u, \"init_bits\": %u, \"code_bits\": %u, \"local_k\": %u, "
-           "\"num_filters\": %u, \"init_gnn_layers\": %u, \"refine_gnn_layers\": %u, \"query_dims\": [%u, %u, %u], "
-           "\"input_size\": %u, \"channel_order\": \"%s\", \"n_objects\": %u, \"flags\": %u, \"edge_slope\": %.9g, "
-           "\"mlp_slope\": %.9g, \"padding_ratio\": %.9g, \"mean\": [%.9g, %.9g, %.9g], \"std\": [%.9g, %.9g, %.9g], "
+           h.version_major, h.version_minor, h.header_size, h.alignment,
+           (unsigned long long)h.file_size, h.n_tensors, h.flags, (unsigned long long)h.dir_offset,
+           (unsigned long long)h.dir_size, (unsigned long long)h.config_offset,
+           (unsigned long long)h.config_size, (unsigned long long)h.data_offset,
+           (unsigned long long)h.data_size, h.meta_crc32c, h.header_crc32c);
+    printf(" \"config\": {\"config_size\": %u, \"arch\": %u, \"backbone\": \"%s\", "
+           "\"backbone_width\": %u, "
+           "\"n_keypoints\": %u, \"graph_k\": %u, \"init_bits\": %u, \"code_bits\": %u, "
+           "\"local_k\": %u, "
+           "\"num_filters\": %u, \"init_gnn_layers\": %u, \"refine_gnn_layers\": %u, "
+           "\"query_dims\": [%u, %u, %u], "
+           "\"input_size\": %u, \"channel_order\": \"%s\", \"n_objects\": %u, \"flags\": %u, "
+           "\"edge_slope\": %.9g, "
+           "\"mlp_slope\": %.9g, \"padding_ratio\": %.9g, \"mean\": [%.9g, %.9g, %.9g], \"std\": "
+           "[%.9g, %.9g, %.9g], "
            "\"obj_ids\": [",
-           c.config_size, c.arch, ckp_backbone_name(c.backbone), c.backbone_width, c.n_keypoints, c.graph_k,
-           c.init_bits, c.code_bits, c.local_k, c.num_filters, c.init_gnn_layers, c.refine_gnn_layers,
-           c.query_dims[0], c.query_dims[1], c.query_dims[2], c.input_size, c.channel_order ? "BGR" : "RGB",
-           c.n_objects, c.flags, (double)c.edge_slope, (double)c.mlp_slope, (double)c.padding_ratio,
-           (double)c.mean[0], (double)c.mean[1], (double)c.mean[2], (double)c.std[0], (double)c.std[1],
-           (double)c.std[2]);
-    for (uint32_t i = 0; i < c.n_objects; ++i) printf(i ? ", %d" : "%d", c.obj_ids[i]);
+           c.config_size, c.arch, ckp_backbone_name(c.backbone), c.backbone_width, c.n_keypoints,
+           c.graph_k, c.init_bits, c.code_bits, c.local_k, c.num_filters, c.init_gnn_layers,
+           c.refine_gnn_layers, c.query_dims[0], c.query_dims[1], c.query_dims[2], c.input_size,
+           c.channel_order ? "BGR" : "RGB", c.n_objects, c.flags, (double)c.edge_slope,
+           (double)c.mlp_slope, (double)c.padding_ratio, (double)c.mean[0], (double)c.mean[1],
+           (double)c.mean[2], (double)c.std[0], (double)c.std[1], (double)c.std[2]);
+    for (uint32_t i = 0; i < c.n_objects; ++i)
+        printf(i ? ", %d" : "%d", c.obj_ids[i]);
     printf("], \"diameter_mm\": [");
-    for (uint32_t i = 0; i < c.n_objects; ++i) printf(i ? ", %.9g" : "%.9g", (double)c.diameter_mm[i]);
+    for (uint32_t i = 0; i < c.n_objects; ++i)
+        printf(i ? ", %.9g" : "%.9g", (double)c.diameter_mm[i]);
     printf("], \"self_occlusion\": [");
     for (uint32_t i = 0; i < c.n_objects; ++i)
-        printf("%s[%.9g, %.9g, %.9g]", i ? ", " : "", (double)c.self_occlusion[i][0], (double)c.self_occlusion[i][1],
-               (double)c.self_occlusion[i][2]);
+        printf("%s[%.9g, %.9g, %.9g]", i ? ", " : "", (double)c.self_occlusion[i][0],
+               (double)c.self_occlusion[i][1], (double)c.self_occlusion[i][2]);
     printf("], \"converter_version\": ");
     cli_print_json_string(stdout, c.converter_version);
     printf(", \"torch_version\": ");
@@ -158,9 +211,11 @@ static void print_json(const ckp_weights *w)
         ckp_tensor_info t;
         ckp_weights_tensor(w, i, &t);
         printf("  {\"name\": \"%s\", \"dtype\": \"%s\", \"shape\": [", t.name, dtype_str(t.dtype));
-        for (int32_t d = 0; d < t.ndim; ++d) printf(d ? ", %llu" : "%llu", (unsigned long long)t.dims[d]);
-        printf("], \"offset\": %llu, \"nbytes\": %llu, \"crc32c\": %u}%s\n", (unsigned long long)t.offset,
-               (unsigned long long)t.nbytes, t.crc32c, i + 1 < ckp_weights_tensor_count(w) ? "," : "");
+        for (int32_t d = 0; d < t.ndim; ++d)
+            printf(d ? ", %llu" : "%llu", (unsigned long long)t.dims[d]);
+        printf("], \"offset\": %llu, \"nbytes\": %llu, \"crc32c\": %u}%s\n",
+               (unsigned long long)t.offset, (unsigned long long)t.nbytes, t.crc32c,
+               i + 1 < ckp_weights_tensor_count(w) ? "," : "");
     }
     printf(" ]}\n");
 }
@@ -171,46 +226,62 @@ static void print_text(const ckp_weights *w)
     ckp_model_config c;
     ckp_weights_header(w, &h);
     ckp_weights_config(w, &c);
-    printf("format      : .ckpw v%u.%u, alignment %u, %llu bytes, %u tensors\n", h.version_major, h.version_minor,
-           h.alignment, (unsigned long long)h.file_size, h.n_tensors);
+    printf("format      : .ckpw v%u.%u, alignment %u, %llu bytes, %u tensors\n", h.version_major,
+           h.version_minor, h.alignment, (unsigned long long)h.file_size, h.n_tensors);
     printf("sections    : directory @%llu (+%llu), config @%llu (+%llu), data @%llu (+%llu)\n",
-           (unsigned long long)h.dir_offset, (unsigned long long)h.dir_size, (unsigned long long)h.config_offset,
-           (unsigned long long)h.config_size, (unsigned long long)h.data_offset, (unsigned long long)h.data_size);
-    printf("crc32c      : header 0x%08x, directory+config 0x%08x\n", h.header_crc32c, h.meta_crc32c);
-    printf("network     : CheckerPose (arch %u), backbone %s (backbone_width %u%s), input %ux%u %s\n", c.arch,
-           ckp_backbone_name(c.backbone), c.backbone_width, c.backbone_width ? "" : ": official", c.input_size,
-           c.input_size, c.channel_order ? "BGR" : "RGB");
-    printf("keypoints   : %u per object, %u object(s), k-NN k=%u\n", c.n_keypoints, c.n_objects, c.graph_k);
-    printf("codes       : %u init bits + %u refinement stages = %u bits/axis (grid %u)\n", c.init_bits,
-           c.code_bits - c.init_bits, c.code_bits, 1u << c.code_bits);
-    printf("layers      : filters %u, GNN layers init %u / refine %u, query dims %u/%u/%u, local_k %u\n", c.num_filters,
-           c.init_gnn_layers, c.refine_gnn_layers, c.query_dims[0], c.query_dims[1], c.query_dims[2], c.local_k);
-    printf("slopes      : EdgeConv %.9g, MLP %.9g; padding ratio %.9g\n", (double)c.edge_slope, (double)c.mlp_slope,
-           (double)c.padding_ratio);
-    printf("normalise   : mean %.9g %.9g %.9g, std %.9g %.9g %.9g\n", (double)c.mean[0], (double)c.mean[1],
-           (double)c.mean[2], (double)c.std[0], (double)c.std[1], (double)c.std[2]);
+           (unsigned long long)h.dir_offset, (unsigned long long)h.dir_size,
+           (unsigned long long)h.config_offset, (unsigned long long)h.config_size,
+           (unsigned long long)h.data_offset, (unsigned long long)h.data_size);
+    printf("crc32c      : header 0x%08x, directory+config 0x%08x\n", h.header_crc32c,
+           h.meta_crc32c);
+    printf(
+        "network     : CheckerPose (arch %u), backbone %s (backbone_width %u%s), input %ux%u %s\n",
+        c.arch, ckp_backbone_name(c.backbone), c.backbone_width,
+        c.backbone_width ? "" : ": official", c.input_size, c.input_size,
+        c.channel_order ? "BGR" : "RGB");
+    printf("keypoints   : %u per object, %u object(s), k-NN k=%u\n", c.n_keypoints, c.n_objects,
+           c.graph_k);
+    printf("codes       : %u init bits + %u refinement stages = %u bits/axis (grid %u)\n",
+           c.init_bits, c.code_bits - c.init_bits, c.code_bits, 1u << c.code_bits);
+    printf("layers      : filters %u, GNN layers init %u / refine %u, query dims %u/%u/%u, local_k "
+           "%u\n",
+           c.num_filters, c.init_gnn_layers, c.refine_gnn_layers, c.query_dims[0], c.query_dims[1],
+           c.query_dims[2], c.local_k);
+    printf("slopes      : EdgeConv %.9g, MLP %.9g; padding ratio %.9g\n", (double)c.edge_slope,
+           (double)c.mlp_slope, (double)c.padding_ratio);
+    printf("normalise   : mean %.9g %.9g %.9g, std %.9g %.9g %.9g\n", (double)c.mean[0],
+           (double)c.mean[1], (double)c.mean[2], (double)c.std[0], (double)c.std[1],
+           (double)c.std[2]);
     printf("objects     :");
     for (uint32_t i = 0; i < c.n_objects; ++i)
         printf(" id %d (diameter %.9g mm)", c.obj_ids[i], (double)c.diameter_mm[i]);
     printf("\nself-occl.  :");
     for (uint32_t i = 0; i < c.n_objects; ++i) {
         const float *r = c.self_occlusion[i];
-        const int auto_visible = ckp_resolve_mask_filter(&c, (int32_t)i, CKP_MASK_AUTO) == CKP_MASK_VISIBLE;
-        if (r[0] == 0.f && r[1] == 0.f && r[2] == 0.f) printf(" id %d not computed", c.obj_ids[i]);
-        else printf(" id %d r_so(0.2/0.3/0.4) %.4g/%.4g/%.4g", c.obj_ids[i], (double)r[0], (double)r[1], (double)r[2]);
-        printf(" (auto mask filter: %s)%s", auto_visible ? "visible" : "none", i + 1 < c.n_objects ? ";" : "");
+        const int auto_visible =
+            ckp_resolve_mask_filter(&c, (int32_t)i, CKP_MASK_AUTO) == CKP_MASK_VISIBLE;
+        if (r[0] == 0.f && r[1] == 0.f && r[2] == 0.f)
+            printf(" id %d not computed", c.obj_ids[i]);
+        else
+            printf(" id %d r_so(0.2/0.3/0.4) %.4g/%.4g/%.4g", c.obj_ids[i], (double)r[0],
+                   (double)r[1], (double)r[2]);
+        printf(" (auto mask filter: %s)%s", auto_visible ? "visible" : "none",
+               i + 1 < c.n_objects ? ";" : "");
     }
     char sha[65];
     hex32(sha, c.source_sha256);
-    printf("\nprovenance  : converter %s, torch %s, source sha256 %s\n", c.converter_version, c.torch_version, sha);
-    printf("%-64s %-4s %-22s %12s %12s %10s\n", "tensor", "type", "shape", "offset", "bytes", "crc32c");
+    printf("\nprovenance  : converter %s, torch %s, source sha256 %s\n", c.converter_version,
+           c.torch_version, sha);
+    printf("%-64s %-4s %-22s %12s %12s %10s\n", "tensor", "type", "shape", "offset", "bytes",
+           "crc32c");
     for (int32_t i = 0; i < ckp_weights_tensor_count(w); ++i) {
         ckp_tensor_info t;
         ckp_weights_tensor(w, i, &t);
         char shape[96];
         size_t o = 0;
         for (int32_t d = 0; d < t.ndim; ++d)
-            o += (size_t)snprintf(shape + o, sizeof shape - o, d ? "x%llu" : "%llu", (unsigned long long)t.dims[d]);
+            o += (size_t)snprintf(shape + o, sizeof shape - o, d ? "x%llu" : "%llu",
+                                  (unsigned long long)t.dims[d]);
         printf("%-64s %-4s %-22s %12llu %12llu 0x%08x\n", t.name, dtype_str(t.dtype), shape,
                (unsigned long long)t.offset, (unsigned long long)t.nbytes, t.crc32c);
     }
@@ -222,8 +293,11 @@ typedef struct inspect_args {
 } inspect_args;
 
 static const cli_option k_inspect_options[] = {
-    {.name = "--json", .kind = CLI_FLAG, .offset = offsetof(inspect_args, json),
-     .help = "Print the same as one JSON document (the keys of `python -m checkerpose_weights inspect --json`)."},
+    {.name = "--json",
+     .kind = CLI_FLAG,
+     .offset = offsetof(inspect_args, json),
+     .help = "Print the same as one JSON document (the keys of `python -m checkerpose_weights "
+             "inspect --json`)."},
     {.kind = CLI_END}};
 
 static int run_inspect(void *args)
@@ -232,8 +306,10 @@ static int run_inspect(void *args)
     ckp_weights *w = NULL;
     ckp_status st = ckp_weights_open_file(a->path, CKP_LOAD_CHECK_FINITE, &w);
     if (st != CKP_OK) return cli_fail(st);
-    if (a->json) print_json(w);
-    else print_text(w);
+    if (a->json)
+        print_json(w);
+    else
+        print_text(w);
     ckp_weights_free(w);
     return 0;
 }
@@ -241,8 +317,10 @@ static int run_inspect(void *args)
 const cli_command cli_cmd_inspect = {
     .name = "inspect",
     .summary = "header, config and tensor table of a weight file",
-    .description = "Reads a .ckpw weight file, checks it (checksums, every value finite) and prints its header, "
-                   "model config (network, keypoints, objects, self-occlusion and the mask filter auto gives each "
+    .description = "Reads a .ckpw weight file, checks it (checksums, every value finite) and "
+                   "prints its header, "
+                   "model config (network, keypoints, objects, self-occlusion and the mask filter "
+                   "auto gives each "
                    "object, provenance) and tensor table.",
     .options = k_inspect_options,
     .operand = "M.ckpw",
@@ -252,7 +330,8 @@ const cli_command cli_cmd_inspect = {
     .run = run_inspect,
 };
 
-/* ==== load ===================================================================================== */
+/* ==== load =====================================================================================
+ */
 
 typedef struct load_args {
     ckp_context_params cp;
@@ -261,15 +340,30 @@ typedef struct load_args {
 } load_args;
 
 static const cli_option k_load_options[] = {
-    {.name = "--platform-index", .kind = CLI_INT, .metavar = "P", .lo = -1, .hi = 1000,
+    {.name = "--platform-index",
+     .kind = CLI_INT,
+     .metavar = "P",
+     .lo = -1,
+     .hi = 1000,
      .offset = offsetof(load_args, cp.platform_index),
      .help = "The OpenCL platform, by its index in the platform list; -1: the automatic choice."},
-    {.name = "--device-index", .kind = CLI_INT, .metavar = "D", .lo = -1, .hi = 1000,
+    {.name = "--device-index",
+     .kind = CLI_INT,
+     .metavar = "D",
+     .lo = -1,
+     .hi = 1000,
      .offset = offsetof(load_args, cp.device_index),
-     .help = "The device, by its index among the platform's devices of the allowed kinds (see --cpu, --gpu); "
+     .help = "The device, by its index among the platform's devices of the allowed kinds (see "
+             "--cpu, --gpu); "
              "-1: the automatic choice (a GPU first, then a CPU)."},
-    {.name = "--cpu", .kind = CLI_FLAG, .offset = offsetof(load_args, cpu), .help = "Allow CPU devices only."},
-    {.name = "--gpu", .kind = CLI_FLAG, .offset = offsetof(load_args, gpu), .help = "Allow GPU devices only."},
+    {.name = "--cpu",
+     .kind = CLI_FLAG,
+     .offset = offsetof(load_args, cpu),
+     .help = "Allow CPU devices only."},
+    {.name = "--gpu",
+     .kind = CLI_FLAG,
+     .offset = offsetof(load_args, gpu),
+     .help = "Allow GPU devices only."},
     {.kind = CLI_END}};
 
 static void init_load(void *args)
@@ -298,7 +392,8 @@ static int run_load(void *args)
     ckp_model_get_config(m, &c);
     printf("device      : %s\n", dev);
     printf("model       : %s, %u keypoints x %u object(s), %.1f MiB of weights on the device\n",
-           ckp_backbone_name(c.backbone), c.n_keypoints, c.n_objects, (double)ckp_model_device_bytes(m) / 1048576.0);
+           ckp_backbone_name(c.backbone), c.n_keypoints, c.n_objects,
+           (double)ckp_model_device_bytes(m) / 1048576.0);
     int32_t knn_diff = -1;
     st = ckp_model_knn_check(m, &knn_diff);
     if (st != CKP_OK) {
@@ -318,7 +413,8 @@ static int run_load(void *args)
 const cli_command cli_cmd_load = {
     .name = "load",
     .summary = "validate a weight file, create an OpenCL context and upload the model",
-    .description = "Creates an OpenCL context on the chosen device, uploads the model and checks its k-NN graph "
+    .description = "Creates an OpenCL context on the chosen device, uploads the model and checks "
+                   "its k-NN graph "
                    "(the FLANN neighbour sets against the stored torch top-k sets).",
     .options = k_load_options,
     .operand = "M.ckpw",
@@ -329,23 +425,37 @@ const cli_command cli_cmd_load = {
     .run = run_load,
 };
 
-/* ==== network: predict and bench =============================================================== */
+/* ==== network: predict and bench ===============================================================
+ */
 
 typedef struct net_args {
     const char *weights, *input, *out_dir;
     const char *build_options; /* appended to the OpenCL build options (tuning overrides) */
     int32_t obj_id;            /* -1: not given (a single-object file's object) */
     int32_t runs;
-    const char *cmd;           /* "predict" or "bench", for messages */
+    const char *cmd; /* "predict" or "bench", for messages */
 } net_args;
 
 static const cli_option k_net_options[] = {
-    {.name = "--weights", .kind = CLI_STRING, .metavar = "M.ckpw", .flags = CLI_REQUIRED,
-     .offset = offsetof(net_args, weights), .help = "The weight file."},
-    {.name = "--obj-id", .kind = CLI_INT, .metavar = "N", .lo = 1, .hi = INT32_MAX, .def = "the only object of a single-object file",
+    {.name = "--weights",
+     .kind = CLI_STRING,
+     .metavar = "M.ckpw",
+     .flags = CLI_REQUIRED,
+     .offset = offsetof(net_args, weights),
+     .help = "The weight file."},
+    {.name = "--obj-id",
+     .kind = CLI_INT,
+     .metavar = "N",
+     .lo = 1,
+     .hi = INT32_MAX,
+     .def = "the only object of a single-object file",
      .offset = offsetof(net_args, obj_id),
-     .help = "The object (BOP obj_id) to run the network for; required when the file holds several objects."},
-    {.name = "--build-options", .kind = CLI_STRING, .metavar = "S", .offset = offsetof(net_args, build_options),
+     .help = "The object (BOP obj_id) to run the network for; required when the file holds several "
+             "objects."},
+    {.name = "--build-options",
+     .kind = CLI_STRING,
+     .metavar = "S",
+     .offset = offsetof(net_args, build_options),
      .help = "Appended to the OpenCL kernel build options: -D overrides of the tuning values, e.g. "
              "'-DCKP_WINO=0' (direct 3x3 convolutions instead of Winograd) or '-DCKP_CONV_PX=4'."},
     {.kind = CLI_END}};
@@ -391,7 +501,8 @@ static int net_open(const net_args *a, net_env *e)
     ckp_context_params_init(&cp);
     cp.extra_build_options = a->build_options;
     ckp_status st = ckp_context_create(&cp, &e->ctx);
-    if (st == CKP_OK) st = ckp_model_load_file(e->ctx, a->weights, CKP_LOAD_CHECK_FINITE, &e->model);
+    if (st == CKP_OK)
+        st = ckp_model_load_file(e->ctx, a->weights, CKP_LOAD_CHECK_FINITE, &e->model);
     if (st == CKP_OK) st = ckp_model_get_config(e->model, &e->cfg);
     if (st == CKP_OK) st = ckp_session_create(e->model, &e->sess);
     if (st != CKP_OK) {
@@ -419,7 +530,8 @@ static float *read_tensor(const char *path, size_t n)
     int extra = fgetc(f) != EOF;
     fclose(f);
     if (!x || got != n || extra) {
-        fprintf(stderr, "checkerpose: '%s' must hold exactly %zu little-endian float32 values\n", path, n);
+        fprintf(stderr, "checkerpose: '%s' must hold exactly %zu little-endian float32 values\n",
+                path, n);
         free(x);
         return NULL;
     }
@@ -445,7 +557,8 @@ static int make_dirs(const char *dir)
 {
     struct stat sb;
     if (stat(dir, &sb) == 0 && !S_ISDIR(sb.st_mode)) {
-        fprintf(stderr, "checkerpose predict: --out: %s exists and is not a directory\n", cli_quote(dir));
+        fprintf(stderr, "checkerpose predict: --out: %s exists and is not a directory\n",
+                cli_quote(dir));
         return 0;
     }
     char *p = strdup(dir);
@@ -458,8 +571,8 @@ static int make_dirs(const char *dir)
             const char c = *s;
             *s = '\0';
             if (mkdir(p, 0777) != 0 && errno != EEXIST) {
-                fprintf(stderr, "checkerpose predict: --out: cannot create the directory %s: %s\n", cli_quote(p),
-                        strerror(errno));
+                fprintf(stderr, "checkerpose predict: --out: cannot create the directory %s: %s\n",
+                        cli_quote(p), strerror(errno));
                 free(p);
                 return 0;
             }
@@ -469,7 +582,8 @@ static int make_dirs(const char *dir)
     }
     free(p);
     if (stat(dir, &sb) != 0 || !S_ISDIR(sb.st_mode)) {
-        fprintf(stderr, "checkerpose predict: --out: %s exists and is not a directory\n", cli_quote(dir));
+        fprintf(stderr, "checkerpose predict: --out: %s exists and is not a directory\n",
+                cli_quote(dir));
         return 0;
     }
     return 1;
@@ -482,10 +596,12 @@ static int run_predict(void *args)
     net_env e;
     int rc = net_open(a, &e);
     if (rc) return rc;
-    const size_t S = e.cfg.input_size, N = e.cfg.n_keypoints, B = e.cfg.code_bits, G = (size_t)1 << B;
+    const size_t S = e.cfg.input_size, N = e.cfg.n_keypoints, B = e.cfg.code_bits,
+                 G = (size_t)1 << B;
     float *x = read_tensor(a->input, 3 * S * S);
     if (x && !make_dirs(a->out_dir)) free(x), x = NULL;
-    float *roi = malloc(N * 4), *xl = malloc(B * N * 4), *yl = malloc(B * N * 4), *seg = malloc(2 * G * G * 4);
+    float *roi = malloc(N * 4), *xl = malloc(B * N * 4), *yl = malloc(B * N * 4),
+          *seg = malloc(2 * G * G * 4);
     int32_t *xi = malloc(N * 4), *yi = malloc(N * 4);
     rc = 1;
     if (x && roi && xl && yl && seg && xi && yi) {
@@ -493,26 +609,34 @@ static int run_predict(void *args)
         ckp_status st = ckp_session_run_tensor(e.sess, x, e.obj_index, &o);
         if (st != CKP_OK) {
             rc = cli_fail(st);
-        } else if (write_raw(d, "input.f32", x, 3 * S * S * 4) && write_raw(d, "roi_logits.f32", roi, N * 4) &&
-                   write_raw(d, "x_logits.f32", xl, B * N * 4) && write_raw(d, "y_logits.f32", yl, B * N * 4) &&
-                   write_raw(d, "seg_logits.f32", seg, 2 * G * G * 4) && write_raw(d, "x_id.i32", xi, N * 4) &&
-                   write_raw(d, "y_id.i32", yi, N * 4)) {
+        } else if (write_raw(d, "input.f32", x, 3 * S * S * 4) &&
+                   write_raw(d, "roi_logits.f32", roi, N * 4) &&
+                   write_raw(d, "x_logits.f32", xl, B * N * 4) &&
+                   write_raw(d, "y_logits.f32", yl, B * N * 4) &&
+                   write_raw(d, "seg_logits.f32", seg, 2 * G * G * 4) &&
+                   write_raw(d, "x_id.i32", xi, N * 4) && write_raw(d, "y_id.i32", yi, N * 4)) {
             char path[4096];
             snprintf(path, sizeof path, "%s/index.json", a->out_dir);
             FILE *f = fopen(path, "w");
             if (f) {
-                fprintf(f,
-                        "{\"outputs\": {\n"
-                        "  \"input\": {\"file\": \"input.f32\", \"dtype\": \"float32\", \"shape\": [3, %zu, %zu]},\n"
-                        "  \"roi_logits\": {\"file\": \"roi_logits.f32\", \"dtype\": \"float32\", \"shape\": [%zu]},\n"
-                        "  \"x_logits\": {\"file\": \"x_logits.f32\", \"dtype\": \"float32\", \"shape\": [%zu, %zu]},\n"
-                        "  \"y_logits\": {\"file\": \"y_logits.f32\", \"dtype\": \"float32\", \"shape\": [%zu, %zu]},\n"
-                        "  \"seg_logits\": {\"file\": \"seg_logits.f32\", \"dtype\": \"float32\", "
-                        "\"shape\": [2, %zu, %zu]},\n"
-                        "  \"x_id\": {\"file\": \"x_id.i32\", \"dtype\": \"int32\", \"shape\": [%zu]},\n"
-                        "  \"y_id\": {\"file\": \"y_id.i32\", \"dtype\": \"int32\", \"shape\": [%zu]}\n"
-                        "}}\n",
-                        S, S, N, B, N, B, N, G, G, N, N);
+                fprintf(
+                    f,
+                    "{\"outputs\": {\n"
+                    "  \"input\": {\"file\": \"input.f32\", \"dtype\": \"float32\", \"shape\": [3, "
+                    "%zu, %zu]},\n"
+                    "  \"roi_logits\": {\"file\": \"roi_logits.f32\", \"dtype\": \"float32\", "
+                    "\"shape\": [%zu]},\n"
+                    "  \"x_logits\": {\"file\": \"x_logits.f32\", \"dtype\": \"float32\", "
+                    "\"shape\": [%zu, %zu]},\n"
+                    "  \"y_logits\": {\"file\": \"y_logits.f32\", \"dtype\": \"float32\", "
+                    "\"shape\": [%zu, %zu]},\n"
+                    "  \"seg_logits\": {\"file\": \"seg_logits.f32\", \"dtype\": \"float32\", "
+                    "\"shape\": [2, %zu, %zu]},\n"
+                    "  \"x_id\": {\"file\": \"x_id.i32\", \"dtype\": \"int32\", \"shape\": "
+                    "[%zu]},\n"
+                    "  \"y_id\": {\"file\": \"y_id.i32\", \"dtype\": \"int32\", \"shape\": [%zu]}\n"
+                    "}}\n",
+                    S, S, N, B, N, B, N, G, G, N, N);
                 rc = fclose(f) == 0 ? 0 : 1;
             }
             if (rc == 0) printf("wrote %s (%zu keypoints, object slot %d)\n", path, N, e.obj_index);
@@ -556,7 +680,8 @@ static int run_bench(void *args)
     ckp_net_outputs none = {0};
     for (int r = 0; st == CKP_OK && r < runs; ++r) {
         st = ckp_session_profile(e.sess, x, e.obj_index, &prof);
-        for (int g = 0; g < prof.n_groups; ++g) samples[(size_t)g * runs + r] = prof.group_ms[g];
+        for (int g = 0; g < prof.n_groups; ++g)
+            samples[(size_t)g * runs + r] = prof.group_ms[g];
         samples[(size_t)16 * runs + r] = prof.total_ms;
     }
     /* untimed forward passes: the real latency without stage barriers */
@@ -573,19 +698,23 @@ static int run_bench(void *args)
     } else {
         char dev[300];
         ckp_context_device_name(e.ctx, dev, sizeof dev);
-        printf("device: %s\nmodel: %s, input %ux%u, %u keypoints; median of %d runs after 1 warm-up\n", dev,
-               ckp_backbone_name(e.cfg.backbone), e.cfg.input_size, e.cfg.input_size, e.cfg.n_keypoints, runs);
+        printf(
+            "device: %s\nmodel: %s, input %ux%u, %u keypoints; median of %d runs after 1 warm-up\n",
+            dev, ckp_backbone_name(e.cfg.backbone), e.cfg.input_size, e.cfg.input_size,
+            e.cfg.n_keypoints, runs);
         printf("%-12s %10s %10s %10s\n", "stage", "median ms", "min ms", "max ms");
         for (int g = 0; g <= prof.n_groups; ++g) {
             int row = g < prof.n_groups ? g : 16;
             double *v = samples + (size_t)row * runs;
             if (g < prof.n_groups && v[0] == 0.0) continue;
             qsort(v, (size_t)runs, sizeof *v, cmp_double);
-            printf("%-12s %10.2f %10.2f %10.2f\n", g < prof.n_groups ? prof.group_name[g] : "total (sync)",
-                   v[runs / 2], v[0], v[runs - 1]);
+            printf("%-12s %10.2f %10.2f %10.2f\n",
+                   g < prof.n_groups ? prof.group_name[g] : "total (sync)", v[runs / 2], v[0],
+                   v[runs - 1]);
         }
         qsort(plain, (size_t)runs, sizeof *plain, cmp_double);
-        printf("%-12s %10.2f %10.2f %10.2f\n", "forward", plain[runs / 2], plain[0], plain[runs - 1]);
+        printf("%-12s %10.2f %10.2f %10.2f\n", "forward", plain[runs / 2], plain[0],
+               plain[runs - 1]);
         printf("device memory: weights %.1f MiB, activations %.1f MiB\n",
                (double)ckp_model_device_bytes(e.model) / 1048576.0,
                (double)ckp_session_device_bytes(e.sess) / 1048576.0);
@@ -597,21 +726,31 @@ static int run_bench(void *args)
 
 static const cli_option k_predict_options[] = {
     {.kind = CLI_INCLUDE, .sub = k_net_options},
-    {.name = "--input-tensor", .kind = CLI_STRING, .metavar = "X.f32", .flags = CLI_REQUIRED,
+    {.name = "--input-tensor",
+     .kind = CLI_STRING,
+     .metavar = "X.f32",
+     .flags = CLI_REQUIRED,
      .offset = offsetof(net_args, input),
-     .help = "The network input: 3 x S x S little-endian float32 values (channel-major; S, the channel order and "
+     .help = "The network input: 3 x S x S little-endian float32 values (channel-major; S, the "
+             "channel order and "
              "the normalisation as `checkerpose inspect` shows them)."},
-    {.name = "--out", .kind = CLI_STRING, .metavar = "DIR", .flags = CLI_REQUIRED,
+    {.name = "--out",
+     .kind = CLI_STRING,
+     .metavar = "DIR",
+     .flags = CLI_REQUIRED,
      .offset = offsetof(net_args, out_dir),
-     .help = "Directory for the outputs (created, with missing parents, when it does not exist): input.f32, "
-             "roi_logits.f32, x_logits.f32, y_logits.f32, seg_logits.f32, x_id.i32, y_id.i32 and index.json "
+     .help = "Directory for the outputs (created, with missing parents, when it does not exist): "
+             "input.f32, "
+             "roi_logits.f32, x_logits.f32, y_logits.f32, seg_logits.f32, x_id.i32, y_id.i32 and "
+             "index.json "
              "(their dtypes and shapes)."},
     {.kind = CLI_END}};
 
 const cli_command cli_cmd_predict = {
     .name = "predict",
     .summary = "raw network outputs for one input tensor",
-    .description = "Runs the network on one prepared input tensor and writes its raw outputs (logits and decoded "
+    .description = "Runs the network on one prepared input tensor and writes its raw outputs "
+                   "(logits and decoded "
                    "code ids) as binary files, e.g. to compare them with the PyTorch reference "
                    "(`python -m checkerpose_weights compare`).",
     .options = k_predict_options,
@@ -622,14 +761,21 @@ const cli_command cli_cmd_predict = {
 
 static const cli_option k_bench_options[] = {
     {.kind = CLI_INCLUDE, .sub = k_net_options},
-    {.name = "--runs", .kind = CLI_INT, .metavar = "N", .lo = 1, .hi = 1000, .offset = offsetof(net_args, runs),
-     .help = "Timed forward passes (after one warm-up); the median, minimum and maximum are printed."},
+    {.name = "--runs",
+     .kind = CLI_INT,
+     .metavar = "N",
+     .lo = 1,
+     .hi = 1000,
+     .offset = offsetof(net_args, runs),
+     .help =
+         "Timed forward passes (after one warm-up); the median, minimum and maximum are printed."},
     {.kind = CLI_END}};
 
 const cli_command cli_cmd_bench = {
     .name = "bench",
     .summary = "per-stage timing of the forward pass",
-    .description = "Times the forward pass on a pseudo-random input: per stage (with a barrier after each) and "
+    .description = "Times the forward pass on a pseudo-random input: per stage (with a barrier "
+                   "after each) and "
                    "whole (without), and prints the device memory the model and a session use.",
     .options = k_bench_options,
     .args_size = sizeof(net_args),
@@ -637,7 +783,8 @@ const cli_command cli_cmd_bench = {
     .run = run_bench,
 };
 
-/* ==== devices, version ========================================================================= */
+/* ==== devices, version =========================================================================
+ */
 
 static const cli_option k_no_options[] = {{.kind = CLI_END}};
 
@@ -659,8 +806,10 @@ static int run_devices(void *args)
 const cli_command cli_cmd_devices = {
     .name = "devices",
     .summary = "the OpenCL device the library chooses automatically",
-    .description = "Creates an OpenCL context with the automatic choice (a GPU first, then a CPU, among the devices "
-                   "with OpenCL C 1.2 and an online compiler) and prints its platform and device name.",
+    .description =
+        "Creates an OpenCL context with the automatic choice (a GPU first, then a CPU, among the "
+        "devices "
+        "with OpenCL C 1.2 and an online compiler) and prints its platform and device name.",
     .options = k_no_options,
     .run = run_devices,
 };
@@ -682,9 +831,12 @@ const cli_command cli_cmd_version = {
 
 /* ==== the command table ======================================================================= */
 
-static const cli_command *const k_commands[] = {&cli_cmd_inspect,   &cli_cmd_devices,  &cli_cmd_load,
-                                                &cli_cmd_version,   &cli_cmd_predict,  &cli_cmd_bench,
-                                                &cli_cmd_estimate,  &cli_cmd_solve_pnp, &cli_cmd_bop_run};
+static const cli_command *const k_commands[] = {
+    &cli_cmd_inspect, &cli_cmd_devices,  &cli_cmd_load,      &cli_cmd_version, &cli_cmd_predict,
+    &cli_cmd_bench,   &cli_cmd_estimate, &cli_cmd_solve_pnp, &cli_cmd_bop_run};
 #define N_COMMANDS (sizeof k_commands / sizeof k_commands[0])
 
-int main(int argc, char **argv) { return cli_dispatch(k_commands, N_COMMANDS, argc, argv); }
+int main(int argc, char **argv)
+{
+    return cli_dispatch(k_commands, N_COMMANDS, argc, argv);
+}

@@ -47,7 +47,7 @@
 #include "checkerpose/checkerpose.h"
 #include "cli_common.h"
 
-#define N_FAIL_SLOTS 101     /* slot 0: no detection; slot k: status -k */
+#define N_FAIL_SLOTS 101 /* slot 0: no detection; slot k: status -k */
 
 typedef struct obj_eval {
     int32_t obj_id, slot, symmetric;
@@ -85,7 +85,8 @@ static const char *fail_name(int slot)
 }
 
 /* Rotation/translation error against the closest symmetric GT (min rotation error). */
-static void sym_errors(const obj_eval *o, const ckp_pose *est, const ckp_pose *gt, double *re, double *te)
+static void sym_errors(const obj_eval *o, const ckp_pose *est, const ckp_pose *gt, double *re,
+                       double *te)
 {
     *re = INFINITY, *te = INFINITY;
     for (int32_t k = 0; k < (o->n_syms ? o->n_syms : 1); ++k) {
@@ -95,11 +96,13 @@ static void sym_errors(const obj_eval *o, const ckp_pose *est, const ckp_pose *g
             for (int r = 0; r < 3; ++r) {
                 for (int c = 0; c < 3; ++c) {
                     double v = 0;
-                    for (int q = 0; q < 3; ++q) v += gt->R[3 * r + q] * S->R[3 * q + c];
+                    for (int q = 0; q < 3; ++q)
+                        v += gt->R[3 * r + q] * S->R[3 * q + c];
                     g.R[3 * r + c] = v;
                 }
                 double v = gt->t[r];
-                for (int q = 0; q < 3; ++q) v += gt->R[3 * r + q] * S->t[q];
+                for (int q = 0; q < 3; ++q)
+                    v += gt->R[3 * r + q] * S->t[q];
                 g.t[r] = v;
             }
         }
@@ -113,12 +116,15 @@ static void sym_errors(const obj_eval *o, const ckp_pose *est, const ckp_pose *g
 /* Mean distance (px) between the valid decoded keypoints and the GT projections of their 3D
  * keypoints, points in front of the camera only (0 when there is none; an estimate needs >= 6).
  * kp3 and err are n-point scratch arrays (3n and n doubles). */
-static double keypoint_error_px(const float *kp_mm, const double *uv, const uint8_t *valid, int32_t n,
-                                const ckp_pose *gt, const ckp_camera *cam, double *kp3, double *err)
+static double keypoint_error_px(const float *kp_mm, const double *uv, const uint8_t *valid,
+                                int32_t n, const ckp_pose *gt, const ckp_camera *cam, double *kp3,
+                                double *err)
 {
-    for (int32_t i = 0; i < 3 * n; ++i) kp3[i] = kp_mm[i];
+    for (int32_t i = 0; i < 3 * n; ++i)
+        kp3[i] = kp_mm[i];
     ckp_reproj_stats rs;
-    if (ckp_reprojection_stats(kp3, uv, valid, n, cam, gt, 1.0, &rs, NULL, err) != CKP_OK) return 0.0;
+    if (ckp_reprojection_stats(kp3, uv, valid, n, cam, gt, 1.0, &rs, NULL, err) != CKP_OK)
+        return 0.0;
     double sum = 0;
     int32_t cnt = 0;
     for (int32_t i = 0; i < n; ++i)
@@ -134,13 +140,15 @@ static void print_stats_json(FILE *f, const obj_eval *o, int indent)
             o->pass[0] / n, o->pass[1] / n, o->pass[2] / n);
     fprintf(f, "%*s\"pass_5deg_5cm\": %.6f,\n", indent, "", o->pass_55 / n);
     if (o->n_est > 0) {
-        fprintf(f, "%*s\"mean_rotation_error_deg\": %.6f, \"mean_translation_error_mm\": %.6f,\n", indent, "",
-                o->sum_re / o->n_est, o->sum_te / o->n_est);
-        fprintf(f, "%*s\"mean_keypoint_error_px\": %.6f, \"mean_inlier_ratio\": %.6f,\n", indent, "",
-                o->sum_kp_err / o->n_est, o->sum_inlier_ratio / o->n_est);
+        fprintf(f, "%*s\"mean_rotation_error_deg\": %.6f, \"mean_translation_error_mm\": %.6f,\n",
+                indent, "", o->sum_re / o->n_est, o->sum_te / o->n_est);
+        fprintf(f, "%*s\"mean_keypoint_error_px\": %.6f, \"mean_inlier_ratio\": %.6f,\n", indent,
+                "", o->sum_kp_err / o->n_est, o->sum_inlier_ratio / o->n_est);
     } else {
-        fprintf(f, "%*s\"mean_rotation_error_deg\": null, \"mean_translation_error_mm\": null,\n", indent, "");
-        fprintf(f, "%*s\"mean_keypoint_error_px\": null, \"mean_inlier_ratio\": null,\n", indent, "");
+        fprintf(f, "%*s\"mean_rotation_error_deg\": null, \"mean_translation_error_mm\": null,\n",
+                indent, "");
+        fprintf(f, "%*s\"mean_keypoint_error_px\": null, \"mean_inlier_ratio\": null,\n", indent,
+                "");
     }
     fprintf(f, "%*s\"failures\": {", indent, "");
     int first = 1, total = 0;
@@ -161,9 +169,12 @@ static void print_row(const char *name, const obj_eval *o)
         snprintf(re, sizeof re, "%.2f", o->sum_re / o->n_est);
         snprintf(te, sizeof te, "%.2f", o->sum_te / o->n_est);
     }
-    printf("%-8s %-7s %6d %6d %8.2f %8.2f %8.2f %8.2f %9s %9s %7d\n", name, o->symmetric < 0 ? "ADD(-S)" : o->symmetric ? "ADD-S" : "ADD", o->n_inst,
-           o->n_est, 100 * o->pass[0] / n, 100 * o->pass[1] / n, 100 * o->pass[2] / n, 100 * o->pass_55 / n, re, te,
-           o->n_inst - o->n_est);
+    printf("%-8s %-7s %6d %6d %8.2f %8.2f %8.2f %8.2f %9s %9s %7d\n", name,
+           o->symmetric < 0 ? "ADD(-S)"
+           : o->symmetric   ? "ADD-S"
+                            : "ADD",
+           o->n_inst, o->n_est, 100 * o->pass[0] / n, 100 * o->pass[1] / n, 100 * o->pass[2] / n,
+           100 * o->pass_55 / n, re, te, o->n_inst - o->n_est);
 }
 
 typedef struct run_args {
@@ -175,35 +186,78 @@ typedef struct run_args {
 } run_args;
 
 static const cli_option k_bop_options[] = {
-    {.name = "--dataset", .kind = CLI_STRING, .metavar = "DIR", .flags = CLI_REQUIRED,
+    {.name = "--dataset",
+     .kind = CLI_STRING,
+     .metavar = "DIR",
+     .flags = CLI_REQUIRED,
      .offset = offsetof(run_args, dataset),
-     .help = "The BOP dataset: models_info.json, models/obj_NNNNNN.ply and SPLIT/NNNNNN/ (scene_camera.json, "
+     .help = "The BOP dataset: models_info.json, models/obj_NNNNNN.ply and SPLIT/NNNNNN/ "
+             "(scene_camera.json, "
              "scene_gt.json, scene_gt_info.json, rgb/)."},
-    {.name = "--split", .kind = CLI_STRING, .metavar = "NAME", .flags = CLI_NAME, .offset = offsetof(run_args, split),
+    {.name = "--split",
+     .kind = CLI_STRING,
+     .metavar = "NAME",
+     .flags = CLI_NAME,
+     .offset = offsetof(run_args, split),
      .help = "The split directory in the dataset."},
-    {.name = "--detections", .kind = CLI_STRING, .metavar = "FILE", .offset = offsetof(run_args, detections),
-     .help = "The boxes: the highest-scoring detection of each instance's object in its image, from a CheckerPose / "
-             "GDR-Net dict {\"SCENE/IMAGE\": [{\"obj_id\", \"bbox_est\", \"score\"}, ...]} or a BOP COCO-style list "
-             "[{\"scene_id\", \"image_id\", \"category_id\", \"bbox\", \"score\"}, ...]. Exactly one of "
+    {.name = "--detections",
+     .kind = CLI_STRING,
+     .metavar = "FILE",
+     .offset = offsetof(run_args, detections),
+     .help = "The boxes: the highest-scoring detection of each instance's object in its image, "
+             "from a CheckerPose / "
+             "GDR-Net dict {\"SCENE/IMAGE\": [{\"obj_id\", \"bbox_est\", \"score\"}, ...]} or a "
+             "BOP COCO-style list "
+             "[{\"scene_id\", \"image_id\", \"category_id\", \"bbox\", \"score\"}, ...]. Exactly "
+             "one of "
              "--detections and --gt-boxes."},
-    {.name = "--gt-boxes", .kind = CLI_FLAG, .offset = offsetof(run_args, gt_boxes),
+    {.name = "--gt-boxes",
+     .kind = CLI_FLAG,
+     .offset = offsetof(run_args, gt_boxes),
      .help = "The boxes: the ground-truth bbox_obj of each instance (score 1)."},
-    {.name = "--weights", .kind = CLI_STRING, .metavar = "M.ckpw", .flags = CLI_REQUIRED,
-     .offset = offsetof(run_args, weights), .help = "The weight file."},
-    {.name = "--csv", .kind = CLI_STRING, .metavar = "out.csv", .flags = CLI_REQUIRED,
+    {.name = "--weights",
+     .kind = CLI_STRING,
+     .metavar = "M.ckpw",
+     .flags = CLI_REQUIRED,
+     .offset = offsetof(run_args, weights),
+     .help = "The weight file."},
+    {.name = "--csv",
+     .kind = CLI_STRING,
+     .metavar = "out.csv",
+     .flags = CLI_REQUIRED,
      .offset = offsetof(run_args, csv),
-     .help = "The BOP19 results: scene_id,im_id,obj_id,score,R,t,time; one row per successful estimate (R "
+     .help = "The BOP19 results: scene_id,im_id,obj_id,score,R,t,time; one row per successful "
+             "estimate (R "
              "row-major and t in mm, space-separated; time: the seconds spent on the image)."},
-    {.name = "--metrics", .kind = CLI_STRING, .metavar = "out.json", .flags = CLI_REQUIRED,
+    {.name = "--metrics",
+     .kind = CLI_STRING,
+     .metavar = "out.json",
+     .flags = CLI_REQUIRED,
      .offset = offsetof(run_args, metrics),
-     .help = "The metrics, per object and over all instances: ADD(-S) pass rates at 0.02/0.05/0.1 of the diameter, "
-             "the 5 deg / 5 cm rate, mean errors, mean keypoint error and inlier ratio, failures by status."},
-    {.name = "--obj-id", .kind = CLI_INT, .metavar = "N", .lo = 1, .hi = INT32_MAX,
-     .def = "every object of the model", .offset = offsetof(run_args, obj_id),
+     .help = "The metrics, per object and over all instances: ADD(-S) pass rates at 0.02/0.05/0.1 "
+             "of the diameter, "
+             "the 5 deg / 5 cm rate, mean errors, mean keypoint error and inlier ratio, failures "
+             "by status."},
+    {.name = "--obj-id",
+     .kind = CLI_INT,
+     .metavar = "N",
+     .lo = 1,
+     .hi = INT32_MAX,
+     .def = "every object of the model",
+     .offset = offsetof(run_args, obj_id),
      .help = "Evaluate this object (BOP obj_id) only."},
-    {.name = "--max-images", .kind = CLI_INT, .metavar = "K", .lo = 1, .hi = 1000000000, .def = "all",
-     .offset = offsetof(run_args, max_images), .help = "Stop after K images that have a test instance."},
-    {.name = "--min-score", .kind = CLI_NUMBER, .metavar = "S", .offset = offsetof(run_args, min_score),
+    {.name = "--max-images",
+     .kind = CLI_INT,
+     .metavar = "K",
+     .lo = 1,
+     .hi = 1000000000,
+     .def = "all",
+     .offset = offsetof(run_args, max_images),
+     .help = "Stop after K images that have a test instance."},
+    {.name = "--min-score",
+     .kind = CLI_NUMBER,
+     .metavar = "S",
+     .offset = offsetof(run_args, min_score),
      .help = "Ignore detections scoring below S."},
     {.kind = CLI_INCLUDE, .sub = cli_decode_options, .offset = offsetof(run_args, ep.decode)},
     {.kind = CLI_INCLUDE, .sub = cli_ransac_options, .offset = offsetof(run_args, ep.ransac)},
@@ -222,13 +276,16 @@ static int run_bop(void *args)
 {
     const run_args a = *(const run_args *)args;
     if (!!a.gt_boxes == !!a.detections)
-        return cli_usage_error("bop-run", "exactly one of --detections FILE and --gt-boxes is needed");
+        return cli_usage_error("bop-run",
+                               "exactly one of --detections FILE and --gt-boxes is needed");
     /* an output must not overwrite an input or the other output (same path string) */
     if (!strcmp(a.csv, a.metrics))
-        return cli_usage_error("bop-run", "--csv and --metrics name the same file %s", cli_quote(a.csv));
+        return cli_usage_error("bop-run", "--csv and --metrics name the same file %s",
+                               cli_quote(a.csv));
     if (a.detections && (!strcmp(a.csv, a.detections) || !strcmp(a.metrics, a.detections)))
         return cli_usage_error("bop-run", "%s would overwrite --detections %s",
-                               !strcmp(a.csv, a.detections) ? "--csv" : "--metrics", cli_quote(a.detections));
+                               !strcmp(a.csv, a.detections) ? "--csv" : "--metrics",
+                               cli_quote(a.detections));
     char err[1024];
     int rc = 1;
     bop_models_info mi = {0};
@@ -251,12 +308,15 @@ static int run_bop(void *args)
     double time_total = 0;
 
     if (!bop_read_models_info(a.dataset, &mi, err, sizeof err)) goto input_error;
-    if (a.detections && !bop_read_detections(a.detections, &dets, err, sizeof err)) goto input_error;
-    if (!bop_list_scenes(a.dataset, a.split, &scene_ids, &n_scenes, err, sizeof err)) goto input_error;
+    if (a.detections && !bop_read_detections(a.detections, &dets, err, sizeof err))
+        goto input_error;
+    if (!bop_list_scenes(a.dataset, a.split, &scene_ids, &n_scenes, err, sizeof err))
+        goto input_error;
     scenes = (bop_scene *)calloc((size_t)n_scenes, sizeof *scenes);
     if (!scenes) goto oom;
     for (int32_t i = 0; i < n_scenes; ++i)
-        if (!bop_read_scene(a.dataset, a.split, scene_ids[i], &scenes[i], err, sizeof err)) goto input_error;
+        if (!bop_read_scene(a.dataset, a.split, scene_ids[i], &scenes[i], err, sizeof err))
+            goto input_error;
 
     ckp_status st = ckp_context_create(NULL, &ctx);
     if (st == CKP_OK) st = ckp_model_load_file(ctx, a.weights, CKP_LOAD_CHECK_FINITE, &model);
@@ -274,7 +334,8 @@ static int run_bop(void *args)
         o->slot = (int32_t)i;
         const bop_model_info *m = bop_models_info_find(&mi, o->obj_id);
         if (!m) {
-            set_err(err, sizeof err, "models_info.json has no object %d (the model's object slot %u)", o->obj_id, i);
+            set_err(err, sizeof err,
+                    "models_info.json has no object %d (the model's object slot %u)", o->obj_id, i);
             goto input_error;
         }
         o->diameter = m->diameter_mm;
@@ -289,7 +350,7 @@ static int run_bop(void *args)
         }
         if (st != CKP_OK) {
             set_err(err, sizeof err, "models_info.json, object %d: bad symmetries: %s", o->obj_id,
-                     ckp_last_error_message());
+                    ckp_last_error_message());
             goto input_error;
         }
         char ply[4096];
@@ -331,8 +392,11 @@ static int run_bop(void *args)
     const ckp_estimate_params ep = a.ep;
     for (int32_t q = 0; q < n_objs; ++q) {
         const float *r = cfg.self_occlusion[objs[q].slot];
-        fprintf(stderr, "bop-run: obj %d: mask filter %s (%s; stored self-occlusion r_so(0.4) %.4g%s)\n",
-                (int)objs[q].obj_id, cli_mask_filter_name(ckp_resolve_mask_filter(&cfg, objs[q].slot, a.ep.decode.mask_filter)),
+        fprintf(stderr,
+                "bop-run: obj %d: mask filter %s (%s; stored self-occlusion r_so(0.4) %.4g%s)\n",
+                (int)objs[q].obj_id,
+                cli_mask_filter_name(
+                    ckp_resolve_mask_filter(&cfg, objs[q].slot, a.ep.decode.mask_filter)),
                 a.ep.decode.mask_filter == CKP_MASK_AUTO ? "auto" : "as requested", (double)r[2],
                 r[0] == 0.f && r[1] == 0.f && r[2] == 0.f ? ": not computed" : "");
     }
@@ -348,22 +412,26 @@ static int run_bop(void *args)
             int32_t n_here = 0;
             for (int32_t j = 0; j < im->count; ++j)
                 for (int32_t q = 0; q < n_objs; ++q)
-                    if (objs[q].obj_id == sc->inst[im->first + j].obj_id && sc->inst[im->first + j].visib_fract > 0.1)
+                    if (objs[q].obj_id == sc->inst[im->first + j].obj_id &&
+                        sc->inst[im->first + j].visib_fract > 0.1)
                         ++n_here;
             if (!n_here) continue;
             ckp_camera cam;
             if (ckp_camera_from_matrix(im->K, &cam) != CKP_OK) {
-                set_err(err, sizeof err, "%s/%s/%06d/scene_camera.json, image %d: invalid cam_K: %s", a.dataset,
-                         a.split, (int)sc->scene_id, (int)im->im_id, ckp_last_error_message());
+                set_err(err, sizeof err,
+                        "%s/%s/%06d/scene_camera.json, image %d: invalid cam_K: %s", a.dataset,
+                        a.split, (int)sc->scene_id, (int)im->im_id, ckp_last_error_message());
                 goto input_error;
             }
             const double t0 = now_s();
             char png[4096];
-            set_err(png, sizeof png, "%s/%s/%06d/rgb/%06d.png", a.dataset, a.split, (int)sc->scene_id, (int)im->im_id);
+            set_err(png, sizeof png, "%s/%s/%06d/rgb/%06d.png", a.dataset, a.split,
+                    (int)sc->scene_id, (int)im->im_id);
             ckp_image img = {0};
             st = ckp_image_load_png(png, &img);
             if (st != CKP_OK) {
-                set_err(err, sizeof err, "image '%s': %s: %s", png, ckp_status_name(st), ckp_last_error_message());
+                set_err(err, sizeof err, "image '%s': %s: %s", png, ckp_status_name(st),
+                        ckp_last_error_message());
                 goto input_error;
             }
             ckp_image_view view = {img.data, img.width, img.height, img.stride_bytes, img.format};
@@ -379,9 +447,11 @@ static int run_bop(void *args)
                 ckp_bbox box;
                 double score = 1.0;
                 if (a.gt_boxes) {
-                    box = (ckp_bbox){in->bbox_obj[0], in->bbox_obj[1], in->bbox_obj[2], in->bbox_obj[3]};
+                    box = (ckp_bbox){in->bbox_obj[0], in->bbox_obj[1], in->bbox_obj[2],
+                                     in->bbox_obj[3]};
                 } else {
-                    const bop_detection *d = bop_best_detection(&dets, sc->scene_id, im->im_id, in->obj_id, a.min_score);
+                    const bop_detection *d =
+                        bop_best_detection(&dets, sc->scene_id, im->im_id, in->obj_id, a.min_score);
                     if (!d) {
                         o->fails[0]++;
                         continue;
@@ -394,7 +464,8 @@ static int run_bop(void *args)
                 res.uv = uv;
                 res.valid = valid;
                 st = ckp_session_estimate_pose(sess, &view, &box, &cam, o->slot, &ep, &res);
-                if (st == CKP_E_NOMEM || st == CKP_E_INTERNAL || (int)st <= (int)CKP_E_CL_NO_PLATFORM) {
+                if (st == CKP_E_NOMEM || st == CKP_E_INTERNAL ||
+                    (int)st <= (int)CKP_E_CL_NO_PLATFORM) {
                     ckp_image_free(&img);
                     goto lib_error;
                 }
@@ -421,23 +492,29 @@ static int run_bop(void *args)
                     if (add < kFractions[f] * o->diameter) o->pass[f]++;
                 if (re < 5.0 && te < 50.0) o->pass_55++;
                 if (isfinite(re) && isfinite(te)) o->sum_re += re, o->sum_te += te;
-                o->sum_kp_err += keypoint_error_px(ckp_model_keypoints_mm(model, o->slot), uv, valid,
-                                                   (int32_t)cfg.n_keypoints, &gt, &cam, kp3, kp_err);
+                o->sum_kp_err +=
+                    keypoint_error_px(ckp_model_keypoints_mm(model, o->slot), uv, valid,
+                                      (int32_t)cfg.n_keypoints, &gt, &cam, kp3, kp_err);
                 o->sum_inlier_ratio += res.pnp.inlier_ratio;
-                snprintf(rows + (size_t)n_rows * row_cap, row_cap,
-                         "%d,%d,%d,%.9g,%.9g %.9g %.9g %.9g %.9g %.9g %.9g %.9g %.9g,%.9g %.9g %.9g", (int)sc->scene_id,
-                         (int)im->im_id, (int)in->obj_id, score, p->R[0], p->R[1], p->R[2], p->R[3], p->R[4], p->R[5],
-                         p->R[6], p->R[7], p->R[8], p->t[0], p->t[1], p->t[2]);
+                snprintf(
+                    rows + (size_t)n_rows * row_cap, row_cap,
+                    "%d,%d,%d,%.9g,%.9g %.9g %.9g %.9g %.9g %.9g %.9g %.9g %.9g,%.9g %.9g %.9g",
+                    (int)sc->scene_id, (int)im->im_id, (int)in->obj_id, score, p->R[0], p->R[1],
+                    p->R[2], p->R[3], p->R[4], p->R[5], p->R[6], p->R[7], p->R[8], p->t[0], p->t[1],
+                    p->t[2]);
                 n_rows++;
             }
             ckp_image_free(&img);
             const double dt = now_s() - t0;
             time_total += dt;
-            for (int32_t r = 0; r < n_rows; ++r) fprintf(csv, "%s,%.6f\n", rows + (size_t)r * row_cap, dt);
+            for (int32_t r = 0; r < n_rows; ++r)
+                fprintf(csv, "%s,%.6f\n", rows + (size_t)r * row_cap, dt);
             ++n_images_done;
             if (n_images_done % 10 == 0 || n_images_done == n_target_images)
-                fprintf(stderr, "bop-run: %ld/%ld images (scene %d, image %d: %d instance(s), %.1f ms)\n",
-                        n_images_done, n_target_images, (int)sc->scene_id, (int)im->im_id, n_here, 1e3 * dt);
+                fprintf(stderr,
+                        "bop-run: %ld/%ld images (scene %d, image %d: %d instance(s), %.1f ms)\n",
+                        n_images_done, n_target_images, (int)sc->scene_id, (int)im->im_id, n_here,
+                        1e3 * dt);
         }
     }
     if (fclose(csv) != 0) {
@@ -453,8 +530,10 @@ static int run_bop(void *args)
         all.n_inst += o->n_inst, all.n_est += o->n_est, all.pass_55 += o->pass_55;
         all.sum_re += o->sum_re, all.sum_te += o->sum_te;
         all.sum_kp_err += o->sum_kp_err, all.sum_inlier_ratio += o->sum_inlier_ratio;
-        for (int f = 0; f < 3; ++f) all.pass[f] += o->pass[f];
-        for (int k = 0; k < N_FAIL_SLOTS; ++k) all.fails[k] += o->fails[k];
+        for (int f = 0; f < 3; ++f)
+            all.pass[f] += o->pass[f];
+        for (int k = 0; k < N_FAIL_SLOTS; ++k)
+            all.fails[k] += o->fails[k];
     }
     all.symmetric = -1; /* the "all" row mixes ADD and ADD-S objects */
     mj = fopen(a.metrics, "w");
@@ -462,18 +541,25 @@ static int run_bop(void *args)
         set_err(err, sizeof err, "cannot write '%s'", a.metrics);
         goto input_error;
     }
-    fprintf(mj, "{\n  \"split\": \"%s\", \"boxes\": \"%s\", \"n_images\": %ld, \"mean_time_s_per_image\": %.6f,\n",
+    fprintf(mj,
+            "{\n  \"split\": \"%s\", \"boxes\": \"%s\", \"n_images\": %ld, "
+            "\"mean_time_s_per_image\": %.6f,\n",
             a.split, a.gt_boxes ? "gt" : "detections", n_images_done,
             n_images_done ? time_total / (double)n_images_done : 0.0);
-    fprintf(mj, "  \"decode\": {\"cell_centre\": %s, \"mask_filter\": \"%s\", \"ransac_px\": %.9g, \"ransac_iters\": %d},\n",
+    fprintf(mj,
+            "  \"decode\": {\"cell_centre\": %s, \"mask_filter\": \"%s\", \"ransac_px\": %.9g, "
+            "\"ransac_iters\": %d},\n",
             ep.decode.cell_centre ? "true" : "false", cli_mask_filter_name(ep.decode.mask_filter),
             ep.ransac.reproj_threshold_px, (int)ep.ransac.max_iterations);
-    fprintf(mj, "  \"note\": \"failures and missing detections count as misses; rotation/translation errors against the "
+    fprintf(mj, "  \"note\": \"failures and missing detections count as misses; "
+                "rotation/translation errors against the "
                 "closest symmetric GT; means over estimated poses\",\n  \"objects\": [\n");
     for (int32_t q = 0; q < n_objs; ++q) {
         const obj_eval *o = &objs[q];
-        fprintf(mj, "    {\"obj_id\": %d, \"metric\": \"%s\", \"diameter_mm\": %.9g, \"n_symmetries\": %d,\n", o->obj_id,
-                o->symmetric ? "ADD-S" : "ADD", o->diameter, o->n_syms);
+        fprintf(mj,
+                "    {\"obj_id\": %d, \"metric\": \"%s\", \"diameter_mm\": %.9g, \"n_symmetries\": "
+                "%d,\n",
+                o->obj_id, o->symmetric ? "ADD-S" : "ADD", o->diameter, o->n_syms);
         print_stats_json(mj, o, 5);
         fprintf(mj, "}%s\n", q + 1 < n_objs ? "," : "");
     }
@@ -486,10 +572,11 @@ static int run_bop(void *args)
         goto input_error;
     }
     mj = NULL;
-    printf("bop-run: %ld images, %s boxes; pass rates in %% of all instances (failures are misses)\n", n_images_done,
-           a.gt_boxes ? "GT" : "detected");
-    printf("%-8s %-7s %6s %6s %8s %8s %8s %8s %9s %9s %7s\n", "obj_id", "metric", "inst", "est", "0.02d", "0.05d",
-           "0.1d", "5deg5cm", "re(deg)", "te(mm)", "failed");
+    printf(
+        "bop-run: %ld images, %s boxes; pass rates in %% of all instances (failures are misses)\n",
+        n_images_done, a.gt_boxes ? "GT" : "detected");
+    printf("%-8s %-7s %6s %6s %8s %8s %8s %8s %9s %9s %7s\n", "obj_id", "metric", "inst", "est",
+           "0.02d", "0.05d", "0.1d", "5deg5cm", "re(deg)", "te(mm)", "failed");
     for (int32_t q = 0; q < n_objs; ++q) {
         char name[16];
         snprintf(name, sizeof name, "%d", objs[q].obj_id);
@@ -521,12 +608,14 @@ cleanup:
     free(valid);
     free(kp3);
     free(kp_err);
-    for (int32_t q = 0; q < n_objs; ++q) free(objs[q].verts), free(objs[q].syms);
+    for (int32_t q = 0; q < n_objs; ++q)
+        free(objs[q].verts), free(objs[q].syms);
     free(objs);
     ckp_session_free(sess);
     ckp_model_free(model);
     ckp_context_free(ctx);
-    for (int32_t i = 0; scenes && i < n_scenes; ++i) bop_scene_free(&scenes[i]);
+    for (int32_t i = 0; scenes && i < n_scenes; ++i)
+        bop_scene_free(&scenes[i]);
     free(scenes);
     free(scene_ids);
     bop_detections_free(&dets);
@@ -537,10 +626,14 @@ cleanup:
 const cli_command cli_cmd_bop_run = {
     .name = "bop-run",
     .summary = "a model over a BOP split: BOP19 results CSV and ADD(-S) metrics",
-    .description = "Estimates the pose of every test instance of a BOP split: every ground-truth instance with "
-                   "visib_fract > 0.1 whose object the model has (only N with --obj-id), in its box (--detections "
-                   "or --gt-boxes), with the official crop, decoding and RANSAC-EPnP. Writes the BOP19 results and "
-                   "the metrics; failures and missing detections count as misses. stdout: the metrics as a table; "
+    .description = "Estimates the pose of every test instance of a BOP split: every ground-truth "
+                   "instance with "
+                   "visib_fract > 0.1 whose object the model has (only N with --obj-id), in its "
+                   "box (--detections "
+                   "or --gt-boxes), with the official crop, decoding and RANSAC-EPnP. Writes the "
+                   "BOP19 results and "
+                   "the metrics; failures and missing detections count as misses. stdout: the "
+                   "metrics as a table; "
                    "stderr: the mask filter each object gets, and progress.",
     .options = k_bop_options,
     .args_size = sizeof(run_args),

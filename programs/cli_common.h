@@ -17,7 +17,8 @@ const char *cli_mask_filter_name(int32_t f);
  * without --obj-id the only object of a single-object file. Never guesses: a file with several
  * objects needs --obj-id, and an id the file does not hold is refused; both messages (stderr,
  * "checkerpose CMD: ...") name the file and list the ids it holds. Returns the slot, or -1. */
-int32_t cli_object_slot(const char *cmd, const char *path, const ckp_model_config *cfg, int32_t obj_id);
+int32_t cli_object_slot(const char *cmd, const char *path, const ckp_model_config *cfg,
+                        int32_t obj_id);
 /* The library's error: "checkerpose: STATUS: message" on stderr; returns 1. */
 int cli_fail(ckp_status st);
 #endif

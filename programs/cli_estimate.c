@@ -1,11 +1,11 @@
 /*
  * cli_estimate.c — `checkerpose estimate --weights M --image I.png --bbox x,y,w,h
- *   --K fx,fy,cx,cy [--obj-id N] [--gt-R r0,..,r8 --gt-t x,y,z] [--json out.json] [--overlay out.png]
- *   [decoding and RANSAC options]`
- * One image -> pose (decoding with --mask-filter, default auto: the visible-mask filter for a
- * severely self-occluded object, see ckp_resolve_mask_filter); optionally prints the errors
- * against a ground-truth pose and writes an overlay (decoded keypoints: inliers green, other
- * valid red; the crop square yellow; the estimated model axes red/green/blue and, with
+ *   --K fx,fy,cx,cy [--obj-id N] [--gt-R r0,..,r8 --gt-t x,y,z] [--json out.json] [--overlay
+ * out.png] [decoding and RANSAC options]` One image -> pose (decoding with --mask-filter, default
+ * auto: the visible-mask filter for a severely self-occluded object, see ckp_resolve_mask_filter);
+ * optionally prints the errors against a ground-truth pose and writes an overlay (decoded
+ * keypoints: inliers green, other valid red; the crop square yellow; the estimated model axes
+ * red/green/blue and, with
  * --gt-R/--gt-t, the ground-truth axes white).
  */
 #include <math.h>
@@ -28,7 +28,8 @@ static void dot(ckp_image *im, double u, double v, int r, const uint8_t c[3])
 {
     if (!isfinite(u) || !isfinite(v) || fabs(u) > 1e6 || fabs(v) > 1e6) return;
     for (int dy = -r; dy <= r; ++dy)
-        for (int dx = -r; dx <= r; ++dx) put_px(im, (int)lround(u) + dx, (int)lround(v) + dy, c);
+        for (int dx = -r; dx <= r; ++dx)
+            put_px(im, (int)lround(u) + dx, (int)lround(v) + dy, c);
 }
 
 static void line(ckp_image *im, double u0, double v0, double u1, double v1, const uint8_t c[3])
@@ -36,13 +37,15 @@ static void line(ckp_image *im, double u0, double v0, double u1, double v1, cons
     double len = hypot(u1 - u0, v1 - v0);
     if (!isfinite(len) || len > 1e5) return;
     int n = (int)len + 1;
-    for (int i = 0; i <= n; ++i) dot(im, u0 + (u1 - u0) * i / n, v0 + (v1 - v0) * i / n, 1, c);
+    for (int i = 0; i <= n; ++i)
+        dot(im, u0 + (u1 - u0) * i / n, v0 + (v1 - v0) * i / n, 1, c);
 }
 
 static int project(const ckp_camera *k, const ckp_pose *p, const double X[3], double *u, double *v)
 {
     double c[3];
-    for (int r = 0; r < 3; ++r) c[r] = p->R[3 * r] * X[0] + p->R[3 * r + 1] * X[1] + p->R[3 * r + 2] * X[2] + p->t[r];
+    for (int r = 0; r < 3; ++r)
+        c[r] = p->R[3 * r] * X[0] + p->R[3 * r + 1] * X[1] + p->R[3 * r + 2] * X[2] + p->t[r];
     if (c[2] <= 1e-6) return 0;
     *u = k->fx * c[0] / c[2] + k->skew * c[1] / c[2] + k->cx;
     *v = k->fy * c[1] / c[2] + k->cy;
@@ -50,14 +53,16 @@ static int project(const ckp_camera *k, const ckp_pose *p, const double X[3], do
 }
 
 /* The model axes x (red), y (green), z (blue) of length L mm at the origin of pose p. */
-static void draw_axes(ckp_image *im, const ckp_camera *cam, const ckp_pose *p, double L, const uint8_t c[3][3])
+static void draw_axes(ckp_image *im, const ckp_camera *cam, const ckp_pose *p, double L,
+                      const uint8_t c[3][3])
 {
     const double o[3] = {0, 0, 0};
     double u0, v0, u1, v1;
     for (int a = 0; a < 3; ++a) {
         double e[3] = {0, 0, 0};
         e[a] = L;
-        if (project(cam, p, o, &u0, &v0) && project(cam, p, e, &u1, &v1)) line(im, u0, v0, u1, v1, c[a]);
+        if (project(cam, p, o, &u0, &v0) && project(cam, p, e, &u1, &v1))
+            line(im, u0, v0, u1, v1, c[a]);
     }
 }
 
@@ -69,29 +74,66 @@ typedef struct est_args {
 } est_args;
 
 static const cli_option k_estimate_options[] = {
-    {.name = "--weights", .kind = CLI_STRING, .metavar = "M.ckpw", .flags = CLI_REQUIRED,
-     .offset = offsetof(est_args, weights), .help = "The weight file."},
-    {.name = "--image", .kind = CLI_STRING, .metavar = "I.png", .flags = CLI_REQUIRED,
-     .offset = offsetof(est_args, image), .help = "The image (PNG)."},
-    {.name = "--bbox", .kind = CLI_LIST, .metavar = "x,y,w,h", .count = 4, .unit = "px", .flags = CLI_REQUIRED,
+    {.name = "--weights",
+     .kind = CLI_STRING,
+     .metavar = "M.ckpw",
+     .flags = CLI_REQUIRED,
+     .offset = offsetof(est_args, weights),
+     .help = "The weight file."},
+    {.name = "--image",
+     .kind = CLI_STRING,
+     .metavar = "I.png",
+     .flags = CLI_REQUIRED,
+     .offset = offsetof(est_args, image),
+     .help = "The image (PNG)."},
+    {.name = "--bbox",
+     .kind = CLI_LIST,
+     .metavar = "x,y,w,h",
+     .count = 4,
+     .unit = "px",
+     .flags = CLI_REQUIRED,
      .offset = offsetof(est_args, bbox),
-     .help = "The detection box: top-left corner, width and height (int()-truncated first, as the official "
+     .help = "The detection box: top-left corner, width and height (int()-truncated first, as the "
+             "official "
              "detection reader does)."},
     {.kind = CLI_INCLUDE, .sub = cli_camera_option, .offset = offsetof(est_args, K)},
-    {.name = "--obj-id", .kind = CLI_INT, .metavar = "N", .lo = 1, .hi = INT32_MAX, .def = "the only object of a single-object file",
+    {.name = "--obj-id",
+     .kind = CLI_INT,
+     .metavar = "N",
+     .lo = 1,
+     .hi = INT32_MAX,
+     .def = "the only object of a single-object file",
      .offset = offsetof(est_args, obj_id),
      .help = "The object (BOP obj_id) to estimate; required when the file holds several objects."},
-    {.name = "--gt-R", .kind = CLI_LIST, .metavar = "r0,...,r8", .count = 9, .offset = offsetof(est_args, gt_R),
-     .help = "The ground-truth rotation (model -> camera, row-major), with --gt-t: prints the errors of the "
+    {.name = "--gt-R",
+     .kind = CLI_LIST,
+     .metavar = "r0,...,r8",
+     .count = 9,
+     .offset = offsetof(est_args, gt_R),
+     .help = "The ground-truth rotation (model -> camera, row-major), with --gt-t: prints the "
+             "errors of the "
              "estimate and draws the ground-truth axes on the overlay."},
-    {.name = "--gt-t", .kind = CLI_LIST, .metavar = "x,y,z", .count = 3, .unit = "mm",
+    {.name = "--gt-t",
+     .kind = CLI_LIST,
+     .metavar = "x,y,z",
+     .count = 3,
+     .unit = "mm",
      .offset = offsetof(est_args, gt_t),
      .help = "The ground-truth translation, with --gt-R."},
-    {.name = "--json", .kind = CLI_STRING, .metavar = "out.json", .offset = offsetof(est_args, json_out),
-     .help = "Also write the result to this file: status, R, t_mm, n_valid, n_inliers, reproj_rmse_px, crop."},
-    {.name = "--overlay", .kind = CLI_STRING, .metavar = "out.png", .offset = offsetof(est_args, overlay),
-     .help = "Write the image with the decoded keypoints (RANSAC inliers green, other valid ones red), the crop "
-             "square (yellow) and the model axes (estimated: red/green/blue; ground truth: white)."},
+    {.name = "--json",
+     .kind = CLI_STRING,
+     .metavar = "out.json",
+     .offset = offsetof(est_args, json_out),
+     .help = "Also write the result to this file: status, R, t_mm, n_valid, n_inliers, "
+             "reproj_rmse_px, crop."},
+    {.name = "--overlay",
+     .kind = CLI_STRING,
+     .metavar = "out.png",
+     .offset = offsetof(est_args, overlay),
+     .help =
+         "Write the image with the decoded keypoints (RANSAC inliers green, other valid ones red), "
+         "the crop "
+         "square (yellow) and the model axes (estimated: red/green/blue; ground truth: white)."},
     {.kind = CLI_INCLUDE, .sub = cli_decode_options, .offset = offsetof(est_args, ep.decode)},
     {.kind = CLI_INCLUDE, .sub = cli_ransac_options, .offset = offsetof(est_args, ep.ransac)},
     {.kind = CLI_END}};
@@ -113,7 +155,8 @@ static int run_estimate(void *args)
     ckp_camera cam;
     ckp_pose gt;
     if (a->gt_R.given != a->gt_t.given)
-        return cli_usage_error("estimate", a->gt_R.given ? "--gt-R needs --gt-t too" : "--gt-t needs --gt-R too");
+        return cli_usage_error("estimate", a->gt_R.given ? "--gt-R needs --gt-t too"
+                                                         : "--gt-t needs --gt-R too");
     const int have_gt = a->gt_R.given;
     cli_camera_from_list(&a->K, &cam);
     memcpy(gt.R, a->gt_R.v, sizeof gt.R);
@@ -136,7 +179,8 @@ static int run_estimate(void *args)
     int rc = 1;
     const int32_t N = st == CKP_OK ? (int32_t)cfg.n_keypoints : 0;
     double *uv = N ? (double *)calloc((size_t)N * 2, sizeof(double)) : NULL;
-    uint8_t *valid = N ? (uint8_t *)calloc((size_t)N, 1) : NULL, *inl = N ? (uint8_t *)calloc((size_t)N, 1) : NULL;
+    uint8_t *valid = N ? (uint8_t *)calloc((size_t)N, 1) : NULL,
+            *inl = N ? (uint8_t *)calloc((size_t)N, 1) : NULL;
     ckp_estimate_result res;
     memset(&res, 0, sizeof res);
     if (st == CKP_OK) {
@@ -146,27 +190,33 @@ static int run_estimate(void *args)
         st = ckp_session_estimate_pose(s, &view, &det, &cam, obj_index, &ep, &res);
         if (st == CKP_OK) {
             const ckp_pose *p = &res.pnp.pose;
-            printf("pose (model -> camera):\n  R = [%9.6f %9.6f %9.6f; %9.6f %9.6f %9.6f; %9.6f %9.6f %9.6f]\n"
+            printf("pose (model -> camera):\n  R = [%9.6f %9.6f %9.6f; %9.6f %9.6f %9.6f; %9.6f "
+                   "%9.6f %9.6f]\n"
                    "  t = [%.2f %.2f %.2f] mm\n",
-                   p->R[0], p->R[1], p->R[2], p->R[3], p->R[4], p->R[5], p->R[6], p->R[7], p->R[8], p->t[0], p->t[1],
-                   p->t[2]);
-            printf("correspondences: %d valid of %d keypoints, %d inliers, reprojection RMSE %.2f px; "
-                   "crop [%d, %d, %d, %d]\n",
-                   res.n_valid, N, res.pnp.n_inliers, res.pnp.reproj_rmse_px, res.crop.x1, res.crop.y1,
-                   res.crop.x2 - res.crop.x1, res.crop.y2 - res.crop.y1);
+                   p->R[0], p->R[1], p->R[2], p->R[3], p->R[4], p->R[5], p->R[6], p->R[7], p->R[8],
+                   p->t[0], p->t[1], p->t[2]);
+            printf(
+                "correspondences: %d valid of %d keypoints, %d inliers, reprojection RMSE %.2f px; "
+                "crop [%d, %d, %d, %d]\n",
+                res.n_valid, N, res.pnp.n_inliers, res.pnp.reproj_rmse_px, res.crop.x1, res.crop.y1,
+                res.crop.x2 - res.crop.x1, res.crop.y2 - res.crop.y1);
             printf("mask filter: %s%s\n", cli_mask_filter_name(res.mask_filter),
-                   ep.decode.mask_filter == CKP_MASK_AUTO ? " (auto: from the stored self-occlusion)" : "");
+                   ep.decode.mask_filter == CKP_MASK_AUTO
+                       ? " (auto: from the stored self-occlusion)"
+                       : "");
             rc = 0;
             if (have_gt) {
                 double re = 0, te = 0;
                 ckp_rotation_error_deg(p->R, gt.R, &re);
                 ckp_translation_error_mm(p->t, gt.t, &te);
-                printf("ground truth:\n  R = [%9.6f %9.6f %9.6f; %9.6f %9.6f %9.6f; %9.6f %9.6f %9.6f]\n"
+                printf("ground truth:\n  R = [%9.6f %9.6f %9.6f; %9.6f %9.6f %9.6f; %9.6f %9.6f "
+                       "%9.6f]\n"
                        "  t = [%.2f %.2f %.2f] mm\nerrors: rotation %.2f deg, translation %.2f mm",
-                       gt.R[0], gt.R[1], gt.R[2], gt.R[3], gt.R[4], gt.R[5], gt.R[6], gt.R[7], gt.R[8], gt.t[0],
-                       gt.t[1], gt.t[2], re, te);
+                       gt.R[0], gt.R[1], gt.R[2], gt.R[3], gt.R[4], gt.R[5], gt.R[6], gt.R[7],
+                       gt.R[8], gt.t[0], gt.t[1], gt.t[2], re, te);
                 if (cfg.diameter_mm[obj_index] > 0)
-                    printf(" (%.1f %% of the %.1f mm diameter)", 100.0 * te / cfg.diameter_mm[obj_index],
+                    printf(" (%.1f %% of the %.1f mm diameter)",
+                           100.0 * te / cfg.diameter_mm[obj_index],
                            (double)cfg.diameter_mm[obj_index]);
                 printf("\n");
             }
@@ -181,9 +231,11 @@ static int run_estimate(void *args)
         if (f) {
             fprintf(f, "{\"status\": \"%s\", ", ckp_status_name(st));
             cli_print_pose_json(f, &res.pnp.pose);
-            fprintf(f, ", \"n_valid\": %d, \"n_inliers\": %d, \"reproj_rmse_px\": %.9g, \"crop\": [%d, %d, %d, %d]}\n",
-                    res.n_valid, res.pnp.n_inliers, res.pnp.reproj_rmse_px, res.crop.x1, res.crop.y1, res.crop.x2,
-                    res.crop.y2);
+            fprintf(f,
+                    ", \"n_valid\": %d, \"n_inliers\": %d, \"reproj_rmse_px\": %.9g, \"crop\": "
+                    "[%d, %d, %d, %d]}\n",
+                    res.n_valid, res.pnp.n_inliers, res.pnp.reproj_rmse_px, res.crop.x1,
+                    res.crop.y1, res.crop.x2, res.crop.y2);
             fclose(f);
         } else {
             fprintf(stderr, "checkerpose: cannot write '%s'\n", json_out);
@@ -191,22 +243,27 @@ static int run_estimate(void *args)
         }
     }
     if (overlay && img.data) {
-        static const uint8_t green[3] = {0, 230, 0}, red[3] = {230, 0, 0}, yellow[3] = {255, 220, 0};
+        static const uint8_t green[3] = {0, 230, 0}, red[3] = {230, 0, 0},
+                             yellow[3] = {255, 220, 0};
         static const uint8_t axis_c[3][3] = {{255, 0, 0}, {0, 255, 0}, {0, 80, 255}};
         for (int32_t i = 0; i < N; ++i)
             if (valid[i]) dot(&img, uv[2 * i], uv[2 * i + 1], 1, inl[i] ? green : red);
         for (int k = 0; k < 4; ++k) { /* the crop square */
             int x0 = res.crop.x1, y0 = res.crop.y1, x1 = res.crop.x2, y1 = res.crop.y2;
-            const double c[4][4] = {{x0, y0, x1, y0}, {x1, y0, x1, y1}, {x1, y1, x0, y1}, {x0, y1, x0, y0}};
+            const double c[4][4] = {
+                {x0, y0, x1, y0}, {x1, y0, x1, y1}, {x1, y1, x0, y1}, {x0, y1, x0, y0}};
             if (x1 > x0) line(&img, c[k][0], c[k][1], c[k][2], c[k][3], yellow);
         }
-        const double L = N && cfg.diameter_mm[obj_index] > 0 ? 0.5 * cfg.diameter_mm[obj_index] : 50.0;
+        const double L =
+            N && cfg.diameter_mm[obj_index] > 0 ? 0.5 * cfg.diameter_mm[obj_index] : 50.0;
         static const uint8_t white[3][3] = {{255, 255, 255}, {255, 255, 255}, {255, 255, 255}};
-        if (have_gt) draw_axes(&img, &cam, &gt, L * 1.15, white); /* GT axes (white, longer), under */
+        if (have_gt)
+            draw_axes(&img, &cam, &gt, L * 1.15, white); /* GT axes (white, longer), under */
         if (st == CKP_OK) draw_axes(&img, &cam, &res.pnp.pose, L, axis_c);
         ckp_image_view ov = {img.data, img.width, img.height, img.stride_bytes, img.format};
         if (ckp_image_save_png(overlay, &ov) != CKP_OK) {
-            fprintf(stderr, "checkerpose: cannot write the overlay: %s\n", ckp_last_error_message());
+            fprintf(stderr, "checkerpose: cannot write the overlay: %s\n",
+                    ckp_last_error_message());
             rc = 1;
         } else {
             printf("overlay: %s\n", overlay);
@@ -223,10 +280,13 @@ static int run_estimate(void *args)
 const cli_command cli_cmd_estimate = {
     .name = "estimate",
     .summary = "one image + detection box + camera -> pose",
-    .description = "Estimates the pose (model -> camera) of one object in one image: the official square crop around "
-                   "the box, the network, decoding and RANSAC-EPnP with the model's 3D keypoints. Prints the pose, "
-                   "the correspondence counts, the crop and the mask filter used; with --gt-R/--gt-t also the "
-                   "rotation and translation errors.",
+    .description =
+        "Estimates the pose (model -> camera) of one object in one image: the official square crop "
+        "around "
+        "the box, the network, decoding and RANSAC-EPnP with the model's 3D keypoints. Prints the "
+        "pose, "
+        "the correspondence counts, the crop and the mask filter used; with --gt-R/--gt-t also the "
+        "rotation and translation errors.",
     .options = k_estimate_options,
     .args_size = sizeof(est_args),
     .init = init_estimate,

@@ -20,7 +20,8 @@
 #define HELP_COL 28    /* where option descriptions start */
 
 static const char *const k_exit_status =
-    "Exit status: 0 success; 1 an error reported by the library (its status name and message are printed on "
+    "Exit status: 0 success; 1 an error reported by the library (its status name and message are "
+    "printed on "
     "stderr) or an unusable input or output file; 2 a usage error.";
 
 const char *cli_quote(const char *s)
@@ -28,7 +29,8 @@ const char *cli_quote(const char *s)
     static char *ring[4]; /* a few live at once (one message); the last ones stay reachable */
     static int next;
     size_t n = 3;
-    for (const unsigned char *p = (const unsigned char *)s; *p; ++p) n += *p < 0x20 || *p == 0x7f ? 4 : 1;
+    for (const unsigned char *p = (const unsigned char *)s; *p; ++p)
+        n += *p < 0x20 || *p == 0x7f ? 4 : 1;
     char *q = (char *)malloc(n);
     if (!q) return "'(out of memory)'";
     free(ring[next]);
@@ -37,8 +39,10 @@ const char *cli_quote(const char *s)
     char *o = q;
     *o++ = '\'';
     for (const unsigned char *p = (const unsigned char *)s; *p; ++p) {
-        if (*p < 0x20 || *p == 0x7f) o += sprintf(o, "\\x%02x", *p);
-        else *o++ = (char)*p;
+        if (*p < 0x20 || *p == 0x7f)
+            o += sprintf(o, "\\x%02x", *p);
+        else
+            *o++ = (char)*p;
     }
     *o++ = '\'';
     *o = '\0';
@@ -139,11 +143,18 @@ static void describe(const cli_option *o, char *b, size_t cap)
     if (o->kind == CLI_INT) {
         snprintf(b, cap, "an integer from %lld to %lld", (long long)o->lo, (long long)o->hi);
     } else if (o->kind == CLI_NUMBER) {
-        const char *l = o->flags & CLI_GT_LO ? "greater than " : o->flags & CLI_GE_LO ? "at least " : NULL;
-        const char *h = o->flags & CLI_LT_HI ? "less than " : o->flags & CLI_LE_HI ? "at most " : NULL;
-        if (l && h) snprintf(b, cap, "a number %s%s and %s%s", l, lo, h, hi);
-        else if (l || h) snprintf(b, cap, "a number %s%s", l ? l : h, l ? lo : hi);
-        else snprintf(b, cap, "a finite number");
+        const char *l = o->flags & CLI_GT_LO   ? "greater than "
+                        : o->flags & CLI_GE_LO ? "at least "
+                                               : NULL;
+        const char *h = o->flags & CLI_LT_HI   ? "less than "
+                        : o->flags & CLI_LE_HI ? "at most "
+                                               : NULL;
+        if (l && h)
+            snprintf(b, cap, "a number %s%s and %s%s", l, lo, h, hi);
+        else if (l || h)
+            snprintf(b, cap, "a number %s%s", l ? l : h, l ? lo : hi);
+        else
+            snprintf(b, cap, "a finite number");
     } else if (o->kind == CLI_CHOICE) {
         size_t n = (size_t)snprintf(b, cap, "one of");
         for (const cli_choice *c = o->choices; c->name && n < cap; ++c)
@@ -167,7 +178,8 @@ static int each_option(const cli_option *t, size_t base, visit_fn f, void *ctx)
     return 0;
 }
 
-static const cli_option *find_option(const cli_option *t, const char *name, size_t len, size_t base, size_t *offset)
+static const cli_option *find_option(const cli_option *t, const char *name, size_t len, size_t base,
+                                     size_t *offset)
 {
     for (; t->kind != CLI_END; ++t) {
         if (t->kind == CLI_INCLUDE) {
@@ -215,17 +227,20 @@ static int parse(const cli_command *c, int argc, char **argv, char *args)
             return 0;
         }
         if (operands_only || a[0] != '-' || a[1] == '\0') {
-            if (!c->operand || have_operand) return cli_usage_error(c->name, "unexpected argument %s", cli_quote(a));
+            if (!c->operand || have_operand)
+                return cli_usage_error(c->name, "unexpected argument %s", cli_quote(a));
             *(const char **)(void *)(args + c->operand_offset) = a;
             have_operand = 1;
             continue;
         }
         const char *eq = a[1] == '-' ? strchr(a, '=') : NULL;
         size_t off = 0;
-        const cli_option *o = find_option(c->options, a, eq ? (size_t)(eq - a) : strlen(a), 0, &off);
+        const cli_option *o =
+            find_option(c->options, a, eq ? (size_t)(eq - a) : strlen(a), 0, &off);
         if (!o) return cli_usage_error(c->name, "unknown option %s", cli_quote(a));
         if (o->kind == CLI_FLAG) {
-            if (eq) return cli_usage_error(c->name, "%s takes no value, got %s", o->name, cli_quote(a));
+            if (eq)
+                return cli_usage_error(c->name, "%s takes no value, got %s", o->name, cli_quote(a));
             *(int32_t *)(void *)(args + off) = 1;
             continue;
         }
@@ -235,14 +250,16 @@ static int parse(const cli_command *c, int argc, char **argv, char *args)
             char what[256];
             describe(o, what, sizeof what);
             return cli_usage_error(c->name, "%s: %s is not %s%s%s%s", o->name, cli_quote(v), what,
-                                   o->kind == CLI_LIST ? " (" : "", o->kind == CLI_LIST ? o->metavar : "",
+                                   o->kind == CLI_LIST ? " (" : "",
+                                   o->kind == CLI_LIST ? o->metavar : "",
                                    o->kind == CLI_LIST ? ")" : "");
         }
     }
     parse_ctx p = {c, args};
     const int rc = each_option(c->options, 0, check_required, &p);
     if (rc) return rc;
-    if (c->operand && !have_operand) return cli_usage_error(c->name, "missing argument %s", c->operand);
+    if (c->operand && !have_operand)
+        return cli_usage_error(c->name, "missing argument %s", c->operand);
     return -1;
 }
 
@@ -267,7 +284,8 @@ int cli_run_command(const cli_command *c, int argc, char **argv)
     return rc;
 }
 
-/* ---- help text --------------------------------------------------------------------------------- */
+/* ---- help text ---------------------------------------------------------------------------------
+ */
 
 /* Writes text from column *col, wrapping before HELP_WIDTH to column `indent`; "\n" in the text
  * starts a new line there. */
@@ -311,8 +329,10 @@ static int add_required(const cli_option *o, size_t offset, void *ctx)
 {
     (void)offset;
     synopsis_ctx *s = (synopsis_ctx *)ctx;
-    if (!(o->flags & CLI_REQUIRED)) s->optional = 1;
-    else if (s->n < s->cap) s->n += (size_t)snprintf(s->b + s->n, s->cap - s->n, " %s %s", o->name, o->metavar);
+    if (!(o->flags & CLI_REQUIRED))
+        s->optional = 1;
+    else if (s->n < s->cap)
+        s->n += (size_t)snprintf(s->b + s->n, s->cap - s->n, " %s %s", o->name, o->metavar);
     return 0;
 }
 
@@ -342,15 +362,19 @@ static void value_details(const cli_option *o, const char *at, char *b, size_t c
         snprintf(def, sizeof def, "%.9g", *(const double *)(const void *)at);
     } else if (o->kind == CLI_CHOICE) {
         for (const cli_choice *c = o->choices; c->name; ++c)
-            if (c->value == *(const int32_t *)(const void *)at) snprintf(def, sizeof def, "%s", c->name);
+            if (c->value == *(const int32_t *)(const void *)at)
+                snprintf(def, sizeof def, "%s", c->name);
     } else if (o->kind == CLI_STRING && *(const char *const *)(const void *)at) {
         snprintf(def, sizeof def, "%s", *(const char *const *)(const void *)at);
     }
-    if (o->kind == CLI_STRING && !(o->flags & CLI_NAME)) what[0] = '\0'; /* any string: nothing to say */
+    if (o->kind == CLI_STRING && !(o->flags & CLI_NAME))
+        what[0] = '\0'; /* any string: nothing to say */
     size_t n = 0;
     if (what[0]) n += (size_t)snprintf(b + n, cap - n, "%s: %s", o->metavar, what);
-    if (o->unit && n < cap) n += (size_t)snprintf(b + n, cap - n, "%s%s", n ? ", in " : "Unit: ", o->unit);
-    if (def[0] && n < cap) n += (size_t)snprintf(b + n, cap - n, "%s%s", n ? "; default: " : "Default: ", def);
+    if (o->unit && n < cap)
+        n += (size_t)snprintf(b + n, cap - n, "%s%s", n ? ", in " : "Unit: ", o->unit);
+    if (def[0] && n < cap)
+        n += (size_t)snprintf(b + n, cap - n, "%s%s", n ? "; default: " : "Default: ", def);
     if ((o->flags & CLI_REQUIRED) && n < cap)
         n += (size_t)snprintf(b + n, cap - n, "%s", n ? "; required" : "Required");
     if (n && n + 1 < cap) b[n] = '.', b[n + 1] = '\0';
@@ -406,24 +430,26 @@ void cli_print_help(const cli_command *c, FILE *f)
     char *defaults = new_args(c);
     if (defaults) each_option(c->options, 0, help_option, &(help_ctx){f, defaults});
     free(defaults);
-    help_option(&(cli_option){.name = "-h, --help", .kind = CLI_FLAG, .help = "Print this help and exit."}, 0,
-                &(help_ctx){f, NULL});
+    help_option(
+        &(cli_option){.name = "-h, --help", .kind = CLI_FLAG, .help = "Print this help and exit."},
+        0, &(help_ctx){f, NULL});
     fprintf(f, "\n");
     col = 0;
     wrap(f, k_exit_status, &col, 0);
     fprintf(f, "\n");
 }
 
-
-/* ==== the dispatcher, help and the manual page ================================================= */
+/* ==== the dispatcher, help and the manual page =================================================
+ */
 
 static const cli_command *const *k_commands; /* set by cli_dispatch */
 static size_t n_cmds;
 
-static const char *const k_help_summary = "this list, or the complete usage of one command (help CMD)";
-static const char *const k_syntax =
-    "An option takes its value as the next word or after '=' (--obj-id 5, --obj-id=5); '--' ends the options; "
-    "when an option is repeated the last one counts.";
+static const char *const k_help_summary =
+    "this list, or the complete usage of one command (help CMD)";
+static const char *const k_syntax = "An option takes its value as the next word or after '=' "
+                                    "(--obj-id 5, --obj-id=5); '--' ends the options; "
+                                    "when an option is repeated the last one counts.";
 
 static const cli_command *find_command(const char *name)
 {
@@ -436,14 +462,17 @@ static void global_usage(FILE *f)
 {
     fprintf(f, "usage: checkerpose COMMAND [OPTION]... [ARGUMENT]\n\n"
                "6-DoF object pose estimation with CheckerPose (C library, OpenCL).\n\nCommands:\n");
-    for (size_t i = 0; i < n_cmds; ++i) fprintf(f, "  %-11s %s\n", k_commands[i]->name, k_commands[i]->summary);
+    for (size_t i = 0; i < n_cmds; ++i)
+        fprintf(f, "  %-11s %s\n", k_commands[i]->name, k_commands[i]->summary);
     fprintf(f, "  %-11s %s\n\n", "help", k_help_summary);
     int col = 0;
     wrap(f, k_syntax, &col, 0);
     fputc('\n', f);
     col = 0;
-    wrap(f, "Run 'checkerpose help CMD' (or 'checkerpose CMD --help') for the options of a command;\n"
-            "'checkerpose help --man' prints a manual page.\n", &col, 0);
+    wrap(f,
+         "Run 'checkerpose help CMD' (or 'checkerpose CMD --help') for the options of a command;\n"
+         "'checkerpose help --man' prints a manual page.\n",
+         &col, 0);
     wrap(f, k_exit_status, &col, 0);
     fputc('\n', f);
 }
@@ -455,10 +484,14 @@ static void roff(FILE *f, const char *s)
     for (int bol = 1; *s; ++s) {
         if (bol && (*s == '.' || *s == '\'')) fputs("\\&", f);
         bol = 0;
-        if (*s == '\\') fputs("\\e", f);
-        else if (*s == '-') fputs("\\-", f);
-        else if (*s == '\n') fputs("\n.br\n", f), bol = 1;
-        else fputc(*s, f);
+        if (*s == '\\')
+            fputs("\\e", f);
+        else if (*s == '-')
+            fputs("\\-", f);
+        else if (*s == '\n')
+            fputs("\n.br\n", f), bol = 1;
+        else
+            fputc(*s, f);
     }
 }
 
@@ -484,10 +517,12 @@ static int man_option(const cli_option *o, size_t offset, void *ctx)
 
 static void print_man(FILE *f)
 {
-    fprintf(f, ".TH CHECKERPOSE 1 \"\" \"checkerpose %s\" \"User Commands\"\n.SH NAME\n"
-               "checkerpose \\- 6-DoF object pose estimation with CheckerPose (C library, OpenCL)\n.SH SYNOPSIS\n"
-               "\\fBcheckerpose\\fR \\fICOMMAND\\fR [\\fIOPTION\\fR]... [\\fIARGUMENT\\fR]\n.br\n"
-               "\\fBcheckerpose help\\fR [\\fICOMMAND\\fR | \\fB\\-\\-man\\fR]\n.SH DESCRIPTION\n",
+    fprintf(f,
+            ".TH CHECKERPOSE 1 \"\" \"checkerpose %s\" \"User Commands\"\n.SH NAME\n"
+            "checkerpose \\- 6-DoF object pose estimation with CheckerPose (C library, "
+            "OpenCL)\n.SH SYNOPSIS\n"
+            "\\fBcheckerpose\\fR \\fICOMMAND\\fR [\\fIOPTION\\fR]... [\\fIARGUMENT\\fR]\n.br\n"
+            "\\fBcheckerpose help\\fR [\\fICOMMAND\\fR | \\fB\\-\\-man\\fR]\n.SH DESCRIPTION\n",
             ckp_version_string());
     roff(f, k_syntax);
     fputs(" Every command accepts \\fB\\-h\\fR and \\fB\\-\\-help\\fR.\n.SH COMMANDS\n", f);
@@ -500,8 +535,9 @@ static void print_man(FILE *f)
         fputs("\n.PP\n", f);
         roff(f, c->description ? c->description : c->summary);
         fputc('\n', f);
-        if (c->operand) man_option(&(cli_option){.name = c->operand, .kind = CLI_FLAG, .help = c->operand_help}, 0,
-                                   &(help_ctx){f, NULL});
+        if (c->operand)
+            man_option(&(cli_option){.name = c->operand, .kind = CLI_FLAG, .help = c->operand_help},
+                       0, &(help_ctx){f, NULL});
         char *defaults = new_args(c);
         if (defaults) each_option(c->options, 0, man_option, &(help_ctx){f, defaults});
         free(defaults);
@@ -527,8 +563,11 @@ static int cmd_help(int argc, char **argv)
         cli_print_help(c, stdout);
         return 0;
     }
-    if (argc == 1) fprintf(stderr, "checkerpose help: unknown command %s\n", cli_quote(argv[0]));
-    else fprintf(stderr, "checkerpose help: takes one command name (or --man), got %d arguments\n", argc);
+    if (argc == 1)
+        fprintf(stderr, "checkerpose help: unknown command %s\n", cli_quote(argv[0]));
+    else
+        fprintf(stderr, "checkerpose help: takes one command name (or --man), got %d arguments\n",
+                argc);
     fprintf(stderr, "Try 'checkerpose help'.\n");
     return 2;
 }
@@ -542,11 +581,13 @@ int cli_dispatch(const cli_command *const *commands, size_t n_commands, int argc
         return 2;
     }
     const char *name = argv[1];
-    if (!strcmp(name, "help") || !strcmp(name, "--help") || !strcmp(name, "-h")) return cmd_help(argc - 2, argv + 2);
+    if (!strcmp(name, "help") || !strcmp(name, "--help") || !strcmp(name, "-h"))
+        return cmd_help(argc - 2, argv + 2);
     if (!strcmp(name, "--version")) name = "version";
     const cli_command *c = find_command(name);
     if (!c) {
-        fprintf(stderr, "checkerpose: unknown %s %s\n", name[0] == '-' ? "option" : "command", cli_quote(name));
+        fprintf(stderr, "checkerpose: unknown %s %s\n", name[0] == '-' ? "option" : "command",
+                cli_quote(name));
         global_usage(stderr);
         return 2;
     }

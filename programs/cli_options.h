@@ -106,10 +106,11 @@ int cli_dispatch(const cli_command *const *commands, size_t n_commands, int argc
 
 /* The shared option tables. */
 extern const cli_option cli_decode_options[]; /* ckp_decode_params: --cell-centre, --mask-filter */
-extern const cli_option cli_ransac_options[]; /* ckp_ransac_params: --ransac-px/-iters/-confidence/-refine */
-extern const cli_option cli_camera_option[];  /* cli_list: --K fx,fy,cx,cy (required) */
+extern const cli_option
+    cli_ransac_options[]; /* ckp_ransac_params: --ransac-px/-iters/-confidence/-refine */
+extern const cli_option cli_camera_option[]; /* cli_list: --K fx,fy,cx,cy (required) */
 
 /* The commands. */
-extern const cli_command cli_cmd_inspect, cli_cmd_devices, cli_cmd_load, cli_cmd_version, cli_cmd_predict,
-    cli_cmd_bench, cli_cmd_estimate, cli_cmd_solve_pnp, cli_cmd_bop_run;
+extern const cli_command cli_cmd_inspect, cli_cmd_devices, cli_cmd_load, cli_cmd_version,
+    cli_cmd_predict, cli_cmd_bench, cli_cmd_estimate, cli_cmd_solve_pnp, cli_cmd_bop_run;
 #endif

@@ -1,7 +1,7 @@
 #define _POSIX_C_SOURCE 200809L
 /*
- * cli_pnp.c — `checkerpose solve-pnp --in corr.json --K fx,fy,cx,cy [--json out.json] [RANSAC options]`:
- * RANSAC-EPnP on correspondences from elsewhere. corr.json =
+ * cli_pnp.c — `checkerpose solve-pnp --in corr.json --K fx,fy,cx,cy [--json out.json] [RANSAC
+ * options]`: RANSAC-EPnP on correspondences from elsewhere. corr.json =
  * {"points3d_mm": [[x,y,z],...], "points2d_px": [[u,v],...]}. Also the --K option shared with
  * estimate.
  */
@@ -18,7 +18,12 @@
 #define MAX_CORR 1000000
 
 const cli_option cli_camera_option[] = {
-    {.name = "--K", .kind = CLI_LIST, .metavar = "fx,fy,cx,cy", .count = 4, .unit = "px", .flags = CLI_REQUIRED,
+    {.name = "--K",
+     .kind = CLI_LIST,
+     .metavar = "fx,fy,cx,cy",
+     .count = 4,
+     .unit = "px",
+     .flags = CLI_REQUIRED,
      .help = "The camera intrinsics: focal lengths and principal point (skew 0)."},
     {.kind = CLI_END}};
 
@@ -31,25 +36,29 @@ void cli_camera_from_list(const cli_list *K, ckp_camera *cam)
 void cli_print_pose_json(FILE *f, const ckp_pose *pose)
 {
     fprintf(f, "\"R\": [");
-    for (int i = 0; i < 9; ++i) fprintf(f, i ? ", %.17g" : "%.17g", pose->R[i]);
+    for (int i = 0; i < 9; ++i)
+        fprintf(f, i ? ", %.17g" : "%.17g", pose->R[i]);
     fprintf(f, "], \"t_mm\": [%.17g, %.17g, %.17g]", pose->t[0], pose->t[1], pose->t[2]);
 }
 
-static int read_points(const json_value *arr, size_t dim, double **out, size_t *n, const char *field)
+static int read_points(const json_value *arr, size_t dim, double **out, size_t *n,
+                       const char *field)
 {
     if (!arr || arr->type != JSON_ARRAY) {
         fprintf(stderr, "checkerpose: corr.json: '%s' must be an array\n", field);
         return 0;
     }
     if (arr->n > MAX_CORR) {
-        fprintf(stderr, "checkerpose: corr.json: '%s' has %zu points, the limit is %d\n", field, arr->n, MAX_CORR);
+        fprintf(stderr, "checkerpose: corr.json: '%s' has %zu points, the limit is %d\n", field,
+                arr->n, MAX_CORR);
         return 0;
     }
     *out = (double *)malloc(sizeof(double) * dim * (arr->n ? arr->n : 1));
     if (!*out) return 0;
     for (size_t i = 0; i < arr->n; ++i)
         if (!json_numbers(&arr->items[i], *out + dim * i, dim)) {
-            fprintf(stderr, "checkerpose: corr.json: %s[%zu] is not an array of %zu numbers\n", field, i, dim);
+            fprintf(stderr, "checkerpose: corr.json: %s[%zu] is not an array of %zu numbers\n",
+                    field, i, dim);
             free(*out);
             *out = NULL;
             return 0;
@@ -65,13 +74,21 @@ typedef struct pnp_args {
 } pnp_args;
 
 static const cli_option k_pnp_options[] = {
-    {.name = "--in", .kind = CLI_STRING, .metavar = "corr.json", .flags = CLI_REQUIRED,
+    {.name = "--in",
+     .kind = CLI_STRING,
+     .metavar = "corr.json",
+     .flags = CLI_REQUIRED,
      .offset = offsetof(pnp_args, in),
-     .help = "The correspondences: {\"points3d_mm\": [[x, y, z], ...], \"points2d_px\": [[u, v], ...]} (at most "
+     .help = "The correspondences: {\"points3d_mm\": [[x, y, z], ...], \"points2d_px\": [[u, v], "
+             "...]} (at most "
              "1000000 pairs)."},
     {.kind = CLI_INCLUDE, .sub = cli_camera_option, .offset = offsetof(pnp_args, K)},
-    {.name = "--json", .kind = CLI_STRING, .metavar = "out.json", .offset = offsetof(pnp_args, json_out),
-     .help = "Also write the result to this file: status, message (on failure), R, t_mm, n_valid, n_inliers, "
+    {.name = "--json",
+     .kind = CLI_STRING,
+     .metavar = "out.json",
+     .offset = offsetof(pnp_args, json_out),
+     .help = "Also write the result to this file: status, message (on failure), R, t_mm, n_valid, "
+             "n_inliers, "
              "reproj_rmse_px, iterations, time_ms."},
     {.kind = CLI_INCLUDE, .sub = cli_ransac_options, .offset = offsetof(pnp_args, rp)},
     {.kind = CLI_END}};
@@ -109,17 +126,21 @@ static int run_solve_pnp(void *args)
         } else {
             ckp_pnp_result res;
             const double t0 = now_ms();
-            ckp_status st = ckp_solve_pnp_ransac(p3, p2, NULL, (int32_t)n3, &cam, &a->rp, &res, NULL);
+            ckp_status st =
+                ckp_solve_pnp_ransac(p3, p2, NULL, (int32_t)n3, &cam, &a->rp, &res, NULL);
             const double solve_ms = now_ms() - t0;
             if (st != CKP_OK) {
                 printf("%s\n", ckp_status_name(st));
-                fprintf(stderr, "checkerpose: %s: %s\n", ckp_status_name(st), ckp_last_error_message());
+                fprintf(stderr, "checkerpose: %s: %s\n", ckp_status_name(st),
+                        ckp_last_error_message());
             } else {
-                printf("CKP_OK: %d of %d correspondences are inliers, reprojection RMSE %.3f px\n", res.n_inliers,
-                       res.n_valid, res.reproj_rmse_px);
-                printf("R = [%.6f %.6f %.6f; %.6f %.6f %.6f; %.6f %.6f %.6f]\nt = [%.3f %.3f %.3f] mm\n", res.pose.R[0],
-                       res.pose.R[1], res.pose.R[2], res.pose.R[3], res.pose.R[4], res.pose.R[5], res.pose.R[6],
-                       res.pose.R[7], res.pose.R[8], res.pose.t[0], res.pose.t[1], res.pose.t[2]);
+                printf("CKP_OK: %d of %d correspondences are inliers, reprojection RMSE %.3f px\n",
+                       res.n_inliers, res.n_valid, res.reproj_rmse_px);
+                printf("R = [%.6f %.6f %.6f; %.6f %.6f %.6f; %.6f %.6f %.6f]\nt = [%.3f %.3f %.3f] "
+                       "mm\n",
+                       res.pose.R[0], res.pose.R[1], res.pose.R[2], res.pose.R[3], res.pose.R[4],
+                       res.pose.R[5], res.pose.R[6], res.pose.R[7], res.pose.R[8], res.pose.t[0],
+                       res.pose.t[1], res.pose.t[2]);
                 rc = 0;
             }
             if (a->json_out) {
@@ -135,9 +156,12 @@ static int run_solve_pnp(void *args)
                         fprintf(f, ", ");
                     }
                     cli_print_pose_json(f, &res.pose);
-                    fprintf(f, ", \"n_valid\": %d, \"n_inliers\": %d, \"reproj_rmse_px\": %.9g, \"iterations\": %d, "
-                               "\"time_ms\": %.6f}\n",
-                            res.n_valid, res.n_inliers, res.reproj_rmse_px, res.iterations, solve_ms);
+                    fprintf(f,
+                            ", \"n_valid\": %d, \"n_inliers\": %d, \"reproj_rmse_px\": %.9g, "
+                            "\"iterations\": %d, "
+                            "\"time_ms\": %.6f}\n",
+                            res.n_valid, res.n_inliers, res.reproj_rmse_px, res.iterations,
+                            solve_ms);
                     if (fclose(f) != 0) {
                         fprintf(stderr, "checkerpose: cannot write '%s'\n", a->json_out);
                         rc = 1;
@@ -155,8 +179,10 @@ static int run_solve_pnp(void *args)
 const cli_command cli_cmd_solve_pnp = {
     .name = "solve-pnp",
     .summary = "RANSAC-EPnP on your own 2D-3D correspondences",
-    .description = "Estimates the pose (model -> camera) from 2D-3D correspondences with the library's RANSAC-EPnP "
-                   "(at least 6 usable points; a final pose must explain at least 10 % of them) and prints it with "
+    .description = "Estimates the pose (model -> camera) from 2D-3D correspondences with the "
+                   "library's RANSAC-EPnP "
+                   "(at least 6 usable points; a final pose must explain at least 10 % of them) "
+                   "and prints it with "
                    "the inlier count and reprojection RMSE; a failure prints its status name.",
     .options = k_pnp_options,
     .args_size = sizeof(pnp_args),

@@ -25,7 +25,8 @@ static void fail(parser *p, const char *what)
 
 static void ws(parser *p)
 {
-    while (p->i < p->n && (p->s[p->i] == ' ' || p->s[p->i] == '\t' || p->s[p->i] == '\n' || p->s[p->i] == '\r'))
+    while (p->i < p->n &&
+           (p->s[p->i] == ' ' || p->s[p->i] == '\t' || p->s[p->i] == '\n' || p->s[p->i] == '\r'))
         ++p->i;
 }
 
@@ -34,17 +35,21 @@ static void free_children(json_value *v);
 
 static void put_utf8(char *o, size_t *k, unsigned cp)
 {
-    if (cp < 0x80) o[(*k)++] = (char)cp;
-    else if (cp < 0x800) o[(*k)++] = (char)(0xC0 | (cp >> 6)), o[(*k)++] = (char)(0x80 | (cp & 0x3F));
-    else o[(*k)++] = (char)(0xE0 | (cp >> 12)), o[(*k)++] = (char)(0x80 | ((cp >> 6) & 0x3F)),
-         o[(*k)++] = (char)(0x80 | (cp & 0x3F));
+    if (cp < 0x80)
+        o[(*k)++] = (char)cp;
+    else if (cp < 0x800)
+        o[(*k)++] = (char)(0xC0 | (cp >> 6)), o[(*k)++] = (char)(0x80 | (cp & 0x3F));
+    else
+        o[(*k)++] = (char)(0xE0 | (cp >> 12)), o[(*k)++] = (char)(0x80 | ((cp >> 6) & 0x3F)),
+        o[(*k)++] = (char)(0x80 | (cp & 0x3F));
 }
 
 static char *string(parser *p)
 {
     if (p->i >= p->n || p->s[p->i] != '"') return fail(p, "expected a string"), NULL;
     size_t start = ++p->i, end = start;
-    while (end < p->n && p->s[end] != '"') end += (p->s[end] == '\\') ? 2 : 1;
+    while (end < p->n && p->s[end] != '"')
+        end += (p->s[end] == '\\') ? 2 : 1;
     if (end >= p->n) return fail(p, "unterminated string"), NULL;
     char *o = (char *)malloc(end - start + 1); /* decoded text is never longer than the source */
     if (!o) return fail(p, "out of memory"), NULL;
@@ -58,30 +63,51 @@ static char *string(parser *p)
         }
         char e = p->s[p->i++];
         switch (e) {
-        case '"': o[k++] = '"'; break;
-        case '\\': o[k++] = '\\'; break;
-        case '/': o[k++] = '/'; break;
-        case 'b': o[k++] = '\b'; break;
-        case 'f': o[k++] = '\f'; break;
-        case 'n': o[k++] = '\n'; break;
-        case 'r': o[k++] = '\r'; break;
-        case 't': o[k++] = '\t'; break;
+        case '"':
+            o[k++] = '"';
+            break;
+        case '\\':
+            o[k++] = '\\';
+            break;
+        case '/':
+            o[k++] = '/';
+            break;
+        case 'b':
+            o[k++] = '\b';
+            break;
+        case 'f':
+            o[k++] = '\f';
+            break;
+        case 'n':
+            o[k++] = '\n';
+            break;
+        case 'r':
+            o[k++] = '\r';
+            break;
+        case 't':
+            o[k++] = '\t';
+            break;
         case 'u': {
             unsigned cp = 0;
             if (p->i + 4 > end) return free(o), fail(p, "bad \\u escape"), NULL;
             for (int d = 0; d < 4; ++d) {
                 char h = p->s[p->i++];
                 cp <<= 4;
-                if (h >= '0' && h <= '9') cp |= (unsigned)(h - '0');
-                else if (h >= 'a' && h <= 'f') cp |= (unsigned)(h - 'a' + 10);
-                else if (h >= 'A' && h <= 'F') cp |= (unsigned)(h - 'A' + 10);
-                else return free(o), fail(p, "bad \\u escape"), NULL;
+                if (h >= '0' && h <= '9')
+                    cp |= (unsigned)(h - '0');
+                else if (h >= 'a' && h <= 'f')
+                    cp |= (unsigned)(h - 'a' + 10);
+                else if (h >= 'A' && h <= 'F')
+                    cp |= (unsigned)(h - 'A' + 10);
+                else
+                    return free(o), fail(p, "bad \\u escape"), NULL;
             }
             if (cp >= 0x800 && k + 3 > end - start) return free(o), fail(p, "bad \\u escape"), NULL;
             put_utf8(o, &k, cp); /* 6 source bytes produce at most 3 */
             break;
         }
-        default: return free(o), fail(p, "bad escape"), NULL;
+        default:
+            return free(o), fail(p, "bad escape"), NULL;
         }
     }
     o[k] = '\0';
@@ -127,7 +153,8 @@ static int value(parser *p, json_value *v, int depth)
                 v->keys[v->n] = string(p);
                 if (!v->keys[v->n]) return 0;
                 ws(p);
-                if (p->i >= p->n || p->s[p->i] != ':') return free(v->keys[v->n]), fail(p, "expected ':'"), 0;
+                if (p->i >= p->n || p->s[p->i] != ':')
+                    return free(v->keys[v->n]), fail(p, "expected ':'"), 0;
                 ++p->i;
             }
             if (!value(p, &v->items[v->n], depth + 1)) {
@@ -151,25 +178,31 @@ static int value(parser *p, json_value *v, int depth)
         v->string = string(p);
         return v->string != NULL;
     }
-    if (p->n - p->i >= 4 && !strncmp(p->s + p->i, "true", 4)) return v->type = JSON_BOOL, v->number = 1, p->i += 4, 1;
-    if (p->n - p->i >= 5 && !strncmp(p->s + p->i, "false", 5)) return v->type = JSON_BOOL, p->i += 5, 1;
-    if (p->n - p->i >= 4 && !strncmp(p->s + p->i, "null", 4)) return v->type = JSON_NULL, p->i += 4, 1;
+    if (p->n - p->i >= 4 && !strncmp(p->s + p->i, "true", 4))
+        return v->type = JSON_BOOL, v->number = 1, p->i += 4, 1;
+    if (p->n - p->i >= 5 && !strncmp(p->s + p->i, "false", 5))
+        return v->type = JSON_BOOL, p->i += 5, 1;
+    if (p->n - p->i >= 4 && !strncmp(p->s + p->i, "null", 4))
+        return v->type = JSON_NULL, p->i += 4, 1;
     /* number: validate the JSON grammar, then strtod on a bounded copy */
     size_t j = p->i;
     if (j < p->n && p->s[j] == '-') ++j;
     size_t digits = j;
-    while (j < p->n && p->s[j] >= '0' && p->s[j] <= '9') ++j;
+    while (j < p->n && p->s[j] >= '0' && p->s[j] <= '9')
+        ++j;
     if (j == digits) return fail(p, "unexpected character"), 0;
     if (j < p->n && p->s[j] == '.') {
         size_t f = ++j;
-        while (j < p->n && p->s[j] >= '0' && p->s[j] <= '9') ++j;
+        while (j < p->n && p->s[j] >= '0' && p->s[j] <= '9')
+            ++j;
         if (j == f) return fail(p, "bad number"), 0;
     }
     if (j < p->n && (p->s[j] == 'e' || p->s[j] == 'E')) {
         ++j;
         if (j < p->n && (p->s[j] == '+' || p->s[j] == '-')) ++j;
         size_t e = j;
-        while (j < p->n && p->s[j] >= '0' && p->s[j] <= '9') ++j;
+        while (j < p->n && p->s[j] >= '0' && p->s[j] <= '9')
+            ++j;
         if (j == e) return fail(p, "bad number"), 0;
     }
     char buf[64];
@@ -236,7 +269,8 @@ json_value *json_parse_file(const char *path, char *err, size_t cap)
         return NULL;
     }
     struct stat st;
-    if (fstat(fileno(f), &st) != 0 || !S_ISREG(st.st_mode) || (unsigned long long)st.st_size > JSON_MAX_BYTES) {
+    if (fstat(fileno(f), &st) != 0 || !S_ISREG(st.st_mode) ||
+        (unsigned long long)st.st_size > JSON_MAX_BYTES) {
         fclose(f);
         snprintf(err, cap, "'%s' is not a regular file of at most %u bytes", path, JSON_MAX_BYTES);
         return NULL;

@@ -8,16 +8,23 @@
 
 #include <stddef.h>
 
-typedef enum json_type { JSON_NULL, JSON_BOOL, JSON_NUMBER, JSON_STRING, JSON_ARRAY, JSON_OBJECT } json_type;
+typedef enum json_type {
+    JSON_NULL,
+    JSON_BOOL,
+    JSON_NUMBER,
+    JSON_STRING,
+    JSON_ARRAY,
+    JSON_OBJECT
+} json_type;
 
 typedef struct json_value json_value;
 struct json_value {
     json_type type;
-    double number;      /* JSON_NUMBER; JSON_BOOL: 0/1 */
-    char *string;       /* JSON_STRING (NUL-terminated, UTF-8 as given, escapes decoded) */
-    size_t n;           /* JSON_ARRAY / JSON_OBJECT: element count */
-    json_value *items;  /* elements (arrays) or values (objects) */
-    char **keys;        /* JSON_OBJECT: keys */
+    double number;     /* JSON_NUMBER; JSON_BOOL: 0/1 */
+    char *string;      /* JSON_STRING (NUL-terminated, UTF-8 as given, escapes decoded) */
+    size_t n;          /* JSON_ARRAY / JSON_OBJECT: element count */
+    json_value *items; /* elements (arrays) or values (objects) */
+    char **keys;       /* JSON_OBJECT: keys */
 };
 
 #define JSON_MAX_DEPTH 64

@@ -41,15 +41,15 @@
 #include "checkerpose/checkerpose_version.h"
 
 #if defined(_WIN32) && defined(CKP_SHARED)
-#  ifdef CKP_BUILDING
-#    define CKP_API __declspec(dllexport)
-#  else
-#    define CKP_API __declspec(dllimport)
-#  endif
-#elif defined(__GNUC__)
-#  define CKP_API __attribute__((visibility("default")))
+#ifdef CKP_BUILDING
+#define CKP_API __declspec(dllexport)
 #else
-#  define CKP_API
+#define CKP_API __declspec(dllimport)
+#endif
+#elif defined(__GNUC__)
+#define CKP_API __attribute__((visibility("default")))
+#else
+#define CKP_API
 #endif
 
 #ifdef __cplusplus
@@ -72,20 +72,20 @@ CKP_API const char *ckp_version_string(void);
  * Values are pinned: they never change once released. */
 typedef enum ckp_status {
     CKP_OK = 0,
-    CKP_E_INVALID_ARG = -1,       /* NULL pointer, bad struct_size, value out of its range, misuse */
-    CKP_E_NOMEM = -2,             /* a host allocation failed */
-    CKP_E_IO = -3,                /* a file could not be opened/read (message has strerror text) */
-    CKP_E_FORMAT = -4,            /* a weight file is malformed (magic, sizes, offsets, names, ...) */
-    CKP_E_VERSION = -5,           /* a weight file's version is not supported by this library */
-    CKP_E_LIMIT = -6,             /* an input exceeds a documented cap (tensor count, data size, ...) */
-    CKP_E_SCHEMA = -7,            /* config/tensors do not describe a supported network */
-    CKP_E_CHECKSUM = -8,          /* a CRC32C mismatch; the message names the section or tensor */
-    CKP_E_NUMERIC = -9,           /* NaN/Inf where finite values are required */
-    CKP_E_UNSUPPORTED = -10,      /* a valid request this build or device cannot serve */
-    CKP_E_IMAGE = -20,            /* an image is malformed or not decodable */
-    CKP_E_BBOX = -21,             /* a detection box is invalid (size <= 0, non-finite, outside) */
-    CKP_E_INTRINSICS = -22,       /* camera intrinsics are invalid */
-    CKP_E_PNP_TOO_FEW = -30,      /* fewer valid correspondences than the solver's minimum */
+    CKP_E_INVALID_ARG = -1,  /* NULL pointer, bad struct_size, value out of its range, misuse */
+    CKP_E_NOMEM = -2,        /* a host allocation failed */
+    CKP_E_IO = -3,           /* a file could not be opened/read (message has strerror text) */
+    CKP_E_FORMAT = -4,       /* a weight file is malformed (magic, sizes, offsets, names, ...) */
+    CKP_E_VERSION = -5,      /* a weight file's version is not supported by this library */
+    CKP_E_LIMIT = -6,        /* an input exceeds a documented cap (tensor count, data size, ...) */
+    CKP_E_SCHEMA = -7,       /* config/tensors do not describe a supported network */
+    CKP_E_CHECKSUM = -8,     /* a CRC32C mismatch; the message names the section or tensor */
+    CKP_E_NUMERIC = -9,      /* NaN/Inf where finite values are required */
+    CKP_E_UNSUPPORTED = -10, /* a valid request this build or device cannot serve */
+    CKP_E_IMAGE = -20,       /* an image is malformed or not decodable */
+    CKP_E_BBOX = -21,        /* a detection box is invalid (size <= 0, non-finite, outside) */
+    CKP_E_INTRINSICS = -22,  /* camera intrinsics are invalid */
+    CKP_E_PNP_TOO_FEW = -30, /* fewer valid correspondences than the solver's minimum */
     CKP_E_PNP_DEGENERATE = -31,   /* correspondences are degenerate (collinear, repeated, ...) */
     CKP_E_PNP_NO_CONSENSUS = -32, /* RANSAC found no pose supported by enough inliers */
     CKP_E_CL_NO_PLATFORM = -40,   /* no OpenCL platform (ICD) found */
@@ -118,7 +118,6 @@ typedef enum ckp_log_level {
 /* A log sink. `message` is NUL-terminated, valid only during the call. */
 typedef void (*ckp_log_fn)(void *user, ckp_log_level level, const char *message);
 
-
 /* ============================================================================================
  * Weight files (.ckpw): parsing and validation on the host, no OpenCL
  * ============================================================================================
@@ -146,7 +145,10 @@ typedef void (*ckp_log_fn)(void *user, ckp_log_level level, const char *message)
 
 /* The self-occlusion thresholds τ of ckp_model_config.self_occlusion, and the default policy:
  * an object is severely self-occluded when r_so(τ = 0.4) >= 0.5. */
-#define CKP_SELF_OCCLUSION_TAU {0.2f, 0.3f, 0.4f}
+#define CKP_SELF_OCCLUSION_TAU                                                                     \
+    {                                                                                              \
+        0.2f, 0.3f, 0.4f                                                                           \
+    }
 #define CKP_SELF_OCCLUSION_POLICY_INDEX 2 /* τ = 0.4 */
 #define CKP_SELF_OCCLUSION_SEVERE 0.5f
 
@@ -190,14 +192,14 @@ typedef struct ckp_model_config {
     uint32_t channel_order;     /* 0: tensor channel 0 is R; 1: it is B (official) */
     uint32_t n_objects;         /* keypoint sets (1, or several for the LM multi-object model) */
     uint32_t flags;
-    float edge_slope;           /* LeakyReLU slope in EdgeConv (0.2) */
-    float mlp_slope;            /* LeakyReLU slope in the MLPs (0.01) */
-    float padding_ratio;        /* RoI padding (1.5) */
-    float mean[3], std[3];      /* per tensor channel, applied after /255 */
-    uint32_t backbone_width;    /* ResNet base width w, as stored: 0 = the backbone's official
-                                 * width (64 for resnet18/resnet34); otherwise a multiple of 8 in
-                                 * 8..256, and the features F1..F4 have w, 2w, 4w, 8w channels.
-                                 * Must be 0 for hrnet_w18. */
+    float edge_slope;        /* LeakyReLU slope in EdgeConv (0.2) */
+    float mlp_slope;         /* LeakyReLU slope in the MLPs (0.01) */
+    float padding_ratio;     /* RoI padding (1.5) */
+    float mean[3], std[3];   /* per tensor channel, applied after /255 */
+    uint32_t backbone_width; /* ResNet base width w, as stored: 0 = the backbone's official
+                              * width (64 for resnet18/resnet34); otherwise a multiple of 8 in
+                              * 8..256, and the features F1..F4 have w, 2w, 4w, 8w channels.
+                              * Must be 0 for hrnet_w18. */
     int32_t obj_ids[CKP_MAX_OBJECTS];
     float diameter_mm[CKP_MAX_OBJECTS]; /* 0 = unknown */
     /* Self-occlusion r_so of each object slot (CheckerPose §3.5), computed by weights_tool from
@@ -216,11 +218,11 @@ typedef struct ckp_model_config {
 
 /* One directory record. */
 typedef struct ckp_tensor_info {
-    char name[64];      /* NUL-terminated, [a-z0-9_.] */
+    char name[64]; /* NUL-terminated, [a-z0-9_.] */
     ckp_dtype dtype;
-    int32_t ndim;       /* 1..4 */
-    uint64_t dims[4];   /* outermost first; dims[ndim..3] are 0 */
-    uint64_t offset;    /* relative to the data section */
+    int32_t ndim;     /* 1..4 */
+    uint64_t dims[4]; /* outermost first; dims[ndim..3] are 0 */
+    uint64_t offset;  /* relative to the data section */
     uint64_t nbytes;
     uint32_t crc32c;
 } ckp_tensor_info;
@@ -265,8 +267,8 @@ typedef struct ckp_context ckp_context;
 #define CKP_CTX_PROFILING 0x2u /* queues with CL_QUEUE_PROFILING_ENABLE */
 
 typedef struct ckp_context_params {
-    uint32_t struct_size;            /* set by ckp_context_params_init */
-    ckp_log_fn log_fn;               /* NULL: no logging */
+    uint32_t struct_size; /* set by ckp_context_params_init */
+    ckp_log_fn log_fn;    /* NULL: no logging */
     void *log_user;
     ckp_log_level log_level;         /* messages above this level are dropped (default WARN) */
     int32_t platform_index;          /* -1: automatic */
@@ -294,10 +296,10 @@ CKP_API void ckp_context_params_init(ckp_context_params *p);
  * an online compiler: the automatic choice skips devices that do not, and a device chosen by
  * index that does not gives CKP_E_UNSUPPORTED (so does an automatic choice that finds only such
  * devices; the message names the device and what it lacks). Errors: CKP_E_INVALID_ARG,
- * CKP_E_CL_NO_PLATFORM, CKP_E_CL_NO_DEVICE (the message lists the platforms seen), CKP_E_UNSUPPORTED,
- * CKP_E_CL_BUILD (the log is in ckp_last_build_log() and sent to the log callback at ERROR;
- * a successful build whose log is not empty sends it at WARN; the kernels build without
- * warnings on every device class's tuning row, so only extra_build_options can cause that),
+ * CKP_E_CL_NO_PLATFORM, CKP_E_CL_NO_DEVICE (the message lists the platforms seen),
+ * CKP_E_UNSUPPORTED, CKP_E_CL_BUILD (the log is in ckp_last_build_log() and sent to the log
+ * callback at ERROR; a successful build whose log is not empty sends it at WARN; the kernels build
+ * without warnings on every device class's tuning row, so only extra_build_options can cause that),
  * CKP_E_IO (kernel_dir unreadable), CKP_E_CL, CKP_E_NOMEM. */
 CKP_API ckp_status ckp_context_create(const ckp_context_params *p, ckp_context **out);
 /* Releases the context; every model and session created from it must be freed first. */
@@ -343,7 +345,6 @@ CKP_API const int32_t *ckp_model_knn(const ckp_model *m, int32_t obj_index);
  * A non-zero count was logged as a WARN at load; the stored table is used either way.
  * Errors: CKP_E_INVALID_ARG (NULL argument; *n_rows_differing is then -1 if writable). */
 CKP_API ckp_status ckp_model_knn_check(const ckp_model *m, int32_t *n_rows_differing);
-
 
 /* ============================================================================================
  * Session: per-thread inference state (one per thread; sessions may share a model)
@@ -392,19 +393,21 @@ typedef struct ckp_profile {
     double group_ms[16];
     double total_ms;
 } ckp_profile;
-CKP_API ckp_status ckp_session_profile(ckp_session *s, const float *chw, int32_t obj_index, ckp_profile *out);
-
+CKP_API ckp_status ckp_session_profile(ckp_session *s, const float *chw, int32_t obj_index,
+                                       ckp_profile *out);
 
 /* ============================================================================================
  * Decoding: network outputs -> 2D keypoints (pure C, no OpenCL, reentrant)
  * ============================================================================================ */
-#define CKP_MASK_NONE 0    /* keep every keypoint whose roi bit is set (official default) */
-#define CKP_MASK_VISIBLE 1 /* also require the visible-mask logit > 0 at the keypoint's final cell */
-#define CKP_MASK_FULL 2    /* also require the full-mask logit > 0 at the keypoint's final cell */
-#define CKP_MASK_AUTO 3    /* per object, from the model's stored self-occlusion: CKP_MASK_VISIBLE
-                              when r_so(0.4) >= 0.5 (ckp_resolve_mask_filter), else CKP_MASK_NONE.
-                              The default of ckp_estimate_params_init. ckp_decode_keypoints has no
-                              model and decodes AUTO as CKP_MASK_NONE: resolve it first. */
+#define CKP_MASK_NONE 0 /* keep every keypoint whose roi bit is set (official default) */
+#define CKP_MASK_VISIBLE                                                                           \
+    1                   /* also require the visible-mask logit > 0 at the keypoint's final cell */
+#define CKP_MASK_FULL 2 /* also require the full-mask logit > 0 at the keypoint's final cell */
+#define CKP_MASK_AUTO                                                                              \
+    3 /* per object, from the model's stored self-occlusion: CKP_MASK_VISIBLE                      \
+         when r_so(0.4) >= 0.5 (ckp_resolve_mask_filter), else CKP_MASK_NONE.                      \
+         The default of ckp_estimate_params_init. ckp_decode_keypoints has no                      \
+         model and decodes AUTO as CKP_MASK_NONE: resolve it first. */
 
 typedef struct ckp_decode_params {
     uint32_t struct_size; /* set by ckp_decode_params_init */
@@ -421,7 +424,8 @@ CKP_API void ckp_decode_params_init(ckp_decode_params *p);
  * otherwise (not severe, not computed, NULL cfg, obj_index outside 0..n_objects-1)
  * CKP_MASK_NONE. Every other value is returned unchanged (an explicit choice overrides the
  * policy; invalid values are left for ckp_decode_keypoints to reject). Pure and reentrant. */
-CKP_API int32_t ckp_resolve_mask_filter(const ckp_model_config *cfg, int32_t obj_index, int32_t mask_filter);
+CKP_API int32_t ckp_resolve_mask_filter(const ckp_model_config *cfg, int32_t obj_index,
+                                        int32_t mask_filter);
 
 /* Turns network outputs into 2D image points. `box_xywh` is the final crop box B = [x, y, w, h]
  * in image pixels (the square actually cropped). Reads net->roi_logits, x_id, y_id, and
@@ -433,9 +437,10 @@ CKP_API int32_t ckp_resolve_mask_filter(const ckp_model_config *cfg, int32_t obj
  * Errors: CKP_E_INVALID_ARG (NULL, sizes, struct_size), CKP_E_BBOX (box not finite, beyond
  * CKP_MAX_BBOX_COORD, or w/h <= 0),
  * CKP_E_NUMERIC (every roi logit is NaN). Outputs are zeroed on error. */
-CKP_API ckp_status ckp_decode_keypoints(const ckp_net_outputs *net, int32_t n_keypoints, int32_t code_bits,
-                                        const double box_xywh[4], const ckp_decode_params *p, double *uv,
-                                        uint8_t *valid, int32_t *n_valid);
+CKP_API ckp_status ckp_decode_keypoints(const ckp_net_outputs *net, int32_t n_keypoints,
+                                        int32_t code_bits, const double box_xywh[4],
+                                        const ckp_decode_params *p, double *uv, uint8_t *valid,
+                                        int32_t *n_valid);
 
 #ifdef __cplusplus
 }

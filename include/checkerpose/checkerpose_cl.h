@@ -23,8 +23,8 @@ extern "C" {
  * to `c`). The program is built for `d`. checkerpose retains `c` and releases it in
  * ckp_context_free; the caller keeps its own reference. `p` may be NULL (defaults; the device
  * selection fields are ignored). Errors as ckp_context_create. */
-CKP_API ckp_status ckp_context_create_from_cl(const ckp_context_params *p, cl_context c, cl_device_id d,
-                                              ckp_context **out);
+CKP_API ckp_status ckp_context_create_from_cl(const ckp_context_params *p, cl_context c,
+                                              cl_device_id d, ckp_context **out);
 
 #ifdef __cplusplus
 }

@@ -208,8 +208,8 @@ CKP_API ckp_status ckp_reprojection_stats(const double *pts3d_mm, const double *
  * to ~1e-14 relative. */
 
 /* ADD (Hinterstoisser et al.): mean over the points of ||(R_e·p + t_e) − (R_g·p + t_g)||, mm. */
-CKP_API ckp_status ckp_add(const ckp_pose *est, const ckp_pose *gt, const double *pts_mm,
-                           int32_t n, double *out_mm);
+CKP_API ckp_status ckp_add(const ckp_pose *est, const ckp_pose *gt, const double *pts_mm, int32_t n,
+                           double *out_mm);
 
 /* ADD-S / ADI: mean over the ground-truth-posed points of the distance to the NEAREST
  * estimate-posed point, mm (BOP `adi`: nearest neighbours from GT to estimate). Exact: a
@@ -272,8 +272,8 @@ CKP_API ckp_status ckp_mssd(const ckp_pose *est, const ckp_pose *gt, const doubl
 
 /* MSPD (BOP19): as MSSD, with the maximum 2D distance between projections, pixels. */
 CKP_API ckp_status ckp_mspd(const ckp_pose *est, const ckp_pose *gt, const ckp_camera *cam,
-                            const double *pts_mm, int32_t n, const ckp_pose *syms,
-                            int32_t n_syms, double *out_px);
+                            const double *pts_mm, int32_t n, const ckp_pose *syms, int32_t n_syms,
+                            double *out_px);
 
 /* ---- Aggregate scores -------------------------------------------------------------------- */
 

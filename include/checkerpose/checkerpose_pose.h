@@ -36,14 +36,14 @@ CKP_API void ckp_estimate_params_init(ckp_estimate_params *p);
 /* Result of one estimate. The caller may pass arrays for the per-keypoint outputs (n_keypoints
  * entries each, NULL to skip). */
 typedef struct ckp_estimate_result {
-    ckp_pnp_result pnp;     /* pose (model -> camera, R row-major, t mm), counts, RMSE */
-    ckp_crop crop;          /* the square actually cropped */
-    int32_t n_keypoints;    /* N of the model */
-    int32_t n_valid;        /* keypoints kept by decoding (roi bit, optional mask) */
-    int32_t mask_filter;    /* the mask filter decoding used (CKP_MASK_AUTO resolved) */
-    double *uv;             /* optional [N][2]: decoded 2D keypoints, px */
-    uint8_t *valid;         /* optional [N]: kept by decoding */
-    uint8_t *inliers;       /* optional [N]: RANSAC inliers */
+    ckp_pnp_result pnp;  /* pose (model -> camera, R row-major, t mm), counts, RMSE */
+    ckp_crop crop;       /* the square actually cropped */
+    int32_t n_keypoints; /* N of the model */
+    int32_t n_valid;     /* keypoints kept by decoding (roi bit, optional mask) */
+    int32_t mask_filter; /* the mask filter decoding used (CKP_MASK_AUTO resolved) */
+    double *uv;          /* optional [N][2]: decoded 2D keypoints, px */
+    uint8_t *valid;      /* optional [N]: kept by decoding */
+    uint8_t *inliers;    /* optional [N]: RANSAC inliers */
 } ckp_estimate_result;
 
 /* Estimates the pose of object slot `obj_index` in `img` inside the detection `det`.
@@ -51,9 +51,10 @@ typedef struct ckp_estimate_result {
  * CKP_E_IMAGE/LIMIT (image view), CKP_E_BBOX (B1–B6), CKP_E_INTRINSICS (K1–K4),
  * CKP_E_INVALID_ARG (NULL camera: K5; bad params; obj_index), CKP_E_PNP_TOO_FEW /
  * CKP_E_PNP_DEGENERATE / CKP_E_PNP_NO_CONSENSUS / CKP_E_NUMERIC from the solver, CKP_E_CL*. */
-CKP_API ckp_status ckp_session_estimate_pose(ckp_session *s, const ckp_image_view *img, const ckp_bbox *det,
-                                             const ckp_camera *cam, int32_t obj_index,
-                                             const ckp_estimate_params *p, ckp_estimate_result *out);
+CKP_API ckp_status ckp_session_estimate_pose(ckp_session *s, const ckp_image_view *img,
+                                             const ckp_bbox *det, const ckp_camera *cam,
+                                             int32_t obj_index, const ckp_estimate_params *p,
+                                             ckp_estimate_result *out);
 
 #ifdef __cplusplus
 }

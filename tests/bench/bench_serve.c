@@ -1,6 +1,7 @@
 #define _POSIX_C_SOURCE 200809L
 /*
- * checkerpose_bench_serve — a forward-pass server for the peer benchmark (tests/bench/peer_bench.py).
+ * checkerpose_bench_serve — a forward-pass server for the peer benchmark
+ * (tests/bench/peer_bench.py).
  *
  *   checkerpose_bench_serve --weights M.ckpw --input X.f32 [--obj-index I]
  *                           [--image I.png --bbox x,y,w,h --K fx,fy,cx,cy] [--build-options STR]
@@ -13,8 +14,9 @@
  * to the kernel build options, e.g. to override a tuning macro). Then it prints one line
  *
  *   ready ctx_ms=<context+program build> model_ms=<weights+upload> session_ms=<session>
- *         load_ms=<sum> model_bytes=<ckp_model_device_bytes> session_bytes=<ckp_session_device_bytes>
- *         input_size=<S> n_keypoints=<N> code_bits=<B> backbone=<name>
+ *         load_ms=<sum> model_bytes=<ckp_model_device_bytes>
+ * session_bytes=<ckp_session_device_bytes> input_size=<S> n_keypoints=<N> code_bits=<B>
+ * backbone=<name>
  *
  * and answers commands on stdin, one per line, each with one line on stdout:
  *
@@ -52,8 +54,9 @@ static double now_ms(void)
 
 static int usage(void)
 {
-    fprintf(stderr, "usage: checkerpose_bench_serve --weights M.ckpw --input X.f32 [--obj-index I]\n"
-                    "       [--image I.png --bbox x,y,w,h --K fx,fy,cx,cy] [--build-options STR]\n");
+    fprintf(stderr,
+            "usage: checkerpose_bench_serve --weights M.ckpw --input X.f32 [--obj-index I]\n"
+            "       [--image I.png --bbox x,y,w,h --K fx,fy,cx,cy] [--build-options STR]\n");
     return 2;
 }
 
@@ -75,7 +78,8 @@ static int parse_list(const char *s, double *v, int n)
 
 static int is_solver_outcome(ckp_status st)
 {
-    return st == CKP_OK || st == CKP_E_PNP_TOO_FEW || st == CKP_E_PNP_DEGENERATE || st == CKP_E_PNP_NO_CONSENSUS;
+    return st == CKP_OK || st == CKP_E_PNP_TOO_FEW || st == CKP_E_PNP_DEGENERATE ||
+           st == CKP_E_PNP_NO_CONSENSUS;
 }
 
 static int write_file(const char *dir, const char *name, const void *p, size_t bytes)
@@ -90,23 +94,35 @@ static int write_file(const char *dir, const char *name, const void *p, size_t b
 
 int main(int argc, char **argv)
 {
-    const char *weights = NULL, *input = NULL, *image = NULL, *bbox_s = NULL, *k_s = NULL, *build_opts = NULL;
+    const char *weights = NULL, *input = NULL, *image = NULL, *bbox_s = NULL, *k_s = NULL,
+               *build_opts = NULL;
     int32_t obj_index = 0;
     for (int i = 1; i < argc; ++i) {
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
-        if (!strcmp(argv[i], "--weights") && v) weights = argv[++i];
-        else if (!strcmp(argv[i], "--input") && v) input = argv[++i];
-        else if (!strcmp(argv[i], "--obj-index") && v) obj_index = atoi(argv[++i]);
-        else if (!strcmp(argv[i], "--image") && v) image = argv[++i];
-        else if (!strcmp(argv[i], "--bbox") && v) bbox_s = argv[++i];
-        else if (!strcmp(argv[i], "--K") && v) k_s = argv[++i];
-        else if (!strcmp(argv[i], "--build-options") && v) build_opts = argv[++i];
-        else return usage();
+        if (!strcmp(argv[i], "--weights") && v)
+            weights = argv[++i];
+        else if (!strcmp(argv[i], "--input") && v)
+            input = argv[++i];
+        else if (!strcmp(argv[i], "--obj-index") && v)
+            obj_index = atoi(argv[++i]);
+        else if (!strcmp(argv[i], "--image") && v)
+            image = argv[++i];
+        else if (!strcmp(argv[i], "--bbox") && v)
+            bbox_s = argv[++i];
+        else if (!strcmp(argv[i], "--K") && v)
+            k_s = argv[++i];
+        else if (!strcmp(argv[i], "--build-options") && v)
+            build_opts = argv[++i];
+        else
+            return usage();
     }
     if (!weights || !input || obj_index < 0) return usage();
     double bb[4] = {0}, kk[4] = {0};
-    if ((image || bbox_s || k_s) && !(image && bbox_s && k_s && parse_list(bbox_s, bb, 4) && parse_list(k_s, kk, 4))) {
-        fprintf(stderr, "--image, --bbox x,y,w,h and --K fx,fy,cx,cy go together (numbers, comma-separated)\n");
+    if ((image || bbox_s || k_s) &&
+        !(image && bbox_s && k_s && parse_list(bbox_s, bb, 4) && parse_list(k_s, kk, 4))) {
+        fprintf(
+            stderr,
+            "--image, --bbox x,y,w,h and --K fx,fy,cx,cy go together (numbers, comma-separated)\n");
         return usage();
     }
     const ckp_bbox det = {bb[0], bb[1], bb[2], bb[3]};
@@ -149,7 +165,8 @@ int main(int argc, char **argv)
     const size_t S = cfg.input_size, N = cfg.n_keypoints, B = cfg.code_bits, G = (size_t)1 << B;
     const size_t nx = 3 * S * S;
     float *x = malloc(nx * sizeof(float));
-    float *roi = malloc(N * 4), *xl = malloc(B * N * 4), *yl = malloc(B * N * 4), *seg = malloc(2 * G * G * 4);
+    float *roi = malloc(N * 4), *xl = malloc(B * N * 4), *yl = malloc(B * N * 4),
+          *seg = malloc(2 * G * G * 4);
     int32_t *xi = malloc(N * 4), *yi = malloc(N * 4);
     int rc = 1;
     FILE *f = fopen(input, "rb");
@@ -163,10 +180,11 @@ int main(int argc, char **argv)
         printf("fail '%s' must hold exactly %zu float32 values\n", input, nx);
         goto done;
     }
-    printf("ready ctx_ms=%.3f model_ms=%.3f session_ms=%.3f load_ms=%.3f model_bytes=%zu session_bytes=%zu "
+    printf("ready ctx_ms=%.3f model_ms=%.3f session_ms=%.3f load_ms=%.3f model_bytes=%zu "
+           "session_bytes=%zu "
            "input_size=%zu n_keypoints=%zu code_bits=%zu backbone=%s\n",
-           t1 - t0, t2 - t1, t3 - t2, t3 - t0, ckp_model_device_bytes(model), ckp_session_device_bytes(sess), S, N,
-           B, ckp_backbone_name(cfg.backbone));
+           t1 - t0, t2 - t1, t3 - t2, t3 - t0, ckp_model_device_bytes(model),
+           ckp_session_device_bytes(sess), S, N, B, ckp_backbone_name(cfg.backbone));
 
     ckp_net_outputs out = {roi, xl, yl, seg, xi, yi};
     char line[4200];
@@ -188,9 +206,10 @@ int main(int argc, char **argv)
                 printf("err %s: %s\n", ckp_status_name(st), ckp_last_error_message());
                 continue;
             }
-            printf("ok %.3f status=%s crop=%d,%d,%d,%d n_valid=%d n_inliers=%d iterations=%d\n", b - a,
-                   ckp_status_name(st), (int)res.crop.x1, (int)res.crop.y1, (int)res.crop.x2, (int)res.crop.y2,
-                   (int)res.n_valid, (int)res.pnp.n_inliers, (int)res.pnp.iterations);
+            printf("ok %.3f status=%s crop=%d,%d,%d,%d n_valid=%d n_inliers=%d iterations=%d\n",
+                   b - a, ckp_status_name(st), (int)res.crop.x1, (int)res.crop.y1, (int)res.crop.x2,
+                   (int)res.crop.y2, (int)res.n_valid, (int)res.pnp.n_inliers,
+                   (int)res.pnp.iterations);
             continue;
         }
         const int dump = !strncmp(line, "dump ", 5);
@@ -207,9 +226,12 @@ int main(int argc, char **argv)
         }
         if (dump) {
             const char *dir = line + 5;
-            if (!(write_file(dir, "roi_logits.f32", roi, N * 4) && write_file(dir, "x_logits.f32", xl, B * N * 4) &&
-                  write_file(dir, "y_logits.f32", yl, B * N * 4) && write_file(dir, "seg_logits.f32", seg, 2 * G * G * 4) &&
-                  write_file(dir, "x_id.i32", xi, N * 4) && write_file(dir, "y_id.i32", yi, N * 4))) {
+            if (!(write_file(dir, "roi_logits.f32", roi, N * 4) &&
+                  write_file(dir, "x_logits.f32", xl, B * N * 4) &&
+                  write_file(dir, "y_logits.f32", yl, B * N * 4) &&
+                  write_file(dir, "seg_logits.f32", seg, 2 * G * G * 4) &&
+                  write_file(dir, "x_id.i32", xi, N * 4) &&
+                  write_file(dir, "y_id.i32", yi, N * 4))) {
                 printf("err cannot write outputs to '%s'\n", dir);
                 continue;
             }

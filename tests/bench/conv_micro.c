@@ -51,12 +51,13 @@ static int cmp_d(const void *a, const void *b)
 static cl_mem upload(cl_context c, const float *p, size_t n)
 {
     cl_int err;
-    cl_mem m = clCreateBuffer(c, CL_MEM_READ_WRITE | (p ? CL_MEM_COPY_HOST_PTR : 0), n * sizeof(float), (void *)p, &err);
+    cl_mem m = clCreateBuffer(c, CL_MEM_READ_WRITE | (p ? CL_MEM_COPY_HOST_PTR : 0),
+                              n * sizeof(float), (void *)p, &err);
     return err == CL_SUCCESS ? m : NULL;
 }
 
-static int run_shape(ckp_context *ctx, cl_command_queue q, cl_kernel k, int reps, int ci, int co, int h, int w, int ks,
-                     int stride)
+static int run_shape(ckp_context *ctx, cl_command_queue q, cl_kernel k, int reps, int ci, int co,
+                     int h, int w, int ks, int stride)
 {
     ckp__conv_desc d;
     memset(&d, 0, sizeof d);
@@ -65,8 +66,10 @@ static int run_shape(ckp_context *ctx, cl_command_queue q, cl_kernel k, int reps
     d.oh = ckp__conv_out_size(h, ks, stride, ks / 2);
     d.ow = ckp__conv_out_size(w, ks, stride, ks / 2);
     d.act = CKP__ACT_RELU;
-    const size_t nin = (size_t)h * w * ci, nout = (size_t)d.oh * d.ow * co, nw = (size_t)co * ci * ks * ks;
-    float *in = malloc(nin * 4), *wt = malloc(nw * 4), *bias = malloc((size_t)co * 4), *res = malloc(nout * 4);
+    const size_t nin = (size_t)h * w * ci, nout = (size_t)d.oh * d.ow * co,
+                 nw = (size_t)co * ci * ks * ks;
+    float *in = malloc(nin * 4), *wt = malloc(nw * 4), *bias = malloc((size_t)co * 4),
+          *res = malloc(nout * 4);
     double *t = malloc((size_t)reps * sizeof(double));
     float *packed = NULL;
     size_t np = 0;
@@ -74,16 +77,24 @@ static int run_shape(ckp_context *ctx, cl_command_queue q, cl_kernel k, int reps
     cl_mem bin = NULL, bw = NULL, bb = NULL, bo = NULL;
     if (!in || !wt || !bias || !res || !t) goto out;
     const float ws = 1.0f / sqrtf((float)(ci * ks * ks));
-    for (size_t i = 0; i < nin; ++i) in[i] = urand();
-    for (size_t i = 0; i < nw; ++i) wt[i] = urand() * ws;
-    for (int i = 0; i < co; ++i) bias[i] = urand() * 0.1f;
-    if (ckp__conv_pack_weights_block(wt, co, ci, ks, ks, ctx->tuning.conv_co, &packed, &np) != CKP_OK) goto out;
-    bin = upload(ctx->cl, in, nin), bw = upload(ctx->cl, packed, np), bb = upload(ctx->cl, bias, (size_t)co);
+    for (size_t i = 0; i < nin; ++i)
+        in[i] = urand();
+    for (size_t i = 0; i < nw; ++i)
+        wt[i] = urand() * ws;
+    for (int i = 0; i < co; ++i)
+        bias[i] = urand() * 0.1f;
+    if (ckp__conv_pack_weights_block(wt, co, ci, ks, ks, ctx->tuning.conv_co, &packed, &np) !=
+        CKP_OK)
+        goto out;
+    bin = upload(ctx->cl, in, nin), bw = upload(ctx->cl, packed, np),
+    bb = upload(ctx->cl, bias, (size_t)co);
     bo = upload(ctx->cl, NULL, nout);
     if (!bin || !bw || !bb || !bo) goto out;
     for (int i = -3; i < reps; ++i) {
         const double a = now_ms();
-        if (ckp__conv_enqueue(&ctx->tuning, q, k, &d, bin, bw, bb, NULL, bo) != CKP_OK || clFinish(q) != CL_SUCCESS) goto out;
+        if (ckp__conv_enqueue(&ctx->tuning, q, k, &d, bin, bw, bb, NULL, bo) != CKP_OK ||
+            clFinish(q) != CL_SUCCESS)
+            goto out;
         if (i >= 0) t[i] = now_ms() - a;
     }
     const double p0 = now_ms();
@@ -91,21 +102,24 @@ static int run_shape(ckp_context *ctx, cl_command_queue q, cl_kernel k, int reps
         if (ckp__conv_enqueue(&ctx->tuning, q, k, &d, bin, bw, bb, NULL, bo) != CKP_OK) goto out;
     if (clFinish(q) != CL_SUCCESS) goto out;
     const double pipelined = (now_ms() - p0) / reps;
-    if (clEnqueueReadBuffer(q, bo, CL_TRUE, 0, nout * 4, res, 0, NULL, NULL) != CL_SUCCESS) goto out;
+    if (clEnqueueReadBuffer(q, bo, CL_TRUE, 0, nout * 4, res, 0, NULL, NULL) != CL_SUCCESS)
+        goto out;
 
     /* sampled double-precision check */
     double max_err = 0.0, max_ref = 0.0;
     for (int s = 0; s < 256; ++s) {
         g_rng ^= g_rng << 13, g_rng ^= g_rng >> 17, g_rng ^= g_rng << 5;
         const size_t idx = g_rng % nout;
-        const int o = (int)(idx % (size_t)co), ox = (int)(idx / (size_t)co % (size_t)d.ow), oy = (int)(idx / (size_t)co / (size_t)d.ow);
+        const int o = (int)(idx % (size_t)co), ox = (int)(idx / (size_t)co % (size_t)d.ow),
+                  oy = (int)(idx / (size_t)co / (size_t)d.ow);
         double acc = bias[o];
         for (int ky = 0; ky < ks; ++ky)
             for (int kx = 0; kx < ks; ++kx) {
                 const int iy = oy * stride - d.pad_top + ky, ix = ox * stride - d.pad_left + kx;
                 if (iy < 0 || iy >= h || ix < 0 || ix >= w) continue;
                 const float *px = in + ((size_t)iy * w + ix) * ci;
-                for (int c = 0; c < ci; ++c) acc += (double)px[c] * wt[(((size_t)o * ci + c) * ks + ky) * ks + kx];
+                for (int c = 0; c < ci; ++c)
+                    acc += (double)px[c] * wt[(((size_t)o * ci + c) * ks + ky) * ks + kx];
             }
         if (acc < 0) acc = 0;
         const double e = fabs(acc - res[idx]);
@@ -115,14 +129,18 @@ static int run_shape(ckp_context *ctx, cl_command_queue q, cl_kernel k, int reps
     const double rel = max_err / (max_ref > 0 ? max_ref : 1.0);
     qsort(t, (size_t)reps, sizeof *t, cmp_d);
     const double gflop = 2.0 * (double)nout * ci * ks * ks * 1e-9;
-    printf("conv ci=%d co=%d h=%d w=%d k=%d stride=%d gflop=%.6f median_ms=%.4f min_ms=%.4f max_ms=%.4f "
+    printf("conv ci=%d co=%d h=%d w=%d k=%d stride=%d gflop=%.6f median_ms=%.4f min_ms=%.4f "
+           "max_ms=%.4f "
            "pipelined_ms=%.4f gflops=%.2f best_gflops=%.2f max_rel_err=%.3g\n",
-           ci, co, h, w, ks, stride, gflop, t[reps / 2], t[0], t[reps - 1], pipelined, gflop / t[reps / 2] * 1e3,
-           gflop / t[0] * 1e3, rel);
+           ci, co, h, w, ks, stride, gflop, t[reps / 2], t[0], t[reps - 1], pipelined,
+           gflop / t[reps / 2] * 1e3, gflop / t[0] * 1e3, rel);
     rc = rel > 1e-4;
 out:
-    if (rc && !t) fprintf(stderr, "conv_micro: out of memory\n");
-    else if (rc) fprintf(stderr, "conv_micro: shape %d:%d:%d:%d:%d failed: %s\n", ci, co, h, w, ks, ckp_last_error_message());
+    if (rc && !t)
+        fprintf(stderr, "conv_micro: out of memory\n");
+    else if (rc)
+        fprintf(stderr, "conv_micro: shape %d:%d:%d:%d:%d failed: %s\n", ci, co, h, w, ks,
+                ckp_last_error_message());
     if (bin) clReleaseMemObject(bin);
     if (bw) clReleaseMemObject(bw);
     if (bb) clReleaseMemObject(bb);
@@ -144,7 +162,8 @@ int main(int argc, char **argv)
     ckp_context *ctx = NULL;
     ckp_context_params cp;
     ckp_context_params_init(&cp);
-    cp.extra_build_options = getenv("CKP_BUILD_OPTIONS"); /* e.g. "-DCKP_CONV_PX=6 -DCKP_CONV_CO=16" */
+    cp.extra_build_options =
+        getenv("CKP_BUILD_OPTIONS"); /* e.g. "-DCKP_CONV_PX=6 -DCKP_CONV_CO=16" */
     ckp_status st = ckp_context_create(&cp, &ctx);
     if (st != CKP_OK) {
         fprintf(stderr, "conv_micro: %s: %s\n", ckp_status_name(st), ckp_last_error_message());

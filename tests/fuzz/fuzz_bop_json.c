@@ -33,17 +33,22 @@ static void check_models(const bop_models_info *mi)
     for (int32_t i = 0; i < mi->n; ++i) {
         const bop_model_info *m = &mi->models[i];
         FZ_CHECK(m->obj_id >= 0 && m->obj_id <= BOP_MAX_ID, "obj_id %d", (int)m->obj_id);
-        FZ_CHECK(isfinite(m->diameter_mm) && m->diameter_mm > 0, "object %d: diameter %g", (int)m->obj_id,
-                 m->diameter_mm);
+        FZ_CHECK(isfinite(m->diameter_mm) && m->diameter_mm > 0, "object %d: diameter %g",
+                 (int)m->obj_id, m->diameter_mm);
         FZ_CHECK(bop_models_info_find(mi, m->obj_id) == m, "obj_id %d not unique", (int)m->obj_id);
-        FZ_CHECK(m->n_sym_discrete >= 0 && m->n_sym_discrete <= BOP_MAX_SYM_DISCRETE, "discrete count");
-        FZ_CHECK(m->n_sym_continuous >= 0 && m->n_sym_continuous <= BOP_MAX_SYM_CONTINUOUS, "continuous count");
-        FZ_CHECK(m->n_sym_discrete == 0 || (m->sym_discrete && all_finite(m->sym_discrete, 16 * (size_t)m->n_sym_discrete)),
-                 "object %d: discrete symmetries", (int)m->obj_id);
+        FZ_CHECK(m->n_sym_discrete >= 0 && m->n_sym_discrete <= BOP_MAX_SYM_DISCRETE,
+                 "discrete count");
+        FZ_CHECK(m->n_sym_continuous >= 0 && m->n_sym_continuous <= BOP_MAX_SYM_CONTINUOUS,
+                 "continuous count");
+        FZ_CHECK(
+            m->n_sym_discrete == 0 ||
+                (m->sym_discrete && all_finite(m->sym_discrete, 16 * (size_t)m->n_sym_discrete)),
+            "object %d: discrete symmetries", (int)m->obj_id);
         FZ_CHECK(m->n_sym_continuous == 0 || (m->sym_axis && m->sym_offset), "continuous arrays");
         for (int32_t k = 0; k < m->n_sym_continuous; ++k) {
             const double *a = m->sym_axis + 3 * k;
-            FZ_CHECK(all_finite(a, 3) && all_finite(m->sym_offset + 3 * k, 3), "continuous %d not finite", (int)k);
+            FZ_CHECK(all_finite(a, 3) && all_finite(m->sym_offset + 3 * k, 3),
+                     "continuous %d not finite", (int)k);
             FZ_CHECK(a[0] != 0 || a[1] != 0 || a[2] != 0, "continuous %d: zero axis", (int)k);
         }
     }
@@ -60,17 +65,20 @@ static void check_scene(const bop_scene *s)
     for (int32_t i = 0; i < s->n_images; ++i) {
         const bop_image *im = &s->images[i];
         FZ_CHECK(im->im_id >= 0 && im->im_id <= BOP_MAX_ID, "im_id %d", (int)im->im_id);
-        FZ_CHECK(i == 0 || s->images[i - 1].im_id < im->im_id, "images not strictly sorted at %d", (int)i);
+        FZ_CHECK(i == 0 || s->images[i - 1].im_id < im->im_id, "images not strictly sorted at %d",
+                 (int)i);
         FZ_CHECK(all_finite(im->K, 9), "image %d: K", (int)im->im_id);
-        FZ_CHECK(im->first == next && im->count >= 0 && im->count <= s->n_inst - next, "image %d: range %d+%d",
-                 (int)im->im_id, (int)im->first, (int)im->count);
+        FZ_CHECK(im->first == next && im->count >= 0 && im->count <= s->n_inst - next,
+                 "image %d: range %d+%d", (int)im->im_id, (int)im->first, (int)im->count);
         for (int32_t j = 0; j < im->count; ++j) {
             const bop_instance *in = &s->inst[im->first + j];
-            FZ_CHECK(in->im_id == im->im_id && in->gt_index == j, "instance %d of image %d", (int)j, (int)im->im_id);
+            FZ_CHECK(in->im_id == im->im_id && in->gt_index == j, "instance %d of image %d", (int)j,
+                     (int)im->im_id);
             FZ_CHECK(in->obj_id >= 0 && in->obj_id <= BOP_MAX_ID, "obj_id %d", (int)in->obj_id);
             FZ_CHECK(all_finite(in->R, 9) && all_finite(in->t, 3) && all_finite(in->bbox_obj, 4),
                      "image %d, instance %d: not finite", (int)im->im_id, (int)j);
-            FZ_CHECK(in->visib_fract >= 0 && in->visib_fract <= 1, "visib_fract %g", in->visib_fract);
+            FZ_CHECK(in->visib_fract >= 0 && in->visib_fract <= 1, "visib_fract %g",
+                     in->visib_fract);
         }
         next += im->count;
     }
@@ -96,7 +104,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     size_t len[3] = {0, 0, 0};
     size_t at = 0;
     for (int i = 0; i < (scene ? 3 : 1); ++i) {
-        const uint8_t *nul = scene && i < 2 ? (const uint8_t *)memchr(data + at, 0, size - at) : NULL;
+        const uint8_t *nul =
+            scene && i < 2 ? (const uint8_t *)memchr(data + at, 0, size - at) : NULL;
         len[i] = nul ? (size_t)(nul - (data + at)) : size - at;
         part[i] = (char *)malloc(len[i] ? len[i] : 1);
         if (len[i]) memcpy(part[i], data + at, len[i]);
@@ -114,10 +123,12 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         } else {
             FZ_CHECK(zeroed(&mi, sizeof mi), "outputs not cleared on failure");
             FZ_CHECK(memchr(err, 0, sizeof err) != NULL && err[0] != 0, "error text missing");
-            FZ_CHECK(strstr(err, "fuzz_models_info.json") != NULL, "message does not name the file: %s", err);
+            FZ_CHECK(strstr(err, "fuzz_models_info.json") != NULL,
+                     "message does not name the file: %s", err);
         }
     } else {
-        static const char *const names[3] = {"fz/scene_camera.json", "fz/scene_gt.json", "fz/scene_gt_info.json"};
+        static const char *const names[3] = {"fz/scene_camera.json", "fz/scene_gt.json",
+                                             "fz/scene_gt_info.json"};
         const char *const texts[3] = {part[0], part[1], part[2]};
         bop_scene s;
         memset(&s, 0x5a, sizeof s);
@@ -130,6 +141,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             FZ_CHECK(strstr(err, "fz/scene_") != NULL, "message does not name a file: %s", err);
         }
     }
-    for (int i = 0; i < 3; ++i) free(part[i]);
+    for (int i = 0; i < 3; ++i)
+        free(part[i]);
     return 0;
 }

@@ -21,22 +21,56 @@ static inline void fz_bytes(fz *f, void *dst, size_t len)
     if (k < len) memset((uint8_t *)dst + k, 0, len - k);
     f->i += k;
 }
-static inline uint8_t fz_u8(fz *f) { uint8_t v; fz_bytes(f, &v, 1); return v; }
-static inline uint16_t fz_u16(fz *f) { uint16_t v; fz_bytes(f, &v, 2); return v; }
-static inline uint32_t fz_u32(fz *f) { uint32_t v; fz_bytes(f, &v, 4); return v; }
-static inline uint64_t fz_u64(fz *f) { uint64_t v; fz_bytes(f, &v, 8); return v; }
-static inline float fz_f32(fz *f) { float v; fz_bytes(f, &v, 4); return v; }
-static inline double fz_f64(fz *f) { double v; fz_bytes(f, &v, 8); return v; }
+static inline uint8_t fz_u8(fz *f)
+{
+    uint8_t v;
+    fz_bytes(f, &v, 1);
+    return v;
+}
+static inline uint16_t fz_u16(fz *f)
+{
+    uint16_t v;
+    fz_bytes(f, &v, 2);
+    return v;
+}
+static inline uint32_t fz_u32(fz *f)
+{
+    uint32_t v;
+    fz_bytes(f, &v, 4);
+    return v;
+}
+static inline uint64_t fz_u64(fz *f)
+{
+    uint64_t v;
+    fz_bytes(f, &v, 8);
+    return v;
+}
+static inline float fz_f32(fz *f)
+{
+    float v;
+    fz_bytes(f, &v, 4);
+    return v;
+}
+static inline double fz_f64(fz *f)
+{
+    double v;
+    fz_bytes(f, &v, 8);
+    return v;
+}
 /* A double that is mostly "reasonable": the selector byte picks raw bits, a small value, or a
  * special (so that both the exotic and the ordinary paths are reached). */
 static inline double fz_num(fz *f, double scale)
 {
     uint8_t sel = fz_u8(f);
     switch (sel & 3) {
-    case 0: return fz_f64(f);                               /* any bit pattern */
-    case 1: return (double)(int16_t)fz_u16(f) * scale / 32768.0; /* ±scale */
-    case 2: return (double)fz_f32(f);
-    default: return (double)(int8_t)fz_u8(f) * scale / 128.0;
+    case 0:
+        return fz_f64(f); /* any bit pattern */
+    case 1:
+        return (double)(int16_t)fz_u16(f) * scale / 32768.0; /* ±scale */
+    case 2:
+        return (double)fz_f32(f);
+    default:
+        return (double)(int8_t)fz_u8(f) * scale / 128.0;
     }
 }
 

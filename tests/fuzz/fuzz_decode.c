@@ -26,7 +26,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     if ((mode & 0xC0) == 0xC0) n = -(int32_t)(fz_u32(&f) & 0x7fffffff);
     int32_t code_bits = (mode & 0x20) ? (int32_t)(int8_t)fz_u8(&f) : 1 + fz_u8(&f) % 8;
     double box[4];
-    for (int i = 0; i < 4; ++i) box[i] = (mode & 0x10) ? fz_f64(&f) : fz_num(&f, 512);
+    for (int i = 0; i < 4; ++i)
+        box[i] = (mode & 0x10) ? fz_f64(&f) : fz_num(&f, 512);
     ckp_decode_params p;
     ckp_decode_params_init(&p);
     uint8_t pm = fz_u8(&f);
@@ -43,8 +44,11 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     for (int32_t i = 0; i < nn; ++i) {
         uint8_t k = fz_u8(&f);
         roi[i] = (k & 1) ? fz_f32(&f) : (k & 2) ? 1.0f : -1.0f;
-        if (k & 4) xid[i] = (int32_t)fz_u32(&f), yid[i] = (int32_t)fz_u32(&f);
-        else xid[i] = (int32_t)(fz_u16(&f) % (G + 2)) - 1, yid[i] = (int32_t)(fz_u16(&f) % (G + 2)) - 1;
+        if (k & 4)
+            xid[i] = (int32_t)fz_u32(&f), yid[i] = (int32_t)fz_u32(&f);
+        else
+            xid[i] = (int32_t)(fz_u16(&f) % (G + 2)) - 1,
+            yid[i] = (int32_t)(fz_u16(&f) % (G + 2)) - 1;
     }
     for (size_t i = 0; i < (size_t)cb * (size_t)nn; ++i) {
         xl[i] = (mode & 8) ? fz_f32(&f) : 0.5f;
@@ -52,7 +56,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     }
     /* seg (only when a mask filter will read it): a byte per cell (sign; 0xFF = NaN), visible
      * map then full map, the remaining input bytes repeated */
-    const int small = code_bits == cb; /* code_bits 9..12: valid, but no per-bit/seg arrays that big */
+    const int small =
+        code_bits == cb; /* code_bits 9..12: valid, but no per-bit/seg arrays that big */
     const int use_seg = small && (mode & 1) && p.mask_filter != CKP_MASK_NONE;
     if (use_seg) {
         const size_t left = f.n - f.i;
@@ -62,8 +67,12 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             seg[i] = b == 0xFF ? NAN : (float)((int)b - 100);
         }
     }
-    ckp_net_outputs net = {roi, (small && (mode & 4)) ? xl : NULL, (small && (mode & 2)) ? yl : NULL,
-                           use_seg ? seg : NULL, xid, yid};
+    ckp_net_outputs net = {roi,
+                           (small && (mode & 4)) ? xl : NULL,
+                           (small && (mode & 2)) ? yl : NULL,
+                           use_seg ? seg : NULL,
+                           xid,
+                           yid};
     if ((pm & 0x30) == 0x30) net.roi_logits = NULL; /* API misuse */
     static double uv[2 * MAX_KP];
     static uint8_t valid[MAX_KP];
@@ -74,10 +83,13 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     if (st != CKP_OK) {
         FZ_CHECK(n_valid == 0, "n_valid %d on error", n_valid);
         if (n >= 1 && n <= MAX_KP)
-            for (int32_t i = 0; i < n; ++i) FZ_CHECK(!valid[i] && uv[2 * i] == 0 && uv[2 * i + 1] == 0, "output %d not zeroed", i);
+            for (int32_t i = 0; i < n; ++i)
+                FZ_CHECK(!valid[i] && uv[2 * i] == 0 && uv[2 * i + 1] == 0, "output %d not zeroed",
+                         i);
         return 0;
     }
-    FZ_CHECK(n >= 1 && n <= MAX_KP && code_bits >= 1 && code_bits <= 12, "OK for n %d code_bits %d", n, code_bits);
+    FZ_CHECK(n >= 1 && n <= MAX_KP && code_bits >= 1 && code_bits <= 12, "OK for n %d code_bits %d",
+             n, code_bits);
     int32_t c = 0;
     for (int32_t i = 0; i < n; ++i) {
         if (!valid[i]) {
@@ -86,7 +98,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         }
         FZ_CHECK(valid[i] == 1, "valid[%d] = %u", i, valid[i]);
         const int64_t GG = (int64_t)1 << code_bits;
-        FZ_CHECK(xid[i] >= 0 && xid[i] < GG && yid[i] >= 0 && yid[i] < GG, "id out of range accepted");
+        FZ_CHECK(xid[i] >= 0 && xid[i] < GG && yid[i] >= 0 && yid[i] < GG,
+                 "id out of range accepted");
         FZ_CHECK(roi[i] > 0, "keypoint %d valid with roi logit %g", i, (double)roi[i]);
         ++c;
     }
@@ -94,10 +107,12 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 
     /* The decoded points go into PnP with K from the input and the model points from bytes. */
     if (c >= 1 && (mode & 0x40)) {
-        ckp_camera cam = {fz_num(&f, 2000), fz_num(&f, 2000), fz_num(&f, 1000), fz_num(&f, 1000), 0};
+        ckp_camera cam = {fz_num(&f, 2000), fz_num(&f, 2000), fz_num(&f, 1000), fz_num(&f, 1000),
+                          0};
         static double p3[3 * MAX_KP];
         for (int32_t i = 0; i < n; ++i)
-            for (int a = 0; a < 3; ++a) p3[3 * i + a] = (int8_t)fz_u8(&f) * 0.8;
+            for (int a = 0; a < 3; ++a)
+                p3[3 * i + a] = (int8_t)fz_u8(&f) * 0.8;
         ckp_ransac_params rp;
         ckp_ransac_params_init(&rp);
         rp.max_iterations = 1 + fz_u8(&f) % 20;

@@ -30,15 +30,18 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     memset(&d, 0x5a, sizeof d);
     if (bop_parse_detections(text, size, "fuzz_det.json", &d, err, sizeof err)) {
         const int c = first_non_ws(data, size);
-        FZ_CHECK(d.format == (c == '{' ? 1 : 2) && (c == '{' || c == '['), "format %d for '%c'", d.format, c);
+        FZ_CHECK(d.format == (c == '{' ? 1 : 2) && (c == '{' || c == '['), "format %d for '%c'",
+                 d.format, c);
         FZ_CHECK(d.n >= 0 && d.n <= BOP_MAX_DETECTIONS, "count %d", (int)d.n);
         FZ_CHECK(d.det != NULL, "NULL array");
         for (int32_t i = 0; i < d.n; ++i) {
             const bop_detection *e = &d.det[i];
-            FZ_CHECK(e->scene_id >= 0 && e->scene_id <= BOP_MAX_ID && e->im_id >= 0 && e->im_id <= BOP_MAX_ID &&
-                         e->obj_id >= 0 && e->obj_id <= BOP_MAX_ID,
-                     "detection %d: ids %d %d %d", (int)i, (int)e->scene_id, (int)e->im_id, (int)e->obj_id);
-            for (int q = 0; q < 4; ++q) FZ_CHECK(isfinite(e->bbox[q]), "detection %d: bbox[%d]", (int)i, q);
+            FZ_CHECK(e->scene_id >= 0 && e->scene_id <= BOP_MAX_ID && e->im_id >= 0 &&
+                         e->im_id <= BOP_MAX_ID && e->obj_id >= 0 && e->obj_id <= BOP_MAX_ID,
+                     "detection %d: ids %d %d %d", (int)i, (int)e->scene_id, (int)e->im_id,
+                     (int)e->obj_id);
+            for (int q = 0; q < 4; ++q)
+                FZ_CHECK(isfinite(e->bbox[q]), "detection %d: bbox[%d]", (int)i, q);
             FZ_CHECK(isfinite(e->score), "detection %d: score", (int)i);
             if (i > 0) {
                 const bop_detection *p = &d.det[i - 1];
@@ -48,9 +51,10 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
                                                              : p->score >= e->score;
                 FZ_CHECK(order, "detections %d and %d out of order", (int)i - 1, (int)i);
             }
-            const bop_detection *b = bop_best_detection(&d, e->scene_id, e->im_id, e->obj_id, -INFINITY);
-            FZ_CHECK(b != NULL && b->scene_id == e->scene_id && b->im_id == e->im_id && b->obj_id == e->obj_id &&
-                         b->score >= e->score,
+            const bop_detection *b =
+                bop_best_detection(&d, e->scene_id, e->im_id, e->obj_id, -INFINITY);
+            FZ_CHECK(b != NULL && b->scene_id == e->scene_id && b->im_id == e->im_id &&
+                         b->obj_id == e->obj_id && b->score >= e->score,
                      "best detection lookup of %d", (int)i);
         }
         bop_detections_free(&d);

@@ -12,13 +12,20 @@ static size_t walk(const json_value *v, int depth)
     FZ_CHECK(depth <= JSON_MAX_DEPTH + 1, "depth %d beyond the cap", depth);
     size_t count = 1;
     switch (v->type) {
-    case JSON_NULL: case JSON_BOOL: case JSON_NUMBER: break;
-    case JSON_STRING: FZ_CHECK(v->string != NULL, "NULL string"); (void)strlen(v->string); break;
+    case JSON_NULL:
+    case JSON_BOOL:
+    case JSON_NUMBER:
+        break;
+    case JSON_STRING:
+        FZ_CHECK(v->string != NULL, "NULL string");
+        (void)strlen(v->string);
+        break;
     case JSON_ARRAY: {
         FZ_CHECK(v->n == 0 || v->items, "array without items");
         double tmp[4];
         (void)json_numbers(v, tmp, v->n < 4 ? v->n : 4);
-        for (size_t i = 0; i < v->n; ++i) count += walk(&v->items[i], depth + 1);
+        for (size_t i = 0; i < v->n; ++i)
+            count += walk(&v->items[i], depth + 1);
         break;
     }
     case JSON_OBJECT:
@@ -30,7 +37,8 @@ static size_t walk(const json_value *v, int depth)
         }
         (void)json_get(v, "cam_K");
         break;
-    default: FZ_CHECK(0, "bad type %d", (int)v->type);
+    default:
+        FZ_CHECK(0, "bad type %d", (int)v->type);
     }
     return count;
 }

@@ -23,7 +23,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     if (bop_parse_ply_vertices(buf, size, "fuzz.ply", &xyz, &n, err, sizeof err)) {
         FZ_CHECK(n >= 1 && n <= BOP_PLY_MAX_VERTICES, "vertex count %d", (int)n);
         FZ_CHECK(xyz != NULL, "NULL vertices with n = %d", (int)n);
-        for (int64_t i = 0; i < 3 * (int64_t)n; ++i) FZ_CHECK(isfinite(xyz[i]), "coordinate %lld not finite", (long long)i);
+        for (int64_t i = 0; i < 3 * (int64_t)n; ++i)
+            FZ_CHECK(isfinite(xyz[i]), "coordinate %lld not finite", (long long)i);
         free(xyz);
     } else {
         FZ_CHECK(xyz == NULL && n == 0, "outputs not cleared on failure");

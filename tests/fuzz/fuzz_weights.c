@@ -24,7 +24,8 @@
 static uint64_t le64(const uint8_t *p)
 {
     uint64_t v = 0;
-    for (int i = 7; i >= 0; --i) v = v << 8 | p[i];
+    for (int i = 7; i >= 0; --i)
+        v = v << 8 | p[i];
     return v;
 }
 
@@ -39,7 +40,8 @@ static void check_handle(ckp_weights *w)
     for (int32_t i = 0; i < n; ++i) {
         ckp_tensor_info t;
         FZ_CHECK(ckp_weights_tensor(w, i, &t) == CKP_OK, "tensor %d", i);
-        FZ_CHECK(t.offset <= h.data_size && t.nbytes <= h.data_size - t.offset, "tensor %d outside data", i);
+        FZ_CHECK(t.offset <= h.data_size && t.nbytes <= h.data_size - t.offset,
+                 "tensor %d outside data", i);
         FZ_CHECK(ckp_weights_find(w, t.name) == i, "find(%s)", t.name);
         const volatile uint8_t *p = (const uint8_t *)ckp_weights_tensor_data(w, i);
         FZ_CHECK(p != NULL, "data %d", i);
@@ -54,14 +56,16 @@ static void run(const uint8_t *d, size_t n, uint32_t flags)
     ckp_status st = ckp_weights_open_memory(d, n, flags, &w);
     static int verbose = -1; /* CKP_FUZZ_VERBOSE=1: print each outcome (to check seeds) */
     if (verbose < 0) verbose = getenv("CKP_FUZZ_VERBOSE") != NULL;
-    if (verbose) fprintf(stderr, "fuzz_weights: %zu bytes, flags %u -> %s: %s\n", n, flags, ckp_status_name(st),
-                         st == CKP_OK ? "" : ckp_last_error_message());
+    if (verbose)
+        fprintf(stderr, "fuzz_weights: %zu bytes, flags %u -> %s: %s\n", n, flags,
+                ckp_status_name(st), st == CKP_OK ? "" : ckp_last_error_message());
     if (st == CKP_OK) {
         check_handle(w);
     } else {
         FZ_CHECK(w == NULL, "handle not NULL on error %d", (int)st);
-        FZ_CHECK(st == CKP_E_FORMAT || st == CKP_E_VERSION || st == CKP_E_LIMIT || st == CKP_E_SCHEMA ||
-                     st == CKP_E_CHECKSUM || st == CKP_E_NUMERIC || st == CKP_E_NOMEM,
+        FZ_CHECK(st == CKP_E_FORMAT || st == CKP_E_VERSION || st == CKP_E_LIMIT ||
+                     st == CKP_E_SCHEMA || st == CKP_E_CHECKSUM || st == CKP_E_NUMERIC ||
+                     st == CKP_E_NOMEM,
                  "unexpected status %d", (int)st);
         FZ_CHECK(ckp_last_error_message()[0] != 0, "no error message for status %d", (int)st);
     }
@@ -87,7 +91,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         tail_at = total - tail;
         memcpy(buf + tail_at, data + size - tail, tail);
     }
-    for (int i = 0; i < 8; ++i) buf[24 + i] = (uint8_t)((uint64_t)total >> (8 * i)); /* file_size */
+    for (int i = 0; i < 8; ++i)
+        buf[24 + i] = (uint8_t)((uint64_t)total >> (8 * i)); /* file_size */
     run(buf, total, CKP_LOAD_CHECK_FINITE);
     memset(buf, 0, pre);
     if (tail) memset(buf + tail_at, 0, tail);

@@ -18,7 +18,8 @@ static int write_seed(const char *dir, const char *name, const ckp_model_config 
     uint64_t kp = f.size - f.data_offset;
     for (uint32_t i = 0; i < f.n_tensors; ++i) {
         const unsigned char *r = f.buf + f.dir_offset + 128 * (size_t)i;
-        if (strncmp((const char *)r, "keypoints.", 10) == 0 && get64(r + 104) < kp) kp = get64(r + 104);
+        if (strncmp((const char *)r, "keypoints.", 10) == 0 && get64(r + 104) < kp)
+            kp = get64(r + 104);
     }
     char path[4096];
     snprintf(path, sizeof path, "%s/%s", dir, name);

@@ -27,7 +27,8 @@
 #include <random>
 #include <vector>
 
-namespace {
+namespace
+{
 
 struct Scene {
     std::vector<double> p3, p2;
@@ -39,11 +40,12 @@ Scene make_scene(std::mt19937_64 &g, const ckp_camera &cam, int n, double noise,
     std::uniform_real_distribution<double> U(-1.0, 1.0), U01(0.0, 1.0);
     double q[4] = {N(g), N(g), N(g), N(g)};
     double qn = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
-    for (double &v : q) v /= qn;
+    for (double &v : q)
+        v /= qn;
     double w = q[0], x = q[1], y = q[2], z = q[3];
-    double R[9] = {1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
-                   2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
-                   2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)};
+    double R[9] = {1 - 2 * (y * y + z * z), 2 * (x * y - z * w),     2 * (x * z + y * w),
+                   2 * (x * y + z * w),     1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+                   2 * (x * z - y * w),     2 * (y * z + x * w),     1 - 2 * (x * x + y * y)};
     double t[3] = {U(g) * 100.0, U(g) * 80.0, 600.0 + 300.0 * U(g)};
     Scene s;
     s.p3.resize(3 * (size_t)n);
@@ -52,8 +54,10 @@ Scene make_scene(std::mt19937_64 &g, const ckp_camera &cam, int n, double noise,
     for (int i = 0; i < n; ++i) {
         double p[3] = {40.0 * U(g), 30.0 * U(g), 25.0 * U(g)};
         double c[3];
-        for (int r = 0; r < 3; ++r) c[r] = R[3 * r] * p[0] + R[3 * r + 1] * p[1] + R[3 * r + 2] * p[2] + t[r];
-        for (int r = 0; r < 3; ++r) s.p3[3 * i + r] = p[r];
+        for (int r = 0; r < 3; ++r)
+            c[r] = R[3 * r] * p[0] + R[3 * r + 1] * p[1] + R[3 * r + 2] * p[2] + t[r];
+        for (int r = 0; r < 3; ++r)
+            s.p3[3 * i + r] = p[r];
         s.p2[2 * i] = cam.fx * c[0] / c[2] + cam.cx + noise * N(g);
         s.p2[2 * i + 1] = cam.fy * c[1] / c[2] + cam.cy + noise * N(g);
         if (U01(g) < outl) {
@@ -78,7 +82,7 @@ double now_us()
         .count();
 }
 
-}  // namespace
+} // namespace
 
 int main(int argc, char **argv)
 {
@@ -96,12 +100,13 @@ int main(int argc, char **argv)
         double outliers, confidence;
     } settings[2] = {{"fixed150", 0.5, 0.999}, {"default", 0.2, 0.99}};
 
-    std::printf("bench_pnp: %d correspondences, 150 iterations max, 2 px, %d scenes x %d reps\n",
-                n, nscenes, reps);
+    std::printf("bench_pnp: %d correspondences, 150 iterations max, 2 px, %d scenes x %d reps\n", n,
+                nscenes, reps);
     for (const Setting &st : settings) {
         std::mt19937_64 g(12345);
         std::vector<Scene> scenes;
-        for (int i = 0; i < nscenes; ++i) scenes.push_back(make_scene(g, cam, n, 1.0, st.outliers));
+        for (int i = 0; i < nscenes; ++i)
+            scenes.push_back(make_scene(g, cam, n, 1.0, st.outliers));
         std::vector<double> t_ours, t_ours_norefine, t_cv;
         long iters_sum = 0, iters_cnt = 0;
         for (int warm = 0; warm < 2; ++warm) {
@@ -114,7 +119,8 @@ int main(int argc, char **argv)
                     for (int r = 0; r < reps; ++r) {
                         ckp_pnp_result res;
                         double t0 = now_us();
-                        ckp_solve_pnp_ransac(s.p3.data(), s.p2.data(), nullptr, n, &cam, &p, &res, nullptr);
+                        ckp_solve_pnp_ransac(s.p3.data(), s.p2.data(), nullptr, n, &cam, &p, &res,
+                                             nullptr);
                         double t1 = now_us();
                         if (warm) {
                             (refine ? t_ours : t_ours_norefine).push_back(t1 - t0);
@@ -143,7 +149,8 @@ int main(int argc, char **argv)
         std::printf("  ckp_solve_pnp_ransac refine=1 : median %8.1f us\n", mo);
         std::printf("  ckp_solve_pnp_ransac refine=0 : median %8.1f us\n", mn);
         std::printf("  cv::solvePnPRansac EPNP       : median %8.1f us\n", mc);
-        std::printf("  ratio ours/OpenCV             : %.3f (refine=1), %.3f (refine=0)\n", mo / mc, mn / mc);
+        std::printf("  ratio ours/OpenCV             : %.3f (refine=1), %.3f (refine=0)\n", mo / mc,
+                    mn / mc);
     }
     return 0;
 }

@@ -40,18 +40,19 @@
 #include "bop_io.h"
 #include "checkerpose/checkerpose.h"
 
-namespace {
+namespace
+{
 
 int g_failures = 0;
 
-#define CHECK(cond, ...)                                                                                       \
-    do {                                                                                                       \
-        if (!(cond)) {                                                                                         \
-            std::fprintf(stderr, "FAIL %s:%d: %s: ", __FILE__, __LINE__, #cond);                               \
-            std::fprintf(stderr, __VA_ARGS__);                                                                 \
-            std::fprintf(stderr, "\n");                                                                        \
-            ++g_failures;                                                                                      \
-        }                                                                                                      \
+#define CHECK(cond, ...)                                                                           \
+    do {                                                                                           \
+        if (!(cond)) {                                                                             \
+            std::fprintf(stderr, "FAIL %s:%d: %s: ", __FILE__, __LINE__, #cond);                   \
+            std::fprintf(stderr, __VA_ARGS__);                                                     \
+            std::fprintf(stderr, "\n");                                                            \
+            ++g_failures;                                                                          \
+        }                                                                                          \
     } while (0)
 
 struct Reader {
@@ -122,7 +123,8 @@ double median(std::vector<double> v)
 double err_mm(const Object &o, const ckp_pose &est, const ckp_pose &gt)
 {
     double e = 0;
-    ckp_status st = o.symmetric ? ckp_adds(&est, &gt, o.verts, o.n_verts, &e) : ckp_add(&est, &gt, o.verts, o.n_verts, &e);
+    ckp_status st = o.symmetric ? ckp_adds(&est, &gt, o.verts, o.n_verts, &e)
+                                : ckp_add(&est, &gt, o.verts, o.n_verts, &e);
     return st == CKP_OK && std::isfinite(e) ? e : 10000.0;
 }
 
@@ -132,7 +134,8 @@ int main()
 {
     const char *path = std::getenv("CKP_GT_CODES");
     if (!path || !*path) {
-        std::fprintf(stderr, "FAIL: CKP_GT_CODES is not set (ctest sets it; the fixture gt_codes_data makes the file)\n");
+        std::fprintf(stderr, "FAIL: CKP_GT_CODES is not set (ctest sets it; the fixture "
+                             "gt_codes_data makes the file)\n");
         return 1;
     }
     Reader r;
@@ -156,8 +159,8 @@ int main()
     }
     const uint32_t version = r.get<uint32_t>(), N = r.get<uint32_t>(), bits = r.get<uint32_t>();
     const uint32_t n_obj = r.get<uint32_t>(), n_inst = r.get<uint32_t>();
-    if (!r.ok || version != 1 || N < 6 || N > 100000 || bits < 1 || bits > 16 || n_obj < 1 || n_obj > 1000 ||
-        n_inst < 1 || n_inst > 1000000) {
+    if (!r.ok || version != 1 || N < 6 || N > 100000 || bits < 1 || bits > 16 || n_obj < 1 ||
+        n_obj > 1000 || n_inst < 1 || n_inst > 1000000) {
         std::fprintf(stderr, "FAIL: bad gt-codes header\n");
         return 1;
     }
@@ -248,16 +251,21 @@ int main()
                 }
                 xid[i] = x, yid[i] = y;
             }
-            ckp_net_outputs net = {roi_logit.data(), nullptr, nullptr, nullptr, xid.data(), yid.data()};
-            const double B[4] = {double(in.B[0]), double(in.B[1]), double(in.B[2]), double(in.B[3])};
+            ckp_net_outputs net = {roi_logit.data(), nullptr,    nullptr,
+                                   nullptr,          xid.data(), yid.data()};
+            const double B[4] = {double(in.B[0]), double(in.B[1]), double(in.B[2]),
+                                 double(in.B[3])};
             int32_t n_valid = 0;
-            ckp_status st = ckp_decode_keypoints(&net, int32_t(N), int32_t(bits), B, &dp, uv.data(), valid.data(), &n_valid);
+            ckp_status st = ckp_decode_keypoints(&net, int32_t(N), int32_t(bits), B, &dp, uv.data(),
+                                                 valid.data(), &n_valid);
             CHECK(st == CKP_OK, "decode: %s", ckp_last_error_message());
-            if (c == 0) { // the decoded point is the cell's top-left corner: within one cell of the truth
+            if (c == 0) { // the decoded point is the cell's top-left corner: within one cell of the
+                          // truth
                 for (uint32_t i = 0; i < N; ++i)
                     if (valid[i]) {
                         double du = in.uv[2 * i] - uv[2 * i], dv = in.uv[2 * i + 1] - uv[2 * i + 1];
-                        CHECK(du >= -1e-9 && du < B[2] / G + 1e-9 && dv >= -1e-9 && dv < B[3] / G + 1e-9,
+                        CHECK(du >= -1e-9 && du < B[2] / G + 1e-9 && dv >= -1e-9 &&
+                                  dv < B[3] / G + 1e-9,
                               "keypoint %u off its cell by (%g, %g)", i, du, dv);
                     }
             }
@@ -270,7 +278,8 @@ int main()
             // C solver
             ckp_pnp_result res;
             auto a0 = std::chrono::steady_clock::now();
-            st = ckp_solve_pnp_ransac(o->kp.data(), uv.data(), valid.data(), int32_t(N), &cam, &rp, &res, nullptr);
+            st = ckp_solve_pnp_ransac(o->kp.data(), uv.data(), valid.data(), int32_t(N), &cam, &rp,
+                                      &res, nullptr);
             auto a1 = std::chrono::steady_clock::now();
             double e_c = st == CKP_OK ? err_mm(*o, res.pose, gt) : 10000.0;
             if (st != CKP_OK) T.fail_c++;
@@ -287,8 +296,8 @@ int main()
             auto b0 = std::chrono::steady_clock::now();
             if (P3.size() >= 4) {
                 try {
-                    ok_cv = cv::solvePnPRansac(P3, P2, Km, cv::noArray(), rvec, tvec, false, 150, 2.0f, 0.99, inl,
-                                               cv::SOLVEPNP_EPNP);
+                    ok_cv = cv::solvePnPRansac(P3, P2, Km, cv::noArray(), rvec, tvec, false, 150,
+                                               2.0f, 0.99, inl, cv::SOLVEPNP_EPNP);
                 } catch (const cv::Exception &) {
                     ok_cv = false;
                 }
@@ -299,8 +308,10 @@ int main()
                 cv::Mat Rm;
                 cv::Rodrigues(rvec, Rm);
                 ckp_pose pcv;
-                for (int k = 0; k < 9; ++k) pcv.R[k] = Rm.at<double>(k / 3, k % 3);
-                for (int k = 0; k < 3; ++k) pcv.t[k] = tvec.at<double>(k);
+                for (int k = 0; k < 9; ++k)
+                    pcv.R[k] = Rm.at<double>(k / 3, k % 3);
+                for (int k = 0; k < 3; ++k)
+                    pcv.t[k] = tvec.at<double>(k);
                 e_cv = err_mm(*o, pcv, gt);
             } else {
                 T.fail_cv++;
@@ -318,29 +329,36 @@ int main()
 
     int n_sym = 0;
     for (const auto &in : inst)
-        for (const auto &o : objs) n_sym += (o.obj_id == in.obj_id && o.symmetric);
-    std::printf("gt-codes: %u instances (%d of symmetric objects, ADD-S), %u keypoints, %u bits/axis\n", n_inst, n_sym,
-                N, bits);
-    std::printf("%-12s %9s | %-27s | %-27s | %s\n", "codes", "kp corr.", "C: ADD(-S) <0.02/0.05/0.1d",
-                "OpenCV: <0.02/0.05/0.1d", "solver failures C / CV");
+        for (const auto &o : objs)
+            n_sym += (o.obj_id == in.obj_id && o.symmetric);
+    std::printf(
+        "gt-codes: %u instances (%d of symmetric objects, ADD-S), %u keypoints, %u bits/axis\n",
+        n_inst, n_sym, N, bits);
+    std::printf("%-12s %9s | %-27s | %-27s | %s\n", "codes", "kp corr.",
+                "C: ADD(-S) <0.02/0.05/0.1d", "OpenCV: <0.02/0.05/0.1d", "solver failures C / CV");
     for (int c = 0; c < n_cond; ++c) {
         const Tally &T = tally[c];
         const double n = T.n;
-        std::printf("%-12s %8.2f%% | %7.2f%% %7.2f%% %7.2f%%  | %7.2f%% %7.2f%% %7.2f%%  | %d / %d\n", conds[c].name,
-                    100.0 * n_corrupt[c] / std::max(1, n_kp[c]), 100 * T.pass_c[0] / n, 100 * T.pass_c[1] / n,
-                    100 * T.pass_c[2] / n, 100 * T.pass_cv[0] / n, 100 * T.pass_cv[1] / n, 100 * T.pass_cv[2] / n,
-                    T.fail_c, T.fail_cv);
-        CHECK(T.pass_c[2] >= conds[c].min_pass_01 * n, "%s: C pass rate at 0.1 d %.2f %% < %.0f %%", conds[c].name,
-              100 * T.pass_c[2] / n, 100 * conds[c].min_pass_01);
+        std::printf(
+            "%-12s %8.2f%% | %7.2f%% %7.2f%% %7.2f%%  | %7.2f%% %7.2f%% %7.2f%%  | %d / %d\n",
+            conds[c].name, 100.0 * n_corrupt[c] / std::max(1, n_kp[c]), 100 * T.pass_c[0] / n,
+            100 * T.pass_c[1] / n, 100 * T.pass_c[2] / n, 100 * T.pass_cv[0] / n,
+            100 * T.pass_cv[1] / n, 100 * T.pass_cv[2] / n, T.fail_c, T.fail_cv);
+        CHECK(T.pass_c[2] >= conds[c].min_pass_01 * n, "%s: C pass rate at 0.1 d %.2f %% < %.0f %%",
+              conds[c].name, 100 * T.pass_c[2] / n, 100 * conds[c].min_pass_01);
         for (int f = 0; f < 3; ++f)
-            CHECK(T.pass_c[f] >= T.pass_cv[f], "%s: C pass rate at %.2f d (%d) below OpenCV's (%d)", conds[c].name,
-                  kFrac[f], T.pass_c[f], T.pass_cv[f]);
+            CHECK(T.pass_c[f] >= T.pass_cv[f], "%s: C pass rate at %.2f d (%d) below OpenCV's (%d)",
+                  conds[c].name, kFrac[f], T.pass_c[f], T.pass_cv[f]);
     }
-    std::printf("median solve time, exact codes (~%u correspondences): ckp_solve_pnp_ransac %.3f ms, "
-                "cv::solvePnPRansac %.3f ms\n",
-                N, median(t_c), median(t_cv));
-    for (auto &o : objs) std::free(o.verts);
-    if (g_failures) std::fprintf(stderr, "%d check(s) failed\n", g_failures);
-    else std::printf("all checks passed\n");
+    std::printf(
+        "median solve time, exact codes (~%u correspondences): ckp_solve_pnp_ransac %.3f ms, "
+        "cv::solvePnPRansac %.3f ms\n",
+        N, median(t_c), median(t_cv));
+    for (auto &o : objs)
+        std::free(o.verts);
+    if (g_failures)
+        std::fprintf(stderr, "%d check(s) failed\n", g_failures);
+    else
+        std::printf("all checks passed\n");
     return g_failures ? 1 : 0;
 }

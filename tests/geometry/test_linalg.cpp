@@ -25,7 +25,8 @@ extern "C" {
 #include <cmocka.h>
 }
 
-namespace {
+namespace
+{
 
 typedef Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> MatR;
 typedef Eigen::Matrix<double, 3, 3, Eigen::RowMajor> Mat3r;
@@ -40,7 +41,8 @@ MatR random_matrix(std::mt19937_64 &g, int m, int n)
     std::normal_distribution<double> N(0.0, 1.0);
     MatR a(m, n);
     for (int i = 0; i < m; ++i)
-        for (int j = 0; j < n; ++j) a(i, j) = N(g);
+        for (int j = 0; j < n; ++j)
+            a(i, j) = N(g);
     return a;
 }
 
@@ -50,7 +52,8 @@ MatR symmetric_case(std::mt19937_64 &g, int n, int kind)
 {
     MatR a = random_matrix(g, n, n);
     switch (kind) {
-    case 0: return 0.5 * (a + a.transpose());
+    case 0:
+        return 0.5 * (a + a.transpose());
     case 1: { /* rank n/2 PSD */
         MatR b = random_matrix(g, n, std::max(1, n / 2));
         return b * b.transpose();
@@ -59,19 +62,22 @@ MatR symmetric_case(std::mt19937_64 &g, int n, int kind)
         Eigen::HouseholderQR<MatR> qr(a);
         MatR q = qr.householderQ();
         Eigen::VectorXd d(n);
-        for (int i = 0; i < n; ++i) d[i] = 1.0 + (i >= n / 2);
+        for (int i = 0; i < n; ++i)
+            d[i] = 1.0 + (i >= n / 2);
         return q * d.asDiagonal() * q.transpose();
     }
     case 3: { /* eigenvalues spread over 1e-8 … 1e8 */
         Eigen::HouseholderQR<MatR> qr(a);
         MatR q = qr.householderQ();
         Eigen::VectorXd d(n);
-        for (int i = 0; i < n; ++i) d[i] = std::pow(10.0, -8.0 + 16.0 * i / std::max(1, n - 1));
+        for (int i = 0; i < n; ++i)
+            d[i] = std::pow(10.0, -8.0 + 16.0 * i / std::max(1, n - 1));
         return q * d.asDiagonal() * q.transpose();
     }
     default: {
         MatR d = MatR::Zero(n, n);
-        for (int i = 0; i < n; ++i) d(i, i) = a(i, 0);
+        for (int i = 0; i < n; ++i)
+            d(i, i) = a(i, 0);
         return d;
     }
     }
@@ -98,15 +104,19 @@ void test_sym_eig(void **)
                 }
                 /* residual ||A·v − λ·v|| <= 1e-12·||A||_F; orthonormal to 1e-12 */
                 for (int k = 0; k < n; ++k)
-                    assert_true((a * vecs.col(k) - vals[k] * vecs.col(k)).norm() <= 1e-12 * scale + 1e-300);
+                    assert_true((a * vecs.col(k) - vals[k] * vecs.col(k)).norm() <=
+                                1e-12 * scale + 1e-300);
                 assert_true((vecs.transpose() * vecs - MatR::Identity(n, n)).norm() <= 1e-12 * n);
                 /* well separated eigenvalues: same vector up to sign (abs 1e-8) */
                 for (int k = 0; k < n; ++k) {
                     double gap = 1e300;
                     for (int j = 0; j < n; ++j)
-                        if (j != k) gap = std::min(gap, std::fabs(es.eigenvalues()[j] - es.eigenvalues()[k]));
+                        if (j != k)
+                            gap =
+                                std::min(gap, std::fabs(es.eigenvalues()[j] - es.eigenvalues()[k]));
                     if (gap > 1e-3 * scale)
-                        assert_true(near(std::fabs(vecs.col(k).dot(es.eigenvectors().col(k))), 1.0, 1e-8, 0.0));
+                        assert_true(near(std::fabs(vecs.col(k).dot(es.eigenvectors().col(k))), 1.0,
+                                         1e-8, 0.0));
                 }
                 ++cases;
             }
@@ -130,7 +140,9 @@ void test_svd3(void **)
             a = u * w.transpose();
         }
         if (kind == 3) a.setZero();
-        if (kind == 4) a = Eigen::AngleAxisd(1.0 + rep, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+        if (kind == 4)
+            a = Eigen::AngleAxisd(1.0 + rep, Eigen::Vector3d(1, 2, 3).normalized())
+                    .toRotationMatrix();
         if (kind == 5) a = Mat3r(Eigen::Vector3d(1.0, 1.0, -1.0).asDiagonal()); /* reflection */
         if (kind == 6) a *= 1e-150;
         if (kind == 7) a *= 1e120;
@@ -141,7 +153,8 @@ void test_svd3(void **)
         const double scale = std::max(a.norm(), 1e-300);
         for (int i = 0; i < 3; ++i) { /* abs 1e-14·||A||, rel 1e-13 */
             if (!near(s[i], es.singularValues()[i], 1e-14 * scale, 1e-13))
-                std::printf("  svd3 rep %d kind %d: s[%d] = %.17g, Eigen %.17g\n", rep, kind, i, s[i], es.singularValues()[i]);
+                std::printf("  svd3 rep %d kind %d: s[%d] = %.17g, Eigen %.17g\n", rep, kind, i,
+                            s[i], es.singularValues()[i]);
             assert_true(near(s[i], es.singularValues()[i], 1e-14 * scale, 1e-13));
             if (i > 0) assert_true(s[i] <= s[i - 1]);
             assert_true(s[i] >= 0.0);
@@ -217,7 +230,8 @@ void test_rodrigues(void **)
 {
     std::mt19937_64 g(6);
     std::uniform_real_distribution<double> U(0.0, M_PI);
-    const double special[] = {0.0, 1e-15, 1e-9, 1e-7, 1e-6, 2e-6, 1e-3, 1.0, M_PI - 1e-3, M_PI - 1e-7, M_PI - 1e-12, M_PI};
+    const double special[] = {0.0,  1e-15, 1e-9,        1e-7,        1e-6,         2e-6,
+                              1e-3, 1.0,   M_PI - 1e-3, M_PI - 1e-7, M_PI - 1e-12, M_PI};
     for (int rep = 0; rep < 400; ++rep) {
         Eigen::Vector3d axis = random_matrix(g, 3, 1);
         if (rep % 17 == 0) axis = Eigen::Vector3d::UnitX();
@@ -241,7 +255,7 @@ void test_rodrigues(void **)
     }
 }
 
-}  // namespace
+} // namespace
 
 int main(void)
 {

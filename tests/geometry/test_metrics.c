@@ -1,12 +1,13 @@
 /*
  * test_metrics.c — pose-error metrics against the BOP toolkit.
  *
- * Golden data: tests/data/golden_pose_metrics.json (its path is CKP_GOLDEN_METRICS) holds 10 pose pairs with the values the official
- * bop_toolkit_lib.pose_error functions give for the pybullet duck (duck.obj × 0.05 m → mm,
- * bbox-centred; one vertex per distinct (v, vt) pair of the OBJ faces, as trimesh loads it,
- * 2277 vertices), LINEMOD K, and a continuous symmetry about z sampled with 36 steps. The mesh
- * itself is not ours to commit: it comes from the pybullet wheel (CKP_DUCK_OBJ_PATH, or the
- * CKP_DUCK_OBJ environment variable). A missing JSON or mesh is a FAILURE, never a skip.
+ * Golden data: tests/data/golden_pose_metrics.json (its path is CKP_GOLDEN_METRICS) holds 10 pose
+ * pairs with the values the official bop_toolkit_lib.pose_error functions give for the pybullet
+ * duck (duck.obj × 0.05 m → mm, bbox-centred; one vertex per distinct (v, vt) pair of the OBJ
+ * faces, as trimesh loads it, 2277 vertices), LINEMOD K, and a continuous symmetry about z sampled
+ * with 36 steps. The mesh itself is not ours to commit: it comes from the pybullet wheel
+ * (CKP_DUCK_OBJ_PATH, or the CKP_DUCK_OBJ environment variable). A missing JSON or mesh is a
+ * FAILURE, never a skip.
  *
  * Tolerance for golden values: |ours − bop| <= 1e-9 + 1e-9·|bop| (two independent
  * implementations of these metrics agreed to 2.3e-12 on these cases).
@@ -66,7 +67,8 @@ typedef struct jparser {
 
 static void jskip(jparser *ps)
 {
-    while (ps->p < ps->end && (*ps->p == ' ' || *ps->p == '\n' || *ps->p == '\r' || *ps->p == '\t')) ++ps->p;
+    while (ps->p < ps->end && (*ps->p == ' ' || *ps->p == '\n' || *ps->p == '\r' || *ps->p == '\t'))
+        ++ps->p;
 }
 
 static char *jstring(jparser *ps)
@@ -76,7 +78,8 @@ static char *jstring(jparser *ps)
         return NULL;
     }
     const char *s = ++ps->p;
-    while (ps->p < ps->end && *ps->p != '"') ps->p += (*ps->p == '\\') ? 2 : 1;
+    while (ps->p < ps->end && *ps->p != '"')
+        ps->p += (*ps->p == '\\') ? 2 : 1;
     if (ps->p >= ps->end) {
         ps->error = 1;
         return NULL;
@@ -94,7 +97,8 @@ static jval *jparse(jparser *ps, int depth);
 static void jpush(jval *v, jval *item, char *key)
 {
     v->items = (jval **)realloc(v->items, sizeof(jval *) * (size_t)(v->count + 1));
-    if (v->type == J_OBJ) v->keys = (char **)realloc(v->keys, sizeof(char *) * (size_t)(v->count + 1));
+    if (v->type == J_OBJ)
+        v->keys = (char **)realloc(v->keys, sizeof(char *) * (size_t)(v->count + 1));
     v->items[v->count] = item;
     if (v->type == J_OBJ) v->keys[v->count] = key;
     ++v->count;
@@ -268,19 +272,22 @@ static int load_duck(const char *path, mesh *out)
                 capv = capv ? 2 * capv : 4096;
                 v = (double *)realloc(v, sizeof(double) * 3 * (size_t)capv);
             }
-            if (sscanf(line + 2, "%lf %lf %lf", &v[3 * nv], &v[3 * nv + 1], &v[3 * nv + 2]) != 3) continue;
+            if (sscanf(line + 2, "%lf %lf %lf", &v[3 * nv], &v[3 * nv + 1], &v[3 * nv + 2]) != 3)
+                continue;
             ++nv;
         } else if (line[0] == 'f' && line[1] == ' ') {
             char *tok = line + 2;
             while (*tok) {
-                while (*tok == ' ') ++tok;
+                while (*tok == ' ')
+                    ++tok;
                 if (!*tok) break;
                 long vi = strtol(tok, &tok, 10), ti = 0;
                 if (*tok == '/') {
                     ++tok;
                     if (*tok != '/') ti = strtol(tok, &tok, 10);
                 }
-                while (*tok && *tok != ' ') ++tok;
+                while (*tok && *tok != ' ')
+                    ++tok;
                 if (np == capp) {
                     capp = capp ? 2 * capp : 16384;
                     pairs = (long *)realloc(pairs, sizeof(long) * (size_t)capp);
@@ -322,7 +329,8 @@ static int load_duck(const char *path, mesh *out)
         }
     }
     for (int i = 0; i < nd; ++i)
-        for (int d = 0; d < 3; ++d) out->pts[3 * i + d] -= 0.5 * (lo[d] + hi[d]);
+        for (int d = 0; d < 3; ++d)
+            out->pts[3 * i + d] -= 0.5 * (lo[d] + hi[d]);
     free(v);
     free(pairs);
     return 0;
@@ -359,14 +367,16 @@ static void test_golden(void **state)
     mesh duck = {NULL, 0};
     if (!*dp || load_duck(dp, &duck) != 0)
         fail_msg("duck mesh not found ('%s'): pip install pybullet==3.2.7 and re-run cmake, or set "
-                 "CKP_DUCK_OBJ", dp);
+                 "CKP_DUCK_OBJ",
+                 dp);
     assert_int_equal(duck.n, 2277);
 
     /* Sanity of the mesh interpretation: diameter 96.46 mm (the BOP toolkit value). */
     double d2max = 0.0;
     for (int i = 0; i < duck.n; ++i)
         for (int j = i + 1; j < duck.n; ++j) {
-            double dx = duck.pts[3 * i] - duck.pts[3 * j], dy = duck.pts[3 * i + 1] - duck.pts[3 * j + 1],
+            double dx = duck.pts[3 * i] - duck.pts[3 * j],
+                   dy = duck.pts[3 * i + 1] - duck.pts[3 * j + 1],
                    dz = duck.pts[3 * i + 2] - duck.pts[3 * j + 2];
             double d2 = dx * dx + dy * dy + dz * dz;
             if (d2 > d2max) d2max = d2;
@@ -420,7 +430,8 @@ static void test_golden(void **state)
         }
     }
     printf("  golden (10 cases, duck %d vertices): max relative deviation", duck.n);
-    for (int m = 0; m < 7; ++m) printf(" %s %.1e", names[m], worst[m]);
+    for (int m = 0; m < 7; ++m)
+        printf(" %s %.1e", names[m], worst[m]);
     printf("\n");
     free(syms);
     free(duck.pts);
@@ -449,9 +460,9 @@ static void random_rotation(double R[9])
     }
     n = sqrt(n);
     double w = q[0] / n, x = q[1] / n, y = q[2] / n, z = q[3] / n;
-    double r[9] = {1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
-                   2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
-                   2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)};
+    double r[9] = {1 - 2 * (y * y + z * z), 2 * (x * y - z * w),     2 * (x * z + y * w),
+                   2 * (x * y + z * w),     1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+                   2 * (x * z - y * w),     2 * (y * z + x * w),     1 - 2 * (x * x + y * y)};
     memcpy(R, r, sizeof r);
 }
 
@@ -460,11 +471,13 @@ static double brute_adds(const ckp_pose *est, const ckp_pose *gt, const double *
     double *pe = (double *)malloc(sizeof(double) * 3 * (size_t)n), sum = 0.0;
     for (int i = 0; i < n; ++i)
         for (int r = 0; r < 3; ++r)
-            pe[3 * i + r] = est->R[3 * r] * p[3 * i] + est->R[3 * r + 1] * p[3 * i + 1] + est->R[3 * r + 2] * p[3 * i + 2] + est->t[r];
+            pe[3 * i + r] = est->R[3 * r] * p[3 * i] + est->R[3 * r + 1] * p[3 * i + 1] +
+                            est->R[3 * r + 2] * p[3 * i + 2] + est->t[r];
     for (int i = 0; i < n; ++i) {
         double q[3], best = INFINITY;
         for (int r = 0; r < 3; ++r)
-            q[r] = gt->R[3 * r] * p[3 * i] + gt->R[3 * r + 1] * p[3 * i + 1] + gt->R[3 * r + 2] * p[3 * i + 2] + gt->t[r];
+            q[r] = gt->R[3 * r] * p[3 * i] + gt->R[3 * r + 1] * p[3 * i + 1] +
+                   gt->R[3 * r + 2] * p[3 * i + 2] + gt->t[r];
         for (int j = 0; j < n; ++j) {
             double dx = pe[3 * j] - q[0], dy = pe[3 * j + 1] - q[1], dz = pe[3 * j + 2] - q[2];
             double d2 = dx * dx + dy * dy + dz * dz;
@@ -487,14 +500,32 @@ static void test_adds_grid_exact(void **state)
         for (int i = 0; i < n; ++i) {
             double a = urand(), b = urand(), c = urand();
             switch (kind) {
-            case 0: p[3 * i] = 80 * a - 40; p[3 * i + 1] = 60 * b - 30; p[3 * i + 2] = 50 * c - 25; break;
+            case 0:
+                p[3 * i] = 80 * a - 40;
+                p[3 * i + 1] = 60 * b - 30;
+                p[3 * i + 2] = 50 * c - 25;
+                break;
             case 1: /* sphere surface */ {
                 double th = 2 * k_pi * a, z = 2 * b - 1, r = sqrt(1 - z * z);
-                p[3 * i] = 40 * r * cos(th); p[3 * i + 1] = 40 * r * sin(th); p[3 * i + 2] = 40 * z;
+                p[3 * i] = 40 * r * cos(th);
+                p[3 * i + 1] = 40 * r * sin(th);
+                p[3 * i + 2] = 40 * z;
             } break;
-            case 2: p[3 * i] = 100 * a; p[3 * i + 1] = 50 * b; p[3 * i + 2] = 0.0; break; /* planar */
-            case 3: p[3 * i] = 100 * a; p[3 * i + 1] = 1e-3 * b; p[3 * i + 2] = 0.0; break; /* thin */
-            default: p[3 * i] = (double)(i % 7); p[3 * i + 1] = (double)(i % 3); p[3 * i + 2] = 1.0; break; /* duplicates */
+            case 2:
+                p[3 * i] = 100 * a;
+                p[3 * i + 1] = 50 * b;
+                p[3 * i + 2] = 0.0;
+                break; /* planar */
+            case 3:
+                p[3 * i] = 100 * a;
+                p[3 * i + 1] = 1e-3 * b;
+                p[3 * i + 2] = 0.0;
+                break; /* thin */
+            default:
+                p[3 * i] = (double)(i % 7);
+                p[3 * i + 1] = (double)(i % 3);
+                p[3 * i + 2] = 1.0;
+                break; /* duplicates */
             }
         }
         ckp_pose est, gt;
@@ -507,7 +538,8 @@ static void test_adds_grid_exact(void **state)
         }
         double ours, ref = brute_adds(&est, &gt, p, n);
         assert_int_equal(ckp_adds(&est, &gt, p, n, &ours), CKP_OK);
-        if (!close_to(ours, ref, 1e-12, 1e-12)) fail_msg("rep %d n %d kind %d: %.17g vs %.17g", rep, n, kind, ours, ref);
+        if (!close_to(ours, ref, 1e-12, 1e-12))
+            fail_msg("rep %d n %d kind %d: %.17g vs %.17g", rep, n, kind, ours, ref);
         free(p);
     }
 }
@@ -543,7 +575,8 @@ static void test_point_metrics_basics(void **state)
     assert_int_equal(ckp_adds(&rz, &gt, p, 4, &adds), CKP_OK);
     assert_true(adds < add);
     /* The 180° rotation is a symmetry of this point set's x pair only: MSSD with it present. */
-    ckp_pose syms[2] = {{{1, 0, 0, 0, 1, 0, 0, 0, 1}, {0, 0, 0}}, {{-1, 0, 0, 0, -1, 0, 0, 0, 1}, {0, 0, 0}}};
+    ckp_pose syms[2] = {{{1, 0, 0, 0, 1, 0, 0, 0, 1}, {0, 0, 0}},
+                        {{-1, 0, 0, 0, -1, 0, 0, 0, 1}, {0, 0, 0}}};
     double m1, m2;
     assert_int_equal(ckp_mssd(&rz, &gt, p, 4, syms, 1, &m1), CKP_OK);
     assert_int_equal(ckp_mssd(&rz, &gt, p, 4, syms, 2, &m2), CKP_OK);
@@ -585,18 +618,22 @@ static void test_symmetries(void **state)
     int32_t got = 0;
     assert_int_equal(ckp_bop_symmetries(disc, 3, NULL, NULL, 0, 0.0, out, 8, &got), CKP_OK);
     assert_int_equal(got, 4);
-    assert_true(out[0].R[0] == 1.0 && out[0].R[4] == 1.0 && out[0].R[8] == 1.0 && out[0].t[0] == 0.0);
+    assert_true(out[0].R[0] == 1.0 && out[0].R[4] == 1.0 && out[0].R[8] == 1.0 &&
+                out[0].t[0] == 0.0);
     assert_true(out[2].R[0] == disc[16] && out[2].t[0] == 1.5 && out[2].t[2] == -2.0);
     assert_int_equal(ckp_bop_symmetries(disc, 3, NULL, NULL, 0, 0.0, out, 3, &got), CKP_E_LIMIT);
     assert_int_equal(got, 0);
     double badm[16];
     memcpy(badm, disc, sizeof badm);
     badm[12] = 1.0; /* last row */
-    assert_int_equal(ckp_bop_symmetries(badm, 1, NULL, NULL, 0, 0.0, out, 8, &got), CKP_E_INVALID_ARG);
+    assert_int_equal(ckp_bop_symmetries(badm, 1, NULL, NULL, 0, 0.0, out, 8, &got),
+                     CKP_E_INVALID_ARG);
     memcpy(badm, disc, sizeof badm);
     badm[0] = 2.0; /* not a rotation */
-    assert_int_equal(ckp_bop_symmetries(badm, 1, NULL, NULL, 0, 0.0, out, 8, &got), CKP_E_INVALID_ARG);
-    assert_int_equal(ckp_bop_symmetries(NULL, 1, NULL, NULL, 0, 0.0, out, 8, &got), CKP_E_INVALID_ARG);
+    assert_int_equal(ckp_bop_symmetries(badm, 1, NULL, NULL, 0, 0.0, out, 8, &got),
+                     CKP_E_INVALID_ARG);
+    assert_int_equal(ckp_bop_symmetries(NULL, 1, NULL, NULL, 0, 0.0, out, 8, &got),
+                     CKP_E_INVALID_ARG);
 
     /* Continuous with an offset: t = offset − R·offset, sample i at angle i·2π/k. */
     const double axis[3] = {0.0, 0.0, 2.0}, offset[3] = {10.0, 0.0, 5.0};
@@ -606,17 +643,22 @@ static void test_symmetries(void **state)
     assert_int_equal(got, 4);
     assert_true(fabs(cs[0].R[0] - 1.0) < 1e-15 && fabs(cs[0].t[0]) < 1e-15);
     /* i = 2: 180° about z: R = diag(-1,-1,1), t = (20, 0, 0) */
-    assert_true(fabs(cs[2].R[0] + 1.0) < 1e-15 && fabs(cs[2].R[4] + 1.0) < 1e-15 && fabs(cs[2].R[8] - 1.0) < 1e-15);
-    assert_true(fabs(cs[2].t[0] - 20.0) < 1e-12 && fabs(cs[2].t[1]) < 1e-12 && fabs(cs[2].t[2]) < 1e-12);
+    assert_true(fabs(cs[2].R[0] + 1.0) < 1e-15 && fabs(cs[2].R[4] + 1.0) < 1e-15 &&
+                fabs(cs[2].R[8] - 1.0) < 1e-15);
+    assert_true(fabs(cs[2].t[0] - 20.0) < 1e-12 && fabs(cs[2].t[1]) < 1e-12 &&
+                fabs(cs[2].t[2]) < 1e-12);
     const double zero_axis[3] = {0, 0, 0};
-    assert_int_equal(ckp_bop_symmetries(NULL, 0, zero_axis, NULL, 1, step, cs, 8, &got), CKP_E_INVALID_ARG);
+    assert_int_equal(ckp_bop_symmetries(NULL, 0, zero_axis, NULL, 1, step, cs, 8, &got),
+                     CKP_E_INVALID_ARG);
 
     /* Discrete × continuous ordering: for each discrete (identity first), every sample. */
     ckp_pose mix[16];
     assert_int_equal(ckp_bop_symmetries(disc, 1, axis, NULL, 1, step, mix, 16, &got), CKP_OK);
     assert_int_equal(got, 8);
     /* mix[4] = sample 0 (identity) ∘ disc[0] */
-    for (int i = 0; i < 9; ++i) assert_true(fabs(mix[4].R[i] - (double[]){disc[0], disc[1], disc[2], disc[4], disc[5], disc[6], disc[8], disc[9], disc[10]}[i]) < 1e-15);
+    for (int i = 0; i < 9; ++i)
+        assert_true(fabs(mix[4].R[i] - (double[]){disc[0], disc[1], disc[2], disc[4], disc[5],
+                                                  disc[6], disc[8], disc[9], disc[10]}[i]) < 1e-15);
     assert_true(fabs(mix[4].t[0] - 1.5) < 1e-15);
 }
 

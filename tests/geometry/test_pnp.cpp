@@ -44,7 +44,8 @@ extern "C" long ckp__alloc_fail_after;
 extern "C" long ckp__alloc_count;
 #endif
 
-namespace {
+namespace
+{
 
 typedef Eigen::Matrix<double, 3, 3, Eigen::RowMajor> Mat3r;
 
@@ -93,14 +94,16 @@ std::vector<double> object_points(std::mt19937_64 &g, int n, double *diameter)
     double dmax = 0.0;
     for (int i = 0; i < n; ++i)
         for (int j = i + 1; j < n; ++j) {
-            double dx = p[3 * i] - p[3 * j], dy = p[3 * i + 1] - p[3 * j + 1], dz = p[3 * i + 2] - p[3 * j + 2];
+            double dx = p[3 * i] - p[3 * j], dy = p[3 * i + 1] - p[3 * j + 1],
+                   dz = p[3 * i + 2] - p[3 * j + 2];
             dmax = std::max(dmax, dx * dx + dy * dy + dz * dz);
         }
     *diameter = std::sqrt(dmax);
     return p;
 }
 
-void project(const ckp_camera &cam, const Mat3r &R, const Eigen::Vector3d &t, const double *p, double *uv)
+void project(const ckp_camera &cam, const Mat3r &R, const Eigen::Vector3d &t, const double *p,
+             double *uv)
 {
     Eigen::Vector3d c = R * Eigen::Map<const Eigen::Vector3d>(p) + t;
     uv[0] = cam.fx * c.x() / c.z() + cam.skew * c.y() / c.z() + cam.cx;
@@ -172,7 +175,8 @@ int count_inliers(const ckp_pose &pose, const Scene &s)
 {
     ckp_reproj_stats st;
     int n = (int)s.p3.size() / 3;
-    if (ckp_reprojection_stats(s.p3.data(), s.p2.data(), nullptr, n, &kCam, &pose, 2.0, &st, nullptr, nullptr) != CKP_OK)
+    if (ckp_reprojection_stats(s.p3.data(), s.p2.data(), nullptr, n, &kCam, &pose, 2.0, &st,
+                               nullptr, nullptr) != CKP_OK)
         return 0;
     return st.n_inliers;
 }
@@ -196,7 +200,8 @@ void check_ok_result(const ckp_pnp_result &r, int min_inliers = 6)
     double orth = (R.transpose() * R - Eigen::Matrix3d::Identity()).norm();
     assert_true(orth < 1e-6);
     assert_true(std::fabs(R.determinant() - 1.0) < 1e-6);
-    for (double v : r.pose.t) assert_true(std::isfinite(v));
+    for (double v : r.pose.t)
+        assert_true(std::isfinite(v));
     assert_true(r.pose.t[2] > 0.0);
     assert_true(r.n_inliers >= min_inliers);
     assert_true(r.n_inliers <= r.n_valid);
@@ -208,7 +213,8 @@ void check_zeroed(const ckp_pnp_result &r, const uint8_t *mask = nullptr, int n 
 {
     static const ckp_pnp_result zero = {};
     assert_memory_equal(&r, &zero, sizeof r);
-    for (int i = 0; i < n; ++i) assert_int_equal(mask[i], 0);
+    for (int i = 0; i < n; ++i)
+        assert_int_equal(mask[i], 0);
 }
 
 ckp_status solve(const Scene &s, ckp_pnp_result *r, const ckp_ransac_params *p = nullptr,
@@ -237,12 +243,15 @@ bool solve_opencv(const Scene &s, ckp_pose *pose)
     if (!ok) return false;
     cv::Mat R;
     cv::Rodrigues(rvec, R);
-    for (int i = 0; i < 9; ++i) pose->R[i] = R.at<double>(i / 3, i % 3);
-    for (int i = 0; i < 3; ++i) pose->t[i] = tvec.at<double>(i);
+    for (int i = 0; i < 9; ++i)
+        pose->R[i] = R.at<double>(i / 3, i % 3);
+    for (int i = 0; i < 3; ++i)
+        pose->t[i] = tvec.at<double>(i);
     return true;
 }
 
-/* ---- accuracy on exact data ------------------------------------------------------------------- */
+/* ---- accuracy on exact data -------------------------------------------------------------------
+ */
 
 void test_noiseless_general(void **)
 {
@@ -255,13 +264,17 @@ void test_noiseless_general(void **)
         assert_int_equal(solve(s, &r, nullptr, &mask), CKP_OK);
         check_ok_result(r);
         assert_true(rot_error_rad(r.pose.R, s.R) < 1e-9);
-        for (int d = 0; d < 3; ++d) assert_true(std::fabs(r.pose.t[d] - s.t[d]) < 1e-6 + 1e-9 * std::fabs(s.t[d]));
+        for (int d = 0; d < 3; ++d)
+            assert_true(std::fabs(r.pose.t[d] - s.t[d]) < 1e-6 + 1e-9 * std::fabs(s.t[d]));
         assert_int_equal(r.n_inliers, kN);
         assert_true(r.reproj_rmse_px < 1e-6);
-        for (int i = 0; i < kN; ++i) assert_int_equal(mask[i], 1);
+        for (int i = 0; i < kN; ++i)
+            assert_int_equal(mask[i], 1);
         for (int refine = 0; refine <= 1; ++refine) {
             ckp_pnp_result e;
-            assert_int_equal(ckp_solve_pnp_epnp(s.p3.data(), s.p2.data(), nullptr, kN, &kCam, refine, &e), CKP_OK);
+            assert_int_equal(
+                ckp_solve_pnp_epnp(s.p3.data(), s.p2.data(), nullptr, kN, &kCam, refine, &e),
+                CKP_OK);
             check_ok_result(e);
             assert_true(rot_error_rad(e.pose.R, s.R) < 1e-9);
             assert_int_equal(e.iterations, 0);
@@ -283,21 +296,27 @@ void test_planar(void **)
         for (int i = 0; i < n; ++i) {
             Eigen::Vector3d q(50.0 * U(g), 35.0 * U(g), 0.0);
             Eigen::Vector3d p = P * q + Eigen::Vector3d(5.0, -3.0, 2.0);
-            for (int d = 0; d < 3; ++d) s.p3[3 * i + d] = p[d];
+            for (int d = 0; d < 3; ++d)
+                s.p3[3 * i + d] = p[d];
         }
         Mat3r R = random_rotation(g);
         Eigen::Vector3d t(60.0 * U(g), 40.0 * U(g), 500.0 + 200.0 * U(g));
         Eigen::Map<Mat3r>(s.R) = R;
         Eigen::Map<Eigen::Vector3d>(s.t) = t;
         s.p2.resize(2 * (size_t)n);
-        for (int i = 0; i < n; ++i) project(kCam, R, t, &s.p3[3 * i], &s.p2[2 * i]);
+        for (int i = 0; i < n; ++i)
+            project(kCam, R, t, &s.p3[3 * i], &s.p2[2 * i]);
         ckp_pnp_result r;
-        assert_int_equal(ckp_solve_pnp_ransac(s.p3.data(), s.p2.data(), nullptr, n, &kCam, nullptr, &r, nullptr), CKP_OK);
+        assert_int_equal(
+            ckp_solve_pnp_ransac(s.p3.data(), s.p2.data(), nullptr, n, &kCam, nullptr, &r, nullptr),
+            CKP_OK);
         check_ok_result(r);
         assert_true(rot_error_rad(r.pose.R, s.R) < 1e-6);
         for (int refine = 0; refine <= 1; ++refine) {
             ckp_pnp_result e;
-            assert_int_equal(ckp_solve_pnp_epnp(s.p3.data(), s.p2.data(), nullptr, n, &kCam, refine, &e), CKP_OK);
+            assert_int_equal(
+                ckp_solve_pnp_epnp(s.p3.data(), s.p2.data(), nullptr, n, &kCam, refine, &e),
+                CKP_OK);
             check_ok_result(e);
             assert_true(rot_error_rad(e.pose.R, s.R) < 1e-6);
         }
@@ -317,11 +336,13 @@ void test_epnp_few_points(void **)
                 std::vector<double> p3(3 * (size_t)n), p2(2 * (size_t)n);
                 for (int i = 0; i < n; ++i) {
                     double p[3] = {40.0 * U(g), 40.0 * U(g), planar ? 0.0 : 40.0 * U(g)};
-                    for (int d = 0; d < 3; ++d) p3[3 * i + d] = p[d];
+                    for (int d = 0; d < 3; ++d)
+                        p3[3 * i + d] = p[d];
                     project(kCam, R, t, p, &p2[2 * i]);
                 }
                 ckp_pnp_result r;
-                assert_int_equal(ckp_solve_pnp_epnp(p3.data(), p2.data(), nullptr, n, &kCam, 1, &r), CKP_OK);
+                assert_int_equal(ckp_solve_pnp_epnp(p3.data(), p2.data(), nullptr, n, &kCam, 1, &r),
+                                 CKP_OK);
                 check_ok_result(r, n);
                 double Rg[9];
                 Eigen::Map<Mat3r> rg_map(Rg);
@@ -339,15 +360,20 @@ void test_skew(void **)
     const SceneCfg cfg = {"exact", GAUSS, 0.0, 0.0};
     Scene s = make_scene(g, cfg, cam);
     ckp_pnp_result r;
-    assert_int_equal(ckp_solve_pnp_ransac(s.p3.data(), s.p2.data(), nullptr, kN, &cam, nullptr, &r, nullptr), CKP_OK);
+    assert_int_equal(
+        ckp_solve_pnp_ransac(s.p3.data(), s.p2.data(), nullptr, kN, &cam, nullptr, &r, nullptr),
+        CKP_OK);
     check_ok_result(r);
     assert_true(rot_error_rad(r.pose.R, s.R) < 1e-9);
     ckp_reproj_stats st;
-    assert_int_equal(ckp_reprojection_stats(s.p3.data(), s.p2.data(), nullptr, kN, &cam, &r.pose, 2.0, &st, nullptr, nullptr), CKP_OK);
+    assert_int_equal(ckp_reprojection_stats(s.p3.data(), s.p2.data(), nullptr, kN, &cam, &r.pose,
+                                            2.0, &st, nullptr, nullptr),
+                     CKP_OK);
     assert_true(st.max_err_px < 1e-6);
 }
 
-/* ---- pass rates against OpenCV ------------------------------------------------------------------ */
+/* ---- pass rates against OpenCV ------------------------------------------------------------------
+ */
 
 void test_vs_opencv(void **)
 {
@@ -361,7 +387,8 @@ void test_vs_opencv(void **)
         {"64-grid corners, 50% outl", QUANTISED, 0.0, 0.5},
     };
     const int trials = 100;
-    std::printf("  %-27s | %-27s | %-27s\n", "scene (100 each)", "ours: pass inacc. WRONG", "OpenCV: pass inacc. WRONG");
+    std::printf("  %-27s | %-27s | %-27s\n", "scene (100 each)", "ours: pass inacc. WRONG",
+                "OpenCV: pass inacc. WRONG");
     for (const SceneCfg &cfg : cfgs) {
         std::mt19937_64 g(1000);
         int ours[3] = {0, 0, 0}, cv[3] = {0, 0, 0};
@@ -375,14 +402,16 @@ void test_vs_opencv(void **)
             ckp_pose pc;
             if (solve_opencv(s, &pc)) ++cv[classify(pc, s)];
         }
-        std::printf("  %-27s | %9d%% %6d %6d  | %9d%% %6d %6d\n", cfg.name, ours[PASS], ours[INACCURATE],
-                    ours[WRONG], cv[PASS], cv[INACCURATE], cv[WRONG]);
+        std::printf("  %-27s | %9d%% %6d %6d  | %9d%% %6d %6d\n", cfg.name, ours[PASS],
+                    ours[INACCURATE], ours[WRONG], cv[PASS], cv[INACCURATE], cv[WRONG]);
         assert_int_equal(ours[WRONG], 0);
-        assert_true(ours[PASS] >= cv[PASS] - 2); /* at least OpenCV's pass rate (2 scenes of slack) */
+        assert_true(ours[PASS] >=
+                    cv[PASS] - 2); /* at least OpenCV's pass rate (2 scenes of slack) */
     }
 }
 
-/* ---- P1, P2: too few --------------------------------------------------------------------------- */
+/* ---- P1, P2: too few ---------------------------------------------------------------------------
+ */
 
 void test_too_few(void **)
 {
@@ -393,13 +422,16 @@ void test_too_few(void **)
         ckp_pnp_result r;
         std::vector<uint8_t> mask(8, 0xAB);
         memset(&r, 0xAB, sizeof r);
-        assert_int_equal(ckp_solve_pnp_ransac(s.p3.data(), s.p2.data(), nullptr, n, &kCam, nullptr, &r, mask.data()), CKP_E_PNP_TOO_FEW);
+        assert_int_equal(ckp_solve_pnp_ransac(s.p3.data(), s.p2.data(), nullptr, n, &kCam, nullptr,
+                                              &r, mask.data()),
+                         CKP_E_PNP_TOO_FEW);
         check_zeroed(r, mask.data(), n);
         assert_true(std::strlen(ckp_last_error_message()) > 0);
     }
     /* Only 5 of 512 selected by the valid mask. */
     std::vector<uint8_t> valid(kN, 0), mask;
-    for (int i = 0; i < 5; ++i) valid[i * 7] = 1;
+    for (int i = 0; i < 5; ++i)
+        valid[i * 7] = 1;
     ckp_pnp_result r;
     assert_int_equal(solve(s, &r, nullptr, &mask, valid.data()), CKP_E_PNP_TOO_FEW);
     check_zeroed(r, mask.data(), kN);
@@ -407,15 +439,21 @@ void test_too_few(void **)
     ckp_ransac_params p;
     ckp_ransac_params_init(&p);
     p.min_points = 20;
-    assert_int_equal(ckp_solve_pnp_ransac(s.p3.data(), s.p2.data(), nullptr, 19, &kCam, &p, &r, nullptr), CKP_E_PNP_TOO_FEW);
+    assert_int_equal(
+        ckp_solve_pnp_ransac(s.p3.data(), s.p2.data(), nullptr, 19, &kCam, &p, &r, nullptr),
+        CKP_E_PNP_TOO_FEW);
     check_zeroed(r);
-    assert_int_equal(ckp_solve_pnp_ransac(s.p3.data(), s.p2.data(), nullptr, 20, &kCam, &p, &r, nullptr), CKP_OK);
+    assert_int_equal(
+        ckp_solve_pnp_ransac(s.p3.data(), s.p2.data(), nullptr, 20, &kCam, &p, &r, nullptr),
+        CKP_OK);
     /* EPnP: minimum 5. */
-    assert_int_equal(ckp_solve_pnp_epnp(s.p3.data(), s.p2.data(), nullptr, 4, &kCam, 1, &r), CKP_E_PNP_TOO_FEW);
+    assert_int_equal(ckp_solve_pnp_epnp(s.p3.data(), s.p2.data(), nullptr, 4, &kCam, 1, &r),
+                     CKP_E_PNP_TOO_FEW);
     check_zeroed(r);
 }
 
-/* ---- P3, P5: degenerate clouds ------------------------------------------------------------------ */
+/* ---- P3, P5: degenerate clouds ------------------------------------------------------------------
+ */
 
 void degenerate_case(const std::vector<double> &p3, const char *what)
 {
@@ -423,14 +461,17 @@ void degenerate_case(const std::vector<double> &p3, const char *what)
     std::vector<double> p2(2 * (size_t)n);
     Mat3r R = Mat3r::Identity();
     Eigen::Vector3d t(10.0, -5.0, 600.0);
-    for (int i = 0; i < n; ++i) project(kCam, R, t, &p3[3 * i], &p2[2 * i]);
+    for (int i = 0; i < n; ++i)
+        project(kCam, R, t, &p3[3 * i], &p2[2 * i]);
     ckp_pnp_result r;
     std::vector<uint8_t> mask((size_t)n, 0xAB);
-    ckp_status st = ckp_solve_pnp_ransac(p3.data(), p2.data(), nullptr, n, &kCam, nullptr, &r, mask.data());
+    ckp_status st =
+        ckp_solve_pnp_ransac(p3.data(), p2.data(), nullptr, n, &kCam, nullptr, &r, mask.data());
     if (st != CKP_E_PNP_DEGENERATE) std::printf("  %s: got %s\n", what, ckp_status_name(st));
     assert_int_equal(st, CKP_E_PNP_DEGENERATE);
     check_zeroed(r, mask.data(), n);
-    assert_int_equal(ckp_solve_pnp_epnp(p3.data(), p2.data(), nullptr, n, &kCam, 1, &r), CKP_E_PNP_DEGENERATE);
+    assert_int_equal(ckp_solve_pnp_epnp(p3.data(), p2.data(), nullptr, n, &kCam, 1, &r),
+                     CKP_E_PNP_DEGENERATE);
     check_zeroed(r);
 }
 
@@ -452,13 +493,14 @@ void test_degenerate(void **)
         const double *c = (i % 3) ? a : b;
         two.insert(two.end(), c, c + 3);
     }
-    degenerate_case(same, "identical");       /* P3 */
-    degenerate_case(line, "collinear");       /* P3 */
+    degenerate_case(same, "identical"); /* P3 */
+    degenerate_case(line, "collinear"); /* P3 */
     degenerate_case(nearline, "near-collinear 1e-9");
     degenerate_case(two, "two distinct points"); /* P5 */
 }
 
-/* ---- P6, P7: outliers ------------------------------------------------------------------------------- */
+/* ---- P6, P7: outliers
+ * ------------------------------------------------------------------------------- */
 
 void test_all_outliers(void **)
 {
@@ -503,7 +545,10 @@ void test_heavy_outliers(void **)
             ckp_status st = solve(s, &r);
             if (st == CKP_OK) {
                 check_ok_result(r);
-                if (add_error(r.pose, s) < thr) ++ok150; else wrong += classify(r.pose, s) == WRONG;
+                if (add_error(r.pose, s) < thr)
+                    ++ok150;
+                else
+                    wrong += classify(r.pose, s) == WRONG;
             } else {
                 assert_int_equal(st, CKP_E_PNP_NO_CONSENSUS);
                 check_zeroed(r);
@@ -516,7 +561,10 @@ void test_heavy_outliers(void **)
             st = solve(s, &r, &p);
             if (st == CKP_OK) {
                 check_ok_result(r);
-                if (add_error(r.pose, s) < thr) ++okbig; else wrong += classify(r.pose, s) == WRONG;
+                if (add_error(r.pose, s) < thr)
+                    ++okbig;
+                else
+                    wrong += classify(r.pose, s) == WRONG;
                 iters_big += r.iterations;
             }
             ckp_pose pc;
@@ -534,7 +582,8 @@ void test_heavy_outliers(void **)
     }
 }
 
-/* ---- P8, P9, P15: non-finite points, visibility ----------------------------------------------------- */
+/* ---- P8, P9, P15: non-finite points, visibility
+ * ----------------------------------------------------- */
 
 void test_nonfinite_filtered(void **)
 {
@@ -546,15 +595,26 @@ void test_nonfinite_filtered(void **)
     for (int i = 0; i < kN; i += 7) {
         bad[i] = 1;
         switch ((i / 7) % 5) {
-        case 0: s.p2[2 * i] = kNaN; break;
-        case 1: s.p2[2 * i + 1] = kInf; break;
-        case 2: s.p3[3 * i] = kNaN; break;
-        case 3: s.p3[3 * i + 2] = -kInf; break;
-        default: s.p3[3 * i + 1] = 1e300; break; /* out of range */
+        case 0:
+            s.p2[2 * i] = kNaN;
+            break;
+        case 1:
+            s.p2[2 * i + 1] = kInf;
+            break;
+        case 2:
+            s.p3[3 * i] = kNaN;
+            break;
+        case 3:
+            s.p3[3 * i + 2] = -kInf;
+            break;
+        default:
+            s.p3[3 * i + 1] = 1e300;
+            break; /* out of range */
         }
     }
     int nbad = 0;
-    for (uint8_t b : bad) nbad += b;
+    for (uint8_t b : bad)
+        nbad += b;
     ckp_pnp_result r;
     std::vector<uint8_t> mask;
     assert_int_equal(solve(s, &r, nullptr, &mask), CKP_OK); /* P8 */
@@ -571,7 +631,8 @@ void test_nonfinite_filtered(void **)
     assert_int_equal(solve(s, &r, nullptr, &mask, valid.data()), CKP_OK);
     check_ok_result(r);
     int nv = 0;
-    for (uint8_t v : valid) nv += v;
+    for (uint8_t v : valid)
+        nv += v;
     assert_int_equal(r.n_valid, nv);
     assert_true(r.inlier_ratio > 0.9);
     for (int i = 0; i < kN; ++i)
@@ -588,9 +649,12 @@ void test_all_nan(void **)
         }
     ckp_pnp_result r;
     std::vector<uint8_t> mask(64, 0xAB);
-    assert_int_equal(ckp_solve_pnp_ransac(p3.data(), p2.data(), nullptr, 64, &kCam, nullptr, &r, mask.data()), CKP_E_NUMERIC); /* P9 */
+    assert_int_equal(
+        ckp_solve_pnp_ransac(p3.data(), p2.data(), nullptr, 64, &kCam, nullptr, &r, mask.data()),
+        CKP_E_NUMERIC); /* P9 */
     check_zeroed(r, mask.data(), 64);
-    assert_int_equal(ckp_solve_pnp_epnp(p3.data(), p2.data(), nullptr, 64, &kCam, 1, &r), CKP_E_NUMERIC);
+    assert_int_equal(ckp_solve_pnp_epnp(p3.data(), p2.data(), nullptr, 64, &kCam, 1, &r),
+                     CKP_E_NUMERIC);
     check_zeroed(r);
     /* P15: everything selected is NaN, the rest is fine but not selected. */
     std::mt19937_64 g(9);
@@ -605,7 +669,8 @@ void test_all_nan(void **)
     check_zeroed(r);
 }
 
-/* ---- P10: cheirality -------------------------------------------------------------------------------- */
+/* ---- P10: cheirality
+ * -------------------------------------------------------------------------------- */
 
 void test_behind_camera(void **)
 {
@@ -618,11 +683,13 @@ void test_behind_camera(void **)
          * front of the camera explains under this strong perspective. */
         Scene s;
         s.p3.resize(3 * (size_t)kN);
-        for (double &v : s.p3) v = 100.0 * U(g);
+        for (double &v : s.p3)
+            v = 100.0 * U(g);
         Mat3r R = random_rotation(g);
         Eigen::Vector3d t(20.0 * U(g), 20.0 * U(g), -350.0);
         s.p2.resize(2 * (size_t)kN);
-        for (int i = 0; i < kN; ++i) project(kCam, R, t, &s.p3[3 * i], &s.p2[2 * i]);
+        for (int i = 0; i < kN; ++i)
+            project(kCam, R, t, &s.p3[3 * i], &s.p2[2 * i]);
         ckp_pnp_result r;
         std::vector<uint8_t> mask;
         assert_int_equal(solve(s, &r, nullptr, &mask), CKP_E_PNP_NO_CONSENSUS);
@@ -630,7 +697,10 @@ void test_behind_camera(void **)
         /* EPnP (no threshold) may return a front-facing least-squares fit; it must then show a
          * large error, never a small-RMSE pose. */
         ckp_status st = ckp_solve_pnp_epnp(s.p3.data(), s.p2.data(), nullptr, kN, &kCam, 1, &r);
-        if (st == CKP_OK) assert_true(r.reproj_rmse_px > 10.0); else check_zeroed(r);
+        if (st == CKP_OK)
+            assert_true(r.reproj_rmse_px > 10.0);
+        else
+            check_zeroed(r);
 
         /* (b) Points in front but the model origin behind the camera (t_z < 0): P14 requires
          * t_z > 0 for any OK result, so this is rejected by both solvers. */
@@ -644,11 +714,13 @@ void test_behind_camera(void **)
         Mat3r I = Mat3r::Identity();
         Eigen::Vector3d t2(5.0, -5.0, -300.0);
         o.p2.resize(2 * (size_t)kN);
-        for (int i = 0; i < kN; ++i) project(kCam, I, t2, &o.p3[3 * i], &o.p2[2 * i]);
+        for (int i = 0; i < kN; ++i)
+            project(kCam, I, t2, &o.p3[3 * i], &o.p2[2 * i]);
         assert_int_equal(solve(o, &r, nullptr, &mask), CKP_E_PNP_NO_CONSENSUS);
         check_zeroed(r, mask.data(), kN);
         assert_non_null(std::strstr(ckp_last_error_message(), "t_z"));
-        assert_int_equal(ckp_solve_pnp_epnp(o.p3.data(), o.p2.data(), nullptr, kN, &kCam, 1, &r), CKP_E_PNP_NO_CONSENSUS);
+        assert_int_equal(ckp_solve_pnp_epnp(o.p3.data(), o.p2.data(), nullptr, kN, &kCam, 1, &r),
+                         CKP_E_PNP_NO_CONSENSUS);
         check_zeroed(r);
     }
     /* Reprojection statistics flag points behind the camera. */
@@ -661,13 +733,17 @@ void test_behind_camera(void **)
     pose.t[2] = -s.t[2];
     ckp_reproj_stats st;
     std::vector<double> err(kN);
-    assert_int_equal(ckp_reprojection_stats(s.p3.data(), s.p2.data(), nullptr, kN, &kCam, &pose, 2.0, &st, nullptr, err.data()), CKP_OK);
+    assert_int_equal(ckp_reprojection_stats(s.p3.data(), s.p2.data(), nullptr, kN, &kCam, &pose,
+                                            2.0, &st, nullptr, err.data()),
+                     CKP_OK);
     assert_int_equal(st.n_behind, kN);
     assert_int_equal(st.n_inliers, 0);
-    for (double e : err) assert_true(std::isinf(e));
+    for (double e : err)
+        assert_true(std::isinf(e));
 }
 
-/* ---- P11: scale ---------------------------------------------------------------------------------------- */
+/* ---- P11: scale
+ * ---------------------------------------------------------------------------------------- */
 
 void test_scale(void **)
 {
@@ -679,29 +755,35 @@ void test_scale(void **)
 
     /* 3D ×1e30: Hartley-style normalisation makes this the same problem; t scales by 1e30. */
     Scene big = s;
-    for (double &v : big.p3) v *= 1e30;
+    for (double &v : big.p3)
+        v *= 1e30;
     ckp_pnp_result r;
     assert_int_equal(solve(big, &r), CKP_OK);
     check_ok_result(r);
     assert_true(rot_error_rad(r.pose.R, ref.pose.R) < 1e-9);
-    for (int d = 0; d < 3; ++d) assert_true(std::fabs(r.pose.t[d] - 1e30 * ref.pose.t[d]) <= 1e-6 * 1e30 * std::fabs(ref.pose.t[d]) + 1e21);
+    for (int d = 0; d < 3; ++d)
+        assert_true(std::fabs(r.pose.t[d] - 1e30 * ref.pose.t[d]) <=
+                    1e-6 * 1e30 * std::fabs(ref.pose.t[d]) + 1e21);
 
     /* 3D ×1e-30 likewise. */
     Scene tiny = s;
-    for (double &v : tiny.p3) v *= 1e-30;
+    for (double &v : tiny.p3)
+        v *= 1e-30;
     assert_int_equal(solve(tiny, &r), CKP_OK);
     assert_true(rot_error_rad(r.pose.R, ref.pose.R) < 1e-9);
 
     /* 2D ×1e30: rays beyond 1e6 focal lengths are unusable: CKP_E_NUMERIC, never a pose. */
     Scene far2d = s;
-    for (double &v : far2d.p2) v *= 1e30;
+    for (double &v : far2d.p2)
+        v *= 1e30;
     assert_int_equal(solve(far2d, &r), CKP_E_NUMERIC);
     check_zeroed(r);
 
     /* Mixed mm / m: 25 % of the model points in metres act as outliers. */
     Scene mixed = s;
     for (int i = 0; i < kN; i += 4)
-        for (int d = 0; d < 3; ++d) mixed.p3[3 * i + d] *= 1e-3;
+        for (int d = 0; d < 3; ++d)
+            mixed.p3[3 * i + d] *= 1e-3;
     ckp_status st = solve(mixed, &r);
     if (st == CKP_OK) {
         check_ok_result(r);
@@ -711,7 +793,8 @@ void test_scale(void **)
     }
 }
 
-/* ---- P12: parameters ----------------------------------------------------------------------------------- */
+/* ---- P12: parameters
+ * ----------------------------------------------------------------------------------- */
 
 void test_bad_params(void **)
 {
@@ -764,18 +847,30 @@ void test_bad_params(void **)
     assert_true(st == CKP_OK || st == CKP_E_PNP_NO_CONSENSUS);
     /* NULL parameters = defaults; NULL pointers and negative n. */
     assert_int_equal(solve(s, &r, nullptr), CKP_OK);
-    assert_int_equal(ckp_solve_pnp_ransac(nullptr, s.p2.data(), nullptr, kN, &kCam, nullptr, &r, nullptr), CKP_E_INVALID_ARG);
+    assert_int_equal(
+        ckp_solve_pnp_ransac(nullptr, s.p2.data(), nullptr, kN, &kCam, nullptr, &r, nullptr),
+        CKP_E_INVALID_ARG);
     check_zeroed(r);
-    assert_int_equal(ckp_solve_pnp_ransac(s.p3.data(), nullptr, nullptr, kN, &kCam, nullptr, &r, nullptr), CKP_E_INVALID_ARG);
-    assert_int_equal(ckp_solve_pnp_ransac(s.p3.data(), s.p2.data(), nullptr, kN, &kCam, nullptr, nullptr, nullptr), CKP_E_INVALID_ARG);
-    assert_int_equal(ckp_solve_pnp_ransac(s.p3.data(), s.p2.data(), nullptr, -1, &kCam, nullptr, &r, nullptr), CKP_E_INVALID_ARG);
-    assert_int_equal(ckp_solve_pnp_ransac(s.p3.data(), s.p2.data(), nullptr, kN, nullptr, nullptr, &r, nullptr), CKP_E_INVALID_ARG); /* K5 */
-    assert_int_equal(ckp_solve_pnp_epnp(s.p3.data(), s.p2.data(), nullptr, kN, &kCam, 2, &r), CKP_E_INVALID_ARG);
+    assert_int_equal(
+        ckp_solve_pnp_ransac(s.p3.data(), nullptr, nullptr, kN, &kCam, nullptr, &r, nullptr),
+        CKP_E_INVALID_ARG);
+    assert_int_equal(ckp_solve_pnp_ransac(s.p3.data(), s.p2.data(), nullptr, kN, &kCam, nullptr,
+                                          nullptr, nullptr),
+                     CKP_E_INVALID_ARG);
+    assert_int_equal(
+        ckp_solve_pnp_ransac(s.p3.data(), s.p2.data(), nullptr, -1, &kCam, nullptr, &r, nullptr),
+        CKP_E_INVALID_ARG);
+    assert_int_equal(
+        ckp_solve_pnp_ransac(s.p3.data(), s.p2.data(), nullptr, kN, nullptr, nullptr, &r, nullptr),
+        CKP_E_INVALID_ARG); /* K5 */
+    assert_int_equal(ckp_solve_pnp_epnp(s.p3.data(), s.p2.data(), nullptr, kN, &kCam, 2, &r),
+                     CKP_E_INVALID_ARG);
     check_zeroed(r);
     ckp_ransac_params_init(nullptr); /* no-op */
 }
 
-/* ---- P13: determinism ------------------------------------------------------------------------------------ */
+/* ---- P13: determinism
+ * ------------------------------------------------------------------------------------ */
 
 void test_determinism(void **)
 {
@@ -800,7 +895,8 @@ void test_determinism(void **)
     assert_true(add_error(r.pose, s) < 0.05 * s.diameter);
 }
 
-/* ---- P14 over many scenes, inlier mask consistency ------------------------------------------------------- */
+/* ---- P14 over many scenes, inlier mask consistency
+ * ------------------------------------------------------- */
 
 void test_result_invariants(void **)
 {
@@ -818,7 +914,9 @@ void test_result_invariants(void **)
         /* The reported inliers are the points within 2 px of the returned pose. */
         ckp_reproj_stats st;
         std::vector<uint8_t> mask2(kN);
-        assert_int_equal(ckp_reprojection_stats(s.p3.data(), s.p2.data(), nullptr, kN, &kCam, &r.pose, 2.0, &st, mask2.data(), nullptr), CKP_OK);
+        assert_int_equal(ckp_reprojection_stats(s.p3.data(), s.p2.data(), nullptr, kN, &kCam,
+                                                &r.pose, 2.0, &st, mask2.data(), nullptr),
+                         CKP_OK);
         int cnt = 0, diff = 0;
         for (int i = 0; i < kN; ++i) {
             cnt += mask[i];
@@ -826,21 +924,24 @@ void test_result_invariants(void **)
         }
         assert_int_equal(cnt, r.n_inliers);
         assert_true(diff <= 1); /* the two tests can differ only by rounding at the threshold */
-        assert_true(std::fabs(st.rmse_inliers_px - r.reproj_rmse_px) < 1e-6 + 1e-3 * r.reproj_rmse_px || diff > 0);
+        assert_true(std::fabs(st.rmse_inliers_px - r.reproj_rmse_px) <
+                        1e-6 + 1e-3 * r.reproj_rmse_px ||
+                    diff > 0);
         assert_true(std::fabs(r.inlier_ratio - (double)r.n_inliers / r.n_valid) < 1e-15);
         assert_true(r.iterations >= 1 && r.iterations <= 150);
     }
 }
 
-/* ---- K1–K5: intrinsics ------------------------------------------------------------------------------------- */
+/* ---- K1–K5: intrinsics
+ * ------------------------------------------------------------------------------------- */
 
 void test_intrinsics(void **)
 {
     assert_int_equal(ckp_camera_validate(&kCam, 640, 480), CKP_OK);
     assert_int_equal(ckp_camera_validate(&kCam, 0, 0), CKP_OK);
-    assert_int_equal(ckp_camera_validate(nullptr, 640, 480), CKP_E_INVALID_ARG);        /* K5 */
+    assert_int_equal(ckp_camera_validate(nullptr, 640, 480), CKP_E_INVALID_ARG); /* K5 */
     assert_int_equal(ckp_camera_validate(&kCam, -1, 480), CKP_E_INVALID_ARG);
-    const double bad_f[] = {0.0, -572.0, 0.5, 2e6, kNaN, kInf};                          /* K1, K2 */
+    const double bad_f[] = {0.0, -572.0, 0.5, 2e6, kNaN, kInf}; /* K1, K2 */
     for (double f : bad_f) {
         ckp_camera c = kCam;
         c.fx = f;
@@ -851,7 +952,7 @@ void test_intrinsics(void **)
         assert_int_equal(ckp_camera_validate(&c, 0, 0), CKP_E_INTRINSICS);
         assert_non_null(std::strstr(ckp_last_error_message(), "fy"));
     }
-    ckp_camera c = kCam;                                                                  /* K3 */
+    ckp_camera c = kCam; /* K3 */
     c.cx = 320.0 + 2.0 * 640.0 + 1.0;
     assert_int_equal(ckp_camera_validate(&c, 640, 480), CKP_E_INTRINSICS);
     assert_int_equal(ckp_camera_validate(&c, 0, 480), CKP_OK); /* width 0: cx check skipped */
@@ -860,7 +961,7 @@ void test_intrinsics(void **)
     assert_int_equal(ckp_camera_validate(&c, 640, 480), CKP_E_INTRINSICS);
     c.cy = kNaN;
     assert_int_equal(ckp_camera_validate(&c, 0, 0), CKP_E_INTRINSICS);
-    c = kCam;                                                                             /* K4 */
+    c = kCam; /* K4 */
     c.skew = 600.0;
     assert_int_equal(ckp_camera_validate(&c, 0, 0), CKP_E_INTRINSICS);
     c.skew = kNaN;
@@ -869,7 +970,8 @@ void test_intrinsics(void **)
     double K[9] = {kCam.fx, 0.0, kCam.cx, 0.0, kCam.fy, kCam.cy, 0.0, 0.0, 1.0};
     ckp_camera out;
     assert_int_equal(ckp_camera_from_matrix(K, &out), CKP_OK);
-    assert_true(out.fx == kCam.fx && out.fy == kCam.fy && out.cx == kCam.cx && out.cy == kCam.cy && out.skew == 0.0);
+    assert_true(out.fx == kCam.fx && out.fy == kCam.fy && out.cx == kCam.cx && out.cy == kCam.cy &&
+                out.skew == 0.0);
     double K2[9];
     memcpy(K2, K, sizeof K);
     K2[8] = 2.0;
@@ -890,7 +992,9 @@ void test_intrinsics(void **)
     c = kCam;
     c.fx = -c.fx;
     ckp_pnp_result r;
-    assert_int_equal(ckp_solve_pnp_ransac(s.p3.data(), s.p2.data(), nullptr, kN, &c, nullptr, &r, nullptr), CKP_E_INTRINSICS);
+    assert_int_equal(
+        ckp_solve_pnp_ransac(s.p3.data(), s.p2.data(), nullptr, kN, &c, nullptr, &r, nullptr),
+        CKP_E_INTRINSICS);
     check_zeroed(r);
     assert_non_null(std::strstr(ckp_last_error_message(), "solve_pnp_ransac"));
 }
@@ -931,7 +1035,9 @@ void test_reprojection_stats(void **)
     std::vector<double> err(kN);
     std::vector<uint8_t> valid(kN, 1);
     valid[3] = 0;
-    assert_int_equal(ckp_reprojection_stats(s.p3.data(), s.p2.data(), valid.data(), kN, &kCam, &gt, 2.0, &st, mask.data(), err.data()), CKP_OK);
+    assert_int_equal(ckp_reprojection_stats(s.p3.data(), s.p2.data(), valid.data(), kN, &kCam, &gt,
+                                            2.0, &st, mask.data(), err.data()),
+                     CKP_OK);
     assert_int_equal(st.n_valid, kN - 1);
     assert_true(std::isnan(err[3]));
     int expect = 0;
@@ -946,9 +1052,14 @@ void test_reprojection_stats(void **)
     assert_int_equal(st.n_behind, 0);
     ckp_pose bad = gt;
     bad.t[0] = kNaN;
-    assert_int_equal(ckp_reprojection_stats(s.p3.data(), s.p2.data(), nullptr, kN, &kCam, &bad, 2.0, &st, mask.data(), err.data()), CKP_E_NUMERIC);
-    for (int i = 0; i < kN; ++i) assert_int_equal(mask[i], 0);
-    assert_int_equal(ckp_reprojection_stats(s.p3.data(), s.p2.data(), nullptr, kN, &kCam, &gt, 0.0, &st, nullptr, nullptr), CKP_E_INVALID_ARG);
+    assert_int_equal(ckp_reprojection_stats(s.p3.data(), s.p2.data(), nullptr, kN, &kCam, &bad, 2.0,
+                                            &st, mask.data(), err.data()),
+                     CKP_E_NUMERIC);
+    for (int i = 0; i < kN; ++i)
+        assert_int_equal(mask[i], 0);
+    assert_int_equal(ckp_reprojection_stats(s.p3.data(), s.p2.data(), nullptr, kN, &kCam, &gt, 0.0,
+                                            &st, nullptr, nullptr),
+                     CKP_E_INVALID_ARG);
 }
 
 #ifdef CKP_TEST_ALLOC_HOOKS
@@ -969,7 +1080,7 @@ void test_nomem(void **)
 }
 #endif
 
-}  // namespace
+} // namespace
 
 int main(void)
 {

@@ -8,17 +8,22 @@
 
 void put32(unsigned char *p, uint32_t v)
 {
-    for (int i = 0; i < 4; ++i) p[i] = (unsigned char)(v >> (8 * i));
+    for (int i = 0; i < 4; ++i)
+        p[i] = (unsigned char)(v >> (8 * i));
 }
 void put64(unsigned char *p, uint64_t v)
 {
-    for (int i = 0; i < 8; ++i) p[i] = (unsigned char)(v >> (8 * i));
+    for (int i = 0; i < 8; ++i)
+        p[i] = (unsigned char)(v >> (8 * i));
 }
 uint32_t get32(const unsigned char *p)
 {
     return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
 }
-uint64_t get64(const unsigned char *p) { return (uint64_t)get32(p) | (uint64_t)get32(p + 4) << 32; }
+uint64_t get64(const unsigned char *p)
+{
+    return (uint64_t)get32(p) | (uint64_t)get32(p + 4) << 32;
+}
 
 static void putf(unsigned char *p, float f)
 {
@@ -97,12 +102,26 @@ void ckpw_resnet18_small_config(ckp_model_config *c)
 void ckpw_write_config(unsigned char *d, const ckp_model_config *c)
 {
     memset(d, 0, 1024);
-    const uint32_t u[] = {c->arch, c->backbone, c->n_keypoints, c->graph_k, c->init_bits, c->code_bits,
-                          c->local_k, c->num_filters, c->init_gnn_layers, c->refine_gnn_layers,
-                          c->query_dims[0], c->query_dims[1], c->query_dims[2], c->input_size,
-                          c->channel_order, c->n_objects, c->flags};
+    const uint32_t u[] = {c->arch,
+                          c->backbone,
+                          c->n_keypoints,
+                          c->graph_k,
+                          c->init_bits,
+                          c->code_bits,
+                          c->local_k,
+                          c->num_filters,
+                          c->init_gnn_layers,
+                          c->refine_gnn_layers,
+                          c->query_dims[0],
+                          c->query_dims[1],
+                          c->query_dims[2],
+                          c->input_size,
+                          c->channel_order,
+                          c->n_objects,
+                          c->flags};
     put32(d, c->config_size);
-    for (size_t i = 0; i < sizeof u / sizeof u[0]; ++i) put32(d + 4 + 4 * i, u[i]);
+    for (size_t i = 0; i < sizeof u / sizeof u[0]; ++i)
+        put32(d + 4 + 4 * i, u[i]);
     putf(d + 72, c->edge_slope);
     putf(d + 76, c->mlp_slope);
     putf(d + 80, c->padding_ratio);
@@ -119,13 +138,17 @@ void ckpw_write_config(unsigned char *d, const ckp_model_config *c)
     memcpy(d + 400, c->torch_version, strnlen(c->torch_version, 32));
     memcpy(d + 432, c->source_sha256, 32);
     for (int i = 0; i < 32; ++i)
-        for (int j = 0; j < 3; ++j) putf(d + 464 + 12 * i + 4 * j, c->self_occlusion[i][j]);
+        for (int j = 0; j < 3; ++j)
+            putf(d + 464 + 12 * i + 4 * j, c->self_occlusion[i][j]);
 }
 
-static size_t esize(ckp_dtype d) { return d == CKP_DTYPE_F16 ? 2 : 4; }
+static size_t esize(ckp_dtype d)
+{
+    return d == CKP_DTYPE_F16 ? 2 : 4;
+}
 
-static void fill_keypoints(const ckp_model_config *c, unsigned char *mm, unsigned char *nrm, unsigned char *knn,
-                           uint32_t seed)
+static void fill_keypoints(const ckp_model_config *c, unsigned char *mm, unsigned char *nrm,
+                           unsigned char *knn, uint32_t seed)
 {
     const uint32_t N = c->n_keypoints, K = c->graph_k;
     double *p = (double *)malloc(sizeof(double) * N * 3);
@@ -137,7 +160,8 @@ static void fill_keypoints(const ckp_model_config *c, unsigned char *mm, unsigne
         }
         for (uint32_t i = 0; i < N; ++i) {
             double d = 0;
-            for (int a = 0; a < 3; ++a) d += (p[3 * i + a] - mean[a]) * (p[3 * i + a] - mean[a]);
+            for (int a = 0; a < 3; ++a)
+                d += (p[3 * i + a] - mean[a]) * (p[3 * i + a] - mean[a]);
             if (sqrt(d) > r) r = sqrt(d);
         }
         for (uint32_t i = 0; i < N * 3; ++i) {
@@ -154,7 +178,8 @@ static void fill_keypoints(const ckp_model_config *c, unsigned char *mm, unsigne
                 for (uint32_t j = 0; j < N; ++j) {
                     if (taken[j]) continue;
                     double d = 0;
-                    for (int a = 0; a < 3; ++a) d += (p[3 * i + a] - p[3 * j + a]) * (p[3 * i + a] - p[3 * j + a]);
+                    for (int a = 0; a < 3; ++a)
+                        d += (p[3 * i + a] - p[3 * j + a]) * (p[3 * i + a] - p[3 * j + a]);
                     if (d < best) best = d, bj = j;
                 }
                 taken[bj] = 1;
@@ -166,8 +191,8 @@ static void fill_keypoints(const ckp_model_config *c, unsigned char *mm, unsigne
     free(p);
 }
 
-int ckpw_build(const ckp_model_config *cfg, const ckp__tensor_spec *specs, int32_t n_specs, uint32_t seed,
-               ckpw_file *out)
+int ckpw_build(const ckp_model_config *cfg, const ckp__tensor_spec *specs, int32_t n_specs,
+               uint32_t seed, ckpw_file *out)
 {
     ckp__schema sc = {0};
     memset(out, 0, sizeof *out);
@@ -182,7 +207,8 @@ int ckpw_build(const ckp_model_config *cfg, const ckp__tensor_spec *specs, int32
     uint64_t *offs = (uint64_t *)calloc((size_t)n_specs, sizeof *offs);
     for (int32_t i = 0; i < n_specs; ++i) {
         uint64_t nb = esize(specs[i].dtype);
-        for (int32_t d = 0; d < specs[i].ndim; ++d) nb *= specs[i].dims[d];
+        for (int32_t d = 0; d < specs[i].ndim; ++d)
+            nb *= specs[i].dims[d];
         offs[i] = data;
         data = (data + nb + A - 1) / A * A;
     }
@@ -193,7 +219,10 @@ int ckpw_build(const ckp_model_config *cfg, const ckp__tensor_spec *specs, int32
     out->config_offset = cfg_off;
     out->data_offset = data_off;
     unsigned char *h = out->buf;
-    memcpy(h, "\x89" "CKW\r\n\x1a\n", 8);
+    memcpy(h,
+           "\x89"
+           "CKW\r\n\x1a\n",
+           8);
     put32(h + 8, 0x01020304u);
     put32(h + 12, 1u); /* major 1, minor 0 */
     put32(h + 16, 128);
@@ -221,12 +250,16 @@ int ckpw_build(const ckp_model_config *cfg, const ckp__tensor_spec *specs, int32
         put64(r + 104, offs[i]);
         put64(r + 112, cnt * esize(specs[i].dtype));
         unsigned char *t = out->buf + data_off + offs[i];
-        if (!strcmp(specs[i].name, "keypoints.mm")) kmm = t;
-        else if (!strcmp(specs[i].name, "keypoints.normalized")) knrm = t;
-        else if (!strcmp(specs[i].name, "keypoints.knn")) kknn = t;
+        if (!strcmp(specs[i].name, "keypoints.mm"))
+            kmm = t;
+        else if (!strcmp(specs[i].name, "keypoints.normalized"))
+            knrm = t;
+        else if (!strcmp(specs[i].name, "keypoints.knn"))
+            kknn = t;
         else if (specs[i].dtype == CKP_DTYPE_F32) {
             uint32_t s = seed * 2654435761u + (uint32_t)i + 1;
-            for (uint64_t k = 0; k < cnt; ++k) putf(t + 4 * k, (float)((int)(rng(&s) % 2001) - 1000) * 1e-4f);
+            for (uint64_t k = 0; k < cnt; ++k)
+                putf(t + 4 * k, (float)((int)(rng(&s) % 2001) - 1000) * 1e-4f);
         }
     }
     if (kmm && knrm && kknn) fill_keypoints(cfg, kmm, knrm, kknn, seed + 17);
@@ -244,11 +277,15 @@ void ckpw_free(ckpw_file *f)
     memset(f, 0, sizeof *f);
 }
 
-void ckpw_fix_header_crc(ckpw_file *f) { put32(f->buf + 124, ckp_crc32c(0, f->buf, 124)); }
+void ckpw_fix_header_crc(ckpw_file *f)
+{
+    put32(f->buf + 124, ckp_crc32c(0, f->buf, 124));
+}
 
 void ckpw_fix_meta_crc(ckpw_file *f)
 {
-    put32(f->buf + 88, ckp_crc32c(0, f->buf + f->dir_offset, (size_t)(f->config_offset + 1024 - f->dir_offset)));
+    put32(f->buf + 88,
+          ckp_crc32c(0, f->buf + f->dir_offset, (size_t)(f->config_offset + 1024 - f->dir_offset)));
 }
 
 void ckpw_fix_tensor_crcs(ckpw_file *f)

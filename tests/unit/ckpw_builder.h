@@ -29,8 +29,8 @@ void ckpw_official_config(ckp_model_config *c, uint32_t backbone);
 /* Builds a valid file for `cfg` from the given tensor specs (NULL: the schema of cfg); weights
  * are a deterministic pattern seeded by `seed`; keypoints random in ±100 mm, knn brute force.
  * Returns 0 on success. */
-int ckpw_build(const ckp_model_config *cfg, const ckp__tensor_spec *specs, int32_t n_specs, uint32_t seed,
-               ckpw_file *out);
+int ckpw_build(const ckp_model_config *cfg, const ckp__tensor_spec *specs, int32_t n_specs,
+               uint32_t seed, ckpw_file *out);
 void ckpw_free(ckpw_file *f);
 /* Recomputes the header CRC / the meta CRC / every tensor CRC after a mutation. */
 void ckpw_fix_header_crc(ckpw_file *f);

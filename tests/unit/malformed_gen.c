@@ -14,9 +14,9 @@
  * Weights
  * ============================================================================================ */
 typedef struct wctx {
-    ckpw_file f;            /* the base file, mutated in place */
+    ckpw_file f;             /* the base file, mutated in place */
     unsigned char *pristine; /* copy of the base file's bytes [0, data_offset) */
-    size_t cap;             /* allocation of f.buf (base size + slack for trailing junk) */
+    size_t cap;              /* allocation of f.buf (base size + slack for trailing junk) */
     mf_sink sink;
     void *ctx;
     long n;
@@ -32,7 +32,10 @@ static int emit(wctx *w, size_t size, uint32_t flags, long fail_alloc, int copy,
 }
 
 /* restores the header/directory/config (every mutation outside the data section) */
-static void restore_meta(wctx *w) { memcpy(w->f.buf, w->pristine, (size_t)w->f.data_offset); }
+static void restore_meta(wctx *w)
+{
+    memcpy(w->f.buf, w->pristine, (size_t)w->f.data_offset);
+}
 
 static uint64_t getw(const unsigned char *p, int width)
 {
@@ -40,9 +43,12 @@ static uint64_t getw(const unsigned char *p, int width)
 }
 static void putw(unsigned char *p, int width, uint64_t v)
 {
-    if (width == 2) p[0] = (unsigned char)v, p[1] = (unsigned char)(v >> 8);
-    else if (width == 4) put32(p, (uint32_t)v);
-    else put64(p, v);
+    if (width == 2)
+        p[0] = (unsigned char)v, p[1] = (unsigned char)(v >> 8);
+    else if (width == 4)
+        put32(p, (uint32_t)v);
+    else
+        put64(p, v);
 }
 
 /* The header rules of FORMAT.md §8 steps 1–3 on a header whose CRC is right (the oracle). */
@@ -89,7 +95,8 @@ static int field_values(int width, uint64_t *out)
     for (int i = 0; i < 8; ++i) {
         if (v[i] > max) continue;
         int dup = 0;
-        for (int j = 0; j < k; ++j) dup |= out[j] == v[i];
+        for (int j = 0; j < k; ++j)
+            dup |= out[j] == v[i];
         if (!dup) out[k++] = v[i];
     }
     return k;
@@ -102,16 +109,18 @@ typedef struct field {
 } field;
 
 static const field k_hdr_fields[] = {
-    {"endian_tag", 8, 4},   {"version_major", 12, 2}, {"version_minor", 14, 2}, {"header_size", 16, 4},
-    {"alignment", 20, 4},   {"file_size", 24, 8},     {"n_tensors", 32, 4},     {"flags", 36, 4},
-    {"dir_offset", 40, 8},  {"dir_size", 48, 8},      {"config_offset", 56, 8}, {"config_size", 64, 8},
-    {"data_offset", 72, 8}, {"data_size", 80, 8},     {"meta_crc32c", 88, 4},   {"reserved", 92, 4},
-    {"reserved+28", 120, 4}, {"header_crc32c", 124, 4},
+    {"endian_tag", 8, 4},   {"version_major", 12, 2}, {"version_minor", 14, 2},
+    {"header_size", 16, 4}, {"alignment", 20, 4},     {"file_size", 24, 8},
+    {"n_tensors", 32, 4},   {"flags", 36, 4},         {"dir_offset", 40, 8},
+    {"dir_size", 48, 8},    {"config_offset", 56, 8}, {"config_size", 64, 8},
+    {"data_offset", 72, 8}, {"data_size", 80, 8},     {"meta_crc32c", 88, 4},
+    {"reserved", 92, 4},    {"reserved+28", 120, 4},  {"header_crc32c", 124, 4},
 };
 
 static const field k_rec_fields[] = {
-    {"dtype", 64, 4},   {"ndim", 68, 4},    {"dims0", 72, 8},   {"dims1", 80, 8},  {"dims2", 88, 8},
-    {"dims3", 96, 8},   {"offset", 104, 8}, {"nbytes", 112, 8}, {"crc32c", 120, 4}, {"reserved", 124, 4},
+    {"dtype", 64, 4},   {"ndim", 68, 4},      {"dims0", 72, 8},   {"dims1", 80, 8},
+    {"dims2", 88, 8},   {"dims3", 96, 8},     {"offset", 104, 8}, {"nbytes", 112, 8},
+    {"crc32c", 120, 4}, {"reserved", 124, 4},
 };
 
 /* Header field set to v; crc_fix: recompute the header CRC. */
@@ -123,14 +132,17 @@ static void hdr_case(wctx *w, const field *fd, uint64_t v, int crc_fix)
     putw(h + fd->off, fd->width, v);
     ckp_status e;
     uint32_t tag = get32(h + 8), major = (uint32_t)getw(h + 12, 2);
-    if (tag != 0x01020304u) e = CKP_E_FORMAT;
-    else if (major == 0 || major > 1) e = CKP_E_VERSION;
-    else if (!crc_fix) e = CKP_E_CHECKSUM; /* step 2 */
+    if (tag != 0x01020304u)
+        e = CKP_E_FORMAT;
+    else if (major == 0 || major > 1)
+        e = CKP_E_VERSION;
+    else if (!crc_fix)
+        e = CKP_E_CHECKSUM; /* step 2 */
     else {
         ckpw_fix_header_crc(&w->f);
         e = expect_header(h, w->f.size);
         if (e == CKP_OK && fd->off == 88) e = CKP_E_CHECKSUM; /* the meta CRC field itself */
-        if (e == CKP_OK && fd->off == 20) e = CKP_E_FORMAT;   /* records not aligned / tiled to it */
+        if (e == CKP_OK && fd->off == 20) e = CKP_E_FORMAT; /* records not aligned / tiled to it */
     }
     snprintf(w->name, sizeof w->name, "hdr.%s=0x%llx%s", fd->name, (unsigned long long)v,
              crc_fix ? " crc-fixed" : "");
@@ -138,7 +150,10 @@ static void hdr_case(wctx *w, const field *fd, uint64_t v, int crc_fix)
     restore_meta(w);
 }
 
-static unsigned char *rec(wctx *w, uint32_t i) { return w->f.buf + w->f.dir_offset + 128 * (size_t)i; }
+static unsigned char *rec(wctx *w, uint32_t i)
+{
+    return w->f.buf + w->f.dir_offset + 128 * (size_t)i;
+}
 
 static void fix_meta_hdr(wctx *w)
 {
@@ -157,7 +172,8 @@ static void rec_case(wctx *w, uint32_t i, const field *fd, uint64_t v, int crc_f
     if (crc_fix) {
         fix_meta_hdr(w);
         e = CKP_E_FORMAT; /* step 5: every record rule */
-        if (fd->off == 64 && (v == 1 || v == 3) && (dt == 1 || dt == 3)) e = CKP_E_SCHEMA; /* same size */
+        if (fd->off == 64 && (v == 1 || v == 3) && (dt == 1 || dt == 3))
+            e = CKP_E_SCHEMA;                   /* same size */
         if (fd->off == 120) e = CKP_E_CHECKSUM; /* step 7: the tensor CRC */
     }
     snprintf(w->name, sizeof w->name, "rec[%u].%s=0x%llx%s", i, fd->name, (unsigned long long)v,
@@ -167,7 +183,8 @@ static void rec_case(wctx *w, uint32_t i, const field *fd, uint64_t v, int crc_f
 }
 
 /* Config u32 field at config offset `off` := v; crc-fixed cases expect SCHEMA unless valid. */
-static void cfg_case(wctx *w, const char *nm, size_t off, uint32_t v, int crc_fix, ckp_status fixed_expect)
+static void cfg_case(wctx *w, const char *nm, size_t off, uint32_t v, int crc_fix,
+                     ckp_status fixed_expect)
 {
     unsigned char *c = w->f.buf + w->f.config_offset + off;
     if (get32(c) == v) return;
@@ -179,8 +196,8 @@ static void cfg_case(wctx *w, const char *nm, size_t off, uint32_t v, int crc_fi
 }
 
 /* Two config u32 fields set together (CRCs fixed): expects SCHEMA. */
-static void cfg_pair_case(wctx *w, const char *nm1, size_t off1, uint32_t v1, const char *nm2, size_t off2,
-                          uint32_t v2)
+static void cfg_pair_case(wctx *w, const char *nm1, size_t off1, uint32_t v1, const char *nm2,
+                          size_t off2, uint32_t v2)
 {
     unsigned char *c = w->f.buf + w->f.config_offset;
     put32(c + off1, v1);
@@ -199,7 +216,8 @@ static void cfg_f32_case(wctx *w, const char *nm, size_t off, float v)
 }
 
 /* A raw buffer case (W3-style foreign files): written over the head of the base buffer. */
-static void raw_case(wctx *w, const char *nm, const void *bytes, size_t n, size_t size, ckp_status e)
+static void raw_case(wctx *w, const char *nm, const void *bytes, size_t n, size_t size,
+                     ckp_status e)
 {
     memcpy(w->f.buf, bytes, n);
     snprintf(w->name, sizeof w->name, "%s", nm);
@@ -215,8 +233,8 @@ static int32_t find_tensor(wctx *w, const char *name)
 }
 
 /* One byte of tensor data changed (CRC kept or fixed), reverted afterwards. */
-static void data_case(wctx *w, const char *nm, uint32_t ti, uint64_t at, const void *bytes, size_t n, int fix,
-                      uint32_t flags, ckp_status e)
+static void data_case(wctx *w, const char *nm, uint32_t ti, uint64_t at, const void *bytes,
+                      size_t n, int fix, uint32_t flags, ckp_status e)
 {
     unsigned char *p = w->f.buf + w->f.data_offset + get64(rec(w, ti) + 104) + at;
     unsigned char save[8];
@@ -224,7 +242,8 @@ static void data_case(wctx *w, const char *nm, uint32_t ti, uint64_t at, const v
     memcpy(p, bytes, n);
     if (fix) {
         unsigned char *r = rec(w, ti);
-        put32(r + 120, ckp_crc32c(0, w->f.buf + w->f.data_offset + get64(r + 104), (size_t)get64(r + 112)));
+        put32(r + 120,
+              ckp_crc32c(0, w->f.buf + w->f.data_offset + get64(r + 104), (size_t)get64(r + 112)));
         fix_meta_hdr(w);
     }
     snprintf(w->name, sizeof w->name, "%s", nm);
@@ -278,7 +297,8 @@ long mf_weights_cases(mf_sink sink, void *ctx)
     for (size_t k = 0; k < sizeof k_hdr_fields / sizeof k_hdr_fields[0]; ++k) {
         int nv = field_values(k_hdr_fields[k].width, vals);
         for (int j = 0; j < nv; ++j)
-            for (int fix = 0; fix <= 1; ++fix) hdr_case(&w, &k_hdr_fields[k], vals[j], fix);
+            for (int fix = 0; fix <= 1; ++fix)
+                hdr_case(&w, &k_hdr_fields[k], vals[j], fix);
     }
     /* Every directory field × every value for the first, second, a middle and the last three
      * records (the keypoint tensors), without and with the CRCs fixed. */
@@ -287,7 +307,8 @@ long mf_weights_cases(mf_sink sink, void *ctx)
         for (size_t k = 0; k < sizeof k_rec_fields / sizeof k_rec_fields[0]; ++k) {
             int nv = field_values(k_rec_fields[k].width, vals);
             for (int j = 0; j < nv; ++j)
-                for (int fix = 0; fix <= 1; ++fix) rec_case(&w, recs[ri], &k_rec_fields[k], vals[j], fix);
+                for (int fix = 0; fix <= 1; ++fix)
+                    rec_case(&w, recs[ri], &k_rec_fields[k], vals[j], fix);
         }
 
     /* W3: foreign files. */
@@ -296,10 +317,22 @@ long mf_weights_cases(mf_sink sink, void *ctx)
     raw_case(&w, "W3 safetensors", "\x10\0\0\0\0\0\0\0{\"a\":1}", 15, 256, CKP_E_FORMAT);
     raw_case(&w, "W3 png", "\x89PNG\r\n\x1a\n", 8, 256, CKP_E_FORMAT);
     raw_case(&w, "W3 gguf", "GGUF\x03\0\0\0", 8, 256, CKP_E_FORMAT);
-    raw_case(&w, "W3 crlf->lf magic", "\x89" "CKW\n\x1a\n", 7, 256, CKP_E_FORMAT);
-    raw_case(&w, "W3 lf->crlf magic", "\x89" "CKW\r\r\n\x1a", 8, 256, CKP_E_FORMAT);
-    raw_case(&w, "W3 wrong magic", "\x89" "CKX\r\n\x1a\n", 8, 256, CKP_E_FORMAT);
-    raw_case(&w, "W1 magic only", "\x89" "CKW\r\n\x1a\n", 8, 8, CKP_E_FORMAT);
+    raw_case(&w, "W3 crlf->lf magic",
+             "\x89"
+             "CKW\n\x1a\n",
+             7, 256, CKP_E_FORMAT);
+    raw_case(&w, "W3 lf->crlf magic",
+             "\x89"
+             "CKW\r\r\n\x1a",
+             8, 256, CKP_E_FORMAT);
+    raw_case(&w, "W3 wrong magic",
+             "\x89"
+             "CKX\r\n\x1a\n",
+             8, 256, CKP_E_FORMAT);
+    raw_case(&w, "W1 magic only",
+             "\x89"
+             "CKW\r\n\x1a\n",
+             8, 8, CKP_E_FORMAT);
     /* W4: byte-swapped, version SUPPORTED+1, 0xFFFF (also in the field sweep). */
     {
         const field tagf = {"endian_tag(byte-swapped)", 8, 4}, vmaj = {"version_major", 12, 2};
@@ -332,7 +365,8 @@ long mf_weights_cases(mf_sink sink, void *ctx)
         /* W8 */
         const field al = {"alignment", 20, 4};
         const uint32_t aligns[] = {13, 32, 128, 8192, 4096, 3 << 6};
-        for (size_t i = 0; i < sizeof aligns / sizeof aligns[0]; ++i) hdr_case(&w, &al, aligns[i], 1);
+        for (size_t i = 0; i < sizeof aligns / sizeof aligns[0]; ++i)
+            hdr_case(&w, &al, aligns[i], 1);
         /* W9 */
         const field fl = {"flags", 36, 4}, rs = {"reserved[8]", 100, 4};
         hdr_case(&w, &fl, 0x80000000u, 1);
@@ -346,8 +380,12 @@ long mf_weights_cases(mf_sink sink, void *ctx)
         const char *nm_cases[][2] = {{"", "W10 empty name"},
                                      {"backbone.Conv1.weight", "W10 upper case"},
                                      {"backbone conv", "W10 space"},
-                                     {"back\x01" "bone", "W10 control byte"},
-                                     {"b\xc3\xa4" "ckbone", "W10 non-ASCII"}};
+                                     {"back\x01"
+                                      "bone",
+                                      "W10 control byte"},
+                                     {"b\xc3\xa4"
+                                      "ckbone",
+                                      "W10 non-ASCII"}};
         for (size_t i = 0; i < 5; ++i) {
             memset(r, 0, 64);
             memcpy(r, nm_cases[i][0], strlen(nm_cases[i][0]));
@@ -382,7 +420,12 @@ long mf_weights_cases(mf_sink sink, void *ctx)
     /* W11 / W12 / W13 on record 0 (a 4-D conv weight). */
     {
         unsigned char *r = rec(&w, 0);
-        struct { const char *nm; size_t off; int width; uint64_t v; } m[] = {
+        struct {
+            const char *nm;
+            size_t off;
+            int width;
+            uint64_t v;
+        } m[] = {
             {"W11 ndim 5", 68, 4, 5},
             {"W11 dims 2^42+1", 72, 8, (1ull << 42) + 1},
             {"W11 dims 2^32 x 2^32", 72, 8, 1ull << 32},
@@ -422,18 +465,22 @@ long mf_weights_cases(mf_sink sink, void *ctx)
         cfg_case(&w, "arch", 4, 2, 1, CKP_E_SCHEMA);
         cfg_case(&w, "backbone", 8, 9, 1, CKP_E_SCHEMA);
         const uint32_t nk[] = {0, 3, 1u << 20, 8};
-        for (int i = 0; i < 4; ++i) cfg_case(&w, "n_keypoints", 12, nk[i], 1, CKP_E_SCHEMA);
+        for (int i = 0; i < 4; ++i)
+            cfg_case(&w, "n_keypoints", 12, nk[i], 1, CKP_E_SCHEMA);
         const uint32_t crop[] = {0, 7, 65536, 96};
-        for (int i = 0; i < 4; ++i) cfg_case(&w, "input_size", 56, crop[i], 1, CKP_E_SCHEMA);
+        for (int i = 0; i < 4; ++i)
+            cfg_case(&w, "input_size", 56, crop[i], 1, CKP_E_SCHEMA);
         cfg_case(&w, "flags", 68, 1, 1, CKP_E_SCHEMA);
         cfg_case(&w, "backbone", 8, 4, 1, CKP_E_SCHEMA);
         /* backbone_width: must be 0 for the hrnet_w18 base; a resnet needs a multiple of 8 in
          * 8..256 (and tensors of that width: the hrnet tensors never match) */
         const uint32_t bw[] = {1, 8, 64, 256};
-        for (int i = 0; i < 4; ++i) cfg_case(&w, "backbone_width", 108, bw[i], 1, CKP_E_SCHEMA);
+        for (int i = 0; i < 4; ++i)
+            cfg_case(&w, "backbone_width", 108, bw[i], 1, CKP_E_SCHEMA);
         const uint32_t rw[] = {0, 12, 32, 264};
         for (uint32_t bb = CKP_BACKBONE_RESNET34; bb <= CKP_BACKBONE_RESNET18; ++bb)
-            for (int i = 0; i < 4; ++i) cfg_pair_case(&w, "backbone", 8, bb, "backbone_width", 108, rw[i]);
+            for (int i = 0; i < 4; ++i)
+                cfg_pair_case(&w, "backbone", 8, bb, "backbone_width", 108, rw[i]);
         cfg_case(&w, "reserved[900]", 900, 1, 1, CKP_E_SCHEMA);
         cfg_case(&w, "n_objects", 64, 0, 1, CKP_E_SCHEMA);
         cfg_case(&w, "n_objects", 64, 33, 1, CKP_E_SCHEMA);
@@ -454,7 +501,8 @@ long mf_weights_cases(mf_sink sink, void *ctx)
         cfg_f32_case(&w, "self_occlusion[1][2]=1.5", 464 + 12 + 8, 1.5f);
         cfg_f32_case(&w, "self_occlusion[0][0]=0.5 (decreasing)", 464, 0.5f);
         cfg_f32_case(&w, "self_occlusion[2][0]=0.1 (beyond n_objects)", 464 + 24, 0.1f);
-        cfg_case(&w, "self_occlusion[31][2]=-0", 464 + 31 * 12 + 8, 0x80000000u, 1, CKP_OK); /* == 0 */
+        cfg_case(&w, "self_occlusion[31][2]=-0", 464 + 31 * 12 + 8, 0x80000000u, 1,
+                 CKP_OK); /* == 0 */
         {
             const float r = 0.6f; /* r_so(0.4) alone: 0, 0, 0.6 is non-decreasing, a valid file */
             uint32_t u;
@@ -464,7 +512,8 @@ long mf_weights_cases(mf_sink sink, void *ctx)
         /* every config u32 field × {0, 1, max-1, max, 2^31} without the CRC fixed */
         for (size_t off = 0; off < 72; off += 4) {
             int nv = field_values(4, vals);
-            for (int j = 0; j < nv; ++j) cfg_case(&w, "u32", off, (uint32_t)vals[j], 0, CKP_E_CHECKSUM);
+            for (int j = 0; j < nv; ++j)
+                cfg_case(&w, "u32", off, (uint32_t)vals[j], 0, CKP_E_CHECKSUM);
         }
     }
     /* W17: one bit flipped in the header, the directory, the config (no CRC fix). */
@@ -474,7 +523,9 @@ long mf_weights_cases(mf_sink sink, void *ctx)
         snprintf(w.name, sizeof w.name, "W17 header bit flip at %zu", flips[i]);
         uint32_t tag = get32(w.f.buf + 8), major = (uint32_t)getw(w.f.buf + 12, 2);
         emit(&w, w.f.size, 0, -1, 0,
-             tag != 0x01020304u ? CKP_E_FORMAT : (major == 0 || major > 1) ? CKP_E_VERSION : CKP_E_CHECKSUM);
+             tag != 0x01020304u          ? CKP_E_FORMAT
+             : (major == 0 || major > 1) ? CKP_E_VERSION
+                                         : CKP_E_CHECKSUM);
         restore_meta(&w);
     }
     for (size_t at = 128; at < meta_end; at += 997) {
@@ -506,22 +557,27 @@ long mf_weights_cases(mf_sink sink, void *ctx)
             (void)one;
         }
         const float nan = NAN, inf = INFINITY, big = 20000.f;
-        data_case(&w, "W18 NaN in a weight, CHECK_FINITE", 0, 8, &nan, 4, 1, CKP_LOAD_CHECK_FINITE, CKP_E_NUMERIC);
+        data_case(&w, "W18 NaN in a weight, CHECK_FINITE", 0, 8, &nan, 4, 1, CKP_LOAD_CHECK_FINITE,
+                  CKP_E_NUMERIC);
         data_case(&w, "W18 NaN in a weight, no CHECK_FINITE", 0, 8, &nan, 4, 1, 0, CKP_OK);
-        data_case(&w, "W18 Inf in a weight, CHECK_FINITE", 2, 0, &inf, 4, 1, CKP_LOAD_CHECK_FINITE, CKP_E_NUMERIC);
+        data_case(&w, "W18 Inf in a weight, CHECK_FINITE", 2, 0, &inf, 4, 1, CKP_LOAD_CHECK_FINITE,
+                  CKP_E_NUMERIC);
         int32_t kmm = find_tensor(&w, "keypoints.mm"), knn = find_tensor(&w, "keypoints.knn"),
                 knr = find_tensor(&w, "keypoints.normalized");
         if (kmm >= 0) {
             data_case(&w, "keypoints.mm NaN", (uint32_t)kmm, 4, &nan, 4, 1, 0, CKP_E_NUMERIC);
             data_case(&w, "keypoints.mm 20 m", (uint32_t)kmm, 4, &big, 4, 1, 0, CKP_E_SCHEMA);
         }
-        if (knr >= 0) data_case(&w, "keypoints.normalized 2.0", (uint32_t)knr, 0, (const float[]){2.0f}, 4, 1, 0, CKP_E_SCHEMA);
+        if (knr >= 0)
+            data_case(&w, "keypoints.normalized 2.0", (uint32_t)knr, 0, (const float[]){2.0f}, 4, 1,
+                      0, CKP_E_SCHEMA);
         if (knn >= 0) {
             const int32_t neg = -1, out = 16, zero = 0;
             data_case(&w, "keypoints.knn -1", (uint32_t)knn, 4, &neg, 4, 1, 0, CKP_E_SCHEMA);
             data_case(&w, "keypoints.knn N", (uint32_t)knn, 4, &out, 4, 1, 0, CKP_E_SCHEMA);
             /* row 1 without itself: its first entry (self) replaced by 0, if 0 is not in the row */
-            data_case(&w, "keypoints.knn row without self", (uint32_t)knn, 16 * 4 + 4 * 0, &zero, 4, 1, 0, CKP_E_SCHEMA);
+            data_case(&w, "keypoints.knn row without self", (uint32_t)knn, 16 * 4 + 4 * 0, &zero, 4,
+                      1, 0, CKP_E_SCHEMA);
         }
     }
     /* W21: every allocation of a successful load failed once. */
@@ -555,7 +611,10 @@ static void mb_write(png_structp png, png_bytep d, size_t n)
     memcpy(m->p + m->n, d, n);
     m->n += n;
 }
-static void mb_flush(png_structp png) { (void)png; }
+static void mb_flush(png_structp png)
+{
+    (void)png;
+}
 
 typedef struct png_spec {
     const char *name;
@@ -584,15 +643,19 @@ static int make_png(const png_spec *s, uint32_t w, uint32_t h, membuf *out)
     if (s->color == PNG_COLOR_TYPE_PALETTE) {
         png_color pal[256];
         int np = 1 << s->depth;
-        for (int i = 0; i < np; ++i) pal[i].red = (png_byte)(i * 37), pal[i].green = (png_byte)(i * 91), pal[i].blue = (png_byte)(255 - i);
+        for (int i = 0; i < np; ++i)
+            pal[i].red = (png_byte)(i * 37), pal[i].green = (png_byte)(i * 91),
+            pal[i].blue = (png_byte)(255 - i);
         png_set_PLTE(png, info, pal, np);
         if (s->trns) {
             png_byte t[4] = {0, 128, 255, 7};
             png_set_tRNS(png, info, t, 4, NULL);
         }
     }
-    int ch = s->color == PNG_COLOR_TYPE_RGB ? 3 : s->color == PNG_COLOR_TYPE_RGB_ALPHA ? 4
-             : s->color == PNG_COLOR_TYPE_GRAY_ALPHA ? 2 : 1;
+    int ch = s->color == PNG_COLOR_TYPE_RGB          ? 3
+             : s->color == PNG_COLOR_TYPE_RGB_ALPHA  ? 4
+             : s->color == PNG_COLOR_TYPE_GRAY_ALPHA ? 2
+                                                     : 1;
     size_t rowbytes = ((size_t)w * (size_t)ch * (size_t)s->depth + 7) / 8;
     rows = (unsigned char *)malloc(rowbytes * h);
     rp = (png_bytep *)malloc(sizeof *rp * h);
@@ -602,8 +665,10 @@ static int make_png(const png_spec *s, uint32_t w, uint32_t h, membuf *out)
         rows[i] = (unsigned char)(seed >> 16);
     }
     if (s->color == PNG_COLOR_TYPE_PALETTE && s->depth == 8)
-        for (size_t i = 0; i < rowbytes * h; ++i) rows[i] &= 0x7F; /* < 256 entries anyway */
-    for (uint32_t y = 0; y < h; ++y) rp[y] = rows + rowbytes * y;
+        for (size_t i = 0; i < rowbytes * h; ++i)
+            rows[i] &= 0x7F; /* < 256 entries anyway */
+    for (uint32_t y = 0; y < h; ++y)
+        rp[y] = rows + rowbytes * y;
     png_write_info(png, info);
     png_write_image(png, rp);
     png_write_end(png, NULL);
@@ -627,10 +692,14 @@ static void pemit(pctx *c, const unsigned char *d, size_t n, long fail_alloc, ck
     c->n++;
 }
 
-static uint32_t be32(const unsigned char *p) { return (uint32_t)p[0] << 24 | p[1] << 16 | p[2] << 8 | p[3]; }
+static uint32_t be32(const unsigned char *p)
+{
+    return (uint32_t)p[0] << 24 | p[1] << 16 | p[2] << 8 | p[3];
+}
 static void put_be32(unsigned char *p, uint32_t v)
 {
-    p[0] = (unsigned char)(v >> 24), p[1] = (unsigned char)(v >> 16), p[2] = (unsigned char)(v >> 8), p[3] = (unsigned char)v;
+    p[0] = (unsigned char)(v >> 24), p[1] = (unsigned char)(v >> 16),
+    p[2] = (unsigned char)(v >> 8), p[3] = (unsigned char)v;
 }
 /* PNG's CRC-32 (ISO 3309, reflected 0xEDB88320), bitwise: only used on a few chunks. */
 static uint32_t png_crc(const unsigned char *p, size_t n)
@@ -638,7 +707,8 @@ static uint32_t png_crc(const unsigned char *p, size_t n)
     uint32_t c = 0xFFFFFFFFu;
     for (size_t i = 0; i < n; ++i) {
         c ^= p[i];
-        for (int k = 0; k < 8; ++k) c = (c >> 1) ^ (0xEDB88320u & (0u - (c & 1u)));
+        for (int k = 0; k < 8; ++k)
+            c = (c >> 1) ^ (0xEDB88320u & (0u - (c & 1u)));
     }
     return c ^ 0xFFFFFFFFu;
 }
@@ -652,13 +722,20 @@ static void fix_chunk_crc(unsigned char *buf, size_t at)
 long mf_png_cases(mf_sink sink, void *ctx)
 {
     static const png_spec specs[] = {
-        {"gray1", PNG_COLOR_TYPE_GRAY, 1, 0, 0},       {"gray2", PNG_COLOR_TYPE_GRAY, 2, 0, 0},
-        {"gray4", PNG_COLOR_TYPE_GRAY, 4, 0, 0},       {"gray8", PNG_COLOR_TYPE_GRAY, 8, 0, 0},
-        {"gray16", PNG_COLOR_TYPE_GRAY, 16, 0, 0},     {"rgb8", PNG_COLOR_TYPE_RGB, 8, 0, 0},
-        {"rgb16", PNG_COLOR_TYPE_RGB, 16, 0, 0},       {"pal1", PNG_COLOR_TYPE_PALETTE, 1, 0, 0},
-        {"pal2", PNG_COLOR_TYPE_PALETTE, 2, 0, 1},     {"pal4", PNG_COLOR_TYPE_PALETTE, 4, 0, 0},
-        {"pal8+tRNS", PNG_COLOR_TYPE_PALETTE, 8, 0, 1}, {"ga8", PNG_COLOR_TYPE_GRAY_ALPHA, 8, 0, 0},
-        {"ga16", PNG_COLOR_TYPE_GRAY_ALPHA, 16, 0, 0}, {"rgba8", PNG_COLOR_TYPE_RGB_ALPHA, 8, 0, 0},
+        {"gray1", PNG_COLOR_TYPE_GRAY, 1, 0, 0},
+        {"gray2", PNG_COLOR_TYPE_GRAY, 2, 0, 0},
+        {"gray4", PNG_COLOR_TYPE_GRAY, 4, 0, 0},
+        {"gray8", PNG_COLOR_TYPE_GRAY, 8, 0, 0},
+        {"gray16", PNG_COLOR_TYPE_GRAY, 16, 0, 0},
+        {"rgb8", PNG_COLOR_TYPE_RGB, 8, 0, 0},
+        {"rgb16", PNG_COLOR_TYPE_RGB, 16, 0, 0},
+        {"pal1", PNG_COLOR_TYPE_PALETTE, 1, 0, 0},
+        {"pal2", PNG_COLOR_TYPE_PALETTE, 2, 0, 1},
+        {"pal4", PNG_COLOR_TYPE_PALETTE, 4, 0, 0},
+        {"pal8+tRNS", PNG_COLOR_TYPE_PALETTE, 8, 0, 1},
+        {"ga8", PNG_COLOR_TYPE_GRAY_ALPHA, 8, 0, 0},
+        {"ga16", PNG_COLOR_TYPE_GRAY_ALPHA, 16, 0, 0},
+        {"rgba8", PNG_COLOR_TYPE_RGB_ALPHA, 8, 0, 0},
         {"rgba16", PNG_COLOR_TYPE_RGB_ALPHA, 16, 0, 0},
         {"rgb8-adam7", PNG_COLOR_TYPE_RGB, 8, PNG_INTERLACE_ADAM7, 0},
         {"gray1-adam7", PNG_COLOR_TYPE_GRAY, 1, PNG_INTERLACE_ADAM7, 0},
@@ -676,11 +753,13 @@ long mf_png_cases(mf_sink sink, void *ctx)
         for (size_t at = 8; at + 12 <= m.n;) {
             uint32_t len = be32(m.p + at);
             const char *type = (const char *)m.p + at + 4;
-            const size_t cuts[] = {at, at + 4, at + 8, at + 8 + len / 2, at + 8 + len, at + 10 + len};
+            const size_t cuts[] = {at,           at + 4,       at + 8, at + 8 + len / 2,
+                                   at + 8 + len, at + 10 + len};
             for (size_t k = 0; k < 6; ++k) {
                 if (cuts[k] >= m.n || (k > 0 && cuts[k] == cuts[k - 1])) continue;
                 if (k == 3 && memcmp(type, "IDAT", 4) != 0) continue; /* mid-data only for IDAT */
-                snprintf(c.name, sizeof c.name, "%s truncated at %zu (%.4s +%zu)", s->name, cuts[k], type, cuts[k] - at);
+                snprintf(c.name, sizeof c.name, "%s truncated at %zu (%.4s +%zu)", s->name, cuts[k],
+                         type, cuts[k] - at);
                 pemit(&c, b, cuts[k], -1, CKP_E_IMAGE);
             }
             /* I3: bad CRC in IHDR / PLTE / IDAT (critical chunks) */
@@ -698,10 +777,13 @@ long mf_png_cases(mf_sink sink, void *ctx)
             pemit(&c, b, k, -1, CKP_E_IMAGE);
         }
         /* I4 / I5: IHDR width / height (CRC fixed) */
-        struct { uint32_t w, h; ckp_status e; } dims[] = {
-            {0, 7, CKP_E_IMAGE},          {13, 0, CKP_E_IMAGE},        {16385, 7, CKP_E_LIMIT},
-            {13, 1000001, CKP_E_LIMIT},   {65536, 65536, CKP_E_LIMIT}, {8193, 7, CKP_E_IMAGE},
-            {16384, 16385, CKP_E_LIMIT},  {0x7fffffffu, 7, CKP_E_LIMIT},
+        struct {
+            uint32_t w, h;
+            ckp_status e;
+        } dims[] = {
+            {0, 7, CKP_E_IMAGE},         {13, 0, CKP_E_IMAGE},          {16385, 7, CKP_E_LIMIT},
+            {13, 1000001, CKP_E_LIMIT},  {65536, 65536, CKP_E_LIMIT},   {8193, 7, CKP_E_IMAGE},
+            {16384, 16385, CKP_E_LIMIT}, {0x7fffffffu, 7, CKP_E_LIMIT},
         };
         for (size_t k = 0; k < sizeof dims / sizeof dims[0]; ++k) {
             put_be32(b + 16, dims[k].w);
@@ -719,7 +801,10 @@ long mf_png_cases(mf_sink sink, void *ctx)
         {
             unsigned char *u = (unsigned char *)malloc(m.n + 16);
             memcpy(u, m.p, 33);
-            memcpy(u + 33, "\0\0\0\x04" "ABCDabcd", 12);
+            memcpy(u + 33,
+                   "\0\0\0\x04"
+                   "ABCDabcd",
+                   12);
             fix_chunk_crc(u, 33);
             memcpy(u + 49, m.p + 33, m.n - 33);
             snprintf(c.name, sizeof c.name, "%s unknown critical chunk", s->name);

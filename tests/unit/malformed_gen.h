@@ -17,12 +17,12 @@ typedef struct mf_case {
     const char *name;          /* e.g. "hdr.n_tensors=0x80000000 crc-fixed" */
     const unsigned char *data; /* the file (valid until the callback returns) */
     size_t size;
-    uint32_t flags;            /* load flags (CKP_LOAD_CHECK_FINITE for W18) */
-    long fail_alloc;           /* >= 0: make that allocation fail (W21 / I10); -1: none */
-    int copy;                  /* 1: pass an exact-size copy (so ASan sees any over-read) */
+    uint32_t flags;  /* load flags (CKP_LOAD_CHECK_FINITE for W18) */
+    long fail_alloc; /* >= 0: make that allocation fail (W21 / I10); -1: none */
+    int copy;        /* 1: pass an exact-size copy (so ASan sees any over-read) */
     ckp_status expect;
-    int past_last;             /* set by the sink: fail_alloc was past the last allocation
-                                * (the load succeeded); the generator then stops the W21 loop */
+    int past_last; /* set by the sink: fail_alloc was past the last allocation
+                    * (the load succeeded); the generator then stops the W21 loop */
 } mf_case;
 
 typedef void (*mf_sink)(void *ctx, mf_case *c);

@@ -6,13 +6,12 @@
  * For each stage below the call is run with allocation k failing (ckp__alloc_fail_after = k)
  * for k = 0, 1, 2, ... until a run completes without reaching allocation k; that last run must
  * give the stage's uninjected result. Every injected run must return CKP_E_NOMEM with a message
- * that says so ("out of memory ..." / "cannot allocate ..."), leave its outputs NULL / zeroed, and leave no library block allocated
- * (ckp__alloc_live back at its value before the call; LSan in the sanitizer build checks the
- * rest, including OpenCL objects). The failing allocation's call site is recorded
- * (ckp__alloc_fail_site), so the test reports how many distinct sites it covered:
- *   F  ckp_weights_open_file with CKP_LOAD_CHECK_FINITE, the small hrnet_w18 model from a
- *      temporary file (the loader half of ckp_model_load_file): the file descriptor must be
- *      closed on every failure too
+ * that says so ("out of memory ..." / "cannot allocate ..."), leave its outputs NULL / zeroed, and
+ * leave no library block allocated (ckp__alloc_live back at its value before the call; LSan in the
+ * sanitizer build checks the rest, including OpenCL objects). The failing allocation's call site is
+ * recorded (ckp__alloc_fail_site), so the test reports how many distinct sites it covered: F
+ * ckp_weights_open_file with CKP_LOAD_CHECK_FINITE, the small hrnet_w18 model from a temporary file
+ * (the loader half of ckp_model_load_file): the file descriptor must be closed on every failure too
  *   M  ckp_model_create on those weights, opened once (the model half: host tables, k-NN check,
  *      plan build with every layer packed and uploaded); the full-width hrnet_w18 backbone has
  *      ~400 allocations, and re-validating its 38 MB for each would triple the test's time
@@ -41,13 +40,14 @@
 #include "test_timing.h"
 #include "test_util.h"
 
-/* ---- shared fixture --------------------------------------------------------------------------- */
+/* ---- shared fixture ---------------------------------------------------------------------------
+ */
 enum { IMG_W = 160, IMG_H = 120 };
 
 typedef struct fixture {
     ckp_context *ctx;
     ckpw_file small, resnet;
-    char path[256]; /* the small model as a file */
+    char path[256];       /* the small model as a file */
     ckp_weights *weights; /* the small model, opened once */
     ckp_model *model;
     ckp_session *session;
@@ -59,7 +59,8 @@ typedef struct fixture {
 
 static fixture fx;
 
-/* ---- sites ------------------------------------------------------------------------------------ */
+/* ---- sites ------------------------------------------------------------------------------------
+ */
 #define MAX_SITES 256
 static void *all_sites[MAX_SITES];
 static int n_all_sites;
@@ -91,30 +92,32 @@ static void run_stage(const char *tag, const char *what, stage_fn op, ckp_status
         ckp__alloc_fail_after = -1;
         const long used = ckp__alloc_count;
         if (ckp__alloc_live != live0)
-            fail_msg("%s: allocation %ld failing: %ld library block(s) leaked (%s)", tag, k, ckp__alloc_live - live0,
-                     ckp_status_name(st));
+            fail_msg("%s: allocation %ld failing: %ld library block(s) leaked (%s)", tag, k,
+                     ckp__alloc_live - live0, ckp_status_name(st));
         if (used <= k) { /* allocation k was never reached: the complete path */
             if (st != want_final)
                 fail_msg("%s: uninjected run gave %s (want %s): %s", tag, ckp_status_name(st),
                          ckp_status_name(want_final), ckp_last_error_message());
             break;
         }
-        if (!ckp__alloc_fail_site) fail_msg("%s: allocation %ld failed but no site was recorded", tag, k);
+        if (!ckp__alloc_fail_site)
+            fail_msg("%s: allocation %ld failed but no site was recorded", tag, k);
         const char *msg = ckp_last_error_message();
         if (st != CKP_E_NOMEM || (!strstr(msg, "memory") && !strstr(msg, "allocate")))
-            fail_msg("%s: allocation %ld failing: expected CKP_E_NOMEM ('memory'), got %s: %s", tag, k,
-                     ckp_status_name(st), ckp_last_error_message());
+            fail_msg("%s: allocation %ld failing: expected CKP_E_NOMEM ('memory'), got %s: %s", tag,
+                     k, ckp_status_name(st), ckp_last_error_message());
         ++injected;
         add_site(sites, &n_sites, ckp__alloc_fail_site);
         add_site(all_sites, &n_all_sites, ckp__alloc_fail_site);
     }
     total_injected += injected;
-    printf("stage %s %-48s %4ld allocations failed one at a time, %3d sites, 0 leaks (%.1f s)\n", tag, what,
-           injected, n_sites, now_s() - t0);
+    printf("stage %s %-48s %4ld allocations failed one at a time, %3d sites, 0 leaks (%.1f s)\n",
+           tag, what, injected, n_sites, now_s() - t0);
     if (injected == 0) fail_msg("%s: the path made no allocation", tag);
 }
 
-/* ---- the stages -------------------------------------------------------------------------------- */
+/* ---- the stages --------------------------------------------------------------------------------
+ */
 static ckp_status op_model_create(void)
 {
     ckp_model *m = (ckp_model *)(uintptr_t)1;
@@ -129,7 +132,8 @@ static int open_fds(void)
     DIR *d = opendir("/proc/self/fd");
     if (!d) return -1;
     int n = 0;
-    while (readdir(d)) ++n;
+    while (readdir(d))
+        ++n;
     closedir(d);
     return n;
 }
@@ -140,7 +144,8 @@ static ckp_status op_open_file(void)
     const int fds = open_fds();
     ckp_status st = ckp_weights_open_file(fx.path, CKP_LOAD_CHECK_FINITE, &w);
     if (st != CKP_OK && w) fail_msg("F: weights not NULL on %s", ckp_status_name(st));
-    if (open_fds() != fds) fail_msg("F: %d file descriptor(s) left open (%s)", open_fds() - fds, ckp_status_name(st));
+    if (open_fds() != fds)
+        fail_msg("F: %d file descriptor(s) left open (%s)", open_fds() - fds, ckp_status_name(st));
     ckp_weights_free(w);
     return st;
 }
@@ -185,7 +190,8 @@ static ckp_status op_estimate(void)
     const ckp_status st = estimate(&o);
     if (st == CKP_E_NOMEM) {
         static const ckp_pnp_result zero;
-        if (memcmp(&o.r.pnp, &zero, sizeof zero) != 0) fail_msg("E: pose not zeroed after CKP_E_NOMEM");
+        if (memcmp(&o.r.pnp, &zero, sizeof zero) != 0)
+            fail_msg("E: pose not zeroed after CKP_E_NOMEM");
         if (o.r.n_keypoints != fx.n_keypoints) fail_msg("E: n_keypoints %d", (int)o.r.n_keypoints);
         for (int32_t i = 0; i < fx.n_keypoints; ++i)
             if (o.inliers[i]) fail_msg("E: inlier flag %d set after CKP_E_NOMEM", (int)i);
@@ -195,7 +201,8 @@ static ckp_status op_estimate(void)
     return st;
 }
 
-/* ---- the test ---------------------------------------------------------------------------------- */
+/* ---- the test ----------------------------------------------------------------------------------
+ */
 static void test_alloc_faults(void **state)
 {
     (void)state;
@@ -223,7 +230,8 @@ static void test_alloc_faults(void **state)
     }
 
     ckp_status st = ckp_context_create(NULL, &fx.ctx);
-    if (st != CKP_OK) fail_msg("no OpenCL context: %s: %s", ckp_status_name(st), ckp_last_error_message());
+    if (st != CKP_OK)
+        fail_msg("no OpenCL context: %s: %s", ckp_status_name(st), ckp_last_error_message());
     const long live_start = ckp__alloc_live;
 
     run_stage("F", "ckp_weights_open_file (CKP_LOAD_CHECK_FINITE)", op_open_file, CKP_OK);
@@ -242,20 +250,22 @@ static void test_alloc_faults(void **state)
     ckp__alloc_count = 0;
     (void)estimate(&ref);
     const long est_allocs = ckp__alloc_count;
-    printf("estimate reference: %s (%d of %d keypoints decoded, %ld allocations)\n", ckp_status_name(fx.ref_st),
-           (int)ref.r.n_valid, (int)fx.n_keypoints, est_allocs);
+    printf("estimate reference: %s (%d of %d keypoints decoded, %ld allocations)\n",
+           ckp_status_name(fx.ref_st), (int)ref.r.n_valid, (int)fx.n_keypoints, est_allocs);
     /* random weights: any solver outcome is fine, but the path must reach the solver */
-    if (fx.ref_st != CKP_OK && fx.ref_st != CKP_E_PNP_NO_CONSENSUS && fx.ref_st != CKP_E_PNP_DEGENERATE &&
-        fx.ref_st != CKP_E_PNP_TOO_FEW)
-        fail_msg("reference estimate: %s: %s", ckp_status_name(fx.ref_st), ckp_last_error_message());
+    if (fx.ref_st != CKP_OK && fx.ref_st != CKP_E_PNP_NO_CONSENSUS &&
+        fx.ref_st != CKP_E_PNP_DEGENERATE && fx.ref_st != CKP_E_PNP_TOO_FEW)
+        fail_msg("reference estimate: %s: %s", ckp_status_name(fx.ref_st),
+                 ckp_last_error_message());
     run_stage("E", "ckp_session_estimate_pose", op_estimate, fx.ref_st);
 
     ckp_session_free(fx.session);
     ckp_model_free(fx.model);
-    if (ckp__alloc_live != live_start) fail_msg("%ld library block(s) still allocated", ckp__alloc_live - live_start);
+    if (ckp__alloc_live != live_start)
+        fail_msg("%ld library block(s) still allocated", ckp__alloc_live - live_start);
     ckp_context_free(fx.ctx);
-    printf("alloc fault sites covered: %d sites, %ld injected allocations (5 stages), 0 leaks\n", n_all_sites,
-           total_injected);
+    printf("alloc fault sites covered: %d sites, %ld injected allocations (5 stages), 0 leaks\n",
+           n_all_sites, total_injected);
 
     unlink(fx.path);
     free(fx.pixels);

@@ -65,31 +65,68 @@
 #include "test_timing.h"
 #include "test_util.h"
 
-/* ---- the wrapped functions -------------------------------------------------------------------- */
+/* ---- the wrapped functions --------------------------------------------------------------------
+ */
 enum {
-    F_clGetPlatformIDs, F_clGetPlatformInfo, F_clGetDeviceIDs, F_clGetDeviceInfo, F_clCreateContext,
-    F_clRetainContext, F_clCreateProgramWithSource, F_clBuildProgram, F_clGetProgramBuildInfo,
-    F_clCreateCommandQueue, F_clCreateKernel, F_clCreateBuffer, F_clSetKernelArg, F_clGetCommandQueueInfo,
-    F_clGetKernelWorkGroupInfo, F_clEnqueueNDRangeKernel, F_clEnqueueWriteBuffer, F_clEnqueueReadBuffer,
+    F_clGetPlatformIDs,
+    F_clGetPlatformInfo,
+    F_clGetDeviceIDs,
+    F_clGetDeviceInfo,
+    F_clCreateContext,
+    F_clRetainContext,
+    F_clCreateProgramWithSource,
+    F_clBuildProgram,
+    F_clGetProgramBuildInfo,
+    F_clCreateCommandQueue,
+    F_clCreateKernel,
+    F_clCreateBuffer,
+    F_clSetKernelArg,
+    F_clGetCommandQueueInfo,
+    F_clGetKernelWorkGroupInfo,
+    F_clEnqueueNDRangeKernel,
+    F_clEnqueueWriteBuffer,
+    F_clEnqueueReadBuffer,
     F_clFinish,
     F_INJECTABLE, /* the release functions below are counted, never failed */
-    F_clReleaseMemObject = F_INJECTABLE, F_clReleaseKernel, F_clReleaseProgram, F_clReleaseCommandQueue,
+    F_clReleaseMemObject = F_INJECTABLE,
+    F_clReleaseKernel,
+    F_clReleaseProgram,
+    F_clReleaseCommandQueue,
     F_clReleaseContext,
     F_COUNT
 };
-static const char *const fname[F_COUNT] = {
-    "clGetPlatformIDs", "clGetPlatformInfo", "clGetDeviceIDs", "clGetDeviceInfo", "clCreateContext",
-    "clRetainContext", "clCreateProgramWithSource", "clBuildProgram", "clGetProgramBuildInfo",
-    "clCreateCommandQueue", "clCreateKernel", "clCreateBuffer", "clSetKernelArg", "clGetCommandQueueInfo",
-    "clGetKernelWorkGroupInfo", "clEnqueueNDRangeKernel", "clEnqueueWriteBuffer", "clEnqueueReadBuffer",
-    "clFinish", "clReleaseMemObject", "clReleaseKernel", "clReleaseProgram", "clReleaseCommandQueue",
-    "clReleaseContext"};
+static const char *const fname[F_COUNT] = {"clGetPlatformIDs",
+                                           "clGetPlatformInfo",
+                                           "clGetDeviceIDs",
+                                           "clGetDeviceInfo",
+                                           "clCreateContext",
+                                           "clRetainContext",
+                                           "clCreateProgramWithSource",
+                                           "clBuildProgram",
+                                           "clGetProgramBuildInfo",
+                                           "clCreateCommandQueue",
+                                           "clCreateKernel",
+                                           "clCreateBuffer",
+                                           "clSetKernelArg",
+                                           "clGetCommandQueueInfo",
+                                           "clGetKernelWorkGroupInfo",
+                                           "clEnqueueNDRangeKernel",
+                                           "clEnqueueWriteBuffer",
+                                           "clEnqueueReadBuffer",
+                                           "clFinish",
+                                           "clReleaseMemObject",
+                                           "clReleaseKernel",
+                                           "clReleaseProgram",
+                                           "clReleaseCommandQueue",
+                                           "clReleaseContext"};
 
 enum { K_MEM, K_KERNEL, K_PROGRAM, K_QUEUE, K_CONTEXT, K_COUNT };
-static const char *const kname[K_COUNT] = {"cl_mem", "cl_kernel", "cl_program", "cl_command_queue", "cl_context"};
+static const char *const kname[K_COUNT] = {"cl_mem", "cl_kernel", "cl_program", "cl_command_queue",
+                                           "cl_context"};
 static long live[K_COUNT];
 
-/* ---- call log, sites, injection state ---------------------------------------------------------- */
+/* ---- call log, sites, injection state ----------------------------------------------------------
+ */
 #define MAX_SITES 512
 typedef struct site {
     int f;
@@ -108,7 +145,7 @@ typedef struct call_log {
 
 static long calls[F_COUNT];
 static call_log *recording; /* non-NULL during a counting pass: one log per function */
-static int in_free_phase;    /* set while the test frees handles (clFinish there is tolerated) */
+static int in_free_phase;   /* set while the test frees handles (clFinish there is tolerated) */
 static int inj_f = -1;
 static long inj_idx = -1;
 static int inj_sticky; /* fail every call >= inj_idx, not only that one */
@@ -151,49 +188,51 @@ static int hit(int f, void *ra, int tolerated, cl_int *code)
 #define RA __builtin_return_address(0)
 
 /* cl_int-returning calls; `tol` is the "failure tolerated by design" predicate on the arguments. */
-#define WRAP_INT(name, params, args, tol)                                                                   \
-    cl_int __real_##name params;                                                                            \
-    cl_int __wrap_##name params;                                                                            \
-    cl_int __wrap_##name params                                                                             \
-    {                                                                                                       \
-        cl_int inj_e_;                                                                                      \
-        if (hit(F_##name, RA, (tol), &inj_e_)) return inj_e_;                                                       \
-        return __real_##name args;                                                                          \
+#define WRAP_INT(name, params, args, tol)                                                          \
+    cl_int __real_##name params;                                                                   \
+    cl_int __wrap_##name params;                                                                   \
+    cl_int __wrap_##name params                                                                    \
+    {                                                                                              \
+        cl_int inj_e_;                                                                             \
+        if (hit(F_##name, RA, (tol), &inj_e_)) return inj_e_;                                      \
+        return __real_##name args;                                                                 \
     }
 
 /* Object-creating calls: errcode_ret convention, and the live count of kind `k`. */
-#define WRAP_OBJ(type, name, params, args, errp, k)                                                         \
-    type __real_##name params;                                                                              \
-    type __wrap_##name params;                                                                              \
-    type __wrap_##name params                                                                               \
-    {                                                                                                       \
-        cl_int inj_e_;                                                                                      \
-        if (hit(F_##name, RA, 0, &inj_e_)) {                                                                   \
-            if (errp) *(errp) = inj_e_;                                                                        \
-            return NULL;                                                                                    \
-        }                                                                                                   \
-        type r = __real_##name args;                                                                        \
-        if (r) live[k]++;                                                                                   \
-        return r;                                                                                           \
+#define WRAP_OBJ(type, name, params, args, errp, k)                                                \
+    type __real_##name params;                                                                     \
+    type __wrap_##name params;                                                                     \
+    type __wrap_##name params                                                                      \
+    {                                                                                              \
+        cl_int inj_e_;                                                                             \
+        if (hit(F_##name, RA, 0, &inj_e_)) {                                                       \
+            if (errp) *(errp) = inj_e_;                                                            \
+            return NULL;                                                                           \
+        }                                                                                          \
+        type r = __real_##name args;                                                               \
+        if (r) live[k]++;                                                                          \
+        return r;                                                                                  \
     }
 
-#define WRAP_REL(type, name, k)                                                                             \
-    cl_int __real_##name(type o);                                                                           \
-    cl_int __wrap_##name(type o);                                                                           \
-    cl_int __wrap_##name(type o)                                                                            \
-    {                                                                                                       \
-        calls[F_##name]++;                                                                                  \
-        cl_int r = __real_##name(o);                                                                        \
-        if (r == CL_SUCCESS) live[k]--;                                                                     \
-        return r;                                                                                           \
+#define WRAP_REL(type, name, k)                                                                    \
+    cl_int __real_##name(type o);                                                                  \
+    cl_int __wrap_##name(type o);                                                                  \
+    cl_int __wrap_##name(type o)                                                                   \
+    {                                                                                              \
+        calls[F_##name]++;                                                                         \
+        cl_int r = __real_##name(o);                                                               \
+        if (r == CL_SUCCESS) live[k]--;                                                            \
+        return r;                                                                                  \
     }
 
 typedef void(CL_CALLBACK *ctx_notify_fn)(const char *, const void *, size_t, void *);
 typedef void(CL_CALLBACK *build_notify_fn)(cl_program, void *);
 
 WRAP_INT(clGetPlatformIDs, (cl_uint n, cl_platform_id *p, cl_uint *np), (n, p, np), 0)
-WRAP_INT(clGetPlatformInfo, (cl_platform_id p, cl_platform_info i, size_t sz, void *v, size_t *r), (p, i, sz, v, r), 1)
-WRAP_INT(clGetDeviceIDs, (cl_platform_id p, cl_device_type t, cl_uint n, cl_device_id *d, cl_uint *nd),
+WRAP_INT(clGetPlatformInfo, (cl_platform_id p, cl_platform_info i, size_t sz, void *v, size_t *r),
+         (p, i, sz, v, r), 1)
+WRAP_INT(clGetDeviceIDs,
+         (cl_platform_id p, cl_device_type t, cl_uint n, cl_device_id *d, cl_uint *nd),
          (p, t, n, d, nd), d == NULL)
 /* clGetDeviceInfo, with an optional fake device: `fake_c_version` replaces the
  * CL_DEVICE_OPENCL_C_VERSION answer, `fake_no_compiler` makes CL_DEVICE_COMPILER_AVAILABLE false
@@ -232,40 +271,47 @@ cl_int __wrap_clRetainContext(cl_context c)
     return e;
 }
 WRAP_INT(clBuildProgram,
-         (cl_program p, cl_uint n, const cl_device_id *d, const char *o, build_notify_fn fn, void *u),
+         (cl_program p, cl_uint n, const cl_device_id *d, const char *o, build_notify_fn fn,
+          void *u),
          (p, n, d, o, fn, u), 0)
-WRAP_INT(clGetProgramBuildInfo, (cl_program p, cl_device_id d, cl_program_build_info i, size_t sz, void *v, size_t *r),
+WRAP_INT(clGetProgramBuildInfo,
+         (cl_program p, cl_device_id d, cl_program_build_info i, size_t sz, void *v, size_t *r),
          (p, d, i, sz, v, r), 1)
 WRAP_INT(clSetKernelArg, (cl_kernel k, cl_uint i, size_t sz, const void *v), (k, i, sz, v), 0)
-WRAP_INT(clGetCommandQueueInfo, (cl_command_queue q, cl_command_queue_info i, size_t sz, void *v, size_t *r),
+WRAP_INT(clGetCommandQueueInfo,
+         (cl_command_queue q, cl_command_queue_info i, size_t sz, void *v, size_t *r),
          (q, i, sz, v, r), 0)
 WRAP_INT(clGetKernelWorkGroupInfo,
          (cl_kernel k, cl_device_id d, cl_kernel_work_group_info i, size_t sz, void *v, size_t *r),
          (k, d, i, sz, v, r), 0)
 WRAP_INT(clEnqueueNDRangeKernel,
-         (cl_command_queue q, cl_kernel k, cl_uint dim, const size_t *off, const size_t *g, const size_t *l,
-          cl_uint ne, const cl_event *ev, cl_event *e),
+         (cl_command_queue q, cl_kernel k, cl_uint dim, const size_t *off, const size_t *g,
+          const size_t *l, cl_uint ne, const cl_event *ev, cl_event *e),
          (q, k, dim, off, g, l, ne, ev, e), 0)
 WRAP_INT(clEnqueueWriteBuffer,
          (cl_command_queue q, cl_mem m, cl_bool b, size_t off, size_t sz, const void *p, cl_uint ne,
           const cl_event *ev, cl_event *e),
          (q, m, b, off, sz, p, ne, ev, e), 0)
 WRAP_INT(clEnqueueReadBuffer,
-         (cl_command_queue q, cl_mem m, cl_bool b, size_t off, size_t sz, void *p, cl_uint ne, const cl_event *ev,
-          cl_event *e),
+         (cl_command_queue q, cl_mem m, cl_bool b, size_t off, size_t sz, void *p, cl_uint ne,
+          const cl_event *ev, cl_event *e),
          (q, m, b, off, sz, p, ne, ev, e), 0)
 WRAP_INT(clFinish, (cl_command_queue q), (q), in_free_phase)
 
 WRAP_OBJ(cl_context, clCreateContext,
-         (const cl_context_properties *pr, cl_uint n, const cl_device_id *d, ctx_notify_fn fn, void *u, cl_int *er),
+         (const cl_context_properties *pr, cl_uint n, const cl_device_id *d, ctx_notify_fn fn,
+          void *u, cl_int *er),
          (pr, n, d, fn, u, er), er, K_CONTEXT)
-WRAP_OBJ(cl_program, clCreateProgramWithSource, (cl_context c, cl_uint n, const char **s, const size_t *l, cl_int *er),
-         (c, n, s, l, er), er, K_PROGRAM)
+WRAP_OBJ(cl_program, clCreateProgramWithSource,
+         (cl_context c, cl_uint n, const char **s, const size_t *l, cl_int *er), (c, n, s, l, er),
+         er, K_PROGRAM)
 WRAP_OBJ(cl_command_queue, clCreateCommandQueue,
-         (cl_context c, cl_device_id d, cl_command_queue_properties pr, cl_int *er), (c, d, pr, er), er, K_QUEUE)
-WRAP_OBJ(cl_kernel, clCreateKernel, (cl_program p, const char *n, cl_int *er), (p, n, er), er, K_KERNEL)
-WRAP_OBJ(cl_mem, clCreateBuffer, (cl_context c, cl_mem_flags fl, size_t sz, void *h, cl_int *er), (c, fl, sz, h, er),
-         er, K_MEM)
+         (cl_context c, cl_device_id d, cl_command_queue_properties pr, cl_int *er), (c, d, pr, er),
+         er, K_QUEUE)
+WRAP_OBJ(cl_kernel, clCreateKernel, (cl_program p, const char *n, cl_int *er), (p, n, er), er,
+         K_KERNEL)
+WRAP_OBJ(cl_mem, clCreateBuffer, (cl_context c, cl_mem_flags fl, size_t sz, void *h, cl_int *er),
+         (c, fl, sz, h, er), er, K_MEM)
 
 WRAP_REL(cl_mem, clReleaseMemObject, K_MEM)
 WRAP_REL(cl_kernel, clReleaseKernel, K_KERNEL)
@@ -284,12 +330,12 @@ typedef struct outputs {
 
 typedef struct fixture {
     ckpw_file file;
-    ckp_weights *w;     /* opened once: stage M uploads it */
+    ckp_weights *w; /* opened once: stage M uploads it */
     float *x;
-    ckp_context *ctx;   /* shared by stages M, S and R */
-    ckp_model *model;   /* shared by stages S and R */
-    ckp_session *sess;  /* shared by stage R */
-    cl_context own_cl;  /* the "caller's" context of stage I (created with __real_ calls) */
+    ckp_context *ctx;  /* shared by stages M, S and R */
+    ckp_model *model;  /* shared by stages S and R */
+    ckp_session *sess; /* shared by stage R */
+    cl_context own_cl; /* the "caller's" context of stage I (created with __real_ calls) */
     cl_device_id own_dev;
     outputs ref, out;
 } fixture;
@@ -345,7 +391,8 @@ static ckp_status mapped(int f, cl_int code)
     if (f == F_clGetPlatformIDs && code == -1001) return CKP_E_CL_NO_PLATFORM;
     if (code == CL_DEVICE_NOT_FOUND) return CKP_E_CL_NO_DEVICE;
     if (code == CL_OUT_OF_HOST_MEMORY) return CKP_E_NOMEM;
-    if (code == CL_OUT_OF_RESOURCES || code == CL_MEM_OBJECT_ALLOCATION_FAILURE) return CKP_E_CL_RESOURCES;
+    if (code == CL_OUT_OF_RESOURCES || code == CL_MEM_OBJECT_ALLOCATION_FAILURE)
+        return CKP_E_CL_RESOURCES;
     return CKP_E_CL;
 }
 
@@ -372,19 +419,20 @@ static int inject_once(fixture *fx, int stage, int f, long idx, cl_int code, int
     } else {
         const ckp_status want = hit_tolerated && !sticky ? CKP_OK : mapped(f, code);
         if (st != want) {
-            snprintf(why, sizeof why, "expected %s, got %s: %s", ckp_status_name(want), ckp_status_name(st),
-                     ckp_last_error_message());
+            snprintf(why, sizeof why, "expected %s, got %s: %s", ckp_status_name(want),
+                     ckp_status_name(st), ckp_last_error_message());
             bad = 1;
         } else if (st != CKP_OK) {
             const char *msg = ckp_last_error_message();
             if (!msg[0]) snprintf(why, sizeof why, "empty error message"), bad = 1;
             if (want != CKP_E_CL_NO_PLATFORM && want != CKP_E_CL_NO_DEVICE) {
                 if (ckp_last_cl_error() != code)
-                    snprintf(why, sizeof why, "ckp_last_cl_error() %d, injected %d", (int)ckp_last_cl_error(),
-                             (int)code),
+                    snprintf(why, sizeof why, "ckp_last_cl_error() %d, injected %d",
+                             (int)ckp_last_cl_error(), (int)code),
                         bad = 1;
                 else if (!strstr(msg, ckp__cl_error_name(code)))
-                    snprintf(why, sizeof why, "message lacks the symbolic error name: %s", msg), bad = 1;
+                    snprintf(why, sizeof why, "message lacks the symbolic error name: %s", msg),
+                        bad = 1;
             }
         }
         if (hit_site >= 0) sites[hit_site].covered = 1;
@@ -392,8 +440,8 @@ static int inject_once(fixture *fx, int stage, int f, long idx, cl_int code, int
     for (int k = 0; k < K_COUNT; ++k)
         if (live[k] != before[k]) {
             size_t o = strlen(why);
-            snprintf(why + o, sizeof why - o, "%s%s: %ld live, baseline %ld", o ? "; " : "", kname[k], live[k],
-                     before[k]);
+            snprintf(why + o, sizeof why - o, "%s%s: %ld live, baseline %ld", o ? "; " : "",
+                     kname[k], live[k], before[k]);
             if (!bad) t->leaks++;
             bad = 1;
             live[k] = before[k]; /* report once */
@@ -404,8 +452,8 @@ static int inject_once(fixture *fx, int stage, int f, long idx, cl_int code, int
     if (bad) {
         t->failures++;
         if (t->failures <= 40)
-            fprintf(stderr, "FAIL stage %s: %s call #%ld (%s%s): %s\n", stage_name[stage], fname[f], idx,
-                    sticky ? "and all later, " : "", ckp__cl_error_name(code), why);
+            fprintf(stderr, "FAIL stage %s: %s call #%ld (%s%s): %s\n", stage_name[stage], fname[f],
+                    idx, sticky ? "and all later, " : "", ckp__cl_error_name(code), why);
     }
     return bad;
 }
@@ -420,7 +468,9 @@ static void count_pass(fixture *fx, int stage, call_log *logs)
     recording = logs;
     ckp_status st = run_stage(fx, stage);
     recording = NULL;
-    if (st != CKP_OK) fail_msg("uninjected %s pass: %s: %s", stage_name[stage], ckp_status_name(st), ckp_last_error_message());
+    if (st != CKP_OK)
+        fail_msg("uninjected %s pass: %s: %s", stage_name[stage], ckp_status_name(st),
+                 ckp_last_error_message());
 }
 
 static void test_cl_faults(void **state)
@@ -448,7 +498,8 @@ static void test_cl_faults(void **state)
     cl_platform_id plat;
     cl_int err;
     assert_int_equal(__real_clGetPlatformIDs(1, &plat, NULL), CL_SUCCESS);
-    assert_int_equal(__real_clGetDeviceIDs(plat, CL_DEVICE_TYPE_ALL, 1, &fx->own_dev, NULL), CL_SUCCESS);
+    assert_int_equal(__real_clGetDeviceIDs(plat, CL_DEVICE_TYPE_ALL, 1, &fx->own_dev, NULL),
+                     CL_SUCCESS);
     fx->own_cl = __real_clCreateContext(NULL, 1, &fx->own_dev, NULL, NULL, &err);
     assert_int_equal(err, CL_SUCCESS);
 
@@ -461,21 +512,26 @@ static void test_cl_faults(void **state)
         const double t0 = now_s();
         if (stage == S_MODEL) assert_int_equal(ckp_context_create(NULL, &fx->ctx), CKP_OK);
         if (stage == S_SESSION)
-            assert_int_equal(ckp_model_load_memory(fx->ctx, fx->file.buf, fx->file.size, 0, &fx->model), CKP_OK);
+            assert_int_equal(
+                ckp_model_load_memory(fx->ctx, fx->file.buf, fx->file.size, 0, &fx->model), CKP_OK);
         if (stage == S_RUN) assert_int_equal(ckp_session_create(fx->model, &fx->sess), CKP_OK);
         count_pass(fx, stage, logs);
         if (stage == S_RUN) fx->ref = fx->out;
-        for (int f = 0; f < F_COUNT; ++f) fcalls[f] += calls[f];
+        for (int f = 0; f < F_COUNT; ++f)
+            fcalls[f] += calls[f];
         for (int f = 0; f < F_INJECTABLE; ++f) {
             const long n = logs[f].n;
             for (long idx = 0; idx < n; ++idx) {
                 const int sid = logs[f].site_of[idx];
-                if (!(full_mode || idx < 50 || idx % 37 == 0 || idx == n - 1 || !sites[sid].covered)) continue;
+                if (!(full_mode || idx < 50 || idx % 37 == 0 || idx == n - 1 ||
+                      !sites[sid].covered))
+                    continue;
                 inject_once(fx, stage, f, idx, codes[t.injected % 4], 0, &t);
                 finj[f]++;
             }
         }
-        for (int f = 0; f < F_COUNT; ++f) free(logs[f].site_of);
+        for (int f = 0; f < F_COUNT; ++f)
+            free(logs[f].site_of);
         if (stage == S_CONTEXT) {
             /* O1/O2 through the call results: no ICD, no device. */
             inject_once(fx, stage, F_clGetPlatformIDs, 0, -1001, 0, &t);
@@ -483,7 +539,8 @@ static void test_cl_faults(void **state)
             finj[F_clGetPlatformIDs]++, finj[F_clGetDeviceIDs]++;
         }
         if (stage == S_RUN) {
-            /* failed passes leave the session usable: an uninjected pass reproduces the reference */
+            /* failed passes leave the session usable: an uninjected pass reproduces the reference
+             */
             memset(calls, 0, sizeof calls);
             assert_int_equal(run_stage(fx, S_RUN), CKP_OK);
             assert_memory_equal(&fx->out, &fx->ref, sizeof fx->ref);
@@ -503,8 +560,10 @@ static void test_cl_faults(void **state)
 
     printf("%-26s %8s %9s\n", "function", "calls", "injected");
     for (int f = 0; f < F_COUNT; ++f) {
-        if (f < F_INJECTABLE) printf("%-26s %8ld %9ld\n", fname[f], fcalls[f], finj[f]);
-        else printf("%-26s %8ld %9s\n", fname[f], fcalls[f], "(counted)");
+        if (f < F_INJECTABLE)
+            printf("%-26s %8ld %9ld\n", fname[f], fcalls[f], finj[f]);
+        else
+            printf("%-26s %8ld %9s\n", fname[f], fcalls[f], "(counted)");
     }
     int y = 0, x = 0, err_only = 0;
     for (int i = 0; i < n_sites; ++i) {
@@ -520,8 +579,9 @@ static void test_cl_faults(void **state)
         printf("stage %-14s %5ld injections %6.1f s\n", stage_name[s], t.per_stage[s], secs[s]);
     printf("tolerated by design (status OK, no leak): %ld injections\n", t.tolerated);
     printf("call sites reached only on error paths (not injected): %d\n", err_only);
-    printf("cl fault sites covered: %d / %d distinct call sites, %ld injected failures, %ld leaks\n", x, y,
-           t.injected, t.leaks);
+    printf(
+        "cl fault sites covered: %d / %d distinct call sites, %ld injected failures, %ld leaks\n",
+        x, y, t.injected, t.leaks);
     free(logs);
     ckpw_free(&fx->file);
     free(fx->x);
@@ -546,7 +606,8 @@ static void create_on_fake(int how, ckp_status want_st, const char *want_msg)
     if (how == 2) {
         cl_int err;
         assert_int_equal(__real_clGetPlatformIDs(1, &plat, NULL), CL_SUCCESS);
-        assert_int_equal(__real_clGetDeviceIDs(plat, CL_DEVICE_TYPE_ALL, 1, &dev, NULL), CL_SUCCESS);
+        assert_int_equal(__real_clGetDeviceIDs(plat, CL_DEVICE_TYPE_ALL, 1, &dev, NULL),
+                         CL_SUCCESS);
         own = __real_clCreateContext(NULL, 1, &dev, NULL, NULL, &err);
         assert_int_equal(err, CL_SUCCESS);
         st = ckp_context_create_from_cl(&p, own, dev, &ctx);
@@ -561,14 +622,17 @@ static void create_on_fake(int how, ckp_status want_st, const char *want_msg)
     if (st != CKP_OK) {
         assert_null(ctx);
         if (!strstr(ckp_last_error_message(), want_msg))
-            fail_msg("%s: message lacks '%s': %s", how_name[how], want_msg, ckp_last_error_message());
-        printf("  %-9s %-26s -> %s: %s\n", how_name[how], fake_c_version ? fake_c_version : "(no compiler)",
-               ckp_status_name(st), ckp_last_error_message());
+            fail_msg("%s: message lacks '%s': %s", how_name[how], want_msg,
+                     ckp_last_error_message());
+        printf("  %-9s %-26s -> %s: %s\n", how_name[how],
+               fake_c_version ? fake_c_version : "(no compiler)", ckp_status_name(st),
+               ckp_last_error_message());
     }
     ckp_context_free(st == CKP_OK ? ctx : NULL);
     if (own) __real_clReleaseContext(own);
     for (int k = 0; k < K_COUNT; ++k)
-        if (live[k] != before[k]) fail_msg("%s: %ld %s live, baseline %ld", how_name[how], live[k], kname[k], before[k]);
+        if (live[k] != before[k])
+            fail_msg("%s: %ld %s live, baseline %ld", how_name[how], live[k], kname[k], before[k]);
 }
 
 static void test_unsupported_device(void **state)
@@ -582,7 +646,8 @@ static void test_unsupported_device(void **state)
         }
     fake_c_version = NULL;
     fake_no_compiler = 1;
-    for (int how = 0; how < 3; ++how) create_on_fake(how, CKP_E_UNSUPPORTED, "no OpenCL C compiler");
+    for (int how = 0; how < 3; ++how)
+        create_on_fake(how, CKP_E_UNSUPPORTED, "no OpenCL C compiler");
     fake_no_compiler = 0;
     static const char *const ok[] = {"OpenCL C 1.2 pocl", "OpenCL C 3.0 "};
     for (size_t i = 0; i < sizeof ok / sizeof ok[0]; ++i) {
@@ -595,6 +660,7 @@ static void test_unsupported_device(void **state)
 int main(int argc, char **argv)
 {
     if (argc > 1 && strcmp(argv[1], "full") == 0) full_mode = 1;
-    const struct CMUnitTest tests[] = {cmocka_unit_test(test_unsupported_device), cmocka_unit_test(test_cl_faults)};
+    const struct CMUnitTest tests[] = {cmocka_unit_test(test_unsupported_device),
+                                       cmocka_unit_test(test_cl_faults)};
     return cmocka_run_group_tests_name("cl_faults", tests, NULL, NULL);
 }

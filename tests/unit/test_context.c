@@ -27,7 +27,6 @@
 #include "ckp_kernels_embedded.h"
 #include "test_util.h"
 
-
 typedef struct log_capture {
     int n_error;
     char last[4096];
@@ -45,7 +44,8 @@ static void test_default_context(void **state)
     (void)state;
     ckp_context *ctx = NULL;
     ckp_status st = ckp_context_create(NULL, &ctx);
-    if (st != CKP_OK) fail_msg("no OpenCL context: %s: %s", ckp_status_name(st), ckp_last_error_message());
+    if (st != CKP_OK)
+        fail_msg("no OpenCL context: %s: %s", ckp_status_name(st), ckp_last_error_message());
     char name[256];
     assert_int_equal(ckp_context_device_name(ctx, name, sizeof name), CKP_OK);
     assert_true(strlen(name) > 3);
@@ -90,8 +90,10 @@ static void test_no_device(void **state)
     ckp_context_params_init(&p);
     p.device_types = CKP_DEVICE_GPU;
     ckp_status st = ckp_context_create(&p, &ctx);
-    if (st == CKP_OK) ckp_context_free(ctx);
-    else expect(st, CKP_E_CL_NO_DEVICE, "platforms:");
+    if (st == CKP_OK)
+        ckp_context_free(ctx);
+    else
+        expect(st, CKP_E_CL_NO_DEVICE, "platforms:");
     assert_int_equal(ckp_last_cl_error(), st == CKP_OK ? 0 : -1);
 }
 
@@ -174,7 +176,8 @@ static void test_model_upload(void **state)
     assert_null(ckp_model_keypoints_mm(m, 2));
     const int32_t *knn = ckp_model_knn(m, 0);
     assert_non_null(knn);
-    for (int i = 0; i < 16; ++i) assert_int_equal(knn[i * 4], i); /* nearest is self */
+    for (int i = 0; i < 16; ++i)
+        assert_int_equal(knn[i * 4], i); /* nearest is self */
     ckp_model_free(m);
     /* A bad file fails with the reader's status and leaves *out NULL. */
     m = (ckp_model *)0x1;
@@ -234,7 +237,8 @@ static void test_resnet18_small_forward(void **state)
     for (size_t i = 0; i < per; ++i)
         if (!isfinite(o1[i])) fail_msg("output %zu is not finite", i);
     for (int i = 0; i < N; ++i)
-        for (int a = 0; a < 2; ++a) assert_true(ids[0][a][i] >= 0 && ids[0][a][i] < G);
+        for (int a = 0; a < 2; ++a)
+            assert_true(ids[0][a][i] >= 0 && ids[0][a][i] < G);
     assert_memory_equal(o1, o1 + per, per * sizeof(float)); /* deterministic */
     assert_memory_equal(ids[0], ids[1], sizeof ids[0]);
     free(x);
@@ -258,7 +262,8 @@ static policy_run estimate_with(ckp_session *s, int32_t obj, int32_t mask_filter
 {
     enum { W = 200, H = 160 };
     static uint8_t px[W * H * 3];
-    for (int i = 0; i < W * H * 3; ++i) px[i] = (uint8_t)((i * 37 + (i / (3 * W)) * 11) & 0xff);
+    for (int i = 0; i < W * H * 3; ++i)
+        px[i] = (uint8_t)((i * 37 + (i / (3 * W)) * 11) & 0xff);
     const ckp_image_view img = {px, W, H, 3 * W, CKP_PIXEL_RGB8};
     const ckp_bbox box = {40, 30, 64, 56};
     const ckp_camera cam = {500, 500, W / 2.0, H / 2.0, 0};
@@ -271,7 +276,8 @@ static policy_run estimate_with(ckp_session *s, int32_t obj, int32_t mask_filter
     memset(&res, 0, sizeof res);
     res.valid = r.valid;
     r.st = ckp_session_estimate_pose(s, &img, &box, &cam, obj, use_defaults ? NULL : &p, &res);
-    if (r.st != CKP_OK && r.st != CKP_E_PNP_TOO_FEW && r.st != CKP_E_PNP_DEGENERATE && r.st != CKP_E_PNP_NO_CONSENSUS)
+    if (r.st != CKP_OK && r.st != CKP_E_PNP_TOO_FEW && r.st != CKP_E_PNP_DEGENERATE &&
+        r.st != CKP_E_PNP_NO_CONSENSUS)
         fail_msg("estimate: %s: %s", ckp_status_name(r.st), ckp_last_error_message());
     r.n_valid = res.n_valid;
     r.mask_filter = res.mask_filter;
@@ -307,7 +313,8 @@ static void test_estimate_mask_policy(void **state)
 
     /* slot 0, severe: AUTO (the default, also with NULL params) = the visible-mask filter */
     const policy_run a0 = estimate_with(s, 0, CKP_MASK_AUTO, 0), d0 = estimate_with(s, 0, 0, 1);
-    const policy_run v0 = estimate_with(s, 0, CKP_MASK_VISIBLE, 0), n0 = estimate_with(s, 0, CKP_MASK_NONE, 0);
+    const policy_run v0 = estimate_with(s, 0, CKP_MASK_VISIBLE, 0),
+                     n0 = estimate_with(s, 0, CKP_MASK_NONE, 0);
     assert_int_equal(a0.mask_filter, CKP_MASK_VISIBLE);
     assert_int_equal(d0.mask_filter, CKP_MASK_VISIBLE);
     assert_int_equal(v0.mask_filter, CKP_MASK_VISIBLE);
@@ -317,10 +324,12 @@ static void test_estimate_mask_policy(void **state)
     assert_memory_equal(d0.valid, v0.valid, 64);
     /* the filter matters for this input: explicit NONE keeps more points, a superset */
     assert_true(n0.n_valid > v0.n_valid);
-    for (int i = 0; i < 64; ++i) assert_true(n0.valid[i] >= v0.valid[i]);
+    for (int i = 0; i < 64; ++i)
+        assert_true(n0.valid[i] >= v0.valid[i]);
 
     /* slot 1, not severe: AUTO = no filter; VISIBLE on request */
-    const policy_run a1 = estimate_with(s, 1, CKP_MASK_AUTO, 0), n1 = estimate_with(s, 1, CKP_MASK_NONE, 0);
+    const policy_run a1 = estimate_with(s, 1, CKP_MASK_AUTO, 0),
+                     n1 = estimate_with(s, 1, CKP_MASK_NONE, 0);
     const policy_run v1 = estimate_with(s, 1, CKP_MASK_VISIBLE, 0);
     assert_int_equal(a1.mask_filter, CKP_MASK_NONE);
     assert_int_equal(a1.n_valid, n1.n_valid);
@@ -345,7 +354,8 @@ static void test_repeat(void **state)
     }
 }
 
-/* Every allocation of context creation fails once: NOMEM (or the mapped OpenCL status) and no leak. */
+/* Every allocation of context creation fails once: NOMEM (or the mapped OpenCL status) and no leak.
+ */
 static void test_alloc_failures(void **state)
 {
     (void)state;
@@ -378,8 +388,10 @@ static int run_noplatform(void)
 {
     ckp_context *ctx = NULL;
     ckp_status st = ckp_context_create(NULL, &ctx);
-    if (st != CKP_E_CL_NO_PLATFORM || ctx || !strstr(ckp_last_error_message(), "no OpenCL platform")) {
-        fprintf(stderr, "expected CKP_E_CL_NO_PLATFORM, got %s: %s\n", ckp_status_name(st), ckp_last_error_message());
+    if (st != CKP_E_CL_NO_PLATFORM || ctx ||
+        !strstr(ckp_last_error_message(), "no OpenCL platform")) {
+        fprintf(stderr, "expected CKP_E_CL_NO_PLATFORM, got %s: %s\n", ckp_status_name(st),
+                ckp_last_error_message());
         return 1;
     }
     printf("1 passed, 0 failed\n");
@@ -390,10 +402,14 @@ int main(int argc, char **argv)
 {
     if (argc > 1 && strcmp(argv[1], "noplatform") == 0) return run_noplatform();
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_status_strings),   cmocka_unit_test(test_default_context),
-        cmocka_unit_test(test_params_validation), cmocka_unit_test(test_no_device),
-        cmocka_unit_test(test_build_failure),    cmocka_unit_test(test_model_upload),
-        cmocka_unit_test(test_repeat),           cmocka_unit_test(test_alloc_failures),
+        cmocka_unit_test(test_status_strings),
+        cmocka_unit_test(test_default_context),
+        cmocka_unit_test(test_params_validation),
+        cmocka_unit_test(test_no_device),
+        cmocka_unit_test(test_build_failure),
+        cmocka_unit_test(test_model_upload),
+        cmocka_unit_test(test_repeat),
+        cmocka_unit_test(test_alloc_failures),
         cmocka_unit_test(test_resnet18_small_forward),
         cmocka_unit_test(test_estimate_mask_policy),
     };

@@ -39,7 +39,8 @@ static int setup(void **state)
 {
     ckp_status st = ckp_context_create(NULL, &g_fx.ctx);
     if (st != CKP_OK) {
-        fprintf(stderr, "no OpenCL context: %s: %s\n", ckp_status_name(st), ckp_last_error_message());
+        fprintf(stderr, "no OpenCL context: %s: %s\n", ckp_status_name(st),
+                ckp_last_error_message());
         return -1;
     }
     cl_int err;
@@ -81,8 +82,8 @@ static float *rand_buf(size_t n, float scale)
 }
 
 /* Naive reference: NHWC in, OIHW weights, double accumulation. */
-static void ref_conv(const ckp__conv_desc *d, const float *in, const float *oihw, const float *bias, const float *res,
-                     float *out)
+static void ref_conv(const ckp__conv_desc *d, const float *in, const float *oihw, const float *bias,
+                     const float *res, float *out)
 {
     for (int oy = 0; oy < d->oh; ++oy)
         for (int ox = 0; ox < d->ow; ++ox)
@@ -108,15 +109,16 @@ static void ref_conv(const ckp__conv_desc *d, const float *in, const float *oihw
 static cl_mem make_buf(cl_context cl, const float *host, size_t n)
 {
     cl_int err;
-    cl_mem m = clCreateBuffer(cl, CL_MEM_READ_WRITE | (host ? CL_MEM_COPY_HOST_PTR : 0), n * sizeof(float),
-                              (void *)host, &err);
+    cl_mem m = clCreateBuffer(cl, CL_MEM_READ_WRITE | (host ? CL_MEM_COPY_HOST_PTR : 0),
+                              n * sizeof(float), (void *)host, &err);
     if (err != CL_SUCCESS) fail_msg("clCreateBuffer: %d", err);
     return m;
 }
 
 /* The Winograd F(2x2, 3x3) path (conv.h) of one eligible shape: ckp_wino_in, the batched 1x1
  * product (ckp_conv2d_nhwc with per-row weights), ckp_wino_out; writes the output to bo. */
-static void run_wino(const ckp__conv_desc *d, const float *wt, cl_mem bin, cl_mem bb, cl_mem br, cl_mem bo)
+static void run_wino(const ckp__conv_desc *d, const float *wt, cl_mem bin, cl_mem bb, cl_mem br,
+                     cl_mem bo)
 {
     cl_int err;
     cl_kernel kin = clCreateKernel(g_fx.ctx->program, "ckp_wino_in", &err);
@@ -127,19 +129,33 @@ static void run_wino(const ckp__conv_desc *d, const float *wt, cl_mem bin, cl_me
     float *u = NULL;
     size_t nu = 0;
     int32_t rs = 0;
-    assert_int_equal(ckp__wino_pack_weights(wt, d->co, d->ci, g_fx.ctx->tuning.conv_co, &u, &nu, &rs), CKP_OK);
+    assert_int_equal(
+        ckp__wino_pack_weights(wt, d->co, d->ci, g_fx.ctx->tuning.conv_co, &u, &nu, &rs), CKP_OK);
     assert_int_equal(nu, 16 * (size_t)rs);
     float *zeros = (float *)calloc((size_t)d->co, sizeof(float));
     assert_non_null(zeros);
     cl_context cl = g_fx.ctx->cl;
     cl_mem bu = make_buf(cl, u, nu), bz = make_buf(cl, zeros, (size_t)d->co);
-    cl_mem bv = make_buf(cl, NULL, (size_t)16 * T * d->ci), bm = make_buf(cl, NULL, (size_t)16 * T * d->co);
-    ckp__conv_desc g = {.h = 16, .w = T, .ci = d->ci, .oh = 16, .ow = T, .co = d->co, .kh = 1, .kw = 1, .stride = 1,
-                        .act = CKP__ACT_NONE, .w_row_stride = rs};
+    cl_mem bv = make_buf(cl, NULL, (size_t)16 * T * d->ci),
+           bm = make_buf(cl, NULL, (size_t)16 * T * d->co);
+    ckp__conv_desc g = {.h = 16,
+                        .w = T,
+                        .ci = d->ci,
+                        .oh = 16,
+                        .ow = T,
+                        .co = d->co,
+                        .kh = 1,
+                        .kw = 1,
+                        .stride = 1,
+                        .act = CKP__ACT_NONE,
+                        .w_row_stride = rs};
     ckp_status st = ckp__wino_in_enqueue(g_fx.q, kin, d->h, d->w, d->ci, bin, bv);
     if (st == CKP_OK) st = ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &g, bv, bu, bz, NULL, bm);
-    if (st == CKP_OK) st = ckp__wino_out_enqueue(g_fx.q, kout, d->oh, d->ow, d->co, bm, bb, br, bo, d->act, d->slope);
-    if (st != CKP_OK) fail_msg("winograd enqueue: %s: %s", ckp_status_name(st), ckp_last_error_message());
+    if (st == CKP_OK)
+        st = ckp__wino_out_enqueue(g_fx.q, kout, d->oh, d->ow, d->co, bm, bb, br, bo, d->act,
+                                   d->slope);
+    if (st != CKP_OK)
+        fail_msg("winograd enqueue: %s: %s", ckp_status_name(st), ckp_last_error_message());
     assert_int_equal(clFinish(g_fx.q), CL_SUCCESS);
     clReleaseMemObject(bu), clReleaseMemObject(bz), clReleaseMemObject(bv), clReleaseMemObject(bm);
     clReleaseKernel(kin), clReleaseKernel(kout);
@@ -154,31 +170,41 @@ static void check_shape_algo(const ckp__conv_desc *d, int with_res, int wino)
     const size_t nin = (size_t)d->h * d->w * d->ci, nout = (size_t)d->oh * d->ow * d->co;
     const size_t nw = (size_t)d->co * d->ci * d->kh * d->kw;
     const float wscale = 1.0f / sqrtf((float)(d->ci * d->kh * d->kw));
-    float *in = rand_buf(nin, 1.0f), *wt = rand_buf(nw, wscale), *bias = rand_buf((size_t)d->co, 0.5f);
+    float *in = rand_buf(nin, 1.0f), *wt = rand_buf(nw, wscale),
+          *bias = rand_buf((size_t)d->co, 0.5f);
     float *res = with_res ? rand_buf(nout, 1.0f) : NULL;
-    float *ref = (float *)malloc(nout * sizeof(float)), *got = (float *)malloc(nout * sizeof(float));
+    float *ref = (float *)malloc(nout * sizeof(float)),
+          *got = (float *)malloc(nout * sizeof(float));
     assert_non_null(ref);
     assert_non_null(got);
     ref_conv(d, in, wt, bias, res, ref);
 
     float *packed = NULL;
     size_t np = 0;
-    assert_int_equal(ckp__conv_pack_weights_block(wt, d->co, d->ci, d->kh, d->kw, g_fx.ctx->tuning.conv_co, &packed, &np), CKP_OK);
-    assert_int_equal(np, (size_t)(d->co + g_fx.ctx->tuning.conv_co - 1) / g_fx.ctx->tuning.conv_co * g_fx.ctx->tuning.conv_co * d->ci * d->kh * d->kw);
+    assert_int_equal(ckp__conv_pack_weights_block(wt, d->co, d->ci, d->kh, d->kw,
+                                                  g_fx.ctx->tuning.conv_co, &packed, &np),
+                     CKP_OK);
+    assert_int_equal(np, (size_t)(d->co + g_fx.ctx->tuning.conv_co - 1) / g_fx.ctx->tuning.conv_co *
+                             g_fx.ctx->tuning.conv_co * d->ci * d->kh * d->kw);
 
     cl_context cl = g_fx.ctx->cl;
-    cl_mem bin = make_buf(cl, in, nin), bw = make_buf(cl, packed, np), bb = make_buf(cl, bias, (size_t)d->co);
+    cl_mem bin = make_buf(cl, in, nin), bw = make_buf(cl, packed, np),
+           bb = make_buf(cl, bias, (size_t)d->co);
     cl_mem br = res ? make_buf(cl, res, nout) : NULL, bo = make_buf(cl, NULL, nout);
     const float nanf_ = NAN;
-    assert_int_equal(clEnqueueFillBuffer(g_fx.q, bo, &nanf_, sizeof nanf_, 0, nout * sizeof(float), 0, NULL, NULL),
+    assert_int_equal(clEnqueueFillBuffer(g_fx.q, bo, &nanf_, sizeof nanf_, 0, nout * sizeof(float),
+                                         0, NULL, NULL),
                      CL_SUCCESS);
     if (wino) {
         run_wino(d, wt, bin, bb, br, bo);
     } else {
         ckp_status st = ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, d, bin, bw, bb, br, bo);
-        if (st != CKP_OK) fail_msg("enqueue: %s: %s", ckp_status_name(st), ckp_last_error_message());
+        if (st != CKP_OK)
+            fail_msg("enqueue: %s: %s", ckp_status_name(st), ckp_last_error_message());
     }
-    assert_int_equal(clEnqueueReadBuffer(g_fx.q, bo, CL_TRUE, 0, nout * sizeof(float), got, 0, NULL, NULL), CL_SUCCESS);
+    assert_int_equal(
+        clEnqueueReadBuffer(g_fx.q, bo, CL_TRUE, 0, nout * sizeof(float), got, 0, NULL, NULL),
+        CL_SUCCESS);
 
     double maxref = 0, maxerr = 0;
     for (size_t i = 0; i < nout; ++i)
@@ -194,10 +220,12 @@ static void check_shape_algo(const ckp__conv_desc *d, int with_res, int wino)
         if (e > maxerr || e != e) maxerr = e;
     }
     if (bad)
-        fail_msg("%sk%dx%d s%d pad %d,%d in %dx%dx%d out %dx%dx%d act %d res %d: %zu bad, first at %zu: got %g ref %g "
+        fail_msg("%sk%dx%d s%d pad %d,%d in %dx%dx%d out %dx%dx%d act %d res %d: %zu bad, first at "
+                 "%zu: got %g ref %g "
                  "(tol %g, max err %g)",
-                 wino ? "winograd " : "", d->kh, d->kw, d->stride, d->pad_top, d->pad_left, d->h, d->w, d->ci, d->oh,
-                 d->ow, d->co, (int)d->act, with_res, bad, first, (double)got[first], (double)ref[first], tol, maxerr);
+                 wino ? "winograd " : "", d->kh, d->kw, d->stride, d->pad_top, d->pad_left, d->h,
+                 d->w, d->ci, d->oh, d->ow, d->co, (int)d->act, with_res, bad, first,
+                 (double)got[first], (double)ref[first], tol, maxerr);
 
     clReleaseMemObject(bin);
     clReleaseMemObject(bw);
@@ -213,13 +241,18 @@ static void check_shape_algo(const ckp__conv_desc *d, int with_res, int wino)
     free(got);
 }
 
-static void check_shape(const ckp__conv_desc *d, int with_res) { check_shape_algo(d, with_res, 0); }
+static void check_shape(const ckp__conv_desc *d, int with_res)
+{
+    check_shape_algo(d, with_res, 0);
+}
 
-static ckp__conv_desc mk(int h, int w, int ci, int co, int k, int s, int pad, ckp__conv_act act, float slope)
+static ckp__conv_desc mk(int h, int w, int ci, int co, int k, int s, int pad, ckp__conv_act act,
+                         float slope)
 {
     ckp__conv_desc d;
     memset(&d, 0, sizeof d);
-    d.h = h, d.w = w, d.ci = ci, d.co = co, d.kh = k, d.kw = k, d.stride = s, d.pad_top = pad, d.pad_left = pad;
+    d.h = h, d.w = w, d.ci = ci, d.co = co, d.kh = k, d.kw = k, d.stride = s, d.pad_top = pad,
+    d.pad_left = pad;
     d.oh = ckp__conv_out_size(h, k, s, pad);
     d.ow = ckp__conv_out_size(w, k, s, pad);
     d.act = act;
@@ -233,10 +266,12 @@ static ckp__conv_desc mk(int h, int w, int ci, int co, int k, int s, int pad, ck
 static void test_conv_winograd(void **state)
 {
     (void)state;
-    static const int shapes[][5] = {{17, 15, 32, 48, 0}, {16, 16, 64, 16, 1}, {9, 31, 48, 32, 2}, {32, 32, 128, 64, 1}};
+    static const int shapes[][5] = {
+        {17, 15, 32, 48, 0}, {16, 16, 64, 16, 1}, {9, 31, 48, 32, 2}, {32, 32, 128, 64, 1}};
     for (size_t i = 0; i < sizeof shapes / sizeof shapes[0]; ++i) {
         const ckp__conv_act act = (ckp__conv_act)shapes[i][4];
-        ckp__conv_desc d = mk(shapes[i][0], shapes[i][1], shapes[i][2], shapes[i][3], 3, 1, 1, act, 0.1f);
+        ckp__conv_desc d =
+            mk(shapes[i][0], shapes[i][1], shapes[i][2], shapes[i][3], 3, 1, 1, act, 0.1f);
         assert_true(ckp__wino_eligible(&d));
         check_shape_algo(&d, (int)(i % 2), 1);
         check_shape_algo(&d, (int)(i % 2), 0);
@@ -263,7 +298,8 @@ static void test_conv_1x1(void **state)
     (void)state;
     ckp__conv_desc d = mk(9, 13, 36, 18, 1, 1, 0, CKP__ACT_NONE, 0);
     check_shape(&d, 0);
-    d = mk(8, 8, 72, 256, 1, 1, 0, CKP__ACT_LEAKY, 0.01f); /* full channel blocks, vector epilogue */
+    d = mk(8, 8, 72, 256, 1, 1, 0, CKP__ACT_LEAKY,
+           0.01f); /* full channel blocks, vector epilogue */
     check_shape(&d, 1);
     d = mk(5, 3, 7, 2, 1, 1, 0, CKP__ACT_RELU, 0); /* seg-head-like co=2, W < tile */
     check_shape(&d, 1);
@@ -312,7 +348,8 @@ static void test_conv_7x7(void **state)
 static void test_conv_resnet18_w32(void **state)
 {
     (void)state;
-    ckp__conv_desc d = mk(128, 128, 3, 32, 7, 2, 3, CKP__ACT_RELU, 0); /* stem: 3 -> 32 @ 128 -> 64 */
+    ckp__conv_desc d =
+        mk(128, 128, 3, 32, 7, 2, 3, CKP__ACT_RELU, 0); /* stem: 3 -> 32 @ 128 -> 64 */
     assert_int_equal(d.oh, 64);
     check_shape(&d, 0);
     d = mk(32, 32, 32, 32, 3, 1, 1, CKP__ACT_RELU, 0); /* layer1 conv2 + identity residual */
@@ -327,7 +364,8 @@ static void test_conv_resnet18_w32(void **state)
     check_shape(&d, 0);
     d = mk(16, 16, 64 + 128, 64, 3, 1, 1, CKP__ACT_RELU, 0); /* up_net.1.1: decoder + F3 skip */
     check_shape(&d, 0);
-    d = mk(32, 32, 64, 16, 2, 1, 1, CKP__ACT_NONE, 0); /* patch generator: 16 channels (< one block) */
+    d = mk(32, 32, 64, 16, 2, 1, 1, CKP__ACT_NONE,
+           0); /* patch generator: 16 channels (< one block) */
     check_shape(&d, 0);
     d = mk(32, 32, 64, 2, 1, 1, 0, CKP__ACT_NONE, 0); /* seg head on the 32x32 grid */
     check_shape(&d, 0);
@@ -355,10 +393,12 @@ static void test_conv_bad_args(void **state)
     float w[4] = {1, 2, 3, 4};
     float *p = (float *)1;
     size_t n = 7;
-    expect(ckp__conv_pack_weights_block(NULL, 1, 1, 2, 2, CKP__CONV_CO, &p, &n), CKP_E_INVALID_ARG, "NULL");
+    expect(ckp__conv_pack_weights_block(NULL, 1, 1, 2, 2, CKP__CONV_CO, &p, &n), CKP_E_INVALID_ARG,
+           "NULL");
     assert_null(p);
     assert_int_equal(n, 0);
-    expect(ckp__conv_pack_weights_block(w, 0, 1, 2, 2, CKP__CONV_CO, &p, &n), CKP_E_INVALID_ARG, "shape");
+    expect(ckp__conv_pack_weights_block(w, 0, 1, 2, 2, CKP__CONV_CO, &p, &n), CKP_E_INVALID_ARG,
+           "shape");
     ckp__alloc_count = 0;
     ckp__alloc_fail_after = 0;
     expect(ckp__conv_pack_weights_block(w, 1, 1, 2, 2, CKP__CONV_CO, &p, &n), CKP_E_NOMEM, NULL);
@@ -380,15 +420,20 @@ static void test_conv_bad_args(void **state)
     assert_int_equal(err, CL_SUCCESS);
     ckp__conv_desc d = mk(8, 8, 4, 4, 3, 1, 1, CKP__ACT_NONE, 0);
     d.stride = 3;
-    expect(ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &d, b, b, b, NULL, b), CKP_E_INVALID_ARG, "descriptor");
+    expect(ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &d, b, b, b, NULL, b), CKP_E_INVALID_ARG,
+           "descriptor");
     d = mk(8, 8, 4, 4, 3, 1, 1, CKP__ACT_NONE, 0);
     d.oh = 12;
-    expect(ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &d, b, b, b, NULL, b), CKP_E_INVALID_ARG, "too large");
+    expect(ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &d, b, b, b, NULL, b), CKP_E_INVALID_ARG,
+           "too large");
     d = mk(8, 8, 4, 4, 3, 1, 1, (ckp__conv_act)7, 0);
-    expect(ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &d, b, b, b, NULL, b), CKP_E_INVALID_ARG, "activation");
+    expect(ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &d, b, b, b, NULL, b), CKP_E_INVALID_ARG,
+           "activation");
     d = mk(8, 8, 4, 4, 3, 1, 1, CKP__ACT_NONE, 0);
-    expect(ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &d, b, NULL, b, NULL, b), CKP_E_INVALID_ARG, "NULL");
-    expect(ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, NULL, b, b, b, NULL, b), CKP_E_INVALID_ARG, "NULL");
+    expect(ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &d, b, NULL, b, NULL, b), CKP_E_INVALID_ARG,
+           "NULL");
+    expect(ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, NULL, b, b, b, NULL, b), CKP_E_INVALID_ARG,
+           "NULL");
     clReleaseMemObject(b);
 }
 
@@ -401,24 +446,31 @@ static int bench(int reps)
     for (size_t s = 0; s < sizeof shapes / sizeof shapes[0]; ++s) {
         const int hw = shapes[s][0], ci = shapes[s][1], co = shapes[s][2], k = shapes[s][3];
         ckp__conv_desc d = mk(hw, hw, ci, co, k, shapes[s][4], k / 2, CKP__ACT_RELU, 0);
-        const size_t nin = (size_t)hw * hw * ci, nout = (size_t)d.oh * d.ow * co, nw = (size_t)co * ci * k * k;
-        float *in = rand_buf(nin, 1), *wt = rand_buf(nw, 0.05f), *bias = rand_buf((size_t)co, 0.1f), *packed = NULL;
+        const size_t nin = (size_t)hw * hw * ci, nout = (size_t)d.oh * d.ow * co,
+                     nw = (size_t)co * ci * k * k;
+        float *in = rand_buf(nin, 1), *wt = rand_buf(nw, 0.05f), *bias = rand_buf((size_t)co, 0.1f),
+              *packed = NULL;
         size_t np = 0;
-        if (ckp__conv_pack_weights_block(wt, co, ci, k, k, g_fx.ctx->tuning.conv_co, &packed, &np) != CKP_OK) return 1;
+        if (ckp__conv_pack_weights_block(wt, co, ci, k, k, g_fx.ctx->tuning.conv_co, &packed,
+                                         &np) != CKP_OK)
+            return 1;
         cl_mem bin = make_buf(g_fx.ctx->cl, in, nin), bw = make_buf(g_fx.ctx->cl, packed, np);
-        cl_mem bb = make_buf(g_fx.ctx->cl, bias, (size_t)co), bo = make_buf(g_fx.ctx->cl, NULL, nout);
+        cl_mem bb = make_buf(g_fx.ctx->cl, bias, (size_t)co),
+               bo = make_buf(g_fx.ctx->cl, NULL, nout);
         double t[64];
         const int n = reps < 64 ? reps : 64;
         for (int i = -3; i < n; ++i) {
             const double t0 = now_s();
-            if (ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &d, bin, bw, bb, NULL, bo) != CKP_OK) return 1;
+            if (ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &d, bin, bw, bb, NULL, bo) != CKP_OK)
+                return 1;
             clFinish(g_fx.q);
             if (i >= 0) t[i] = now_s() - t0;
         }
         qsort(t, (size_t)n, sizeof t[0], cmp_d);
         const double flop = 2.0 * (double)nout * ci * k * k;
-        printf("conv %dx%d s%d %d->%d @ %dx%d: median %.3f ms, %.1f GFLOP/s (best %.1f)\n", k, k, d.stride, ci, co, hw,
-               hw, t[n / 2] * 1e3, flop / t[n / 2] * 1e-9, flop / t[0] * 1e-9);
+        printf("conv %dx%d s%d %d->%d @ %dx%d: median %.3f ms, %.1f GFLOP/s (best %.1f)\n", k, k,
+               d.stride, ci, co, hw, hw, t[n / 2] * 1e3, flop / t[n / 2] * 1e-9,
+               flop / t[0] * 1e-9);
         clReleaseMemObject(bin);
         clReleaseMemObject(bw);
         clReleaseMemObject(bb);

@@ -17,20 +17,23 @@
 #include "checkerpose/checkerpose.h"
 
 static int g_failures = 0;
-#define CHECK(cond, ...)                                                                                  \
-    do {                                                                                                  \
-        if (!(cond)) {                                                                                    \
-            if (g_failures < 30) {                                                                        \
-                std::fprintf(stderr, "%s:%d: CHECK(%s) failed: ", __FILE__, __LINE__, #cond);            \
-                std::fprintf(stderr, __VA_ARGS__);                                                        \
-                std::fprintf(stderr, "\n");                                                               \
-            }                                                                                             \
-            g_failures++;                                                                                 \
-        }                                                                                                 \
+#define CHECK(cond, ...)                                                                           \
+    do {                                                                                           \
+        if (!(cond)) {                                                                             \
+            if (g_failures < 30) {                                                                 \
+                std::fprintf(stderr, "%s:%d: CHECK(%s) failed: ", __FILE__, __LINE__, #cond);      \
+                std::fprintf(stderr, __VA_ARGS__);                                                 \
+                std::fprintf(stderr, "\n");                                                        \
+            }                                                                                      \
+            g_failures++;                                                                          \
+        }                                                                                          \
     } while (0)
 
 // ---- reference of the official formulas (Python semantics) ---------------------------------
-static long long py_int(double v) { return (long long)std::trunc(v); }
+static long long py_int(double v)
+{
+    return (long long)std::trunc(v);
+}
 
 struct RefCrop {
     bool ok; // false: the library must answer CKP_E_BBOX
@@ -93,24 +96,28 @@ struct TestImage {
     cv::Mat first3; // the first three bytes of each pixel, as a CV_8UC3 Mat (same byte order)
 };
 
-static void make_image(TestImage &t, int w, int h, ckp_pixel_format fmt, size_t pad, std::mt19937 &rng)
+static void make_image(TestImage &t, int w, int h, ckp_pixel_format fmt, size_t pad,
+                       std::mt19937 &rng)
 {
     int bpp = ckp_pixel_format_bytes(fmt);
     size_t stride = (size_t)w * bpp + pad;
     t.buf.resize(stride * h);
-    for (auto &b : t.buf) b = (uint8_t)(rng() & 0xff);
+    for (auto &b : t.buf)
+        b = (uint8_t)(rng() & 0xff);
     t.view = ckp_image_view{t.buf.data(), w, h, stride, fmt};
     t.first3.create(h, w, CV_8UC3);
     for (int y = 0; y < h; y++)
         for (int x = 0; x < w; x++)
             for (int k = 0; k < 3; k++)
-                t.first3.at<cv::Vec3b>(y, x)[k] = t.buf[y * stride + (size_t)x * bpp + (fmt == CKP_PIXEL_GRAY8 ? 0 : k)];
+                t.first3.at<cv::Vec3b>(y, x)[k] =
+                    t.buf[y * stride + (size_t)x * bpp + (fmt == CKP_PIXEL_GRAY8 ? 0 : k)];
 }
 
 static long g_boxes_compared = 0, g_boxes_rejected = 0, g_bytes_compared = 0, g_bytes_differing = 0;
 static long g_area_path = 0, g_identity = 0;
 
-static void compare_pixels(const TestImage &t, const RefCrop &rc, const ckp_crop &c, int out_size, const char *what)
+static void compare_pixels(const TestImage &t, const RefCrop &rc, const ckp_crop &c, int out_size,
+                           const char *what)
 {
     std::vector<uint8_t> got((size_t)out_size * out_size * 3, 0xAB);
     ckp_status s = ckp_crop_resize(&t.view, &c, out_size, got.data());
@@ -129,12 +136,12 @@ static void compare_pixels(const TestImage &t, const RefCrop &rc, const ckp_crop
     if (side == out_size) g_identity++;
     g_bytes_compared += (long)got.size();
     g_bytes_differing += diff;
-    CHECK(diff == 0, "%s: %ld bytes differ (max %d) crop [%d,%d)x[%d,%d) side %ld out %d", what, diff, maxd, c.x1,
-          c.x2, c.y1, c.y2, side, out_size);
+    CHECK(diff == 0, "%s: %ld bytes differ (max %d) crop [%d,%d)x[%d,%d) side %ld out %d", what,
+          diff, maxd, c.x1, c.x2, c.y1, c.y2, side, out_size);
 }
 
-static void one_box(const TestImage &t, double x, double y, double w, double h, bool truncate, int out_size,
-                    const char *what)
+static void one_box(const TestImage &t, double x, double y, double w, double h, bool truncate,
+                    int out_size, const char *what)
 {
     ckp_bbox b{x, y, w, h};
     if (truncate) {
@@ -148,16 +155,17 @@ static void one_box(const TestImage &t, double x, double y, double w, double h, 
     ckp_status s = ckp_crop_from_bbox(&b, 1.5, t.view.width, t.view.height, &c);
     if (!rc.ok) {
         g_boxes_rejected++;
-        CHECK(s == CKP_E_BBOX, "%s: box (%g %g %g %g) should be CKP_E_BBOX, got %s", what, b.x, b.y, b.width,
-              b.height, ckp_status_name(s));
+        CHECK(s == CKP_E_BBOX, "%s: box (%g %g %g %g) should be CKP_E_BBOX, got %s", what, b.x, b.y,
+              b.width, b.height, ckp_status_name(s));
         CHECK(c.x1 == 0 && c.x2 == 0 && c.y1 == 0 && c.y2 == 0, "%s: output not zeroed", what);
         return;
     }
-    CHECK(s == CKP_OK, "%s: box (%g %g %g %g): %s", what, b.x, b.y, b.width, b.height, ckp_last_error_message());
+    CHECK(s == CKP_OK, "%s: box (%g %g %g %g): %s", what, b.x, b.y, b.width, b.height,
+          ckp_last_error_message());
     if (s != CKP_OK) return;
     CHECK(c.x1 == rc.x1 && c.y1 == rc.y1 && c.x2 == rc.x2 && c.y2 == rc.y2,
-          "%s: box (%g %g %g %g): crop [%d,%d)x[%d,%d) want [%lld,%lld)x[%lld,%lld)", what, b.x, b.y, b.width,
-          b.height, c.x1, c.x2, c.y1, c.y2, rc.x1, rc.x2, rc.y1, rc.y2);
+          "%s: box (%g %g %g %g): crop [%d,%d)x[%d,%d) want [%lld,%lld)x[%lld,%lld)", what, b.x,
+          b.y, b.width, b.height, c.x1, c.x2, c.y1, c.y2, rc.x1, rc.x2, rc.y1, rc.y2);
     g_boxes_compared++;
     compare_pixels(t, rc, c, out_size, what);
 }
@@ -166,43 +174,53 @@ static void one_box(const TestImage &t, double x, double y, double w, double h, 
 static void test_negative_truncation()
 {
     // box x=-3, w=3 -> x2=0, cx=-1.5, pw=4, px=int(-1.5-2)=int(-3.5)=-3 (floor would be -4).
-    // h=1 -> ph=1 (int 1.5), py=int(10.5-0.5)=10. side 4, ccy = 10.5, y1=int(8.5)=8, y2=int(12.5)=12.
+    // h=1 -> ph=1 (int 1.5), py=int(10.5-0.5)=10. side 4, ccy = 10.5, y1=int(8.5)=8,
+    // y2=int(12.5)=12.
     ckp_bbox b{-3, 10, 3, 1};
     ckp_crop c;
-    CHECK(ckp_crop_from_bbox(&b, 1.5, 100, 100, &c) == CKP_OK, "neg1: %s", ckp_last_error_message());
-    CHECK(c.x1 == -3 && c.x2 == 1 && c.y1 == 8 && c.y2 == 12, "neg1: [%d,%d)x[%d,%d)", c.x1, c.x2, c.y1, c.y2);
+    CHECK(ckp_crop_from_bbox(&b, 1.5, 100, 100, &c) == CKP_OK, "neg1: %s",
+          ckp_last_error_message());
+    CHECK(c.x1 == -3 && c.x2 == 1 && c.y1 == 8 && c.y2 == 12, "neg1: [%d,%d)x[%d,%d)", c.x1, c.x2,
+          c.y1, c.y2);
     // Short side re-centred across 0: x=-2, w=1, h=5 -> pw=1, ph=7; cx=-1.5, px=int(-2.0)=-2;
     // ccx=-1.5, x1=int(-5.0)=-5, x2=int(2.0)=2 -> 7 wide. y: cy=2.5, py=int(-1.0)=-1, y2=6.
     b = ckp_bbox{-2, 0, 1, 5};
-    CHECK(ckp_crop_from_bbox(&b, 1.5, 100, 100, &c) == CKP_OK, "neg2: %s", ckp_last_error_message());
-    CHECK(c.x1 == -5 && c.x2 == 2 && c.y1 == -1 && c.y2 == 6, "neg2: [%d,%d)x[%d,%d)", c.x1, c.x2, c.y1, c.y2);
+    CHECK(ckp_crop_from_bbox(&b, 1.5, 100, 100, &c) == CKP_OK, "neg2: %s",
+          ckp_last_error_message());
+    CHECK(c.x1 == -5 && c.x2 == 2 && c.y1 == -1 && c.y2 == 6, "neg2: [%d,%d)x[%d,%d)", c.x1, c.x2,
+          c.y1, c.y2);
     // side - 1 wide: x=-1, w=1, h=4 -> pw=1, ph=6, px=int(-1)=-1, ccx=-0.5, x1=int(-3.5)=-3,
     // x2=int(2.5)=2 -> 5 = side - 1 (floor would give -4..2 = 6).
     b = ckp_bbox{-1, 0, 1, 4};
-    CHECK(ckp_crop_from_bbox(&b, 1.5, 100, 100, &c) == CKP_OK, "neg3: %s", ckp_last_error_message());
-    CHECK(c.x1 == -3 && c.x2 == 2 && c.y1 == -1 && c.y2 == 5, "neg3: [%d,%d)x[%d,%d)", c.x1, c.x2, c.y1, c.y2);
+    CHECK(ckp_crop_from_bbox(&b, 1.5, 100, 100, &c) == CKP_OK, "neg3: %s",
+          ckp_last_error_message());
+    CHECK(c.x1 == -3 && c.x2 == 2 && c.y1 == -1 && c.y2 == 5, "neg3: [%d,%d)x[%d,%d)", c.x1, c.x2,
+          c.y1, c.y2);
 }
 
 static void test_normalize(std::mt19937 &rng)
 {
     const int S = 37;
     std::vector<uint8_t> roi(S * S * 3);
-    for (auto &v : roi) v = (uint8_t)(rng() & 0xff);
+    for (auto &v : roi)
+        v = (uint8_t)(rng() & 0xff);
     const float mean[3] = {0.485f, 0.456f, 0.406f}, stdv[3] = {0.229f, 0.224f, 0.225f};
     std::vector<float> out(3 * S * S);
-    const ckp_pixel_format fmts[4] = {CKP_PIXEL_BGR8, CKP_PIXEL_RGB8, CKP_PIXEL_BGRA8, CKP_PIXEL_RGBA8};
+    const ckp_pixel_format fmts[4] = {CKP_PIXEL_BGR8, CKP_PIXEL_RGB8, CKP_PIXEL_BGRA8,
+                                      CKP_PIXEL_RGBA8};
     double maxerr = 0;
     for (ckp_pixel_format f : fmts)
         for (uint32_t order = 0; order < 2; order++) {
-            CHECK(ckp_normalize_roi(roi.data(), S, f, order, mean, stdv, out.data()) == CKP_OK, "normalize: %s",
-                  ckp_last_error_message());
+            CHECK(ckp_normalize_roi(roi.data(), S, f, order, mean, stdv, out.data()) == CKP_OK,
+                  "normalize: %s", ckp_last_error_message());
             bool src_bgr = f == CKP_PIXEL_BGR8 || f == CKP_PIXEL_BGRA8;
             for (int c = 0; c < 3; c++) {
                 // tensor channel c is B (order 1) or R (order 0) for c = 0
                 int colour = order == 1 ? 2 - c : c; // 0 R, 1 G, 2 B
                 int byte = src_bgr ? 2 - colour : colour;
                 for (int i = 0; i < S * S; i++) {
-                    double want = ((double)roi[3 * i + byte] / 255.0 - (double)mean[c]) / (double)stdv[c];
+                    double want =
+                        ((double)roi[3 * i + byte] / 255.0 - (double)mean[c]) / (double)stdv[c];
                     double err = std::fabs(out[(size_t)c * S * S + i] - want);
                     maxerr = std::max(maxerr, err);
                 }
@@ -213,12 +231,16 @@ static void test_normalize(std::mt19937 &rng)
     uint8_t px[3] = {10, 20, 30}; // B G R
     float o[3];
     CHECK(ckp_normalize_roi(px, 1, CKP_PIXEL_BGR8, 1, mean, stdv, o) == CKP_OK, "normalize 1px");
-    CHECK(std::fabs(o[0] - (10 / 255.0 - 0.485) / 0.229) < 1e-5, "official channel 0 is B: %g", o[0]);
-    CHECK(ckp_normalize_roi(px, 1, CKP_PIXEL_BGR8, 0, mean, stdv, o) == CKP_OK, "normalize 1px rgb");
+    CHECK(std::fabs(o[0] - (10 / 255.0 - 0.485) / 0.229) < 1e-5, "official channel 0 is B: %g",
+          o[0]);
+    CHECK(ckp_normalize_roi(px, 1, CKP_PIXEL_BGR8, 0, mean, stdv, o) == CKP_OK,
+          "normalize 1px rgb");
     CHECK(std::fabs(o[0] - (30 / 255.0 - 0.485) / 0.229) < 1e-5, "rgb channel 0 is R: %g", o[0]);
     float badstd[3] = {0.2f, 0.f, 0.2f};
-    CHECK(ckp_normalize_roi(px, 1, CKP_PIXEL_BGR8, 1, mean, badstd, o) == CKP_E_INVALID_ARG, "std 0");
-    CHECK(ckp_normalize_roi(px, 1, CKP_PIXEL_BGR8, 2, mean, stdv, o) == CKP_E_INVALID_ARG, "order 2");
+    CHECK(ckp_normalize_roi(px, 1, CKP_PIXEL_BGR8, 1, mean, badstd, o) == CKP_E_INVALID_ARG,
+          "std 0");
+    CHECK(ckp_normalize_roi(px, 1, CKP_PIXEL_BGR8, 2, mean, stdv, o) == CKP_E_INVALID_ARG,
+          "order 2");
 }
 
 int main()
@@ -228,14 +250,16 @@ int main()
     struct Size {
         int w, h;
     } sizes[] = {{640, 480}, {37, 53}, {300, 17}, {1, 1}, {129, 200}};
-    const ckp_pixel_format fmts[] = {CKP_PIXEL_BGR8, CKP_PIXEL_RGBA8, CKP_PIXEL_BGRA8, CKP_PIXEL_GRAY8};
+    const ckp_pixel_format fmts[] = {CKP_PIXEL_BGR8, CKP_PIXEL_RGBA8, CKP_PIXEL_BGRA8,
+                                     CKP_PIXEL_GRAY8};
     int n_random = 0;
     for (const Size &sz : sizes)
         for (ckp_pixel_format fmt : fmts) {
             if (fmt == CKP_PIXEL_GRAY8 && sz.w != 37) continue;
             TestImage t;
             make_image(t, sz.w, sz.h, fmt, 1 + rng() % 13, rng);
-            int nbox = (sz.w == 640 && (fmt == CKP_PIXEL_BGR8 || fmt == CKP_PIXEL_RGBA8)) ? 160 : 40;
+            int nbox =
+                (sz.w == 640 && (fmt == CKP_PIXEL_BGR8 || fmt == CKP_PIXEL_RGBA8)) ? 160 : 40;
             std::uniform_real_distribution<double> u01(0.0, 1.0);
             for (int i = 0; i < nbox; i++) {
                 double W = sz.w, H = sz.h;
@@ -256,7 +280,8 @@ int main()
                 double y = -1.5 * h + u01(rng) * (H + 2 * h);
                 bool trunc = (i % 4) != 3; // official pipeline truncates; raw boxes too
                 char what[64];
-                std::snprintf(what, sizeof what, "img %dx%d fmt %d box %d", sz.w, sz.h, (int)fmt, i);
+                std::snprintf(what, sizeof what, "img %dx%d fmt %d box %d", sz.w, sz.h, (int)fmt,
+                              i);
                 one_box(t, x, y, w, h, trunc, 256, what);
                 n_random++;
             }
@@ -269,10 +294,12 @@ int main()
         const int sides[] = {512, 256, 128, 510, 513, 768, 1026, 3};
         for (int side : sides)
             for (int j = 0; j < 6; j++) {
-                double w = side / 1.5 + 1e-9, x = -200.0 + (double)(rng() % 700), y = -200.0 + (double)(rng() % 600);
+                double w = side / 1.5 + 1e-9, x = -200.0 + (double)(rng() % 700),
+                       y = -200.0 + (double)(rng() % 600);
                 char what[64];
                 std::snprintf(what, sizeof what, "side %d #%d", side, j);
-                one_box(t, std::floor(x), std::floor(y), w, w * (0.5 + 0.5 * (j % 2)), false, 256, what);
+                one_box(t, std::floor(x), std::floor(y), w, w * (0.5 + 0.5 * (j % 2)), false, 256,
+                        what);
                 n_random++;
             }
         const int outs[] = {1, 2, 7, 37, 64, 100, 128, 200, 255, 257, 300};
@@ -290,10 +317,11 @@ int main()
     test_negative_truncation();
     test_normalize(rng);
 
-    std::printf("boxes tried %d: %ld crops compared with OpenCV (%ld bytes, %ld differing; %ld on the 2:1 "
-                "area path, %ld identity), %ld rejected as CKP_E_BBOX as the reference says\n",
-                n_random, g_boxes_compared, g_bytes_compared, g_bytes_differing, g_area_path, g_identity,
-                g_boxes_rejected);
+    std::printf(
+        "boxes tried %d: %ld crops compared with OpenCV (%ld bytes, %ld differing; %ld on the 2:1 "
+        "area path, %ld identity), %ld rejected as CKP_E_BBOX as the reference says\n",
+        n_random, g_boxes_compared, g_bytes_compared, g_bytes_differing, g_area_path, g_identity,
+        g_boxes_rejected);
     CHECK(g_boxes_compared >= 500, "only %ld boxes compared", g_boxes_compared);
     CHECK(g_boxes_rejected > 0 && g_area_path > 0 && g_identity > 0, "coverage");
     if (g_failures) std::printf("%d failures\n", g_failures);

@@ -44,14 +44,15 @@ static int setup(void **state)
 {
     ckp_status st = ckp_context_create(NULL, &g_fx.ctx);
     if (st != CKP_OK) {
-        fprintf(stderr, "no OpenCL context: %s: %s\n", ckp_status_name(st), ckp_last_error_message());
+        fprintf(stderr, "no OpenCL context: %s: %s\n", ckp_status_name(st),
+                ckp_last_error_message());
         return -1;
     }
     cl_int err;
     g_fx.q = clCreateCommandQueue(g_fx.ctx->cl, g_fx.ctx->device, 0, &err);
     if (err != CL_SUCCESS) return -1;
-    const char *names[] = {"ckp_linear_pm",    "ckp_edgeconv_max", "ckp_patch_gather",
-                           "ckp_transpose",    "ckp_init_decode",  "ckp_bit_update"};
+    const char *names[] = {"ckp_linear_pm", "ckp_edgeconv_max", "ckp_patch_gather",
+                           "ckp_transpose", "ckp_init_decode",  "ckp_bit_update"};
     cl_kernel *ks[] = {&g_fx.lin, &g_fx.ec, &g_fx.patch, &g_fx.tr, &g_fx.dec, &g_fx.upd};
     for (size_t i = 0; i < 6; ++i) {
         *ks[i] = clCreateKernel(g_fx.ctx->program, names[i], &err);
@@ -115,15 +116,16 @@ static float *fill_buf(size_t n, float v)
 static cl_mem make_buf(const void *host, size_t bytes)
 {
     cl_int err;
-    cl_mem m = clCreateBuffer(g_fx.ctx->cl, CL_MEM_READ_WRITE | (host ? CL_MEM_COPY_HOST_PTR : 0), bytes,
-                              (void *)host, &err);
+    cl_mem m = clCreateBuffer(g_fx.ctx->cl, CL_MEM_READ_WRITE | (host ? CL_MEM_COPY_HOST_PTR : 0),
+                              bytes, (void *)host, &err);
     if (err != CL_SUCCESS) fail_msg("clCreateBuffer: %d", err);
     return m;
 }
 
 static void read_buf(cl_mem m, void *host, size_t bytes)
 {
-    assert_int_equal(clEnqueueReadBuffer(g_fx.q, m, CL_TRUE, 0, bytes, host, 0, NULL, NULL), CL_SUCCESS);
+    assert_int_equal(clEnqueueReadBuffer(g_fx.q, m, CL_TRUE, 0, bytes, host, 0, NULL, NULL),
+                     CL_SUCCESS);
 }
 
 static void ok(ckp_status st)
@@ -140,7 +142,8 @@ static double act_d(double v, ckp__conv_act act, double slope)
 
 /* Compares a [rows][ld] buffer: columns [off, off+w) against ref [rows][w] with the tolerance,
  * every other column against FILL exactly. */
-static void check_strided(const char *what, const float *got, const float *ref, int rows, int ld, int off, int w)
+static void check_strided(const char *what, const float *got, const float *ref, int rows, int ld,
+                          int off, int w)
 {
     double maxref = 0;
     for (size_t i = 0; i < (size_t)rows * w; ++i)
@@ -164,16 +167,16 @@ static void check_strided(const char *what, const float *got, const float *ref, 
         }
     if (bad) {
         const int in_range = bc >= off && bc < off + w;
-        fail_msg("%s: %zu bad, first at row %d col %d: got %.9g want %.9g (tol %g, max err %g)", what, bad, br, bc,
-                 (double)got[(size_t)br * ld + bc], in_range ? (double)ref[(size_t)br * w + (bc - off)] : (double)FILL,
-                 tol, maxerr);
+        fail_msg("%s: %zu bad, first at row %d col %d: got %.9g want %.9g (tol %g, max err %g)",
+                 what, bad, br, bc, (double)got[(size_t)br * ld + bc],
+                 in_range ? (double)ref[(size_t)br * w + (bc - off)] : (double)FILL, tol, maxerr);
     }
 }
 
 /* ---- Linear --------------------------------------------------------------------------------- */
 
-static void ref_linear(int n, int ci, int co, const float *x, int ldx, const float *w, const float *b,
-                       ckp__conv_act act, float slope, float *out)
+static void ref_linear(int n, int ci, int co, const float *x, int ldx, const float *w,
+                       const float *b, ckp__conv_act act, float slope, float *out)
 {
     for (int i = 0; i < n; ++i)
         for (int o = 0; o < co; ++o) {
@@ -184,28 +187,33 @@ static void ref_linear(int n, int ci, int co, const float *x, int ldx, const flo
         }
 }
 
-static void check_linear(int n, int ci, int co, int xpad, int out_off, int opad, int with_bias, ckp__conv_act act,
-                         float slope)
+static void check_linear(int n, int ci, int co, int xpad, int out_off, int opad, int with_bias,
+                         ckp__conv_act act, float slope)
 {
     const int ldx = ci + xpad, ldo = out_off + co + opad;
-    float *x = rand_buf((size_t)n * ldx, 1.0f), *w = rand_buf((size_t)co * ci, 1.0f / sqrtf((float)ci));
+    float *x = rand_buf((size_t)n * ldx, 1.0f),
+          *w = rand_buf((size_t)co * ci, 1.0f / sqrtf((float)ci));
     float *b = with_bias ? rand_buf((size_t)co, 0.5f) : NULL;
-    float *ref = (float *)malloc((size_t)n * co * sizeof(float)), *got = fill_buf((size_t)n * ldo, FILL);
+    float *ref = (float *)malloc((size_t)n * co * sizeof(float)),
+          *got = fill_buf((size_t)n * ldo, FILL);
     assert_non_null(ref);
     ref_linear(n, ci, co, x, ldx, w, b, act, slope, ref);
 
     float *packed = NULL;
     size_t np = 0;
     ok(ckp__linear_pack_weights_block(w, co, ci, g_fx.ctx->tuning.lin_co, &packed, &np));
-    assert_int_equal(np, (size_t)(co + g_fx.ctx->tuning.lin_co - 1) / g_fx.ctx->tuning.lin_co * g_fx.ctx->tuning.lin_co * ci);
-    cl_mem bx = make_buf(x, (size_t)n * ldx * sizeof(float)), bw = make_buf(packed, np * sizeof(float));
+    assert_int_equal(np, (size_t)(co + g_fx.ctx->tuning.lin_co - 1) / g_fx.ctx->tuning.lin_co *
+                             g_fx.ctx->tuning.lin_co * ci);
+    cl_mem bx = make_buf(x, (size_t)n * ldx * sizeof(float)),
+           bw = make_buf(packed, np * sizeof(float));
     cl_mem bb = b ? make_buf(b, (size_t)co * sizeof(float)) : NULL;
     cl_mem bo = make_buf(got, (size_t)n * ldo * sizeof(float));
-    ok(ckp__linear_enqueue(NULL, g_fx.q, g_fx.lin, n, ci, co, bx, ldx, bw, bb, bo, ldo, out_off, act, slope));
+    ok(ckp__linear_enqueue(NULL, g_fx.q, g_fx.lin, n, ci, co, bx, ldx, bw, bb, bo, ldo, out_off,
+                           act, slope));
     read_buf(bo, got, (size_t)n * ldo * sizeof(float));
     char what[160];
-    snprintf(what, sizeof what, "linear n %d ci %d co %d ldx %d ldo %d off %d bias %d act %d", n, ci, co, ldx, ldo,
-             out_off, with_bias, (int)act);
+    snprintf(what, sizeof what, "linear n %d ci %d co %d ldx %d ldo %d off %d bias %d act %d", n,
+             ci, co, ldx, ldo, out_off, with_bias, (int)act);
     check_strided(what, got, ref, n, ldo, out_off, co);
 
     clReleaseMemObject(bx);
@@ -237,11 +245,11 @@ static void test_linear_shapes(void **state)
     check_linear(13, 64, 320, 7, 9, 11, 1, CKP__ACT_RELU, 0);
     check_linear(1, 5, 33, 0, 0, 0, 1, CKP__ACT_LEAKY, 0.2f);
     /* the small resnet18 head (N = 64, D0 = 16, F = 64, P = 16, query dims 64/64/32) */
-    check_linear(64, 16, 5, 0, 0, 0, 1, CKP__ACT_NONE, 0);           /* init mlp 16 -> 1 + 2*2 */
-    check_linear(64, 16, 32, 0, 0, 0, 0, CKP__ACT_NONE, 0);          /* init EdgeConv projection */
+    check_linear(64, 16, 5, 0, 0, 0, 1, CKP__ACT_NONE, 0);  /* init mlp 16 -> 1 + 2*2 */
+    check_linear(64, 16, 32, 0, 0, 0, 0, CKP__ACT_NONE, 0); /* init EdgeConv projection */
     check_linear(64, 4 * 16 + 16, 64, 0, 0, 0, 1, CKP__ACT_LEAKY, 0.01f); /* pre_graph_module.0 */
-    check_linear(64, 64, 32, 0, 0, 0, 1, CKP__ACT_LEAKY, 0.01f);     /* query mlps.2 */
-    check_linear(64, 32, 2, 0, 0, 0, 1, CKP__ACT_NONE, 0);           /* query mlps.4 */
+    check_linear(64, 64, 32, 0, 0, 0, 1, CKP__ACT_LEAKY, 0.01f);          /* query mlps.2 */
+    check_linear(64, 32, 2, 0, 0, 0, 1, CKP__ACT_NONE, 0);                /* query mlps.4 */
 }
 
 static void test_linear_pack_and_args(void **state)
@@ -264,10 +272,12 @@ static void test_linear_pack_and_args(void **state)
                 assert_true(p[(b * 2 + c) * CKP__LIN_CO + j] == want);
             }
     ckp__free(p);
-    expect(ckp__linear_pack_weights_block(NULL, 1, 1, CKP__LIN_CO, &p, &n), CKP_E_INVALID_ARG, "NULL");
+    expect(ckp__linear_pack_weights_block(NULL, 1, 1, CKP__LIN_CO, &p, &n), CKP_E_INVALID_ARG,
+           "NULL");
     assert_null(p);
     assert_int_equal(n, 0);
-    expect(ckp__linear_pack_weights_block(w, 0, 1, CKP__LIN_CO, &p, &n), CKP_E_INVALID_ARG, "shape");
+    expect(ckp__linear_pack_weights_block(w, 0, 1, CKP__LIN_CO, &p, &n), CKP_E_INVALID_ARG,
+           "shape");
     ckp__alloc_count = 0;
     ckp__alloc_fail_after = 0;
     expect(ckp__linear_pack_weights_block(w, 1, 1, CKP__LIN_CO, &p, &n), CKP_E_NOMEM, NULL);
@@ -280,34 +290,46 @@ static void test_linear_pack_and_args(void **state)
     cl_int err;
     cl_mem b = clCreateBuffer(g_fx.ctx->cl, CL_MEM_READ_WRITE, 4096, NULL, &err);
     assert_int_equal(err, CL_SUCCESS);
-    expect(ckp__linear_enqueue(NULL, g_fx.q, g_fx.lin, 4, 8, 4, b, 7, b, NULL, b, 4, 0, CKP__ACT_NONE, 0),
+    expect(ckp__linear_enqueue(NULL, g_fx.q, g_fx.lin, 4, 8, 4, b, 7, b, NULL, b, 4, 0,
+                               CKP__ACT_NONE, 0),
            CKP_E_INVALID_ARG, "ldx");
-    expect(ckp__linear_enqueue(NULL, g_fx.q, g_fx.lin, 4, 8, 4, b, 8, b, NULL, b, 4, 1, CKP__ACT_NONE, 0),
+    expect(ckp__linear_enqueue(NULL, g_fx.q, g_fx.lin, 4, 8, 4, b, 8, b, NULL, b, 4, 1,
+                               CKP__ACT_NONE, 0),
            CKP_E_INVALID_ARG, "out_off");
-    expect(ckp__linear_enqueue(NULL, g_fx.q, g_fx.lin, 4, 8, 4, b, 8, b, NULL, b, 4, 0, (ckp__conv_act)9, 0),
+    expect(ckp__linear_enqueue(NULL, g_fx.q, g_fx.lin, 4, 8, 4, b, 8, b, NULL, b, 4, 0,
+                               (ckp__conv_act)9, 0),
            CKP_E_INVALID_ARG, "activation");
-    expect(ckp__linear_enqueue(NULL, g_fx.q, g_fx.lin, 4, 8, 4, NULL, 8, b, NULL, b, 4, 0, CKP__ACT_NONE, 0),
+    expect(ckp__linear_enqueue(NULL, g_fx.q, g_fx.lin, 4, 8, 4, NULL, 8, b, NULL, b, 4, 0,
+                               CKP__ACT_NONE, 0),
            CKP_E_INVALID_ARG, "NULL");
-    expect(ckp__edgeconv_max_enqueue(NULL, g_fx.q, g_fx.ec, 4, 8, 0, b, b, NULL, 0.2f, b, 8, 0), CKP_E_INVALID_ARG,
-           "shape");
-    expect(ckp__edgeconv_max_enqueue(NULL, g_fx.q, g_fx.ec, 4, 8, 2, b, b, NULL, 0.2f, b, 8, 1), CKP_E_INVALID_ARG,
-           "shape");
-    expect(ckp__patch_gather_enqueue(NULL, g_fx.q, g_fx.patch, 4, 5, 2, b, b, b, b, b, 8), CKP_E_INVALID_ARG, "grid");
-    expect(ckp__patch_gather_enqueue(NULL, g_fx.q, g_fx.patch, 4, 4, 2, b, b, b, b, b, 7), CKP_E_INVALID_ARG, "ldo");
+    expect(ckp__edgeconv_max_enqueue(NULL, g_fx.q, g_fx.ec, 4, 8, 0, b, b, NULL, 0.2f, b, 8, 0),
+           CKP_E_INVALID_ARG, "shape");
+    expect(ckp__edgeconv_max_enqueue(NULL, g_fx.q, g_fx.ec, 4, 8, 2, b, b, NULL, 0.2f, b, 8, 1),
+           CKP_E_INVALID_ARG, "shape");
+    expect(ckp__patch_gather_enqueue(NULL, g_fx.q, g_fx.patch, 4, 5, 2, b, b, b, b, b, 8),
+           CKP_E_INVALID_ARG, "grid");
+    expect(ckp__patch_gather_enqueue(NULL, g_fx.q, g_fx.patch, 4, 4, 2, b, b, b, b, b, 7),
+           CKP_E_INVALID_ARG, "ldo");
     expect(ckp__transpose_enqueue(NULL, g_fx.q, g_fx.tr, 0, 4, b, b), CKP_E_INVALID_ARG, "shape");
-    expect(ckp__init_decode_enqueue(NULL, g_fx.q, g_fx.dec, 4, 0, b, b, b, b, b, b, b), CKP_E_INVALID_ARG, "b 0");
-    expect(ckp__bit_update_enqueue(NULL, g_fx.q, g_fx.upd, 4, -1, b, b, b, b, b), CKP_E_INVALID_ARG, "level");
+    expect(ckp__init_decode_enqueue(NULL, g_fx.q, g_fx.dec, 4, 0, b, b, b, b, b, b, b),
+           CKP_E_INVALID_ARG, "b 0");
+    expect(ckp__bit_update_enqueue(NULL, g_fx.q, g_fx.upd, 4, -1, b, b, b, b, b), CKP_E_INVALID_ARG,
+           "level");
     clReleaseMemObject(b);
 }
 
-/* ---- EdgeConv max ----------------------------------------------------------------------------- */
+/* ---- EdgeConv max -----------------------------------------------------------------------------
+ */
 
-static void check_edgeconv_max(int n, int c, int kk, int out_off, int opad, int with_bias, float slope)
+static void check_edgeconv_max(int n, int c, int kk, int out_off, int opad, int with_bias,
+                               float slope)
 {
     const int ldo = out_off + c + opad;
-    float *ab = rand_buf((size_t)n * 2 * c, 2.0f), *b = with_bias ? rand_buf((size_t)c, 0.5f) : NULL;
+    float *ab = rand_buf((size_t)n * 2 * c, 2.0f),
+          *b = with_bias ? rand_buf((size_t)c, 0.5f) : NULL;
     int32_t *knn = (int32_t *)malloc((size_t)n * kk * sizeof(int32_t));
-    float *ref = (float *)malloc((size_t)n * c * sizeof(float)), *got = fill_buf((size_t)n * ldo, FILL);
+    float *ref = (float *)malloc((size_t)n * c * sizeof(float)),
+          *got = fill_buf((size_t)n * ldo, FILL);
     assert_non_null(knn);
     assert_non_null(ref);
     for (int i = 0; i < n; ++i)
@@ -321,12 +343,16 @@ static void check_edgeconv_max(int n, int c, int kk, int out_off, int opad, int 
             const double v = m + ab[(size_t)i * 2 * c + c + ch] + (b ? b[ch] : 0.0);
             ref[(size_t)i * c + ch] = (float)act_d(v, CKP__ACT_LEAKY, slope);
         }
-    cl_mem bab = make_buf(ab, (size_t)n * 2 * c * sizeof(float)), bk = make_buf(knn, (size_t)n * kk * sizeof(int32_t));
-    cl_mem bb = b ? make_buf(b, (size_t)c * sizeof(float)) : NULL, bo = make_buf(got, (size_t)n * ldo * sizeof(float));
-    ok(ckp__edgeconv_max_enqueue(NULL, g_fx.q, g_fx.ec, n, c, kk, bab, bk, bb, slope, bo, ldo, out_off));
+    cl_mem bab = make_buf(ab, (size_t)n * 2 * c * sizeof(float)),
+           bk = make_buf(knn, (size_t)n * kk * sizeof(int32_t));
+    cl_mem bb = b ? make_buf(b, (size_t)c * sizeof(float)) : NULL,
+           bo = make_buf(got, (size_t)n * ldo * sizeof(float));
+    ok(ckp__edgeconv_max_enqueue(NULL, g_fx.q, g_fx.ec, n, c, kk, bab, bk, bb, slope, bo, ldo,
+                                 out_off));
     read_buf(bo, got, (size_t)n * ldo * sizeof(float));
     char what[128];
-    snprintf(what, sizeof what, "edgeconv max n %d c %d k %d ldo %d off %d bias %d", n, c, kk, ldo, out_off, with_bias);
+    snprintf(what, sizeof what, "edgeconv max n %d c %d k %d ldo %d off %d bias %d", n, c, kk, ldo,
+             out_off, with_bias);
     check_strided(what, got, ref, n, ldo, out_off, c);
     clReleaseMemObject(bab);
     clReleaseMemObject(bk);
@@ -358,7 +384,8 @@ static void check_edgeconv_literal(int n, int ci, int co, int kk, int out_off, i
     const double eps = 1e-5, slope = 0.2;
     float *pts = rand_buf((size_t)n * 3, 1.0f), *x = rand_buf((size_t)n * ci, 1.0f);
     float *w = rand_buf((size_t)co * 2 * ci, 1.0f / sqrtf((float)(2 * ci)));
-    float *gam = rand_buf((size_t)co, 1.5f), *bet = rand_buf((size_t)co, 0.5f), *mu = rand_buf((size_t)co, 0.3f);
+    float *gam = rand_buf((size_t)co, 1.5f), *bet = rand_buf((size_t)co, 0.5f),
+          *mu = rand_buf((size_t)co, 0.3f);
     float *var = rand_buf((size_t)co, 0.5f);
     for (int o = 0; o < co; ++o)
         var[o] = 0.25f + fabsf(var[o]);
@@ -418,7 +445,8 @@ static void check_edgeconv_literal(int n, int ci, int co, int kk, int out_off, i
     }
 
     /* device path: fold BN, split, project, gather-max */
-    float *wf = (float *)malloc((size_t)co * 2 * ci * sizeof(float)), *bf = (float *)malloc((size_t)co * sizeof(float));
+    float *wf = (float *)malloc((size_t)co * 2 * ci * sizeof(float)),
+          *bf = (float *)malloc((size_t)co * sizeof(float));
     assert_non_null(wf);
     assert_non_null(bf);
     for (int o = 0; o < co; ++o) {
@@ -437,12 +465,16 @@ static void check_edgeconv_literal(int n, int ci, int co, int kk, int out_off, i
     ok(ckp__linear_pack_weights_block(wl, 2 * co, ci, g_fx.ctx->tuning.lin_co, &packed, &np));
     const int ldo = out_off + co + opad;
     float *got = fill_buf((size_t)n * ldo, FILL);
-    cl_mem bx = make_buf(x, (size_t)n * ci * sizeof(float)), bw = make_buf(packed, np * sizeof(float));
+    cl_mem bx = make_buf(x, (size_t)n * ci * sizeof(float)),
+           bw = make_buf(packed, np * sizeof(float));
     cl_mem bab = make_buf(NULL, (size_t)n * 2 * co * sizeof(float));
-    cl_mem bk = make_buf(knn, (size_t)n * kk * sizeof(int32_t)), bb = make_buf(bf, (size_t)co * sizeof(float));
+    cl_mem bk = make_buf(knn, (size_t)n * kk * sizeof(int32_t)),
+           bb = make_buf(bf, (size_t)co * sizeof(float));
     cl_mem bo = make_buf(got, (size_t)n * ldo * sizeof(float));
-    ok(ckp__linear_enqueue(NULL, g_fx.q, g_fx.lin, n, ci, 2 * co, bx, ci, bw, NULL, bab, 2 * co, 0, CKP__ACT_NONE, 0));
-    ok(ckp__edgeconv_max_enqueue(NULL, g_fx.q, g_fx.ec, n, co, kk, bab, bk, bb, (float)slope, bo, ldo, out_off));
+    ok(ckp__linear_enqueue(NULL, g_fx.q, g_fx.lin, n, ci, 2 * co, bx, ci, bw, NULL, bab, 2 * co, 0,
+                           CKP__ACT_NONE, 0));
+    ok(ckp__edgeconv_max_enqueue(NULL, g_fx.q, g_fx.ec, n, co, kk, bab, bk, bb, (float)slope, bo,
+                                 ldo, out_off));
     read_buf(bo, got, (size_t)n * ldo * sizeof(float));
     char what[128];
     snprintf(what, sizeof what, "literal edgeconv n %d ci %d co %d k %d", n, ci, co, kk);
@@ -485,10 +517,13 @@ static void test_edgeconv_literal(void **state)
 /* ---- patch gather ---------------------------------------------------------------------------- */
 
 /* pmap value encoding its position, so any mix-up of Y, X, c or the quadrant order is visible */
-static float pm_val(int Y, int X, int c) { return (float)(Y * 1000 + X * 10) + (float)c * 0.001f; }
+static float pm_val(int Y, int X, int c)
+{
+    return (float)(Y * 1000 + X * 10) + (float)c * 0.001f;
+}
 
-static void run_patch(int n, int grid, int p, const int32_t *xi, const int32_t *yi, const int32_t *roi, int ldo,
-                      float *got)
+static void run_patch(int n, int grid, int p, const int32_t *xi, const int32_t *yi,
+                      const int32_t *roi, int ldo, float *got)
 {
     const int g1 = grid + 1;
     float *pm = (float *)malloc((size_t)g1 * g1 * p * sizeof(float));
@@ -500,7 +535,8 @@ static void run_patch(int n, int grid, int p, const int32_t *xi, const int32_t *
     for (size_t i = 0; i < (size_t)n * ldo; ++i)
         got[i] = FILL;
     const size_t ib = (size_t)n * sizeof(int32_t);
-    cl_mem bp = make_buf(pm, (size_t)g1 * g1 * p * sizeof(float)), bxi = make_buf(xi, ib), byi = make_buf(yi, ib);
+    cl_mem bp = make_buf(pm, (size_t)g1 * g1 * p * sizeof(float)), bxi = make_buf(xi, ib),
+           byi = make_buf(yi, ib);
     cl_mem br = make_buf(roi, ib), bo = make_buf(got, (size_t)n * ldo * sizeof(float));
     ok(ckp__patch_gather_enqueue(NULL, g_fx.q, g_fx.patch, n, grid, p, bp, bxi, byi, br, bo, ldo));
     read_buf(bo, got, (size_t)n * ldo * sizeof(float));
@@ -525,8 +561,11 @@ static void test_patch_gather_hand(void **state)
     for (int i = 0; i < 2; ++i) {
         for (int qd = 0; qd < 4; ++qd)
             for (int c = 0; c < 2; ++c) {
-                const float g = got[i * 9 + qd * 2 + c], w = pm_val(want[i][qd][0], want[i][qd][1], c);
-                if (g != w) fail_msg("patch kp %d quadrant %d ch %d: got %g want %g", i, qd, c, (double)g, (double)w);
+                const float g = got[i * 9 + qd * 2 + c],
+                            w = pm_val(want[i][qd][0], want[i][qd][1], c);
+                if (g != w)
+                    fail_msg("patch kp %d quadrant %d ch %d: got %g want %g", i, qd, c, (double)g,
+                             (double)w);
             }
         assert_true(got[i * 9 + 8] == FILL);
     }
@@ -538,7 +577,10 @@ static void test_patch_gather_hand(void **state)
 static void test_patch_gather_random(void **state)
 {
     (void)state;
-    const int shapes[][4] = {{37, 16, 64, 256 + 64}, {512, 64, 64, 256}, {8, 8, 21, 90}, {37, 2, 5, 20},
+    const int shapes[][4] = {{37, 16, 64, 256 + 64},
+                             {512, 64, 64, 256},
+                             {8, 8, 21, 90},
+                             {37, 2, 5, 20},
                              {64, 32, 16, 4 * 16 + 64}}; /* last: resnet18 small, stage 2 */
     for (size_t s = 0; s < sizeof shapes / sizeof shapes[0]; ++s) {
         const int n = shapes[s][0], grid = shapes[s][1], p = shapes[s][2], ldo = shapes[s][3];
@@ -559,12 +601,13 @@ static void test_patch_gather_random(void **state)
                 float w = FILL;
                 if (col < 4 * p) {
                     const int qd = col / p, c = col % p;
-                    const int Y = 2 * yi[i] + (qd == 1 || qd == 3 ? 2 : 0), X = 2 * xi[i] + (qd >= 2 ? 2 : 0);
+                    const int Y = 2 * yi[i] + (qd == 1 || qd == 3 ? 2 : 0),
+                              X = 2 * xi[i] + (qd >= 2 ? 2 : 0);
                     w = roi[i] ? pm_val(Y, X, c) : 0.0f;
                 }
                 if (got[(size_t)i * ldo + col] != w)
-                    fail_msg("patch n %d grid %d p %d: kp %d col %d got %g want %g", n, grid, p, i, col,
-                             (double)got[(size_t)i * ldo + col], (double)w);
+                    fail_msg("patch n %d grid %d p %d: kp %d col %d got %g want %g", n, grid, p, i,
+                             col, (double)got[(size_t)i * ldo + col], (double)w);
             }
         free(xi);
         free(yi);
@@ -573,7 +616,8 @@ static void test_patch_gather_random(void **state)
     }
 }
 
-/* ---- transpose, decode ------------------------------------------------------------------------- */
+/* ---- transpose, decode -------------------------------------------------------------------------
+ */
 
 static void test_transpose(void **state)
 {
@@ -603,12 +647,14 @@ static void check_init_decode(int n, int b, const float *logits_in)
     const int w = 1 + 2 * b, total = b + 3; /* x/y logit buffers hold more levels than written */
     float *lg = logits_in ? NULL : rand_buf((size_t)n * w, 1.0f);
     const float *logits = logits_in ? logits_in : lg;
-    float *rl = fill_buf((size_t)n, FILL), *xl = fill_buf((size_t)total * n, FILL), *yl = fill_buf((size_t)total * n, FILL);
+    float *rl = fill_buf((size_t)n, FILL), *xl = fill_buf((size_t)total * n, FILL),
+          *yl = fill_buf((size_t)total * n, FILL);
     int32_t *xi = (int32_t *)malloc((size_t)n * 4), *yi = (int32_t *)malloc((size_t)n * 4);
     int32_t *roi = (int32_t *)malloc((size_t)n * 4);
     assert_true(xi && yi && roi);
     const size_t fb = (size_t)total * n * sizeof(float), ib = (size_t)n * sizeof(int32_t);
-    cl_mem bl = make_buf(logits, (size_t)n * w * sizeof(float)), brl = make_buf(rl, (size_t)n * sizeof(float));
+    cl_mem bl = make_buf(logits, (size_t)n * w * sizeof(float)),
+           brl = make_buf(rl, (size_t)n * sizeof(float));
     cl_mem bxl = make_buf(xl, fb), byl = make_buf(yl, fb);
     cl_mem bxi = make_buf(NULL, ib), byi = make_buf(NULL, ib), br = make_buf(NULL, ib);
     ok(ckp__init_decode_enqueue(NULL, g_fx.q, g_fx.dec, n, b, bl, brl, bxl, byl, bxi, byi, br));
@@ -654,8 +700,8 @@ static void test_init_decode(void **state)
 {
     (void)state;
     /* hand case, b = 3: x bits (+,-,+) -> 5, y bits (-,-,+) -> 1; a zero logit counts as 0 */
-    const float hand[2 * 7] = {0.5f, 2, -1, 0.1f, -3, -0.2f, 4, /* roi 1, x 5, y 1 */
-                               0.0f, 0, 1, 1, 1, 1, 0};         /* roi 0, x 3, y 6 */
+    const float hand[2 * 7] = {0.5f, 2, -1, 0.1f, -3, -0.2f, 4,  /* roi 1, x 5, y 1 */
+                               0.0f, 0, 1,  1,    1,  1,     0}; /* roi 0, x 3, y 6 */
     check_init_decode(2, 3, hand);
     check_init_decode(512, 3, NULL);
     check_init_decode(37, 5, NULL);
@@ -677,7 +723,8 @@ static void test_bit_update(void **state)
         for (int i = 0; i < n; ++i)
             x0[i] = irand(32), y0[i] = irand(32);
         const size_t fb = (size_t)total * n * sizeof(float), ib = (size_t)n * sizeof(int32_t);
-        cl_mem bl = make_buf(lg, (size_t)n * 2 * sizeof(float)), bxl = make_buf(xl, fb), byl = make_buf(yl, fb);
+        cl_mem bl = make_buf(lg, (size_t)n * 2 * sizeof(float)), bxl = make_buf(xl, fb),
+               byl = make_buf(yl, fb);
         cl_mem bxi = make_buf(x0, ib), byi = make_buf(y0, ib);
         ok(ckp__bit_update_enqueue(NULL, g_fx.q, g_fx.upd, n, level, bl, bxl, byl, bxi, byi));
         read_buf(bxl, xl, fb);
@@ -708,34 +755,39 @@ static void test_bit_update(void **state)
     }
 }
 
-/* ---- bench ------------------------------------------------------------------------------------- */
+/* ---- bench -------------------------------------------------------------------------------------
+ */
 
 /* Times ckp_linear_pm on the model's shapes and ckp_edgeconv_max; not part of ctest. */
 static int bench(int reps)
 {
     if (setup(NULL) != 0) return 1;
-    const int shapes[][3] = {{512, 256, 512}, {512, 512, 256}, {512, 320, 256}, {512, 256, 256}, {512, 64, 128}};
+    const int shapes[][3] = {
+        {512, 256, 512}, {512, 512, 256}, {512, 320, 256}, {512, 256, 256}, {512, 64, 128}};
     const int nrep = reps < 1 ? 1 : reps > 64 ? 64 : reps;
     double t[64];
     for (size_t s = 0; s < sizeof shapes / sizeof shapes[0]; ++s) {
         const int n = shapes[s][0], ci = shapes[s][1], co = shapes[s][2];
-        float *x = rand_buf((size_t)n * ci, 1), *w = rand_buf((size_t)co * ci, 0.05f), *packed = NULL;
+        float *x = rand_buf((size_t)n * ci, 1), *w = rand_buf((size_t)co * ci, 0.05f),
+              *packed = NULL;
         size_t np = 0;
-        if (ckp__linear_pack_weights_block(w, co, ci, g_fx.ctx->tuning.lin_co, &packed, &np) != CKP_OK) return 1;
+        if (ckp__linear_pack_weights_block(w, co, ci, g_fx.ctx->tuning.lin_co, &packed, &np) !=
+            CKP_OK)
+            return 1;
         cl_mem bx = make_buf(x, (size_t)n * ci * 4), bw = make_buf(packed, np * 4);
         cl_mem bo = make_buf(NULL, (size_t)n * co * 4);
         for (int i = -3; i < nrep; ++i) {
             const double t0 = now_s();
-            if (ckp__linear_enqueue(NULL, g_fx.q, g_fx.lin, n, ci, co, bx, ci, bw, NULL, bo, co, 0, CKP__ACT_NONE, 0) !=
-                CKP_OK)
+            if (ckp__linear_enqueue(NULL, g_fx.q, g_fx.lin, n, ci, co, bx, ci, bw, NULL, bo, co, 0,
+                                    CKP__ACT_NONE, 0) != CKP_OK)
                 return 1;
             clFinish(g_fx.q);
             if (i >= 0) t[i] = now_s() - t0;
         }
         qsort(t, (size_t)nrep, sizeof t[0], cmp_d);
         const double flop = 2.0 * n * ci * co;
-        printf("linear n %d ci %d co %d: median %.3f ms, %.1f GFLOP/s (best %.1f)\n", n, ci, co, t[nrep / 2] * 1e3,
-               flop / t[nrep / 2] * 1e-9, flop / t[0] * 1e-9);
+        printf("linear n %d ci %d co %d: median %.3f ms, %.1f GFLOP/s (best %.1f)\n", n, ci, co,
+               t[nrep / 2] * 1e3, flop / t[nrep / 2] * 1e-9, flop / t[0] * 1e-9);
         clReleaseMemObject(bx);
         clReleaseMemObject(bw);
         clReleaseMemObject(bo);
@@ -754,13 +806,15 @@ static int bench(int reps)
         cl_mem bo = make_buf(NULL, (size_t)n * c * 4);
         for (int i = -3; i < nrep; ++i) {
             const double t0 = now_s();
-            if (ckp__edgeconv_max_enqueue(NULL, g_fx.q, g_fx.ec, n, c, kk, bab, bk, NULL, 0.2f, bo, c, 0) != CKP_OK)
+            if (ckp__edgeconv_max_enqueue(NULL, g_fx.q, g_fx.ec, n, c, kk, bab, bk, NULL, 0.2f, bo,
+                                          c, 0) != CKP_OK)
                 return 1;
             clFinish(g_fx.q);
             if (i >= 0) t[i] = now_s() - t0;
         }
         qsort(t, (size_t)nrep, sizeof t[0], cmp_d);
-        printf("edgeconv max n %d c %d k %d: median %.3f ms (best %.3f)\n", n, c, kk, t[nrep / 2] * 1e3, t[0] * 1e3);
+        printf("edgeconv max n %d c %d k %d: median %.3f ms (best %.3f)\n", n, c, kk,
+               t[nrep / 2] * 1e3, t[0] * 1e3);
         clReleaseMemObject(bab);
         clReleaseMemObject(bk);
         clReleaseMemObject(bo);

@@ -29,14 +29,19 @@ static uint32_t crc32_png(const uint8_t *p, size_t n)
     uint32_t c = 0xffffffffu;
     for (size_t i = 0; i < n; i++) {
         c ^= p[i];
-        for (int k = 0; k < 8; k++) c = (c >> 1) ^ (0xedb88320u & (0u - (c & 1u)));
+        for (int k = 0; k < 8; k++)
+            c = (c >> 1) ^ (0xedb88320u & (0u - (c & 1u)));
     }
     return c ^ 0xffffffffu;
 }
-static uint32_t rd32(const uint8_t *p) { return (uint32_t)p[0] << 24 | (uint32_t)p[1] << 16 | (uint32_t)p[2] << 8 | p[3]; }
+static uint32_t rd32(const uint8_t *p)
+{
+    return (uint32_t)p[0] << 24 | (uint32_t)p[1] << 16 | (uint32_t)p[2] << 8 | p[3];
+}
 static void wr32(uint8_t *p, uint32_t v)
 {
-    p[0] = (uint8_t)(v >> 24), p[1] = (uint8_t)(v >> 16), p[2] = (uint8_t)(v >> 8), p[3] = (uint8_t)v;
+    p[0] = (uint8_t)(v >> 24), p[1] = (uint8_t)(v >> 16), p[2] = (uint8_t)(v >> 8),
+    p[3] = (uint8_t)v;
 }
 
 /* ---- writing test PNGs with libpng ---------------------------------------------------------- */
@@ -56,7 +61,10 @@ static void buf_write(png_structp png, png_bytep data, size_t n)
     memcpy(b->p + b->n, data, n);
     b->n += n;
 }
-static void buf_flush(png_structp png) { (void)png; }
+static void buf_flush(png_structp png)
+{
+    (void)png;
+}
 
 typedef struct spec {
     int w, h, color, depth, interlace;
@@ -67,11 +75,16 @@ typedef struct spec {
 static int channels_of(int color)
 {
     switch (color) {
-    case PNG_COLOR_TYPE_GRAY: return 1;
-    case PNG_COLOR_TYPE_GRAY_ALPHA: return 2;
-    case PNG_COLOR_TYPE_RGB: return 3;
-    case PNG_COLOR_TYPE_RGB_ALPHA: return 4;
-    default: return 1; /* palette */
+    case PNG_COLOR_TYPE_GRAY:
+        return 1;
+    case PNG_COLOR_TYPE_GRAY_ALPHA:
+        return 2;
+    case PNG_COLOR_TYPE_RGB:
+        return 3;
+    case PNG_COLOR_TYPE_RGB_ALPHA:
+        return 4;
+    default:
+        return 1; /* palette */
     }
 }
 
@@ -106,11 +119,13 @@ static buf write_png(const spec *s)
                  PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
     if (s->color == PNG_COLOR_TYPE_PALETTE) {
         png_color pal[256];
-        for (int i = 0; i < s->n_palette; i++) pal[i] = palette_entry(i);
+        for (int i = 0; i < s->n_palette; i++)
+            pal[i] = palette_entry(i);
         png_set_PLTE(png, info, pal, s->n_palette);
         if (s->with_trns) {
             png_byte t[256];
-            for (int i = 0; i < s->n_palette; i++) t[i] = (png_byte)(i * 11);
+            for (int i = 0; i < s->n_palette; i++)
+                t[i] = (png_byte)(i * 11);
             png_set_tRNS(png, info, t, s->n_palette, NULL);
         }
     }
@@ -153,8 +168,10 @@ static void expected_rgb(const spec *s, int x, int y, uint8_t rgb[3])
     int gray = s->color == PNG_COLOR_TYPE_GRAY || s->color == PNG_COLOR_TYPE_GRAY_ALPHA;
     for (int k = 0; k < 3; k++) {
         unsigned v = sample(s, x, y, gray ? 0 : k);
-        if (s->depth == 16) v >>= 8;
-        else if (s->depth < 8) v = v * 255u / ((1u << s->depth) - 1u);
+        if (s->depth == 16)
+            v >>= 8;
+        else if (s->depth < 8)
+            v = v * 255u / ((1u << s->depth) - 1u);
         rgb[k] = (uint8_t)v;
     }
 }
@@ -165,7 +182,8 @@ static void check_decode(const spec *s)
     ckp_image im;
     ckp_status st = ckp_image_load_png_memory(b.p, b.n, &im);
     if (st != CKP_OK)
-        fail_msg("color %d depth %d interlace %d: %s", s->color, s->depth, s->interlace, ckp_last_error_message());
+        fail_msg("color %d depth %d interlace %d: %s", s->color, s->depth, s->interlace,
+                 ckp_last_error_message());
     assert_int_equal(im.width, s->w);
     assert_int_equal(im.height, s->h);
     assert_int_equal(im.format, CKP_PIXEL_RGB8);
@@ -176,8 +194,9 @@ static void check_decode(const spec *s)
             expected_rgb(s, x, y, e);
             const uint8_t *g = im.data + (size_t)y * im.stride_bytes + (size_t)x * 3;
             if (memcmp(e, g, 3) != 0)
-                fail_msg("color %d depth %d interlace %d pixel (%d,%d): got %u %u %u want %u %u %u", s->color,
-                         s->depth, s->interlace, x, y, g[0], g[1], g[2], e[0], e[1], e[2]);
+                fail_msg("color %d depth %d interlace %d pixel (%d,%d): got %u %u %u want %u %u %u",
+                         s->color, s->depth, s->interlace, x, y, g[0], g[1], g[2], e[0], e[1],
+                         e[2]);
         }
     ckp_image_free(&im);
     assert_null(im.data);
@@ -191,18 +210,27 @@ static void test_decode_all_types(void **state)
     (void)state;
     static const struct {
         int color, depth;
-    } types[] = {{PNG_COLOR_TYPE_GRAY, 1},       {PNG_COLOR_TYPE_GRAY, 2},       {PNG_COLOR_TYPE_GRAY, 4},
-                 {PNG_COLOR_TYPE_GRAY, 8},       {PNG_COLOR_TYPE_GRAY, 16},      {PNG_COLOR_TYPE_RGB, 8},
-                 {PNG_COLOR_TYPE_RGB, 16},       {PNG_COLOR_TYPE_PALETTE, 1},    {PNG_COLOR_TYPE_PALETTE, 2},
-                 {PNG_COLOR_TYPE_PALETTE, 4},    {PNG_COLOR_TYPE_PALETTE, 8},    {PNG_COLOR_TYPE_GRAY_ALPHA, 8},
-                 {PNG_COLOR_TYPE_GRAY_ALPHA, 16}, {PNG_COLOR_TYPE_RGB_ALPHA, 8}, {PNG_COLOR_TYPE_RGB_ALPHA, 16}};
+    } types[] = {{PNG_COLOR_TYPE_GRAY, 1},        {PNG_COLOR_TYPE_GRAY, 2},
+                 {PNG_COLOR_TYPE_GRAY, 4},        {PNG_COLOR_TYPE_GRAY, 8},
+                 {PNG_COLOR_TYPE_GRAY, 16},       {PNG_COLOR_TYPE_RGB, 8},
+                 {PNG_COLOR_TYPE_RGB, 16},        {PNG_COLOR_TYPE_PALETTE, 1},
+                 {PNG_COLOR_TYPE_PALETTE, 2},     {PNG_COLOR_TYPE_PALETTE, 4},
+                 {PNG_COLOR_TYPE_PALETTE, 8},     {PNG_COLOR_TYPE_GRAY_ALPHA, 8},
+                 {PNG_COLOR_TYPE_GRAY_ALPHA, 16}, {PNG_COLOR_TYPE_RGB_ALPHA, 8},
+                 {PNG_COLOR_TYPE_RGB_ALPHA, 16}};
     int n = 0;
     for (size_t i = 0; i < sizeof types / sizeof types[0]; i++)
         for (int il = 0; il < 2; il++)
             for (int trns = 0; trns < 2; trns++) {
                 if (trns && types[i].color != PNG_COLOR_TYPE_PALETTE) continue;
-                spec s = {13, 7, types[i].color, types[i].depth, il ? PNG_INTERLACE_ADAM7 : PNG_INTERLACE_NONE,
-                          types[i].depth >= 8 ? 200 : (1 << types[i].depth), trns, 0};
+                spec s = {13,
+                          7,
+                          types[i].color,
+                          types[i].depth,
+                          il ? PNG_INTERLACE_ADAM7 : PNG_INTERLACE_NONE,
+                          types[i].depth >= 8 ? 200 : (1 << types[i].depth),
+                          trns,
+                          0};
                 check_decode(&s);
                 s.w = 1, s.h = 1;
                 check_decode(&s);
@@ -255,13 +283,14 @@ static void test_round_trip(void **state)
     int fd = mkstemp(path);
     assert_true(fd >= 0);
     close(fd);
-    const ckp_pixel_format fmts[] = {CKP_PIXEL_RGB8, CKP_PIXEL_BGR8, CKP_PIXEL_RGBA8, CKP_PIXEL_BGRA8,
-                                     CKP_PIXEL_GRAY8};
+    const ckp_pixel_format fmts[] = {CKP_PIXEL_RGB8, CKP_PIXEL_BGR8, CKP_PIXEL_RGBA8,
+                                     CKP_PIXEL_BGRA8, CKP_PIXEL_GRAY8};
     for (size_t f = 0; f < 5; f++) {
         int w = 31, h = 9, bpp = ckp_pixel_format_bytes(fmts[f]);
         size_t stride = (size_t)w * (size_t)bpp + 5;
         uint8_t *px = (uint8_t *)malloc(stride * (size_t)h);
-        for (size_t i = 0; i < stride * (size_t)h; i++) px[i] = (uint8_t)(i * 29 + f);
+        for (size_t i = 0; i < stride * (size_t)h; i++)
+            px[i] = (uint8_t)(i * 29 + f);
         ckp_image_view v = {px, w, h, stride, fmts[f]};
         expect(ckp_image_save_png(path, &v), CKP_OK, NULL);
         ckp_image im;
@@ -274,7 +303,8 @@ static void test_round_trip(void **state)
                 for (int k = 0; k < 3; k++) {
                     const uint8_t *s = px + (size_t)y * stride + (size_t)x * (size_t)bpp;
                     uint8_t want = bpp == 1 ? s[0] : s[swap ? 2 - k : k];
-                    assert_int_equal(im.data[(size_t)y * im.stride_bytes + (size_t)x * 3 + (size_t)k], want);
+                    assert_int_equal(
+                        im.data[(size_t)y * im.stride_bytes + (size_t)x * 3 + (size_t)k], want);
                 }
         ckp_image_free(&im);
         free(px);
@@ -309,7 +339,8 @@ static ckp_status load_mem(const void *p, size_t n)
 static void test_not_png(void **state)
 {
     (void)state;
-    static const uint8_t jpeg[] = {0xff, 0xd8, 0xff, 0xe0, 0, 16, 'J', 'F', 'I', 'F', 0, 1, 1, 0, 0, 1};
+    static const uint8_t jpeg[] = {0xff, 0xd8, 0xff, 0xe0, 0, 16, 'J', 'F',
+                                   'I',  'F',  0,    1,    1, 0,  0,   1};
     static const uint8_t bmp[] = {'B', 'M', 0x36, 0, 0, 0, 0, 0, 0, 0, 0x36, 0, 0, 0, 40, 0};
     static const uint8_t sig[] = {137, 80, 78, 71, 13, 10, 26, 10};
     expect(ckp_image_load_png_memory(jpeg, 0, &(ckp_image){0}), CKP_E_IMAGE, "not a PNG");
@@ -330,7 +361,8 @@ typedef struct chunk_pos {
 static void find_chunks(const buf *b, chunk_pos *c)
 {
     c->n = 0;
-    for (size_t off = 8; off + 12 <= b->n && c->n < 256; off += rd32(b->p + off) + 12) c->off[c->n++] = off;
+    for (size_t off = 8; off + 12 <= b->n && c->n < 256; off += rd32(b->p + off) + 12)
+        c->off[c->n++] = off;
 }
 
 /* I2: every truncation length (so every chunk boundary and every point inside IDAT), missing
@@ -343,15 +375,18 @@ static void test_truncation(void **state)
     chunk_pos cp;
     find_chunks(&b, &cp);
     int n_idat = 0;
-    for (int i = 0; i < cp.n; i++) n_idat += memcmp(b.p + cp.off[i] + 4, "IDAT", 4) == 0;
+    for (int i = 0; i < cp.n; i++)
+        n_idat += memcmp(b.p + cp.off[i] + 4, "IDAT", 4) == 0;
     assert_true(n_idat >= 3); /* the file really has several IDAT chunks */
     assert_int_equal(load_mem(b.p, b.n), CKP_OK);
     for (size_t len = 0; len < b.n; len++) {
         ckp_status st = load_mem(b.p, len);
-        if (st != CKP_E_IMAGE) fail_msg("truncated to %zu of %zu bytes: %s", len, b.n, ckp_status_name(st));
+        if (st != CKP_E_IMAGE)
+            fail_msg("truncated to %zu of %zu bytes: %s", len, b.n, ckp_status_name(st));
     }
     /* at each chunk boundary, explicitly (the message says what went wrong) */
-    for (int i = 0; i < cp.n; i++) expect(load_mem(b.p, cp.off[i]), CKP_E_IMAGE, "invalid PNG");
+    for (int i = 0; i < cp.n; i++)
+        expect(load_mem(b.p, cp.off[i]), CKP_E_IMAGE, "invalid PNG");
     /* data after IEND: accepted */
     uint8_t *big = (uint8_t *)malloc(b.n + 100);
     memcpy(big, b.p, b.n);
@@ -432,8 +467,8 @@ static void test_ihdr_sizes(void **state)
 }
 
 /* Inserts a chunk before IEND (CRC computed). */
-static buf with_chunk_at(const buf *b, size_t iend, const char type[4], const uint8_t *data, uint32_t len,
-                        int copies)
+static buf with_chunk_at(const buf *b, size_t iend, const char type[4], const uint8_t *data,
+                         uint32_t len, int copies)
 {
     buf o;
     o.cap = b->n + ((size_t)len + 12) * (size_t)copies;
@@ -453,7 +488,8 @@ static buf with_chunk_at(const buf *b, size_t iend, const char type[4], const ui
 }
 
 /* Inserts `copies` chunks before IEND. */
-static buf with_chunk(const buf *b, const char type[4], const uint8_t *data, uint32_t len, int copies)
+static buf with_chunk(const buf *b, const char type[4], const uint8_t *data, uint32_t len,
+                      int copies)
 {
     return with_chunk_at(b, b->n - 12, type, data, len, copies);
 }
@@ -507,8 +543,9 @@ static void test_nomem(void **state)
         ckp_status st = load_mem(b.p, b.n);
         ckp__alloc_fail_after = -1;
         if (st == CKP_OK) break;
-        if (st != CKP_E_NOMEM) fail_msg("allocation %ld failing gave %s: %s", k, ckp_status_name(st),
-                                        ckp_last_error_message());
+        if (st != CKP_E_NOMEM)
+            fail_msg("allocation %ld failing gave %s: %s", k, ckp_status_name(st),
+                     ckp_last_error_message());
         n_fail++;
     }
     assert_true(n_fail >= 3);
@@ -654,7 +691,8 @@ static void test_crop_resize_args(void **state)
 {
     (void)state;
     uint8_t px[4 * 4 * 3];
-    for (int i = 0; i < 48; i++) px[i] = (uint8_t)(i * 5);
+    for (int i = 0; i < 48; i++)
+        px[i] = (uint8_t)(i * 5);
     ckp_image_view v = {px, 4, 4, 12, CKP_PIXEL_RGB8};
     ckp_crop c = {0, 0, 4, 4};
     uint8_t out[4 * 4 * 3];
@@ -662,14 +700,16 @@ static void test_crop_resize_args(void **state)
     assert_memory_equal(out, px, sizeof px); /* same size: a copy */
     ckp_crop far = {100, 100, 104, 104};
     expect(ckp_crop_resize(&v, &far, 4, out), CKP_OK, NULL); /* not overlapping: black */
-    for (int i = 0; i < 48; i++) assert_int_equal(out[i], 0);
+    for (int i = 0; i < 48; i++)
+        assert_int_equal(out[i], 0);
     expect(ckp_crop_resize(NULL, &c, 4, out), CKP_E_INVALID_ARG, NULL);
     expect(ckp_crop_resize(&v, NULL, 4, out), CKP_E_INVALID_ARG, "crop");
     expect(ckp_crop_resize(&v, &c, 0, out), CKP_E_INVALID_ARG, "out_size");
     expect(ckp_crop_resize(&v, &c, CKP_MAX_ROI_SIZE + 1, out), CKP_E_INVALID_ARG, "out_size");
     ckp_crop empty = {2, 2, 2, 5};
     expect(ckp_crop_resize(&v, &empty, 4, out), CKP_E_BBOX, "empty");
-    ckp_crop huge = {-1000000000, -1000000000, 1000000000, 1000000000}; /* virtual canvas: no memory */
+    ckp_crop huge = {-1000000000, -1000000000, 1000000000,
+                     1000000000}; /* virtual canvas: no memory */
     expect(ckp_crop_resize(&v, &huge, 4, out), CKP_OK, NULL);
     v.stride_bytes = 2;
     expect(ckp_crop_resize(&v, &c, 4, out), CKP_E_IMAGE, "stride_bytes");
@@ -680,7 +720,8 @@ static void test_crop_resize_args(void **state)
     uint8_t go[12];
     expect(ckp_crop_resize(&gv, &gc, 2, go), CKP_OK, NULL);
     for (int i = 0; i < 4; i++)
-        for (int k = 0; k < 3; k++) assert_int_equal(go[3 * i + k], g[i]);
+        for (int k = 0; k < 3; k++)
+            assert_int_equal(go[3 * i + k], g[i]);
 }
 
 int main(void)

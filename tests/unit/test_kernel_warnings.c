@@ -35,8 +35,10 @@ static int setup(void **state)
     static cl_env e;
     cl_uint n = 0;
     if (clGetPlatformIDs(1, &e.platform, &n) != CL_SUCCESS || n == 0) return -1;
-    if (clGetDeviceIDs(e.platform, CL_DEVICE_TYPE_ALL, 1, &e.device, &n) != CL_SUCCESS || n == 0) return -1;
-    if (clGetDeviceInfo(e.device, CL_DEVICE_TYPE, sizeof e.type, &e.type, NULL) != CL_SUCCESS) return -1;
+    if (clGetDeviceIDs(e.platform, CL_DEVICE_TYPE_ALL, 1, &e.device, &n) != CL_SUCCESS || n == 0)
+        return -1;
+    if (clGetDeviceInfo(e.device, CL_DEVICE_TYPE, sizeof e.type, &e.type, NULL) != CL_SUCCESS)
+        return -1;
     cl_int err;
     e.ctx = clCreateContext(NULL, 1, &e.device, NULL, NULL, &err);
     if (err != CL_SUCCESS) return -1;
@@ -67,18 +69,20 @@ static void build_clean(const cl_env *e, size_t file_index, const ckp__tuning *r
     assert_int_equal(err, CL_SUCCESS);
     const cl_int built = clBuildProgram(prog, 1, &e->device, opts, NULL, NULL);
     size_t len = 0;
-    assert_int_equal(clGetProgramBuildInfo(prog, e->device, CL_PROGRAM_BUILD_LOG, 0, NULL, &len), CL_SUCCESS);
+    assert_int_equal(clGetProgramBuildInfo(prog, e->device, CL_PROGRAM_BUILD_LOG, 0, NULL, &len),
+                     CL_SUCCESS);
     char *log = (char *)calloc(len + 1, 1);
     assert_non_null(log);
-    assert_int_equal(clGetProgramBuildInfo(prog, e->device, CL_PROGRAM_BUILD_LOG, len, log, NULL), CL_SUCCESS);
+    assert_int_equal(clGetProgramBuildInfo(prog, e->device, CL_PROGRAM_BUILD_LOG, len, log, NULL),
+                     CL_SUCCESS);
     clReleaseProgram(prog);
     const int warned = strstr(log, "warning") != NULL;
     if (built != CL_SUCCESS || warned) {
-        print_message("%s, row %s, options '%s': build %d, log:\n%s\n", ckp__kernel_sources[file_index].name,
-                      row->profile, opts, (int)built, log);
+        print_message("%s, row %s, options '%s': build %d, log:\n%s\n",
+                      ckp__kernel_sources[file_index].name, row->profile, opts, (int)built, log);
         free(log);
-        fail_msg("%s does not build warning-free with the %s row", ckp__kernel_sources[file_index].name,
-                 row->profile);
+        fail_msg("%s does not build warning-free with the %s row",
+                 ckp__kernel_sources[file_index].name, row->profile);
     }
     free(log);
 }

@@ -30,7 +30,10 @@ static uint32_t lcg(uint32_t *s)
 }
 
 /* Uniform in [-1, 1] (24 random bits), like normalised keypoints. */
-static float urand(uint32_t *s) { return (float)((double)lcg(s) / 8388608.0 - 1.0); }
+static float urand(uint32_t *s)
+{
+    return (float)((double)lcg(s) / 8388608.0 - 1.0);
+}
 
 /* Independent reference: full sort of (self first, d64, index) by selection. */
 static void reference_knn(const float *p, int32_t n, int32_t k, int32_t *out)
@@ -52,7 +55,8 @@ static void reference_knn(const float *p, int32_t n, int32_t k, int32_t *out)
         for (int32_t t = 0; t < k; ++t) {
             int32_t best = -1;
             for (int32_t j = 0; j < n; ++j)
-                if (!used[j] && (best < 0 || d[j] < d[best])) best = j; /* strict: lowest index wins ties */
+                if (!used[j] && (best < 0 || d[j] < d[best]))
+                    best = j; /* strict: lowest index wins ties */
             used[best] = 1;
             out[(size_t)i * k + t] = best;
         }
@@ -70,15 +74,16 @@ static void check_cloud(const float *p, int32_t n, int32_t k, const char *what)
     assert_non_null(brute);
     assert_non_null(ref);
     reference_knn(p, n, k, ref);
-    if (ckp__knn_build(p, n, k, got) != CKP_OK) fail_msg("%s n=%d k=%d: %s", what, n, k, ckp_last_error_message());
+    if (ckp__knn_build(p, n, k, got) != CKP_OK)
+        fail_msg("%s n=%d k=%d: %s", what, n, k, ckp_last_error_message());
     assert_int_equal(ckp__knn_build_brute(p, n, k, brute), CKP_OK);
     for (int32_t i = 0; i < n; ++i) {
         assert_int_equal(got[(size_t)i * k], i); /* self first */
         for (int32_t t = 0; t < k; ++t) {
             int32_t g = got[(size_t)i * k + t], r = ref[(size_t)i * k + t];
             if (g != r || brute[(size_t)i * k + t] != r)
-                fail_msg("%s n=%d k=%d row %d slot %d: %s %d, brute %d, reference %d", what, n, k, i, t,
-                         ckp__knn_backend(), g, brute[(size_t)i * k + t], r);
+                fail_msg("%s n=%d k=%d row %d slot %d: %s %d, brute %d, reference %d", what, n, k,
+                         i, t, ckp__knn_backend(), g, brute[(size_t)i * k + t], r);
         }
     }
     assert_int_equal(ckp__knn_same_sets(got, ref, n, k), 0);
@@ -96,7 +101,8 @@ static void test_random_clouds(void **state)
         float *p = (float *)malloc(sizeof(float) * 3 * (size_t)ns[a]);
         assert_non_null(p);
         for (int rep = 0; rep < 3; ++rep) {
-            for (int32_t t = 0; t < 3 * ns[a]; ++t) p[t] = urand(&seed);
+            for (int32_t t = 0; t < 3 * ns[a]; ++t)
+                p[t] = urand(&seed);
             for (size_t b = 0; b < 3; ++b) {
                 if (ks[b] > ns[a]) {
                     int32_t out[8 * 20];
@@ -119,15 +125,18 @@ static void test_duplicates_and_ties(void **state)
     enum { N = 200 };
     float p[3 * N];
     /* 40 copies of one point, 10 distinct points × 10 copies, 60 random points. */
-    for (int i = 0; i < 40; ++i) p[3 * i] = 0.25f, p[3 * i + 1] = -0.5f, p[3 * i + 2] = 0.125f;
+    for (int i = 0; i < 40; ++i)
+        p[3 * i] = 0.25f, p[3 * i + 1] = -0.5f, p[3 * i + 2] = 0.125f;
     for (int i = 40; i < 140; ++i) {
         int g = (i - 40) / 10;
         p[3 * i] = 0.1f * (float)g, p[3 * i + 1] = 0.3f, p[3 * i + 2] = -0.2f;
     }
     for (int i = 140; i < N; ++i)
-        for (int a = 0; a < 3; ++a) p[3 * i + a] = urand(&seed);
+        for (int a = 0; a < 3; ++a)
+            p[3 * i + a] = urand(&seed);
     const int32_t ks[] = {1, 4, 20, 45};
-    for (size_t b = 0; b < 4; ++b) check_cloud(p, N, ks[b], "duplicates");
+    for (size_t b = 0; b < 4; ++b)
+        check_cloud(p, N, ks[b], "duplicates");
     /* An integer lattice 8×8×8 scaled by 1/8: many exactly equal distances. */
     float *g = (float *)malloc(sizeof(float) * 3 * 512);
     assert_non_null(g);
@@ -136,9 +145,11 @@ static void test_duplicates_and_ties(void **state)
         g[3 * i + 1] = (float)((i / 8) % 8) / 8.0f;
         g[3 * i + 2] = (float)(i / 64) / 8.0f;
     }
-    for (size_t b = 0; b < 3; ++b) check_cloud(g, 512, ks[b], "lattice");
+    for (size_t b = 0; b < 3; ++b)
+        check_cloud(g, 512, ks[b], "lattice");
     /* All points equal. */
-    for (int i = 0; i < 3 * 64; ++i) g[i] = 0.5f;
+    for (int i = 0; i < 3 * 64; ++i)
+        g[i] = 0.5f;
     check_cloud(g, 64, 20, "all equal");
     check_cloud(g, 1, 1, "single point");
     free(g);
@@ -180,7 +191,8 @@ static void test_alloc_failures(void **state)
     (void)state;
     uint32_t seed = 5;
     float p[3 * 50];
-    for (int i = 0; i < 150; ++i) p[i] = urand(&seed);
+    for (int i = 0; i < 150; ++i)
+        p[i] = urand(&seed);
     int32_t got[50 * 4], ref[50 * 4];
     reference_knn(p, 50, 4, ref);
     for (long k = 0;; ++k) {
@@ -225,7 +237,8 @@ static void test_model_load_check(void **state)
     p.log_level = CKP_LOG_WARN;
     ckp_context *ctx = NULL;
     ckp_status st = ckp_context_create(&p, &ctx);
-    if (st != CKP_OK) fail_msg("no OpenCL context: %s: %s", ckp_status_name(st), ckp_last_error_message());
+    if (st != CKP_OK)
+        fail_msg("no OpenCL context: %s: %s", ckp_status_name(st), ckp_last_error_message());
     ckp_model *m = NULL;
     assert_int_equal(ckp_model_load_memory(ctx, f.buf, f.size, CKP_LOAD_CHECK_FINITE, &m), CKP_OK);
     int32_t diff = -7;
@@ -247,9 +260,11 @@ static void test_model_load_check(void **state)
     ckp_weights_free(w);
     unsigned char *row = f.buf + f.data_offset + t.offset + 4 * (size_t)(1 * 16 + 3) * 4;
     int32_t r[4];
-    for (int s = 0; s < 4; ++s) r[s] = (int32_t)get32(row + 4 * s);
+    for (int s = 0; s < 4; ++s)
+        r[s] = (int32_t)get32(row + 4 * s);
     int32_t j = 0;
-    while (j == r[0] || j == r[1] || j == r[2] || j == r[3]) ++j;
+    while (j == r[0] || j == r[1] || j == r[2] || j == r[3])
+        ++j;
     put32(row + 12, (uint32_t)j);
     ckpw_fix_tensor_crcs(&f);
     ckpw_fix_meta_crc(&f);
@@ -269,9 +284,9 @@ static void test_model_load_check(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_random_clouds),    cmocka_unit_test(test_duplicates_and_ties),
-        cmocka_unit_test(test_same_sets),        cmocka_unit_test(test_bad_args),
-        cmocka_unit_test(test_alloc_failures),   cmocka_unit_test(test_model_load_check),
+        cmocka_unit_test(test_random_clouds),  cmocka_unit_test(test_duplicates_and_ties),
+        cmocka_unit_test(test_same_sets),      cmocka_unit_test(test_bad_args),
+        cmocka_unit_test(test_alloc_failures), cmocka_unit_test(test_model_load_check),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -29,27 +29,31 @@
 #include "knn.h"
 #include "test_util.h"
 
-/* ---- the wrapped FLANN calls ------------------------------------------------------------------ */
+/* ---- the wrapped FLANN calls ------------------------------------------------------------------
+ */
 enum { W_BUILD, W_FIND, W_COUNT };
 static long wcalls[W_COUNT];
 static int arm_f = -1;
 static long arm_idx = -1;
 
-flann_index_t __real_flann_build_index_float(float *d, int rows, int cols, float *speedup, struct FLANNParameters *p);
-flann_index_t __wrap_flann_build_index_float(float *d, int rows, int cols, float *speedup, struct FLANNParameters *p);
-flann_index_t __wrap_flann_build_index_float(float *d, int rows, int cols, float *speedup, struct FLANNParameters *p)
+flann_index_t __real_flann_build_index_float(float *d, int rows, int cols, float *speedup,
+                                             struct FLANNParameters *p);
+flann_index_t __wrap_flann_build_index_float(float *d, int rows, int cols, float *speedup,
+                                             struct FLANNParameters *p);
+flann_index_t __wrap_flann_build_index_float(float *d, int rows, int cols, float *speedup,
+                                             struct FLANNParameters *p)
 {
     const long c = wcalls[W_BUILD]++;
     if (arm_f == W_BUILD && c == arm_idx) return NULL;
     return __real_flann_build_index_float(d, rows, cols, speedup, p);
 }
 
-int __real_flann_find_nearest_neighbors_index_float(flann_index_t i, float *q, int n, int *idx, float *dst, int k,
-                                                    struct FLANNParameters *p);
-int __wrap_flann_find_nearest_neighbors_index_float(flann_index_t i, float *q, int n, int *idx, float *dst, int k,
-                                                    struct FLANNParameters *p);
-int __wrap_flann_find_nearest_neighbors_index_float(flann_index_t i, float *q, int n, int *idx, float *dst, int k,
-                                                    struct FLANNParameters *p)
+int __real_flann_find_nearest_neighbors_index_float(flann_index_t i, float *q, int n, int *idx,
+                                                    float *dst, int k, struct FLANNParameters *p);
+int __wrap_flann_find_nearest_neighbors_index_float(flann_index_t i, float *q, int n, int *idx,
+                                                    float *dst, int k, struct FLANNParameters *p);
+int __wrap_flann_find_nearest_neighbors_index_float(flann_index_t i, float *q, int n, int *idx,
+                                                    float *dst, int k, struct FLANNParameters *p)
 {
     const long c = wcalls[W_FIND]++;
     if (arm_f == W_FIND && c == arm_idx) return -1;
@@ -62,7 +66,8 @@ static void arm(int f, long idx)
     arm_f = f, arm_idx = idx;
 }
 
-static const char *const wname[W_COUNT] = {"flann_build_index_float", "flann_find_nearest_neighbors_index_float"};
+static const char *const wname[W_COUNT] = {"flann_build_index_float",
+                                           "flann_find_nearest_neighbors_index_float"};
 
 /* 40 copies of one point, then 24 distinct ones: a duplicate's k + 8 candidates all lie at
  * distance 0, which cannot prove its k nearest, so the per-row re-query runs. */
@@ -70,7 +75,8 @@ static void cloud(float *p)
 {
     for (int i = 0; i < 64; ++i) {
         const int j = i < 40 ? 0 : i - 39;
-        p[3 * i] = (float)(j % 5), p[3 * i + 1] = (float)(j / 5 % 5), p[3 * i + 2] = 0.25f * (float)j;
+        p[3 * i] = (float)(j % 5), p[3 * i + 1] = (float)(j / 5 % 5),
+              p[3 * i + 2] = 0.25f * (float)j;
     }
 }
 
@@ -83,7 +89,8 @@ static void test_knn_build(void **state)
     arm(-1, -1);
     assert_int_equal(ckp__knn_build(p, 64, 12, ref), CKP_OK);
     const long n_find = wcalls[W_FIND];
-    if (n_find < 2) fail_msg("the duplicates did not force a per-row re-query (%ld find calls)", n_find);
+    if (n_find < 2)
+        fail_msg("the duplicates did not force a per-row re-query (%ld find calls)", n_find);
     printf("uninjected: %ld build, %ld find calls\n", wcalls[W_BUILD], n_find);
     long cases = 0;
     for (int f = 0; f < W_COUNT; ++f) {
@@ -94,7 +101,8 @@ static void test_knn_build(void **state)
             expect(ckp__knn_build(p, 64, 12, got), CKP_E_INTERNAL, wname[f]);
             arm(-1, -1);
             if (ckp__alloc_live != live0)
-                fail_msg("%s call %ld failing: %ld blocks leaked", wname[f], i, ckp__alloc_live - live0);
+                fail_msg("%s call %ld failing: %ld blocks leaked", wname[f], i,
+                         ckp__alloc_live - live0);
             ++cases;
         }
     }
@@ -114,7 +122,8 @@ static void test_model_create(void **state)
     assert_int_equal(ckp_weights_open_memory(f.buf, f.size, 0, &w), CKP_OK);
     ckp_context *ctx = NULL;
     ckp_status st = ckp_context_create(NULL, &ctx);
-    if (st != CKP_OK) fail_msg("no OpenCL context: %s: %s", ckp_status_name(st), ckp_last_error_message());
+    if (st != CKP_OK)
+        fail_msg("no OpenCL context: %s: %s", ckp_status_name(st), ckp_last_error_message());
     ckp_model *m = NULL;
     arm(-1, -1);
     assert_int_equal(ckp_model_create(ctx, w, &m), CKP_OK);
@@ -134,11 +143,13 @@ static void test_model_create(void **state)
             expect(st, CKP_E_INTERNAL, "k-NN graph of object slot");
             assert_null(m);
             if (ckp__alloc_live != live0)
-                fail_msg("model create, %s call %ld failing: %ld blocks leaked", wname[fn], i, ckp__alloc_live - live0);
+                fail_msg("model create, %s call %ld failing: %ld blocks leaked", wname[fn], i,
+                         ckp__alloc_live - live0);
             ++cases;
         }
     }
-    printf("ckp_model_create: %ld injected FLANN failures -> CKP_E_INTERNAL (%s)\n", cases, ckp_last_error_message());
+    printf("ckp_model_create: %ld injected FLANN failures -> CKP_E_INTERNAL (%s)\n", cases,
+           ckp_last_error_message());
     assert_int_equal(ckp_model_create(ctx, w, &m), CKP_OK); /* the context is still usable */
     ckp_model_free(m);
     ckp_context_free(ctx);
@@ -148,6 +159,7 @@ static void test_model_create(void **state)
 
 int main(void)
 {
-    const struct CMUnitTest tests[] = {cmocka_unit_test(test_knn_build), cmocka_unit_test(test_model_create)};
+    const struct CMUnitTest tests[] = {cmocka_unit_test(test_knn_build),
+                                       cmocka_unit_test(test_model_create)};
     return cmocka_run_group_tests_name("knn_faults", tests, NULL, NULL);
 }

@@ -35,8 +35,8 @@ static void report(tally *t, const mf_case *c, ckp_status got)
     if (!good) {
         t->mismatches++;
         if (t->mismatches <= 40)
-            fprintf(stderr, "MISMATCH %s: expected %s, got %s: %s\n", c->name, ckp_status_name(c->expect),
-                    ckp_status_name(got), ckp_last_error_message());
+            fprintf(stderr, "MISMATCH %s: expected %s, got %s: %s\n", c->name,
+                    ckp_status_name(c->expect), ckp_status_name(got), ckp_last_error_message());
     }
     if (got != CKP_OK && !ckp_last_error_message()[0]) {
         t->mismatches++;
@@ -98,7 +98,8 @@ static void png_sink(void *ctx, mf_case *c)
         ckp_image_free(&img);
     } else {
         static const ckp_image z;
-        if (memcmp(&img, &z, sizeof z) != 0) fprintf(stderr, "%s: output not zeroed\n", c->name), st = CKP_E_INTERNAL;
+        if (memcmp(&img, &z, sizeof z) != 0)
+            fprintf(stderr, "%s: output not zeroed\n", c->name), st = CKP_E_INTERNAL;
     }
     report((tally *)ctx, c, st);
     free(owned);
@@ -106,14 +107,15 @@ static void png_sink(void *ctx, mf_case *c)
 
 /* Runs one generator through its sink, prints the tally line report_hardening.sh reads, and
  * requires at least `min_malformed` malformed cases, every one with its expected code. */
-static void run_cases(long (*gen)(mf_sink, void *), mf_sink sink, const char *what, const char *valid_what,
-                      long min_malformed)
+static void run_cases(long (*gen)(mf_sink, void *), mf_sink sink, const char *what,
+                      const char *valid_what, long min_malformed)
 {
     tally t = {0};
     long n = gen(sink, &t);
     assert_true(n > 0);
-    printf("malformed %s: %ld, expected codes: %ld (%.0f%%)  [+%ld %s]\n", what, t.malformed, t.malformed_ok,
-           t.malformed ? 100.0 * (double)t.malformed_ok / (double)t.malformed : 0.0, t.ok_cases, valid_what);
+    printf("malformed %s: %ld, expected codes: %ld (%.0f%%)  [+%ld %s]\n", what, t.malformed,
+           t.malformed_ok, t.malformed ? 100.0 * (double)t.malformed_ok / (double)t.malformed : 0.0,
+           t.ok_cases, valid_what);
     assert_true(t.malformed >= min_malformed);
     assert_int_equal(t.mismatches, 0);
 }

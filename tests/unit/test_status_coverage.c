@@ -52,7 +52,8 @@ typedef struct row {
 static row rows[] = {
     {CKP_OK, HERE, "ckp_weights_open_memory(valid small model)", 1},
     {CKP_E_INVALID_ARG, HERE, "ckp_weights_open_memory(valid bytes, out = NULL)", 1},
-    {CKP_E_NOMEM, HERE, "ckp_weights_open_memory with the first allocation failing (ckp__alloc_fail_after = 0)", 1},
+    {CKP_E_NOMEM, HERE,
+     "ckp_weights_open_memory with the first allocation failing (ckp__alloc_fail_after = 0)", 1},
     {CKP_E_IO, HERE, "ckp_weights_open_file(a path that does not exist)", 1},
     {CKP_E_FORMAT, HERE, "ckp_weights_open_memory(first 100 bytes of a valid file)", 1},
     {CKP_E_VERSION, HERE, "ckp_weights_open_memory(version_major = 2, header CRC fixed)", 1},
@@ -60,7 +61,8 @@ static row rows[] = {
     {CKP_E_SCHEMA, HERE, "ckp_weights_open_memory(config arch = 7, CRCs fixed)", 1},
     {CKP_E_CHECKSUM, HERE, "ckp_weights_open_memory(one data byte flipped)", 1},
     {CKP_E_NUMERIC, HERE, "ckp_decode_keypoints(every roi logit NaN)", 1},
-    {CKP_E_UNSUPPORTED, ELSEWHERE, "test_cl_faults (a device reporting OpenCL C 1.1, or no compiler)", 1},
+    {CKP_E_UNSUPPORTED, ELSEWHERE,
+     "test_cl_faults (a device reporting OpenCL C 1.1, or no compiler)", 1},
     {CKP_E_IMAGE, HERE, "ckp_image_load_png_memory(8 bytes that are not a PNG)", 1},
     {CKP_E_BBOX, HERE, "ckp_crop_from_bbox(width 0)", 1},
     {CKP_E_INTRINSICS, HERE, "ckp_camera_validate(fx = 0)", 1},
@@ -70,9 +72,12 @@ static row rows[] = {
     {CKP_E_CL_NO_PLATFORM, ELSEWHERE, "test_context noplatform (ctest test_context_noplatform)", 1},
     {CKP_E_CL_NO_DEVICE, HERE, "ckp_context_create(platform_index = 57)", 1},
     {CKP_E_CL_BUILD, HERE, "ckp_context_create(extra_build_options = \"-cl-no-such-option\")", 1},
-    {CKP_E_CL_RESOURCES, ELSEWHERE, "test_cl_faults (injected CL_OUT_OF_RESOURCES at clCreateBuffer)", 1},
-    {CKP_E_CL, HERE, "ckp_session_create on a program without the kernels (CL_INVALID_KERNEL_NAME)", 1},
-    {CKP_E_INTERNAL, ELSEWHERE, "test_knn_faults (FLANN reporting failure during ckp_model_create)", 1},
+    {CKP_E_CL_RESOURCES, ELSEWHERE,
+     "test_cl_faults (injected CL_OUT_OF_RESOURCES at clCreateBuffer)", 1},
+    {CKP_E_CL, HERE, "ckp_session_create on a program without the kernels (CL_INVALID_KERNEL_NAME)",
+     1},
+    {CKP_E_INTERNAL, ELSEWHERE, "test_knn_faults (FLANN reporting failure during ckp_model_create)",
+     1},
 };
 #define N_ROWS (sizeof rows / sizeof rows[0])
 
@@ -89,8 +94,8 @@ static void produced(ckp_status want, ckp_status got)
     row *r = find(want);
     r->got = got;
     if (got != want)
-        fail_msg("%s: expected %s, got %s: %s", r->where, ckp_status_name(want), ckp_status_name(got),
-                 ckp_last_error_message());
+        fail_msg("%s: expected %s, got %s: %s", r->where, ckp_status_name(want),
+                 ckp_status_name(got), ckp_last_error_message());
     if (want != CKP_OK && !ckp_last_error_message()[0]) fail_msg("%s: no error message", r->where);
 }
 
@@ -158,11 +163,14 @@ static void test_geometry_codes(void)
         p3[3 * i] = 10.0 * (i % 4), p3[3 * i + 1] = 7.0 * (i % 5), p3[3 * i + 2] = 3.0 * (i % 3);
         p2[2 * i] = 300 + i, p2[2 * i + 1] = 200 + 2 * i;
     }
-    produced(CKP_E_LIMIT, ckp_solve_pnp_ransac(p3, p2, NULL, CKP_GEOMETRY_MAX_POINTS + 1, &cam, NULL, &res, NULL));
+    produced(CKP_E_LIMIT, ckp_solve_pnp_ransac(p3, p2, NULL, CKP_GEOMETRY_MAX_POINTS + 1, &cam,
+                                               NULL, &res, NULL));
     produced(CKP_E_PNP_TOO_FEW, ckp_solve_pnp_ransac(p3, p2, NULL, 3, &cam, NULL, &res, NULL));
     double same[20 * 3];
-    for (int i = 0; i < 60; ++i) same[i] = 5.0;
-    produced(CKP_E_PNP_DEGENERATE, ckp_solve_pnp_ransac(same, p2, NULL, 20, &cam, NULL, &res, NULL));
+    for (int i = 0; i < 60; ++i)
+        same[i] = 5.0;
+    produced(CKP_E_PNP_DEGENERATE,
+             ckp_solve_pnp_ransac(same, p2, NULL, 20, &cam, NULL, &res, NULL));
     /* 60 unrelated correspondences (3D in a 100 mm cube 1 m away, 2D uniform in 640x480):
      * no pose explains 6 of them within 2 px. */
     double q3[60 * 3], q2[60 * 2];
@@ -175,7 +183,8 @@ static void test_geometry_codes(void)
         r = r * 1664525u + 1013904223u;
         q2[i] = (double)(r >> 8) / (double)(1u << 24) * (i % 2 ? 480.0 : 640.0);
     }
-    produced(CKP_E_PNP_NO_CONSENSUS, ckp_solve_pnp_ransac(q3, q2, NULL, 60, &cam, NULL, &res, NULL));
+    produced(CKP_E_PNP_NO_CONSENSUS,
+             ckp_solve_pnp_ransac(q3, q2, NULL, 60, &cam, NULL, &res, NULL));
     ckp_camera bad = cam;
     bad.fx = 0;
     produced(CKP_E_INTRINSICS, ckp_camera_validate(&bad, 640, 480));
@@ -233,7 +242,8 @@ static void test_cl_codes(const ckpw_file *f)
         unlink(path);
     }
     rmdir(dir);
-    if (st != CKP_OK) fail_msg("context on empty kernels: %s: %s", ckp_status_name(st), ckp_last_error_message());
+    if (st != CKP_OK)
+        fail_msg("context on empty kernels: %s: %s", ckp_status_name(st), ckp_last_error_message());
     ckp_model *m = NULL;
     assert_int_equal(ckp_model_load_memory(ctx, f->buf, f->size, 0, &m), CKP_OK);
     ckp_session *s = NULL;
@@ -271,7 +281,9 @@ static void test_status_coverage(void **state)
     printf("%-24s %-10s %s\n", "status", "produced", "by");
     for (size_t i = 0; i < N_ROWS; ++i) {
         const row *r = &rows[i];
-        const char *mark = r->how == HERE ? (r->got == r->code ? "here" : "NO") : r->how == ELSEWHERE ? "elsewhere" : "by design";
+        const char *mark = r->how == HERE        ? (r->got == r->code ? "here" : "NO")
+                           : r->how == ELSEWHERE ? "elsewhere"
+                                                 : "by design";
         printf("%-24s %-10s %s\n", ckp_status_name(r->code), mark, r->where);
         if (r->how == HERE && r->got == r->code) ++n, ++here;
         if (r->how == ELSEWHERE) ++n;
@@ -279,9 +291,11 @@ static void test_status_coverage(void **state)
     printf("not producible by design:");
     size_t k = 0;
     for (size_t i = 0; i < N_ROWS; ++i)
-        if (rows[i].how == BY_DESIGN) printf("%s %s", k++ ? "," : "", ckp_status_name(rows[i].code));
+        if (rows[i].how == BY_DESIGN)
+            printf("%s %s", k++ ? "," : "", ckp_status_name(rows[i].code));
     printf("%s\n", k ? "" : " none");
-    printf("status codes produced: %d / %d (%d in this test, %d by the tests named above; %d not producible by design)\n",
+    printf("status codes produced: %d / %d (%d in this test, %d by the tests named above; %d not "
+           "producible by design)\n",
            n, m, here, n - here, m - n);
     if (n != m) fail_msg("%d public status code(s) not produced by any test", m - n);
 }

@@ -40,7 +40,8 @@ static ckp_status run(ckp_session *s, const float *x, int32_t obj, outputs *o)
 static void *worker(void *arg)
 {
     job *j = (job *)arg;
-    for (int r = 0; r < 2 && j->st == CKP_OK; ++r) j->st = run(j->s, j->x, j->obj, &j->o);
+    for (int r = 0; r < 2 && j->st == CKP_OK; ++r)
+        j->st = run(j->s, j->x, j->obj, &j->o);
     return NULL;
 }
 

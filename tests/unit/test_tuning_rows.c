@@ -26,15 +26,21 @@
 
 static const char *const k_rows[] = {
     NULL, /* the device's row */
-    "-DCKP_CONV_PX=8 -DCKP_CONV_CO=32 -DCKP_CONVT_PX=8 -DCKP_CONVT_CO=16 -DCKP_MAPS_PX=4 -DCKP_LIN_PT=8 "
-    "-DCKP_LIN_CO=32 -DCKP_EC_CH=32 -DCKP_UTIL_VEC=16", /* cpu */
-    "-DCKP_CONV_PX=4 -DCKP_CONV_CO=16 -DCKP_LIN_PT=4 -DCKP_LIN_CO=16 -DCKP_EC_CH=16", /* cpu-narrow */
-    "-DCKP_CONV_PX=2 -DCKP_CONV_CO=32 -DCKP_CONVT_PX=2 -DCKP_MAPS_PX=1 -DCKP_LIN_PT=2 -DCKP_LIN_CO=32 -DCKP_EC_CH=16 "
+    "-DCKP_CONV_PX=8 -DCKP_CONV_CO=32 -DCKP_CONVT_PX=8 -DCKP_CONVT_CO=16 -DCKP_MAPS_PX=4 "
+    "-DCKP_LIN_PT=8 "
+    "-DCKP_LIN_CO=32 -DCKP_EC_CH=32 -DCKP_UTIL_VEC=16",                               /* cpu */
+    "-DCKP_CONV_PX=4 -DCKP_CONV_CO=16 -DCKP_LIN_PT=4 -DCKP_LIN_CO=16 -DCKP_EC_CH=16", /* cpu-narrow
+                                                                                       */
+    "-DCKP_CONV_PX=2 -DCKP_CONV_CO=32 -DCKP_CONVT_PX=2 -DCKP_MAPS_PX=1 -DCKP_LIN_PT=2 "
+    "-DCKP_LIN_CO=32 -DCKP_EC_CH=16 "
     "-DCKP_UTIL_VEC=1 "
-    "-DCKP_WG_TILE=64 -DCKP_WG_MAP=64 -DCKP_WG_GATHER=64 -DCKP_WG_POINT=64 -DCKP_WG_UTIL=64", /* gpu */
-    "-DCKP_CONV_PX=3 -DCKP_CONV_CO=48 -DCKP_CONVT_PX=5 -DCKP_CONVT_CO=32 -DCKP_MAPS_PX=3 -DCKP_LIN_PT=5 "
+    "-DCKP_WG_TILE=64 -DCKP_WG_MAP=64 -DCKP_WG_GATHER=64 -DCKP_WG_POINT=64 -DCKP_WG_UTIL=64", /* gpu
+                                                                                               */
+    "-DCKP_CONV_PX=3 -DCKP_CONV_CO=48 -DCKP_CONVT_PX=5 -DCKP_CONVT_CO=32 -DCKP_MAPS_PX=3 "
+    "-DCKP_LIN_PT=5 "
     "-DCKP_LIN_CO=48 -DCKP_EC_CH=48 -DCKP_UTIL_VEC=5 -DCKP_WG_TILE=3 -DCKP_WG_MAP=5", /* odd */
-    "-DCKP_CONV_PX=1 -DCKP_CONV_CO=64 -DCKP_LIN_PT=1 -DCKP_LIN_CO=64 -DCKP_EC_CH=64 -DCKP_WG_TILE=1", /* one */
+    "-DCKP_CONV_PX=1 -DCKP_CONV_CO=64 -DCKP_LIN_PT=1 -DCKP_LIN_CO=64 -DCKP_EC_CH=64 "
+    "-DCKP_WG_TILE=1", /* one */
 };
 #define N_ROWS (sizeof k_rows / sizeof k_rows[0])
 
@@ -89,21 +95,31 @@ static void run_rows(const char *label, const ckp_model_config *cfg)
         ckp_net_outputs no = {o->roi, o->xl, o->yl, o->seg, o->xi, o->yi};
         if (st == CKP_OK) st = ckp_session_run_tensor(s, x, 0, &no);
         if (st != CKP_OK)
-            fail_msg("%s, row %zu (%s): %s: %s", label, i, k_rows[i] ? k_rows[i] : "device", ckp_status_name(st),
-                     ckp_last_error_message());
+            fail_msg("%s, row %zu (%s): %s: %s", label, i, k_rows[i] ? k_rows[i] : "device",
+                     ckp_status_name(st), ckp_last_error_message());
         const ckp__tuning *t = &ctx->tuning;
-        printf("%-14s row %zu %-11s conv %dx%d convt %dx%d lin %dx%d ec %d maps %d util %d wg %d/%d/%d/%d/%d\n", label,
-               i, t->profile, t->conv_px, t->conv_co, t->convt_px, t->convt_co, t->lin_pt, t->lin_co, t->ec_ch,
-               t->maps_px, t->util_vec, t->wg_tile, t->wg_map, t->wg_gather, t->wg_point, t->wg_util);
+        printf("%-14s row %zu %-11s conv %dx%d convt %dx%d lin %dx%d ec %d maps %d util %d wg "
+               "%d/%d/%d/%d/%d\n",
+               label, i, t->profile, t->conv_px, t->conv_co, t->convt_px, t->convt_co, t->lin_pt,
+               t->lin_co, t->ec_ch, t->maps_px, t->util_vec, t->wg_tile, t->wg_map, t->wg_gather,
+               t->wg_point, t->wg_util);
         if (i) {
             const char *what = NULL;
-            if (memcmp(got.roi, ref.roi, ref.n * sizeof(float))) what = "roi_logits";
-            else if (memcmp(got.xl, ref.xl, ref.n * ref.nb * sizeof(float))) what = "x_logits";
-            else if (memcmp(got.yl, ref.yl, ref.n * ref.nb * sizeof(float))) what = "y_logits";
-            else if (memcmp(got.seg, ref.seg, ref.ng * sizeof(float))) what = "seg_logits";
-            else if (memcmp(got.xi, ref.xi, ref.n * sizeof(int32_t))) what = "x_id";
-            else if (memcmp(got.yi, ref.yi, ref.n * sizeof(int32_t))) what = "y_id";
-            if (what) fail_msg("%s: row %zu (%s): %s differs from the device row", label, i, k_rows[i], what);
+            if (memcmp(got.roi, ref.roi, ref.n * sizeof(float)))
+                what = "roi_logits";
+            else if (memcmp(got.xl, ref.xl, ref.n * ref.nb * sizeof(float)))
+                what = "x_logits";
+            else if (memcmp(got.yl, ref.yl, ref.n * ref.nb * sizeof(float)))
+                what = "y_logits";
+            else if (memcmp(got.seg, ref.seg, ref.ng * sizeof(float)))
+                what = "seg_logits";
+            else if (memcmp(got.xi, ref.xi, ref.n * sizeof(int32_t)))
+                what = "x_id";
+            else if (memcmp(got.yi, ref.yi, ref.n * sizeof(int32_t)))
+                what = "y_id";
+            if (what)
+                fail_msg("%s: row %zu (%s): %s differs from the device row", label, i, k_rows[i],
+                         what);
         }
         ckp_session_free(s);
         ckp_model_free(m);
@@ -134,6 +150,7 @@ static void test_resnet18_small(void **state)
 
 int main(void)
 {
-    const struct CMUnitTest tests[] = {cmocka_unit_test(test_hrnet_small), cmocka_unit_test(test_resnet18_small)};
+    const struct CMUnitTest tests[] = {cmocka_unit_test(test_hrnet_small),
+                                       cmocka_unit_test(test_resnet18_small)};
     return cmocka_run_group_tests_name("tuning_rows", tests, NULL, NULL);
 }

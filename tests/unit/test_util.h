@@ -13,8 +13,8 @@
 static inline void expect(ckp_status got, ckp_status want, const char *needle)
 {
     if (got != want || (needle && !strstr(ckp_last_error_message(), needle)))
-        fail_msg("expected %s containing '%s', got %s: %s", ckp_status_name(want), needle ? needle : "",
-                 ckp_status_name(got), ckp_last_error_message());
+        fail_msg("expected %s containing '%s', got %s: %s", ckp_status_name(want),
+                 needle ? needle : "", ckp_status_name(got), ckp_last_error_message());
 }
 
 /* A mkstemp/mkdtemp template in $TMPDIR (default /tmp): "<dir>/<name>_XXXXXX". */

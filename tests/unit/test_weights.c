@@ -41,7 +41,6 @@ static ckp_status open_mem(const ckpw_file *f, size_t size, uint32_t flags)
     return st;
 }
 
-
 /* Copies the fixture, applies a mutation, fixes CRCs as asked, opens it. */
 typedef void (*mutator)(ckpw_file *f, void *arg);
 enum { FIX_NONE = 0, FIX_HDR = 1, FIX_META = 2, FIX_DATA = 4, FIX_ALL = 7 };
@@ -84,7 +83,8 @@ static void set_field(ckpw_file *f, void *arg)
     }
 }
 
-static ckp_status with_field_of(const ckpw_file *base, size_t off, int width, uint64_t value, int fix)
+static ckp_status with_field_of(const ckpw_file *base, size_t off, int width, uint64_t value,
+                                int fix)
 {
     field_set s = {off, width, value};
     return mutate_file(base, set_field, &s, fix, 0);
@@ -95,14 +95,18 @@ static ckp_status with_field(size_t off, int width, uint64_t value, int fix)
     return with_field_of(&g_small, off, width, value, fix);
 }
 
-static size_t rec(uint32_t i) { return (size_t)g_small.dir_offset + 128u * i; }
+static size_t rec(uint32_t i)
+{
+    return (size_t)g_small.dir_offset + 128u * i;
+}
 
 /* ---- the good file ------------------------------------------------------------------------ */
 static void test_good_file(void **state)
 {
     (void)state;
     ckp_weights *w = NULL;
-    assert_int_equal(ckp_weights_open_memory(g_small.buf, g_small.size, CKP_LOAD_CHECK_FINITE, &w), CKP_OK);
+    assert_int_equal(ckp_weights_open_memory(g_small.buf, g_small.size, CKP_LOAD_CHECK_FINITE, &w),
+                     CKP_OK);
     ckp_model_config c;
     assert_int_equal(ckp_weights_config(w, &c), CKP_OK);
     assert_int_equal(c.n_keypoints, 16);
@@ -141,7 +145,8 @@ static void test_good_file(void **state)
 static void test_w1_too_small(void **state)
 {
     (void)state;
-    for (size_t n = 0; n < 8; ++n) expect(open_mem(&g_small, n, 0), CKP_E_FORMAT, "too small");
+    for (size_t n = 0; n < 8; ++n)
+        expect(open_mem(&g_small, n, 0), CKP_E_FORMAT, "too small");
 }
 
 static void test_w2_truncation_exhaustive(void **state)
@@ -150,12 +155,15 @@ static void test_w2_truncation_exhaustive(void **state)
     size_t meta_end = (size_t)g_small.config_offset + 1024;
     for (size_t n = 8; n <= meta_end; ++n) {
         ckp_status st = open_mem(&g_small, n, 0);
-        if (st != CKP_E_FORMAT) fail_msg("truncated to %zu bytes: %s (%s)", n, ckp_status_name(st), ckp_last_error_message());
+        if (st != CKP_E_FORMAT)
+            fail_msg("truncated to %zu bytes: %s (%s)", n, ckp_status_name(st),
+                     ckp_last_error_message());
     }
     /* Every tensor boundary ±1, and the end of the file −1. */
     for (uint32_t i = 0; i < g_small.n_tensors; ++i) {
         size_t b = (size_t)(g_small.data_offset + get64(g_small.buf + rec(i) + 104));
-        for (int d = -1; d <= 1; ++d) expect(open_mem(&g_small, b + (size_t)d, 0), CKP_E_FORMAT, NULL);
+        for (int d = -1; d <= 1; ++d)
+            expect(open_mem(&g_small, b + (size_t)d, 0), CKP_E_FORMAT, NULL);
     }
     expect(open_mem(&g_small, g_small.size - 1, 0), CKP_E_FORMAT, "file_size");
 }
@@ -188,9 +196,15 @@ static void test_w3_magic(void **state)
     open_bytes(b, sizeof b, CKP_E_FORMAT, "safetensors");
     /* CRLF-mangled magic: \n became \r\n. */
     memcpy(b, g_small.buf, 128);
-    memcpy(b, "\x89" "CKW\r\r\n\x1a", 8);
+    memcpy(b,
+           "\x89"
+           "CKW\r\r\n\x1a",
+           8);
     open_bytes(b, sizeof b, CKP_E_FORMAT, "text-mode");
-    memcpy(b, "\x89" "CKW\n\x1a\n\0", 8);
+    memcpy(b,
+           "\x89"
+           "CKW\n\x1a\n\0",
+           8);
     open_bytes(b, sizeof b, CKP_E_FORMAT, "text-mode");
     memcpy(b, "hello, world\x01", 13);
     open_bytes(b, sizeof b, CKP_E_FORMAT, "bad magic \"hello, w\"");
@@ -209,7 +223,8 @@ static void test_w4_version(void **state)
     assert_int_equal(with_field(14, 2, 3, FIX_HDR), CKP_OK);
 }
 
-/* ---- W5: file_size field ----------------------------------------------------------------------- */
+/* ---- W5: file_size field -----------------------------------------------------------------------
+ */
 static void test_w5_file_size(void **state)
 {
     (void)state;
@@ -264,7 +279,8 @@ static void test_w8_alignment(void **state)
         expect(with_field(20, 4, vals[i], FIX_HDR), CKP_E_FORMAT, "alignment");
 }
 
-/* ---- W9: reserved flags and padding ------------------------------------------------------------ */
+/* ---- W9: reserved flags and padding ------------------------------------------------------------
+ */
 static void poke(ckpw_file *f, void *arg)
 {
     size_t off = *(size_t *)arg;
@@ -294,8 +310,8 @@ static void test_w9_reserved_and_padding(void **state)
     expect(with_field(rec(3) + 124, 4, 1, FIX_META | FIX_HDR), CKP_E_FORMAT, "reserved field");
     expect(with_field((size_t)g_small.config_offset + 848, 4, 1, FIX_META | FIX_HDR), CKP_E_SCHEMA,
            "config: reserved bytes [848, 1024) are not zero");
-    expect(with_field((size_t)g_small.config_offset + 1020, 4, 1u << 24, FIX_META | FIX_HDR), CKP_E_SCHEMA,
-           "reserved bytes");
+    expect(with_field((size_t)g_small.config_offset + 1020, 4, 1u << 24, FIX_META | FIX_HDR),
+           CKP_E_SCHEMA, "reserved bytes");
 }
 
 /* ---- W10: names ------------------------------------------------------------------------------ */
@@ -336,7 +352,8 @@ static void test_w10_names(void **state)
     expect(with_name(2, n1, strlen(n1)), CKP_E_FORMAT, "appears twice");
 }
 
-/* ---- W11: ndim, dims, nbytes -------------------------------------------------------------------- */
+/* ---- W11: ndim, dims, nbytes --------------------------------------------------------------------
+ */
 static void test_w11_dims(void **state)
 {
     (void)state;
@@ -364,20 +381,23 @@ static void test_w11_dims(void **state)
     uint32_t nd = get32(g_small.buf + rec(1) + 68); /* a bias: 1-D */
     assert_int_equal(nd, 1);
     expect(with_field(rec(1) + 72 + 8 * nd, 8, 1, FIX_META | FIX_HDR), CKP_E_FORMAT, "beyond ndim");
-    expect(with_field(rec(0) + 112, 8, get64(g_small.buf + rec(0) + 112) + 4, FIX_META | FIX_HDR), CKP_E_FORMAT,
-           "nbytes");
+    expect(with_field(rec(0) + 112, 8, get64(g_small.buf + rec(0) + 112) + 4, FIX_META | FIX_HDR),
+           CKP_E_FORMAT, "nbytes");
 }
 
-/* ---- W12: dtype ------------------------------------------------------------------------------- */
+/* ---- W12: dtype -------------------------------------------------------------------------------
+ */
 static void test_w12_dtype(void **state)
 {
     (void)state;
     const uint64_t vals[] = {0, 4, 7, 0x80000000u, 0xFFFFFFFFu};
     for (size_t i = 0; i < sizeof vals / sizeof vals[0]; ++i)
-        expect(with_field(rec(1) + 64, 4, vals[i], FIX_META | FIX_HDR), CKP_E_FORMAT, "unknown dtype");
+        expect(with_field(rec(1) + 64, 4, vals[i], FIX_META | FIX_HDR), CKP_E_FORMAT,
+               "unknown dtype");
 }
 
-/* ---- W13: offsets --------------------------------------------------------------------------------- */
+/* ---- W13: offsets
+ * --------------------------------------------------------------------------------- */
 static void swap_records(ckpw_file *f, void *arg)
 {
     (void)arg;
@@ -392,19 +412,24 @@ static void test_w13_offsets(void **state)
     (void)state;
     uint64_t o2 = get64(g_small.buf + rec(2) + 104);
     expect(with_field(rec(2) + 104, 8, o2 + 4, FIX_META | FIX_HDR), CKP_E_FORMAT, "not a multiple");
-    expect(with_field(rec(2) + 104, 8, o2 + 64, FIX_META | FIX_HDR), CKP_E_FORMAT, "expected");      /* gap */
-    expect(with_field(rec(2) + 104, 8, o2 - 64, FIX_META | FIX_HDR), CKP_E_FORMAT, "expected");      /* overlap */
-    expect(with_field(rec(2) + 104, 8, 1ull << 40, FIX_META | FIX_HDR), CKP_E_FORMAT, "expected");   /* > data */
+    expect(with_field(rec(2) + 104, 8, o2 + 64, FIX_META | FIX_HDR), CKP_E_FORMAT,
+           "expected"); /* gap */
+    expect(with_field(rec(2) + 104, 8, o2 - 64, FIX_META | FIX_HDR), CKP_E_FORMAT,
+           "expected"); /* overlap */
+    expect(with_field(rec(2) + 104, 8, 1ull << 40, FIX_META | FIX_HDR), CKP_E_FORMAT,
+           "expected"); /* > data */
     /* The wrap-around case: offset 2^64-16 with nbytes 32 (the last record, so no tiling
      * expectation from a successor masks the bounds check). */
     uint32_t last = g_small.n_tensors - 1;
     expect(with_field(rec(last) + 104, 8, UINT64_MAX - 15, FIX_META | FIX_HDR), CKP_E_FORMAT, NULL);
-    expect(mutate(swap_records, NULL, FIX_META | FIX_HDR, 0), CKP_E_FORMAT, "expected"); /* out of order */
+    expect(mutate(swap_records, NULL, FIX_META | FIX_HDR, 0), CKP_E_FORMAT,
+           "expected"); /* out of order */
     /* The first tensor must start at 0. */
     expect(with_field(rec(0) + 104, 8, 64, FIX_META | FIX_HDR), CKP_E_FORMAT, "expected 0");
 }
 
-/* ---- W14: data > 1 GiB, as a sparse file ------------------------------------------------------------- */
+/* ---- W14: data > 1 GiB, as a sparse file
+ * ------------------------------------------------------------- */
 static void test_w14_data_limit(void **state)
 {
     (void)state;
@@ -439,12 +464,16 @@ static void test_w15_config(void **state)
     expect(with_field(c + 4, 4, 2, FIX_META | FIX_HDR), CKP_E_SCHEMA, "unknown arch");
     expect(with_field(c + 8, 4, 7, FIX_META | FIX_HDR), CKP_E_SCHEMA, "unknown backbone");
     const uint64_t nk[] = {0, 3, 1u << 20};
-    for (int i = 0; i < 3; ++i) expect(with_field(c + 12, 4, nk[i], FIX_META | FIX_HDR), CKP_E_SCHEMA, "n_keypoints");
+    for (int i = 0; i < 3; ++i)
+        expect(with_field(c + 12, 4, nk[i], FIX_META | FIX_HDR), CKP_E_SCHEMA, "n_keypoints");
     const uint64_t crop[] = {0, 7, 65536};
-    for (int i = 0; i < 3; ++i) expect(with_field(c + 56, 4, crop[i], FIX_META | FIX_HDR), CKP_E_SCHEMA, "input_size");
+    for (int i = 0; i < 3; ++i)
+        expect(with_field(c + 56, 4, crop[i], FIX_META | FIX_HDR), CKP_E_SCHEMA, "input_size");
     expect(with_field(c + 96, 4, 0, FIX_META | FIX_HDR), CKP_E_SCHEMA, "std[0]");
-    expect(with_field(c + 84, 4, 0x7fc00000u, FIX_META | FIX_HDR), CKP_E_SCHEMA, "mean[0]"); /* NaN */
-    expect(with_field(c + 72, 4, 0x7f800000u, FIX_META | FIX_HDR), CKP_E_SCHEMA, "edge_slope"); /* Inf */
+    expect(with_field(c + 84, 4, 0x7fc00000u, FIX_META | FIX_HDR), CKP_E_SCHEMA,
+           "mean[0]"); /* NaN */
+    expect(with_field(c + 72, 4, 0x7f800000u, FIX_META | FIX_HDR), CKP_E_SCHEMA,
+           "edge_slope"); /* Inf */
     expect(with_field(c + 16, 4, 0, FIX_META | FIX_HDR), CKP_E_SCHEMA, "graph_k");
     expect(with_field(c + 64, 4, 0, FIX_META | FIX_HDR), CKP_E_SCHEMA, "n_objects");
     expect(with_field(c + 112 + 4, 4, 1, FIX_META | FIX_HDR), CKP_E_SCHEMA, "repeats");
@@ -454,15 +483,18 @@ static void test_w15_config(void **state)
     expect(with_field(c + 44, 4, 12, FIX_META | FIX_HDR), CKP_E_SCHEMA, "query_dims[0]");
 }
 
-/* ---- W15: backbone (offset 8) and backbone_width (offset 108) ------------------------------------ */
-static void expect_dims(const ckp_weights *w, const char *name, uint64_t d0, uint64_t d1, uint64_t d2, uint64_t d3)
+/* ---- W15: backbone (offset 8) and backbone_width (offset 108)
+ * ------------------------------------ */
+static void expect_dims(const ckp_weights *w, const char *name, uint64_t d0, uint64_t d1,
+                        uint64_t d2, uint64_t d3)
 {
     ckp_tensor_info t;
     assert_int_equal(ckp_weights_tensor(w, ckp_weights_find(w, name), &t), CKP_OK);
     const uint64_t want[4] = {d0, d1, d2, d3};
     for (int i = 0; i < 4; ++i)
-        if (t.dims[i] != want[i]) fail_msg("%s: dims[%d] = %llu, want %llu", name, i, (unsigned long long)t.dims[i],
-                                           (unsigned long long)want[i]);
+        if (t.dims[i] != want[i])
+            fail_msg("%s: dims[%d] = %llu, want %llu", name, i, (unsigned long long)t.dims[i],
+                     (unsigned long long)want[i]);
 }
 
 static void test_w15_backbone_width(void **state)
@@ -471,8 +503,10 @@ static void test_w15_backbone_width(void **state)
     const int FIX = FIX_META | FIX_HDR;
     /* hrnet_w18 (the main fixture): the field must be 0; backbone 4 is unknown. */
     const size_t c = (size_t)g_small.config_offset;
-    expect(with_field(c + 108, 4, 1, FIX), CKP_E_SCHEMA, "config: backbone_width 1 is not allowed for hrnet_w18 (must be 0)");
-    expect(with_field(c + 108, 4, 64, FIX), CKP_E_SCHEMA, "backbone_width 64 is not allowed for hrnet_w18");
+    expect(with_field(c + 108, 4, 1, FIX), CKP_E_SCHEMA,
+           "config: backbone_width 1 is not allowed for hrnet_w18 (must be 0)");
+    expect(with_field(c + 108, 4, 64, FIX), CKP_E_SCHEMA,
+           "backbone_width 64 is not allowed for hrnet_w18");
     expect(with_field(c + 8, 4, 4, FIX), CKP_E_SCHEMA, "unknown backbone 4");
 
     /* resnet18 of width 32: the shapes follow the width, the decoder skips 8w/4w/2w. */
@@ -546,7 +580,8 @@ static void test_w15_backbone_width(void **state)
     assert_string_equal(ckp_backbone_name(4), "unknown");
 }
 
-/* ---- W15: self_occlusion (offset 464, f32[32][3]) and the CKP_MASK_AUTO policy ------------------- */
+/* ---- W15: self_occlusion (offset 464, f32[32][3]) and the CKP_MASK_AUTO policy
+ * ------------------- */
 static uint32_t f32_bits(float v)
 {
     uint32_t u;
@@ -566,7 +601,8 @@ static void test_w15_self_occlusion(void **state)
     assert_int_equal(ckp_weights_config(w, &c), CKP_OK);
     ckp_weights_free(w);
     for (int i = 0; i < CKP_MAX_OBJECTS; ++i)
-        for (int j = 0; j < 3; ++j) assert_true(c.self_occlusion[i][j] == 0.f);
+        for (int j = 0; j < 3; ++j)
+            assert_true(c.self_occlusion[i][j] == 0.f);
     assert_int_equal(ckp_resolve_mask_filter(&c, 0, CKP_MASK_AUTO), CKP_MASK_NONE);
 
     /* a file with r_so stored: slot 0 severe (r_so(0.4) = 0.6), slot 1 not (0.3) */
@@ -606,17 +642,24 @@ static void test_w15_self_occlusion(void **state)
     /* the rules, each with a message naming the element */
     expect(with_field(so + 4, 4, 0x7fc00000u, FIX), CKP_E_SCHEMA,
            "config: self_occlusion[0][1] = nan is not a finite value in [0, 1]");
-    expect(with_field(so + 12, 4, 0x7f800000u, FIX), CKP_E_SCHEMA, "self_occlusion[1][0] = inf is not a finite");
-    expect(with_field(so + 8, 4, f32_bits(-0.25f), FIX), CKP_E_SCHEMA, "self_occlusion[0][2] = -0.25 is not");
-    expect(with_field(so + 20, 4, f32_bits(1.5f), FIX), CKP_E_SCHEMA, "self_occlusion[1][2] = 1.5 is not");
+    expect(with_field(so + 12, 4, 0x7f800000u, FIX), CKP_E_SCHEMA,
+           "self_occlusion[1][0] = inf is not a finite");
+    expect(with_field(so + 8, 4, f32_bits(-0.25f), FIX), CKP_E_SCHEMA,
+           "self_occlusion[0][2] = -0.25 is not");
+    expect(with_field(so + 20, 4, f32_bits(1.5f), FIX), CKP_E_SCHEMA,
+           "self_occlusion[1][2] = 1.5 is not");
     expect(with_field(so + 12, 4, f32_bits(0.5f), FIX), CKP_E_SCHEMA,
            "config: self_occlusion[1][1] = 0 is below self_occlusion[1][0] = 0.5");
     expect(with_field(so + 24, 4, f32_bits(0.1f), FIX), CKP_E_SCHEMA,
            "config: self_occlusion[2][0] beyond n_objects must be 0");
-    expect(with_field(so + 31 * 12 + 8, 4, 1, FIX), CKP_E_SCHEMA, "self_occlusion[31][2] beyond n_objects");
+    expect(with_field(so + 31 * 12 + 8, 4, 1, FIX), CKP_E_SCHEMA,
+           "self_occlusion[31][2] beyond n_objects");
     expect(with_field(so + 24, 4, 0x7fc00000u, FIX), CKP_E_SCHEMA, "self_occlusion[2][0] beyond");
-    /* a lone 1 in slot 0 is valid only at the last threshold (non-decreasing); -0 beyond n_objects */
-    for (int j = 0; j < 3; ++j) assert_int_equal(with_field(so + 4 * (size_t)j, 4, f32_bits(1.0f), FIX), j < 2 ? CKP_E_SCHEMA : CKP_OK);
+    /* a lone 1 in slot 0 is valid only at the last threshold (non-decreasing); -0 beyond n_objects
+     */
+    for (int j = 0; j < 3; ++j)
+        assert_int_equal(with_field(so + 4 * (size_t)j, 4, f32_bits(1.0f), FIX),
+                         j < 2 ? CKP_E_SCHEMA : CKP_OK);
     assert_int_equal(with_field(so + 30 * 12, 4, 0x80000000u, FIX), CKP_OK);
     /* without fixing the CRCs it is the checksum that fails first */
     expect(with_field(so + 8, 4, f32_bits(0.5f), 0), CKP_E_CHECKSUM, NULL);
@@ -629,8 +672,10 @@ static void test_decode_mask_auto(void **state)
     enum { N = 8, B = 2, G = 4 };
     float roi[N], seg[2 * G * G];
     int32_t xi[N], yi[N];
-    for (int i = 0; i < N; ++i) roi[i] = 1.0f, xi[i] = i % G, yi[i] = i / G;
-    for (int k = 0; k < 2 * G * G; ++k) seg[k] = (k % 3) ? 1.0f : -1.0f;
+    for (int i = 0; i < N; ++i)
+        roi[i] = 1.0f, xi[i] = i % G, yi[i] = i / G;
+    for (int k = 0; k < 2 * G * G; ++k)
+        seg[k] = (k % 3) ? 1.0f : -1.0f;
     ckp_net_outputs net = {roi, NULL, NULL, seg, xi, yi};
     const double box[4] = {10, 20, 40, 40};
     double uv[2 * N], uv_none[2 * N];
@@ -639,7 +684,8 @@ static void test_decode_mask_auto(void **state)
     ckp_decode_params p;
     ckp_decode_params_init(&p);
     assert_int_equal(p.mask_filter, CKP_MASK_NONE);
-    assert_int_equal(ckp_decode_keypoints(&net, N, B, box, &p, uv_none, valid_none, &nv_none), CKP_OK);
+    assert_int_equal(ckp_decode_keypoints(&net, N, B, box, &p, uv_none, valid_none, &nv_none),
+                     CKP_OK);
     assert_int_equal(nv_none, N);
     p.mask_filter = CKP_MASK_AUTO;
     assert_int_equal(ckp_decode_keypoints(&net, N, B, box, &p, uv, valid, &nv), CKP_OK);
@@ -650,20 +696,25 @@ static void test_decode_mask_auto(void **state)
     assert_int_equal(ckp_decode_keypoints(&net, N, B, box, &p, uv, valid, &nv), CKP_OK);
     assert_int_equal(nv, N);
     p.mask_filter = CKP_MASK_VISIBLE; /* an explicit filter needs the masks */
-    expect(ckp_decode_keypoints(&net, N, B, box, &p, uv, valid, &nv), CKP_E_INVALID_ARG, "seg_logits");
+    expect(ckp_decode_keypoints(&net, N, B, box, &p, uv, valid, &nv), CKP_E_INVALID_ARG,
+           "seg_logits");
     net.seg_logits = seg;
     assert_int_equal(ckp_decode_keypoints(&net, N, B, box, &p, uv, valid, &nv), CKP_OK);
     int want = 0;
-    for (int i = 0; i < N; ++i) want += seg[yi[i] * G + xi[i]] > 0;
+    for (int i = 0; i < N; ++i)
+        want += seg[yi[i] * G + xi[i]] > 0;
     assert_int_equal(nv, want);
     assert_true(nv < N);
     p.mask_filter = CKP_MASK_AUTO + 1;
-    expect(ckp_decode_keypoints(&net, N, B, box, &p, uv, valid, &nv), CKP_E_INVALID_ARG, "mask_filter 4");
+    expect(ckp_decode_keypoints(&net, N, B, box, &p, uv, valid, &nv), CKP_E_INVALID_ARG,
+           "mask_filter 4");
     p.mask_filter = -1;
-    expect(ckp_decode_keypoints(&net, N, B, box, &p, uv, valid, &nv), CKP_E_INVALID_ARG, "mask_filter -1");
+    expect(ckp_decode_keypoints(&net, N, B, box, &p, uv, valid, &nv), CKP_E_INVALID_ARG,
+           "mask_filter -1");
 }
 
-/* ---- W16: schema --------------------------------------------------------------------------------- */
+/* ---- W16: schema
+ * --------------------------------------------------------------------------------- */
 static ckp_status build_with(void (*edit)(ckp__schema *), const char *needle)
 {
     ckp_model_config cfg;
@@ -712,11 +763,13 @@ static void test_w16_schema(void **state)
     (void)state;
     build_with(drop_one, "'refine_net.1.pre_graph_module.2.bias' is missing");
     build_with(add_one, "unexpected tensor 'backbone.extra.weight'");
-    build_with(off_by_one, "'up_net.1.1.weight': expected F32 [8, 520, 3, 3], found F32 [8, 521, 3, 3]");
+    build_with(off_by_one,
+               "'up_net.1.1.weight': expected F32 [8, 520, 3, 3], found F32 [8, 521, 3, 3]");
     build_with(f16_weight, "'seg_block.weight': expected F32 [2, 8, 1, 1], found F16");
 }
 
-/* ---- W17: checksums ---------------------------------------------------------------------------------- */
+/* ---- W17: checksums
+ * ---------------------------------------------------------------------------------- */
 static void test_w17_checksums(void **state)
 {
     (void)state;
@@ -731,16 +784,19 @@ static void test_w17_checksums(void **state)
     for (uint32_t i = 0; i < g_small.n_tensors; ++i) {
         char name[65] = {0};
         memcpy(name, b + rec(i), 64);
-        size_t p = (size_t)(g_small.data_offset + get64(b + rec(i) + 104) + get64(b + rec(i) + 112) / 2);
+        size_t p =
+            (size_t)(g_small.data_offset + get64(b + rec(i) + 104) + get64(b + rec(i) + 112) / 2);
         b[p] ^= 0x01;
         ckp_status st = open_mem(&g_small, g_small.size, 0);
         b[p] ^= 0x01;
         if (st != CKP_E_CHECKSUM || !strstr(ckp_last_error_message(), name))
-            fail_msg("bit flip in '%s': %s: %s", name, ckp_status_name(st), ckp_last_error_message());
+            fail_msg("bit flip in '%s': %s: %s", name, ckp_status_name(st),
+                     ckp_last_error_message());
     }
 }
 
-/* ---- W18: non-finite weights -------------------------------------------------------------------------- */
+/* ---- W18: non-finite weights
+ * -------------------------------------------------------------------------- */
 static void put_nan(ckpw_file *f, void *arg)
 {
     (void)arg;
@@ -753,7 +809,8 @@ static void put_nan_kp(ckpw_file *f, void *arg)
     (void)arg;
     for (uint32_t i = 0; i < f->n_tensors; ++i) {
         unsigned char *r = f->buf + f->dir_offset + 128 * (size_t)i;
-        if (!strcmp((const char *)r, "keypoints.mm")) put32(f->buf + f->data_offset + get64(r + 104) + 8, 0x7f800000u);
+        if (!strcmp((const char *)r, "keypoints.mm"))
+            put32(f->buf + f->data_offset + get64(r + 104) + 8, 0x7f800000u);
     }
 }
 
@@ -766,7 +823,8 @@ static void test_w18_nonfinite(void **state)
     expect(mutate(put_nan_kp, NULL, FIX_ALL, 0), CKP_E_NUMERIC, "keypoints.mm");
 }
 
-/* ---- W19, W20: I/O ------------------------------------------------------------------------------------ */
+/* ---- W19, W20: I/O
+ * ------------------------------------------------------------------------------------ */
 static void write_file(const char *path, const void *b, size_t n)
 {
     FILE *f = fopen(path, "wb");
@@ -788,7 +846,8 @@ static void test_w19_io(void **state)
     char p[300];
     snprintf(p, sizeof p, "%s/fifo", dir);
     assert_int_equal(mkfifo(p, 0600), 0);
-    expect(ckp_weights_open_file(p, 0, &w), CKP_E_IO, "not a regular file"); /* and it did not block */
+    expect(ckp_weights_open_file(p, 0, &w), CKP_E_IO,
+           "not a regular file"); /* and it did not block */
     unlink(p);
     char a[300], b[300];
     snprintf(a, sizeof a, "%s/loop_a", dir);
@@ -852,7 +911,8 @@ static void test_w20_shrinking_file(void **state)
     unlink(path);
 }
 
-/* ---- W21: every allocation fails once ------------------------------------------------------------------- */
+/* ---- W21: every allocation fails once
+ * ------------------------------------------------------------------- */
 static void test_w21_alloc_failures(void **state)
 {
     (void)state;
@@ -875,7 +935,8 @@ static void test_w21_alloc_failures(void **state)
     assert_true(failures >= 4); /* handle, directory, table, data (+ schema) */
 }
 
-/* ---- W22: API misuse ------------------------------------------------------------------------------------ */
+/* ---- W22: API misuse
+ * ------------------------------------------------------------------------------------ */
 static void test_w22_misuse(void **state)
 {
     (void)state;
@@ -883,7 +944,8 @@ static void test_w22_misuse(void **state)
     expect(ckp_weights_open_file(NULL, 0, &w), CKP_E_INVALID_ARG, "NULL");
     expect(ckp_weights_open_file("x", 0, NULL), CKP_E_INVALID_ARG, "NULL");
     expect(ckp_weights_open_memory(NULL, 10, 0, &w), CKP_E_INVALID_ARG, "NULL");
-    expect(ckp_weights_open_memory(g_small.buf, g_small.size, 0x80, &w), CKP_E_INVALID_ARG, "flags");
+    expect(ckp_weights_open_memory(g_small.buf, g_small.size, 0x80, &w), CKP_E_INVALID_ARG,
+           "flags");
     ckp_weights_free(NULL);
     ckp_model_free(NULL);
     ckp_context_free(NULL);
