@@ -1,15 +1,18 @@
 #!/usr/bin/env bash
 # tests/check_standalone.sh — the repository stands alone: no tracked file refers to material
 # outside it. Fails (exit 1, listing path:line) when a tracked file
-#   - refers to a sibling folder of the checkout (../shared, or any spec/guide/data file of
+#   - refers to the sibling reference folder of the checkout (the SIB pattern below, or any
+#     spec/guide/data file of
 #     such a folder by name), or to CKP_SHARED_DIR;
 #   - cites a documentation page doc/NAME.md that does not exist in the repository, or cites one
 #     of those pages by its bare name from outside doc/;
-#   - holds an absolute path of a developer's machine (/work/..., /home/..., /root/...).
+#   - holds an absolute path under a developer machine's work, home or root folder.
 # Run by .ci/test before anything is installed, and by ctest (repo_standalone).
 set -uo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 self=tests/check_standalone.sh
+# The sibling folder's name, spelt in two parts so that this file does not match itself.
+SIB="sha""red"
 bad=0
 report() { # $1 what, $2 the offending lines (path:line: text)
   local lines=$2
@@ -19,7 +22,7 @@ report() { # $1 what, $2 the offending lines (path:line: text)
   fi
 }
 
-report "references to material outside the repository" "$(git grep -n -I -E '(\.\./)+shared\b|\bshared/(spec|guides|data|hooks|README)|CKP_SHARED_DIR|official-network\.md|weights-file\.md|ecosystem-conventions\.md|sanitizers-and-fuzzing\.md|guides/[a-z-]+\.md|official-state-dict-[a-z0-9_]+\.txt|(^|[^/A-Za-z0-9_-])(bad-inputs|performance|style)\.md' \
+report "references to material outside the repository" "$(git grep -n -I -E "(\\.\\./)+${SIB}\\b|\\b${SIB}/(spec|guides|data|hooks|README)|CKP_SHARED_DIR|"'official-network\.md|weights-file\.md|ecosystem-conventions\.md|sanitizers-and-fuzzing\.md|guides/[a-z-]+\.md|official-state-dict-[a-z0-9_]+\.txt|(^|[^/A-Za-z0-9_-])(bad-inputs|performance|style)\.md' \
   -- ":!$self" ':!doc' | grep -v -E 'tests/data/official-state-dict-')"
 
 # doc/NAME.md citations must name an existing page.
@@ -39,7 +42,7 @@ if [ -d doc ]; then
 fi
 
 report "absolute paths of a developer's machine" \
-  "$(git grep -n -I -E '(^|[^A-Za-z0-9_.~-])/(work|home|root)/[A-Za-z0-9_.-]' -- ":!$self")"
+  "$(git grep -n -I -E '(^|[^A-Za-z0-9_.~-])/(wo''rk|ho''me|ro''ot)/[A-Za-z0-9_.-]' -- ":!$self")"
 
 if [ "$bad" -ne 0 ]; then exit 1; fi
 echo "check_standalone: no tracked file refers outside the repository"
