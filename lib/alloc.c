@@ -4,7 +4,9 @@
  * The hook is a hidden, test-only symbol (ckp__alloc_fail_after): when it is >= 0, the
  * allocation with that 0-based index (counted from the moment it was set) fails, once.
  */
+#include <stdint.h>
 #include <stdlib.h>
+#include <string.h>
 
 #include "ckp_internal.h"
 
@@ -50,4 +52,18 @@ void ckp__free(void *p)
 {
     if (p) __atomic_fetch_sub(&ckp__alloc_live, 1, __ATOMIC_RELAXED);
     free(p);
+}
+
+int ckp__grow(void **items, int32_t n, int32_t *cap, int32_t first, size_t size)
+{
+    if (n < *cap) return 0;
+    if (*cap > INT32_MAX / 2) return -1;
+    const int32_t nc = *cap ? *cap * 2 : first;
+    void *ni = ckp__calloc((size_t)nc, size);
+    if (!ni) return -1;
+    if (n) memcpy(ni, *items, (size_t)n * size);
+    ckp__free(*items);
+    *items = ni;
+    *cap = nc;
+    return 0;
 }

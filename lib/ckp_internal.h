@@ -50,6 +50,10 @@ void ckp__escape(char *dst, size_t cap, const void *src, size_t n);
 void *ckp__malloc(size_t n);
 void *ckp__calloc(size_t count, size_t size);
 void ckp__free(void *p);
+/* Makes room for element n of the array *items (capacity *cap elements of `size` bytes): when n ==
+ * *cap, moves the n used elements to a zeroed block twice as large (`first` elements the first
+ * time). Returns 0, or -1 when out of memory (then nothing changed). */
+int ckp__grow(void **items, int32_t n, int32_t *cap, int32_t first, size_t size);
 /* Fault injection (tests only): when ckp__alloc_fail_after >= 0, the allocation whose index
  * (counted in ckp__alloc_count since it was last reset) equals it returns NULL, and
  * ckp__alloc_fail_site receives the return address of that ckp__malloc/ckp__calloc call (its

@@ -37,17 +37,10 @@ static int new_buf(builder *b, size_t floats)
 {
     ckp__plan *p = b->p;
     if (b->st != CKP_OK) return -1;
-    if (p->n_bufs == p->cap_bufs) {
-        int32_t nc = p->cap_bufs ? p->cap_bufs * 2 : 256;
-        size_t *nb = (size_t *)ckp__calloc((size_t)nc, sizeof *nb);
-        if (!nb) {
-            b->st = ckp__fail(CKP_E_NOMEM, "plan: out of memory");
-            return -1;
-        }
-        if (p->n_bufs) memcpy(nb, p->buf_bytes, (size_t)p->n_bufs * sizeof *nb);
-        ckp__free(p->buf_bytes);
-        p->buf_bytes = nb;
-        p->cap_bufs = nc;
+    if (ckp__grow((void **)&p->buf_bytes, p->n_bufs, &p->cap_bufs, 256, sizeof *p->buf_bytes) !=
+        0) {
+        b->st = ckp__fail(CKP_E_NOMEM, "plan: out of memory");
+        return -1;
     }
     p->buf_bytes[p->n_bufs] = floats * sizeof(float);
     p->activation_bytes += floats * sizeof(float);
@@ -72,17 +65,9 @@ static ckp__op *new_op(builder *b, int kind)
 {
     ckp__plan *p = b->p;
     if (b->st != CKP_OK) return NULL;
-    if (p->n_ops == p->cap_ops) {
-        int32_t nc = p->cap_ops ? p->cap_ops * 2 : 512;
-        ckp__op *no = (ckp__op *)ckp__calloc((size_t)nc, sizeof *no);
-        if (!no) {
-            b->st = ckp__fail(CKP_E_NOMEM, "plan: out of memory");
-            return NULL;
-        }
-        if (p->n_ops) memcpy(no, p->ops, (size_t)p->n_ops * sizeof *no);
-        ckp__free(p->ops);
-        p->ops = no;
-        p->cap_ops = nc;
+    if (ckp__grow((void **)&p->ops, p->n_ops, &p->cap_ops, 512, sizeof *p->ops) != 0) {
+        b->st = ckp__fail(CKP_E_NOMEM, "plan: out of memory");
+        return NULL;
     }
     ckp__op *o = &p->ops[p->n_ops++];
     memset(o, 0, sizeof *o);

@@ -25,17 +25,9 @@ static void emit(emitter *e, ckp_dtype dt, int32_t ndim, const uint64_t *dims, c
 {
     if (e->st != CKP_OK) return;
     ckp__schema *s = e->s;
-    if (s->n == s->cap) {
-        int32_t ncap = s->cap ? s->cap * 2 : 256;
-        ckp__tensor_spec *ni = (ckp__tensor_spec *)ckp__calloc((size_t)ncap, sizeof *ni);
-        if (!ni) {
-            e->st = ckp__fail(CKP_E_NOMEM, "schema: out of memory");
-            return;
-        }
-        if (s->n) memcpy(ni, s->items, (size_t)s->n * sizeof *ni);
-        ckp__free(s->items);
-        s->items = ni;
-        s->cap = ncap;
+    if (ckp__grow((void **)&s->items, s->n, &s->cap, 256, sizeof *s->items) != 0) {
+        e->st = ckp__fail(CKP_E_NOMEM, "schema: out of memory");
+        return;
     }
     ckp__tensor_spec *t = &s->items[s->n++];
     memset(t, 0, sizeof *t);
