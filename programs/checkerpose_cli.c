@@ -38,59 +38,49 @@ static const cli_choice k_mask_filters[] = {{"auto", CKP_MASK_AUTO},
                                             {NULL, 0}};
 static const cli_choice k_zero_one[] = {{"0", 0}, {"1", 1}, {NULL, 0}};
 
+/* clang-format off */
 const cli_option cli_decode_options[] = {
-    {.name = "--cell-centre",
-     .kind = CLI_FLAG,
-     .offset = offsetof(ckp_decode_params, cell_centre),
-     .help =
-         "Decode a keypoint to the centre of its cell instead of the official top-left corner."},
-    {.name = "--mask-filter",
-     .kind = CLI_CHOICE,
-     .metavar = "F",
-     .choices = k_mask_filters,
+    {.name = "--cell-centre", .kind = CLI_FLAG, .offset = offsetof(ckp_decode_params, cell_centre),
+     .help = "Decode a keypoint to the centre of its cell instead of the official top-left "
+             "corner."},
+    {.name = "--mask-filter", .kind = CLI_CHOICE, .metavar = "F", .choices = k_mask_filters,
      .offset = offsetof(ckp_decode_params, mask_filter),
-     .help = "The keypoints decoding keeps. none (official): every keypoint whose roi bit is set; "
-             "visible / full: "
-             "also require the visible / full mask logit > 0 at the keypoint's cell; auto: visible "
-             "for an object "
-             "whose stored self-occlusion r_so(0.4) is >= 0.5 (see inspect), none otherwise."},
+     .help = "The keypoints decoding keeps. none (official): every keypoint whose roi bit is "
+             "set; visible / full: also require the visible / full mask logit > 0 at the "
+             "keypoint's cell; auto: visible for an object whose stored self-occlusion "
+             "r_so(0.4) is >= 0.5 (see inspect), none otherwise."},
     {.kind = CLI_END}};
+/* clang-format on */
 
+/* clang-format off */
 const cli_option cli_ransac_options[] = {
-    {.name = "--ransac-px",
-     .kind = CLI_NUMBER,
-     .metavar = "P",
-     .unit = "px",
-     .lo = 0,
-     .hi = 1e4,
-     .flags = CLI_GT_LO | CLI_LE_HI,
-     .offset = offsetof(ckp_ransac_params, reproj_threshold_px),
-     .help = "RANSAC inlier threshold: a correspondence is an inlier when its reprojection error "
-             "is below P."},
-    {.name = "--ransac-iters",
-     .kind = CLI_INT,
-     .metavar = "N",
-     .lo = 1,
-     .hi = 1000000,
+    {.name = "--ransac-px", .kind = CLI_NUMBER, .metavar = "P", .unit = "px", .lo = 0, .hi = 1e4,
+     .flags = CLI_GT_LO | CLI_LE_HI, .offset = offsetof(ckp_ransac_params, reproj_threshold_px),
+     .help = "RANSAC inlier threshold: a correspondence is an inlier when its reprojection "
+             "error is below P."},
+    {.name = "--ransac-iters", .kind = CLI_INT, .metavar = "N", .lo = 1, .hi = 1000000,
      .offset = offsetof(ckp_ransac_params, max_iterations),
-     .help = "The most RANSAC iterations (the adaptive rule stops earlier once --ransac-confidence "
-             "is reached)."},
-    {.name = "--ransac-confidence",
-     .kind = CLI_NUMBER,
-     .metavar = "C",
-     .lo = 0,
-     .hi = 1,
-     .flags = CLI_GT_LO | CLI_LT_HI,
-     .offset = offsetof(ckp_ransac_params, confidence),
+     .help = "The most RANSAC iterations (the adaptive rule stops earlier once "
+             "--ransac-confidence is reached)."},
+    {.name = "--ransac-confidence", .kind = CLI_NUMBER, .metavar = "C", .lo = 0, .hi = 1,
+     .flags = CLI_GT_LO | CLI_LT_HI, .offset = offsetof(ckp_ransac_params, confidence),
      .help = "RANSAC stops when an outlier-free sample has been drawn with this probability."},
-    {.name = "--ransac-refine",
-     .kind = CLI_CHOICE,
-     .metavar = "0|1",
-     .choices = k_zero_one,
+    {.name = "--ransac-refine", .kind = CLI_CHOICE, .metavar = "0|1", .choices = k_zero_one,
      .offset = offsetof(ckp_ransac_params, refine),
-     .help =
-         "1: refine the pose on the inliers (Levenberg-Marquardt); 0: EPnP on the inliers only."},
+     .help = "1: refine the pose on the inliers (Levenberg-Marquardt); 0: EPnP on the inliers "
+             "only."},
     {.kind = CLI_END}};
+/* clang-format on */
+
+/* clang-format off */
+const cli_option cli_model_options[] = {
+    {.name = "--weights", .kind = CLI_STRING, .metavar = "M.ckpw", .flags = CLI_REQUIRED,
+     .offset = offsetof(cli_model_arg, weights), .help = "The weight file."},
+    {.name = "--obj-id", .kind = CLI_INT, .metavar = "N", .lo = 1, .hi = INT32_MAX,
+     .def = "the only object of a single-object file", .offset = offsetof(cli_model_arg, obj_id),
+     .help = "The object (BOP obj_id) to run; required when the file holds several objects."},
+    {.kind = CLI_END}};
+/* clang-format on */
 
 const char *cli_mask_filter_name(int32_t f)
 {
@@ -292,13 +282,13 @@ typedef struct inspect_args {
     const char *path;
 } inspect_args;
 
+/* clang-format off */
 static const cli_option k_inspect_options[] = {
-    {.name = "--json",
-     .kind = CLI_FLAG,
-     .offset = offsetof(inspect_args, json),
+    {.name = "--json", .kind = CLI_FLAG, .offset = offsetof(inspect_args, json),
      .help = "Print the same as one JSON document (the keys of `python -m checkerpose_weights "
              "inspect --json`)."},
     {.kind = CLI_END}};
+/* clang-format on */
 
 static int run_inspect(void *args)
 {
@@ -339,32 +329,21 @@ typedef struct load_args {
     const char *path;
 } load_args;
 
+/* clang-format off */
 static const cli_option k_load_options[] = {
-    {.name = "--platform-index",
-     .kind = CLI_INT,
-     .metavar = "P",
-     .lo = -1,
-     .hi = 1000,
+    {.name = "--platform-index", .kind = CLI_INT, .metavar = "P", .lo = -1, .hi = 1000,
      .offset = offsetof(load_args, cp.platform_index),
      .help = "The OpenCL platform, by its index in the platform list; -1: the automatic choice."},
-    {.name = "--device-index",
-     .kind = CLI_INT,
-     .metavar = "D",
-     .lo = -1,
-     .hi = 1000,
+    {.name = "--device-index", .kind = CLI_INT, .metavar = "D", .lo = -1, .hi = 1000,
      .offset = offsetof(load_args, cp.device_index),
      .help = "The device, by its index among the platform's devices of the allowed kinds (see "
-             "--cpu, --gpu); "
-             "-1: the automatic choice (a GPU first, then a CPU)."},
-    {.name = "--cpu",
-     .kind = CLI_FLAG,
-     .offset = offsetof(load_args, cpu),
+             "--cpu, --gpu); -1: the automatic choice (a GPU first, then a CPU)."},
+    {.name = "--cpu", .kind = CLI_FLAG, .offset = offsetof(load_args, cpu),
      .help = "Allow CPU devices only."},
-    {.name = "--gpu",
-     .kind = CLI_FLAG,
-     .offset = offsetof(load_args, gpu),
+    {.name = "--gpu", .kind = CLI_FLAG, .offset = offsetof(load_args, gpu),
      .help = "Allow GPU devices only."},
     {.kind = CLI_END}};
+/* clang-format on */
 
 static void init_load(void *args)
 {
@@ -429,41 +408,28 @@ const cli_command cli_cmd_load = {
  */
 
 typedef struct net_args {
-    const char *weights, *input, *out_dir;
+    cli_model_arg model;
+    const char *input, *out_dir;
     const char *build_options; /* appended to the OpenCL build options (tuning overrides) */
-    int32_t obj_id;            /* -1: not given (a single-object file's object) */
     int32_t runs;
     const char *cmd; /* "predict" or "bench", for messages */
 } net_args;
 
+/* clang-format off */
 static const cli_option k_net_options[] = {
-    {.name = "--weights",
-     .kind = CLI_STRING,
-     .metavar = "M.ckpw",
-     .flags = CLI_REQUIRED,
-     .offset = offsetof(net_args, weights),
-     .help = "The weight file."},
-    {.name = "--obj-id",
-     .kind = CLI_INT,
-     .metavar = "N",
-     .lo = 1,
-     .hi = INT32_MAX,
-     .def = "the only object of a single-object file",
-     .offset = offsetof(net_args, obj_id),
-     .help = "The object (BOP obj_id) to run the network for; required when the file holds several "
-             "objects."},
-    {.name = "--build-options",
-     .kind = CLI_STRING,
-     .metavar = "S",
+    {.kind = CLI_INCLUDE, .sub = cli_model_options, .offset = offsetof(net_args, model)},
+    {.name = "--build-options", .kind = CLI_STRING, .metavar = "S",
      .offset = offsetof(net_args, build_options),
-     .help = "Appended to the OpenCL kernel build options: -D overrides of the tuning values, e.g. "
-             "'-DCKP_WINO=0' (direct 3x3 convolutions instead of Winograd) or '-DCKP_CONV_PX=4'."},
+     .help = "Appended to the OpenCL kernel build options: -D overrides of the tuning values, "
+             "e.g. '-DCKP_WINO=0' (direct 3x3 convolutions instead of Winograd) or "
+             "'-DCKP_CONV_PX=4'."},
     {.kind = CLI_END}};
+/* clang-format on */
 
 static void init_net(void *args)
 {
     net_args *a = (net_args *)args;
-    a->obj_id = -1;
+    a->model.obj_id = -1;
     a->runs = 10;
 }
 
@@ -502,7 +468,7 @@ static int net_open(const net_args *a, net_env *e)
     cp.extra_build_options = a->build_options;
     ckp_status st = ckp_context_create(&cp, &e->ctx);
     if (st == CKP_OK)
-        st = ckp_model_load_file(e->ctx, a->weights, CKP_LOAD_CHECK_FINITE, &e->model);
+        st = ckp_model_load_file(e->ctx, a->model.weights, CKP_LOAD_CHECK_FINITE, &e->model);
     if (st == CKP_OK) st = ckp_model_get_config(e->model, &e->cfg);
     if (st == CKP_OK) st = ckp_session_create(e->model, &e->sess);
     if (st != CKP_OK) {
@@ -510,7 +476,7 @@ static int net_open(const net_args *a, net_env *e)
         net_close(e);
         return rc;
     }
-    e->obj_index = cli_object_slot(a->cmd, a->weights, &e->cfg, a->obj_id);
+    e->obj_index = cli_object_slot(a->cmd, a->model.weights, &e->cfg, a->model.obj_id);
     if (e->obj_index < 0) {
         net_close(e);
         return 1;
@@ -724,27 +690,20 @@ static int run_bench(void *args)
     return rc;
 }
 
+/* clang-format off */
 static const cli_option k_predict_options[] = {
     {.kind = CLI_INCLUDE, .sub = k_net_options},
-    {.name = "--input-tensor",
-     .kind = CLI_STRING,
-     .metavar = "X.f32",
-     .flags = CLI_REQUIRED,
+    {.name = "--input-tensor", .kind = CLI_STRING, .metavar = "X.f32", .flags = CLI_REQUIRED,
      .offset = offsetof(net_args, input),
      .help = "The network input: 3 x S x S little-endian float32 values (channel-major; S, the "
-             "channel order and "
-             "the normalisation as `checkerpose inspect` shows them)."},
-    {.name = "--out",
-     .kind = CLI_STRING,
-     .metavar = "DIR",
-     .flags = CLI_REQUIRED,
+             "channel order and the normalisation as `checkerpose inspect` shows them)."},
+    {.name = "--out", .kind = CLI_STRING, .metavar = "DIR", .flags = CLI_REQUIRED,
      .offset = offsetof(net_args, out_dir),
-     .help = "Directory for the outputs (created, with missing parents, when it does not exist): "
-             "input.f32, "
-             "roi_logits.f32, x_logits.f32, y_logits.f32, seg_logits.f32, x_id.i32, y_id.i32 and "
-             "index.json "
-             "(their dtypes and shapes)."},
+     .help = "Directory for the outputs (created, with missing parents, when it does not "
+             "exist): input.f32, roi_logits.f32, x_logits.f32, y_logits.f32, seg_logits.f32, "
+             "x_id.i32, y_id.i32 and index.json (their dtypes and shapes)."},
     {.kind = CLI_END}};
+/* clang-format on */
 
 const cli_command cli_cmd_predict = {
     .name = "predict",
@@ -759,17 +718,15 @@ const cli_command cli_cmd_predict = {
     .run = run_predict,
 };
 
+/* clang-format off */
 static const cli_option k_bench_options[] = {
     {.kind = CLI_INCLUDE, .sub = k_net_options},
-    {.name = "--runs",
-     .kind = CLI_INT,
-     .metavar = "N",
-     .lo = 1,
-     .hi = 1000,
+    {.name = "--runs", .kind = CLI_INT, .metavar = "N", .lo = 1, .hi = 1000,
      .offset = offsetof(net_args, runs),
-     .help =
-         "Timed forward passes (after one warm-up); the median, minimum and maximum are printed."},
+     .help = "Timed forward passes (after one warm-up); the median, minimum and maximum are "
+             "printed."},
     {.kind = CLI_END}};
+/* clang-format on */
 
 const cli_command cli_cmd_bench = {
     .name = "bench",

@@ -185,83 +185,47 @@ typedef struct run_args {
     double min_score;
 } run_args;
 
+/* clang-format off */
 static const cli_option k_bop_options[] = {
-    {.name = "--dataset",
-     .kind = CLI_STRING,
-     .metavar = "DIR",
-     .flags = CLI_REQUIRED,
+    {.name = "--dataset", .kind = CLI_STRING, .metavar = "DIR", .flags = CLI_REQUIRED,
      .offset = offsetof(run_args, dataset),
      .help = "The BOP dataset: models_info.json, models/obj_NNNNNN.ply and SPLIT/NNNNNN/ "
-             "(scene_camera.json, "
-             "scene_gt.json, scene_gt_info.json, rgb/)."},
-    {.name = "--split",
-     .kind = CLI_STRING,
-     .metavar = "NAME",
-     .flags = CLI_NAME,
-     .offset = offsetof(run_args, split),
-     .help = "The split directory in the dataset."},
-    {.name = "--detections",
-     .kind = CLI_STRING,
-     .metavar = "FILE",
+             "(scene_camera.json, scene_gt.json, scene_gt_info.json, rgb/)."},
+    {.name = "--split", .kind = CLI_STRING, .metavar = "NAME", .flags = CLI_NAME,
+     .offset = offsetof(run_args, split), .help = "The split directory in the dataset."},
+    {.name = "--detections", .kind = CLI_STRING, .metavar = "FILE",
      .offset = offsetof(run_args, detections),
      .help = "The boxes: the highest-scoring detection of each instance's object in its image, "
-             "from a CheckerPose / "
-             "GDR-Net dict {\"SCENE/IMAGE\": [{\"obj_id\", \"bbox_est\", \"score\"}, ...]} or a "
-             "BOP COCO-style list "
-             "[{\"scene_id\", \"image_id\", \"category_id\", \"bbox\", \"score\"}, ...]. Exactly "
-             "one of "
-             "--detections and --gt-boxes."},
-    {.name = "--gt-boxes",
-     .kind = CLI_FLAG,
-     .offset = offsetof(run_args, gt_boxes),
+             "from a CheckerPose / GDR-Net dict {\"SCENE/IMAGE\": [{\"obj_id\", \"bbox_est\", "
+             "\"score\"}, ...]} or a BOP COCO-style list [{\"scene_id\", \"image_id\", "
+             "\"category_id\", \"bbox\", \"score\"}, ...]. Exactly one of --detections and "
+             "--gt-boxes."},
+    {.name = "--gt-boxes", .kind = CLI_FLAG, .offset = offsetof(run_args, gt_boxes),
      .help = "The boxes: the ground-truth bbox_obj of each instance (score 1)."},
-    {.name = "--weights",
-     .kind = CLI_STRING,
-     .metavar = "M.ckpw",
-     .flags = CLI_REQUIRED,
-     .offset = offsetof(run_args, weights),
-     .help = "The weight file."},
-    {.name = "--csv",
-     .kind = CLI_STRING,
-     .metavar = "out.csv",
-     .flags = CLI_REQUIRED,
+    {.name = "--weights", .kind = CLI_STRING, .metavar = "M.ckpw", .flags = CLI_REQUIRED,
+     .offset = offsetof(run_args, weights), .help = "The weight file."},
+    {.name = "--csv", .kind = CLI_STRING, .metavar = "out.csv", .flags = CLI_REQUIRED,
      .offset = offsetof(run_args, csv),
      .help = "The BOP19 results: scene_id,im_id,obj_id,score,R,t,time; one row per successful "
-             "estimate (R "
-             "row-major and t in mm, space-separated; time: the seconds spent on the image)."},
-    {.name = "--metrics",
-     .kind = CLI_STRING,
-     .metavar = "out.json",
-     .flags = CLI_REQUIRED,
+             "estimate (R row-major and t in mm, space-separated; time: the seconds spent on "
+             "the image)."},
+    {.name = "--metrics", .kind = CLI_STRING, .metavar = "out.json", .flags = CLI_REQUIRED,
      .offset = offsetof(run_args, metrics),
-     .help = "The metrics, per object and over all instances: ADD(-S) pass rates at 0.02/0.05/0.1 "
-             "of the diameter, "
-             "the 5 deg / 5 cm rate, mean errors, mean keypoint error and inlier ratio, failures "
-             "by status."},
-    {.name = "--obj-id",
-     .kind = CLI_INT,
-     .metavar = "N",
-     .lo = 1,
-     .hi = INT32_MAX,
-     .def = "every object of the model",
-     .offset = offsetof(run_args, obj_id),
+     .help = "The metrics, per object and over all instances: ADD(-S) pass rates at "
+             "0.02/0.05/0.1 of the diameter, the 5 deg / 5 cm rate, mean errors, mean keypoint "
+             "error and inlier ratio, failures by status."},
+    {.name = "--obj-id", .kind = CLI_INT, .metavar = "N", .lo = 1, .hi = INT32_MAX,
+     .def = "every object of the model", .offset = offsetof(run_args, obj_id),
      .help = "Evaluate this object (BOP obj_id) only."},
-    {.name = "--max-images",
-     .kind = CLI_INT,
-     .metavar = "K",
-     .lo = 1,
-     .hi = 1000000000,
-     .def = "all",
-     .offset = offsetof(run_args, max_images),
+    {.name = "--max-images", .kind = CLI_INT, .metavar = "K", .lo = 1, .hi = 1000000000,
+     .def = "all", .offset = offsetof(run_args, max_images),
      .help = "Stop after K images that have a test instance."},
-    {.name = "--min-score",
-     .kind = CLI_NUMBER,
-     .metavar = "S",
-     .offset = offsetof(run_args, min_score),
-     .help = "Ignore detections scoring below S."},
+    {.name = "--min-score", .kind = CLI_NUMBER, .metavar = "S",
+     .offset = offsetof(run_args, min_score), .help = "Ignore detections scoring below S."},
     {.kind = CLI_INCLUDE, .sub = cli_decode_options, .offset = offsetof(run_args, ep.decode)},
     {.kind = CLI_INCLUDE, .sub = cli_ransac_options, .offset = offsetof(run_args, ep.ransac)},
     {.kind = CLI_END}};
+/* clang-format on */
 
 static void init_bop(void *args)
 {

@@ -67,81 +67,46 @@ static void draw_axes(ckp_image *im, const ckp_camera *cam, const ckp_pose *p, d
 }
 
 typedef struct est_args {
-    const char *weights, *image, *json_out, *overlay;
+    cli_model_arg model;
+    const char *image, *json_out, *overlay;
     cli_list bbox, K, gt_R, gt_t;
-    int32_t obj_id; /* -1: not given (a single-object file's object) */
     ckp_estimate_params ep;
 } est_args;
 
+/* clang-format off */
 static const cli_option k_estimate_options[] = {
-    {.name = "--weights",
-     .kind = CLI_STRING,
-     .metavar = "M.ckpw",
-     .flags = CLI_REQUIRED,
-     .offset = offsetof(est_args, weights),
-     .help = "The weight file."},
-    {.name = "--image",
-     .kind = CLI_STRING,
-     .metavar = "I.png",
-     .flags = CLI_REQUIRED,
-     .offset = offsetof(est_args, image),
-     .help = "The image (PNG)."},
-    {.name = "--bbox",
-     .kind = CLI_LIST,
-     .metavar = "x,y,w,h",
-     .count = 4,
-     .unit = "px",
-     .flags = CLI_REQUIRED,
-     .offset = offsetof(est_args, bbox),
-     .help = "The detection box: top-left corner, width and height (int()-truncated first, as the "
-             "official "
-             "detection reader does)."},
+    {.kind = CLI_INCLUDE, .sub = cli_model_options, .offset = offsetof(est_args, model)},
+    {.name = "--image", .kind = CLI_STRING, .metavar = "I.png", .flags = CLI_REQUIRED,
+     .offset = offsetof(est_args, image), .help = "The image (PNG)."},
+    {.name = "--bbox", .kind = CLI_LIST, .metavar = "x,y,w,h", .count = 4, .unit = "px",
+     .flags = CLI_REQUIRED, .offset = offsetof(est_args, bbox),
+     .help = "The detection box: top-left corner, width and height (int()-truncated first, as "
+             "the official detection reader does)."},
     {.kind = CLI_INCLUDE, .sub = cli_camera_option, .offset = offsetof(est_args, K)},
-    {.name = "--obj-id",
-     .kind = CLI_INT,
-     .metavar = "N",
-     .lo = 1,
-     .hi = INT32_MAX,
-     .def = "the only object of a single-object file",
-     .offset = offsetof(est_args, obj_id),
-     .help = "The object (BOP obj_id) to estimate; required when the file holds several objects."},
-    {.name = "--gt-R",
-     .kind = CLI_LIST,
-     .metavar = "r0,...,r8",
-     .count = 9,
+    {.name = "--gt-R", .kind = CLI_LIST, .metavar = "r0,...,r8", .count = 9,
      .offset = offsetof(est_args, gt_R),
      .help = "The ground-truth rotation (model -> camera, row-major), with --gt-t: prints the "
-             "errors of the "
-             "estimate and draws the ground-truth axes on the overlay."},
-    {.name = "--gt-t",
-     .kind = CLI_LIST,
-     .metavar = "x,y,z",
-     .count = 3,
-     .unit = "mm",
-     .offset = offsetof(est_args, gt_t),
-     .help = "The ground-truth translation, with --gt-R."},
-    {.name = "--json",
-     .kind = CLI_STRING,
-     .metavar = "out.json",
+             "errors of the estimate and draws the ground-truth axes on the overlay."},
+    {.name = "--gt-t", .kind = CLI_LIST, .metavar = "x,y,z", .count = 3, .unit = "mm",
+     .offset = offsetof(est_args, gt_t), .help = "The ground-truth translation, with --gt-R."},
+    {.name = "--json", .kind = CLI_STRING, .metavar = "out.json",
      .offset = offsetof(est_args, json_out),
      .help = "Also write the result to this file: status, R, t_mm, n_valid, n_inliers, "
              "reproj_rmse_px, crop."},
-    {.name = "--overlay",
-     .kind = CLI_STRING,
-     .metavar = "out.png",
+    {.name = "--overlay", .kind = CLI_STRING, .metavar = "out.png",
      .offset = offsetof(est_args, overlay),
-     .help =
-         "Write the image with the decoded keypoints (RANSAC inliers green, other valid ones red), "
-         "the crop "
-         "square (yellow) and the model axes (estimated: red/green/blue; ground truth: white)."},
+     .help = "Write the image with the decoded keypoints (RANSAC inliers green, other valid "
+             "ones red), the crop square (yellow) and the model axes (estimated: "
+             "red/green/blue; ground truth: white)."},
     {.kind = CLI_INCLUDE, .sub = cli_decode_options, .offset = offsetof(est_args, ep.decode)},
     {.kind = CLI_INCLUDE, .sub = cli_ransac_options, .offset = offsetof(est_args, ep.ransac)},
     {.kind = CLI_END}};
+/* clang-format on */
 
 static void init_estimate(void *args)
 {
     est_args *a = (est_args *)args;
-    a->obj_id = -1;
+    a->model.obj_id = -1;
     ckp_estimate_params_init(&a->ep);
 }
 
@@ -150,7 +115,7 @@ static int run_estimate(void *args)
     const est_args *a = (const est_args *)args;
     const ckp_estimate_params ep = a->ep;
     const double *bb = a->bbox.v;
-    const int32_t obj_id = a->obj_id;
+    const int32_t obj_id = a->model.obj_id;
     const char *json_out = a->json_out, *overlay = a->overlay;
     ckp_camera cam;
     ckp_pose gt;
@@ -166,14 +131,14 @@ static int run_estimate(void *args)
     ckp_session *s = NULL;
     ckp_image img = {0};
     ckp_status st = ckp_context_create(NULL, &ctx);
-    if (st == CKP_OK) st = ckp_model_load_file(ctx, a->weights, CKP_LOAD_CHECK_FINITE, &m);
+    if (st == CKP_OK) st = ckp_model_load_file(ctx, a->model.weights, CKP_LOAD_CHECK_FINITE, &m);
     if (st == CKP_OK) st = ckp_session_create(m, &s);
     if (st == CKP_OK) st = ckp_image_load_png(a->image, &img);
     ckp_model_config cfg;
     int32_t obj_index = 0;
     if (st == CKP_OK) {
         ckp_model_get_config(m, &cfg);
-        obj_index = cli_object_slot("estimate", a->weights, &cfg, obj_id);
+        obj_index = cli_object_slot("estimate", a->model.weights, &cfg, obj_id);
         if (obj_index < 0) st = CKP_E_INVALID_ARG;
     }
     int rc = 1;

@@ -9,6 +9,9 @@
  * of an included table add to the CLI_INCLUDE entry's offset); the defaults shown in --help are
  * read from a struct set up by the command's own init function, the same one the run uses.
  *
+ * The tables are kept out of clang-format (between clang-format off/on comments) and written
+ * densely, several fields to a line, so that each option reads as one entry.
+ *
  * Syntax: `--name value`, `--name=value`, `--flag`; `--` ends the options; `-h`/`--help`
  * prints the command's usage on stdout and exits 0. A later occurrence of an option overrides
  * an earlier one. Errors (unknown option, missing or bad value, missing required option or
@@ -104,7 +107,15 @@ const char *cli_quote(const char *s);
  * included) and returns the exit status. */
 int cli_dispatch(const cli_command *const *commands, size_t n_commands, int argc, char **argv);
 
+/* --weights (required) and --obj-id (-1 while not given: the only object of a single-object file),
+ * the model options of predict, bench and estimate. */
+typedef struct cli_model_arg {
+    const char *weights;
+    int32_t obj_id;
+} cli_model_arg;
+
 /* The shared option tables. */
+extern const cli_option cli_model_options[];  /* cli_model_arg: --weights, --obj-id */
 extern const cli_option cli_decode_options[]; /* ckp_decode_params: --cell-centre, --mask-filter */
 extern const cli_option
     cli_ransac_options[]; /* ckp_ransac_params: --ransac-px/-iters/-confidence/-refine */

@@ -17,15 +17,13 @@
 
 #define MAX_CORR 1000000
 
+/* clang-format off */
 const cli_option cli_camera_option[] = {
-    {.name = "--K",
-     .kind = CLI_LIST,
-     .metavar = "fx,fy,cx,cy",
-     .count = 4,
-     .unit = "px",
+    {.name = "--K", .kind = CLI_LIST, .metavar = "fx,fy,cx,cy", .count = 4, .unit = "px",
      .flags = CLI_REQUIRED,
      .help = "The camera intrinsics: focal lengths and principal point (skew 0)."},
     {.kind = CLI_END}};
+/* clang-format on */
 
 void cli_camera_from_list(const cli_list *K, ckp_camera *cam)
 {
@@ -73,25 +71,20 @@ typedef struct pnp_args {
     ckp_ransac_params rp;
 } pnp_args;
 
+/* clang-format off */
 static const cli_option k_pnp_options[] = {
-    {.name = "--in",
-     .kind = CLI_STRING,
-     .metavar = "corr.json",
-     .flags = CLI_REQUIRED,
+    {.name = "--in", .kind = CLI_STRING, .metavar = "corr.json", .flags = CLI_REQUIRED,
      .offset = offsetof(pnp_args, in),
-     .help = "The correspondences: {\"points3d_mm\": [[x, y, z], ...], \"points2d_px\": [[u, v], "
-             "...]} (at most "
-             "1000000 pairs)."},
+     .help = "The correspondences: {\"points3d_mm\": [[x, y, z], ...], \"points2d_px\": [[u, "
+             "v], ...]} (at most 1000000 pairs)."},
     {.kind = CLI_INCLUDE, .sub = cli_camera_option, .offset = offsetof(pnp_args, K)},
-    {.name = "--json",
-     .kind = CLI_STRING,
-     .metavar = "out.json",
+    {.name = "--json", .kind = CLI_STRING, .metavar = "out.json",
      .offset = offsetof(pnp_args, json_out),
-     .help = "Also write the result to this file: status, message (on failure), R, t_mm, n_valid, "
-             "n_inliers, "
-             "reproj_rmse_px, iterations, time_ms."},
+     .help = "Also write the result to this file: status, message (on failure), R, t_mm, "
+             "n_valid, n_inliers, reproj_rmse_px, iterations, time_ms."},
     {.kind = CLI_INCLUDE, .sub = cli_ransac_options, .offset = offsetof(pnp_args, rp)},
     {.kind = CLI_END}};
+/* clang-format on */
 
 static void init_pnp(void *args)
 {
