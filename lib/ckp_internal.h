@@ -10,6 +10,7 @@
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <stdio.h>
 
 #include "checkerpose/checkerpose.h"
 
@@ -64,6 +65,28 @@ extern long ckp__alloc_live;
 extern void *ckp__alloc_fail_site;
 /* W20 test hook: called between fstat() and the first read of a weight file. */
 extern void (*ckp__io_after_stat_hook)(int fd);
+
+/* ---- file.c: inputs and outputs (doc/bad-inputs.md F1–F6) ---------------------------------- */
+
+/* Opens `path` for reading without blocking (a FIFO cannot hang the call) and accepts only a
+ * regular file (symbolic links followed) of at most max_size bytes (LIMIT naming limit_name
+ * otherwise); IO with the system's error text or "not a regular file". On success *fd (close
+ * it) and *size are set; on failure *fd is -1. */
+ckp_status ckp__open_input(const char *path, uint64_t max_size, const char *limit_name, int *fd,
+                           uint64_t *size);
+/* The same, then reads the whole file into a ckp__malloc block (*data, free with ckp__free). */
+ckp_status ckp__read_input(const char *path, uint64_t max_size, const char *limit_name,
+                           uint8_t **data, size_t *size);
+/* An output written atomically: ckp__output_open creates a new temporary file beside the target
+ * (refusing a target that exists and is not a regular file, IO); write to o->f; then
+ * ckp__output_close(o, 1) flushes, checks and renames it over the target (IO on any failure,
+ * the temporary file removed, the target untouched), or ckp__output_close(o, 0) removes it. */
+typedef struct ckp__output {
+    FILE *f;
+    char *tmp, *target;
+} ckp__output;
+ckp_status ckp__output_open(const char *path, ckp__output *o);
+ckp_status ckp__output_close(ckp__output *o, int commit);
 
 /* ---- small checked arithmetic ---------------------------------------------------------------- */
 static inline int ckp__mul_u64(uint64_t a, uint64_t b, uint64_t *out)

@@ -8,12 +8,10 @@
  * memory exists.
  */
 #define _POSIX_C_SOURCE 200809L
-#include <errno.h>
 #include <limits.h>
 #include <setjmp.h>
 #include <stdio.h>
 #include <string.h>
-#include <sys/stat.h>
 
 #include <png.h>
 
@@ -246,39 +244,13 @@ ckp_status ckp_image_load_png(const char *path, ckp_image *out)
 {
     if (out) memset(out, 0, sizeof *out);
     if (!path || !out) return ckp__fail(CKP_E_INVALID_ARG, "%s is NULL", !path ? "path" : "out");
-    FILE *f = fopen(path, "rb");
-    if (!f) return ckp__fail(CKP_E_IO, "cannot open '%s': %s", path, strerror(errno));
-    struct stat st;
-    if (fstat(fileno(f), &st) != 0) {
-        int e = errno;
-        fclose(f);
-        return ckp__fail(CKP_E_IO, "cannot stat '%s': %s", path, strerror(e));
-    }
-    if (!S_ISREG(st.st_mode)) {
-        fclose(f);
-        return ckp__fail(CKP_E_IO, "'%s' is not a regular file", path);
-    }
-    if ((uint64_t)st.st_size > CKP_MAX_PNG_FILE_SIZE) {
-        fclose(f);
-        return ckp__fail(CKP_E_LIMIT, "'%s' is %lld bytes, over CKP_MAX_PNG_FILE_SIZE", path,
-                         (long long)st.st_size);
-    }
-    size_t size = (size_t)st.st_size;
-    uint8_t *buf = (uint8_t *)ckp__malloc(size);
-    if (!buf) {
-        fclose(f);
-        return ckp__fail(CKP_E_NOMEM, "cannot allocate %zu bytes for '%s'", size, path);
-    }
-    size_t got = size ? fread(buf, 1, size, f) : 0;
-    int err = ferror(f);
-    fclose(f);
-    if (got != size || err) {
-        ckp__free(buf);
-        return ckp__fail(CKP_E_IO, "short read on '%s' (%zu of %zu bytes)", path, got, size);
-    }
-    ckp_status s = ckp_image_load_png_memory(buf, size, out);
+    uint8_t *buf = NULL; /* doc/bad-inputs.md F1–F3: a FIFO cannot block, the size is checked */
+    size_t size = 0;
+    ckp_status s =
+        ckp__read_input(path, CKP_MAX_PNG_FILE_SIZE, "CKP_MAX_PNG_FILE_SIZE", &buf, &size);
+    if (s == CKP_OK && (s = ckp_image_load_png_memory(buf, size, out)) != CKP_OK)
+        ckp__error_prefix("%s", path); /* (not for the file errors: they name the path) */
     ckp__free(buf);
-    if (s != CKP_OK) ckp__error_prefix("%s", path);
     return s;
 }
 
@@ -345,23 +317,22 @@ ckp_status ckp_image_save_png(const char *path, const ckp_image_view *img)
         ckp__free(e.row);
         return ckp__fail(CKP_E_NOMEM, "PNG encoder: out of memory");
     }
-    e.f = fopen(path, "wb");
-    if (!e.f) {
-        int er = errno;
+    ckp__output out; /* doc/bad-inputs.md F4–F6: a temporary file renamed on success */
+    if ((s = ckp__output_open(path, &out)) != CKP_OK) {
         png_destroy_write_struct(&e.png, &e.info);
         ckp__free(e.row);
-        return ckp__fail(CKP_E_IO, "cannot create '%s': %s", path, strerror(er));
+        return s;
     }
+    e.f = out.f;
     int rc = encode_rows(&e, img);
     png_destroy_write_struct(&e.png, &e.info);
     ckp__free(e.row);
-    int write_err = ferror(e.f);
-    int close_err = fclose(e.f);
-    if (rc != 0 || write_err || close_err != 0) {
-        remove(path);
-        if (rc != 0 && e.glue.nomem) return ckp__fail(CKP_E_NOMEM, "PNG encoder: out of memory");
+    if (rc != 0) {
+        ckp__output_close(&out, 0);
+        if (e.glue.nomem) return ckp__fail(CKP_E_NOMEM, "PNG encoder: out of memory");
         return ckp__fail(CKP_E_IO, "cannot write '%s'%s%s", path, e.glue.msg[0] ? ": " : "",
                          e.glue.msg);
     }
+    if ((s = ckp__output_close(&out, 1)) != CKP_OK) return s;
     return CKP_OK;
 }

@@ -6,7 +6,7 @@
 # No OpenCL call: container format, images, crop, decoding, geometry, metrics. (status.c names
 # OpenCL error codes, so it needs the OpenCL headers, not the runtime.)
 set(CKP_CORE_SOURCES
-  status.c alloc.c version.c crc32c.c schema.c weights.c
+  status.c alloc.c version.c crc32c.c file.c schema.c weights.c
   image.c crop.c decode.c
   linalg.c camera.c epnp.c ransac.c metrics.c)
 

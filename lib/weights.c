@@ -8,11 +8,9 @@
  */
 #define _POSIX_C_SOURCE 200809L
 #include <errno.h>
-#include <fcntl.h>
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
-#include <sys/stat.h>
 #include <unistd.h>
 
 #include "ckp_internal.h"
@@ -626,21 +624,12 @@ ckp_status ckp_weights_open_file(const char *path, uint32_t flags, ckp_weights *
     if (!out || !path) return ckp__fail(CKP_E_INVALID_ARG, "ckp_weights_open_file: NULL argument");
     if (flags & ~CKP_LOAD_CHECK_FINITE)
         return ckp__fail(CKP_E_INVALID_ARG, "unknown load flags 0x%x", flags);
-    /* O_NONBLOCK so that opening a FIFO cannot block; it is refused right after by fstat. */
-    int fd = open(path, O_RDONLY | O_NONBLOCK | O_CLOEXEC);
-    if (fd < 0) return ckp__fail(CKP_E_IO, "cannot open '%s': %s", path, strerror(errno));
-    struct stat sb;
-    if (fstat(fd, &sb) != 0) {
-        int e = errno;
-        close(fd);
-        return ckp__fail(CKP_E_IO, "cannot stat '%s': %s", path, strerror(e));
-    }
-    if (!S_ISREG(sb.st_mode)) {
-        close(fd);
-        return ckp__fail(CKP_E_IO, "'%s' is not a regular file", path);
-    }
+    int fd; /* W19, doc/bad-inputs.md F1–F2: a FIFO cannot block the open */
+    uint64_t size;
+    ckp_status so = ckp__open_input(path, UINT64_MAX, "the size limit", &fd, &size);
+    if (so != CKP_OK) return so;
     if (ckp__io_after_stat_hook) ckp__io_after_stat_hook(fd);
-    source s = {NULL, fd, (uint64_t)sb.st_size};
+    source s = {NULL, fd, size};
     ckp_status st = parse(&s, flags, out);
     close(fd);
     if (st != CKP_OK) ckp__error_prefix("%s", path);

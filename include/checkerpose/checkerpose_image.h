@@ -124,8 +124,13 @@ CKP_API ckp_status ckp_image_load_png_memory(const void *data, size_t size, ckp_
 CKP_API void ckp_image_free(ckp_image *img);
 
 /* Writes a view as an 8-bit, non-interlaced PNG (for overlays and debugging): RGB8/BGR8 as
- * RGB, RGBA8/BGRA8 as RGBA (alpha kept), GRAY8 as gray. An existing file is replaced; on error
- * a partly written file is removed. Errors: CKP_E_INVALID_ARG, the view's errors
+ * RGB, RGBA8/BGRA8 as RGBA (alpha kept), GRAY8 as gray. Written atomically: the PNG goes to a
+ * new temporary file in the directory of `path`, every write and the close are checked, and only
+ * then is it renamed over `path` (an existing regular file is replaced, keeping its permission
+ * bits; a symbolic link is followed and the file it names replaced). On any failure the
+ * temporary file is removed and nothing else is touched: an existing file at `path` keeps its
+ * content, and a path that exists but is not a regular file (a directory, a device, a FIFO) is
+ * refused with CKP_E_IO before anything is written. Errors: CKP_E_INVALID_ARG, the view's errors
  * (ckp_image_view_validate), CKP_E_IO, CKP_E_NOMEM. */
 CKP_API ckp_status ckp_image_save_png(const char *path, const ckp_image_view *img);
 

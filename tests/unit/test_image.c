@@ -16,6 +16,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <dirent.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <png.h>
@@ -319,6 +321,72 @@ static void test_round_trip(void **state)
     expect(ckp_image_save_png("/nonexistent-dir/x.png", &v), CKP_E_IO, "cannot create");
     v.width = 0;
     expect(ckp_image_save_png(path, &v), CKP_E_IMAGE, "width");
+}
+
+/* doc/bad-inputs.md F1–F6: a FIFO is refused without blocking; a failed save touches nothing
+ * (a directory at the path, a missing directory), leaves no temporary file behind and keeps an
+ * existing file's content; a save through a symbolic link replaces the file it names. */
+static size_t dir_entries(const char *dir)
+{
+    DIR *d = opendir(dir);
+    assert_non_null(d);
+    size_t n = 0;
+    for (struct dirent *e; (e = readdir(d)) != NULL;)
+        n += strcmp(e->d_name, ".") && strcmp(e->d_name, "..");
+    closedir(d);
+    return n;
+}
+
+static void test_file_handling(void **state)
+{
+    (void)state;
+    char dir[256], path[512], fifo[512], sub[512], link[512];
+    tmp_template(dir, sizeof dir, "ckp_files");
+    assert_non_null(mkdtemp(dir));
+    snprintf(path, sizeof path, "%s/a.png", dir);
+    snprintf(fifo, sizeof fifo, "%s/fifo.png", dir);
+    snprintf(sub, sizeof sub, "%s/sub.png", dir);
+    snprintf(link, sizeof link, "%s/link.png", dir);
+    assert_int_equal(mkfifo(fifo, 0600), 0);
+    ckp_image im;
+    expect(ckp_image_load_png(fifo, &im), CKP_E_IO, "not a regular file"); /* did not block */
+    uint8_t px[6] = {1, 2, 3, 4, 5, 6};
+    ckp_image_view v = {px, 2, 1, 6, CKP_PIXEL_RGB8};
+    expect(ckp_image_save_png(path, &v), CKP_OK, NULL);
+    assert_int_equal(mkdir(sub, 0700), 0);
+    expect(ckp_image_save_png(sub, &v), CKP_E_IO, "not a regular file");
+    expect(ckp_image_save_png(fifo, &v), CKP_E_IO, "not a regular file");
+    struct stat sb;
+    assert_int_equal(stat(sub, &sb), 0);
+    assert_true(S_ISDIR(sb.st_mode));
+    assert_int_equal(stat(fifo, &sb), 0);
+    assert_true(S_ISFIFO(sb.st_mode));
+    /* a save that fails (out of memory at any point) keeps a.png as it was */
+    px[3] = 7;
+    ckp_status st = CKP_E_NOMEM;
+    for (long k = 0; st != CKP_OK && k < 100; ++k) { /* each allocation of the save fails in turn */
+        ckp__alloc_fail_after = k;
+        ckp__alloc_count = 0;
+        st = ckp_image_save_png(path, &v);
+        ckp__alloc_fail_after = -1;
+        expect(ckp_image_load_png(path, &im), CKP_OK, NULL);
+        assert_int_equal(im.data[3], st == CKP_OK ? 7 : 4);
+        ckp_image_free(&im);
+        assert_int_equal(dir_entries(dir), 3); /* a.png, fifo.png, sub.png: no temporary file */
+    }
+    assert_int_equal(st, CKP_OK);
+    /* through a symbolic link: the file it names is replaced, the link stays */
+    assert_int_equal(symlink("a.png", link), 0);
+    px[3] = 9;
+    expect(ckp_image_save_png(link, &v), CKP_OK, NULL);
+    assert_int_equal(lstat(link, &sb), 0);
+    assert_true(S_ISLNK(sb.st_mode));
+    expect(ckp_image_load_png(path, &im), CKP_OK, NULL);
+    assert_int_equal(im.data[3], 9);
+    ckp_image_free(&im);
+    assert_int_equal(dir_entries(dir), 4);
+    unlink(link), unlink(path), unlink(fifo), rmdir(sub);
+    assert_int_equal(rmdir(dir), 0);
 }
 
 static ckp_status load_mem(const void *p, size_t n)
@@ -727,17 +795,12 @@ static void test_crop_resize_args(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_decode_all_types),
-        cmocka_unit_test(test_palette_index_out_of_range),
-        cmocka_unit_test(test_round_trip),
-        cmocka_unit_test(test_not_png),
-        cmocka_unit_test(test_truncation),
-        cmocka_unit_test(test_bad_crc),
-        cmocka_unit_test(test_ihdr_sizes),
-        cmocka_unit_test(test_chunks),
-        cmocka_unit_test(test_nomem),
-        cmocka_unit_test(test_view_validate),
-        cmocka_unit_test(test_bbox),
+        cmocka_unit_test(test_decode_all_types), cmocka_unit_test(test_palette_index_out_of_range),
+        cmocka_unit_test(test_round_trip),       cmocka_unit_test(test_file_handling),
+        cmocka_unit_test(test_not_png),          cmocka_unit_test(test_truncation),
+        cmocka_unit_test(test_bad_crc),          cmocka_unit_test(test_ihdr_sizes),
+        cmocka_unit_test(test_chunks),           cmocka_unit_test(test_nomem),
+        cmocka_unit_test(test_view_validate),    cmocka_unit_test(test_bbox),
         cmocka_unit_test(test_crop_resize_args),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
