@@ -19,7 +19,7 @@ a detection box and K to a pose (end to end):
                     cell decoding with the roi-bit filter, cv2.solvePnPRansac (EPnP, 150
                     iterations, 2 px, confidence 0.99)
 
-on a deterministic 640x480 synthetic image (the duck of checkerpose_weights.synth) with a box
+on a deterministic 640x480 synthetic image (the duck of checkerpose_weights.data.synth) with a box
 around the object and the LINEMOD K. With the benchmark's random-weight models the
 correspondences are garbage, so RANSAC runs all its iterations in every pipeline: the same work
 on both sides (the script checks this from the inlier counts and says so).
@@ -59,9 +59,11 @@ import torch.nn as nn
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "weights_tool"))
 
-from checkerpose_weights.checkpoint import load_checkpoint, make_checkpoint, make_keypoints, write_fps_pkl  # noqa: E402
-from checkerpose_weights.golden import random_roi_tensor  # noqa: E402
-from checkerpose_weights.reference import NAMED_CONFIGS, PoseNetGNNskip, config_from_state_dict  # noqa: E402
+from checkerpose_weights.convert.checkpoint import load_checkpoint  # noqa: E402
+from checkerpose_weights.convert.safe_pickle import write_fps_pkl  # noqa: E402
+from checkerpose_weights.reference.golden import random_roi_tensor  # noqa: E402
+from checkerpose_weights.reference.network import NAMED_CONFIGS, PoseNetGNNskip, config_from_state_dict  # noqa: E402
+from checkerpose_weights.reference.synthetic import make_checkpoint, make_keypoints  # noqa: E402
 
 FLOAT_OUTPUTS = ("roi_logits", "x_logits", "y_logits", "seg_logits")
 ID_OUTPUTS = ("x_id", "y_id")
@@ -109,7 +111,7 @@ def prepare_model(work: Path, backbone: str, seed: int, kp_seed: int, graph_k: i
     pkl = keypoints_pkl(work, kp_seed)
     ckpt = work / f"{label}_{seed}.pth"
     ckpw = work / f"{label}_{seed}.ckpw"
-    from checkerpose_weights.safe_pickle import load_fps_pkl
+    from checkerpose_weights.convert.safe_pickle import load_fps_pkl
     kps = [load_fps_pkl(pkl)["xyz"]]
     if not ckpt.exists():
         overrides = {k: v for k, v in NAMED_CONFIGS[config].items() if k != "backbone"}
@@ -185,20 +187,20 @@ RANSAC = {"iterations": 150, "reprojection_px": 2.0, "confidence": 0.99, "sample
 def prepare_scene(work: Path, seed: int):
     """A deterministic 640x480 RGB PNG with one object, its box (x, y, w, h; float px) and K.
 
-    The duck of checkerpose_weights.synth (numpy rasteriser, no occluder); without pybullet_data
+    The duck of checkerpose_weights.data.synth (numpy rasteriser, no occluder); without pybullet_data
     (the duck mesh) a seeded random image with a centred box instead. Cached in `work`."""
     import cv2
     png = work / f"scene_{seed}.png"
     meta_path = work / f"scene_{seed}.json"
     if png.exists() and meta_path.exists():
         return json.loads(meta_path.read_text())
-    from checkerpose_weights import synth
+    from checkerpose_weights.data import synth
     K = synth.camera_K(SCENE_W, SCENE_H)
     try:
-        from checkerpose_weights import meshes
+        from checkerpose_weights.data import meshes
         s = synth.render_sample(meshes.load_mesh("duck"), "test", seed, 0, K, SCENE_W, SCENE_H, occluder_prob=0.0)
         rgb, box = s["rgb"], [float(v) for v in s["info"]["bbox_obj"]]
-        kind = f"synthetic duck (checkerpose_weights.synth.render_sample, test split, seed {seed}, no occluder)"
+        kind = f"synthetic duck (checkerpose_weights.data.synth.render_sample, test split, seed {seed}, no occluder)"
     except Exception as e:  # no pybullet_data: a random image is the same work for the timing
         log(f"scene: duck not rendered ({e}); using a seeded random image")
         rgb = np.random.default_rng(seed).integers(0, 256, (SCENE_H, SCENE_W, 3), dtype=np.uint8)
@@ -215,8 +217,8 @@ def prepare_scene(work: Path, seed: int):
 
 def write_e2e_spec(work: Path, label: str, scene: dict, cfg, kp_seed: int) -> Path:
     """Everything a peer worker needs for `estimate`: the scene, the model's pre/post-processing
-    config and its 3D keypoints (mm, the first n_keypoints of the FPS file, as evaluate.py)."""
-    from checkerpose_weights.safe_pickle import load_fps_pkl
+    config and its 3D keypoints (mm, the first n_keypoints of the FPS file, as data/evaluate.py)."""
+    from checkerpose_weights.convert.safe_pickle import load_fps_pkl
     kps = np.asarray(load_fps_pkl(keypoints_pkl(work, kp_seed))["xyz"][: cfg.n_keypoints], np.float64)
     kp_path = work / f"e2e_{label}_keypoints.npy"
     np.save(kp_path, kps)
@@ -229,12 +231,12 @@ def write_e2e_spec(work: Path, label: str, scene: dict, cfg, kp_seed: int) -> Pa
 
 
 def make_estimator(spec: dict, net, threads: int):
-    """estimate() -> reply tail, for the peer workers: the official host pipeline (evaluate.py)
+    """estimate() -> reply tail, for the peer workers: the official host pipeline (data/evaluate.py)
     around `net(x [1,3,S,S] float32) -> (roi_logits [N], x_id [N], y_id [N])`. The image is
     decoded once here (cv2.imread, BGR), like the C server's ckp_image_load_png at start-up."""
     import cv2
-    from checkerpose_weights.evaluate import crop_square_resize
-    from checkerpose_weights.gt_codes import crop_box
+    from checkerpose_weights.data.evaluate import crop_square_resize
+    from checkerpose_weights.data.gt_codes import crop_box
     cv2.setNumThreads(threads)
     img = cv2.imread(spec["image"], cv2.IMREAD_COLOR)
     if img is None:

@@ -95,7 +95,7 @@ target_compile_options(bench_pnp PRIVATE ${CKP_WARN_FLAGS})
 
 # ---- test_gt_codes: oracle codes of a synthetic BOP split -> decoding -> RANSAC-EPnP -> ADD(-S) ----
 # The fixture test gt_codes_data renders duck + lego (100 test images each, fixed seed) with
-# synth-bop and writes the GT codes with gt-codes (weights_tool/checkerpose_weights/gt_codes.py);
+# synth-bop and writes the GT codes with gt-codes (weights_tool/checkerpose_weights/data/gt_codes.py);
 # test_gt_codes (issue acceptance, see its header) reads them through CKP_GT_CODES.
 if(CKP_PYTHON)
   set(_ckp_gtc_dir "${CMAKE_CURRENT_BINARY_DIR}/gt_codes_work")

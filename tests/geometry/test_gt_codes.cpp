@@ -1,8 +1,8 @@
 // test_gt_codes.cpp — oracle CheckerPose codes through the library's decoding and RANSAC-EPnP.
 //
-// Input: the file of `python -m checkerpose_weights gt-codes` (gt_codes.py documents the format),
-// path in CKP_GT_CODES; ctest makes it in the fixture test gt_codes_data (synth-bop duck + lego,
-// 100 test images each = 200 instances, then gt-codes with 512 FPS keypoints from the PLYs).
+// Input: the file of `python -m checkerpose_weights gt-codes` (data/gt_codes.py documents the
+// format), path in CKP_GT_CODES; ctest makes it in the fixture test gt_codes_data (synth-bop duck +
+// lego, 100 test images each = 200 instances, then gt-codes with 512 FPS keypoints from the PLYs).
 //
 // For every instance and every code condition below, the ids (x_id, y_id, roi) go through
 // ckp_decode_keypoints (official top-left rule: u = B_x + x_id·B_w/64) and the valid points

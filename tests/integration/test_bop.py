@@ -221,7 +221,7 @@ def test_bad_inputs(work):
             p = bad / "models" / "obj_000001.ply"
             p.write_bytes(p.read_bytes()[:2000])
         else:
-            from checkerpose_weights.fps import read_ply_vertices
+            from checkerpose_weights.convert.ply import read_ply_vertices
             for oid in (1, 3):
                 p = bad / "models" / ("obj_%06d.ply" % oid)
                 v = read_ply_vertices(str(p))

@@ -75,7 +75,7 @@ def test_c_and_pytorch_opencv_agree_and_reach_the_card():
     assert len(rows) == c["n_estimated"]
     gt = json.loads((ds / "test" / "000001" / "scene_gt.json").read_text())
     info = json.loads((ds / "models_info.json").read_text())["1"]
-    from checkerpose_weights.fps import read_ply_vertices
+    from checkerpose_weights.convert.ply import read_ply_vertices
     verts = read_ply_vertices(str(ds / "models" / "obj_000001.ply"))
     n_pass = 0
     for r in rows:

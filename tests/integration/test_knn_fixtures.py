@@ -64,7 +64,7 @@ def torch_topk(normalized, k):
 
 
 def stored_tables(path):
-    from checkerpose_weights import ckpw_reader
+    from checkerpose_weights.format import reader as ckpw_reader
     f = ckpw_reader.read_file(str(path))
     return f.array("keypoints.normalized"), f.array("keypoints.knn")
 

@@ -98,7 +98,7 @@ def test_stored_ids_sorted(models):
         cfg = json.loads(run([CLI, "inspect", "--json", model]).stdout)["config"]
         assert cfg["n_objects"] == len(ids) and cfg["obj_ids"] == list(ids), cfg["obj_ids"]
     # each id's keypoints sit at its slot: the full file's slot k - 1, the subset's by rank
-    from checkerpose_weights.ckpw_reader import read_file
+    from checkerpose_weights.format.reader import read_file
     sub, full = (read_file(str(m)) for m in models)
     for name in ("keypoints.mm", "keypoints.knn"):
         for slot, i in enumerate(SUBSET):

@@ -129,7 +129,7 @@ def test_lm_multi_object(work):
 def _shell_ply(path, n_core):
     """ASCII PLY: a dense sphere shell (642 points, r 40 mm) around n_core points within 8 mm of
     its centre, which no viewpoint sees."""
-    from checkerpose_weights.visibility import icosphere
+    from checkerpose_weights.convert.visibility import icosphere
     pts = [tuple(p) for p in (icosphere(3) * 40.0).tolist()] + [(0.01 * i, -0.005 * i, 0.002 * i) for i in range(n_core)]
     path.write_text("ply\nformat ascii 1.0\nelement vertex %d\nproperty float x\nproperty float y\n"
                     "property float z\nend_header\n" % len(pts) + "".join("%r %r %r\n" % p for p in pts))

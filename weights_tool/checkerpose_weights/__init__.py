@@ -1,66 +1,24 @@
-"""checkerpose-weights: offline tools for the `.ckpw` weight file of checkerpose.
+"""checkerpose-weights: the offline Python side of checkerpose, a C11 + OpenCL library for 6-DoF
+object pose by the CheckerPose method.
 
-The byte layout is specified in FORMAT.md (next to this package); the constants below are
-taken from it. Importing this package imports nothing heavy (no numpy, no torch), so the CLI
-can start quickly; the modules that need numpy or torch import them themselves.
+It makes and checks the `.ckpw` weight file the C library loads, and holds the PyTorch and data
+tooling around it, in four subpackages by concern:
+
+    format/     the `.ckpw` file: constants (FORMAT.md), CRC-32C, tensor schema, reader, writer
+    convert/    official PyTorch checkpoint + keypoints -> `.ckpw`: safe checkpoint and pickle
+                loading, BatchNorm folding, PLY reading, farthest point sampling, the
+                self-occlusion measure (Hidden Point Removal visibility, r_so)
+    reference/  the PyTorch reference network, `.ckpw` -> network, golden outputs, synthetic
+                official-format checkpoints and keypoints for tests
+    data/       meshes, the synthetic BOP data generator, ground-truth codes, training and
+                evaluation on BOP splits
+
+`python -m checkerpose_weights COMMAND` (`__main__.py`) is the command line of all of them.
+Importing this package imports nothing heavy (no numpy, no torch), so the CLI starts quickly; the
+modules that need numpy or torch import them themselves. The FORMAT constants (`MAGIC`,
+`DTYPE_F32`, ...) live in `checkerpose_weights.format` and are also importable from here.
 """
 
 __version__ = "0.1.0"
 
-# ---- file identity (FORMAT §2) -------------------------------------------------------------
-MAGIC = b"\x89CKW\r\n\x1a\n"
-ENDIAN_TAG = 0x01020304
-ENDIAN_TAG_SWAPPED = 0x04030201
-VERSION_MAJOR = 1
-VERSION_MINOR = 0
-SUPPORTED_MAJORS = (1,)
-
-# ---- sizes and caps (FORMAT §2, §3, §4; R15) ---------------------------------------------
-HEADER_SIZE = 128
-RECORD_SIZE = 128
-NAME_SIZE = 64
-CONFIG_SIZE_V1 = 1024
-MAX_CONFIG_SIZE = 64 * 1024
-MIN_ALIGNMENT = 64
-MAX_ALIGNMENT = 4096
-DEFAULT_ALIGNMENT = 64
-MAX_TENSORS = 1024
-MAX_DATA_SIZE = 1 << 30
-MAX_NDIM = 4
-
-# ---- tensor dtypes (FORMAT §3) ------------------------------------------------------------
-DTYPE_F32 = 1
-DTYPE_F16 = 2
-DTYPE_I32 = 3
-DTYPE_NAMES = {DTYPE_F32: "F32", DTYPE_F16: "F16", DTYPE_I32: "I32"}
-DTYPE_IDS = {v: k for k, v in DTYPE_NAMES.items()}
-DTYPE_SIZES = {DTYPE_F32: 4, DTYPE_F16: 2, DTYPE_I32: 4}
-DTYPE_NUMPY = {DTYPE_F32: "<f4", DTYPE_F16: "<f2", DTYPE_I32: "<i4"}
-
-# ---- config enums (FORMAT §4) -------------------------------------------------------------
-ARCH_POSENET_GNNSKIP = 1
-ARCH_NAMES = {ARCH_POSENET_GNNSKIP: "PoseNet_GNNskip"}
-BACKBONE_HRNET_W18 = 1
-BACKBONE_RESNET34 = 2
-BACKBONE_RESNET18 = 3
-BACKBONE_NAMES = {BACKBONE_HRNET_W18: "hrnet_w18", BACKBONE_RESNET34: "resnet34",
-                  BACKBONE_RESNET18: "resnet18"}
-# timm ResNet layouts: BasicBlocks per layer; the base width w (F1..F4 = w, 2w, 4w, 8w) is the
-# config's backbone_width (0 = the official 64).
-RESNET_BLOCKS = {BACKBONE_RESNET34: (3, 4, 6, 3), BACKBONE_RESNET18: (2, 2, 2, 2)}
-RESNET_DEFAULT_WIDTH = 64
-BACKBONE_IDS = {v: k for k, v in BACKBONE_NAMES.items()}
-CHANNEL_ORDER_RGB = 0
-CHANNEL_ORDER_BGR = 1
-MAX_OBJECTS = 32
-LOCAL_K = 2
-PROVENANCE_SIZE = 32  # converter_version, torch_version, source_sha256
-
-# ---- error codes (the C library's ckp_status names, without the CKP_E_ prefix) -----------
-ERROR_CODES = ("FORMAT", "VERSION", "LIMIT", "SCHEMA", "CHECKSUM", "NUMERIC", "IO")
-
-# ---- keypoint tensors (FORMAT §6) ---------------------------------------------------------
-KEYPOINTS_MM = "keypoints.mm"
-KEYPOINTS_NORMALIZED = "keypoints.normalized"
-KEYPOINTS_KNN = "keypoints.knn"
-KEYPOINT_MAX_ABS_MM = 10000.0
+from .format import *  # noqa: E402,F401,F403  the FORMAT constants (no numpy)

@@ -1,16 +1,16 @@
 """`python -m checkerpose_weights SUBCOMMAND ...`
 
-    convert          official checkpoint + keypoints -> .ckpw               (convert.py)
-    inspect          validate a .ckpw file and print header/config/tensors  (this file)
-    make-checkpoint  synthetic official-format checkpoint for tests         (checkpoint.py)
-    make-keypoints   synthetic FPS keypoint pickle for tests                (checkpoint.py)
-    golden           reference outputs of the PyTorch model                 (golden.py)
-    compare          compare two golden directories                         (golden.py)
-    synth-bop        synthetic BOP dataset from the pybullet meshes         (synth.py)
-    gt-codes         ground-truth keypoint codes of a BOP split (tests)     (gt_codes.py)
-    train            train a network on a BOP split, resumable              (train.py)
-    evaluate         PyTorch + OpenCV pose metrics on a BOP split           (evaluate.py)
-    visibility       HPR visibility and self-occlusion r_so of a mesh       (visibility.py)
+    convert          official checkpoint + keypoints -> .ckpw               (convert/converter.py)
+    inspect          validate a .ckpw file and print header/config/tensors  (this file, format/reader.py)
+    make-checkpoint  synthetic official-format checkpoint for tests         (reference/synthetic.py)
+    make-keypoints   synthetic FPS keypoint pickle for tests                (reference/synthetic.py)
+    golden           reference outputs of the PyTorch model                 (reference/golden.py)
+    compare          compare two golden directories                         (reference/golden.py)
+    synth-bop        synthetic BOP dataset from the pybullet meshes         (data/synth.py)
+    gt-codes         ground-truth keypoint codes of a BOP split (tests)     (data/gt_codes.py)
+    train            train a network on a BOP split, resumable              (data/train.py)
+    evaluate         PyTorch + OpenCV pose metrics on a BOP split           (data/evaluate.py)
+    visibility       HPR visibility and self-occlusion r_so of a mesh       (convert/visibility.py)
 
 Exit status: 0 ok, 1 bad file or input (one line on stderr), 2 usage error. The modules of
 each subcommand are imported only when it runs, so `inspect` never imports torch.
@@ -20,29 +20,30 @@ import argparse
 import json
 import sys
 
-from . import ARCH_NAMES, BACKBONE_NAMES, __version__
+from . import __version__
+from .format import ARCH_NAMES, BACKBONE_NAMES
 
 # subcommand -> (module, add_args, run, help)
 _SUBCOMMANDS = {
-    "convert": ("convert", "add_convert_args", "run_convert",
+    "convert": ("convert.converter", "add_convert_args", "run_convert",
                 "convert an official checkpoint and its keypoints to a .ckpw file"),
     "inspect": (None, None, None, "validate a .ckpw file and print its header, config and tensors"),
-    "make-checkpoint": ("checkpoint", "add_make_checkpoint_args", "run_make_checkpoint",
+    "make-checkpoint": ("reference.synthetic", "add_make_checkpoint_args", "run_make_checkpoint",
                         "write a synthetic official-format checkpoint (tests)"),
-    "make-keypoints": ("checkpoint", "add_make_keypoints_args", "run_make_keypoints",
+    "make-keypoints": ("reference.synthetic", "add_make_keypoints_args", "run_make_keypoints",
                        "write a synthetic FPS keypoint pickle (tests)"),
-    "golden": ("golden", "add_golden_args", "run_golden",
+    "golden": ("reference.golden", "add_golden_args", "run_golden",
                "run the PyTorch reference model and store its outputs"),
-    "compare": ("golden", "add_compare_args", "run_compare", "compare two golden output directories"),
-    "synth-bop": ("synth", "add_synth_bop_args", "run_synth_bop",
+    "compare": ("reference.golden", "add_compare_args", "run_compare", "compare two golden output directories"),
+    "synth-bop": ("data.synth", "add_synth_bop_args", "run_synth_bop",
                   "render a synthetic BOP dataset (duck 1, mug 2, lego 3, can 4, can_plain 5) with the numpy rasteriser"),
-    "train": ("train", "add_train_args", "run_train",
+    "train": ("data.train", "add_train_args", "run_train",
               "train a CheckerPose network on a BOP split (CPU-sized recipe, resumable)"),
-    "evaluate": ("evaluate", "add_evaluate_args", "run_evaluate",
+    "evaluate": ("data.evaluate", "add_evaluate_args", "run_evaluate",
                  "PyTorch reference + OpenCV pose metrics on a BOP split (bop-run's counterpart)"),
-    "gt-codes": ("gt_codes", "add_gt_codes_args", "run_gt_codes",
+    "gt-codes": ("data.gt_codes", "add_gt_codes_args", "run_gt_codes",
                  "ground-truth keypoint codes of a BOP split (oracle input for decode + PnP tests)"),
-    "visibility": ("visibility", "add_visibility_args", "run_visibility",
+    "visibility": ("convert.visibility", "add_visibility_args", "run_visibility",
                    "overall HPR visibility of a mesh's vertices and its self-occlusion r_so"),
 }
 
@@ -96,7 +97,7 @@ def format_inspect(f):
 
 
 def _run_inspect(args):
-    from .ckpw_reader import read_file
+    from .format.reader import read_file
     f = read_file(args.file, check_finite=not args.no_check_finite)
     if args.json:
         sys.stdout.write(json.dumps(f.to_json_dict(), indent=1) + "\n")
@@ -124,7 +125,7 @@ def _parser_for(argv):
 
 def main(argv=None):
     argv = list(sys.argv[1:] if argv is None else argv)
-    from .ckpw_reader import CkpwError
+    from .format.reader import CkpwError
     prog = "checkerpose_weights"
     try:
         ap = _parser_for(argv)

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from checkerpose_weights import __main__ as cli
-from checkerpose_weights import schema
-from checkerpose_weights.ckpw_reader import CkpwError, read_bytes, read_file
-from checkerpose_weights.ckpw_writer import build_ckpw, write_ckpw
-from checkerpose_weights.convert import keypoint_arrays
-from checkerpose_weights.crc32c import crc32c
+from checkerpose_weights.convert.converter import keypoint_arrays
+from checkerpose_weights.format import schema
+from checkerpose_weights.format.crc32c import crc32c
+from checkerpose_weights.format.reader import CkpwError, read_bytes, read_file
+from checkerpose_weights.format.writer import build_ckpw, write_ckpw
 from listings import read_listing
 
 # A small but complete config: hrnet_w18 backbone (fixed size), tiny heads, 2 stages, 2 objects.

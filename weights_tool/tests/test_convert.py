@@ -12,12 +12,12 @@ import torch
 
 from checkerpose_weights import __main__ as cli
 from listings import read_listing
-from checkerpose_weights import schema
-from checkerpose_weights.ckpw_reader import read_file
-from checkerpose_weights.convert import ConvertError, convert, infer_config, pc_normalize
-from checkerpose_weights.fold_bn import fold_conv, fold_conv_transpose, fold_edgeconv
-from checkerpose_weights.fps import farthest_point_sampling
-from checkerpose_weights.visibility import mesh_self_occlusion
+from checkerpose_weights.convert.converter import ConvertError, convert, infer_config, pc_normalize
+from checkerpose_weights.convert.fold_bn import fold_conv, fold_conv_transpose, fold_edgeconv
+from checkerpose_weights.convert.fps import farthest_point_sampling
+from checkerpose_weights.convert.visibility import mesh_self_occlusion
+from checkerpose_weights.format import schema
+from checkerpose_weights.format.reader import read_file
 
 torch.set_num_threads(1)
 def listing(backbone):
@@ -158,7 +158,7 @@ def test_resnet34_bare_state_dict_from_ply(tmp_path):
 def _shell_with_core(n_core, seed):
     """A dense sphere shell (r 40 mm, 642 points) around n_core points within 10 mm of its
     centre: the core is hidden from every viewpoint, the shell seen from about half of them."""
-    from checkerpose_weights.visibility import icosphere
+    from checkerpose_weights.convert.visibility import icosphere
     core = np.random.default_rng(seed).uniform(-1, 1, (4 * n_core, 3))
     core = core[np.linalg.norm(core, axis=1) < 1][:n_core] * 10
     return np.concatenate([icosphere(3) * 40, core]).astype(np.float32)
@@ -303,7 +303,7 @@ def test_small_config_reference_matches_schema_and_converts(tmp_path):
     the converter infers it back (resnet18, width 32, 128², 64 keypoints, 5 bits)."""
     import torch
 
-    from checkerpose_weights.reference import NAMED_CONFIGS, build_model, config_from_state_dict
+    from checkerpose_weights.reference.network import NAMED_CONFIGS, build_model, config_from_state_dict
 
     base = dict(NAMED_CONFIGS["small"])
     model = build_model(base.pop("backbone"), [np.random.default_rng(0).normal(0, 30, (64, 3))], **base)
@@ -337,9 +337,9 @@ def test_ckpw_unfolds_into_the_reference(tmp_path, backbone):
     folded bias), computes what the original checkpoint computes (non-trivial BN statistics)."""
     import torch
 
-    from checkerpose_weights.checkpoint import make_random_model
-    from checkerpose_weights.ckpw_model import load_reference
-    from checkerpose_weights.reference import NAMED_CONFIGS
+    from checkerpose_weights.reference.ckpw_model import load_reference
+    from checkerpose_weights.reference.network import NAMED_CONFIGS
+    from checkerpose_weights.reference.synthetic import make_random_model
 
     torch.set_num_threads(1)
     over = {k: v for k, v in NAMED_CONFIGS["small"].items() if k != "backbone"}
@@ -349,7 +349,7 @@ def test_ckpw_unfolds_into_the_reference(tmp_path, backbone):
     model = make_random_model(backbone, 3, [kps], **over)
     torch.save({"model_state_dict": model.state_dict(), "optimizer_state_dict": {}, "iteration_step": 1,
                 "best_score": 0.0}, tmp_path / "m.pth")
-    from checkerpose_weights.checkpoint import write_fps_pkl
+    from checkerpose_weights.convert.safe_pickle import write_fps_pkl
 
     write_fps_pkl(tmp_path / "kp.pkl", {"npoint": len(kps), "id": np.arange(len(kps)), "xyz": kps})
     convert(str(tmp_path / "m.pth"), str(tmp_path / "m.ckpw"), keypoints=[str(tmp_path / "kp.pkl")])

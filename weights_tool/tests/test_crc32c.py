@@ -4,7 +4,7 @@ import time
 import numpy as np
 import pytest
 
-from checkerpose_weights.crc32c import CHECK_VALUE, crc32c, crc32c_bytewise
+from checkerpose_weights.format.crc32c import CHECK_VALUE, crc32c, crc32c_bytewise
 
 
 def test_check_value():

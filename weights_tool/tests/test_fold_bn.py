@@ -7,8 +7,8 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from checkerpose_weights import fold_bn
-from checkerpose_weights.fold_bn import FoldError, fold_conv, fold_conv_transpose, fold_edgeconv, fold_state_dict
+from checkerpose_weights.convert import fold_bn
+from checkerpose_weights.convert.fold_bn import FoldError, fold_conv, fold_conv_transpose, fold_edgeconv, fold_state_dict
 
 torch.set_num_threads(1)
 

@@ -4,7 +4,8 @@ import struct
 import numpy as np
 import pytest
 
-from checkerpose_weights.fps import PlyError, farthest_point_sampling, read_ply_vertices
+from checkerpose_weights.convert.fps import farthest_point_sampling
+from checkerpose_weights.convert.ply import PlyError, read_ply, read_ply_vertices
 
 
 def _brute_force_fps(xyz, n):
@@ -125,3 +126,33 @@ def test_fps_on_ply_points():
     ids, sel = farthest_point_sampling(xyz, 16)
     assert list(ids) == _brute_force_fps(xyz, 16)
     assert sel.dtype == np.float64
+
+
+def test_read_ply_vertex_properties_and_faces(tmp_path):
+    face = "element face 2\nproperty list uchar int vertex_indices"
+    tris = struct.pack("<B3i", 3, 0, 1, 2) + struct.pack("<B3i", 3, 2, 1, 0)
+    binary = _header("binary_little_endian", 3, VPROPS, face) + _binary_body(PTS) + tris
+    body = "".join("%.17g %.17g %.17g 0 0 1 255 128 0\n" % tuple(p) for p in PTS) + "3 0 1 2\n3 2 1 0\n"
+    ascii_ = _header("ascii", 3, VPROPS, face) + body.encode()
+    for data in (binary, ascii_):
+        v, f = read_ply(data)
+        assert list(v) == [n for _, n in VPROPS]
+        assert v["x"].dtype == np.float32 and v["red"].dtype == np.uint8 and (v["red"] == 255).all()
+        np.testing.assert_array_equal(np.stack([v["x"], v["y"], v["z"]], 1), PTS.astype(np.float32))
+        assert f.dtype == np.int64 and f.tolist() == [[0, 1, 2], [2, 1, 0]]
+        np.testing.assert_array_equal(read_ply_vertices(data), PTS.astype(np.float32).astype(np.float64))
+    path = tmp_path / "m.ply"
+    path.write_bytes(binary)
+    assert read_ply(str(path))[1].shape == (2, 3)
+    # no face element: no faces; a face list before the vertices is skipped by read_ply_vertices
+    assert read_ply(_header("binary_little_endian", 3, VPROPS) + _binary_body(PTS))[1].shape == (0, 3)
+    quad = _header("binary_little_endian", 3, VPROPS, face.replace("face 2", "face 1")) + _binary_body(PTS)
+    with pytest.raises(PlyError, match="not triangles"):
+        read_ply(quad + struct.pack("<B4i", 4, 0, 1, 2, 0)[:13])
+    with pytest.raises(PlyError, match="outside the 3 vertices"):
+        read_ply(quad + struct.pack("<B3i", 3, 0, 1, 3))
+    with pytest.raises(PlyError, match="remain"):
+        read_ply(quad + struct.pack("<B3i", 3, 0, 1, 2)[:-1])
+    with pytest.raises(PlyError, match="not triangles"):
+        read_ply(_header("ascii", 3, VPROPS, face) + body.replace("3 2 1 0", "2 1 0").encode())
+    np.testing.assert_array_equal(read_ply_vertices(quad), PTS.astype(np.float32).astype(np.float64))

@@ -17,18 +17,19 @@ import torch.nn as nn
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from checkerpose_weights import reference as R  # noqa: E402
-from checkerpose_weights.checkpoint import (  # noqa: E402
+from checkerpose_weights.convert.checkpoint import load_checkpoint  # noqa: E402
+from checkerpose_weights.convert.safe_pickle import load_fps_pkl  # noqa: E402
+from checkerpose_weights.reference import network as R  # noqa: E402
+from checkerpose_weights.reference.synthetic import (  # noqa: E402
     add_make_checkpoint_args,
     add_make_keypoints_args,
-    load_checkpoint,
     make_checkpoint,
     make_keypoints,
     make_random_model,
     run_make_checkpoint,
     run_make_keypoints,
 )
-from checkerpose_weights.golden import (  # noqa: E402
+from checkerpose_weights.reference.golden import (  # noqa: E402
     add_compare_args,
     add_golden_args,
     compare_golden,
@@ -38,7 +39,6 @@ from checkerpose_weights.golden import (  # noqa: E402
     run_golden,
     write_golden,
 )
-from checkerpose_weights.safe_pickle import load_fps_pkl  # noqa: E402
 
 torch.set_num_threads(min(2, torch.get_num_threads()))
 

@@ -9,7 +9,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from checkerpose_weights.reference import (  # noqa: E402
+from checkerpose_weights.reference.network import (  # noqa: E402
     CheckerPoseConfig,
     build_model,
     config_from_state_dict,

@@ -10,12 +10,13 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from checkerpose_weights.checkpoint import make_keypoints, write_fps_pkl  # noqa: E402
-from checkerpose_weights.safe_pickle import (  # noqa: E402
+from checkerpose_weights.convert.safe_pickle import (  # noqa: E402
     UnsafePickleError,
     load_fps_pkl,
     safe_loads,
+    write_fps_pkl,
 )
+from checkerpose_weights.reference.synthetic import make_keypoints  # noqa: E402
 
 
 def _official(n=64, seed=0):

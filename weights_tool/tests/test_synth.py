@@ -9,10 +9,10 @@ import pytest
 
 pytest.importorskip("pybullet_data")
 
-from checkerpose_weights import meshes as M  # noqa: E402
-from checkerpose_weights import synth as S  # noqa: E402
+from checkerpose_weights.data import meshes as M  # noqa: E402
+from checkerpose_weights.data import synth as S  # noqa: E402
 from checkerpose_weights.__main__ import main  # noqa: E402
-from checkerpose_weights.fps import read_ply_vertices  # noqa: E402
+from checkerpose_weights.convert.ply import read_ply, read_ply_vertices  # noqa: E402
 
 W, H = 160, 120
 DIAMETERS = {"duck": 96.5, "mug": 137.7, "lego": 48.8, "can": 92.6, "can_plain": 92.6}  # doc/data.md §1
@@ -92,7 +92,7 @@ def test_ply_and_models_info_roundtrip(tmp_path):
         e = on_disk[str(m.obj_id)]
         assert e == info[str(m.obj_id)]
         path = str(tmp_path / "models" / ("obj_%06d.ply" % m.obj_id))
-        v, f = M.read_ply(path)
+        v, f = read_ply(path)
         xyz = np.stack([v["x"], v["y"], v["z"]], 1).astype(np.float64)
         np.testing.assert_array_equal(xyz, m.verts.astype(np.float32))
         np.testing.assert_array_equal(f, m.faces)
@@ -401,7 +401,7 @@ def test_can_ply_in_mm_and_models_info(tmp_path):
     assert on_disk == info and set(on_disk) == {"4", "5"}
     for m in (can, plain):
         path = str(tmp_path / "models" / ("obj_%06d.ply" % m.obj_id))
-        v, f = M.read_ply(path)
+        v, f = read_ply(path)
         xyz = np.stack([v["x"], v["y"], v["z"]], 1).astype(np.float64)
         np.testing.assert_array_equal(xyz, m.verts.astype(np.float32))
         np.testing.assert_array_equal(f, m.faces)
@@ -418,7 +418,7 @@ def test_can_ply_in_mm_and_models_info(tmp_path):
     assert "symmetries_continuous" not in on_disk["4"]  # the texture breaks the symmetry
     assert on_disk["5"]["symmetries_continuous"] == [{"axis": [0, 0, 1], "offset": [0, 0, 0]}]
     # the texture at the vertices' UVs is on the can's PLY (its vertices are on rings at the red rims)
-    v, _ = M.read_ply(str(tmp_path / "models" / "obj_000004.ply"))
+    v, _ = read_ply(str(tmp_path / "models" / "obj_000004.ply"))
     rgb = np.stack([v["red"], v["green"], v["blue"]], 1).astype(int)
     np.testing.assert_array_equal(rgb, can.colors)
     assert (rgb[:, 0] - rgb[:, 1] > 100).all()

@@ -9,12 +9,12 @@ import torch
 
 pytest.importorskip("pybullet_data")
 
-from checkerpose_weights import synth as S  # noqa: E402
-from checkerpose_weights import train as T  # noqa: E402
+from checkerpose_weights.data import synth as S  # noqa: E402
+from checkerpose_weights.data import train as T  # noqa: E402
 from checkerpose_weights.__main__ import main  # noqa: E402
-from checkerpose_weights.checkpoint import load_checkpoint  # noqa: E402
-from checkerpose_weights.gt_codes import crop_box, gt_ids  # noqa: E402
-from checkerpose_weights.reference import named_config  # noqa: E402
+from checkerpose_weights.convert.checkpoint import load_checkpoint  # noqa: E402
+from checkerpose_weights.data.gt_codes import crop_box, gt_ids  # noqa: E402
+from checkerpose_weights.reference.network import named_config  # noqa: E402
 
 torch.set_num_threads(min(2, torch.get_num_threads()))
 
@@ -57,7 +57,7 @@ def test_crop_matches_opencv_within_one_level(instances):
     """The training crop (torch bilinear, no antialias) vs the evaluation crop (cv2.resize
     INTER_LINEAR, the official one): at most 1 grey level apart (OpenCV rounds fixed-point)."""
     cv2 = pytest.importorskip("cv2")
-    from checkerpose_weights.evaluate import crop_square_resize
+    from checkerpose_weights.data.evaluate import crop_square_resize
 
     cfg, _, inst = instances
     for k in range(len(inst)):

@@ -1,5 +1,5 @@
-"""visibility.py: the convex hull against brute force and known shapes, the icosphere
-viewpoints, Hidden Point Removal, V(P) / r_so, and the `visibility` subcommand."""
+"""convert/visibility.py: the convex hull (qhull) against brute force and known shapes, the
+icosphere viewpoints, Hidden Point Removal, V(P) / r_so, and the `visibility` subcommand."""
 import itertools
 import json
 
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from checkerpose_weights import __main__ as cli
-from checkerpose_weights.visibility import (hpr_visible, hull_vertices, icosphere, overall_visibility,
-                                            self_occlusion, viewpoints)
+from checkerpose_weights.convert.visibility import (hpr_visible, hull_vertices, icosphere, overall_visibility,
+                                                    self_occlusion, viewpoints)
 
 
 # ---- the convex hull ---------------------------------------------------------------------------
@@ -101,20 +101,13 @@ def test_hull_known_shapes():
     assert m.sum() == 128 and m[:64].all() and m[-64:].all()
 
 
-def test_hull_retries_after_a_topology_failure(monkeypatch):
-    from checkerpose_weights import visibility
-    real, calls = visibility._quickhull, []
-
-    def flaky(P, eps):
-        calls.append(P.copy())
-        if len(calls) == 1:
-            raise RuntimeError("quickhull: the horizon is not a simple cycle")
-        return real(P, eps)
-
-    monkeypatch.setattr(visibility, "_quickhull", flaky)
-    s = icosphere(2)
-    assert hull_vertices(np.concatenate([s, 0.5 * s])).tolist() == [True] * 162 + [False] * 162
-    assert len(calls) == 2 and 0 < np.abs(calls[1] - calls[0]).max() < 1e-8
+def test_hull_corner_rule_for_nearly_flat_apexes():
+    # an apex h above the centre of the cube's top face: a corner of the hull (qhull lists it) but,
+    # for tiny h, its facets are too flat to tell from the face: not a vertex (the corner rule)
+    cube = np.array(list(itertools.product((0.0, 1.0), repeat=3)))
+    for h, is_corner in ((1e-3, True), (1e-5, True), (1e-8, False), (1e-10, False), (0.0, False)):
+        m = hull_vertices(np.concatenate([cube, [[0.5, 0.5, 1.0 + h]]]))
+        assert m[:8].all() and m[8] == is_corner, h
 
 
 def test_hull_degenerate_inputs():

@@ -42,11 +42,12 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from .checkpoint import write_fps_pkl
-from .fps import farthest_point_sampling, read_ply_vertices
-from .gt_codes import _load_json, crop_box, gt_ids, iter_split_images
+from ..convert.fps import farthest_point_sampling
+from ..convert.ply import read_ply_vertices
+from ..convert.safe_pickle import write_fps_pkl
+from ..reference.network import NAMED_CONFIGS, PoseNetGNNskip, named_config
+from .gt_codes import crop_box, gt_ids, iter_split_images, load_json
 from .meshes import read_png
-from .reference import NAMED_CONFIGS, PoseNetGNNskip, named_config
 
 LOG_FIELDS = ("step", "phase", "lr", "loss", "loss_roi", "loss_x", "loss_y", "loss_seg_visib",
               "loss_seg_full", "roi_acc", "bit_acc", "sec_per_step", "wall_s")
@@ -315,7 +316,7 @@ def train(args, log=print) -> int:
     settings = {k: getattr(args, k) for k in ("dataset", "config", "obj_id", "steps", "pretrain_steps",
                                                "batch", "lr", "warmup", "seed", "min_visib")}
     if args.resume and os.path.exists(run_json):
-        prev = _load_json(run_json)
+        prev = load_json(run_json)
         for k in ("config", "obj_id", "seed", "pretrain_steps", "batch", "lr", "warmup"):
             if prev.get(k) != settings[k]:
                 raise SystemExit("train --resume: %s was %r in this run, now %r" % (k, prev.get(k), settings[k]))

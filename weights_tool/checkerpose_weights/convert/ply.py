@@ -1,25 +1,21 @@
-"""Farthest point sampling of model vertices, as the official CheckerPose preprocessing does it.
+"""The PLY reader of the project: object meshes (`models/obj_XXXXXX.ply`) as numpy arrays.
 
-Official behaviour (doc/network.md §5, `preprocess_data/get_fps_points.py`):
+    read_ply_vertices(path_or_bytes)    (V, 3) float64 x, y, z in file order (`convert
+                                        --model-ply`, `--visibility-ply`, FPS, gt-codes, training)
+    read_ply(path_or_bytes)             ({name: array} of every vertex property, faces (F, 3))
 
-* the vertices of `models/obj_XXXXXX.ply` as float64 (x, y, z), in file order;
-* the seed is the bounding-box centre (min + max) / 2, which is usually not a vertex and is
-  never output;
-* every vertex keeps its distance to the selected set, initialised to 10 x the bbox diagonal
-  and lowered with the Euclidean distance to each newly selected point, the seed included:
-  so the seed stays in the set and the first pick is the vertex farthest from the centre;
-* each step picks the first vertex (lowest index) with the largest kept distance;
-* the output is the picks in order; inference uses the first n_keypoints of them.
-
-`read_ply_vertices` is a small PLY reader for that purpose: `ascii` and
-`binary_little_endian` files, vertex properties x, y, z of type float or double; other
-scalar properties and other elements are skipped by their type sizes. Counts are checked
-against the bytes the file holds before anything is allocated from them.
+`ascii` and `binary_little_endian` files; vertex properties x, y, z of type float or double
+(float ones read as float32, also from ascii, so both formats give the same numbers); other
+scalar properties and other elements are skipped by their type sizes. Faces: a `face` element
+with one list property (`vertex_indices` or `vertex_index`) of triangles. Counts are checked
+against the bytes (or lines) the file holds before anything is allocated from them; every
+problem is a `PlyError` saying what is wrong.
 """
+
 
 import numpy as np
 
-__all__ = ["PlyError", "read_ply_vertices", "farthest_point_sampling"]
+__all__ = ["PlyError", "read_ply", "read_ply_vertices"]
 
 _PLY_TYPES = {
     "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1",
@@ -136,19 +132,40 @@ def _skip_binary(data, pos, elem):
     return pos
 
 
-def read_ply_vertices(path_or_bytes):
-    """(V, 3) float64 vertex coordinates of a PLY file (path or bytes), in file order."""
+def _file_bytes(path_or_bytes):
     if isinstance(path_or_bytes, (bytes, bytearray, memoryview)):
-        data = bytes(path_or_bytes)
-    else:
-        with open(path_or_bytes, "rb") as f:
-            data = f.read()
+        return bytes(path_or_bytes)
+    with open(path_or_bytes, "rb") as f:
+        return f.read()
+
+
+def _face_list(elem):
+    """(count type, index type) of a face element made of one vertex index list."""
+    if len(elem.props) != 1 or not isinstance(elem.props[0][1], tuple) or \
+            elem.props[0][0] not in ("vertex_indices", "vertex_index"):
+        raise PlyError("element 'face' must hold just a vertex_indices list")
+    _, ct, it = elem.props[0][1]
+    if _PLY_TYPES[it][0] not in "iu" or _PLY_TYPES[ct][0] not in "iu":
+        raise PlyError("element 'face' has a non-integer vertex_indices list")
+    return ct, it
+
+
+def _check_faces(faces, n_vertices):
+    if faces.size and (faces.min() < 0 or faces.max() >= n_vertices):
+        raise PlyError("a face index is outside the %d vertices" % n_vertices)
+    return faces
+
+
+def _vertex_columns(data, want=None, with_faces=False):
+    """(vertex element, {name: array} of the `want`ed vertex properties (default all), faces or None)."""
     fmt, elements, pos = _parse_header(data)
     vert = _vertex_element(elements)
+    names = [n for n, _ in vert.props]
+    want = names if want is None else want
+    faces = None
+    k = elements.index(vert)
     if fmt == "binary_little_endian":
-        for e in elements:
-            if e is vert:
-                break
+        for e in elements[:k]:
             pos = _skip_binary(data, pos, e)
         dt = vert.scalar_dtype("<")
         need = vert.count * dt.itemsize
@@ -156,67 +173,79 @@ def read_ply_vertices(path_or_bytes):
             raise PlyError("vertex element declares %d vertices (%d bytes) but only %d bytes remain"
                            % (vert.count, need, len(data) - pos))
         rec = np.frombuffer(data, dtype=dt, count=vert.count, offset=pos)
-        xyz = np.stack([rec[a].astype(np.float64) for a in "xyz"], axis=1)
+        cols = {a: rec[a] for a in want}
+        pos += need
+        for e in elements[k + 1:] if with_faces else ():
+            if e.name != "face":
+                pos = _skip_binary(data, pos, e)
+                continue
+            ct, it = _face_list(e)
+            fdt = np.dtype([("n", "<" + _PLY_TYPES[ct]), ("i", "<" + _PLY_TYPES[it], (3,))])
+            if e.count * fdt.itemsize > len(data) - pos:
+                raise PlyError("face element declares %d triangles (%d bytes) but only %d bytes remain"
+                               % (e.count, e.count * fdt.itemsize, len(data) - pos))
+            fa = np.frombuffer(data, dtype=fdt, count=e.count, offset=pos)
+            if not (fa["n"] == 3).all():
+                raise PlyError("faces that are not triangles are not supported")
+            faces = fa["i"].astype(np.int64)
+            break
     else:
         lines = data[pos:].split(b"\n")
-        line_no = 0
-        for e in elements:
-            if e is vert:
-                break
-            line_no += e.count
+        line_no = sum(e.count for e in elements[:k])
         if vert.count > len(lines) - line_no:
             raise PlyError("vertex element declares %d vertices but the file has only %d more lines"
                            % (vert.count, max(0, len(lines) - line_no)))
-        names = [n for n, _ in vert.props]
-        cols = [names.index(a) for a in "xyz"]
+        types = dict(vert.props)
+        idx = [names.index(a) for a in want]
         rows = lines[line_no:line_no + vert.count]
         try:
             tokens = [r.split() for r in rows]
             if any(len(t) != len(names) for t in tokens):
                 bad = next(i for i, t in enumerate(tokens) if len(t) != len(names))
                 raise PlyError("vertex %d has %d values, expected %d" % (bad, len(tokens[bad]), len(names)))
-            xyz = np.array([[float(t[c]) for c in cols] for t in tokens], dtype=np.float64)
+            vals = np.array([[float(t[c]) for c in idx] for t in tokens], dtype=np.float64)
         except ValueError as e:
             if isinstance(e, PlyError):
                 raise
             raise PlyError("bad number in the vertex data: %s" % e) from None
         # float properties are float32 in the file: round like a binary reader would
-        types = dict(vert.props)
-        for i, a in enumerate("xyz"):
-            if types[a] in ("float", "float32"):
-                xyz[:, i] = xyz[:, i].astype(np.float32)
+        cols = {a: vals[:, i].astype(_PLY_TYPES[types[a]]) for i, a in enumerate(want)}
+        line_no += vert.count
+        for e in elements[k + 1:] if with_faces else ():
+            if e.name != "face":
+                line_no += e.count
+                continue
+            _face_list(e)
+            if e.count > len(lines) - line_no:
+                raise PlyError("face element declares %d faces but the file has only %d more lines"
+                               % (e.count, max(0, len(lines) - line_no)))
+            try:
+                fa = [[int(v) for v in r.split()] for r in lines[line_no:line_no + e.count]]
+            except ValueError as err:
+                raise PlyError("bad number in the face data: %s" % err) from None
+            if any(len(f) != 4 or f[0] != 3 for f in fa):
+                raise PlyError("faces that are not triangles are not supported")
+            faces = np.array(fa, dtype=np.int64).reshape(-1, 4)[:, 1:]
+            break
+    if with_faces:
+        faces = _check_faces(np.zeros((0, 3), np.int64) if faces is None else faces, vert.count)
+    return vert, cols, faces
+
+
+def read_ply_vertices(path_or_bytes):
+    """(V, 3) float64 vertex coordinates of a PLY file (path or bytes), in file order."""
+    _, cols, _ = _vertex_columns(_file_bytes(path_or_bytes), "xyz")
+    xyz = np.stack([cols[a].astype(np.float64) for a in "xyz"], axis=1)
     if not np.isfinite(xyz).all():
         raise PlyError("vertex coordinates contain NaN or Inf")
     return xyz
 
 
-def farthest_point_sampling(xyz, n):
-    """(ids, points): the first n farthest-point picks of (V, 3) points, official rule."""
-    xyz = np.asarray(xyz, dtype=np.float64)
-    if xyz.ndim != 2 or xyz.shape[1] != 3 or xyz.shape[0] < 1:
-        raise ValueError("expected a non-empty (V, 3) array")
-    hi = xyz.max(axis=0)
-    lo = xyz.min(axis=0)
-    centre = (hi + lo) / 2
-    extent = np.sqrt(np.sum((hi - lo) ** 2))
-    kept = np.full(xyz.shape[0], extent * 10)
-    x, y, z = (np.ascontiguousarray(xyz[:, i]) for i in range(3))
-    d = np.empty_like(kept)
-    t = np.empty_like(kept)
-    ids = np.empty(n, dtype=np.int64)
-    p = centre
-    for i in range(n):
-        np.subtract(x, p[0], out=d)
-        d *= d
-        np.subtract(y, p[1], out=t)
-        t *= t
-        d += t
-        np.subtract(z, p[2], out=t)
-        t *= t
-        d += t
-        np.sqrt(d, out=d)
-        np.minimum(kept, d, out=kept)
-        j = int(np.argmax(kept))
-        ids[i] = j
-        p = xyz[j]
-    return ids, xyz[ids]
+def read_ply(path_or_bytes):
+    """({name: array} of every vertex property in the file's types, faces (F, 3) int64) of a PLY
+    file (path or bytes); F = 0 without a face element."""
+    _, cols, faces = _vertex_columns(_file_bytes(path_or_bytes), with_faces=True)
+    xyz = np.stack([cols[a] for a in "xyz"], axis=1)
+    if not np.isfinite(xyz).all():
+        raise PlyError("vertex coordinates contain NaN or Inf")
+    return {k: np.array(v) for k, v in cols.items()}, faces

@@ -21,13 +21,17 @@ the overall visibility of each mesh vertex:
   self-occluded and the C library then filters keypoints by the visible mask by default.
 
 Exact duplicate vertices (split at UV or normal seams) are merged first and share their
-visibility, so a seam does not count as hidden. Points exactly on a hull face but not at one
-of its corners are not hull vertices, so they count as hidden in that view (qhull, which
-Open3D's HPR uses, does not list such coplanar points among the vertices either).
+visibility, so a seam does not count as hidden.
 
-The convex hull is our own quickhull (`hull_vertices`), in float64 with a tolerance of 1e-10
-of the point set's extent: a point closer than that to a face counts as on it. Degenerate
-inputs (all points coplanar, collinear or equal) fall back to the lower-dimensional hull.
+The convex hull (`hull_vertices`) is qhull's, through `scipy.spatial.ConvexHull` (the library
+Open3D's HPR uses too), with scipy's default options (facets coplanar within round-off are
+merged). A vertex of qhull's triangulated hull then counts only if it is a corner: the unit
+normals of its facets span 3D, the smallest eigenvalue of their Σ n·nᵀ exceeding 1e-12 of the
+sum. So a point on a hull face or edge, or the apex of a pyramid too flat to tell from one
+(normals within about 1e-6 rad of a plane), is not a hull vertex and counts as hidden in that
+view; this is the rule the earlier hand-written quickhull applied, so V(P) and r_so did not
+change with the move to qhull. Degenerate inputs (all points coplanar or collinear) fall back
+to the hull in their plane or on their line.
 """
 
 import math
@@ -35,6 +39,9 @@ import sys
 import time
 
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+from .ply import read_ply_vertices
 
 __all__ = ["hull_vertices", "icosphere", "viewpoints", "hpr_visible", "overall_visibility", "self_occlusion",
            "mesh_self_occlusion", "THRESHOLDS", "REPORT_THRESHOLDS", "SEVERE_THRESHOLD",
@@ -47,213 +54,66 @@ SEVERE_FRACTION = 0.5
 DEFAULT_VIEWPOINTS = 2562
 DEFAULT_RADIUS_PARAM = 2.0
 DEFAULT_DISTANCE_MM = 400.0
-_REL_EPS = 1e-10
 _CORNER_TOL = 1e-12  # smallest eigenvalue of Σ n·nᵀ over a vertex's facets, relative
 
 
-# ---- convex hull ---------------------------------------------------------------------------
+# ---- convex hull -----------------------------------------------------------------------------
 
-def _hull_2d(uv, eps):
-    """Indices of the strict vertices of the 2D hull of distinct points (monotone chain)."""
-    order = np.lexsort((uv[:, 1], uv[:, 0]))
-    pts = uv[order].tolist()
-
-    def half(seq):
-        chain = []
-        for i in seq:
-            x, y = pts[i]
-            while len(chain) >= 2:
-                ax, ay = pts[chain[-2]]
-                bx, by = pts[chain[-1]]
-                # drop b unless a -> b -> p turns left by more than the tolerance
-                cross = (bx - ax) * (y - ay) - (by - ay) * (x - ax)
-                if cross <= eps * math.hypot(x - ax, y - ay):
-                    chain.pop()
-                else:
-                    break
-            chain.append(i)
-        return chain
-
-    n = len(pts)
-    lower = half(range(n))
-    upper = half(range(n - 1, -1, -1))
-    ring = lower[:-1] + upper[:-1]
-    return order[np.unique(np.array(ring if ring else [0], dtype=np.int64))]
+def _corners(simplices, normals, n):
+    """Indices of the facet corners (of n points) at which the unit facet normals span 3D: a
+    vertex of the triangulated hull whose facets are (nearly) coplanar lies inside a face or on
+    an edge of the hull and is no corner. Corner iff the smallest eigenvalue of the sum of n·nᵀ
+    over its facets exceeds _CORNER_TOL of their sum; the eigenvalues are computed only where
+    the bound λ_min >= 4·det/trace² does not already settle it."""
+    x, y, z = normals.T
+    at = simplices.T.ravel()
+    S = np.stack([np.bincount(at, np.tile(c, 3), minlength=n)
+                  for c in (x * x, y * y, z * z, x * y, x * z, y * z)], axis=1)
+    cand = np.flatnonzero(np.bincount(at, minlength=n))
+    xx, yy, zz, xy, xz, yz = S[cand].T
+    tr = xx + yy + zz
+    det = xx * (yy * zz - yz * yz) - xy * (xy * zz - yz * xz) + xz * (xy * yz - yy * xz)
+    sure = 4 * det > 2 * _CORNER_TOL * tr ** 3
+    unsure = np.flatnonzero(~sure)
+    if len(unsure):
+        M = S[cand[unsure]][:, [0, 3, 4, 3, 1, 5, 4, 5, 2]].reshape(-1, 3, 3)
+        lam = np.linalg.eigvalsh(M)
+        sure[unsure] = lam[:, 0] > _CORNER_TOL * lam.sum(axis=1)
+    return cand[sure]
 
 
-def _planes(P, x, y, z):
-    """Unit normals (k, 3) and offsets (k,) of the triangles (x, y, z) (index arrays)."""
-    a, b, c = P[x], P[y], P[z]
-    u, v = b - a, c - a
-    n = np.empty_like(u)
-    n[:, 0] = u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1]
-    n[:, 1] = u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2]
-    n[:, 2] = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
-    ln = np.sqrt((n * n).sum(axis=1))
-    n /= np.where(ln > 0, ln, 1.0)[:, None]
-    return n, (n * a).sum(axis=1)
+def _hull(U):
+    """Indices of the hull vertices of distinct points U (n >= 3, 3)."""
+    try:
+        h = ConvexHull(U)
+        return _corners(h.simplices, h.equations[:, :3], len(U))
+    except QhullError:  # flat: the hull in the points' plane, else the two ends of their line
+        pass
+    c = U - U.mean(axis=0)
+    vt = np.linalg.svd(c, full_matrices=False)[2]
+    try:
+        return np.unique(ConvexHull(c @ vt[:2].T).simplices)
+    except QhullError:
+        t = c @ vt[0]
+        return np.array([int(np.argmin(t)), int(np.argmax(t))])
 
 
-def _quickhull(P, eps):
-    """Vertex indices of the 3D hull of distinct points P (n, 3), or None if they are coplanar.
-
-    Facets are triangles (x, y, z), counter-clockwise seen from outside, with the neighbour
-    across each edge (x,y), (y,z), (z,x). Each point outside the current hull belongs to the
-    facet it is farthest outside of; the farthest point of a facet is added next, replacing the
-    facets it sees by a cone of new facets over their horizon.
-    """
-    n = len(P)
-    # initial simplex: the farthest pair among the axis extremes, then the point farthest from
-    # their line, then the one farthest from that plane
-    ext = np.concatenate([P.argmin(axis=0), P.argmax(axis=0)])
-    d2 = ((P[ext][:, None, :] - P[ext][None, :, :]) ** 2).sum(-1)
-    i, j = np.unravel_index(int(np.argmax(d2)), d2.shape)
-    a, b = int(ext[i]), int(ext[j])
-    ab = P[b] - P[a]
-    line = np.linalg.norm(np.cross(P - P[a], ab), axis=1) / np.linalg.norm(ab)
-    c = int(np.argmax(line))
-    if line[c] <= eps:
-        return None
-    nrm, off = _planes(P, [a], [b], [c])
-    side = P @ nrm[0] - off[0]
-    d = int(np.argmax(np.abs(side)))
-    if abs(side[d]) <= eps:
-        return None
-    if side[d] > 0:  # d must be behind (a, b, c)
-        b, c = c, b
-
-    cap = 64
-    FN = np.empty((cap, 3))  # unit outward normals
-    FO = np.empty(cap)       # plane offsets: outside means FN·p - FO > eps
-    fv = []                  # facet vertices
-    nb = []                  # neighbours across the three edges
-    alive = []
-    outside = []             # points assigned to the facet (index array) or None
-    odist = []               # their distances
-
-    def add(tris):
-        nonlocal FN, FO, cap
-        k0, k = len(fv), len(tris)
-        while k0 + k > cap:
-            cap *= 2
-            FN = np.concatenate([FN, np.empty_like(FN)])
-            FO = np.concatenate([FO, np.empty_like(FO)])
-        t = np.array(tris, dtype=np.int64).reshape(k, 3)
-        FN[k0:k0 + k], FO[k0:k0 + k] = _planes(P, t[:, 0], t[:, 1], t[:, 2])
-        for tri in tris:
-            fv.append(tri)
-            nb.append([-1, -1, -1])
-            alive.append(True)
-            outside.append(None)
-            odist.append(None)
-        return list(range(k0, k0 + k))
-
-    tets = add([(a, b, c), (a, d, b), (b, d, c), (c, d, a)])
-    edge = {}
-    for f in tets:
-        x, y, z = fv[f]
-        for k, e in enumerate(((x, y), (y, z), (z, x))):
-            edge[e] = (f, k)
-    for (x, y), (f, k) in edge.items():
-        nb[f][k] = edge[(y, x)][0]
-
-    stack = []
-
-    def assign(pts, facets):
-        """Give each point to the facet it is farthest outside of; drop the inside ones."""
-        if len(pts) == 0:
-            return
-        f0, f1 = facets[0], facets[-1] + 1  # new facets are consecutive
-        dist = P[pts] @ FN[f0:f1].T - FO[f0:f1]
-        best = dist.argmax(axis=1)
-        top = dist[np.arange(len(pts)), best]
-        keep = top > eps
-        if not keep.any():
-            return
-        pts, best, top = pts[keep], best[keep], top[keep]
-        order = np.argsort(best, kind="stable")
-        pts, best, top = pts[order], best[order], top[order]
-        cuts = np.flatnonzero(np.diff(best)) + 1
-        for s, e in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [len(best)]])):
-            f = f0 + int(best[s])
-            outside[f] = pts[s:e]
-            odist[f] = top[s:e]
-            stack.append(f)
-
-    assign(np.setdiff1d(np.arange(n), [a, b, c, d]), tets)
-    while stack:
-        f = stack.pop()
-        if not alive[f] or outside[f] is None:
-            continue
-        k = int(np.argmax(odist[f]))
-        p = int(outside[f][k])
-        sd = (FN[:len(fv)] @ P[p] - FO[:len(fv)]).tolist()
-        # the facets p sees (a connected set around f) and the horizon edges around them
-        visible = [f]
-        seen = {f}
-        horizon = []  # (u, v, facet behind the edge)
-        q = 0
-        while q < len(visible):
-            g = visible[q]
-            q += 1
-            x, y, z = fv[g]
-            ng = nb[g]
-            for k, (u, v) in enumerate(((x, y), (y, z), (z, x))):
-                h = ng[k]
-                if h in seen:
-                    continue
-                if sd[h] > eps:
-                    seen.add(h)
-                    visible.append(h)
-                else:
-                    horizon.append((u, v, h))
-        pts = [outside[g] for g in visible if outside[g] is not None]
-        for g in visible:
-            alive[g] = False
-            outside[g] = odist[g] = None
-        new = add([(u, v, p) for u, v, _ in horizon])
-        by_start, by_end = {}, {}
-        for g, (u, v, h) in zip(new, horizon):
-            nb[g][0] = h
-            hv = fv[h]
-            nh = nb[h]
-            if (hv[1], hv[0]) == (u, v):
-                nh[0] = g
-            elif (hv[2], hv[1]) == (u, v):
-                nh[1] = g
-            else:
-                nh[2] = g
-            by_start[u] = g
-            by_end[v] = g
-        if len(by_start) != len(horizon) or len(by_end) != len(horizon):
-            raise RuntimeError("quickhull: the horizon is not a simple cycle")
-        for g, (u, v, _) in zip(new, horizon):
-            nb[g][1] = by_start[v]   # edge (v, p) meets the facet on the next horizon edge
-            nb[g][2] = by_end[u]     # edge (p, u) meets the facet on the previous one
-        if pts:
-            allp = np.concatenate(pts)
-            assign(allp[allp != p], new)
-    # A vertex of the triangulated hull is a corner (an extreme point) iff the normals of its
-    # facets span 3D; a point that joined early and ended up inside a face (one plane) or on
-    # an edge (two planes) of the final hull is not one.
-    live = np.flatnonzero(alive)
-    F = np.array([fv[f] for f in live], dtype=np.int64)
-    N = FN[live]
-    S = np.zeros((n, 3, 3))
-    nn = N[:, :, None] * N[:, None, :]
-    for k in range(3):
-        np.add.at(S, F[:, k], nn)
-    cand = np.unique(F)
-    lam = np.linalg.eigvalsh(S[cand])
-    return cand[lam[:, 0] > _CORNER_TOL * lam.sum(axis=1)]
+def _distinct(P):
+    """(the distinct rows of P in lexicographic order, the index of each one's first copy in P):
+    np.unique(P, axis=0, return_index=True), in a third of its time."""
+    order = np.lexsort((P[:, 2], P[:, 1], P[:, 0]))  # stable: copies keep their index order
+    s = P[order]
+    new = np.empty(len(P), dtype=bool)
+    new[0] = True
+    np.any(s[1:] != s[:-1], axis=1, out=new[1:])
+    return s[new], order[new]
 
 
-def hull_vertices(points, eps=None):
-    """Boolean mask of the points that are vertices (extreme points) of their convex hull.
+def hull_vertices(points):
+    """Boolean mask of the points that are vertices (corners) of their convex hull.
 
-    Points on a face or an edge but not at a corner are not vertices; of exact duplicates
-    only the first is marked. `eps` (default 1e-10 of the largest extent) is the distance
-    below which a point counts as on a face.
+    Points on a face or an edge but not at a corner are not vertices (see the module
+    docstring for the corner rule); of exact duplicates only the first is marked.
     """
     P = np.asarray(points, dtype=np.float64)
     if P.ndim != 2 or P.shape[1] != 3:
@@ -263,30 +123,11 @@ def hull_vertices(points, eps=None):
     mask = np.zeros(len(P), dtype=bool)
     if len(P) == 0:
         return mask
-    U, first = np.unique(P, axis=0, return_index=True)
-    lo, hi = U.min(axis=0), U.max(axis=0)
-    U = U - (lo + hi) / 2
-    if eps is None:
-        eps = _REL_EPS * max(float((hi - lo).max()), 1e-300)
+    U, first = _distinct(P)
     if len(U) <= 2:
         mask[first] = True
         return mask
-    try:
-        vi = _quickhull(U, eps)
-    except RuntimeError:
-        # round-off made the faces seen from a point a non-disc (never seen in the tests):
-        # once more on a copy moved by 10·eps at random, which settles such near-ties
-        rng = np.random.default_rng(len(U))
-        vi = _quickhull(U + rng.uniform(-10 * eps, 10 * eps, U.shape), eps)
-    if vi is None:  # coplanar or collinear: the hull in the plane of the points
-        c = U - U.mean(axis=0)
-        _, s, vt = np.linalg.svd(c, full_matrices=False)
-        if s[1] <= eps:
-            t = c @ vt[0]
-            vi = np.unique([int(np.argmin(t)), int(np.argmax(t))])
-        else:
-            vi = _hull_2d(c @ vt[:2].T, eps)
-    mask[first[vi]] = True
+    mask[first[_hull(U - (U.min(axis=0) + U.max(axis=0)) / 2)]] = True
     return mask
 
 
@@ -336,22 +177,29 @@ def viewpoints(count=DEFAULT_VIEWPOINTS):
                      "642, 2562, 10242, ...)" % count)
 
 
-def hpr_visible(points, camera, radius_param=DEFAULT_RADIUS_PARAM):
-    """Boolean mask of the points visible from `camera` (Hidden Point Removal, Katz et al.)."""
+def _flip(points, camera, radius_param):
+    """The spherically flipped points (camera at the origin), the camera appended last."""
     q = np.asarray(points, dtype=np.float64) - np.asarray(camera, dtype=np.float64)
     r = np.linalg.norm(q, axis=1)
     if not (r > 0).all():
         raise ValueError("a point coincides with the camera")
     R = r.max() * 10.0 ** radius_param
     flipped = q + (2 * (R - r) / r)[:, None] * q
-    return hull_vertices(np.concatenate([flipped, np.zeros((1, 3))]))[:-1]
+    return np.concatenate([flipped, np.zeros((1, 3))])
+
+
+def hpr_visible(points, camera, radius_param=DEFAULT_RADIUS_PARAM):
+    """Boolean mask of the points visible from `camera` (Hidden Point Removal, Katz et al.)."""
+    return hull_vertices(_flip(points, camera, radius_param))[:-1]
 
 
 def _visibility_counts(args):
-    P, dirs, distance, radius_param = args
+    P, dirs, distance, radius_param = args  # P: distinct points, so their flips are distinct too
     counts = np.zeros(len(P), dtype=np.int64)
     for d in dirs:
-        counts += hpr_visible(P, -distance * d, radius_param)
+        F = _flip(P, -distance * d, radius_param)
+        v = _hull(F - (F.min(axis=0) + F.max(axis=0)) / 2)  # hull_vertices less the merging
+        counts[v[v < len(P)]] += 1
     return counts
 
 
@@ -393,7 +241,6 @@ def self_occlusion(vis, thresholds=THRESHOLDS):
 def mesh_self_occlusion(ply, n_viewpoints=DEFAULT_VIEWPOINTS, radius_param=DEFAULT_RADIUS_PARAM,
                         distance=DEFAULT_DISTANCE_MM, jobs=1):
     """r_so at THRESHOLDS (0.2, 0.3, 0.4) of the vertices of a PLY mesh (mm)."""
-    from .fps import read_ply_vertices
     return self_occlusion(overall_visibility(read_ply_vertices(ply), n_viewpoints, radius_param,
                                              distance, jobs))
 
@@ -415,7 +262,6 @@ def add_visibility_args(p):
 
 def run_visibility(args):
     import json
-    from .fps import read_ply_vertices
     pts = read_ply_vertices(args.ply)
     t0 = time.perf_counter()
     vis = overall_visibility(pts, args.viewpoints, args.radius_param, args.distance_mm, args.jobs)

@@ -11,7 +11,7 @@ must be the FORMAT §6 order (`schema.expected_tensors`). The output is a pure f
 (zeroed padding and reserved fields, no time stamps), so identical input gives identical
 bytes (R19).
 
-Before returning, the bytes are run through the independent reader (`ckpw_reader.read_bytes`,
+Before returning, the bytes are run through the independent reader (`reader.read_bytes`,
 all CRCs, schema, keypoint ranges and the finite check), so the writer never emits a file the
 reader would reject; its `CkpwError` propagates. API misuse (a name that cannot be encoded, an
 unsupported array dtype, a missing config field) raises ValueError before anything is built.
@@ -25,7 +25,7 @@ import numpy as np
 from . import (BACKBONE_IDS, CONFIG_SIZE_V1, DEFAULT_ALIGNMENT, DTYPE_F16, DTYPE_F32, DTYPE_I32,
                ENDIAN_TAG, HEADER_SIZE, MAGIC, MAX_OBJECTS, PROVENANCE_SIZE, RECORD_SIZE,
                VERSION_MAJOR, VERSION_MINOR)
-from . import ckpw_reader, schema
+from . import reader, schema
 from .crc32c import crc32c
 
 __all__ = ["build_ckpw", "write_ckpw"]
@@ -196,7 +196,7 @@ def build_ckpw(config, tensors, alignment=DEFAULT_ALIGNMENT, check_finite=True, 
     del mv
     if not _validate:
         return bytes(buf)
-    parsed = ckpw_reader.read_bytes(buf, check_finite=check_finite)
+    parsed = reader.read_bytes(buf, check_finite=check_finite)
     want = [name for name, _, _ in schema.expected_tensors(parsed.config)]
     if parsed.names() != want:
         i = next(i for i, (a, b) in enumerate(zip(parsed.names(), want)) if a != b)

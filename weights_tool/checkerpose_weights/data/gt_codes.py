@@ -3,7 +3,7 @@
 For every GT instance with visib_fract > 0.1 (the official test-instance rule) of a BOP split:
 
 * the object's 3D keypoints: the first ``--n-keypoints`` FPS points of ``models/obj_XXXXXX.ply``
-  (fps.py, the official sampling, seeded from the bbox centre);
+  (convert/fps.py, the official sampling, seeded from the bbox centre);
 * their exact projections uv = K·(R·X + t) (pixels, centres at integers);
 * the crop box B from the GT ``bbox_obj`` through the official padding (1.5) / square / truncation
   rule, replicating ``ckp_crop_from_bbox`` (lib/crop.c) operation by operation, with Python's
@@ -48,7 +48,8 @@ import struct
 
 import numpy as np
 
-from .fps import farthest_point_sampling, read_ply_vertices
+from ..convert.fps import farthest_point_sampling
+from ..convert.ply import read_ply_vertices
 
 __all__ = ["crop_box", "gt_ids", "write_gt_codes", "add_gt_codes_args", "run_gt_codes"]
 
@@ -92,7 +93,7 @@ def gt_ids(uv, B, code_bits=6):
     return xid, yid, roi.astype(np.uint8)
 
 
-def _load_json(path):
+def load_json(path):
     with open(path, "r", encoding="utf-8") as fh:
         return json.load(fh)
 
@@ -105,23 +106,23 @@ def iter_split_images(dataset, split):
         raise ValueError("no split directory %s" % sdir)
     for sc in sorted((d for d in os.listdir(sdir) if d.isdigit()), key=int):
         d = os.path.join(sdir, sc)
-        cam = _load_json(os.path.join(d, "scene_camera.json"))
-        gt = _load_json(os.path.join(d, "scene_gt.json"))
-        gti = _load_json(os.path.join(d, "scene_gt_info.json"))
+        cam = load_json(os.path.join(d, "scene_camera.json"))
+        gt = load_json(os.path.join(d, "scene_gt.json"))
+        gti = load_json(os.path.join(d, "scene_gt_info.json"))
         for im in sorted(gt, key=int):
             K = np.array(cam[im]["cam_K"], np.float64).reshape(3, 3)
             yield d, int(sc), int(im), K, list(zip(range(len(gt[im])), gt[im], gti[im]))
 
 
-def _models_info(dataset):
+def read_models_info(dataset):
     for p in (os.path.join(dataset, "models", "models_info.json"), os.path.join(dataset, "models_info.json")):
         if os.path.isfile(p):
-            return _load_json(p)
+            return load_json(p)
     raise ValueError("no models_info.json in %s or %s/models" % (dataset, dataset))
 
 
 def write_gt_codes(dataset, split, out, n_keypoints=512, code_bits=6, min_visib=0.1, log=None):
-    info = _models_info(dataset)
+    info = read_models_info(dataset)
     instances = []  # (scene, im, gi, obj, K, R, t, visib)
     for _, sc, im, K, entries in iter_split_images(dataset, split):
         for gi, g, gin in entries:

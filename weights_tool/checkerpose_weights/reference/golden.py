@@ -27,9 +27,9 @@ from typing import Dict, List, Sequence, Tuple
 import numpy as np
 import torch
 
-from .checkpoint import load_checkpoint
-from .reference import OUTPUT_NAMES, PoseNetGNNskip, config_from_state_dict
-from .safe_pickle import load_fps_pkl
+from ..convert.checkpoint import load_checkpoint
+from ..convert.safe_pickle import load_fps_pkl
+from .network import OUTPUT_NAMES, PoseNetGNNskip, config_from_state_dict
 
 __all__ = [
     "GOLDEN_NAMES",

@@ -1,6 +1,6 @@
 """Independent reader and validator of `.ckpw` files (FORMAT.md; checks in the order of §8).
 
-This module parses the bytes on its own; it shares no parsing code with `ckpw_writer` (only the
+This module parses the bytes on its own; it shares no parsing code with `writer` (only the
 constants, the CRC and the tensor schema), so that the writer's self-check means something.
 
     f = read_file("model.ckpw")          # or read_bytes(buf)

@@ -12,13 +12,13 @@ does not carry it. Every BatchNorm of the official CheckerPose model uses the Py
 1e-5 (doc/network.md §2.2), which is `DEFAULT_EPS`. `fold_state_dict` takes either one
 eps for all layers or a dict {bn_prefix: eps} (missing prefixes fall back to DEFAULT_EPS).
 
-Which layer feeds a BN is decided by the naming rule in `schema.bn_source_layer`; the
-ConvTranspose layers are `schema.CONV_TRANSPOSE_LAYERS` (`up_net.0.0`).
+Which layer feeds a BN is decided by the naming rule in `format.schema.bn_source_layer`; the
+ConvTranspose layers are `format.schema.CONV_TRANSPOSE_LAYERS` (`up_net.0.0`).
 """
 
 import numpy as np
 
-from . import schema
+from ..format import schema
 
 __all__ = ["DEFAULT_EPS", "FoldError", "bn_scale_shift", "fold_conv", "fold_conv_transpose",
            "fold_edgeconv", "fold_state_dict"]

@@ -26,12 +26,12 @@ from typing import Dict, List
 import numpy as np
 import torch
 
-from .checkpoint import load_checkpoint
-from .ckpw_model import load_reference
-from .fps import read_ply_vertices
-from .gt_codes import _models_info, crop_box, iter_split_images
-from .reference import PoseNetGNNskip, config_from_state_dict
-from .safe_pickle import load_fps_pkl
+from ..convert.checkpoint import load_checkpoint
+from ..convert.ply import read_ply_vertices
+from ..convert.safe_pickle import load_fps_pkl
+from ..reference.ckpw_model import load_reference
+from ..reference.network import PoseNetGNNskip, config_from_state_dict
+from .gt_codes import crop_box, iter_split_images, read_models_info
 
 FRACTIONS = (0.02, 0.05, 0.1)
 
@@ -164,7 +164,7 @@ def evaluate(args, log=print) -> Dict:
     mask_filter = args.mask_filter
     if mask_filter == "auto":  # the C library's default policy: visible mask iff r_so(0.4) >= 0.5
         mask_filter = "visible" if r_so >= 0.5 else "none"
-    minfo = _models_info(args.dataset)[str(args.obj_id)]
+    minfo = read_models_info(args.dataset)[str(args.obj_id)]
     diam = float(minfo["diameter"])
     symmetric = bool(minfo.get("symmetries_discrete") or minfo.get("symmetries_continuous"))
     syms = sym_transforms(minfo)

@@ -8,6 +8,9 @@ resolves only an allow-list of numpy array / scalar / dtype reconstruction globa
 other global (``os.system``, ``builtins.eval``, ...) raises :class:`UnsafePickleError`
 before anything is called.  The allowed callables are wrapped so that they can only
 build numpy arrays, dtypes and numeric scalars.
+
+`write_fps_pkl` writes that format (a plain pickle, like ``mmcv.dump``), for the synthetic
+keypoints of `make-keypoints` and the keypoints of `train`.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from typing import Any, Dict
 import numpy as np
 
 __all__ = ["UnsafePickleError", "RestrictedUnpickler", "safe_loads", "safe_load", "load_fps_pkl",
-           "MAX_PKL_BYTES"]
+           "write_fps_pkl", "MAX_PKL_BYTES"]
 
 MAX_PKL_BYTES = 256 * 1024 * 1024
 
@@ -185,3 +188,10 @@ def load_fps_pkl(path: "os.PathLike[str] | str") -> dict:
             raise ValueError(f"{path}: 'id' must be {n} integers")
         ids = arr.astype(np.int64)
     return {"npoint": npoint, "id": ids, "xyz": xyz}
+
+
+def write_fps_pkl(path: "os.PathLike[str] | str", fps: dict, protocol: int = 4) -> None:
+    """Plain pickle like ``mmcv.dump`` (default protocol 4)."""
+    with open(path, "wb") as fh:
+        pickle.dump({"npoint": int(fps["npoint"]), "id": np.asarray(fps["id"], dtype=np.int64),
+                     "xyz": np.asarray(fps["xyz"], dtype=np.float64)}, fh, protocol=protocol)

@@ -6,8 +6,8 @@
         [--obj-id N ...] [--diameter-mm D ...] [--graph-k K] [--bn-eps E]
         [--no-self-occlusion] [--visibility-viewpoints 2562] [--jobs N] --out M.ckpw
 
-Loading (R19): the checkpoint file is read once (its SHA-256 goes into the provenance
-fields) and unpickled by `torch.load(map_location="cpu", weights_only=True)` inside
+Loading (R19, `checkpoint.py`): the checkpoint file is read once (its SHA-256 goes into the
+provenance fields) and unpickled by `torch.load(map_location="cpu", weights_only=True)` inside
 `torch.serialization.safe_globals(CHECKPOINT_SAFE_GLOBALS)`. The allow-list holds only what
 the official `best_score` (a numpy.float64) needs with torch 2.15 / numpy 2: the
 `numpy._core.multiarray.scalar` reconstructor (also under its numpy-1 name
@@ -21,8 +21,9 @@ channels; the init embedding size (so input_size and init_bits), GNN layer count
 checkpoint (`--graph-k`, official 20); BN eps neither (`--bn-eps`, official 1e-5).
 
 Keypoints: one set per `--keypoints` (official FPS pickle, read by the restricted unpickler
-`safe_pickle.load_fps_pkl`) or per `--model-ply` (FPS computed here as the official
-preprocessing does, `fps.py`). Several sets make an LM multi-object file (n_objects > 1).
+`safe_pickle.load_fps_pkl`) or per `--model-ply` (the mesh read by `ply.py`, FPS computed here as
+the official preprocessing does, `fps.py`). Several sets make an LM multi-object file
+(n_objects > 1).
 Stored: `keypoints.mm` (first N points, f32), `keypoints.normalized` (pc_normalize in
 float64, stored f32) and `keypoints.knn` (torch topk of -squared distance over the float32
 normalised points, as the official `knn()` computes it, self included).
@@ -46,74 +47,21 @@ computed": the official, unfiltered decoding).
 """
 
 import hashlib
-import io
 import math
 import os
 import re
 
 import numpy as np
 
-from . import (BACKBONE_HRNET_W18, BACKBONE_NAMES, MAX_OBJECTS, RESNET_BLOCKS, RESNET_DEFAULT_WIDTH,
-               __version__)
-from . import schema
+from .. import __version__
+from ..format import BACKBONE_HRNET_W18, BACKBONE_NAMES, MAX_OBJECTS, RESNET_BLOCKS, RESNET_DEFAULT_WIDTH
+from ..format import schema
+from . import ConvertError
+from .checkpoint import CHECKPOINT_SAFE_GLOBALS, load_checkpoint_bytes, one_line_error
 
 __all__ = ["ConvertError", "CHECKPOINT_SAFE_GLOBALS", "load_checkpoint_bytes", "infer_config",
            "keypoint_arrays", "pc_normalize", "knn_graph", "obj_id_from_name", "object_slots", "convert",
            "add_convert_args", "run_convert"]
-
-
-class ConvertError(Exception):
-    """A conversion that cannot proceed; the message is one line naming the problem."""
-
-
-def _safe_globals():
-    import numpy
-    try:
-        from numpy._core.multiarray import scalar
-    except ImportError:  # numpy 1.x
-        from numpy.core.multiarray import scalar
-    allow = [scalar, (scalar, "numpy.core.multiarray.scalar"), (scalar, "numpy._core.multiarray.scalar"),
-             numpy.dtype]
-    f64 = getattr(getattr(numpy, "dtypes", None), "Float64DType", None)
-    if f64 is not None:
-        allow.append(f64)
-    return allow
-
-
-CHECKPOINT_SAFE_GLOBALS = _safe_globals()
-
-
-def _one_line(exc):
-    text = str(exc)
-    for line in text.splitlines():
-        if "GLOBAL" in line or "Unsupported" in line:  # torch's weights-only refusal line
-            return line.strip().replace("WeightsUnpickler error: ", "")
-    lines = [l.strip() for l in text.splitlines() if l.strip()]
-    return "%s: %s" % (type(exc).__name__, lines[0] if lines else "")
-
-
-def load_checkpoint_bytes(raw, name="checkpoint"):
-    """The state_dict (key -> torch.Tensor, file order) of checkpoint bytes, loaded safely."""
-    import warnings
-    import torch
-    try:
-        with torch.serialization.safe_globals(CHECKPOINT_SAFE_GLOBALS), warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # keep the one-line error contract of the CLI
-            obj = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
-    except Exception as e:  # weights-only refusals, bad zips, truncated files: no fallback
-        raise ConvertError("%s: refused to load with torch.load(weights_only=True): %s"
-                           % (name, _one_line(e))) from None
-    if isinstance(obj, dict) and "model_state_dict" in obj:
-        sd = obj["model_state_dict"]
-    else:
-        sd = obj
-    if not isinstance(sd, dict) or not sd:
-        raise ConvertError("%s: neither a CheckerPose checkpoint dict with 'model_state_dict' nor a "
-                           "state_dict" % name)
-    for k, v in sd.items():
-        if not isinstance(k, str) or not isinstance(v, torch.Tensor):
-            raise ConvertError("%s: state_dict entry %r is not a named tensor" % (name, k))
-    return sd
 
 
 def _count(keys, pattern):
@@ -275,7 +223,7 @@ def _read_visibility_meshes(kp_inputs, visibility_ply):
         if len(visibility_ply) != len(kp_inputs):
             raise ConvertError("%d --visibility-ply meshes for %d keypoint sets"
                                % (len(visibility_ply), len(kp_inputs)))
-        from .fps import PlyError, read_ply_vertices
+        from .ply import PlyError, read_ply_vertices
         out = []
         for p in visibility_ply:
             try:
@@ -310,10 +258,10 @@ def _read_keypoint_inputs(pkls, plys):
             try:
                 d = load_fps_pkl(p)
             except Exception as e:  # I/O, a refused global (UnsafePickleError), a bad structure
-                raise ConvertError("%s: %s" % (p, _one_line(e))) from None
+                raise ConvertError("%s: %s" % (p, one_line_error(e))) from None
             items.append(("fps", p, d["xyz"] if isinstance(d, dict) else d))
     else:
-        from .fps import PlyError, read_ply_vertices
+        from .ply import PlyError, read_ply_vertices
         for p in plys:
             try:
                 items.append(("ply", p, read_ply_vertices(p)))
@@ -395,7 +343,7 @@ def object_slots(paths, obj_ids=None):
 def convert(checkpoint, out, keypoints=None, model_ply=None, obj_ids=None, diameters=None,
             graph_k=20, bn_eps=1e-5, visibility_ply=None, self_occlusion=True,
             visibility_viewpoints=2562, jobs=1):
-    """Convert; returns (config, n_tensors). Raises ConvertError or ckpw_reader.CkpwError.
+    """Convert; returns (config, n_tensors). Raises ConvertError or format.reader.CkpwError.
 
     `obj_ids`: one per keypoint set in the order given, or None for the ids of the file names
     (`object_slots`); the sets are stored in ascending id order, `diameters` and
@@ -405,7 +353,7 @@ def convert(checkpoint, out, keypoints=None, model_ply=None, obj_ids=None, diame
     processes) tune it.
     """
     import torch
-    from .ckpw_writer import write_ckpw
+    from ..format.writer import write_ckpw
     from .fold_bn import FoldError, fold_state_dict
     kp_inputs = _read_keypoint_inputs(keypoints or [], model_ply or [])  # cheap checks first
     n_obj = len(kp_inputs)

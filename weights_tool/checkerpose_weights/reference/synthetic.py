@@ -16,7 +16,9 @@ activation O(1) through the whole network, so logits are O(1) and the ids are di
 
 ``make-keypoints`` writes the official FPS pickle format
 ``{"npoint": 4096, "id": int64 array, "xyz": float64 [4096, 3] mm}`` from a seeded random
-closed surface about the size of a LINEMOD object (~100 mm).
+closed surface about the size of a LINEMOD object (~100 mm), sampled with the official FPS rule
+(`convert.fps`) and written by `convert.safe_pickle.write_fps_pkl`. Official checkpoints are
+loaded by `convert.checkpoint.load_checkpoint`.
 """
 
 from __future__ import annotations
@@ -24,7 +26,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import pickle
 import re
 from typing import Dict, Optional, Sequence
 
@@ -32,7 +33,10 @@ import numpy as np
 import torch
 import torch.nn as nn
 
-from .reference import (
+from ..convert.fps import farthest_point_sampling
+from ..convert.safe_pickle import load_fps_pkl, write_fps_pkl
+from .golden import random_roi_tensor
+from .network import (
     BACKBONES,
     NAMED_CONFIGS,
     BasicBlock,
@@ -42,66 +46,18 @@ from .reference import (
 )
 
 __all__ = [
-    "checkpoint_safe_globals",
-    "load_checkpoint",
     "bn_producers",
     "init_random_weights",
     "make_random_model",
     "make_checkpoint",
     "save_official_checkpoint",
     "random_object_points",
-    "farthest_point_sampling",
     "make_keypoints",
-    "write_fps_pkl",
     "add_make_checkpoint_args",
     "run_make_checkpoint",
     "add_make_keypoints_args",
     "run_make_keypoints",
 ]
-
-
-# --------------------------------------------------------------------------------------
-# loading (weights_only, minimal allow-list)
-# --------------------------------------------------------------------------------------
-
-
-def checkpoint_safe_globals() -> list:
-    """The allow-list ``torch.load(weights_only=True)`` needs for official checkpoints.
-
-    The only non-tensor object in the official files is ``best_score``, a numpy.float64,
-    pickled as ``numpy.core.multiarray.scalar(numpy.dtype('f8'), bytes)`` (numpy 1.x
-    writers) or ``numpy._core.multiarray.scalar`` (numpy 2.x writers); the dtype's BUILD
-    needs ``numpy.dtypes.Float64DType`` on numpy >= 1.25.
-    """
-    try:
-        from numpy._core.multiarray import scalar  # numpy >= 2
-    except ImportError:  # pragma: no cover - numpy 1.x
-        from numpy.core.multiarray import scalar
-    allow = [
-        scalar,
-        (scalar, "numpy.core.multiarray.scalar"),
-        (scalar, "numpy._core.multiarray.scalar"),
-        np.dtype,
-    ]
-    f64 = getattr(getattr(np, "dtypes", None), "Float64DType", None)
-    if f64 is not None:
-        allow.append(f64)
-    return allow
-
-
-def load_checkpoint(path: "os.PathLike[str] | str") -> dict:
-    """``torch.load(path, map_location='cpu', weights_only=True)`` with the minimal allow-list.
-
-    Accepts the official dict (returns it as is) or a bare state_dict (wrapped as
-    ``{'model_state_dict': sd}``).
-    """
-    with torch.serialization.safe_globals(checkpoint_safe_globals()):
-        obj = torch.load(path, map_location="cpu", weights_only=True)
-    if isinstance(obj, dict) and "model_state_dict" in obj:
-        return obj
-    if isinstance(obj, dict) and all(isinstance(v, torch.Tensor) for v in obj.values()):
-        return {"model_state_dict": obj}
-    raise ValueError(f"{path}: not a CheckerPose checkpoint (no model_state_dict)")
 
 
 # --------------------------------------------------------------------------------------
@@ -152,8 +108,6 @@ def _random_gamma(gen, c, neg_p=0.25, lo=0.5, hi=1.5):
 
 
 def _calibration_roi(seed: int, size: int, cfg) -> torch.Tensor:
-    from .golden import random_roi_tensor  # late import: golden imports this module
-
     return random_roi_tensor(seed, size, cfg.mean, cfg.std).unsqueeze(0)
 
 
@@ -319,35 +273,13 @@ def random_object_points(seed: int, n_vertices: int = 12000) -> np.ndarray:
     return pts
 
 
-def farthest_point_sampling(points: np.ndarray, n: int) -> np.ndarray:
-    """Greedy FPS seeded from the bounding-box centre (which acts as a virtual first
-    sample); returns the indices (int64) of the ``n`` picked vertices in pick order."""
-    pts = np.asarray(points, dtype=np.float64)
-    if n > pts.shape[0]:
-        raise ValueError(f"cannot pick {n} of {pts.shape[0]} points")
-    centre = (pts.min(axis=0) + pts.max(axis=0)) / 2.0
-    dist = ((pts - centre) ** 2).sum(axis=1)
-    idx = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        j = int(np.argmax(dist))
-        idx[i] = j
-        dist = np.minimum(dist, ((pts - pts[j]) ** 2).sum(axis=1))
-    return idx
-
-
 def make_keypoints(seed: int, n: int = 4096, n_vertices: Optional[int] = None) -> dict:
     """Official FPS dict ``{"npoint": n, "id": int64 [n], "xyz": float64 [n, 3]}``."""
     nv = n_vertices if n_vertices is not None else max(3 * n, 2048)
-    pts = random_object_points(seed, nv)
-    ids = farthest_point_sampling(pts, n)
-    return {"npoint": int(n), "id": ids, "xyz": pts[ids].copy()}
-
-
-def write_fps_pkl(path: "os.PathLike[str] | str", fps: dict, protocol: int = 4) -> None:
-    """Plain pickle like ``mmcv.dump`` (default protocol 4)."""
-    with open(path, "wb") as fh:
-        pickle.dump({"npoint": int(fps["npoint"]), "id": np.asarray(fps["id"], dtype=np.int64),
-                     "xyz": np.asarray(fps["xyz"], dtype=np.float64)}, fh, protocol=protocol)
+    if n > nv:
+        raise ValueError(f"cannot pick {n} of {nv} points")
+    ids, xyz = farthest_point_sampling(random_object_points(seed, nv), n)
+    return {"npoint": int(n), "id": ids, "xyz": xyz}
 
 
 # --------------------------------------------------------------------------------------
@@ -403,8 +335,6 @@ def run_make_checkpoint(args: argparse.Namespace) -> int:
     torch.set_num_threads(min(2, torch.get_num_threads()))
     kps = None
     if args.keypoints:
-        from .safe_pickle import load_fps_pkl
-
         kps = [load_fps_pkl(p)["xyz"] for p in args.keypoints]
     backbone = args.backbone or NAMED_CONFIGS[args.config].get("backbone")
     if backbone is None:

@@ -16,10 +16,10 @@ from typing import Tuple
 import numpy as np
 import torch
 
-from . import BACKBONE_NAMES, KEYPOINTS_KNN, KEYPOINTS_MM
-from . import schema
-from .ckpw_reader import CkpwFile, read_file
-from .reference import BN_EPS, CheckerPoseConfig, PoseNetGNNskip, default_config
+from ..format import BACKBONE_NAMES, KEYPOINTS_KNN, KEYPOINTS_MM
+from ..format import schema
+from ..format.reader import CkpwFile, read_file
+from .network import BN_EPS, CheckerPoseConfig, PoseNetGNNskip, default_config
 
 
 def config_of(f: CkpwFile) -> CheckerPoseConfig:

@@ -13,7 +13,7 @@ Two lists are derived from a config dict:
   the C table in lib/schema.c (tests compare both against the official listings).
 
 The writer and the independent reader both check files against `expected_tensors`; the BN
-rule (`bn_source_layer`) is shared with `fold_bn`. Nothing here imports numpy or torch.
+rule (`bn_source_layer`) is shared with `convert.fold_bn`. Nothing here imports numpy or torch.
 
 Config dicts use the field names of FORMAT §4 (see `default_config`). The backbone layer
 lists are fixed by the backbone; the heads depend on n_keypoints, init_bits, code_bits,
@@ -21,7 +21,8 @@ num_filters, init/refine GNN layer counts, query_dims and input_size.
 """
 
 from . import (BACKBONE_HRNET_W18, BACKBONE_IDS, BACKBONE_NAMES, BACKBONE_RESNET18,
-               BACKBONE_RESNET34, DTYPE_F32, DTYPE_I32, RESNET_BLOCKS, RESNET_DEFAULT_WIDTH, KEYPOINTS_KNN, KEYPOINTS_MM, KEYPOINTS_NORMALIZED, __version__)
+               BACKBONE_RESNET34, DTYPE_F32, DTYPE_I32, RESNET_BLOCKS, RESNET_DEFAULT_WIDTH, KEYPOINTS_KNN, KEYPOINTS_MM, KEYPOINTS_NORMALIZED)
+from .. import __version__
 
 OFFICIAL_PREFIX = "init_net.img_backbone."
 CKPW_PREFIX = "backbone."

@@ -27,7 +27,8 @@ are split where one position carries several UVs (texture seams), so every rende
 Normals are smooth (area-weighted over the faces sharing a position).
 
 Also here: a minimal PNG reader/writer (zlib + struct + numpy; 8-bit gray/RGB/RGBA, 16-bit gray) and the
-BOP model writers (binary little-endian PLY, models_info.json).
+BOP model writers (binary little-endian PLY, models_info.json); the PLY files are read back by
+`convert.ply`.
 """
 
 import json
@@ -438,36 +439,6 @@ def ply_bytes(mesh):
     fa["n"] = 3
     fa["i"] = mesh.faces
     return ("\n".join(hdr) + "\n").encode("ascii") + v.tobytes() + fa.tobytes()
-
-
-def read_ply(path):
-    """Reader for the PLY files written by ply_bytes (binary_little_endian; float/uchar vertex
-    properties, one uchar-int face list). Returns (dict of vertex arrays, faces Fx3)."""
-    with open(path, "rb") as fh:
-        data = fh.read()
-    end = data.index(b"end_header\n") + len(b"end_header\n")
-    lines = data[:end].decode("ascii").splitlines()
-    if "format binary_little_endian 1.0" not in lines:
-        raise MeshError("read_ply: only binary_little_endian is supported")
-    types = {"float": "<f4", "double": "<f8", "uchar": "u1", "int": "<i4", "uint": "<u4"}
-    nv = nf = 0
-    fields, cur = [], None
-    for ln in lines:
-        w = ln.split()
-        if w[0] == "element":
-            cur = w[1]
-            if cur == "vertex":
-                nv = int(w[2])
-            elif cur == "face":
-                nf = int(w[2])
-        elif w[0] == "property" and cur == "vertex":
-            fields.append((w[2], types[w[1]]))
-    vd = np.dtype(fields)
-    v = np.frombuffer(data, vd, nv, end)
-    fa = np.frombuffer(data, np.dtype([("n", "u1"), ("i", "<i4", (3,))]), nf, end + nv * vd.itemsize)
-    if nf and not (fa["n"] == 3).all():
-        raise MeshError("read_ply: non-triangle faces")
-    return {k: np.array(v[k]) for k in v.dtype.names}, np.array(fa["i"], np.int64)
 
 
 def write_models(out_dir, meshes):
