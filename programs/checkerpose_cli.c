@@ -304,21 +304,18 @@ static int run_inspect(void *args)
     return 0;
 }
 
+/* clang-format off */
 const cli_command cli_cmd_inspect = {
-    .name = "inspect",
-    .summary = "header, config and tensor table of a weight file",
-    .description = "Reads a .ckpw weight file, checks it (checksums, every value finite) and "
-                   "prints its header, "
-                   "model config (network, keypoints, objects, self-occlusion and the mask filter "
-                   "auto gives each "
-                   "object, provenance) and tensor table.",
-    .options = k_inspect_options,
-    .operand = "M.ckpw",
-    .operand_help = "The weight file.",
-    .operand_offset = offsetof(inspect_args, path),
-    .args_size = sizeof(inspect_args),
+    .name = "inspect", .summary = "header, config and tensor table of a weight file",
+    .options = k_inspect_options, .operand = "M.ckpw", .operand_help = "The weight file.",
+    .operand_offset = offsetof(inspect_args, path), .args_size = sizeof(inspect_args),
     .run = run_inspect,
+    .description = "Reads a .ckpw weight file, checks it (checksums, every value finite) and "
+                   "prints its header, model config (network, keypoints, objects, "
+                   "self-occlusion and the mask filter auto gives each object, provenance) and "
+                   "tensor table.",
 };
+/* clang-format on */
 
 /* ==== load =====================================================================================
  */
@@ -389,20 +386,18 @@ static int run_load(void *args)
     return 0;
 }
 
+/* clang-format off */
 const cli_command cli_cmd_load = {
     .name = "load",
     .summary = "validate a weight file, create an OpenCL context and upload the model",
-    .description = "Creates an OpenCL context on the chosen device, uploads the model and checks "
-                   "its k-NN graph "
-                   "(the FLANN neighbour sets against the stored torch top-k sets).",
-    .options = k_load_options,
-    .operand = "M.ckpw",
-    .operand_help = "The weight file.",
-    .operand_offset = offsetof(load_args, path),
-    .args_size = sizeof(load_args),
-    .init = init_load,
+    .options = k_load_options, .operand = "M.ckpw", .operand_help = "The weight file.",
+    .operand_offset = offsetof(load_args, path), .args_size = sizeof(load_args), .init = init_load,
     .run = run_load,
+    .description = "Creates an OpenCL context on the chosen device, uploads the model and "
+                   "checks its k-NN graph (the FLANN neighbour sets against the stored torch "
+                   "top-k sets).",
 };
+/* clang-format on */
 
 /* ==== network: predict and bench ===============================================================
  */
@@ -705,18 +700,16 @@ static const cli_option k_predict_options[] = {
     {.kind = CLI_END}};
 /* clang-format on */
 
+/* clang-format off */
 const cli_command cli_cmd_predict = {
-    .name = "predict",
-    .summary = "raw network outputs for one input tensor",
-    .description = "Runs the network on one prepared input tensor and writes its raw outputs "
-                   "(logits and decoded "
-                   "code ids) as binary files, e.g. to compare them with the PyTorch reference "
-                   "(`python -m checkerpose_weights compare`).",
-    .options = k_predict_options,
-    .args_size = sizeof(net_args),
-    .init = init_predict,
+    .name = "predict", .summary = "raw network outputs for one input tensor",
+    .options = k_predict_options, .args_size = sizeof(net_args), .init = init_predict,
     .run = run_predict,
+    .description = "Runs the network on one prepared input tensor and writes its raw outputs "
+                   "(logits and decoded code ids) as binary files, e.g. to compare them with "
+                   "the PyTorch reference (`python -m checkerpose_weights compare`).",
 };
+/* clang-format on */
 
 /* clang-format off */
 static const cli_option k_bench_options[] = {
@@ -728,17 +721,15 @@ static const cli_option k_bench_options[] = {
     {.kind = CLI_END}};
 /* clang-format on */
 
+/* clang-format off */
 const cli_command cli_cmd_bench = {
-    .name = "bench",
-    .summary = "per-stage timing of the forward pass",
+    .name = "bench", .summary = "per-stage timing of the forward pass", .options = k_bench_options,
+    .args_size = sizeof(net_args), .init = init_bench, .run = run_bench,
     .description = "Times the forward pass on a pseudo-random input: per stage (with a barrier "
-                   "after each) and "
-                   "whole (without), and prints the device memory the model and a session use.",
-    .options = k_bench_options,
-    .args_size = sizeof(net_args),
-    .init = init_bench,
-    .run = run_bench,
+                   "after each) and whole (without), and prints the device memory the model "
+                   "and a session use.",
 };
+/* clang-format on */
 
 /* ==== devices, version =========================================================================
  */
@@ -760,16 +751,15 @@ static int run_devices(void *args)
     return 0;
 }
 
+/* clang-format off */
 const cli_command cli_cmd_devices = {
-    .name = "devices",
-    .summary = "the OpenCL device the library chooses automatically",
-    .description =
-        "Creates an OpenCL context with the automatic choice (a GPU first, then a CPU, among the "
-        "devices "
-        "with OpenCL C 1.2 and an online compiler) and prints its platform and device name.",
-    .options = k_no_options,
-    .run = run_devices,
+    .name = "devices", .summary = "the OpenCL device the library chooses automatically",
+    .options = k_no_options, .run = run_devices,
+    .description = "Creates an OpenCL context with the automatic choice (a GPU first, then a "
+                   "CPU, among the devices with OpenCL C 1.2 and an online compiler) and "
+                   "prints its platform and device name.",
 };
+/* clang-format on */
 
 static int run_version(void *args)
 {
@@ -778,13 +768,13 @@ static int run_version(void *args)
     return 0;
 }
 
+/* clang-format off */
 const cli_command cli_cmd_version = {
-    .name = "version",
-    .summary = "the library version",
-    .description = "Prints the version of the checkerpose library the tool runs on.",
-    .options = k_no_options,
+    .name = "version", .summary = "the library version", .options = k_no_options,
     .run = run_version,
+    .description = "Prints the version of the checkerpose library the tool runs on.",
 };
+/* clang-format on */
 
 /* ==== the command table ======================================================================= */
 

@@ -587,20 +587,15 @@ cleanup:
     return rc;
 }
 
+/* clang-format off */
 const cli_command cli_cmd_bop_run = {
-    .name = "bop-run",
-    .summary = "a model over a BOP split: BOP19 results CSV and ADD(-S) metrics",
-    .description = "Estimates the pose of every test instance of a BOP split: every ground-truth "
-                   "instance with "
-                   "visib_fract > 0.1 whose object the model has (only N with --obj-id), in its "
-                   "box (--detections "
-                   "or --gt-boxes), with the official crop, decoding and RANSAC-EPnP. Writes the "
-                   "BOP19 results and "
-                   "the metrics; failures and missing detections count as misses. stdout: the "
-                   "metrics as a table; "
-                   "stderr: the mask filter each object gets, and progress.",
-    .options = k_bop_options,
-    .args_size = sizeof(run_args),
-    .init = init_bop,
-    .run = run_bop,
+    .name = "bop-run", .summary = "a model over a BOP split: BOP19 results CSV and ADD(-S) metrics",
+    .options = k_bop_options, .args_size = sizeof(run_args), .init = init_bop, .run = run_bop,
+    .description = "Estimates the pose of every test instance of a BOP split: every "
+                   "ground-truth instance with visib_fract > 0.1 whose object the model has "
+                   "(only N with --obj-id), in its box (--detections or --gt-boxes), with the "
+                   "official crop, decoding and RANSAC-EPnP. Writes the BOP19 results and the "
+                   "metrics; failures and missing detections count as misses. stdout: the "
+                   "metrics as a table; stderr: the mask filter each object gets, and progress.",
 };
+/* clang-format on */

@@ -242,18 +242,15 @@ static int run_estimate(void *args)
     return rc;
 }
 
+/* clang-format off */
 const cli_command cli_cmd_estimate = {
-    .name = "estimate",
-    .summary = "one image + detection box + camera -> pose",
-    .description =
-        "Estimates the pose (model -> camera) of one object in one image: the official square crop "
-        "around "
-        "the box, the network, decoding and RANSAC-EPnP with the model's 3D keypoints. Prints the "
-        "pose, "
-        "the correspondence counts, the crop and the mask filter used; with --gt-R/--gt-t also the "
-        "rotation and translation errors.",
-    .options = k_estimate_options,
-    .args_size = sizeof(est_args),
-    .init = init_estimate,
+    .name = "estimate", .summary = "one image + detection box + camera -> pose",
+    .options = k_estimate_options, .args_size = sizeof(est_args), .init = init_estimate,
     .run = run_estimate,
+    .description = "Estimates the pose (model -> camera) of one object in one image: the "
+                   "official square crop around the box, the network, decoding and RANSAC-EPnP "
+                   "with the model's 3D keypoints. Prints the pose, the correspondence counts, "
+                   "the crop and the mask filter used; with --gt-R/--gt-t also the rotation "
+                   "and translation errors.",
 };
+/* clang-format on */

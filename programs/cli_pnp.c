@@ -169,16 +169,14 @@ static int run_solve_pnp(void *args)
     return rc;
 }
 
+/* clang-format off */
 const cli_command cli_cmd_solve_pnp = {
-    .name = "solve-pnp",
-    .summary = "RANSAC-EPnP on your own 2D-3D correspondences",
-    .description = "Estimates the pose (model -> camera) from 2D-3D correspondences with the "
-                   "library's RANSAC-EPnP "
-                   "(at least 6 usable points; a final pose must explain at least 10 % of them) "
-                   "and prints it with "
-                   "the inlier count and reprojection RMSE; a failure prints its status name.",
-    .options = k_pnp_options,
-    .args_size = sizeof(pnp_args),
-    .init = init_pnp,
+    .name = "solve-pnp", .summary = "RANSAC-EPnP on your own 2D-3D correspondences",
+    .options = k_pnp_options, .args_size = sizeof(pnp_args), .init = init_pnp,
     .run = run_solve_pnp,
+    .description = "Estimates the pose (model -> camera) from 2D-3D correspondences with the "
+                   "library's RANSAC-EPnP (at least 6 usable points; a final pose must explain "
+                   "at least 10 % of them) and prints it with the inlier count and "
+                   "reprojection RMSE; a failure prints its status name.",
 };
+/* clang-format on */
