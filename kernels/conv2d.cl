@@ -3,9 +3,9 @@
  *
  * Kernel: ckp_conv2d_nhwc
  *   out[oy][ox][o] = act( bias[o] + residual[oy][ox][o]
- *                        + sum_{ky,kx,c} in[oy*S - pad_top + ky][ox*S - pad_left + kx][c] *
- * W[o][c][ky][kx] ) Input positions outside [0,H)x[0,W) read as zero (zero padding). The output
- * size OH x OW is an argument, so the bottom/right padding is implied and may differ from top/left.
+ *       + sum_{ky,kx,c} in[oy*S - pad_top + ky][ox*S - pad_left + kx][c] * W[o][c][ky][kx] )
+ *   Input positions outside [0,H)x[0,W) read as zero (zero padding). The output size OH x OW is
+ *   an argument, so the bottom/right padding is implied and may differ from top/left.
  *   act(v) = max(v,0) + slope*min(v,0): slope 1 = none, 0 = ReLU, s = LeakyReLU(s).
  *
  * NDRange: 3-D, global = (round_up(ceil(OW / CKP_CONV_PX), lx), OH, ceil(CO / CKP_CONV_CO)).
@@ -17,12 +17,14 @@
  *
  * Layouts:
  *   in        NHWC  [H][W][CI]                float32
- *   w         packed [CO_pad/CKP_CONV_CO][KH][KW][CI][CKP_CONV_CO], CO_pad = round_up(CO,
- * CKP_CONV_CO), channels past CO are zero (host: ckp__conv_pack_weights_block); one panel per
- * channel block. wrow != 0: output row oy uses its own packed weights at w + oy*wrow (the batched
- * 1x1 product of a Winograd convolution, winograd.cl); 0 for a convolution. bias      [CO] residual
- * NHWC [OH][OW][CO], read only when has_res != 0 (may be a NULL buffer otherwise) out       NHWC
- * [OH][OW][CO]
+ *   w         packed [CO_pad/CKP_CONV_CO][KH][KW][CI][CKP_CONV_CO],
+ *             CO_pad = round_up(CO, CKP_CONV_CO), channels past CO are zero
+ *             (host: ckp__conv_pack_weights_block); one panel per channel block.
+ *             wrow != 0: output row oy uses its own packed weights at w + oy*wrow (the batched
+ *             1x1 product of a Winograd convolution, winograd.cl); 0 for a convolution.
+ *   bias      [CO]
+ *   residual  NHWC [OH][OW][CO], read only when has_res != 0 (may be a NULL buffer otherwise)
+ *   out       NHWC [OH][OW][CO]
  *
  * Tuning macros (defaults here = the CPU row; the host passes its per-device-class row of
  * lib/tuning.c as -D and sizes the NDRange and the weight packing from the same row):

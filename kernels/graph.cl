@@ -11,8 +11,8 @@
  *
  * Kernel: ckp_linear_pm
  *   out[n*ldo + out_off + o] = act(bias[o] + sum_c x[n*ldx + c] * W[o][c]),  n < N, o < CO
- *   NDRange 2-D, global = (round_up(ceil(N / CKP_LIN_PT), lx), ceil(CO / CKP_LIN_CO)), local (lx,
- * 1) with lx <= 4. Work-item (pb, cb) computes CKP_LIN_PT points (pb*CKP_LIN_PT ...) times
+ *   NDRange 2-D, global = (round_up(ceil(N / CKP_LIN_PT), lx), ceil(CO / CKP_LIN_CO)),
+ *   local (lx, 1) with lx <= 4. Work-item (pb, cb) computes CKP_LIN_PT points (pb*CKP_LIN_PT ...) times
  *   CKP_LIN_CO output channels (cb*CKP_LIN_CO ...) in float16 accumulators; dim 0 walks point
  *   blocks so consecutive work-items reuse one weight panel. Rows past N are clamped for loads and
  *   never stored.

@@ -124,8 +124,7 @@ ckp_status ckp__edgeconv_max_enqueue(const ckp__tuning *t, cl_command_queue q, c
     return ckp__launch(q, k, "ckp_edgeconv_max", args, CKP__COUNT(args), 2, items, row.wg_gather);
 }
 
-/* ---- patch gather, transpose, decode -----------------------------------------------------------
- */
+/* ---- patch gather, transpose, decode --------------------------------------------------------- */
 
 ckp_status ckp__patch_gather_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k,
                                      int32_t n, int32_t grid, int32_t p, cl_mem pmap, cl_mem x_id,

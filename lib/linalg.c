@@ -390,8 +390,7 @@ void ckp__mat3_mul_bt(const double a[9], const double b[9], double c[9])
                            a[i * 3 + 2] * b[j * 3 + 2];
 }
 
-/* ---- rotations ---------------------------------------------------------------------------------
- */
+/* ---- rotations ------------------------------------------------------------------------------- */
 
 void ckp__rodrigues_to_mat(const double r[3], double rot[9])
 {

@@ -96,8 +96,7 @@ ckp_status ckp_add(const ckp_pose *est, const ckp_pose *gt, const double *pts_mm
     return finish("add", sum / n, out_mm);
 }
 
-/* ---- ADD-S: exact nearest neighbours on a uniform grid ----------------------------------------
- */
+/* ---- ADD-S: exact nearest neighbours on a uniform grid --------------------------------------- */
 
 typedef struct nn_grid {
     const double *pts; /* 3n, the indexed points               */
@@ -332,8 +331,7 @@ ckp_status ckp_translation_error_mm(const double t_est[3], const double t_gt[3],
     return finish("translation_error_mm", sqrt(s), out_mm);
 }
 
-/* ---- symmetries -------------------------------------------------------------------------------
- */
+/* ---- symmetries ------------------------------------------------------------------------------ */
 
 #define SYM_MAX_COUNT CKP_GEOMETRY_MAX_POINTS
 #define SYM_MAX_STEPS 1000000
@@ -473,8 +471,7 @@ ckp_status ckp_bop_symmetries(const double *discrete_4x4, int32_t n_discrete,
     return CKP_OK;
 }
 
-/* ---- MSSD / MSPD ------------------------------------------------------------------------------
- */
+/* ---- MSSD / MSPD ----------------------------------------------------------------------------- */
 
 static ckp_status check_syms(const char *who, const ckp_pose *syms, int32_t n_syms)
 {
@@ -571,8 +568,7 @@ ckp_status ckp_mspd(const ckp_pose *est, const ckp_pose *gt, const ckp_camera *c
     return finish("mspd", sqrt(best), out_px);
 }
 
-/* ---- aggregate scores -------------------------------------------------------------------------
- */
+/* ---- aggregate scores ------------------------------------------------------------------------ */
 
 static int cmp_double(const void *a, const void *b)
 {

@@ -110,8 +110,7 @@ size_t ckp_session_device_bytes(const ckp_session *s)
     return s ? s->device_bytes : 0;
 }
 
-/* ---- one enqueue function per op kind (network.h), over the session's buffers ------------------
- */
+/* ---- one enqueue function per op kind (network.h), over the session's buffers ---------------- */
 static cl_mem buf(const ckp_session *s, int32_t id)
 {
     return id >= 0 ? s->bufs[id] : NULL;

@@ -3,23 +3,24 @@
  *
  * The rows (kernel macros first, then the host-only local sizes along dim 0):
  *
- *   macro          cpu  cpu-narrow  gpu  accelerator  what it sets
- *   CKP_CONV_PX      8      4         2    8          output pixels per conv2d work-item
- *   CKP_CONV_CO     32     16        32   32          output channels per conv2d work-item (packed
- * block) CKP_CONVT_PX     8      8         2    8          input columns per convt3s2 work-item
- *   CKP_CONVT_CO    16     16        16   16          output channels per convt3s2 work-item
- * (packed block) CKP_MAPS_PX      4      4         1    4          pixels per add_upsample
- * work-item CKP_LIN_PT       8      4         2    8          points per linear_pm work-item
- *   CKP_LIN_CO      32     16        32   32          output channels per linear_pm work-item
- * (packed block) CKP_EC_CH       32     16        16   32          channels per edgeconv_max
- * work-item CKP_UTIL_VEC    16     16         1   16          floats per fill / copy / copy_cols
- * work-item CKP_WG_TILE      4      4        64    4          local size: conv2d, convt3s2,
- * linear_pm, reorders CKP_WG_MAP       8      8        64    8          local size: maxpool,
- * add_upsample, bilinear concat CKP_WG_GATHER    1      1        64    1          local size:
- * edgeconv_max, patch_gather, transpose CKP_WG_POINT    16     16        64   16          local
- * size: init_decode, bit_update CKP_WG_UTIL      0      0        64    0          local size:
- * copy_cols (0: the runtime's choice) CKP_WINO         1      1         1    1          3x3
- * stride-1 convs as Winograd F(2x2,3x3) (host only)
+ *   macro        cpu  narrow  gpu  accel  what it sets
+ *   CKP_CONV_PX    8     4      2     8   output pixels per conv2d work-item
+ *   CKP_CONV_CO   32    16     32    32   output channels per conv2d work-item (packed block)
+ *   CKP_CONVT_PX   8     8      2     8   input columns per convt3s2 work-item
+ *   CKP_CONVT_CO  16    16     16    16   output channels per convt3s2 work-item (packed block)
+ *   CKP_MAPS_PX    4     4      1     4   pixels per add_upsample work-item
+ *   CKP_LIN_PT     8     4      2     8   points per linear_pm work-item
+ *   CKP_LIN_CO    32    16     32    32   output channels per linear_pm work-item (packed block)
+ *   CKP_EC_CH     32    16     16    32   channels per edgeconv_max work-item
+ *   CKP_UTIL_VEC  16    16      1    16   floats per ckp_copy_cols work-item
+ *   CKP_WG_TILE    4     4     64     4   local size: conv2d, convt3s2, linear_pm, reorders
+ *   CKP_WG_MAP     8     8     64     8   local size: maxpool, add_upsample, bilinear concat
+ *   CKP_WG_GATHER  1     1     64     1   local size: edgeconv_max, patch_gather, transpose
+ *   CKP_WG_POINT  16    16     64    16   local size: init_decode, bit_update
+ *   CKP_WG_UTIL    0     0     64     0   local size: copy_cols (0: the runtime's choice)
+ *   CKP_WINO       1     1      1     1   3x3 stride-1 convs as Winograd F(2x2,3x3) (host only)
+ *
+ * (narrow: the cpu-narrow row; accel: accelerator.)
  *
  * The CPU rows are chosen by CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT: "cpu" for 16 lanes or more
  * (AVX-512), "cpu-narrow" below (AVX2, SSE, NEON).

@@ -38,8 +38,7 @@
 #define CKP__LIN_PT 8    /* CKP_LIN_PT: points per linear_pm work-item (kernels/graph.cl) */
 #define CKP__LIN_CO 32   /* CKP_LIN_CO: output channels per linear_pm work-item = packed block */
 #define CKP__EC_CH 32    /* CKP_EC_CH: channels per edgeconv_max work-item (kernels/graph.cl) */
-#define CKP__UTIL_VEC                                                                              \
-    16 /* CKP_UTIL_VEC: floats per fill/copy/copy_cols work-item (ckp_common.cl) */
+#define CKP__UTIL_VEC 16 /* CKP_UTIL_VEC: floats per ckp_copy_cols work-item (kernels/util.cl) */
 
 /* One row: the kernel macros (names in the comments; passed as -D) and the host-only local
  * sizes along dim 0 (1 elsewhere; each is capped by the kernel's CL_KERNEL_WORK_GROUP_SIZE and
@@ -63,8 +62,7 @@ typedef struct ckp__tuning {
     int32_t wg_gather;   /* CKP_WG_GATHER  edgeconv_max, patch_gather, transpose */
     int32_t wg_point;    /* CKP_WG_POINT   init_decode, bit_update */
     int32_t wg_util;     /* CKP_WG_UTIL    copy_cols; 0 = the runtime's choice (NULL local size) */
-    int32_t
-        wino; /* CKP_WINO       1: eligible 3x3 convs as Winograd F(2x2,3x3) (conv.h); 0: direct */
+    int32_t wino;        /* CKP_WINO       1: 3x3 convs as Winograd F(2x2,3x3), 0: direct */
 } ckp__tuning;
 
 /* The table row for a device (CL_DEVICE_TYPE_GPU -> "gpu", CL_DEVICE_TYPE_ACCELERATOR ->

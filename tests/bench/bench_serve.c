@@ -15,8 +15,8 @@
  *
  *   ready ctx_ms=<context+program build> model_ms=<weights+upload> session_ms=<session>
  *         load_ms=<sum> model_bytes=<ckp_model_device_bytes>
- * session_bytes=<ckp_session_device_bytes> input_size=<S> n_keypoints=<N> code_bits=<B>
- * backbone=<name>
+ *         session_bytes=<ckp_session_device_bytes> input_size=<S> n_keypoints=<N>
+ *         code_bits=<B> backbone=<name>
  *
  * and answers commands on stdin, one per line, each with one line on stdout:
  *

@@ -9,9 +9,10 @@
  * that says so ("out of memory ..." / "cannot allocate ..."), leave its outputs NULL / zeroed, and
  * leave no library block allocated (ckp__alloc_live back at its value before the call; LSan in the
  * sanitizer build checks the rest, including OpenCL objects). The failing allocation's call site is
- * recorded (ckp__alloc_fail_site), so the test reports how many distinct sites it covered: F
- * ckp_weights_open_file with CKP_LOAD_CHECK_FINITE, the small hrnet_w18 model from a temporary file
- * (the loader half of ckp_model_load_file): the file descriptor must be closed on every failure too
+ * recorded (ckp__alloc_fail_site), so the test reports how many distinct sites it covered:
+ *   F  ckp_weights_open_file with CKP_LOAD_CHECK_FINITE, the small hrnet_w18 model from a
+ *      temporary file (the loader half of ckp_model_load_file): the file descriptor must be
+ *      closed on every failure too
  *   M  ckp_model_create on those weights, opened once (the model half: host tables, k-NN check,
  *      plan build with every layer packed and uploaded); the full-width hrnet_w18 backbone has
  *      ~400 allocations, and re-validating its 38 MB for each would triple the test's time

@@ -2,8 +2,9 @@
  * test_map_ops.c — the feature-map kernels of kernels/maps.cl (lib/map_ops.c) against naive C
  * references written from the literal formulas (double accumulation), on random tensors, on the
  * real OpenCL platform (PoCL in CI):
- *   ckp_convt3s2                  scatter form out[o, 2iy-1+ky, 2ix-1+kx] += in[i,iy,ix] *
- * W[i,o,ky,kx] ckp_maxpool3s2                max over the in-range 3x3 window (2oy-1.., 2ox-1..)
+ *   ckp_convt3s2                  scatter form
+ *                                 out[o, 2iy-1+ky, 2ix-1+kx] += in[i,iy,ix] * W[i,o,ky,kx]
+ *   ckp_maxpool3s2                max over the in-range 3x3 window (2oy-1.., 2ox-1..)
  *   ckp_add_upsample              base + src[y >> s][x >> s], optional ReLU, also in place
  *   ckp_upsample_bilinear_concat  tent-function weights max(0, 1 - |dst*(h-1)/(2h-1) - i|) per axis
  *   ckp_chw_to_hwc / ckp_hwc_to_chw  exact reorders
