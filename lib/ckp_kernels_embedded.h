@@ -1,5 +1,5 @@
-/* ckp_kernels_embedded.h — the table of embedded OpenCL sources (generated .c in the build tree).
- */
+/* ckp_kernels_embedded.h — the table of embedded OpenCL sources (a generated .c in the build
+ * tree). */
 #ifndef CKP_KERNELS_EMBEDDED_H
 #define CKP_KERNELS_EMBEDDED_H
 #include <stddef.h>

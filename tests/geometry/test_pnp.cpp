@@ -250,8 +250,7 @@ bool solve_opencv(const Scene &s, ckp_pose *pose)
     return true;
 }
 
-/* ---- accuracy on exact data -------------------------------------------------------------------
- */
+/* ---- accuracy on exact data ------------------------------------------------------------------ */
 
 void test_noiseless_general(void **)
 {
@@ -372,8 +371,7 @@ void test_skew(void **)
     assert_true(st.max_err_px < 1e-6);
 }
 
-/* ---- pass rates against OpenCV ------------------------------------------------------------------
- */
+/* ---- pass rates against OpenCV --------------------------------------------------------------- */
 
 void test_vs_opencv(void **)
 {
@@ -410,8 +408,7 @@ void test_vs_opencv(void **)
     }
 }
 
-/* ---- P1, P2: too few ---------------------------------------------------------------------------
- */
+/* ---- P1, P2: too few ------------------------------------------------------------------------- */
 
 void test_too_few(void **)
 {
@@ -452,8 +449,7 @@ void test_too_few(void **)
     check_zeroed(r);
 }
 
-/* ---- P3, P5: degenerate clouds ------------------------------------------------------------------
- */
+/* ---- P3, P5: degenerate clouds --------------------------------------------------------------- */
 
 void degenerate_case(const std::vector<double> &p3, const char *what)
 {

@@ -41,8 +41,7 @@
 #include "test_timing.h"
 #include "test_util.h"
 
-/* ---- shared fixture ---------------------------------------------------------------------------
- */
+/* ---- shared fixture -------------------------------------------------------------------------- */
 enum { IMG_W = 160, IMG_H = 120 };
 
 typedef struct fixture {
@@ -60,8 +59,7 @@ typedef struct fixture {
 
 static fixture fx;
 
-/* ---- sites ------------------------------------------------------------------------------------
- */
+/* ---- sites ----------------------------------------------------------------------------------- */
 #define MAX_SITES 256
 static void *all_sites[MAX_SITES];
 static int n_all_sites;
@@ -117,8 +115,7 @@ static void run_stage(const char *tag, const char *what, stage_fn op, ckp_status
     if (injected == 0) fail_msg("%s: the path made no allocation", tag);
 }
 
-/* ---- the stages --------------------------------------------------------------------------------
- */
+/* ---- the stages ------------------------------------------------------------------------------ */
 static ckp_status op_model_create(void)
 {
     ckp_model *m = (ckp_model *)(uintptr_t)1;
@@ -202,8 +199,7 @@ static ckp_status op_estimate(void)
     return st;
 }
 
-/* ---- the test ----------------------------------------------------------------------------------
- */
+/* ---- the test -------------------------------------------------------------------------------- */
 static void test_alloc_faults(void **state)
 {
     (void)state;

@@ -65,8 +65,7 @@
 #include "test_timing.h"
 #include "test_util.h"
 
-/* ---- the wrapped functions --------------------------------------------------------------------
- */
+/* ---- the wrapped functions ------------------------------------------------------------------- */
 enum {
     F_clGetPlatformIDs,
     F_clGetPlatformInfo,
@@ -125,8 +124,7 @@ static const char *const kname[K_COUNT] = {"cl_mem", "cl_kernel", "cl_program", 
                                            "cl_context"};
 static long live[K_COUNT];
 
-/* ---- call log, sites, injection state ----------------------------------------------------------
- */
+/* ---- call log, sites, injection state -------------------------------------------------------- */
 #define MAX_SITES 512
 typedef struct site {
     int f;

@@ -318,8 +318,7 @@ static void test_linear_pack_and_args(void **state)
     clReleaseMemObject(b);
 }
 
-/* ---- EdgeConv max -----------------------------------------------------------------------------
- */
+/* ---- EdgeConv max ---------------------------------------------------------------------------- */
 
 static void check_edgeconv_max(int n, int c, int kk, int out_off, int opad, int with_bias,
                                float slope)
@@ -616,8 +615,7 @@ static void test_patch_gather_random(void **state)
     }
 }
 
-/* ---- transpose, decode -------------------------------------------------------------------------
- */
+/* ---- transpose, decode ----------------------------------------------------------------------- */
 
 static void test_transpose(void **state)
 {
@@ -755,8 +753,7 @@ static void test_bit_update(void **state)
     }
 }
 
-/* ---- bench -------------------------------------------------------------------------------------
- */
+/* ---- bench ----------------------------------------------------------------------------------- */
 
 /* Times ckp_linear_pm on the model's shapes and ckp_edgeconv_max; not part of ctest. */
 static int bench(int reps)

@@ -29,8 +29,7 @@
 #include "knn.h"
 #include "test_util.h"
 
-/* ---- the wrapped FLANN calls ------------------------------------------------------------------
- */
+/* ---- the wrapped FLANN calls ----------------------------------------------------------------- */
 enum { W_BUILD, W_FIND, W_COUNT };
 static long wcalls[W_COUNT];
 static int arm_f = -1;

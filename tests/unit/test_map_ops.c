@@ -288,8 +288,7 @@ static void test_maxpool(void **state)
     check_maxpool(64, 64, 32, 0); /* resnet18 w32 stem @ 128 */
 }
 
-/* ---- HRNet fuse add ---------------------------------------------------------------------------
- */
+/* ---- HRNet fuse add -------------------------------------------------------------------------- */
 
 static void check_add_upsample(int h, int w, int c, int shift, int relu, int in_place)
 {
@@ -347,8 +346,7 @@ static void test_add_upsample(void **state)
     check_add_upsample(64, 64, 18, 3, 1, 1); /* the HRNet branch-0 shape */
 }
 
-/* ---- bilinear x2 + concat -----------------------------------------------------------------------
- */
+/* ---- bilinear x2 + concat -------------------------------------------------------------------- */
 
 /* Interpolation matrix R[o][i] for one axis, n -> 2n, align_corners=True: the tent function
  * max(0, 1 - |o*(n-1)/(2n-1) - i|). */

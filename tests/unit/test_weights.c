@@ -223,8 +223,7 @@ static void test_w4_version(void **state)
     assert_int_equal(with_field(14, 2, 3, FIX_HDR), CKP_OK);
 }
 
-/* ---- W5: file_size field -----------------------------------------------------------------------
- */
+/* ---- W5: file_size field --------------------------------------------------------------------- */
 static void test_w5_file_size(void **state)
 {
     (void)state;
@@ -279,8 +278,7 @@ static void test_w8_alignment(void **state)
         expect(with_field(20, 4, vals[i], FIX_HDR), CKP_E_FORMAT, "alignment");
 }
 
-/* ---- W9: reserved flags and padding ------------------------------------------------------------
- */
+/* ---- W9: reserved flags and padding ---------------------------------------------------------- */
 static void poke(ckpw_file *f, void *arg)
 {
     size_t off = *(size_t *)arg;
@@ -352,8 +350,7 @@ static void test_w10_names(void **state)
     expect(with_name(2, n1, strlen(n1)), CKP_E_FORMAT, "appears twice");
 }
 
-/* ---- W11: ndim, dims, nbytes --------------------------------------------------------------------
- */
+/* ---- W11: ndim, dims, nbytes ----------------------------------------------------------------- */
 static void test_w11_dims(void **state)
 {
     (void)state;
@@ -385,8 +382,7 @@ static void test_w11_dims(void **state)
            CKP_E_FORMAT, "nbytes");
 }
 
-/* ---- W12: dtype -------------------------------------------------------------------------------
- */
+/* ---- W12: dtype ------------------------------------------------------------------------------ */
 static void test_w12_dtype(void **state)
 {
     (void)state;
