@@ -1,8 +1,12 @@
 // ckp_opencv_demo.cpp — checkerpose from C++ with OpenCV, without copying the image.
 //
 //   checkerpose_demo --weights M.ckpw --image I.png --bbox x,y,w,h --K fx,fy,cx,cy
-//                    [--obj-id N] [--out result.png]
+//                    [--obj-id N] [--official-decoding] [--out result.png]
 //
+// The decoding and RANSAC settings are the ones the model file recommends for the object
+// (ckp_estimate_params_init_for_model; the official defaults where it has none), or with
+// --official-decoding the official ones (ckp_estimate_params_init); the line "decoding: ..."
+// says which were used and where each came from.
 // cv::imread gives a BGR8 cv::Mat; it is passed to the library as a CKP_PIXEL_BGR8 view
 // (data, cols, rows, step). The pose is printed (R row-major, t mm) and the model axes
 // (length: half the diameter stored in the model) are drawn with cv::projectPoints.
@@ -43,7 +47,7 @@ int usage()
     std::fprintf(
         stderr,
         "usage: checkerpose_demo --weights M.ckpw --image I.png --bbox x,y,w,h --K fx,fy,cx,cy "
-        "[--obj-id N] [--out result.png]\n");
+        "[--obj-id N] [--official-decoding] [--out result.png]\n");
     return 2;
 }
 
@@ -73,7 +77,12 @@ int main(int argc, char **argv)
     const char *weights = nullptr, *image = nullptr, *bbox_s = nullptr, *K_s = nullptr,
                *out = "result.png";
     long obj_id = -1;
+    bool official = false;
     for (int i = 1; i < argc; ++i) {
+        if (!std::strcmp(argv[i], "--official-decoding")) {
+            official = true;
+            continue;
+        }
         if (i + 1 >= argc) return usage();
         const char *v = argv[++i];
         if (!std::strcmp(argv[i - 1], "--weights"))
@@ -126,10 +135,27 @@ int main(int argc, char **argv)
         }
     }
 
+    // The model's recommended settings for this object, or the official preset.
+    ckp_estimate_params ep;
+    uint32_t set = 0;
+    if (official)
+        ckp_estimate_params_init(&ep);
+    else if ((st = ckp_estimate_params_init_for_model(h.model, slot, &ep, &set)) != CKP_OK)
+        return fail(st);
+    auto from = [&](uint32_t bit) { return (set & bit) ? "model" : "official default"; };
+    static const char *const mask_names[4] = {"none", "visible", "full", "auto"};
+    std::printf("decoding: cell %s (%s), mask filter %s (%s), RANSAC %.9g px (%s), %d iterations "
+                "(%s), confidence %.9g (%s)\n",
+                ep.decode.cell_centre ? "centre" : "corner", from(CKP_DECODE_SET_CELL_MODE),
+                mask_names[ep.decode.mask_filter & 3], from(CKP_DECODE_SET_MASK_FILTER),
+                ep.ransac.reproj_threshold_px, from(CKP_DECODE_SET_RANSAC_PX),
+                static_cast<int>(ep.ransac.max_iterations), from(CKP_DECODE_SET_RANSAC_ITERATIONS),
+                ep.ransac.confidence, from(CKP_DECODE_SET_RANSAC_CONFIDENCE));
+
     const ckp_bbox det = {bb[0], bb[1], bb[2], bb[3]};
     ckp_estimate_result res;
     std::memset(&res, 0, sizeof res);
-    st = ckp_session_estimate_pose(h.sess, &view, &det, &cam, slot, nullptr, &res);
+    st = ckp_session_estimate_pose(h.sess, &view, &det, &cam, slot, &ep, &res);
     cv::rectangle(img, cv::Point(res.crop.x1, res.crop.y1), cv::Point(res.crop.x2, res.crop.y2),
                   cv::Scalar(0, 220, 255), 1);
     if (st != CKP_OK) {

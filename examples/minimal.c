@@ -4,8 +4,10 @@
  *
  *   ckp_minimal M.ckpw image.png x y w h fx fy cx cy
  *
- * Every call returns a status; on failure ckp_last_error_message() says why. The default
- * decoding settings (ckp_estimate_params_init) are the official ones.
+ * Every call returns a status; on failure ckp_last_error_message() says why. With NULL
+ * parameters the estimate uses the decoding settings the model file recommends for the object
+ * (ckp_estimate_params_init_for_model; the official ones where it has none); pass
+ * ckp_estimate_params_init's for the official preset.
  */
 #include <stdio.h>
 #include <stdlib.h>

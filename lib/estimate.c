@@ -18,6 +18,25 @@ void ckp_estimate_params_init(ckp_estimate_params *p)
     ckp_ransac_params_init(&p->ransac);
 }
 
+ckp_status ckp_estimate_params_init_for_model(const ckp_model *m, int32_t obj_index,
+                                              ckp_estimate_params *p, uint32_t *set_out)
+{
+    if (set_out) *set_out = 0;
+    ckp_estimate_params_init(p);
+    if (!p) return ckp__fail(CKP_E_INVALID_ARG, "ckp_estimate_params_init_for_model: NULL params");
+    ckp_object_info o;
+    ckp_status st = ckp_model_get_object(m, obj_index, &o);
+    if (st != CKP_OK) return st;
+    if (o.decode_set & CKP_DECODE_SET_CELL_MODE) p->decode.cell_centre = o.cell_centre;
+    if (o.decode_set & CKP_DECODE_SET_MASK_FILTER) p->decode.mask_filter = o.mask_filter;
+    if (o.decode_set & CKP_DECODE_SET_RANSAC_PX) p->ransac.reproj_threshold_px = o.ransac_px;
+    if (o.decode_set & CKP_DECODE_SET_RANSAC_ITERATIONS)
+        p->ransac.max_iterations = o.ransac_iterations;
+    if (o.decode_set & CKP_DECODE_SET_RANSAC_CONFIDENCE) p->ransac.confidence = o.ransac_confidence;
+    if (set_out) *set_out = o.decode_set;
+    return CKP_OK;
+}
+
 /* From session.c */
 const ckp_model *ckp__session_model(const ckp_session *s);
 
@@ -59,8 +78,9 @@ ckp_status ckp_session_estimate_pose(ckp_session *s, const ckp_image_view *img, 
     zero_result(out);
     if (!cam)
         return ckp__fail(CKP_E_INVALID_ARG, "camera intrinsics are required (no default camera)");
-    if (!p) {
-        ckp_estimate_params_init(&defaults);
+    if (!p) { /* the model's recommendations (official defaults where it has none) */
+        if (ckp_estimate_params_init_for_model(m, obj_index, &defaults, NULL) != CKP_OK)
+            ckp_estimate_params_init(&defaults); /* a bad obj_index fails below */
         p = &defaults;
     }
     if (p->struct_size != sizeof *p)

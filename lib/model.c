@@ -15,6 +15,7 @@
 struct ckp_model {
     ckp_context *ctx;
     ckp_model_config cfg;
+    ckp_object_info *objects; /* n_objects slots */
     ckp__plan *plan;
     float *keypoints_mm;        /* n_objects × N × 3 */
     int32_t *knn;               /* n_objects × N × k */
@@ -25,6 +26,7 @@ void ckp_model_free(ckp_model *m)
 {
     if (!m) return;
     ckp__plan_free(m->plan);
+    ckp__free(m->objects);
     ckp__free(m->keypoints_mm);
     ckp__free(m->knn);
     ckp__free(m);
@@ -93,6 +95,12 @@ ckp_status ckp_model_create(ckp_context *ctx, const ckp_weights *w, ckp_model **
     if (!m) return ckp__fail(CKP_E_NOMEM, "out of memory");
     ckp_status st = ckp_weights_config(w, &m->cfg);
     m->ctx = ctx;
+    if (st == CKP_OK) {
+        m->objects = (ckp_object_info *)ckp__calloc(m->cfg.n_objects, sizeof *m->objects);
+        if (!m->objects) st = ckp__fail(CKP_E_NOMEM, "out of memory for the object slots");
+    }
+    for (uint32_t i = 0; st == CKP_OK && i < m->cfg.n_objects; ++i)
+        st = ckp_weights_object(w, (int32_t)i, &m->objects[i]);
     if (st == CKP_OK) st = copy_host_tensor(w, "keypoints.mm", (void **)&m->keypoints_mm);
     if (st == CKP_OK) st = copy_host_tensor(w, "keypoints.knn", (void **)&m->knn);
     if (st == CKP_OK) st = check_knn(ctx, w, m);
@@ -135,6 +143,17 @@ ckp_status ckp_model_get_config(const ckp_model *m, ckp_model_config *out)
 {
     if (!m || !out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_model_get_config: NULL argument");
     *out = m->cfg;
+    return CKP_OK;
+}
+
+ckp_status ckp_model_get_object(const ckp_model *m, int32_t obj_index, ckp_object_info *out)
+{
+    if (out) memset(out, 0, sizeof *out);
+    if (!m || !out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_model_get_object: NULL argument");
+    if (obj_index < 0 || (uint32_t)obj_index >= m->cfg.n_objects)
+        return ckp__fail(CKP_E_INVALID_ARG, "object slot %d is not in 0..%u", obj_index,
+                         m->cfg.n_objects - 1);
+    *out = m->objects[obj_index];
     return CKP_OK;
 }
 

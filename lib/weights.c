@@ -20,6 +20,10 @@
 #define CFG_V1_SIZE 1024u
 #define CFG_SELF_OCCLUSION 464u /* f32[32][3] */
 #define CFG_RESERVED 848u       /* [848, 1024) must be 0 */
+#define CFG_OBJECTS_HEAD 16u    /* v1.1: slot_size, n_slots, 8 reserved bytes at 1024 */
+#define SLOT_V11_SIZE 1280u     /* v1.1 object slot record (FORMAT.md §4.1) */
+#define SYM_TOLERANCE 1e-3      /* rotation / unit-axis tolerance of the symmetry rules */
+#define SYM_MAX_MM 10000.0      /* |translation|, |offset| bound, as the keypoints' */
 
 static const unsigned char k_magic[8] = {0x89, 'C', 'K', 'W', '\r', '\n', 0x1a, '\n'};
 
@@ -33,7 +37,8 @@ struct ckp_weights {
     ckp_model_config cfg;
     int32_t n;
     ckp_tensor_info *tensors;
-    unsigned char *data; /* data section, data_size bytes, 64-byte aligned */
+    ckp_object_info *objects; /* n_objects slots */
+    unsigned char *data;      /* data section, data_size bytes, 64-byte aligned */
     void *data_alloc;
 };
 
@@ -391,6 +396,164 @@ static ckp_status parse_config(const unsigned char *c, const ckp_file_header *h,
     return CKP_OK;
 }
 
+/* ---- v1.1 object slots (FORMAT.md §4.1, rules W23–W27 of doc/bad-inputs.md) ---------------- */
+static ckp_status check_rotation(const float *m, uint32_t slot, uint32_t k)
+{
+#define BADSYM(...) return ckp__fail(CKP_E_SCHEMA, "config: object slot %u: " __VA_ARGS__)
+    for (int i = 0; i < 16; ++i)
+        if (!isfinite(m[i])) BADSYM("symmetries_discrete[%u][%d] is not finite", slot, k, i);
+    if (m[12] != 0.f || m[13] != 0.f || m[14] != 0.f || m[15] != 1.f)
+        BADSYM("symmetries_discrete[%u]: the last row is not 0 0 0 1", slot, k);
+    for (int i = 0; i < 3; ++i) {
+        if (fabs((double)m[4 * i + 3]) > SYM_MAX_MM)
+            BADSYM("symmetries_discrete[%u]: translation %g mm is beyond %g", slot, k,
+                   (double)m[4 * i + 3], SYM_MAX_MM);
+        for (int j = 0; j < 3; ++j) {
+            double d = 0.0; /* (R R^T)[i][j] */
+            for (int c = 0; c < 3; ++c)
+                d += (double)m[4 * i + c] * (double)m[4 * j + c];
+            if (fabs(d - (i == j ? 1.0 : 0.0)) > SYM_TOLERANCE)
+                BADSYM("symmetries_discrete[%u]: R is not orthonormal (R R^T [%d][%d] = %g)", slot,
+                       k, i, j, d);
+        }
+    }
+    const double det = (double)m[0] * ((double)m[5] * m[10] - (double)m[6] * m[9]) -
+                       (double)m[1] * ((double)m[4] * m[10] - (double)m[6] * m[8]) +
+                       (double)m[2] * ((double)m[4] * m[9] - (double)m[5] * m[8]);
+    if (fabs(det - 1.0) > SYM_TOLERANCE)
+        BADSYM("symmetries_discrete[%u]: det R = %g is not +1 (a reflection?)", slot, k, det);
+    return CKP_OK;
+}
+
+static ckp_status parse_slot(const unsigned char *r, uint32_t slot, ckp_object_info *o)
+{
+    o->decode_set = rd32(r + 0);
+    if (o->decode_set & ~CKP_DECODE_SET_ALL)
+        BADSYM("decode_set 0x%x has unknown bits (known: 0x%x)", slot, o->decode_set,
+               CKP_DECODE_SET_ALL);
+    const uint32_t cell = rd32(r + 4), mask = rd32(r + 8), iters = rd32(r + 12);
+    const uint64_t px_bits = rd64(r + 16), conf_bits = rd64(r + 24);
+    double px, conf;
+    memcpy(&px, &px_bits, 8);
+    memcpy(&conf, &conf_bits, 8);
+    const uint32_t set = o->decode_set;
+    if (!(set & CKP_DECODE_SET_CELL_MODE) ? cell != 0 : cell > 1)
+        BADSYM("cell_mode %u (0 = corner, 1 = centre; 0 when not set)", slot, cell);
+    if (!(set & CKP_DECODE_SET_MASK_FILTER) ? mask != 0 : mask > CKP_MASK_AUTO)
+        BADSYM("mask_filter %u (0 none, 1 visible, 2 full, 3 auto; 0 when not set)", slot, mask);
+    if (!(set & CKP_DECODE_SET_RANSAC_ITERATIONS) ? iters != 0 : (iters < 1 || iters > 1000000))
+        BADSYM("ransac_iterations %u is not in 1..1000000 (0 when not set)", slot, iters);
+    if (!(set & CKP_DECODE_SET_RANSAC_PX) ? px != 0.0 : !(isfinite(px) && px > 0.0 && px <= 1000.0))
+        BADSYM("ransac_px %g is not a finite value in (0, 1000] (0 when not set)", slot, px);
+    if (!(set & CKP_DECODE_SET_RANSAC_CONFIDENCE) ? conf != 0.0
+                                                  : !(isfinite(conf) && conf > 0.0 && conf < 1.0))
+        BADSYM("ransac_confidence %g is not a finite value in (0, 1) (0 when not set)", slot, conf);
+    o->cell_centre = (int32_t)cell;
+    o->mask_filter = (int32_t)mask;
+    o->ransac_iterations = (int32_t)iters;
+    o->ransac_px = px;
+    o->ransac_confidence = conf;
+    const unsigned char *nm = r + 32;
+    size_t len = 0;
+    while (len < 64 && nm[len])
+        ++len;
+    if (len > CKP_MAX_OBJECT_NAME) BADSYM("name is not NUL-terminated within 64 bytes", slot);
+    for (size_t i = 0; i < len; ++i)
+        if (nm[i] < 0x20 || nm[i] > 0x7e) {
+            char esc[4 * 64 + 1];
+            ckp__escape(esc, sizeof esc, nm, len);
+            BADSYM("name \"%s\" has a byte outside printable ASCII", slot, esc);
+        }
+    if (!all_zero(nm + len, 64 - len)) BADSYM("name: bytes after its NUL are not zero", slot);
+    memcpy(o->name, nm, len);
+    o->name[len] = 0;
+    const uint32_t nd = rd32(r + 96), nc = rd32(r + 100);
+    if (nd > CKP_MAX_SYM_DISCRETE)
+        BADSYM("n_symmetries_discrete %u exceeds %d", slot, nd, CKP_MAX_SYM_DISCRETE);
+    if (nc > CKP_MAX_SYM_CONTINUOUS)
+        BADSYM("n_symmetries_continuous %u exceeds %d", slot, nc, CKP_MAX_SYM_CONTINUOUS);
+    if (!all_zero(r + 104, 8) || !all_zero(r + 1208, SLOT_V11_SIZE - 1208))
+        BADSYM("reserved bytes are not zero", slot);
+    o->n_sym_discrete = (int32_t)nd;
+    o->n_sym_continuous = (int32_t)nc;
+    for (uint32_t k = 0; k < CKP_MAX_SYM_DISCRETE; ++k) {
+        const unsigned char *e = r + 112 + 64 * k;
+        if (k >= nd) {
+            if (!all_zero(e, 64))
+                BADSYM("symmetries_discrete[%u] beyond the count is not 0", slot, k);
+            continue;
+        }
+        for (int i = 0; i < 16; ++i)
+            o->sym_discrete[k][i] = rdf32(e + 4 * i);
+        ckp_status st = check_rotation(o->sym_discrete[k], slot, k);
+        if (st != CKP_OK) return st;
+    }
+    for (uint32_t k = 0; k < CKP_MAX_SYM_CONTINUOUS; ++k) {
+        const unsigned char *e = r + 1136 + 24 * k;
+        if (k >= nc) {
+            if (!all_zero(e, 24))
+                BADSYM("symmetries_continuous[%u] beyond the count is not 0", slot, k);
+            continue;
+        }
+        float *v = o->sym_continuous[k];
+        double n2 = 0.0;
+        for (int i = 0; i < 6; ++i) {
+            v[i] = rdf32(e + 4 * i);
+            if (!isfinite(v[i])) BADSYM("symmetries_continuous[%u][%d] is not finite", slot, k, i);
+            if (i < 3)
+                n2 += (double)v[i] * v[i];
+            else if (fabs((double)v[i]) > SYM_MAX_MM)
+                BADSYM("symmetries_continuous[%u]: offset %g mm is beyond %g", slot, k,
+                       (double)v[i], SYM_MAX_MM);
+        }
+        if (fabs(sqrt(n2) - 1.0) > SYM_TOLERANCE)
+            BADSYM("symmetries_continuous[%u]: |axis| = %g is not 1", slot, k, sqrt(n2));
+    }
+#undef BADSYM
+    return CKP_OK;
+}
+
+/* After the v1.0 config and the schema have passed (n_objects is valid). A v1.0 file has no
+ * slots: every slot is then empty (official defaults). A minor above 1 may append fields to
+ * the slots and to the block; this reader reads the v1.1 part of each. */
+static ckp_status parse_objects(const unsigned char *c, const ckp_file_header *h,
+                                const ckp_model_config *cfg, ckp_object_info *objs)
+{
+    for (uint32_t i = 0; i < cfg->n_objects; ++i) {
+        memset(&objs[i], 0, sizeof objs[i]);
+        objs[i].obj_id = cfg->obj_ids[i];
+        objs[i].diameter_mm = cfg->diameter_mm[i];
+    }
+    if (h->version_minor == 0) return CKP_OK;
+    const uint64_t head_end = CFG_V1_SIZE + CFG_OBJECTS_HEAD;
+    if (h->config_size < head_end)
+        return ckp__fail(CKP_E_SCHEMA, "config: %llu bytes, a v1.%u config needs at least %llu",
+                         (unsigned long long)h->config_size, h->version_minor,
+                         (unsigned long long)head_end);
+    const uint32_t slot_size = rd32(c + CFG_V1_SIZE), n_slots = rd32(c + CFG_V1_SIZE + 4);
+    if (h->version_minor == 1 ? slot_size != SLOT_V11_SIZE
+                              : slot_size < SLOT_V11_SIZE || slot_size > CKP_MAX_CONFIG_SIZE)
+        return ckp__fail(CKP_E_SCHEMA, "config: slot_size %u, expected %u for v1.%u", slot_size,
+                         SLOT_V11_SIZE, h->version_minor);
+    if (n_slots != cfg->n_objects)
+        return ckp__fail(CKP_E_SCHEMA, "config: n_slots %u, expected n_objects = %u", n_slots,
+                         cfg->n_objects);
+    if (!all_zero(c + CFG_V1_SIZE + 8, 8))
+        return ckp__fail(CKP_E_SCHEMA, "config: reserved bytes [%u, %u) are not zero",
+                         CFG_V1_SIZE + 8, CFG_V1_SIZE + CFG_OBJECTS_HEAD);
+    const uint64_t want = head_end + (uint64_t)n_slots * slot_size; /* ≤ 1040 + 32 · 64 KiB */
+    if (h->version_minor == 1 ? h->config_size != want : h->config_size < want)
+        return ckp__fail(CKP_E_SCHEMA, "config: %llu bytes, %s%llu for %u slots of %u bytes",
+                         (unsigned long long)h->config_size,
+                         h->version_minor == 1 ? "expected " : "expected at least ",
+                         (unsigned long long)want, n_slots, slot_size);
+    for (uint32_t i = 0; i < n_slots; ++i) {
+        ckp_status st = parse_slot(c + head_end + (uint64_t)i * slot_size, i, &objs[i]);
+        if (st != CKP_OK) return st;
+    }
+    return CKP_OK;
+}
+
 static void fmt_shape(char *buf, size_t cap, int32_t ndim, const uint64_t *dims)
 {
     size_t o = 0;
@@ -579,6 +742,13 @@ static ckp_status parse(const source *src, uint32_t flags, ckp_weights **out)
     w->n = (int32_t)w->hdr.n_tensors;
     if ((st = parse_config(meta + w->hdr.dir_size, &w->hdr, &w->cfg)) != CKP_OK) goto fail;
     if ((st = check_schema(&w->cfg, w->tensors, w->n)) != CKP_OK) goto fail;
+    w->objects = (ckp_object_info *)ckp__calloc(w->cfg.n_objects, sizeof *w->objects);
+    if (!w->objects) {
+        st = ckp__fail(CKP_E_NOMEM, "out of memory for the object slots");
+        goto fail;
+    }
+    if ((st = parse_objects(meta + w->hdr.dir_size, &w->hdr, &w->cfg, w->objects)) != CKP_OK)
+        goto fail;
     if (!all_zero(meta + meta_size, pad_size)) {
         st = ckp__fail(CKP_E_FORMAT, "padding between the config and the data section is not zero");
         goto fail;
@@ -640,6 +810,7 @@ void ckp_weights_free(ckp_weights *w)
 {
     if (!w) return;
     ckp__free(w->tensors);
+    ckp__free(w->objects);
     ckp__free(w->data_alloc);
     ckp__free(w);
 }
@@ -655,6 +826,17 @@ ckp_status ckp_weights_config(const ckp_weights *w, ckp_model_config *out)
 {
     if (!w || !out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_weights_config: NULL argument");
     *out = w->cfg;
+    return CKP_OK;
+}
+
+ckp_status ckp_weights_object(const ckp_weights *w, int32_t obj_index, ckp_object_info *out)
+{
+    if (out) memset(out, 0, sizeof *out);
+    if (!w || !out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_weights_object: NULL argument");
+    if (obj_index < 0 || (uint32_t)obj_index >= w->cfg.n_objects)
+        return ckp__fail(CKP_E_INVALID_ARG, "object slot %d is not in 0..%u", obj_index,
+                         w->cfg.n_objects - 1);
+    *out = w->objects[obj_index];
     return CKP_OK;
 }
 

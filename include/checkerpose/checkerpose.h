@@ -216,6 +216,40 @@ typedef struct ckp_model_config {
     uint8_t source_sha256[32];  /* informational */
 } ckp_model_config;
 
+/* Per object slot metadata of a v1.1 file (FORMAT.md §4.1): the object's name, its symmetries
+ * in the BOP models_info.json form, and the decoding settings recommended by whoever converted
+ * or trained the model. A v1.0 file (or a slot written without them) has an empty name, no
+ * symmetries and decode_set 0: every setting is then the official default of
+ * ckp_estimate_params_init. */
+#define CKP_MAX_OBJECT_NAME 63 /* printable ASCII characters of ckp_object_info.name */
+#define CKP_MAX_SYM_DISCRETE 16
+#define CKP_MAX_SYM_CONTINUOUS 3
+/* Bits of ckp_object_info.decode_set: which recommended settings the slot carries. */
+#define CKP_DECODE_SET_CELL_MODE 0x01u         /* cell_centre */
+#define CKP_DECODE_SET_MASK_FILTER 0x02u       /* mask_filter */
+#define CKP_DECODE_SET_RANSAC_PX 0x04u         /* ransac_px */
+#define CKP_DECODE_SET_RANSAC_ITERATIONS 0x08u /* ransac_iterations */
+#define CKP_DECODE_SET_RANSAC_CONFIDENCE 0x10u /* ransac_confidence */
+#define CKP_DECODE_SET_ALL 0x1fu
+
+typedef struct ckp_object_info {
+    int32_t obj_id;
+    float diameter_mm;                  /* 0 = unknown */
+    char name[CKP_MAX_OBJECT_NAME + 1]; /* NUL-terminated printable ASCII; "" = unknown */
+    uint32_t decode_set;                /* CKP_DECODE_SET_* bits; a field whose bit is clear is 0 */
+    int32_t cell_centre;                /* 0: top-left corner rule (official), 1: cell centre */
+    int32_t mask_filter;                /* CKP_MASK_NONE / VISIBLE / FULL / AUTO */
+    int32_t ransac_iterations;          /* 1 .. 1000000 */
+    double ransac_px;                   /* (0, 1000] */
+    double ransac_confidence;           /* (0, 1) */
+    int32_t n_sym_discrete;             /* 0 .. CKP_MAX_SYM_DISCRETE */
+    /* BOP symmetries_discrete: 4×4 row-major [R t; 0 0 0 1], R a proper rotation, t in mm */
+    float sym_discrete[CKP_MAX_SYM_DISCRETE][16];
+    int32_t n_sym_continuous; /* 0 .. CKP_MAX_SYM_CONTINUOUS */
+    /* BOP symmetries_continuous: axis x, y, z (unit length), then offset x, y, z (mm) */
+    float sym_continuous[CKP_MAX_SYM_CONTINUOUS][6];
+} ckp_object_info;
+
 /* One directory record. */
 typedef struct ckp_tensor_info {
     char name[64]; /* NUL-terminated, [a-z0-9_.] */
@@ -239,6 +273,9 @@ CKP_API void ckp_weights_free(ckp_weights *w);
 /* Accessors (never fail on a valid handle; return CKP_E_INVALID_ARG on NULL). */
 CKP_API ckp_status ckp_weights_header(const ckp_weights *w, ckp_file_header *out);
 CKP_API ckp_status ckp_weights_config(const ckp_weights *w, ckp_model_config *out);
+/* The metadata of object slot `obj_index` (0..n_objects-1; CKP_E_INVALID_ARG otherwise). */
+CKP_API ckp_status ckp_weights_object(const ckp_weights *w, int32_t obj_index,
+                                      ckp_object_info *out);
 CKP_API int32_t ckp_weights_tensor_count(const ckp_weights *w);
 /* Directory record `index` (0-based, in file order); CKP_E_INVALID_ARG if out of range. */
 CKP_API ckp_status ckp_weights_tensor(const ckp_weights *w, int32_t index, ckp_tensor_info *out);
@@ -329,6 +366,10 @@ CKP_API ckp_status ckp_model_load_memory(ckp_context *ctx, const void *data, siz
 CKP_API void ckp_model_free(ckp_model *m);
 /* The model's configuration. */
 CKP_API ckp_status ckp_model_get_config(const ckp_model *m, ckp_model_config *out);
+/* The metadata of object slot `obj_index` (name, symmetries, recommended decoding; see
+ * ckp_object_info and ckp_estimate_params_init_for_model). */
+CKP_API ckp_status ckp_model_get_object(const ckp_model *m, int32_t obj_index,
+                                        ckp_object_info *out);
 /* Bytes of device memory held by the model's weight buffers. */
 CKP_API size_t ckp_model_device_bytes(const ckp_model *m);
 /* The 3D keypoints of object slot `obj_index` (0..n_objects-1), n_keypoints × 3 floats in mm,

@@ -32,6 +32,14 @@ typedef struct ckp_estimate_params {
     ckp_ransac_params ransac; /* default: 150 iterations, 2 px, confidence 0.99, >= 6 points */
 } ckp_estimate_params;
 CKP_API void ckp_estimate_params_init(ckp_estimate_params *p);
+/* ckp_estimate_params_init, then the settings object slot `obj_index` of `m` recommends
+ * (ckp_object_info.decode_set: cell mode, mask filter, RANSAC threshold, iterations,
+ * confidence); a setting the model does not carry (every one, for a v1.0 file) keeps the
+ * official default. `*set_out` (nullable) receives decode_set, so that a caller can say where
+ * each setting came from. On error (NULL m or p, obj_index out of range: CKP_E_INVALID_ARG) *p
+ * holds the official defaults and *set_out is 0. */
+CKP_API ckp_status ckp_estimate_params_init_for_model(const ckp_model *m, int32_t obj_index,
+                                                      ckp_estimate_params *p, uint32_t *set_out);
 
 /* Result of one estimate. The caller may pass arrays for the per-keypoint outputs (n_keypoints
  * entries each, NULL to skip). */
@@ -46,7 +54,10 @@ typedef struct ckp_estimate_result {
     uint8_t *inliers;    /* optional [N]: RANSAC inliers */
 } ckp_estimate_result;
 
-/* Estimates the pose of object slot `obj_index` in `img` inside the detection `det`.
+/* Estimates the pose of object slot `obj_index` in `img` inside the detection `det`, with the
+ * settings `p`, or with NULL the ones the model recommends for the slot
+ * (ckp_estimate_params_init_for_model: the official defaults for a file that has none, e.g.
+ * every v1.0 file); pass ckp_estimate_params_init's for the official preset on any file.
  * On any error the pose and counts are zeroed (never a garbage pose) and the status says why:
  * CKP_E_IMAGE/LIMIT (image view), CKP_E_BBOX (B1–B6), CKP_E_INTRINSICS (K1–K4),
  * CKP_E_INVALID_ARG (NULL camera: K5; bad params; obj_index), CKP_E_PNP_TOO_FEW /

@@ -37,6 +37,22 @@ static void check_handle(ckp_weights *w)
     FZ_CHECK(ckp_weights_header(w, &h) == CKP_OK, "header");
     ckp_model_config c;
     FZ_CHECK(ckp_weights_config(w, &c) == CKP_OK, "config");
+    /* every accepted object slot obeys FORMAT.md §4.1 */
+    for (uint32_t s = 0; s < c.n_objects; ++s) {
+        ckp_object_info o;
+        FZ_CHECK(ckp_weights_object(w, (int32_t)s, &o) == CKP_OK, "object %u", s);
+        FZ_CHECK(o.obj_id == c.obj_ids[s], "object %u id", s);
+        FZ_CHECK(!(o.decode_set & ~CKP_DECODE_SET_ALL), "object %u decode_set", s);
+        FZ_CHECK(o.cell_centre == 0 || o.cell_centre == 1, "object %u cell", s);
+        FZ_CHECK(o.mask_filter >= 0 && o.mask_filter <= CKP_MASK_AUTO, "object %u mask", s);
+        FZ_CHECK(o.ransac_iterations >= 0 && o.ransac_iterations <= 1000000, "object %u iters", s);
+        FZ_CHECK(o.ransac_px >= 0.0 && o.ransac_px <= 1000.0, "object %u px", s);
+        FZ_CHECK(o.ransac_confidence >= 0.0 && o.ransac_confidence < 1.0, "object %u conf", s);
+        FZ_CHECK(memchr(o.name, 0, CKP_MAX_OBJECT_NAME + 1) != NULL, "object %u name", s);
+        FZ_CHECK(o.n_sym_discrete >= 0 && o.n_sym_discrete <= CKP_MAX_SYM_DISCRETE &&
+                     o.n_sym_continuous >= 0 && o.n_sym_continuous <= CKP_MAX_SYM_CONTINUOUS,
+                 "object %u symmetry counts", s);
+    }
     for (int32_t i = 0; i < n; ++i) {
         ckp_tensor_info t;
         FZ_CHECK(ckp_weights_tensor(w, i, &t) == CKP_OK, "tensor %d", i);

@@ -75,8 +75,12 @@ def work():
 @pytest.fixture(scope="module")
 def models(work):
     subset, text = convert(work, "subset.ckpw", (9, 1, 5))
-    assert text.splitlines()[1:] == ["  slot %d: obj_id %d <- %s (file name)" % (s, i, kp(work, i))
-                                     for s, i in enumerate(SUBSET)], text
+    # one line per slot (where its id came from), then one per object (what v1.1 stores for it:
+    # nothing was given, so no name, no symmetries, the official decoding)
+    assert text.splitlines()[1:] == (
+        ["  slot %d: obj_id %d <- %s (file name)" % (s, i, kp(work, i)) for s, i in enumerate(SUBSET)]
+        + ["  obj %d: name '', 0 discrete + 0 continuous symmetries, decoding official defaults" % i
+           for i in SUBSET]), text
     shuffled = list(FULL)
     random.Random(19).shuffle(shuffled)
     assert shuffled != sorted(shuffled)

@@ -3,6 +3,7 @@
 #include "ckpw_builder.h"
 
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -23,6 +24,18 @@ uint32_t get32(const unsigned char *p)
 uint64_t get64(const unsigned char *p)
 {
     return (uint64_t)get32(p) | (uint64_t)get32(p + 4) << 32;
+}
+uint64_t f32_bits(float f)
+{
+    uint32_t u;
+    memcpy(&u, &f, 4);
+    return u;
+}
+uint64_t f64_bits(double d)
+{
+    uint64_t u;
+    memcpy(&u, &d, 8);
+    return u;
 }
 
 static void putf(unsigned char *p, float f)
@@ -191,9 +204,61 @@ static void fill_keypoints(const ckp_model_config *c, unsigned char *mm, unsigne
     free(p);
 }
 
-int ckpw_build(const ckp_model_config *cfg, const ckp__tensor_spec *specs, int32_t n_specs,
-               uint32_t seed, ckpw_file *out)
+#define SLOT_HEAD 16u
+#define SLOT_SIZE 1280u
+
+static void putd(unsigned char *p, double d)
 {
+    uint64_t u;
+    memcpy(&u, &d, 8);
+    put64(p, u);
+}
+
+void ckpw_object_full(ckp_object_info *o, int mask_filter, const char *name)
+{
+    memset(o, 0, sizeof *o);
+    o->decode_set = CKP_DECODE_SET_ALL;
+    o->cell_centre = 1;
+    o->mask_filter = mask_filter;
+    o->ransac_iterations = 1000;
+    o->ransac_px = 5.0;
+    o->ransac_confidence = 0.995;
+    snprintf(o->name, sizeof o->name, "%s", name);
+}
+
+void ckpw_write_slot(unsigned char *d, const ckp_object_info *o)
+{
+    memset(d, 0, SLOT_SIZE);
+    put32(d, o->decode_set);
+    put32(d + 4, (uint32_t)o->cell_centre);
+    put32(d + 8, (uint32_t)o->mask_filter);
+    put32(d + 12, (uint32_t)o->ransac_iterations);
+    putd(d + 16, o->ransac_px);
+    putd(d + 24, o->ransac_confidence);
+    memcpy(d + 32, o->name, strnlen(o->name, 64));
+    put32(d + 96, (uint32_t)o->n_sym_discrete);
+    put32(d + 100, (uint32_t)o->n_sym_continuous);
+    for (int k = 0; k < o->n_sym_discrete && k < CKP_MAX_SYM_DISCRETE; ++k)
+        for (int i = 0; i < 16; ++i)
+            putf(d + 112 + 64 * k + 4 * i, o->sym_discrete[k][i]);
+    for (int k = 0; k < o->n_sym_continuous && k < CKP_MAX_SYM_CONTINUOUS; ++k)
+        for (int i = 0; i < 6; ++i)
+            putf(d + 1136 + 24 * k + 4 * i, o->sym_continuous[k][i]);
+}
+
+size_t ckpw_slot_offset(const ckpw_file *f, uint32_t i)
+{
+    return (size_t)f->config_offset + 1024 + SLOT_HEAD + (size_t)SLOT_SIZE * i;
+}
+
+static int build(const ckp_model_config *cfg_in, const ckp__tensor_spec *specs, int32_t n_specs,
+                 uint32_t seed, uint16_t minor, const ckp_object_info *objs, ckpw_file *out)
+{
+    ckp_model_config cfgv = *cfg_in;
+    const ckp_model_config *cfg = &cfgv;
+    const uint64_t cfg_size =
+        minor ? 1024 + SLOT_HEAD + (uint64_t)SLOT_SIZE * cfg->n_objects : 1024;
+    cfgv.config_size = (uint32_t)cfg_size;
     ckp__schema sc = {0};
     memset(out, 0, sizeof *out);
     if (!specs) {
@@ -203,7 +268,7 @@ int ckpw_build(const ckp_model_config *cfg, const ckp__tensor_spec *specs, int32
     }
     const uint64_t A = 64;
     uint64_t dir_off = 128, dir_size = 128ull * (uint64_t)n_specs, cfg_off = dir_off + dir_size;
-    uint64_t data_off = (cfg_off + 1024 + A - 1) / A * A, data = 0;
+    uint64_t data_off = (cfg_off + cfg_size + A - 1) / A * A, data = 0;
     uint64_t *offs = (uint64_t *)calloc((size_t)n_specs, sizeof *offs);
     for (int32_t i = 0; i < n_specs; ++i) {
         uint64_t nb = esize(specs[i].dtype);
@@ -217,14 +282,16 @@ int ckpw_build(const ckp_model_config *cfg, const ckp__tensor_spec *specs, int32
     out->n_tensors = (uint32_t)n_specs;
     out->dir_offset = dir_off;
     out->config_offset = cfg_off;
+    out->config_size = cfg_size;
     out->data_offset = data_off;
+    out->version_minor = minor;
     unsigned char *h = out->buf;
     memcpy(h,
            "\x89"
            "CKW\r\n\x1a\n",
            8);
     put32(h + 8, 0x01020304u);
-    put32(h + 12, 1u); /* major 1, minor 0 */
+    put32(h + 12, 1u | (uint32_t)minor << 16); /* major 1 */
     put32(h + 16, 128);
     put32(h + 20, (uint32_t)A);
     put64(h + 24, out->size);
@@ -232,10 +299,20 @@ int ckpw_build(const ckp_model_config *cfg, const ckp__tensor_spec *specs, int32
     put64(h + 40, dir_off);
     put64(h + 48, dir_size);
     put64(h + 56, cfg_off);
-    put64(h + 64, 1024);
+    put64(h + 64, cfg_size);
     put64(h + 72, data_off);
     put64(h + 80, data);
     ckpw_write_config(out->buf + cfg_off, cfg);
+    if (minor) {
+        unsigned char *sh = out->buf + cfg_off + 1024;
+        put32(sh, SLOT_SIZE);
+        put32(sh + 4, cfg->n_objects);
+        for (uint32_t o = 0; o < cfg->n_objects; ++o) {
+            ckp_object_info empty;
+            memset(&empty, 0, sizeof empty);
+            ckpw_write_slot(sh + SLOT_HEAD + (size_t)SLOT_SIZE * o, objs ? &objs[o] : &empty);
+        }
+    }
     unsigned char *kmm = NULL, *knrm = NULL, *kknn = NULL;
     for (int32_t i = 0; i < n_specs; ++i) {
         unsigned char *r = out->buf + dir_off + 128 * (size_t)i;
@@ -271,6 +348,18 @@ int ckpw_build(const ckp_model_config *cfg, const ckp__tensor_spec *specs, int32
     return 0;
 }
 
+int ckpw_build(const ckp_model_config *cfg, const ckp__tensor_spec *specs, int32_t n_specs,
+               uint32_t seed, ckpw_file *out)
+{
+    return build(cfg, specs, n_specs, seed, 0, NULL, out);
+}
+
+int ckpw_build_v11(const ckp_model_config *cfg, const ckp__tensor_spec *specs, int32_t n_specs,
+                   uint32_t seed, const ckp_object_info *objs, ckpw_file *out)
+{
+    return build(cfg, specs, n_specs, seed, 1, objs, out);
+}
+
 void ckpw_free(ckpw_file *f)
 {
     free(f->buf);
@@ -284,8 +373,8 @@ void ckpw_fix_header_crc(ckpw_file *f)
 
 void ckpw_fix_meta_crc(ckpw_file *f)
 {
-    put32(f->buf + 88,
-          ckp_crc32c(0, f->buf + f->dir_offset, (size_t)(f->config_offset + 1024 - f->dir_offset)));
+    put32(f->buf + 88, ckp_crc32c(0, f->buf + f->dir_offset,
+                                  (size_t)(f->config_offset + f->config_size - f->dir_offset)));
 }
 
 void ckpw_fix_tensor_crcs(ckpw_file *f)

@@ -15,7 +15,8 @@ typedef struct ckpw_file {
     unsigned char *buf;
     size_t size;
     uint32_t n_tensors;
-    uint64_t dir_offset, config_offset, data_offset;
+    uint64_t dir_offset, config_offset, config_size, data_offset;
+    uint16_t version_minor; /* 0: v1.0 layout; 1: v1.1 (object slots after the 1024-byte block) */
 } ckpw_file;
 
 /* A small but complete hrnet_w18 config (N = 16, k = 4, F = 8, 2 objects). */
@@ -31,6 +32,21 @@ void ckpw_official_config(ckp_model_config *c, uint32_t backbone);
  * Returns 0 on success. */
 int ckpw_build(const ckp_model_config *cfg, const ckp__tensor_spec *specs, int32_t n_specs,
                uint32_t seed, ckpw_file *out);
+/* Same, in the v1.1 layout (FORMAT.md §4.1): the config block gains the slot header and one
+ * 1280-byte slot per object, written from objs[0..n_objects-1] (NULL: empty slots: no name, no
+ * symmetries, decode_set 0). obj_id and diameter_mm of objs are not written (the v1.0 part of the
+ * config holds them). */
+int ckpw_build_v11(const ckp_model_config *cfg, const ckp__tensor_spec *specs, int32_t n_specs,
+                   uint32_t seed, const ckp_object_info *objs, ckpw_file *out);
+/* Byte offset in f->buf of object slot i of a v1.1 file (its slot header is 16 bytes before
+ * slot 0). */
+size_t ckpw_slot_offset(const ckpw_file *f, uint32_t i);
+/* Fills *o (zeroed first) with a slot that recommends every decoding setting: cell centres,
+ * mask filter `mask_filter`, 1000 RANSAC iterations, 5 px, confidence 0.995, and the name
+ * `name`; no symmetries. */
+void ckpw_object_full(ckp_object_info *o, int mask_filter, const char *name);
+/* Serialises one slot record (1280 bytes) at dst. */
+void ckpw_write_slot(unsigned char *dst, const ckp_object_info *o);
 void ckpw_free(ckpw_file *f);
 /* Recomputes the header CRC / the meta CRC / every tensor CRC after a mutation. */
 void ckpw_fix_header_crc(ckpw_file *f);
@@ -44,5 +60,8 @@ void put32(unsigned char *p, uint32_t v);
 void put64(unsigned char *p, uint64_t v);
 uint32_t get32(const unsigned char *p);
 uint64_t get64(const unsigned char *p);
+/* The bits of a float / double, for writing raw field values. */
+uint64_t f32_bits(float f);
+uint64_t f64_bits(double d);
 
 #endif

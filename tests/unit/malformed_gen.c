@@ -143,6 +143,9 @@ static void hdr_case(wctx *w, const field *fd, uint64_t v, int crc_fix)
         e = expect_header(h, w->f.size);
         if (e == CKP_OK && fd->off == 88) e = CKP_E_CHECKSUM; /* the meta CRC field itself */
         if (e == CKP_OK && fd->off == 20) e = CKP_E_FORMAT; /* records not aligned / tiled to it */
+        /* a minor >= 1 promises the object slots, which a v1.0 layout lacks (step 6) */
+        if (e == CKP_OK && fd->off == 14 && getw(h + 14, 2) != 0 && w->f.version_minor == 0)
+            e = CKP_E_SCHEMA;
     }
     snprintf(w->name, sizeof w->name, "hdr.%s=0x%llx%s", fd->name, (unsigned long long)v,
              crc_fix ? " crc-fixed" : "");
@@ -250,6 +253,195 @@ static void data_case(wctx *w, const char *nm, uint32_t ti, uint64_t at, const v
     emit(w, w->f.size, flags, -1, 0, e);
     memcpy(p, save, n);
     restore_meta(w);
+}
+
+/* ---- v1.1 object slots (W23–W27): a second base file in the v1.1 layout --------------------
+ * Slot 0 recommends every decoding setting, is named "duck" and has one discrete symmetry;
+ * slot 1 recommends nothing and has one continuous symmetry. Each field of both slots (and of
+ * the slot header) is swept over boundary values; the expected code follows from FORMAT.md
+ * §4.1 field by field (SCHEMA for a crc-fixed invalid value, CHECKSUM without the fix). */
+static const float k_sym_d[16] = {-1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1, 5, 0, 0, 0, 1};
+static const float k_sym_c[6] = {0, 1, 0, 0, 0, 12.5f};
+
+static void slot_objects(ckp_object_info o[2])
+{
+    memset(o, 0, 2 * sizeof *o);
+    ckpw_object_full(&o[0], CKP_MASK_NONE, "duck");
+    o[0].n_sym_discrete = 1;
+    memcpy(o[0].sym_discrete[0], k_sym_d, sizeof k_sym_d);
+    o[1].n_sym_continuous = 1;
+    memcpy(o[1].sym_continuous[0], k_sym_c, sizeof k_sym_c);
+}
+
+/* Sets `width` bytes at absolute offset `at` (u32 / u8 / raw f32 / f64 bits), emits without and
+ * with the CRCs fixed, restores. */
+static void slot_case(wctx *w, const char *nm, size_t at, int width, uint64_t v, int valid)
+{
+    unsigned char *p = w->f.buf + at;
+    unsigned char save[8];
+    memcpy(save, p, (size_t)width);
+    for (int i = 0; i < width; ++i)
+        p[i] = (unsigned char)(v >> (8 * i));
+    if (memcmp(save, p, (size_t)width) == 0) return;
+    for (int fix = 0; fix <= 1; ++fix) {
+        if (fix) fix_meta_hdr(w);
+        snprintf(w->name, sizeof w->name, "v1.1 %s=0x%llx%s", nm, (unsigned long long)v,
+                 fix ? " crc-fixed" : "");
+        emit(w, w->f.size, 0, -1, 0, !fix ? CKP_E_CHECKSUM : valid ? CKP_OK : CKP_E_SCHEMA);
+    }
+    restore_meta(w);
+}
+
+static void slot_sweep(wctx *w)
+{
+    const size_t head = (size_t)w->f.config_offset + 1024;
+    static const uint32_t u32s[] = {0,    1,    2,       3,       4,        5,           0x1d,
+                                    0x1f, 0x20, 1000000, 1000001, 1u << 31, 0xFFFFFFFFu, 1280};
+    const size_t nu = sizeof u32s / sizeof u32s[0];
+    char nm[96];
+    for (size_t j = 0; j < nu; ++j) {
+        const uint32_t v = u32s[j];
+        slot_case(w, "slot_size", head, 4, v, v == 1280);
+        slot_case(w, "n_slots", head + 4, 4, v, v == 2);
+    }
+    for (size_t b = 8; b < 16; ++b) {
+        snprintf(nm, sizeof nm, "slot header reserved[%zu]", b - 8);
+        slot_case(w, nm, head + b, 1, 0x80, 0);
+    }
+    for (uint32_t s = 0; s < 2; ++s) {
+        const size_t at = ckpw_slot_offset(&w->f, s);
+        const int full = s == 0; /* slot 0: every setting present and non-zero but mask 0 */
+        for (size_t j = 0; j < nu; ++j) {
+            const uint32_t v = u32s[j];
+            /* decode_set: no unknown bits; slot 0's non-zero fields (cell, iterations, px,
+             * confidence) need theirs; slot 1's zero iterations / px / confidence forbid theirs */
+            const int ds_ok = !(v & ~0x1fu) && (full ? (v & 0x1du) == 0x1du : !(v & 0x1cu));
+            snprintf(nm, sizeof nm, "slot[%u].decode_set", s);
+            slot_case(w, nm, at, 4, v, ds_ok);
+            snprintf(nm, sizeof nm, "slot[%u].cell_mode", s);
+            slot_case(w, nm, at + 4, 4, v, full ? v <= 1 : v == 0);
+            snprintf(nm, sizeof nm, "slot[%u].mask_filter", s);
+            slot_case(w, nm, at + 8, 4, v, full ? v <= 3 : v == 0);
+            snprintf(nm, sizeof nm, "slot[%u].ransac_iterations", s);
+            slot_case(w, nm, at + 12, 4, v, full ? v >= 1 && v <= 1000000 : v == 0);
+            snprintf(nm, sizeof nm, "slot[%u].n_symmetries_discrete", s);
+            slot_case(w, nm, at + 96, 4, v, v == (full ? 1u : 0u));
+            snprintf(nm, sizeof nm, "slot[%u].n_symmetries_continuous", s);
+            slot_case(w, nm, at + 100, 4, v, v == (full ? 0u : 1u));
+        }
+        static const double dv[] = {0.0,    -0.0,      1e-300, 0.5,      0.995,     1.0, 5.0,
+                                    1000.0, 1000.0001, -1.0,   INFINITY, -INFINITY, NAN};
+        for (size_t j = 0; j < sizeof dv / sizeof dv[0]; ++j) {
+            const double v = dv[j];
+            snprintf(nm, sizeof nm, "slot[%u].ransac_px", s);
+            slot_case(w, nm, at + 16, 8, f64_bits(v),
+                      full ? isfinite(v) && v > 0.0 && v <= 1000.0 : v == 0.0);
+            snprintf(nm, sizeof nm, "slot[%u].ransac_confidence", s);
+            slot_case(w, nm, at + 24, 8, f64_bits(v),
+                      full ? isfinite(v) && v > 0.0 && v < 1.0 : v == 0.0);
+        }
+        /* the name ("duck" in slot 0, "" in slot 1): one byte at a time */
+        const size_t len = full ? 4 : 0;
+        static const uint8_t bytes[] = {0x00, 0x09, 0x1f, 0x20, 0x41, 0x7e, 0x7f, 0x80, 0xff};
+        const size_t pos[] = {0, 1, 3, 4, 5, 62, 63};
+        for (size_t k = 0; k < sizeof pos / sizeof pos[0]; ++k)
+            for (size_t j = 0; j < sizeof bytes / sizeof bytes[0]; ++j) {
+                const size_t i = pos[k];
+                const uint8_t b = bytes[j];
+                const int printable = b >= 0x20 && b <= 0x7e;
+                int ok;
+                if (i < len) /* inside the name: NUL cuts it (junk after, unless last) */
+                    ok = b ? printable : i == len - 1;
+                else if (i == len) /* its NUL: a printable byte lengthens it */
+                    ok = !b || (printable && len + 1 <= 63);
+                else /* after its NUL */
+                    ok = !b;
+                snprintf(nm, sizeof nm, "slot[%u].name[%zu]", s, i);
+                slot_case(w, nm, at + 32 + i, 1, b, ok);
+            }
+        const size_t reserved[] = {104, 111, 1208, 1243, 1279};
+        for (size_t k = 0; k < sizeof reserved / sizeof reserved[0]; ++k) {
+            snprintf(nm, sizeof nm, "slot[%u].reserved@%zu", s, reserved[k]);
+            slot_case(w, nm, at + reserved[k], 1, 0x01, 0);
+        }
+        /* unused symmetry entries must stay 0 */
+        snprintf(nm, sizeof nm, "slot[%u].symmetries_discrete[%d][0]", s, full ? 1 : 0);
+        slot_case(w, nm, at + 112 + (full ? 64 : 0), 4, f32_bits(1.f), 0);
+        snprintf(nm, sizeof nm, "slot[%u].symmetries_continuous[%d][2]", s, full ? 1 : 0);
+        slot_case(w, nm, at + 1136 + (full ? 24 : 0) + 8, 4, f32_bits(1.f), 0);
+    }
+    /* the used discrete symmetry of slot 0, entry by entry: [R t; 0 0 0 1] with R = diag(-1,-1,1) */
+    const size_t d0 = ckpw_slot_offset(&w->f, 0) + 112;
+    for (int i = 0; i < 16; ++i) {
+        const float o = k_sym_d[i];
+        const int last_row = i >= 12, trans = i % 4 == 3 && !last_row;
+        char base[64];
+        snprintf(base, sizeof base, "slot[0].symmetries_discrete[0][%d]", i);
+        slot_case(w, base, d0 + 4 * (size_t)i, 4, f32_bits(NAN), 0);
+        slot_case(w, base, d0 + 4 * (size_t)i, 4, f32_bits(INFINITY), 0);
+        if (trans) {
+            slot_case(w, base, d0 + 4 * (size_t)i, 4, f32_bits(10000.f), 1);
+            slot_case(w, base, d0 + 4 * (size_t)i, 4, f32_bits(-10000.f), 1);
+            slot_case(w, base, d0 + 4 * (size_t)i, 4, f32_bits(10001.f), 0);
+        } else if (last_row) {
+            slot_case(w, base, d0 + 4 * (size_t)i, 4, f32_bits(o + 1e-6f), 0);
+        } else { /* R: within 4e-4 stays proper, 0.01 off is not orthonormal, a sign flip of a
+                  * diagonal entry a reflection (or worse) */
+            slot_case(w, base, d0 + 4 * (size_t)i, 4, f32_bits(o + 4e-4f), 1);
+            slot_case(w, base, d0 + 4 * (size_t)i, 4, f32_bits(o - 4e-4f), 1);
+            slot_case(w, base, d0 + 4 * (size_t)i, 4, f32_bits(o + 0.01f), 0);
+            if (o != 0.f) slot_case(w, base, d0 + 4 * (size_t)i, 4, f32_bits(-o), 0);
+        }
+    }
+    /* the used continuous symmetry of slot 1: axis (0, 1, 0) must keep unit length */
+    const size_t c0 = ckpw_slot_offset(&w->f, 1) + 1136;
+    static const float cv[] = {0.f,   0.01f,   -0.04f,  0.9996f,  1.0f, 1.01f,
+                               -1.0f, 10000.f, 10001.f, -10001.f, NAN,  INFINITY};
+    for (int i = 0; i < 6; ++i)
+        for (size_t j = 0; j < sizeof cv / sizeof cv[0]; ++j) {
+            float v[6];
+            memcpy(v, k_sym_c, sizeof v);
+            v[i] = cv[j];
+            int ok = 1;
+            for (int k = 0; k < 6; ++k)
+                ok = ok && isfinite(v[k]) && (k < 3 || fabs((double)v[k]) <= 10000.0);
+            const double n = sqrt((double)v[0] * v[0] + (double)v[1] * v[1] + (double)v[2] * v[2]);
+            ok = ok && fabs(n - 1.0) <= 1e-3;
+            snprintf(nm, sizeof nm, "slot[1].symmetries_continuous[0][%d]", i);
+            slot_case(w, nm, c0 + 4 * (size_t)i, 4, f32_bits(cv[j]), ok);
+        }
+}
+
+static int slot_cases(wctx *w)
+{
+    ckp_model_config cfg;
+    ckpw_small_config(&cfg);
+    ckp_object_info objs[2];
+    slot_objects(objs);
+    ckpw_free(&w->f);
+    free(w->pristine);
+    w->pristine = NULL;
+    if (ckpw_build_v11(&cfg, NULL, 0, 3, objs, &w->f) != 0) return -1;
+    w->pristine = (unsigned char *)malloc((size_t)w->f.data_offset);
+    if (!w->pristine) return -1;
+    memcpy(w->pristine, w->f.buf, (size_t)w->f.data_offset);
+    snprintf(w->name, sizeof w->name, "valid v1.1 base");
+    emit(w, w->f.size, 0, -1, 0, CKP_OK);
+    /* every truncation inside the v1.1 config block */
+    for (size_t len = (size_t)w->f.config_offset + 1000; len <= (size_t)w->f.data_offset; ++len) {
+        snprintf(w->name, sizeof w->name, "v1.1 truncated to %zu bytes", len);
+        emit(w, len, 0, -1, 1, CKP_E_FORMAT);
+    }
+    /* a v1.1 layout relabelled 1.0 reads as a v1.0 file (its slots are skipped); 1.2 too */
+    for (uint64_t m = 0; m <= 2; m += 2) {
+        putw(w->f.buf + 14, 2, m);
+        ckpw_fix_header_crc(&w->f);
+        snprintf(w->name, sizeof w->name, "v1.1 layout labelled 1.%llu", (unsigned long long)m);
+        emit(w, w->f.size, 0, -1, 0, CKP_OK);
+        restore_meta(w);
+    }
+    slot_sweep(w);
+    return 0;
 }
 
 long mf_weights_cases(mf_sink sink, void *ctx)
@@ -584,6 +776,12 @@ long mf_weights_cases(mf_sink sink, void *ctx)
     for (long k = 0; k < 64; ++k) {
         snprintf(w.name, sizeof w.name, "W21 allocation %ld fails", k);
         if (emit(&w, w.f.size, 0, k, 0, CKP_E_NOMEM)) break; /* past the last allocation: done */
+    }
+    /* W23–W27 on a v1.1 base (replaces w.f) */
+    if (slot_cases(&w) != 0) {
+        free(w.pristine);
+        ckpw_free(&w.f);
+        return -1;
     }
 
     free(w.pristine);

@@ -337,6 +337,30 @@ static void test_estimate_mask_policy(void **state)
     assert_int_equal(v1.mask_filter, CKP_MASK_VISIBLE);
     assert_true(v1.n_valid <= n1.n_valid);
 
+    /* The same weights in a v1.1 file whose slot 0 recommends no mask filter: NULL params now
+     * follow the model (= explicit NONE), explicit params still win, slot 1 (nothing
+     * recommended) keeps the official AUTO. */
+    ckp_object_info objs[2];
+    memset(objs, 0, sizeof objs);
+    objs[0].decode_set = CKP_DECODE_SET_MASK_FILTER;
+    objs[0].mask_filter = CKP_MASK_NONE;
+    ckpw_file f11;
+    assert_int_equal(ckpw_build_v11(&cfg, NULL, 0, 5, objs, &f11), 0);
+    ckp_session_free(s);
+    ckp_model_free(m);
+    assert_int_equal(ckp_model_load_memory(ctx, f11.buf, f11.size, 0, &m), CKP_OK);
+    assert_int_equal(ckp_session_create(m, &s), CKP_OK);
+    const policy_run m0 = estimate_with(s, 0, 0, 1), e0 = estimate_with(s, 0, CKP_MASK_VISIBLE, 0);
+    assert_int_equal(m0.mask_filter, CKP_MASK_NONE);
+    assert_int_equal(m0.n_valid, n0.n_valid);
+    assert_memory_equal(m0.valid, n0.valid, 64);
+    assert_int_equal(e0.mask_filter, CKP_MASK_VISIBLE);
+    assert_memory_equal(e0.valid, v0.valid, 64);
+    const policy_run m1 = estimate_with(s, 1, 0, 1);
+    assert_int_equal(m1.mask_filter, CKP_MASK_NONE); /* AUTO on a mild slot */
+    assert_memory_equal(m1.valid, a1.valid, 64);
+    ckpw_free(&f11);
+
     ckp_session_free(s);
     ckp_model_free(m);
     ckp_context_free(ctx);

@@ -20,6 +20,7 @@
 
 typedef struct tally {
     long total, malformed, malformed_ok, ok_cases, mismatches;
+    long slot_malformed, slot_ok; /* v1.1 object-slot cases (names "v1.1 ...", W23–W27) */
 } tally;
 
 static void report(tally *t, const mf_case *c, ckp_status got)
@@ -29,6 +30,7 @@ static void report(tally *t, const mf_case *c, ckp_status got)
     if (c->expect != CKP_OK) {
         t->malformed++;
         t->malformed_ok += good;
+        if (!strncmp(c->name, "v1.1 ", 5)) t->slot_malformed++, t->slot_ok += good;
     } else {
         t->ok_cases += good;
     }
@@ -106,9 +108,10 @@ static void png_sink(void *ctx, mf_case *c)
 }
 
 /* Runs one generator through its sink, prints the tally line report_hardening.sh reads, and
- * requires at least `min_malformed` malformed cases, every one with its expected code. */
+ * requires at least `min_malformed` malformed cases (`min_slot` of them on v1.1 object slots),
+ * every one with its expected code. */
 static void run_cases(long (*gen)(mf_sink, void *), mf_sink sink, const char *what,
-                      const char *valid_what, long min_malformed)
+                      const char *valid_what, long min_malformed, long min_slot)
 {
     tally t = {0};
     long n = gen(sink, &t);
@@ -116,20 +119,24 @@ static void run_cases(long (*gen)(mf_sink, void *), mf_sink sink, const char *wh
     printf("malformed %s: %ld, expected codes: %ld (%.0f%%)  [+%ld %s]\n", what, t.malformed,
            t.malformed_ok, t.malformed ? 100.0 * (double)t.malformed_ok / (double)t.malformed : 0.0,
            t.ok_cases, valid_what);
+    if (t.slot_malformed)
+        printf("malformed %s, v1.1 object slots (W23-W27): %ld, expected codes: %ld\n", what,
+               t.slot_malformed, t.slot_ok);
     assert_true(t.malformed >= min_malformed);
+    assert_true(t.slot_malformed >= min_slot);
     assert_int_equal(t.mismatches, 0);
 }
 
 static void test_malformed_weights(void **state)
 {
     (void)state;
-    run_cases(mf_weights_cases, weights_sink, "weight files", "valid variants", 1000);
+    run_cases(mf_weights_cases, weights_sink, "weight files", "valid variants", 1000, 500);
 }
 
 static void test_malformed_png(void **state)
 {
     (void)state;
-    run_cases(mf_png_cases, png_sink, "PNG files", "valid images", 150);
+    run_cases(mf_png_cases, png_sink, "PNG files", "valid images", 150, 0);
 }
 
 /* W22: API misuse. */

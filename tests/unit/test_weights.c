@@ -1,5 +1,5 @@
 /*
- * test_weights.c — the .ckpw reader against every weights-file case of doc/bad-inputs.md (W1–W22),
+ * test_weights.c — the .ckpw reader against every weights-file case of doc/bad-inputs.md (W1–W27),
  * plus an exhaustive truncation test. Fixtures are built in memory by ckpw_builder from the
  * library's schema, then mutated one field at a time (CRCs recomputed where the case is not
  * about CRCs, so that each check is reached on its own).
@@ -27,6 +27,7 @@
 #include "test_util.h"
 
 static ckpw_file g_small; /* hrnet_w18, N=16, two objects: the main fixture */
+static ckpw_file g_v11;   /* the same config in the v1.1 layout, slots from v11_objects() */
 
 static ckp_status open_mem(const ckpw_file *f, size_t size, uint32_t flags)
 {
@@ -219,8 +220,28 @@ static void test_w4_version(void **state)
     expect(with_field(12, 2, 0xFFFF, FIX_HDR), CKP_E_VERSION, "v65535");
     expect(with_field(8, 4, 0x04030201u, FIX_HDR), CKP_E_FORMAT, "byte-swapped");
     expect(with_field(8, 4, 0x01020305u, FIX_HDR), CKP_E_FORMAT, "endianness");
-    /* A later minor version of v1 is accepted. */
-    assert_int_equal(with_field(14, 2, 3, FIX_HDR), CKP_OK);
+    /* A minor of 1 or more promises the object slots of FORMAT.md §4.1: a v1.0 layout
+     * relabelled 1.1 (or 1.3) is missing them. */
+    expect(with_field(14, 2, 1, FIX_HDR), CKP_E_SCHEMA, "a v1.1 config needs at least 1040");
+    expect(with_field(14, 2, 3, FIX_HDR), CKP_E_SCHEMA, "a v1.3 config needs at least 1040");
+    /* A later minor of a v1.1 layout is accepted (its additions would be skipped), and a v1.1
+     * layout labelled 1.0 reads as a v1.0 file: the slots are then not looked at. */
+    assert_int_equal(with_field_of(&g_v11, 14, 2, 3, FIX_HDR), CKP_OK);
+    assert_int_equal(with_field_of(&g_v11, 14, 2, 0, FIX_HDR), CKP_OK);
+    ckp_weights *w = NULL;
+    ckpw_file f = g_v11;
+    f.buf = (unsigned char *)malloc(g_v11.size);
+    memcpy(f.buf, g_v11.buf, g_v11.size);
+    f.buf[14] = 0;
+    ckpw_fix_header_crc(&f);
+    assert_int_equal(ckp_weights_open_memory(f.buf, f.size, 0, &w), CKP_OK);
+    ckp_object_info o;
+    assert_int_equal(ckp_weights_object(w, 0, &o), CKP_OK);
+    assert_int_equal(o.decode_set, 0);
+    assert_string_equal(o.name, "");
+    assert_int_equal(o.n_sym_discrete, 0);
+    ckp_weights_free(w);
+    free(f.buf);
 }
 
 /* ---- W5: file_size field --------------------------------------------------------------------- */
@@ -578,12 +599,6 @@ static void test_w15_backbone_width(void **state)
 
 /* ---- W15: self_occlusion (offset 464, f32[32][3]) and the CKP_MASK_AUTO policy
  * ------------------- */
-static uint32_t f32_bits(float v)
-{
-    uint32_t u;
-    memcpy(&u, &v, 4);
-    return u;
-}
 
 static void test_w15_self_occlusion(void **state)
 {
@@ -957,6 +972,273 @@ static void test_w22_misuse(void **state)
     assert_null(w);
 }
 
+/* ---- v1.1 object slots (W23–W27) --------------------------------------------------------- */
+/* Slot 0: every decode field set, a name and a discrete symmetry (180° about z, t = 5 mm on z);
+ * slot 1: only the RANSAC threshold set, no name, one continuous symmetry about y. */
+static void v11_objects(ckp_object_info o[2])
+{
+    memset(o, 0, 2 * sizeof *o);
+    ckpw_object_full(&o[0], CKP_MASK_NONE, "duck");
+    o[0].n_sym_discrete = 1;
+    const float rz[16] = {-1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1, 5, 0, 0, 0, 1};
+    memcpy(o[0].sym_discrete[0], rz, sizeof rz);
+    o[1].decode_set = CKP_DECODE_SET_RANSAC_PX;
+    o[1].ransac_px = 3.5;
+    o[1].n_sym_continuous = 1;
+    const float cy[6] = {0, 1, 0, 0, 0, 12.5f};
+    memcpy(o[1].sym_continuous[0], cy, sizeof cy);
+}
+
+static size_t slot(uint32_t i)
+{
+    return ckpw_slot_offset(&g_v11, i);
+}
+
+static ckp_status v11_field(size_t off, int width, uint64_t value)
+{
+    return with_field_of(&g_v11, off, width, value, FIX_ALL);
+}
+
+/* Grows (or shrinks) the v1.1 config block by `delta` bytes and relabels the minor version:
+ * both size fields change and the meta CRC then covers the new extent. */
+typedef struct grow_config {
+    int delta;
+    uint16_t minor;
+} grow_config;
+
+static void grow(ckpw_file *f, void *arg)
+{
+    const grow_config *g = (const grow_config *)arg;
+    f->config_size = (uint64_t)((int64_t)f->config_size + g->delta);
+    put64(f->buf + 64, f->config_size);
+    put32(f->buf + f->config_offset, (uint32_t)f->config_size);
+    f->buf[14] = (unsigned char)g->minor;
+    f->buf[15] = (unsigned char)(g->minor >> 8);
+}
+
+typedef struct name_fill {
+    size_t n;
+} name_fill;
+
+static void fill_name(ckpw_file *f, void *arg)
+{
+    unsigned char *nm = f->buf + ckpw_slot_offset(f, 0) + 32;
+    memset(nm, 0, 64);
+    memset(nm, 'a', ((const name_fill *)arg)->n);
+}
+
+/* Slot 0 gets sixteen discrete symmetries: rotations by k·22.5° about z. */
+static void sixteen_rotations(ckpw_file *f, void *arg)
+{
+    (void)arg;
+    ckp_object_info o[2];
+    v11_objects(o);
+    o[0].n_sym_discrete = 16;
+    for (int k = 0; k < 16; ++k) {
+        const double a = k * 3.14159265358979323846 / 8.0;
+        const float m[16] = {(float)cos(a),
+                             (float)-sin(a),
+                             0,
+                             1,
+                             (float)sin(a),
+                             (float)cos(a),
+                             0,
+                             2,
+                             0,
+                             0,
+                             1,
+                             3,
+                             0,
+                             0,
+                             0,
+                             1};
+        memcpy(o[0].sym_discrete[k], m, sizeof m);
+    }
+    ckpw_write_slot(f->buf + ckpw_slot_offset(f, 0), &o[0]);
+}
+
+/* The good v1.1 file reads back what was written; a v1.0 file has empty slots. */
+static void test_w23_slots_read_back(void **state)
+{
+    (void)state;
+    ckp_object_info want[2], o;
+    v11_objects(want);
+    ckp_weights *w = NULL;
+    assert_int_equal(ckp_weights_open_memory(g_v11.buf, g_v11.size, CKP_LOAD_CHECK_FINITE, &w),
+                     CKP_OK);
+    ckp_file_header h;
+    assert_int_equal(ckp_weights_header(w, &h), CKP_OK);
+    assert_int_equal(h.version_minor, 1);
+    assert_int_equal(h.config_size, 1024 + 16 + 2 * 1280);
+    assert_int_equal(ckp_weights_object(w, 0, &o), CKP_OK);
+    assert_int_equal(o.obj_id, 1);
+    assert_true(o.diameter_mm == 100.f);
+    assert_string_equal(o.name, "duck");
+    assert_int_equal(o.decode_set, CKP_DECODE_SET_ALL);
+    assert_int_equal(o.cell_centre, 1);
+    assert_int_equal(o.mask_filter, CKP_MASK_NONE);
+    assert_int_equal(o.ransac_iterations, 1000);
+    assert_true(o.ransac_px == 5.0 && o.ransac_confidence == 0.995);
+    assert_int_equal(o.n_sym_discrete, 1);
+    assert_memory_equal(o.sym_discrete[0], want[0].sym_discrete[0], sizeof o.sym_discrete[0]);
+    assert_int_equal(o.n_sym_continuous, 0);
+    assert_int_equal(ckp_weights_object(w, 1, &o), CKP_OK);
+    assert_int_equal(o.obj_id, 5);
+    assert_string_equal(o.name, "");
+    assert_int_equal(o.decode_set, CKP_DECODE_SET_RANSAC_PX);
+    assert_true(o.ransac_px == 3.5);
+    assert_int_equal(o.cell_centre + o.mask_filter + o.ransac_iterations, 0);
+    assert_int_equal(o.n_sym_continuous, 1);
+    assert_memory_equal(o.sym_continuous[0], want[1].sym_continuous[0], sizeof o.sym_continuous[0]);
+    expect(ckp_weights_object(w, 2, &o), CKP_E_INVALID_ARG, "object slot 2 is not in 0..1");
+    expect(ckp_weights_object(w, -1, &o), CKP_E_INVALID_ARG, "object slot -1");
+    expect(ckp_weights_object(NULL, 0, &o), CKP_E_INVALID_ARG, "NULL");
+    expect(ckp_weights_object(w, 0, NULL), CKP_E_INVALID_ARG, "NULL");
+    ckp_weights_free(w);
+    /* v1.0: the slots are empty, obj_id and diameter come from the config */
+    assert_int_equal(ckp_weights_open_memory(g_small.buf, g_small.size, 0, &w), CKP_OK);
+    assert_int_equal(ckp_weights_object(w, 1, &o), CKP_OK);
+    assert_int_equal(o.obj_id, 5);
+    assert_true(o.diameter_mm == 50.f);
+    assert_int_equal(o.decode_set, 0);
+    assert_string_equal(o.name, "");
+    assert_int_equal(o.n_sym_discrete + o.n_sym_continuous, 0);
+    ckp_weights_free(w);
+}
+
+/* W23: the slot header and the block size. */
+static void test_w23_slot_header(void **state)
+{
+    (void)state;
+    const size_t sh = (size_t)g_v11.config_offset + 1024;
+    expect(v11_field(sh, 4, 1279), CKP_E_SCHEMA, "slot_size 1279, expected 1280 for v1.1");
+    expect(v11_field(sh, 4, 0), CKP_E_SCHEMA, "slot_size 0");
+    expect(v11_field(sh + 4, 4, 1), CKP_E_SCHEMA, "n_slots 1, expected n_objects = 2");
+    expect(v11_field(sh + 4, 4, 3), CKP_E_SCHEMA, "n_slots 3");
+    expect(v11_field(sh + 4, 4, 0xFFFFFFFFu), CKP_E_SCHEMA, "n_slots 4294967295");
+    for (size_t i = 8; i < 16; ++i) {
+        size_t off = sh + i;
+        expect(mutate_file(&g_v11, poke, &off, FIX_ALL, 0), CKP_E_SCHEMA,
+               "reserved bytes [1032, 1040) are not zero");
+    }
+    /* config_size 8 bytes beyond 1040 + 2·1280 (data_offset unchanged by the alignment): v1.1
+     * wants it exact, a later minor accepts the extra bytes. */
+    grow_config g = {8, 1};
+    expect(mutate_file(&g_v11, grow, &g, FIX_ALL, 0), CKP_E_SCHEMA,
+           "config: 3608 bytes, expected 3600 for 2 slots of 1280 bytes");
+    g.minor = 2;
+    assert_int_equal(mutate_file(&g_v11, grow, &g, FIX_ALL, 0), CKP_OK);
+}
+
+/* W24: the decoding fields of a slot. */
+static void test_w24_decode_fields(void **state)
+{
+    (void)state;
+    const size_t s0 = slot(0), s1 = slot(1);
+    expect(v11_field(s0, 4, 0x3f), CKP_E_SCHEMA,
+           "object slot 0: decode_set 0x3f has unknown bits (known: 0x1f)");
+    expect(v11_field(s0, 4, 0x80000000u), CKP_E_SCHEMA, "unknown bits");
+    expect(v11_field(s0 + 4, 4, 2), CKP_E_SCHEMA, "object slot 0: cell_mode 2");
+    expect(v11_field(s0 + 8, 4, 4), CKP_E_SCHEMA, "object slot 0: mask_filter 4");
+    expect(v11_field(s0 + 12, 4, 0), CKP_E_SCHEMA, "ransac_iterations 0 is not in 1..1000000");
+    expect(v11_field(s0 + 12, 4, 1000001), CKP_E_SCHEMA, "ransac_iterations 1000001");
+    assert_int_equal(v11_field(s0 + 12, 4, 1000000), CKP_OK);
+    assert_int_equal(v11_field(s0 + 12, 4, 1), CKP_OK);
+    const double bad_px[] = {0.0, -1.0, 1000.5, NAN, INFINITY};
+    for (size_t i = 0; i < sizeof bad_px / sizeof bad_px[0]; ++i)
+        expect(v11_field(s0 + 16, 8, f64_bits(bad_px[i])), CKP_E_SCHEMA, "ransac_px");
+    assert_int_equal(v11_field(s0 + 16, 8, f64_bits(1000.0)), CKP_OK);
+    const double bad_conf[] = {0.0, 1.0, -0.5, NAN};
+    for (size_t i = 0; i < sizeof bad_conf / sizeof bad_conf[0]; ++i)
+        expect(v11_field(s0 + 24, 8, f64_bits(bad_conf[i])), CKP_E_SCHEMA, "ransac_confidence");
+    /* a field whose decode_set bit is clear must be 0 (slot 1 sets only ransac_px) */
+    expect(v11_field(s1 + 4, 4, 1), CKP_E_SCHEMA, "object slot 1: cell_mode 1");
+    expect(v11_field(s1 + 8, 4, 3), CKP_E_SCHEMA, "object slot 1: mask_filter 3");
+    expect(v11_field(s1 + 12, 4, 150), CKP_E_SCHEMA, "object slot 1: ransac_iterations 150");
+    expect(v11_field(s1 + 24, 8, f64_bits(0.99)), CKP_E_SCHEMA,
+           "object slot 1: ransac_confidence 0.99");
+    expect(v11_field(s1, 4, 0), CKP_E_SCHEMA, "object slot 1: ransac_px 3.5");
+    /* the reserved bytes of a slot */
+    const size_t reserved[] = {s0 + 104, s0 + 111, s1 + 1208, s1 + 1279};
+    for (size_t i = 0; i < sizeof reserved / sizeof reserved[0]; ++i) {
+        size_t off = reserved[i];
+        expect(mutate_file(&g_v11, poke, &off, FIX_ALL, 0), CKP_E_SCHEMA,
+               "reserved bytes are not zero");
+    }
+}
+
+/* W25: the object name. */
+static void test_w25_name(void **state)
+{
+    (void)state;
+    const size_t nm = slot(0) + 32;
+    expect(v11_field(nm + 2, 2, 0x0a), CKP_E_SCHEMA, "outside printable ASCII"); /* "du\n" */
+    expect(v11_field(nm, 4, 0x7f6b6375), CKP_E_SCHEMA,                           /* "uck\x7f" */
+           "object slot 0: name \"uck");
+    expect(v11_field(nm + 4, 4, 0xe9), CKP_E_SCHEMA, "outside printable ASCII");
+    expect(v11_field(nm + 20, 2, 0x41), CKP_E_SCHEMA, "name: bytes after its NUL are not zero");
+    /* 63 characters fit, 64 do not */
+    name_fill nf = {63};
+    assert_int_equal(mutate_file(&g_v11, fill_name, &nf, FIX_ALL, 0), CKP_OK);
+    nf.n = 64;
+    expect(mutate_file(&g_v11, fill_name, &nf, FIX_ALL, 0), CKP_E_SCHEMA,
+           "object slot 0: name is not NUL-terminated within 64 bytes");
+}
+
+/* W26: discrete symmetries (BOP 4×4 [R t; 0 0 0 1]). */
+static void test_w26_sym_discrete(void **state)
+{
+    (void)state;
+    const size_t s0 = slot(0), e0 = s0 + 112, e1 = s0 + 112 + 64;
+    expect(v11_field(s0 + 96, 4, 17), CKP_E_SCHEMA, "n_symmetries_discrete 17 exceeds 16");
+    expect(v11_field(s0 + 96, 4, 0), CKP_E_SCHEMA,
+           "symmetries_discrete[0] beyond the count is not 0");
+    expect(v11_field(s0 + 96, 4, 2), CKP_E_SCHEMA,
+           "symmetries_discrete[1]: the last row is not 0 0 0 1");
+    expect(v11_field(e1 + 8, 4, f32_bits(1.f)), CKP_E_SCHEMA,
+           "symmetries_discrete[1] beyond the count is not 0");
+    expect(v11_field(e0 + 4 * 5, 4, f32_bits(NAN)), CKP_E_SCHEMA,
+           "object slot 0: symmetries_discrete[0][5] is not finite");
+    expect(v11_field(e0 + 4 * 15, 4, f32_bits(2.f)), CKP_E_SCHEMA, "the last row is not 0 0 0 1");
+    expect(v11_field(e0 + 4 * 12, 4, f32_bits(1e-6f)), CKP_E_SCHEMA, "the last row");
+    expect(v11_field(e0, 4, f32_bits(-1.01f)), CKP_E_SCHEMA, "R is not orthonormal (R R^T [0][0]");
+    expect(v11_field(e0 + 4, 4, f32_bits(0.1f)), CKP_E_SCHEMA, "R is not orthonormal");
+    /* within the tolerance: R[0][0] = -1.0004 gives (R Rᵀ)[0][0] − 1 ≈ 8e-4 */
+    assert_int_equal(v11_field(e0, 4, f32_bits(-1.0004f)), CKP_OK);
+    /* a reflection: diag(-1, -1, -1) is orthonormal with det −1 */
+    expect(v11_field(e0 + 4 * 10, 4, f32_bits(-1.f)), CKP_E_SCHEMA, "det R = -1 is not +1");
+    expect(v11_field(e0 + 4 * 3, 4, f32_bits(10001.f)), CKP_E_SCHEMA,
+           "translation 10001 mm is beyond 10000");
+    expect(v11_field(e0 + 4 * 11, 4, f32_bits(-1e30f)), CKP_E_SCHEMA, "translation");
+    assert_int_equal(v11_field(e0 + 4 * 11, 4, f32_bits(-10000.f)), CKP_OK);
+    /* sixteen proper rotations are accepted */
+    assert_int_equal(mutate_file(&g_v11, sixteen_rotations, NULL, FIX_ALL, 0), CKP_OK);
+}
+
+/* W27: continuous symmetries (BOP axis + offset). */
+static void test_w27_sym_continuous(void **state)
+{
+    (void)state;
+    const size_t s1 = slot(1), e0 = s1 + 1136, e1 = s1 + 1136 + 24;
+    expect(v11_field(s1 + 100, 4, 4), CKP_E_SCHEMA, "n_symmetries_continuous 4 exceeds 3");
+    expect(v11_field(s1 + 100, 4, 0), CKP_E_SCHEMA,
+           "object slot 1: symmetries_continuous[0] beyond the count is not 0");
+    expect(v11_field(s1 + 100, 4, 2), CKP_E_SCHEMA,
+           "symmetries_continuous[1]: |axis| = 0 is not 1");
+    expect(v11_field(e1 + 20, 4, f32_bits(1.f)), CKP_E_SCHEMA,
+           "symmetries_continuous[1] beyond the count is not 0");
+    expect(v11_field(e0 + 4, 4, f32_bits(1.01f)), CKP_E_SCHEMA, "|axis| = 1.01 is not 1");
+    expect(v11_field(e0 + 4, 4, f32_bits(-INFINITY)), CKP_E_SCHEMA,
+           "symmetries_continuous[0][1] is not finite");
+    expect(v11_field(e0 + 20, 4, f32_bits(NAN)), CKP_E_SCHEMA,
+           "symmetries_continuous[0][5] is not finite");
+    expect(v11_field(e0 + 12, 4, f32_bits(-10001.f)), CKP_E_SCHEMA,
+           "offset -10001 mm is beyond 10000");
+    assert_int_equal(v11_field(e0 + 4, 4, f32_bits(-1.f)),
+                     CKP_OK); /* the axis may point either way */
+    assert_int_equal(v11_field(e0 + 4, 4, f32_bits(1.0009f)), CKP_OK);
+}
+
 static int setup(void **state)
 {
     (void)state;
@@ -966,13 +1248,17 @@ static int setup(void **state)
      * would otherwise spend most of their time in mmap/munmap page faults. */
     mallopt(M_MMAP_THRESHOLD, 512 * 1024 * 1024);
     mallopt(M_TRIM_THRESHOLD, 1024 * 1024 * 1024);
-    return ckpw_build(&cfg, NULL, 0, 1, &g_small);
+    if (ckpw_build(&cfg, NULL, 0, 1, &g_small) != 0) return -1;
+    ckp_object_info objs[2];
+    v11_objects(objs);
+    return ckpw_build_v11(&cfg, NULL, 0, 1, objs, &g_v11);
 }
 
 static int teardown(void **state)
 {
     (void)state;
     ckpw_free(&g_small);
+    ckpw_free(&g_v11);
     return 0;
 }
 
@@ -1005,6 +1291,12 @@ int main(void)
         cmocka_unit_test(test_w20_shrinking_file),
         cmocka_unit_test(test_w21_alloc_failures),
         cmocka_unit_test(test_w22_misuse),
+        cmocka_unit_test(test_w23_slots_read_back),
+        cmocka_unit_test(test_w23_slot_header),
+        cmocka_unit_test(test_w24_decode_fields),
+        cmocka_unit_test(test_w25_name),
+        cmocka_unit_test(test_w26_sym_discrete),
+        cmocka_unit_test(test_w27_sym_continuous),
     };
     return cmocka_run_group_tests_name("weights", tests, setup, teardown);
 }

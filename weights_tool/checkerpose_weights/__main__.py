@@ -2,6 +2,7 @@
 
     convert          official checkpoint + keypoints -> .ckpw               (convert/converter.py)
     inspect          validate a .ckpw file and print header/config/tensors  (this file, format/reader.py)
+    set-metadata     rewrite the object metadata of a .ckpw, tensors kept    (convert/metadata.py)
     make-checkpoint  synthetic official-format checkpoint for tests         (reference/synthetic.py)
     make-keypoints   synthetic FPS keypoint pickle for tests                (reference/synthetic.py)
     golden           reference outputs of the PyTorch model                 (reference/golden.py)
@@ -28,6 +29,8 @@ _SUBCOMMANDS = {
     "convert": ("convert.converter", "add_convert_args", "run_convert",
                 "convert an official checkpoint and its keypoints to a .ckpw file"),
     "inspect": (None, None, None, "validate a .ckpw file and print its header, config and tensors"),
+    "set-metadata": ("convert.metadata", "add_set_metadata_args", "run_set_metadata",
+                     "rewrite the recommended decoding, names and symmetries of a .ckpw (tensors kept)"),
     "make-checkpoint": ("reference.synthetic", "add_make_checkpoint_args", "run_make_checkpoint",
                         "write a synthetic official-format checkpoint (tests)"),
     "make-keypoints": ("reference.synthetic", "add_make_keypoints_args", "run_make_keypoints",
@@ -82,6 +85,10 @@ def format_inspect(f):
             s = "%d (%s)" % (v, "BGR" if v else "RGB")
         elif isinstance(v, float):
             s = "%.9g" % v
+        elif k == "objects":
+            for i, o in enumerate(v):
+                out.append("  %-20s %s" % ("object %d" % i, json.dumps(o, sort_keys=True)))
+            continue
         elif isinstance(v, list):
             s = " ".join(("%.9g" % x) if isinstance(x, float) else str(x) for x in v)
         else:

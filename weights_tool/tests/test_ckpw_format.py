@@ -1,5 +1,6 @@
 """`.ckpw` writer and independent reader: round trip, determinism, and every rejection of
-FORMAT §8 with the code both readers must give (doc/bad-inputs.md W1-W19)."""
+FORMAT §8 with the code both readers must give (doc/bad-inputs.md W1-W19, and the v1.1 object
+slots W23-W27 with the C reader's messages)."""
 import json
 import math
 import os
@@ -196,7 +197,7 @@ def test_byte_swapped(small):
     expect(fix_header(patch(small[2], 8, "<I", 0x01020305)), "FORMAT", "endian_tag")
 
 
-@pytest.mark.parametrize("major,msg", [(0, "invalid"), (2, "v2.0"), (0xFFFF, "v65535.0")])
+@pytest.mark.parametrize("major,msg", [(0, "invalid"), (2, "v2.1"), (0xFFFF, "v65535.1")])
 def test_versions(small, major, msg):
     expect(patch(small[2], 12, "<H", major), "VERSION", msg)  # checked before the header CRC
     expect(fix_header(patch(small[2], 12, "<H", major)), "VERSION", msg)
@@ -367,6 +368,132 @@ def test_config_values(small):
     buf = bytearray(data)
     buf[c0 + 368:c0 + 372] = b"\x01\xff\x00\x00"
     assert read_bytes(fix_meta(buf)).config["converter_version"] == "\\x01\\xff"
+
+
+# ---- v1.1 object slots (FORMAT §4.1; doc/bad-inputs.md W23-W27, as tests/unit/test_weights.c) --
+
+ROT_Z180 = [-1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1, 5, 0, 0, 0, 1]
+OBJECTS = [
+    {"name": "duck", "decode": {"cell_mode": "centre", "mask_filter": "none", "ransac_px": 5.0,
+                                "ransac_iterations": 1000, "ransac_confidence": 0.995},
+     "symmetries_discrete": [ROT_Z180]},
+    {"decode": {"ransac_px": 3.5}, "symmetries_continuous": [{"axis": [0, 1, 0], "offset": [0, 0, 12.5]}]},
+]
+
+
+@pytest.fixture(scope="module")
+def slotted(small):
+    cfg = dict(small[0], objects=OBJECTS)
+    data = build_ckpw(cfg, small[1])
+    f = read_bytes(data)
+    return data, f, f.header["config_offset"] + 1040
+
+
+def test_slots_round_trip(small, slotted):
+    data, f, _ = slotted
+    assert f.header["version_minor"] == 1 and f.header["config_size"] == 1040 + 2 * 1280
+    o = f.config["objects"]
+    assert o[0]["name"] == "duck" and o[0]["decode"] == OBJECTS[0]["decode"]
+    assert o[0]["symmetries_discrete"] == [[float(x) for x in ROT_Z180]]
+    assert o[1] == {"name": "", "decode": {"ransac_px": 3.5}, "symmetries_discrete": [],
+                    "symmetries_continuous": [{"axis": [0.0, 1.0, 0.0], "offset": [0.0, 0.0, 12.5]}]}
+    # the default writer output (no objects given) has empty slots
+    assert small[3].config["objects"][1] == {"name": "", "decode": {}, "symmetries_discrete": [],
+                                             "symmetries_continuous": []}
+    # relabelled 1.0 it reads as a v1.0 file (slots ignored); a later minor is accepted
+    assert read_bytes(fix_header(patch(data, 14, "<H", 0))).config["objects"][0]["name"] == ""
+    assert read_bytes(fix_header(patch(data, 14, "<H", 3))).config["objects"][0]["name"] == "duck"
+
+
+S1 = 1280  # offset of slot 1 from slot 0
+SLOT_CASES = [  # (offset from slot 0, struct format, value, C reader's message)
+    (-16, "<I", 1279, "slot_size 1279, expected 1280 for v1.1"),
+    (-12, "<I", 1, "n_slots 1, expected n_objects = 2"),
+    (-12, "<I", 0xFFFFFFFF, "n_slots 4294967295"),
+    (-8, "<B", 1, "reserved bytes [1032, 1040) are not zero"),
+    (-1, "<B", 1, "reserved bytes [1032, 1040) are not zero"),
+    (0, "<I", 0x3F, "object slot 0: decode_set 0x3f has unknown bits (known: 0x1f)"),
+    (4, "<I", 2, "object slot 0: cell_mode 2"),
+    (8, "<I", 4, "object slot 0: mask_filter 4"),
+    (12, "<I", 0, "ransac_iterations 0 is not in 1..1000000"),
+    (12, "<I", 1000001, "ransac_iterations 1000001"),
+    (16, "<d", 0.0, "ransac_px 0 is not a finite value in (0, 1000]"),
+    (16, "<d", 1000.5, "ransac_px 1000.5"),
+    (16, "<d", float("nan"), "ransac_px nan"),
+    (24, "<d", 1.0, "ransac_confidence 1 is not a finite value in (0, 1)"),
+    (S1 + 4, "<I", 1, "object slot 1: cell_mode 1"),
+    (S1 + 12, "<I", 150, "object slot 1: ransac_iterations 150"),
+    (S1 + 24, "<d", 0.99, "object slot 1: ransac_confidence 0.99"),
+    (S1, "<I", 0, "object slot 1: ransac_px 3.5"),
+    (104, "<B", 1, "object slot 0: reserved bytes are not zero"),
+    (S1 + 1279, "<B", 1, "object slot 1: reserved bytes are not zero"),
+    (34, "<B", 0x0A, "outside printable ASCII"),
+    (36, "<B", 0xE9, "outside printable ASCII"),
+    (52, "<B", 0x41, "name: bytes after its NUL are not zero"),
+    (96, "<I", 17, "n_symmetries_discrete 17 exceeds 16"),
+    (96, "<I", 0, "symmetries_discrete[0] beyond the count is not 0"),
+    (96, "<I", 2, "symmetries_discrete[1]: the last row is not 0 0 0 1"),
+    (112 + 20, "<f", float("nan"), "object slot 0: symmetries_discrete[0][5] is not finite"),
+    (112 + 60, "<f", 2.0, "the last row is not 0 0 0 1"),
+    (112, "<f", -1.01, "R is not orthonormal (R R^T [0][0]"),
+    (112 + 40, "<f", -1.0, "det R = -1 is not +1"),
+    (112 + 12, "<f", 10001.0, "translation 10001 mm is beyond 10000"),
+    (S1 + 100, "<I", 4, "n_symmetries_continuous 4 exceeds 3"),
+    (S1 + 100, "<I", 0, "object slot 1: symmetries_continuous[0] beyond the count is not 0"),
+    (S1 + 100, "<I", 2, "symmetries_continuous[1]: |axis| = 0 is not 1"),
+    (S1 + 1136 + 4, "<f", 1.01, "|axis| = 1.01 is not 1"),
+    (S1 + 1136 + 20, "<f", float("nan"), "symmetries_continuous[0][5] is not finite"),
+    (S1 + 1136 + 12, "<f", -10001.0, "offset -10001 mm is beyond 10000"),
+]
+
+
+@pytest.mark.parametrize("off,fmt,value,msg", SLOT_CASES)
+def test_slot_rejections(slotted, off, fmt, value, msg):
+    data, _, s0 = slotted
+    expect(fix_meta(patch(data, s0 + off, fmt, value)), "SCHEMA", msg)
+
+
+def test_slot_limits_accepted(slotted):
+    data, _, s0 = slotted
+    for off, fmt, value in [(12, "<I", 1000000), (16, "<d", 1000.0), (112, "<f", -1.0004),
+                            (112 + 44, "<f", -10000.0), (S1 + 1136 + 4, "<f", -1.0)]:
+        read_bytes(fix_meta(patch(data, s0 + off, fmt, value)))
+    # 63 name characters fit, 64 do not
+    for n, ok in [(63, True), (64, False)]:
+        buf = bytearray(data)
+        buf[s0 + 32:s0 + 96] = b"a" * n + b"\0" * (64 - n)
+        if ok:
+            assert read_bytes(fix_meta(buf)).config["objects"][0]["name"] == "a" * 63
+        else:
+            expect(fix_meta(buf), "SCHEMA", "object slot 0: name is not NUL-terminated within 64 bytes")
+    # config_size 8 bytes longer: exact for v1.1, "at least" for a later minor
+    buf = patch(data, 64, "<Q", 1040 + 2 * 1280 + 8)
+    struct.pack_into("<I", buf, slotted[1].header["config_offset"], 1040 + 2 * 1280 + 8)
+    expect(fix_meta(buf), "SCHEMA", "config: 3608 bytes, expected 3600 for 2 slots of 1280 bytes")
+    read_bytes(fix_meta(patch(buf, 14, "<H", 2)))
+    # a v1.0 layout labelled 1.1 lacks the slots
+    head = bytearray(_v10_layout(data, slotted[1]))
+    expect(fix_header(patch(head, 14, "<H", 1)), "SCHEMA", "a v1.1 config needs at least 1040")
+
+
+def _v10_layout(data, f):
+    """The same file in the v1.0 layout: config cut to 1024 bytes, data section moved up."""
+    h = f.header
+    c0, d0 = h["config_offset"], h["data_offset"]
+    new_d0 = (c0 + 1024 + h["alignment"] - 1) // h["alignment"] * h["alignment"]
+    buf = bytearray(data[:c0 + 1024]) + bytearray(new_d0 - c0 - 1024) + bytearray(data[d0:])
+    struct.pack_into("<HH", buf, 12, 1, 0)
+    struct.pack_into("<QQQ", buf, 64, 1024, new_d0, len(buf) - new_d0)
+    struct.pack_into("<Q", buf, 24, len(buf))
+    struct.pack_into("<I", buf, c0, 1024)
+    return fix_meta(buf)
+
+
+def test_v10_layout_reads_with_empty_slots(slotted):
+    f = read_bytes(_v10_layout(slotted[0], slotted[1]))
+    assert f.header["version_minor"] == 0
+    assert all(o == {"name": "", "decode": {}, "symmetries_discrete": [], "symmetries_continuous": []}
+               for o in f.config["objects"])
 
 
 def test_self_occlusion_round_trip(small):

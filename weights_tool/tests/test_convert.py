@@ -448,12 +448,14 @@ def test_explicit_obj_ids_win_and_the_printed_table(tiny, tmp_path, capsys):
     assert capsys.readouterr().out.splitlines() == [
         "%s: resnet18, 16 keypoints x 2 object(s), 71 tensors" % out,
         "  slot 0: obj_id 4 <- %s (--obj-id; the file name says 5)" % kp[1],
-        "  slot 1: obj_id 9 <- %s (--obj-id; the file name says 1)" % kp[0]]
+        "  slot 1: obj_id 9 <- %s (--obj-id; the file name says 1)" % kp[0],
+        "  obj 4: name '', 0 discrete + 0 continuous symmetries, decoding official defaults",
+        "  obj 9: name '', 0 discrete + 0 continuous symmetries, decoding official defaults"]
     # from the names, given out of order
     kp = _kp(d, 9, 1, 5)
     assert cli.main(["convert", "--checkpoint", str(d / "ckpt"), "--keypoints", *kp, "--graph-k", "4",
                      "--out", str(out)]) == 0
-    assert capsys.readouterr().out.splitlines()[1:] == [
+    assert capsys.readouterr().out.splitlines()[1:4] == [
         "  slot 0: obj_id 1 <- %s (file name)" % kp[1], "  slot 1: obj_id 5 <- %s (file name)" % kp[2],
         "  slot 2: obj_id 9 <- %s (file name)" % kp[0]]
     # a single set: the name's id, an explicit one, or 1 for a name without an id (today's default)
@@ -464,7 +466,7 @@ def test_explicit_obj_ids_win_and_the_printed_table(tiny, tmp_path, capsys):
         args = ["convert", "--checkpoint", str(d / "ckpt"), "--keypoints", *keypoints, "--graph-k", "4", "--out", str(out)]
         assert cli.main(args + (["--obj-id", *ids] if ids else [])) == 0
         assert read_file(str(out)).config["obj_ids"] == [want]
-        assert capsys.readouterr().out.splitlines()[1:] == ["  slot 0: obj_id %d <- %s (%s)" % (want, keypoints[0], how)]
+        assert capsys.readouterr().out.splitlines()[1:2] == ["  slot 0: obj_id %d <- %s (%s)" % (want, keypoints[0], how)]
 
 
 def test_missing_obj_id_refused_naming_the_file(tiny, tmp_path, capsys):

@@ -342,7 +342,7 @@ def object_slots(paths, obj_ids=None):
 
 def convert(checkpoint, out, keypoints=None, model_ply=None, obj_ids=None, diameters=None,
             graph_k=20, bn_eps=1e-5, visibility_ply=None, self_occlusion=True,
-            visibility_viewpoints=2562, jobs=1):
+            visibility_viewpoints=2562, jobs=1, objects=None):
     """Convert; returns (config, n_tensors). Raises ConvertError or format.reader.CkpwError.
 
     `obj_ids`: one per keypoint set in the order given, or None for the ids of the file names
@@ -350,7 +350,8 @@ def convert(checkpoint, out, keypoints=None, model_ply=None, obj_ids=None, diame
     `visibility_ply` (given in the order of the sets) going with them.
     `self_occlusion=False` skips the r_so computation (stored as 0, "not computed");
     `visibility_viewpoints` (an icosphere vertex count, the paper's 2562) and `jobs` (worker
-    processes) tune it.
+    processes) tune it. `objects`: config["objects"] (FORMAT §4.1) in slot order, or a
+    function of the slot ids that returns it (None: empty slots, official decoding).
     """
     import torch
     from ..format.writer import write_ckpw
@@ -412,10 +413,12 @@ def convert(checkpoint, out, keypoints=None, model_ply=None, obj_ids=None, diame
     sets = _keypoint_sets(kp_inputs, cfg["n_keypoints"])
     mm, nrm, knn = keypoint_arrays(sets, cfg["n_keypoints"], graph_k, names=[p for _, p, _ in kp_inputs])
     occl = _self_occlusion(meshes, visibility_viewpoints, jobs, ids) if meshes is not None else None
+    if callable(objects):
+        objects = objects(ids)
 
     cfg.update(n_objects=n_obj, obj_ids=ids, diameter_mm=diam, self_occlusion=occl,
                converter_version=("checkerpose-weights " + __version__)[:32],
-               torch_version=torch.__version__[:32], source_sha256=sha)
+               torch_version=torch.__version__[:32], source_sha256=sha, objects=objects)
     tensors = weights + [("keypoints.mm", mm), ("keypoints.normalized", nrm), ("keypoints.knn", knn)]
     write_ckpw(out, cfg, tensors)
     return cfg, len(tensors)
@@ -445,19 +448,24 @@ def add_convert_args(p):
     p.add_argument("--bn-eps", type=float, default=1e-5,
                    help="BatchNorm eps (not stored in checkpoints; official 1e-5)")
     p.add_argument("--out", required=True, help="output .ckpw path")
-    return p
+    from .metadata import add_metadata_args
+    return add_metadata_args(p)
 
 
 def run_convert(args):
+    from .metadata import describe, objects_from_args
     cfg, n = convert(args.checkpoint, args.out, keypoints=args.keypoints, model_ply=args.model_ply,
                      obj_ids=args.obj_id, diameters=args.diameter_mm, graph_k=args.graph_k,
                      bn_eps=args.bn_eps, visibility_ply=args.visibility_ply,
                      self_occlusion=not args.no_self_occlusion,
-                     visibility_viewpoints=args.visibility_viewpoints, jobs=args.jobs)
+                     visibility_viewpoints=args.visibility_viewpoints, jobs=args.jobs,
+                     objects=lambda ids: objects_from_args(args, ids))
     print("%s: %s, %d keypoints x %d object(s), %d tensors" % (
         args.out, BACKBONE_NAMES[cfg["backbone"]], cfg["n_keypoints"], cfg["n_objects"], n))
     for slot, (oid, _, path, how) in enumerate(object_slots(args.keypoints or args.model_ply, args.obj_id)):
         print("  slot %d: obj_id %d <- %s (%s)" % (slot, oid, path, how))
+    for line in describe(cfg["objects"], cfg["obj_ids"]):
+        print(line)
     if cfg["self_occlusion"]:
         from .visibility import SEVERE_FRACTION
         for oid, r in zip(cfg["obj_ids"], cfg["self_occlusion"]):

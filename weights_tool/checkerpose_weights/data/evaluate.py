@@ -141,6 +141,31 @@ def add_error(R, t, Rg, tg, pts, symmetric):
     return float(best.mean())
 
 
+# the official decoding (FORMAT §4.1 "official defaults"), as ckp_estimate_params_init
+OFFICIAL_DECODING = {"cell_mode": "corner", "mask_filter": "auto", "ransac_px": 2.0,
+                     "ransac_iterations": 150, "ransac_confidence": 0.99}
+_DECODE_ARGS = {"cell_mode": "cell", "mask_filter": "mask_filter", "ransac_px": "ransac_px",
+                "ransac_iterations": "ransac_iters", "ransac_confidence": "ransac_confidence"}
+
+
+def resolve_decoding(args, stored):
+    """Each decoding setting: its option when given, else the model's recommendation `stored`
+    (config["objects"][slot]["decode"]; ignored with --official-decoding), else the official
+    default, as the C tool's cli_decoding_resolve. Returns ({setting: value}, {setting: source})."""
+    if getattr(args, "cell_centre", False) and args.cell is None:
+        args.cell = "centre"
+    values, sources = {}, {}
+    for k, attr in _DECODE_ARGS.items():
+        v = getattr(args, attr)
+        if v is not None:
+            values[k], sources[k] = v, "flag"
+        elif k in stored and not args.official_decoding:
+            values[k], sources[k] = stored[k], "model"
+        else:
+            values[k], sources[k] = OFFICIAL_DECODING[k], "official default"
+    return values, sources
+
+
 def evaluate(args, log=print) -> Dict:
     cv2 = _cv2()
     torch.set_num_threads(args.threads)
@@ -160,6 +185,14 @@ def evaluate(args, log=print) -> Dict:
         model = PoseNetGNNskip(cfg, [kps])
         model.load_state_dict(sd, strict=True)
         model.eval()
+    stored = {}
+    if args.weights and args.obj_id in ck.config["obj_ids"]:
+        stored = ck.config["objects"][ck.config["obj_ids"].index(args.obj_id)]["decode"]
+    dec, dec_from = resolve_decoding(args, stored)
+    args.cell_centre = dec["cell_mode"] == "centre"
+    args.mask_filter, args.ransac_px = dec["mask_filter"], dec["ransac_px"]
+    args.ransac_iters, args.ransac_confidence = dec["ransac_iterations"], dec["ransac_confidence"]
+    log("evaluate: decoding: " + ", ".join("%s %s (%s)" % (k, dec[k], dec_from[k]) for k in dec))
     G = 1 << cfg.code_bits
     mask_filter = args.mask_filter
     if mask_filter == "auto":  # the C library's default policy: visible mask iff r_so(0.4) >= 0.5
@@ -270,7 +303,7 @@ def evaluate(args, log=print) -> Dict:
         "metric": "ADD-S" if symmetric else "ADD", "diameter_mm": diam,
         "decode": {"cell_centre": bool(args.cell_centre), "mask_filter": mask_filter, "ransac_px": args.ransac_px,
                    "ransac_iters": args.ransac_iters, "ransac_confidence": args.ransac_confidence,
-                   "refine_lm": bool(args.refine_lm)},
+                   "refine_lm": bool(args.refine_lm), "sources": dec_from},
     }
     if args.per_instance:
         res["instances"] = per_instance
@@ -293,17 +326,23 @@ def add_evaluate_args(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--checkpoint", help="official-format checkpoint (instead of --weights)")
     p.add_argument("--keypoints", help="FPS .pkl of the object, with --checkpoint (e.g. RUN_DIR/keypoints.pkl)")
     p.add_argument("--graph-k", type=int, default=20)
+    # decoding: each setting not given comes from the .ckpw (FORMAT §4.1), else the official default
     p.add_argument("--cell-centre", action="store_true",
-                   help="decode a keypoint to its cell centre (default: the official top-left corner)")
-    p.add_argument("--ransac-px", type=float, default=2.0, help="RANSAC reprojection threshold (official 2 px)")
-    p.add_argument("--ransac-iters", type=int, default=150, help="RANSAC iterations (official 150)")
-    p.add_argument("--ransac-confidence", type=float, default=0.99, help="RANSAC confidence (official 0.99)")
+                   help="decode a keypoint to its cell centre (= --cell centre)")
+    p.add_argument("--cell", choices=("corner", "centre"),
+                   help="the cell point a keypoint decodes to (default: the model's, else the official corner)")
+    p.add_argument("--ransac-px", type=float, help="RANSAC reprojection threshold (default: the model's, else 2 px)")
+    p.add_argument("--ransac-iters", type=int, help="RANSAC iterations (default: the model's, else 150)")
+    p.add_argument("--ransac-confidence", type=float, help="RANSAC confidence (default: the model's, else 0.99)")
+    p.add_argument("--official-decoding", action="store_true",
+                   help="ignore the decoding the model file recommends: official defaults for every setting not given")
     p.add_argument("--refine-lm", type=int, choices=(0, 1), default=1,
                    help="1 (default): the C solver's steps after sampling with OpenCV's parts (final_fit: "
                         "EPnP re-fit while inliers grow, EPnP on the inliers, up to 3 LM rounds re-selecting "
                         "inliers, final inlier set); 0: solvePnPRansac only")
-    p.add_argument("--mask-filter", choices=("auto", "none", "visible", "full"), default="auto",
-                   help="as the C library: auto = visible when the file's self-occlusion r_so(0.4) >= 0.5")
+    p.add_argument("--mask-filter", choices=("auto", "none", "visible", "full"),
+                   help="as the C library: auto (the official default) = visible when the file's self-occlusion "
+                        "r_so(0.4) >= 0.5; default: the model's, else auto")
     p.add_argument("--max-images", type=int, default=0)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--per-instance", action="store_true", help="also store every instance's errors")

@@ -14,7 +14,7 @@ MAGIC = b"\x89CKW\r\n\x1a\n"
 ENDIAN_TAG = 0x01020304
 ENDIAN_TAG_SWAPPED = 0x04030201
 VERSION_MAJOR = 1
-VERSION_MINOR = 0
+VERSION_MINOR = 1  # 1.1: the object slots of FORMAT §4.1; 1.0 files still read
 SUPPORTED_MAJORS = (1,)
 
 # ---- sizes and caps (FORMAT §2, §3, §4; R15) ---------------------------------------------
@@ -22,6 +22,8 @@ HEADER_SIZE = 128
 RECORD_SIZE = 128
 NAME_SIZE = 64
 CONFIG_SIZE_V1 = 1024
+OBJECTS_HEAD_SIZE = 16    # v1.1: slot_size, n_slots, 8 reserved bytes at config offset 1024
+SLOT_SIZE_V11 = 1280      # one object slot record (FORMAT §4.1)
 MAX_CONFIG_SIZE = 64 * 1024
 MIN_ALIGNMENT = 64
 MAX_ALIGNMENT = 4096
@@ -57,6 +59,19 @@ CHANNEL_ORDER_BGR = 1
 MAX_OBJECTS = 32
 LOCAL_K = 2
 PROVENANCE_SIZE = 32  # converter_version, torch_version, source_sha256
+
+# ---- object slots (FORMAT §4.1) ----------------------------------------------------------
+MAX_OBJECT_NAME = 63
+MAX_SYM_DISCRETE = 16
+MAX_SYM_CONTINUOUS = 3
+SYM_TOLERANCE = 1e-3      # |R Rᵀ − I|, |det R − 1|, |‖axis‖ − 1|
+SYM_MAX_MM = 10000.0
+CELL_MODES = ("corner", "centre")             # stored 0, 1
+MASK_FILTERS = ("none", "visible", "full", "auto")  # stored 0..3 (CKP_MASK_*)
+# decode_set bits, in the order of the stored fields; the dict keys of config["objects"][i]["decode"]
+DECODE_FIELDS = ("cell_mode", "mask_filter", "ransac_px", "ransac_iterations", "ransac_confidence")
+RANSAC_MAX_ITERATIONS = 1000000
+RANSAC_MAX_PX = 1000.0
 
 # ---- error codes (the C library's ckp_status names, without the CKP_E_ prefix) -----------
 ERROR_CODES = ("FORMAT", "VERSION", "LIMIT", "SCHEMA", "CHECKSUM", "NUMERIC", "IO")

@@ -20,8 +20,10 @@ import struct
 
 import numpy as np
 
-from . import (ARCH_POSENET_GNNSKIP, BACKBONE_HRNET_W18, BACKBONE_NAMES, CONFIG_SIZE_V1, DTYPE_F32, DTYPE_NAMES,
-               DTYPE_NUMPY, DTYPE_SIZES, ENDIAN_TAG, ENDIAN_TAG_SWAPPED, HEADER_SIZE,
+from . import (ARCH_POSENET_GNNSKIP, BACKBONE_HRNET_W18, BACKBONE_NAMES, CELL_MODES, CONFIG_SIZE_V1,
+               DECODE_FIELDS, DTYPE_F32, DTYPE_NAMES, MASK_FILTERS, MAX_OBJECT_NAME, MAX_SYM_CONTINUOUS,
+               MAX_SYM_DISCRETE, OBJECTS_HEAD_SIZE, RANSAC_MAX_ITERATIONS, RANSAC_MAX_PX, SLOT_SIZE_V11,
+               SYM_MAX_MM, SYM_TOLERANCE, DTYPE_NUMPY, DTYPE_SIZES, ENDIAN_TAG, ENDIAN_TAG_SWAPPED, HEADER_SIZE,
                KEYPOINT_MAX_ABS_MM, KEYPOINTS_KNN, KEYPOINTS_MM, KEYPOINTS_NORMALIZED, LOCAL_K,
                MAGIC, MAX_ALIGNMENT, MAX_CONFIG_SIZE, MAX_DATA_SIZE, MAX_NDIM, MAX_OBJECTS,
                MAX_TENSORS, MIN_ALIGNMENT, RECORD_SIZE, SUPPORTED_MAJORS)
@@ -477,6 +479,124 @@ def _check_config_values(c, ids, diam, occl):
                     "with the threshold)", i, j, v, i, j - 1, occl[i][j - 1])
 
 
+# ---- step 6b: the v1.1 object slots (FORMAT §4.1) -------------------------------------------
+
+def _slot_fail(slot, fmt, *args):
+    _fail("SCHEMA", "config: object slot %d: " + fmt, slot, *args)
+
+
+def _check_discrete(m, slot, k):
+    if not all(math.isfinite(x) for x in m):
+        i = next(i for i, x in enumerate(m) if not math.isfinite(x))
+        _slot_fail(slot, "symmetries_discrete[%d][%d] is not finite", k, i)
+    if m[12:16] != [0.0, 0.0, 0.0, 1.0]:
+        _slot_fail(slot, "symmetries_discrete[%d]: the last row is not 0 0 0 1", k)
+    for i in range(3):
+        if abs(m[4 * i + 3]) > SYM_MAX_MM:
+            _slot_fail(slot, "symmetries_discrete[%d]: translation %g mm is beyond %g", k, m[4 * i + 3],
+                       SYM_MAX_MM)
+        for j in range(3):
+            d = sum(m[4 * i + c] * m[4 * j + c] for c in range(3))
+            if abs(d - (1.0 if i == j else 0.0)) > SYM_TOLERANCE:
+                _slot_fail(slot, "symmetries_discrete[%d]: R is not orthonormal (R R^T [%d][%d] = %g)",
+                           k, i, j, d)
+    det = (m[0] * (m[5] * m[10] - m[6] * m[9]) - m[1] * (m[4] * m[10] - m[6] * m[8])
+           + m[2] * (m[4] * m[9] - m[5] * m[8]))
+    if abs(det - 1.0) > SYM_TOLERANCE:
+        _slot_fail(slot, "symmetries_discrete[%d]: det R = %g is not +1 (a reflection?)", k, det)
+
+
+def _parse_slot(raw, slot, obj):
+    bits, cell, mask, iters = struct.unpack_from("<4I", raw, 0)
+    px, conf = struct.unpack_from("<2d", raw, 16)
+    if bits & ~((1 << len(DECODE_FIELDS)) - 1):
+        _slot_fail(slot, "decode_set 0x%x has unknown bits (known: 0x%x)", bits, (1 << len(DECODE_FIELDS)) - 1)
+    has = {k: bool(bits >> i & 1) for i, k in enumerate(DECODE_FIELDS)}
+    if (cell > 1) if has["cell_mode"] else cell:
+        _slot_fail(slot, "cell_mode %d (0 = corner, 1 = centre; 0 when not set)", cell)
+    if (mask > 3) if has["mask_filter"] else mask:
+        _slot_fail(slot, "mask_filter %d (0 none, 1 visible, 2 full, 3 auto; 0 when not set)", mask)
+    if (not 1 <= iters <= RANSAC_MAX_ITERATIONS) if has["ransac_iterations"] else iters:
+        _slot_fail(slot, "ransac_iterations %d is not in 1..1000000 (0 when not set)", iters)
+    if (not (math.isfinite(px) and 0.0 < px <= RANSAC_MAX_PX)) if has["ransac_px"] else px != 0.0:
+        _slot_fail(slot, "ransac_px %g is not a finite value in (0, 1000] (0 when not set)", px)
+    if (not (math.isfinite(conf) and 0.0 < conf < 1.0)) if has["ransac_confidence"] else conf != 0.0:
+        _slot_fail(slot, "ransac_confidence %g is not a finite value in (0, 1) (0 when not set)", conf)
+    values = {"cell_mode": CELL_MODES[cell] if cell <= 1 else cell,
+              "mask_filter": MASK_FILTERS[mask] if mask <= 3 else mask,
+              "ransac_px": px, "ransac_iterations": iters, "ransac_confidence": conf}
+    obj["decode"] = {k: values[k] for k in DECODE_FIELDS if has[k]}
+    nm = bytes(raw[32:96])
+    n = nm.find(b"\x00")
+    if n < 0 or n > MAX_OBJECT_NAME:
+        _slot_fail(slot, "name is not NUL-terminated within 64 bytes")
+    if any(c < 0x20 or c > 0x7E for c in nm[:n]):
+        _slot_fail(slot, "name \"%s\" has a byte outside printable ASCII", escape_bytes(nm[:n]))
+    if any(nm[n:]):
+        _slot_fail(slot, "name: bytes after its NUL are not zero")
+    obj["name"] = nm[:n].decode("ascii")
+    nd, nc = struct.unpack_from("<2I", raw, 96)
+    if nd > MAX_SYM_DISCRETE:
+        _slot_fail(slot, "n_symmetries_discrete %d exceeds %d", nd, MAX_SYM_DISCRETE)
+    if nc > MAX_SYM_CONTINUOUS:
+        _slot_fail(slot, "n_symmetries_continuous %d exceeds %d", nc, MAX_SYM_CONTINUOUS)
+    if any(raw[104:112]) or any(raw[1208:SLOT_SIZE_V11]):
+        _slot_fail(slot, "reserved bytes are not zero")
+    obj["symmetries_discrete"] = []
+    for k in range(MAX_SYM_DISCRETE):
+        if k >= nd:
+            if any(raw[112 + 64 * k:176 + 64 * k]):
+                _slot_fail(slot, "symmetries_discrete[%d] beyond the count is not 0", k)
+            continue
+        m = list(struct.unpack_from("<16f", raw, 112 + 64 * k))
+        _check_discrete(m, slot, k)
+        obj["symmetries_discrete"].append(m)
+    obj["symmetries_continuous"] = []
+    for k in range(MAX_SYM_CONTINUOUS):
+        off = 1136 + 24 * k
+        if k >= nc:
+            if any(raw[off:off + 24]):
+                _slot_fail(slot, "symmetries_continuous[%d] beyond the count is not 0", k)
+            continue
+        v = list(struct.unpack_from("<6f", raw, off))
+        for i, x in enumerate(v):
+            if not math.isfinite(x):
+                _slot_fail(slot, "symmetries_continuous[%d][%d] is not finite", k, i)
+            if i >= 3 and abs(x) > SYM_MAX_MM:
+                _slot_fail(slot, "symmetries_continuous[%d]: offset %g mm is beyond %g", k, x, SYM_MAX_MM)
+        norm = math.sqrt(sum(float(np.float32(x)) ** 2 for x in v[:3]))
+        if abs(norm - 1.0) > SYM_TOLERANCE:
+            _slot_fail(slot, "symmetries_continuous[%d]: |axis| = %g is not 1", k, norm)
+        obj["symmetries_continuous"].append({"axis": v[:3], "offset": v[3:]})
+
+
+def _parse_objects(cbuf, h, config):
+    """config["objects"]: one dict per slot; a v1.0 file has empty slots (official defaults)."""
+    objs = [{"name": "", "decode": {}, "symmetries_discrete": [], "symmetries_continuous": []}
+            for _ in range(config["n_objects"])]
+    config["objects"] = objs
+    minor, cs = h["version_minor"], h["config_size"]
+    if minor == 0:
+        return
+    head_end = CONFIG_SIZE_V1 + OBJECTS_HEAD_SIZE
+    if cs < head_end:
+        _fail("SCHEMA", "config: %d bytes, a v1.%d config needs at least %d", cs, minor, head_end)
+    slot_size, n_slots = struct.unpack_from("<2I", cbuf, CONFIG_SIZE_V1)
+    if (slot_size != SLOT_SIZE_V11) if minor == 1 else not SLOT_SIZE_V11 <= slot_size <= MAX_CONFIG_SIZE:
+        _fail("SCHEMA", "config: slot_size %d, expected %d for v1.%d", slot_size, SLOT_SIZE_V11, minor)
+    if n_slots != config["n_objects"]:
+        _fail("SCHEMA", "config: n_slots %d, expected n_objects = %d", n_slots, config["n_objects"])
+    if any(cbuf[CONFIG_SIZE_V1 + 8:head_end]):
+        _fail("SCHEMA", "config: reserved bytes [%d, %d) are not zero", CONFIG_SIZE_V1 + 8, head_end)
+    want = head_end + n_slots * slot_size
+    if cs != want if minor == 1 else cs < want:
+        _fail("SCHEMA", "config: %d bytes, %s%d for %d slots of %d bytes", cs,
+              "expected " if minor == 1 else "expected at least ", want, n_slots, slot_size)
+    for i in range(n_slots):
+        start = head_end + i * slot_size
+        _parse_slot(bytes(cbuf[start:start + SLOT_SIZE_V11]), i, objs[i])
+
+
 def _shape_str(dtype, shape):
     return "%s [%s]" % (DTYPE_NAMES.get(dtype, "dtype%d" % dtype), ", ".join(str(d) for d in shape))
 
@@ -573,6 +693,7 @@ def _read(src, check_finite, verify_crc):
     tensors = _check_records(meta[:h["dir_size"]], h)                # 5
     config = _parse_config(meta[h["dir_size"]:], h)                  # 6
     _check_schema(tensors, config)
+    _parse_objects(meta[h["dir_size"]:], h, config)                  # 6b
     gap_start = h["config_offset"] + h["config_size"]                # 7
     gap = src.read_exact(gap_start, h["data_offset"] - gap_start)
     data = src.read_exact(h["data_offset"], h["data_size"])

@@ -22,9 +22,10 @@ import struct
 
 import numpy as np
 
-from . import (BACKBONE_IDS, CONFIG_SIZE_V1, DEFAULT_ALIGNMENT, DTYPE_F16, DTYPE_F32, DTYPE_I32,
-               ENDIAN_TAG, HEADER_SIZE, MAGIC, MAX_OBJECTS, PROVENANCE_SIZE, RECORD_SIZE,
-               VERSION_MAJOR, VERSION_MINOR)
+from . import (BACKBONE_IDS, CELL_MODES, CONFIG_SIZE_V1, DECODE_FIELDS, DEFAULT_ALIGNMENT, DTYPE_F16,
+               DTYPE_F32, DTYPE_I32, ENDIAN_TAG, HEADER_SIZE, MAGIC, MASK_FILTERS, MAX_OBJECT_NAME,
+               MAX_OBJECTS, MAX_SYM_CONTINUOUS, MAX_SYM_DISCRETE, OBJECTS_HEAD_SIZE, PROVENANCE_SIZE,
+               RECORD_SIZE, SLOT_SIZE_V11, VERSION_MAJOR, VERSION_MINOR)
 from . import reader, schema
 from .crc32c import crc32c
 
@@ -39,6 +40,11 @@ _LE = {DTYPE_F32: "<f4", DTYPE_F16: "<f2", DTYPE_I32: "<i4"}
 # diameter_mm, three 32-byte provenance fields, self_occlusion [32][3], 176 reserved bytes.
 _CONFIG_PACK = struct.Struct("<11I3I4I3f3f3fI32i32f32s32s32s96f176x")
 assert _CONFIG_PACK.size == CONFIG_SIZE_V1
+# v1.1 object slot (FORMAT §4.1): decode_set, cell_mode, mask_filter, ransac_iterations,
+# ransac_px, ransac_confidence, name, the two symmetry counts, 8 reserved bytes, 16 discrete
+# 4x4 matrices, 3 continuous (axis, offset), 72 reserved bytes.
+_SLOT_PACK = struct.Struct("<4I2d64s2I8x256f18f72x")
+assert _SLOT_PACK.size == SLOT_SIZE_V11
 _RECORD_PACK = struct.Struct("<64s2I4Q2Q2I")
 assert _RECORD_PACK.size == RECORD_SIZE
 _HEADER_PACK = struct.Struct("<8sI2H2IQ2I6QI32x")
@@ -80,6 +86,59 @@ def _self_occlusion_field(value):
     return [x for r in rows for x in r]
 
 
+def _enum(value, names, field):
+    if isinstance(value, str):
+        if value not in names:
+            raise ValueError("decode %s must be one of %s, not %r" % (field, ", ".join(names), value))
+        return names.index(value)
+    v = int(value)
+    if not 0 <= v < len(names):
+        raise ValueError("decode %s %r is out of range" % (field, value))
+    return v
+
+
+def _pack_slot(obj):
+    """One object slot: `obj` has optional name, decode {field: value}, symmetries_discrete
+    (lists of 16 floats, BOP form) and symmetries_continuous ({axis, offset}). Values are
+    packed as given; the reader's self-check applies the rules."""
+    obj = obj or {}
+    dec = dict(obj.get("decode") or {})
+    unknown = set(dec) - set(DECODE_FIELDS)
+    if unknown:
+        raise ValueError("unknown decode settings %s" % ", ".join(sorted(unknown)))
+    bits = sum(1 << i for i, k in enumerate(DECODE_FIELDS) if k in dec)
+    cell = _enum(dec["cell_mode"], CELL_MODES, "cell_mode") if "cell_mode" in dec else 0
+    mask = _enum(dec["mask_filter"], MASK_FILTERS, "mask_filter") if "mask_filter" in dec else 0
+    name = (obj.get("name") or "").encode("ascii", "replace")
+    if len(name) > MAX_OBJECT_NAME or any(c < 0x20 or c >= 0x7F for c in name):
+        raise ValueError("object name must be up to %d printable ASCII characters" % MAX_OBJECT_NAME)
+    disc = [[float(x) for x in m] for m in obj.get("symmetries_discrete") or []]
+    cont = [[float(x) for x in list(c["axis"]) + list(c["offset"])]
+            for c in obj.get("symmetries_continuous") or []]
+    if len(disc) > MAX_SYM_DISCRETE or any(len(m) != 16 for m in disc):
+        raise ValueError("at most %d discrete symmetries of 16 values each" % MAX_SYM_DISCRETE)
+    if len(cont) > MAX_SYM_CONTINUOUS or any(len(c) != 6 for c in cont):
+        raise ValueError("at most %d continuous symmetries of 3 + 3 values" % MAX_SYM_CONTINUOUS)
+    flat_d = [x for m in disc for x in m] + [0.0] * (16 * (MAX_SYM_DISCRETE - len(disc)))
+    flat_c = [x for c in cont for x in c] + [0.0] * (6 * (MAX_SYM_CONTINUOUS - len(cont)))
+    return _SLOT_PACK.pack(bits, cell, mask, int(dec.get("ransac_iterations", 0)),
+                           float(dec.get("ransac_px", 0.0)), float(dec.get("ransac_confidence", 0.0)),
+                           name, len(disc), len(cont), *flat_d, *flat_c)
+
+
+def _pack_objects(cfg):
+    """The v1.1 part of the config after its first 1024 bytes: the slot header and one slot
+    per object (`config["objects"]`, missing entries: empty slots)."""
+    n_obj = int(cfg["n_objects"])
+    objs = list(cfg.get("objects") or [])
+    if len(objs) > n_obj:
+        raise ValueError("config has %d objects entries for %d object slots" % (len(objs), n_obj))
+    objs += [{}] * (n_obj - len(objs))
+    head = struct.pack("<2I8x", SLOT_SIZE_V11, n_obj)
+    assert len(head) == OBJECTS_HEAD_SIZE
+    return head + b"".join(_pack_slot(o) for o in objs)
+
+
 def _pack_config(cfg):
     missing = [k for k in _CONFIG_INTS + ("query_dims", "input_size", "channel_order", "n_objects",
                                           "edge_slope", "mlp_slope", "padding_ratio", "mean", "std",
@@ -96,9 +155,10 @@ def _pack_config(cfg):
         if order not in ("RGB", "BGR"):
             raise ValueError("channel_order must be 0/'RGB' or 1/'BGR', not %r" % order)
         order = 1 if order == "BGR" else 0
-    if cfg.get("config_size", CONFIG_SIZE_V1) != CONFIG_SIZE_V1:
-        raise ValueError("this writer produces v1.0 files: config_size must be %d" % CONFIG_SIZE_V1)
     n_obj = int(cfg["n_objects"])
+    if not 1 <= n_obj <= MAX_OBJECTS:
+        raise ValueError("n_objects must be in 1..%d" % MAX_OBJECTS)
+    tail = _pack_objects(cfg)  # this writer produces v1.1 files; config_size follows from n_objects
     ids = [int(x) for x in cfg["obj_ids"]]
     diam = [float(x) for x in cfg.get("diameter_mm", [0.0] * n_obj)]
     if len(ids) > MAX_OBJECTS or len(diam) > MAX_OBJECTS:
@@ -106,7 +166,7 @@ def _pack_config(cfg):
     ids += [0] * (MAX_OBJECTS - len(ids))
     diam += [0.0] * (MAX_OBJECTS - len(diam))
     occl = _self_occlusion_field(cfg.get("self_occlusion"))
-    ints = [CONFIG_SIZE_V1] + [int(backbone if k == "backbone" else cfg[k]) for k in _CONFIG_INTS]
+    ints = [CONFIG_SIZE_V1 + len(tail)] + [int(backbone if k == "backbone" else cfg[k]) for k in _CONFIG_INTS]
     q = [int(x) for x in cfg["query_dims"]]
     mean = [float(x) for x in cfg["mean"]]
     std = [float(x) for x in cfg["std"]]
@@ -122,7 +182,7 @@ def _pack_config(cfg):
         *mean, *std, int(cfg.get("backbone_width", 0)), *ids, *diam,
         _text_field(cfg.get("converter_version"), "converter_version"),
         _text_field(cfg.get("torch_version"), "torch_version"),
-        _sha_field(cfg.get("source_sha256")), *occl)
+        _sha_field(cfg.get("source_sha256")), *occl) + tail
 
 
 def _prepare(tensors):
@@ -162,12 +222,13 @@ def build_ckpw(config, tensors, alignment=DEFAULT_ALIGNMENT, check_finite=True, 
     a file meant to be loaded.
     """
     cfg_bytes = _pack_config(config)
+    config_size = len(cfg_bytes)
     items = _prepare(tensors)
     n = len(items)
     dir_offset = HEADER_SIZE
     dir_size = RECORD_SIZE * n
     config_offset = dir_offset + dir_size
-    data_offset = _align_up(config_offset + CONFIG_SIZE_V1, alignment)
+    data_offset = _align_up(config_offset + config_size, alignment)
     offsets = []
     pos = 0
     for _, _, a in items:
@@ -186,11 +247,11 @@ def build_ckpw(config, tensors, alignment=DEFAULT_ALIGNMENT, check_finite=True, 
         records.append(_RECORD_PACK.pack(raw, dt, a.ndim, *dims, off, a.nbytes,
                                          crc32c(mv[start:start + a.nbytes]), 0))
     mv[dir_offset:config_offset] = b"".join(records)
-    mv[config_offset:config_offset + CONFIG_SIZE_V1] = cfg_bytes
-    meta_crc = crc32c(mv[dir_offset:config_offset + CONFIG_SIZE_V1])
+    mv[config_offset:config_offset + config_size] = cfg_bytes
+    meta_crc = crc32c(mv[dir_offset:config_offset + config_size])
     head = _HEADER_PACK.pack(MAGIC, ENDIAN_TAG, VERSION_MAJOR, VERSION_MINOR, HEADER_SIZE,
                              alignment, file_size, n, 0, dir_offset, dir_size, config_offset,
-                             CONFIG_SIZE_V1, data_offset, data_size, meta_crc)
+                             config_size, data_offset, data_size, meta_crc)
     mv[0:HEADER_SIZE - 4] = head
     struct.pack_into("<I", buf, HEADER_SIZE - 4, crc32c(head))
     del mv
