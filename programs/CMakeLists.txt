@@ -1,9 +1,9 @@
 # programs/ — the `checkerpose` command-line tool (installed) and its file readers.
 #
-# ckp_program_io: the tool's JSON reader and BOP dataset readers (models_info, scene files,
-# detections, PLY). The tests (test_gt_codes) link it too; the fuzzers build the same two files
-# with their own instrumentation (tests/fuzz).
-add_library(ckp_program_io STATIC bop_io.c json.c)
+# ckp_program_io: the tool's file access (cli_files.c: every input and output), its JSON reader
+# and BOP dataset readers (models_info, scene files, detections, PLY). The tests (test_gt_codes)
+# link it too; the fuzzers build the same three files with their own instrumentation (tests/fuzz).
+add_library(ckp_program_io STATIC bop_io.c json.c cli_files.c)
 target_include_directories(ckp_program_io PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(ckp_program_io PUBLIC checkerpose::checkerpose m)
 target_compile_options(ckp_program_io PRIVATE ${CKP_C_WARN_FLAGS})

@@ -13,6 +13,7 @@
 #include <string.h>
 #include <sys/stat.h>
 
+#include "cli_files.h"
 #include "json.h"
 
 static int fail(char *err, size_t cap, const char *fmt, ...)
@@ -95,6 +96,33 @@ static const char *field_opt_num(const json_value *obj, const char *key, double 
     const json_value *v = json_get(obj, key);
     if (v && !as_num(v, out)) return " must be a finite number";
     return NULL;
+}
+
+const char *bop_rotation_problem(const double R[9], char *buf, size_t cap)
+{
+    for (int i = 0; i < 9; ++i)
+        if (!isfinite(R[i])) {
+            snprintf(buf, cap, "entry %d is not finite", i);
+            return buf;
+        }
+    double e2 = 0; /* ||R^T R - I||_F^2 */
+    for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) {
+            double d = -(double)(i == j);
+            for (int k = 0; k < 3; ++k)
+                d += R[3 * k + i] * R[3 * k + j];
+            e2 += d * d;
+        }
+    const double det = R[0] * (R[4] * R[8] - R[5] * R[7]) - R[1] * (R[3] * R[8] - R[5] * R[6]) +
+                       R[2] * (R[3] * R[7] - R[4] * R[6]);
+    if (!(sqrt(e2) <= BOP_ROTATION_TOL))
+        snprintf(buf, cap, "is not a rotation (||R^T R - I|| = %.3g, at most %g)", sqrt(e2),
+                 BOP_ROTATION_TOL);
+    else if (!(det > 0))
+        snprintf(buf, cap, "is not a rotation (det %.3g: a reflection)", det);
+    else
+        return NULL;
+    return buf;
 }
 
 /* "123" -> 123 (digits only, at most 9 of them). */
@@ -189,39 +217,12 @@ static double ply_get(const unsigned char *p, int t)
     }
 }
 
-static unsigned char *read_file(const char *path, size_t max, size_t *out_len, char *err,
-                                size_t cap)
+/* doc/bad-inputs.md F1–F3: every bop_read_* reads its file through cli_read_file (a FIFO cannot
+ * block, regular files only, the size checked first) and hands the text to its bop_parse_* twin. */
+static char *slurp(const char *path, size_t max, size_t *len, char *err, size_t cap)
 {
-    struct stat st;
-    if (stat(path, &st) != 0) {
-        fail(err, cap, "cannot open '%s': %s", path, strerror(errno));
-        return NULL;
-    }
-    if (!S_ISREG(st.st_mode)) {
-        fail(err, cap, "'%s' is not a regular file", path);
-        return NULL;
-    }
-    if ((unsigned long long)st.st_size > max) {
-        fail(err, cap, "'%s' is larger than %llu bytes", path, (unsigned long long)max);
-        return NULL;
-    }
-    FILE *f = fopen(path, "rb");
-    if (!f) {
-        fail(err, cap, "cannot open '%s': %s", path, strerror(errno));
-        return NULL;
-    }
-    size_t n = (size_t)st.st_size;
-    unsigned char *buf = (unsigned char *)malloc(n + 1);
-    size_t got = buf ? fread(buf, 1, n, f) : 0;
-    fclose(f);
-    if (!buf || got != n) {
-        free(buf);
-        fail(err, cap, buf ? "cannot read '%s'" : "out of memory reading '%s'", path);
-        return NULL;
-    }
-    buf[n] = 0;
-    *out_len = n;
-    return buf;
+    char *text;
+    return cli_read_file(path, max, &text, len, err, cap) ? text : NULL;
 }
 
 /* ASCII token reader over [p, end). */
@@ -498,9 +499,8 @@ int bop_read_ply_vertices(const char *path, double **out_xyz, int32_t *out_n, ch
     *out_xyz = NULL;
     *out_n = 0;
     size_t len = 0;
-    unsigned char *buf = read_file(path, BOP_PLY_MAX_FILE_BYTES, &len, err, cap);
-    if (!buf) return 0;
-    const int ok = bop_parse_ply_vertices(buf, len, path, out_xyz, out_n, err, cap);
+    char *buf = slurp(path, BOP_PLY_MAX_FILE_BYTES, &len, err, cap);
+    const int ok = buf && bop_parse_ply_vertices(buf, len, path, out_xyz, out_n, err, cap);
     free(buf);
     return ok;
 }
@@ -526,10 +526,11 @@ const bop_model_info *bop_models_info_find(const bop_models_info *mi, int32_t ob
     return NULL;
 }
 
+/* (anything at the path counts: a FIFO or a directory there is then refused by name, F2) */
 static int file_exists(const char *path)
 {
     struct stat st;
-    return stat(path, &st) == 0 && S_ISREG(st.st_mode);
+    return stat(path, &st) == 0;
 }
 
 /* models_info.json parsed into `out` (names messages by `path`). */
@@ -649,7 +650,8 @@ int bop_parse_models_info(const char *text, size_t len, const char *name, bop_mo
 {
     memset(out, 0, sizeof *out);
     char jerr[256];
-    json_value *root = json_parse(text ? text : "", text ? len : 0, jerr, sizeof jerr);
+    json_value *root = /* F12: no list or object of more elements than the largest cap */
+        json_parse_limited(text ? text : "", text ? len : 0, BOP_MAX_MODELS, jerr, sizeof jerr);
     if (!root) return fail(err, cap, "%s: %s", name, jerr);
     const int ok = models_info_from_json(root, name, out, err, cap);
     json_free(root);
@@ -662,15 +664,20 @@ int bop_read_models_info(const char *dataset_dir, bop_models_info *out, char *er
     char path[4096];
     pathf(path, sizeof path, "%s/models_info.json", dataset_dir);
     if (!file_exists(path)) pathf(path, sizeof path, "%s/models/models_info.json", dataset_dir);
-    char jerr[256];
-    json_value *root = json_parse_file(path, jerr, sizeof jerr);
-    if (!root) return fail(err, cap, "%s: %s", path, jerr);
-    const int ok = models_info_from_json(root, path, out, err, cap);
-    json_free(root);
+    size_t len = 0;
+    char *text = slurp(path, JSON_MAX_BYTES, &len, err, cap);
+    const int ok = text && bop_parse_models_info(text, len, path, out, err, cap);
+    free(text);
     return ok;
 }
 
 /* ======================================================================================= scenes */
+
+/* A scene directory: its id and its name (several names can give one id: 1, 000001). */
+typedef struct scene_dir {
+    int32_t id;
+    char name[12];
+} scene_dir;
 
 static int cmp_i32(const void *a, const void *b)
 {
@@ -688,7 +695,8 @@ int bop_list_scenes(const char *dataset_dir, const char *split, int32_t **out_id
     DIR *d = opendir(path);
     if (!d)
         return fail(err, cap, "cannot open the split directory '%s': %s", path, strerror(errno));
-    int32_t *ids = NULL, n = 0, capn = 0;
+    scene_dir *dirs = NULL;
+    int32_t n = 0, capn = 0;
     struct dirent *e;
     while ((e = readdir(d)) != NULL) {
         int32_t id;
@@ -699,22 +707,36 @@ int bop_list_scenes(const char *dataset_dir, const char *split, int32_t **out_id
         if (stat(sub, &st) != 0 || !S_ISDIR(st.st_mode)) continue;
         if (n == capn) {
             capn = capn ? 2 * capn : 16;
-            int32_t *ni = (int32_t *)realloc(ids, (size_t)capn * sizeof *ids);
-            if (!ni || capn > 1000000) {
-                free(ni ? ni : ids);
+            scene_dir *nd = (scene_dir *)realloc(dirs, (size_t)capn * sizeof *dirs);
+            if (!nd || capn > 1000000) {
+                free(nd ? nd : dirs);
                 closedir(d);
                 return fail(err, cap, "too many scenes in '%s'", path);
             }
-            ids = ni;
+            dirs = nd;
         }
-        ids[n++] = id;
+        dirs[n].id = id;
+        memcpy(dirs[n].name, e->d_name, strlen(e->d_name) + 1); /* at most 9 digits (parse_id) */
+        ++n;
     }
     closedir(d);
     if (n == 0) {
-        free(ids);
+        free(dirs);
         return fail(err, cap, "no scene directories (numeric names) in '%s'", path);
     }
-    qsort(ids, (size_t)n, sizeof *ids, cmp_i32);
+    qsort(dirs, (size_t)n, sizeof *dirs, cmp_i32); /* (id first) */
+    int32_t *ids = (int32_t *)malloc((size_t)n * sizeof *ids);
+    for (int32_t i = 0; ids && i < n; ++i) {
+        if (i > 0 && dirs[i].id == dirs[i - 1].id) { /* doc/bad-inputs.md F10 */
+            fail(err, cap, "'%s/%s' and '%s/%s' are the same scene %d", path, dirs[i - 1].name,
+                 path, dirs[i].name, (int)dirs[i].id);
+            free(ids), free(dirs);
+            return 0;
+        }
+        ids[i] = dirs[i].id;
+    }
+    free(dirs);
+    if (!ids) return fail(err, cap, "out of memory listing '%s'", path);
     *out_ids = ids;
     *out_n = n;
     return 1;
@@ -845,6 +867,11 @@ static int scene_from_json(json_value *const js[3], const char *const path[3], b
                 fail(err, cap, "%s: image %d, instance %zu: %s%s", path[1], (int)im, j, field, why);
                 goto bad;
             }
+            if ((why = bop_rotation_problem(in->R, wb, sizeof wb))) { /* doc/bad-inputs.md F11 */
+                fail(err, cap, "%s: image %d, instance %zu: cam_R_m2c %s", path[1], (int)im, j,
+                     why);
+                goto bad;
+            }
             if (f->type != JSON_OBJECT) {
                 fail(err, cap, "%s: image %d, instance %zu: expected an object", path[2], (int)im,
                      j);
@@ -886,24 +913,19 @@ int bop_read_scene(const char *dataset_dir, const char *split, int32_t scene_id,
                    char *err, size_t cap)
 {
     memset(out, 0, sizeof *out);
-    json_value *js[3] = {NULL, NULL, NULL};
-    char path[3][4096], jerr[256];
-    int ok = 0;
-    for (int i = 0; i < 3; ++i) {
+    char path[3][4096], *text[3] = {NULL, NULL, NULL};
+    size_t len[3] = {0, 0, 0};
+    int ok = 1;
+    for (int i = 0; i < 3 && ok; ++i) {
         pathf(path[i], sizeof path[i], "%s/%s/%06d/%s", dataset_dir, split, (int)scene_id,
               scene_file[i]);
-        js[i] = json_parse_file(path[i], jerr, sizeof jerr);
-        if (!js[i]) {
-            fail(err, cap, "%s: %s", path[i], jerr);
-            goto done;
-        }
+        ok = (text[i] = slurp(path[i], JSON_MAX_BYTES, &len[i], err, cap)) != NULL;
     }
+    const char *const texts[3] = {text[0], text[1], text[2]};
     const char *const names[3] = {path[0], path[1], path[2]};
-    ok = scene_from_json(js, names, out, err, cap);
-    if (ok) out->scene_id = scene_id;
-done:
+    ok = ok && bop_parse_scene(texts, len, names, scene_id, out, err, cap);
     for (int i = 0; i < 3; ++i)
-        json_free(js[i]);
+        free(text[i]);
     return ok;
 }
 
@@ -916,7 +938,8 @@ int bop_parse_scene(const char *const text[3], const size_t len[3], const char *
     int ok = 0;
     for (int i = 0; i < 3; ++i) {
         const char *nm = name && name[i] ? name[i] : scene_file[i];
-        js[i] = json_parse(text[i] ? text[i] : "", text[i] ? len[i] : 0, jerr, sizeof jerr);
+        js[i] = json_parse_limited(text[i] ? text[i] : "", text[i] ? len[i] : 0,
+                                   BOP_SCENE_MAX_INSTANCES, jerr, sizeof jerr); /* F12 */
         if (!js[i]) {
             fail(err, cap, "%s: %s", nm, jerr);
             goto done;
@@ -1064,7 +1087,8 @@ int bop_parse_detections(const char *text, size_t len, const char *name, bop_det
 {
     memset(out, 0, sizeof *out);
     char jerr[256];
-    json_value *root = json_parse(text ? text : "", text ? len : 0, jerr, sizeof jerr);
+    json_value *root = json_parse_limited(text ? text : "", text ? len : 0, BOP_MAX_DETECTIONS,
+                                          jerr, sizeof jerr); /* F12 */
     if (!root) return fail(err, cap, "detections %s: %s", name, jerr);
     const int ok = detections_from_json(root, name, out, err, cap);
     json_free(root);
@@ -1074,11 +1098,10 @@ int bop_parse_detections(const char *text, size_t len, const char *name, bop_det
 int bop_read_detections(const char *path, bop_detections *out, char *err, size_t cap)
 {
     memset(out, 0, sizeof *out);
-    char jerr[256];
-    json_value *root = json_parse_file(path, jerr, sizeof jerr);
-    if (!root) return fail(err, cap, "detections %s: %s", path, jerr);
-    const int ok = detections_from_json(root, path, out, err, cap);
-    json_free(root);
+    size_t len = 0;
+    char *text = slurp(path, JSON_MAX_BYTES, &len, err, cap);
+    const int ok = text && bop_parse_detections(text, len, path, out, err, cap);
+    free(text);
     return ok;
 }
 

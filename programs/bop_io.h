@@ -9,7 +9,8 @@
  * and messages, with `name` in place of the path; tests/fuzz drives these).
  *
  * On success: every count is within the caps below, every id is an integer in [0, BOP_MAX_ID]
- * and every number is finite (the JSON reader rejects numbers that overflow a double).
+ * and every number is finite (the JSON reader rejects numbers that overflow a double); every
+ * cam_R_m2c is a rotation (bop_rotation_problem).
  */
 #ifndef CKP_EXAMPLES_BOP_IO_H
 #define CKP_EXAMPLES_BOP_IO_H
@@ -91,7 +92,8 @@ typedef struct bop_scene {
     bop_instance *inst;
 } bop_scene;
 
-/* The numeric subdirectories of DIR/SPLIT, sorted. */
+/* The numeric subdirectories of DIR/SPLIT, sorted; two names of one id (1 and 000001, or a
+ * symbolic link) are an error naming both. */
 int bop_list_scenes(const char *dataset_dir, const char *split, int32_t **out_ids, int32_t *out_n,
                     char *err, size_t cap);
 /* Reads scene_camera.json, scene_gt.json and scene_gt_info.json of DIR/SPLIT/%06d. Every image
@@ -104,6 +106,12 @@ int bop_read_scene(const char *dataset_dir, const char *split, int32_t scene_id,
 int bop_parse_scene(const char *const text[3], const size_t len[3], const char *const name[3],
                     int32_t scene_id, bop_scene *out, char *err, size_t cap);
 void bop_scene_free(bop_scene *s);
+
+/* NULL when R (row-major 3×3) is a finite rotation: every entry finite, ||RᵀR − I||_F at most
+ * BOP_ROTATION_TOL and det R > 0; otherwise the reason, written to buf ("is not a rotation
+ * (...)"). Checked for every cam_R_m2c (bop_read_scene) and for estimate's --gt-R. */
+#define BOP_ROTATION_TOL 1e-3
+const char *bop_rotation_problem(const double R[9], char *buf, size_t cap);
 
 /* ---- detections --------------------------------------------------------------------------------
  * Format detected from the top level: an object is the CheckerPose / GDR-Net dict

@@ -27,6 +27,7 @@
 
 #include "checkerpose/checkerpose.h"
 #include "cli_common.h"
+#include "cli_files.h"
 
 /* ==== shared tables and helpers (cli_common.h) =================================================
  */
@@ -37,12 +38,16 @@ static const cli_choice k_mask_filters[] = {{"auto", CKP_MASK_AUTO},
                                             {"full", CKP_MASK_FULL},
                                             {NULL, 0}};
 static const cli_choice k_zero_one[] = {{"0", 0}, {"1", 1}, {NULL, 0}};
+static const cli_choice k_cells[] = {{"corner", 0}, {"centre", 1}, {NULL, 0}};
 
 /* clang-format off */
 const cli_option cli_decode_options[] = {
     {.name = "--cell-centre", .kind = CLI_FLAG, .offset = offsetof(ckp_decode_params, cell_centre),
      .help = "Decode a keypoint to the centre of its cell instead of the official top-left "
-             "corner."},
+             "corner (--cell centre)."},
+    {.name = "--cell", .kind = CLI_CHOICE, .metavar = "R", .choices = k_cells,
+     .offset = offsetof(ckp_decode_params, cell_centre),
+     .help = "The cell point a keypoint decodes to: corner (official: top-left) or centre."},
     {.name = "--mask-filter", .kind = CLI_CHOICE, .metavar = "F", .choices = k_mask_filters,
      .offset = offsetof(ckp_decode_params, mask_filter),
      .help = "The keypoints decoding keeps. none (official): every keypoint whose roi bit is "
@@ -69,6 +74,16 @@ const cli_option cli_ransac_options[] = {
      .offset = offsetof(ckp_ransac_params, refine),
      .help = "1: refine the pose on the inliers (Levenberg-Marquardt); 0: EPnP on the inliers "
              "only."},
+    {.kind = CLI_END}};
+/* clang-format on */
+
+/* clang-format off */
+const cli_option cli_official_decoding_option[] = {
+    {.name = "--official-decoding", .kind = CLI_FLAG, .offset = 0,
+     .help = "Ignore the decoding settings the model file recommends (see inspect): every "
+             "decoding and RANSAC setting not given as an option takes the official default "
+             "(corner cells, mask filter auto, 2 px, 150 iterations, confidence 0.99). Without "
+             "it, each setting not given comes from the model when it has one."},
     {.kind = CLI_END}};
 /* clang-format on */
 
@@ -108,6 +123,41 @@ int32_t cli_object_slot(const char *cmd, const char *path, const ckp_model_confi
     return -1;
 }
 
+void cli_decoding_resolve(const ckp_model *m, int32_t obj_index, int official,
+                          const ckp_estimate_params *cmdline, ckp_estimate_params *out,
+                          char *report, size_t cap)
+{
+    ckp_estimate_params mp;
+    uint32_t set = 0;
+    if (official || ckp_estimate_params_init_for_model(m, obj_index, &mp, &set) != CKP_OK) {
+        ckp_estimate_params_init(&mp);
+        set = 0;
+    }
+    *out = *cmdline; /* the options given, the init defaults elsewhere */
+    const int given[5] = {cli_option_given("--cell-centre") || cli_option_given("--cell"),
+                          cli_option_given("--mask-filter"), cli_option_given("--ransac-px"),
+                          cli_option_given("--ransac-iters"),
+                          cli_option_given("--ransac-confidence")};
+    static const uint32_t bits[5] = {CKP_DECODE_SET_CELL_MODE, CKP_DECODE_SET_MASK_FILTER,
+                                     CKP_DECODE_SET_RANSAC_PX, CKP_DECODE_SET_RANSAC_ITERATIONS,
+                                     CKP_DECODE_SET_RANSAC_CONFIDENCE};
+    if (!given[0]) out->decode.cell_centre = mp.decode.cell_centre;
+    if (!given[1]) out->decode.mask_filter = mp.decode.mask_filter;
+    if (!given[2]) out->ransac.reproj_threshold_px = mp.ransac.reproj_threshold_px;
+    if (!given[3]) out->ransac.max_iterations = mp.ransac.max_iterations;
+    if (!given[4]) out->ransac.confidence = mp.ransac.confidence;
+    const char *from[5];
+    for (int i = 0; i < 5; ++i)
+        from[i] = given[i] ? "flag" : (set & bits[i]) ? "model" : "official default";
+    snprintf(report, cap,
+             "cell %s (%s), mask filter %s (%s), RANSAC %.9g px (%s), %d iterations (%s), "
+             "confidence %.9g (%s)",
+             out->decode.cell_centre ? "centre" : "corner", from[0],
+             cli_mask_filter_name(out->decode.mask_filter), from[1],
+             out->ransac.reproj_threshold_px, from[2], (int)out->ransac.max_iterations, from[3],
+             out->ransac.confidence, from[4]);
+}
+
 int cli_fail(ckp_status st)
 {
     fprintf(stderr, "checkerpose: %s: %s\n", ckp_status_name(st), ckp_last_error_message());
@@ -144,6 +194,85 @@ static void hex32(char *out, const uint8_t *b)
 {
     for (int i = 0; i < 32; ++i)
         sprintf(out + 2 * i, "%02x", b[i]);
+}
+
+static const char *const k_cell_modes[2] = {"corner", "centre"};
+static const char *const k_mask_names[4] = {"none", "visible", "full", "auto"};
+
+/* config.objects of `inspect --json` (FORMAT.md §4.1; the keys of the Python inspector). */
+static void print_json_objects(const ckp_weights *w, uint32_t n_objects)
+{
+    printf(", \"objects\": [");
+    for (uint32_t i = 0; i < n_objects; ++i) {
+        ckp_object_info o;
+        ckp_weights_object(w, (int32_t)i, &o);
+        printf("%s{\"name\": ", i ? ", " : "");
+        cli_print_json_string(stdout, o.name);
+        printf(", \"decode\": {");
+        const char *sep = "";
+        if (o.decode_set & CKP_DECODE_SET_CELL_MODE) {
+            printf("\"cell_mode\": \"%s\"", k_cell_modes[o.cell_centre]);
+            sep = ", ";
+        }
+        if (o.decode_set & CKP_DECODE_SET_MASK_FILTER) {
+            printf("%s\"mask_filter\": \"%s\"", sep, k_mask_names[o.mask_filter]);
+            sep = ", ";
+        }
+        if (o.decode_set & CKP_DECODE_SET_RANSAC_PX) {
+            printf("%s\"ransac_px\": %.17g", sep, o.ransac_px);
+            sep = ", ";
+        }
+        if (o.decode_set & CKP_DECODE_SET_RANSAC_ITERATIONS) {
+            printf("%s\"ransac_iterations\": %d", sep, o.ransac_iterations);
+            sep = ", ";
+        }
+        if (o.decode_set & CKP_DECODE_SET_RANSAC_CONFIDENCE)
+            printf("%s\"ransac_confidence\": %.17g", sep, o.ransac_confidence);
+        printf("}, \"symmetries_discrete\": [");
+        for (int32_t k = 0; k < o.n_sym_discrete; ++k)
+            for (int j = 0; j < 16; ++j)
+                printf("%s%.9g%s",
+                       j   ? ", "
+                       : k ? ", ["
+                           : "[",
+                       (double)o.sym_discrete[k][j], j == 15 ? "]" : "");
+        printf("], \"symmetries_continuous\": [");
+        for (int32_t k = 0; k < o.n_sym_continuous; ++k) {
+            const float *v = o.sym_continuous[k];
+            printf("%s{\"axis\": [%.9g, %.9g, %.9g], \"offset\": [%.9g, %.9g, %.9g]}",
+                   k ? ", " : "", (double)v[0], (double)v[1], (double)v[2], (double)v[3],
+                   (double)v[4], (double)v[5]);
+        }
+        printf("]}");
+    }
+    printf("]");
+}
+
+/* The object lines of plain `inspect`: name, symmetries, recommended decoding. */
+static void print_text_objects(const ckp_weights *w, uint32_t n_objects)
+{
+    for (uint32_t i = 0; i < n_objects; ++i) {
+        ckp_object_info o;
+        ckp_weights_object(w, (int32_t)i, &o);
+        printf("object %-4u : id %d, name %s%s%s, symmetries: %d discrete, %d continuous", i,
+               o.obj_id, o.name[0] ? "\"" : "", o.name[0] ? o.name : "(none)",
+               o.name[0] ? "\"" : "", o.n_sym_discrete, o.n_sym_continuous);
+        for (int32_t k = 0; k < o.n_sym_continuous; ++k)
+            printf(" (axis %.4g %.4g %.4g)", (double)o.sym_continuous[k][0],
+                   (double)o.sym_continuous[k][1], (double)o.sym_continuous[k][2]);
+        printf("\n  decoding  : %s", o.decode_set ? "" : "official defaults (none recommended)");
+        if (o.decode_set & CKP_DECODE_SET_CELL_MODE)
+            printf("cell %s; ", k_cell_modes[o.cell_centre]);
+        if (o.decode_set & CKP_DECODE_SET_MASK_FILTER)
+            printf("mask filter %s; ", k_mask_names[o.mask_filter]);
+        if (o.decode_set & CKP_DECODE_SET_RANSAC_PX) printf("RANSAC %.9g px; ", o.ransac_px);
+        if (o.decode_set & CKP_DECODE_SET_RANSAC_ITERATIONS)
+            printf("%d iterations; ", o.ransac_iterations);
+        if (o.decode_set & CKP_DECODE_SET_RANSAC_CONFIDENCE)
+            printf("confidence %.9g; ", o.ransac_confidence);
+        if (o.decode_set && o.decode_set != CKP_DECODE_SET_ALL) printf("the rest official");
+        printf("\n");
+    }
 }
 
 static void print_json(const ckp_weights *w)
@@ -196,7 +325,9 @@ static void print_json(const ckp_weights *w)
     cli_print_json_string(stdout, c.converter_version);
     printf(", \"torch_version\": ");
     cli_print_json_string(stdout, c.torch_version);
-    printf(", \"source_sha256\": \"%s\"},\n \"tensors\": [\n", sha);
+    printf(", \"source_sha256\": \"%s\"", sha);
+    print_json_objects(w, c.n_objects);
+    printf("},\n \"tensors\": [\n");
     for (int32_t i = 0; i < ckp_weights_tensor_count(w); ++i) {
         ckp_tensor_info t;
         ckp_weights_tensor(w, i, &t);
@@ -262,6 +393,7 @@ static void print_text(const ckp_weights *w)
     hex32(sha, c.source_sha256);
     printf("\nprovenance  : converter %s, torch %s, source sha256 %s\n", c.converter_version,
            c.torch_version, sha);
+    print_text_objects(w, c.n_objects);
     printf("%-64s %-4s %-22s %12s %12s %10s\n", "tensor", "type", "shape", "offset", "bytes",
            "crc32c");
     for (int32_t i = 0; i < ckp_weights_tensor_count(w); ++i) {
@@ -481,35 +613,35 @@ static int net_open(const net_args *a, net_env *e)
 
 static float *read_tensor(const char *path, size_t n)
 {
-    FILE *f = fopen(path, "rb");
-    if (!f) {
-        fprintf(stderr, "checkerpose: cannot open '%s'\n", path);
-        return NULL;
+    char *x = NULL, err[512]; /* doc/bad-inputs.md F1–F3 */
+    size_t len = 0;
+    if (!cli_read_file(path, n * sizeof(float) + 1, &x, &len, err, sizeof err)) {
+        fprintf(stderr, "checkerpose: %s\n", err);
+        if (!strstr(err, "larger than")) return NULL;
+    } else if (len == n * sizeof(float)) {
+        return (float *)(void *)x;
     }
-    float *x = (float *)malloc(n * sizeof(float));
-    size_t got = x ? fread(x, sizeof(float), n, f) : 0;
-    int extra = fgetc(f) != EOF;
-    fclose(f);
-    if (!x || got != n || extra) {
-        fprintf(stderr, "checkerpose: '%s' must hold exactly %zu little-endian float32 values\n",
-                path, n);
-        free(x);
-        return NULL;
-    }
-    return x;
+    fprintf(stderr, "checkerpose: '%s' must hold exactly %zu little-endian float32 values\n", path,
+            n);
+    free(x);
+    return NULL;
 }
 
-static int write_raw(const char *dir, const char *file, const void *p, size_t bytes)
+static const char *const k_predict_files[8] = {"input.f32",    "roi_logits.f32", "x_logits.f32",
+                                               "y_logits.f32", "seg_logits.f32", "x_id.i32",
+                                               "y_id.i32",     "index.json"};
+
+/* F8: predict's outputs must not be its inputs (checked before any work). */
+static int predict_aliases(const net_args *a)
 {
-    char path[4096];
-    snprintf(path, sizeof path, "%s/%s", dir, file);
-    FILE *f = fopen(path, "wb");
-    if (!f || fwrite(p, 1, bytes, f) != bytes) {
-        if (f) fclose(f);
-        fprintf(stderr, "checkerpose: cannot write '%s'\n", path);
-        return 0;
+    cli_file_arg f[10] = {{"--weights", a->model.weights, 0}, {"--input-tensor", a->input, 0}};
+    char path[8][4096], err[8448];
+    for (int k = 0; k < 8; ++k) {
+        snprintf(path[k], sizeof path[k], "%s/%s", a->out_dir, k_predict_files[k]);
+        f[2 + k] = (cli_file_arg){"--out", path[k], 1};
     }
-    return fclose(f) == 0;
+    if (!cli_find_alias(f, 10, NULL, NULL, err, sizeof err)) return 0;
+    return cli_usage_error("predict", "%s", err);
 }
 
 /* mkdir -p for predict --out: creates dir and its missing parents (mode 0777 & ~umask); 0, with
@@ -554,6 +686,7 @@ static int run_predict(void *args)
 {
     const net_args *a = (const net_args *)args;
     const char *d = a->out_dir;
+    if (predict_aliases(a)) return 2;
     net_env e;
     int rc = net_open(a, &e);
     if (rc) return rc;
@@ -570,37 +703,56 @@ static int run_predict(void *args)
         ckp_status st = ckp_session_run_tensor(e.sess, x, e.obj_index, &o);
         if (st != CKP_OK) {
             rc = cli_fail(st);
-        } else if (write_raw(d, "input.f32", x, 3 * S * S * 4) &&
-                   write_raw(d, "roi_logits.f32", roi, N * 4) &&
-                   write_raw(d, "x_logits.f32", xl, B * N * 4) &&
-                   write_raw(d, "y_logits.f32", yl, B * N * 4) &&
-                   write_raw(d, "seg_logits.f32", seg, 2 * G * G * 4) &&
-                   write_raw(d, "x_id.i32", xi, N * 4) && write_raw(d, "y_id.i32", yi, N * 4)) {
-            char path[4096];
-            snprintf(path, sizeof path, "%s/index.json", a->out_dir);
-            FILE *f = fopen(path, "w");
-            if (f) {
-                fprintf(
-                    f,
-                    "{\"outputs\": {\n"
-                    "  \"input\": {\"file\": \"input.f32\", \"dtype\": \"float32\", \"shape\": [3, "
-                    "%zu, %zu]},\n"
-                    "  \"roi_logits\": {\"file\": \"roi_logits.f32\", \"dtype\": \"float32\", "
-                    "\"shape\": [%zu]},\n"
-                    "  \"x_logits\": {\"file\": \"x_logits.f32\", \"dtype\": \"float32\", "
-                    "\"shape\": [%zu, %zu]},\n"
-                    "  \"y_logits\": {\"file\": \"y_logits.f32\", \"dtype\": \"float32\", "
-                    "\"shape\": [%zu, %zu]},\n"
-                    "  \"seg_logits\": {\"file\": \"seg_logits.f32\", \"dtype\": \"float32\", "
-                    "\"shape\": [2, %zu, %zu]},\n"
-                    "  \"x_id\": {\"file\": \"x_id.i32\", \"dtype\": \"int32\", \"shape\": "
-                    "[%zu]},\n"
-                    "  \"y_id\": {\"file\": \"y_id.i32\", \"dtype\": \"int32\", \"shape\": [%zu]}\n"
-                    "}}\n",
-                    S, S, N, B, N, B, N, G, G, N, N);
-                rc = fclose(f) == 0 ? 0 : 1;
+        } else {
+            /* F5–F6: every output goes to a temporary file first, all are flushed and checked,
+             * and only then renamed one by one, so a failed write leaves the directory as it was */
+            const void *data[7] = {x, roi, xl, yl, seg, xi, yi};
+            const size_t bytes[7] = {3 * S * S * 4, N * 4, B * N * 4, B * N * 4,
+                                     2 * G * G * 4, N * 4, N * 4};
+            cli_output out[8];
+            char path[4096], err[4352] = "";
+            int ok = 1, n_open = 0;
+            for (int k = 0; k < 8 && ok; ++k) {
+                snprintf(path, sizeof path, "%s/%s", d, k_predict_files[k]);
+                if (!(ok = cli_output_open(&out[k], path, err, sizeof err))) break;
+                ++n_open;
+                if (k < 7) ok = fwrite(data[k], 1, bytes[k], out[k].f) == bytes[k];
             }
-            if (rc == 0) printf("wrote %s (%zu keypoints, object slot %d)\n", path, N, e.obj_index);
+            if (ok)
+                ok = fprintf(
+                         out[7].f,
+                         "{\"outputs\": {\n"
+                         "  \"input\": {\"file\": \"input.f32\", \"dtype\": \"float32\", "
+                         "\"shape\": [3, "
+                         "%zu, %zu]},\n"
+                         "  \"roi_logits\": {\"file\": \"roi_logits.f32\", \"dtype\": \"float32\", "
+                         "\"shape\": [%zu]},\n"
+                         "  \"x_logits\": {\"file\": \"x_logits.f32\", \"dtype\": \"float32\", "
+                         "\"shape\": [%zu, %zu]},\n"
+                         "  \"y_logits\": {\"file\": \"y_logits.f32\", \"dtype\": \"float32\", "
+                         "\"shape\": [%zu, %zu]},\n"
+                         "  \"seg_logits\": {\"file\": \"seg_logits.f32\", \"dtype\": \"float32\", "
+                         "\"shape\": [2, %zu, %zu]},\n"
+                         "  \"x_id\": {\"file\": \"x_id.i32\", \"dtype\": \"int32\", \"shape\": "
+                         "[%zu]},\n"
+                         "  \"y_id\": {\"file\": \"y_id.i32\", \"dtype\": \"int32\", \"shape\": "
+                         "[%zu]}\n"
+                         "}}\n",
+                         S, S, N, B, N, B, N, G, G, N, N) > 0;
+            for (int k = 0; k < n_open && ok; ++k) /* ENOSPC shows here, before any rename */
+                if (fflush(out[k].f) != 0 || ferror(out[k].f)) {
+                    snprintf(err, sizeof err, "cannot write '%s/%s'", d, k_predict_files[k]);
+                    ok = 0;
+                }
+            for (int k = 0; k < n_open; ++k)
+                if (!cli_output_close(&out[k], ok, err, sizeof err)) ok = 0;
+            if (!ok) {
+                fprintf(stderr, "checkerpose predict: %s\n",
+                        err[0] ? err : "cannot write the outputs");
+            } else {
+                rc = 0;
+                printf("wrote %s (%zu keypoints, object slot %d)\n", path, N, e.obj_index);
+            }
         }
     } else if (x) {
         fprintf(stderr, "checkerpose: out of memory\n");

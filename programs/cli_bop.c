@@ -46,6 +46,7 @@
 #include "bop_io.h"
 #include "checkerpose/checkerpose.h"
 #include "cli_common.h"
+#include "cli_files.h"
 
 #define N_FAIL_SLOTS 101 /* slot 0: no detection; slot k: status -k */
 
@@ -56,6 +57,10 @@ typedef struct obj_eval {
     int32_t n_verts;
     ckp_pose *syms;
     int32_t n_syms;
+    const char *sym_source;   /* "models_info.json" or "the model file" */
+    int32_t n_sym_d, n_sym_c; /* the symmetries as listed there */
+    ckp_estimate_params ep;   /* the object's decoding (cli_decoding_resolve) */
+    char decoding[512];       /* ... and where each setting came from */
     int32_t n_inst, n_est, pass[3], pass_55;
     double sum_re, sum_te;
     double sum_kp_err, sum_inlier_ratio; /* over estimated poses */
@@ -180,6 +185,7 @@ static void print_row(const char *name, const obj_eval *o)
 typedef struct run_args {
     const char *dataset, *split, *detections, *weights, *csv, *metrics;
     ckp_estimate_params ep; /* decoding / RANSAC; mask filter default AUTO */
+    int32_t official_decoding;
     int32_t gt_boxes;
     int32_t obj_id, max_images; /* -1: every object / image */
     double min_score;
@@ -224,6 +230,8 @@ static const cli_option k_bop_options[] = {
      .offset = offsetof(run_args, min_score), .help = "Ignore detections scoring below S."},
     {.kind = CLI_INCLUDE, .sub = cli_decode_options, .offset = offsetof(run_args, ep.decode)},
     {.kind = CLI_INCLUDE, .sub = cli_ransac_options, .offset = offsetof(run_args, ep.ransac)},
+    {.kind = CLI_INCLUDE, .sub = cli_official_decoding_option,
+     .offset = offsetof(run_args, official_decoding)},
     {.kind = CLI_END}};
 /* clang-format on */
 
@@ -236,21 +244,45 @@ static void init_bop(void *args)
     ckp_estimate_params_init(&a->ep);
 }
 
+/* The models_info entry of object slot `slot` as the model file stores it (FORMAT.md §4.1):
+ * its diameter and BOP symmetries, in the caller's arrays. 0 when the file has no diameter. */
+static int bop_model_info_from_file(const ckp_model *model, int32_t slot, bop_model_info *out,
+                                    double *sd, double *sa, double *so)
+{
+    ckp_object_info o;
+    if (ckp_model_get_object(model, slot, &o) != CKP_OK || !(o.diameter_mm > 0.f)) return 0;
+    memset(out, 0, sizeof *out);
+    out->obj_id = o.obj_id;
+    out->diameter_mm = o.diameter_mm;
+    out->n_sym_discrete = o.n_sym_discrete;
+    out->n_sym_continuous = o.n_sym_continuous;
+    for (int32_t k = 0; k < o.n_sym_discrete; ++k)
+        for (int j = 0; j < 16; ++j)
+            sd[16 * k + j] = o.sym_discrete[k][j];
+    for (int32_t k = 0; k < o.n_sym_continuous; ++k)
+        for (int j = 0; j < 3; ++j) {
+            sa[3 * k + j] = o.sym_continuous[k][j];
+            so[3 * k + j] = o.sym_continuous[k][3 + j];
+        }
+    out->sym_discrete = sd, out->sym_axis = sa, out->sym_offset = so;
+    return 1;
+}
+
 static int run_bop(void *args)
 {
     const run_args a = *(const run_args *)args;
     if (!!a.gt_boxes == !!a.detections)
         return cli_usage_error("bop-run",
                                "exactly one of --detections FILE and --gt-boxes is needed");
-    /* an output must not overwrite an input or the other output (same path string) */
-    if (!strcmp(a.csv, a.metrics))
-        return cli_usage_error("bop-run", "--csv and --metrics name the same file %s",
-                               cli_quote(a.csv));
-    if (a.detections && (!strcmp(a.csv, a.detections) || !strcmp(a.metrics, a.detections)))
-        return cli_usage_error("bop-run", "%s would overwrite --detections %s",
-                               !strcmp(a.csv, a.detections) ? "--csv" : "--metrics",
-                               cli_quote(a.detections));
-    char err[1024];
+    /* doc/bad-inputs.md F8–F9: an output must not be an input, the other output or inside the
+     * dataset (by st_dev/st_ino and real paths, so ./, ../ and links are caught) */
+    char err[8448];
+    const cli_file_arg files[4] = {{"--weights", a.weights, 0},
+                                   {"--detections", a.detections, 0},
+                                   {"--csv", a.csv, 1},
+                                   {"--metrics", a.metrics, 1}};
+    if (cli_find_alias(files, 4, "--dataset", a.dataset, err, sizeof err))
+        return cli_usage_error("bop-run", "%s", err);
     int rc = 1;
     bop_models_info mi = {0};
     bop_detections dets = {0};
@@ -261,6 +293,7 @@ static int run_bop(void *args)
     ckp_context *ctx = NULL;
     ckp_model *model = NULL;
     ckp_session *sess = NULL;
+    cli_output csv_out = {0}, mj_out = {0}; /* F5–F6: renamed over the targets on success only */
     FILE *csv = NULL, *mj = NULL;
     char *rows = NULL;
     double *uv = NULL, *kp3 = NULL, *kp_err = NULL;
@@ -297,12 +330,20 @@ static int run_bop(void *args)
         o->obj_id = cfg.obj_ids[i];
         o->slot = (int32_t)i;
         const bop_model_info *m = bop_models_info_find(&mi, o->obj_id);
-        if (!m) {
+        bop_model_info stored; /* without an entry: the diameter and symmetries of the file */
+        double sd[CKP_MAX_SYM_DISCRETE * 16], sa[CKP_MAX_SYM_CONTINUOUS * 3],
+            so[CKP_MAX_SYM_CONTINUOUS * 3];
+        if (!m && !bop_model_info_from_file(model, (int32_t)i, &stored, sd, sa, so)) {
             set_err(err, sizeof err,
-                    "models_info.json has no object %d (the model's object slot %u)", o->obj_id, i);
+                    "models_info.json has no object %d (the model's object slot %u) and the "
+                    "model file has no diameter for it",
+                    o->obj_id, i);
             goto input_error;
         }
+        o->sym_source = m ? "models_info.json" : "the model file";
+        if (!m) m = &stored;
         o->diameter = m->diameter_mm;
+        o->n_sym_d = m->n_sym_discrete, o->n_sym_c = m->n_sym_continuous;
         o->symmetric = m->n_sym_discrete > 0 || m->n_sym_continuous > 0;
         int32_t cnt = 0;
         st = ckp_bop_symmetry_count(m->n_sym_discrete, m->n_sym_continuous, 0.01, &cnt);
@@ -313,10 +354,12 @@ static int run_bop(void *args)
                                     m->n_sym_continuous, 0.01, o->syms, cnt, &o->n_syms);
         }
         if (st != CKP_OK) {
-            set_err(err, sizeof err, "models_info.json, object %d: bad symmetries: %s", o->obj_id,
+            set_err(err, sizeof err, "%s, object %d: bad symmetries: %s", o->sym_source, o->obj_id,
                     ckp_last_error_message());
             goto input_error;
         }
+        cli_decoding_resolve(model, o->slot, a.official_decoding, &a.ep, &o->ep, o->decoding,
+                             sizeof o->decoding);
         char ply[4096];
         set_err(ply, sizeof ply, "%s/models/obj_%06d.ply", a.dataset, (int)o->obj_id);
         if (!bop_read_ply_vertices(ply, &o->verts, &o->n_verts, err, sizeof err)) goto input_error;
@@ -343,25 +386,28 @@ static int run_bop(void *args)
         }
     if (a.max_images > 0 && n_target_images > a.max_images) n_target_images = a.max_images;
 
-    csv = fopen(a.csv, "w");
-    if (!csv) {
-        set_err(err, sizeof err, "cannot write '%s'", a.csv);
-        goto input_error;
-    }
+    if (!cli_output_open(&csv_out, a.csv, err, sizeof err)) goto input_error;
+    csv = csv_out.f;
     fprintf(csv, "scene_id,im_id,obj_id,score,R,t,time\n");
     const size_t row_cap = 512;
     rows = (char *)malloc((size_t)max_inst_per_image * row_cap);
     if (!rows) goto oom;
 
-    const ckp_estimate_params ep = a.ep;
     for (int32_t q = 0; q < n_objs; ++q) {
         const float *r = cfg.self_occlusion[objs[q].slot];
+        const ckp_estimate_params ep = objs[q].ep;
+        fprintf(stderr, "bop-run: obj %d: decoding: %s\n", (int)objs[q].obj_id, objs[q].decoding);
+        fprintf(stderr,
+                "bop-run: obj %d: diameter %.9g mm, %d discrete + %d continuous "
+                "symmetries (%s)\n",
+                (int)objs[q].obj_id, objs[q].diameter, objs[q].n_sym_d, objs[q].n_sym_c,
+                objs[q].sym_source);
         fprintf(stderr,
                 "bop-run: obj %d: mask filter %s (%s; stored self-occlusion r_so(0.4) %.4g%s)\n",
                 (int)objs[q].obj_id,
                 cli_mask_filter_name(
-                    ckp_resolve_mask_filter(&cfg, objs[q].slot, a.ep.decode.mask_filter)),
-                a.ep.decode.mask_filter == CKP_MASK_AUTO ? "auto" : "as requested", (double)r[2],
+                    ckp_resolve_mask_filter(&cfg, objs[q].slot, ep.decode.mask_filter)),
+                ep.decode.mask_filter == CKP_MASK_AUTO ? "auto" : "as requested", (double)r[2],
                 r[0] == 0.f && r[1] == 0.f && r[2] == 0.f ? ": not computed" : "");
     }
     uv = (double *)malloc((size_t)cfg.n_keypoints * 2 * sizeof *uv);
@@ -427,7 +473,7 @@ static int run_bop(void *args)
                 memset(&res, 0, sizeof res);
                 res.uv = uv;
                 res.valid = valid;
-                st = ckp_session_estimate_pose(sess, &view, &box, &cam, o->slot, &ep, &res);
+                st = ckp_session_estimate_pose(sess, &view, &box, &cam, o->slot, &o->ep, &res);
                 if (st == CKP_E_NOMEM || st == CKP_E_INTERNAL ||
                     (int)st <= (int)CKP_E_CL_NO_PLATFORM) {
                     ckp_image_free(&img);
@@ -481,12 +527,6 @@ static int run_bop(void *args)
                         1e3 * dt);
         }
     }
-    if (fclose(csv) != 0) {
-        csv = NULL;
-        set_err(err, sizeof err, "cannot write '%s'", a.csv);
-        goto input_error;
-    }
-    csv = NULL;
 
     /* aggregate + outputs */
     for (int32_t q = 0; q < n_objs; ++q) {
@@ -500,11 +540,8 @@ static int run_bop(void *args)
             all.fails[k] += o->fails[k];
     }
     all.symmetric = -1; /* the "all" row mixes ADD and ADD-S objects */
-    mj = fopen(a.metrics, "w");
-    if (!mj) {
-        set_err(err, sizeof err, "cannot write '%s'", a.metrics);
-        goto input_error;
-    }
+    if (!cli_output_open(&mj_out, a.metrics, err, sizeof err)) goto input_error;
+    mj = mj_out.f;
     fprintf(mj,
             "{\n  \"split\": \"%s\", \"boxes\": \"%s\", \"n_images\": %ld, "
             "\"mean_time_s_per_image\": %.6f,\n",
@@ -512,9 +549,13 @@ static int run_bop(void *args)
             n_images_done ? time_total / (double)n_images_done : 0.0);
     fprintf(mj,
             "  \"decode\": {\"cell_centre\": %s, \"mask_filter\": \"%s\", \"ransac_px\": %.9g, "
-            "\"ransac_iters\": %d},\n",
-            ep.decode.cell_centre ? "true" : "false", cli_mask_filter_name(ep.decode.mask_filter),
-            ep.ransac.reproj_threshold_px, (int)ep.ransac.max_iterations);
+            "\"ransac_iters\": %d, \"ransac_confidence\": %.9g, \"sources\": ",
+            objs[0].ep.decode.cell_centre ? "true" : "false",
+            cli_mask_filter_name(objs[0].ep.decode.mask_filter),
+            objs[0].ep.ransac.reproj_threshold_px, (int)objs[0].ep.ransac.max_iterations,
+            objs[0].ep.ransac.confidence);
+    cli_print_json_string(mj, objs[0].decoding);
+    fprintf(mj, "},\n");
     fprintf(mj, "  \"note\": \"failures and missing detections count as misses; "
                 "rotation/translation errors against the "
                 "closest symmetric GT; means over estimated poses\",\n  \"objects\": [\n");
@@ -524,18 +565,19 @@ static int run_bop(void *args)
                 "    {\"obj_id\": %d, \"metric\": \"%s\", \"diameter_mm\": %.9g, \"n_symmetries\": "
                 "%d,\n",
                 o->obj_id, o->symmetric ? "ADD-S" : "ADD", o->diameter, o->n_syms);
+        fprintf(mj, "     \"symmetries_from\": \"%s\", \"decoding\": ", o->sym_source);
+        cli_print_json_string(mj, o->decoding);
+        fprintf(mj, ",\n");
         print_stats_json(mj, o, 5);
         fprintf(mj, "}%s\n", q + 1 < n_objs ? "," : "");
     }
     fprintf(mj, "  ],\n  \"all\": {\n");
     print_stats_json(mj, &all, 4);
     fprintf(mj, "}\n}\n");
-    if (fclose(mj) != 0) {
-        mj = NULL;
-        set_err(err, sizeof err, "cannot write '%s'", a.metrics);
+    /* both complete: the CSV, then the metrics, replace their targets */
+    if (!cli_output_close(&csv_out, 1, err, sizeof err) ||
+        !cli_output_close(&mj_out, 1, err, sizeof err))
         goto input_error;
-    }
-    mj = NULL;
     printf(
         "bop-run: %ld images, %s boxes; pass rates in %% of all instances (failures are misses)\n",
         n_images_done, a.gt_boxes ? "GT" : "detected");
@@ -565,8 +607,8 @@ lib_error:
     fprintf(stderr, "checkerpose bop-run: %s: %s\n", ckp_status_name(st), ckp_last_error_message());
     rc = 1;
 cleanup:
-    if (csv) fclose(csv);
-    if (mj) fclose(mj);
+    cli_output_close(&csv_out, 0, err, sizeof err); /* (after a failure: removes them) */
+    cli_output_close(&mj_out, 0, err, sizeof err);
     free(rows);
     free(uv);
     free(valid);

@@ -15,7 +15,9 @@
 #include <string.h>
 
 #include "checkerpose/checkerpose.h"
+#include "bop_io.h"
 #include "cli_common.h"
+#include "cli_files.h"
 
 static void put_px(ckp_image *im, int x, int y, const uint8_t c[3])
 {
@@ -71,6 +73,7 @@ typedef struct est_args {
     const char *image, *json_out, *overlay;
     cli_list bbox, K, gt_R, gt_t;
     ckp_estimate_params ep;
+    int32_t official_decoding;
 } est_args;
 
 /* clang-format off */
@@ -100,6 +103,8 @@ static const cli_option k_estimate_options[] = {
              "red/green/blue; ground truth: white)."},
     {.kind = CLI_INCLUDE, .sub = cli_decode_options, .offset = offsetof(est_args, ep.decode)},
     {.kind = CLI_INCLUDE, .sub = cli_ransac_options, .offset = offsetof(est_args, ep.ransac)},
+    {.kind = CLI_INCLUDE, .sub = cli_official_decoding_option,
+     .offset = offsetof(est_args, official_decoding)},
     {.kind = CLI_END}};
 /* clang-format on */
 
@@ -113,7 +118,7 @@ static void init_estimate(void *args)
 static int run_estimate(void *args)
 {
     const est_args *a = (const est_args *)args;
-    const ckp_estimate_params ep = a->ep;
+    ckp_estimate_params ep = a->ep; /* resolved against the model below */
     const double *bb = a->bbox.v;
     const int32_t obj_id = a->model.obj_id;
     const char *json_out = a->json_out, *overlay = a->overlay;
@@ -126,14 +131,25 @@ static int run_estimate(void *args)
     cli_camera_from_list(&a->K, &cam);
     memcpy(gt.R, a->gt_R.v, sizeof gt.R);
     memcpy(gt.t, a->gt_t.v, sizeof gt.t);
+    char why[8448]; /* doc/bad-inputs.md F11: the ground truth is a rotation and a finite t */
+    if (have_gt && bop_rotation_problem(gt.R, why, sizeof why))
+        return cli_usage_error("estimate", "--gt-R %s", why);
+    if (have_gt && !(isfinite(gt.t[0]) && isfinite(gt.t[1]) && isfinite(gt.t[2])))
+        return cli_usage_error("estimate", "--gt-t must be 3 finite numbers");
+    const cli_file_arg files[4] = {{"--weights", a->model.weights, 0},
+                                   {"--image", a->image, 0},
+                                   {"--json", json_out, 1},
+                                   {"--overlay", overlay, 1}};
+    if (cli_find_alias(files, 4, NULL, NULL, why, sizeof why)) /* F8, before any work */
+        return cli_usage_error("estimate", "%s", why);
     ckp_context *ctx = NULL;
     ckp_model *m = NULL;
     ckp_session *s = NULL;
     ckp_image img = {0};
-    ckp_status st = ckp_context_create(NULL, &ctx);
+    ckp_status st = ckp_image_load_png(a->image, &img); /* first: a bad image fails at once */
+    if (st == CKP_OK) st = ckp_context_create(NULL, &ctx);
     if (st == CKP_OK) st = ckp_model_load_file(ctx, a->model.weights, CKP_LOAD_CHECK_FINITE, &m);
     if (st == CKP_OK) st = ckp_session_create(m, &s);
-    if (st == CKP_OK) st = ckp_image_load_png(a->image, &img);
     ckp_model_config cfg;
     int32_t obj_index = 0;
     if (st == CKP_OK) {
@@ -141,6 +157,10 @@ static int run_estimate(void *args)
         obj_index = cli_object_slot("estimate", a->model.weights, &cfg, obj_id);
         if (obj_index < 0) st = CKP_E_INVALID_ARG;
     }
+    char decoding[512] = "";
+    if (st == CKP_OK)
+        cli_decoding_resolve(m, obj_index, a->official_decoding, &a->ep, &ep, decoding,
+                             sizeof decoding);
     int rc = 1;
     const int32_t N = st == CKP_OK ? (int32_t)cfg.n_keypoints : 0;
     double *uv = N ? (double *)calloc((size_t)N * 2, sizeof(double)) : NULL;
@@ -165,6 +185,7 @@ static int run_estimate(void *args)
                 "crop [%d, %d, %d, %d]\n",
                 res.n_valid, N, res.pnp.n_inliers, res.pnp.reproj_rmse_px, res.crop.x1, res.crop.y1,
                 res.crop.x2 - res.crop.x1, res.crop.y2 - res.crop.y1);
+            printf("decoding: %s\n", decoding);
             printf("mask filter: %s%s\n", cli_mask_filter_name(res.mask_filter),
                    ep.decode.mask_filter == CKP_MASK_AUTO
                        ? " (auto: from the stored self-occlusion)"
@@ -189,24 +210,14 @@ static int run_estimate(void *args)
             printf("%s\n", ckp_status_name(st));
         }
     }
-    if (st != CKP_OK && obj_index >= 0) /* (a bad --obj-id has its own message) */
+    char msg[1024] = "";                  /* the failure, for --json (F7) */
+    if (st != CKP_OK && obj_index >= 0) { /* (a bad --obj-id has its own message) */
         fprintf(stderr, "checkerpose: %s: %s\n", ckp_status_name(st), ckp_last_error_message());
-    if (json_out && N) {
-        FILE *f = fopen(json_out, "w");
-        if (f) {
-            fprintf(f, "{\"status\": \"%s\", ", ckp_status_name(st));
-            cli_print_pose_json(f, &res.pnp.pose);
-            fprintf(f,
-                    ", \"n_valid\": %d, \"n_inliers\": %d, \"reproj_rmse_px\": %.9g, \"crop\": "
-                    "[%d, %d, %d, %d]}\n",
-                    res.n_valid, res.pnp.n_inliers, res.pnp.reproj_rmse_px, res.crop.x1,
-                    res.crop.y1, res.crop.x2, res.crop.y2);
-            fclose(f);
-        } else {
-            fprintf(stderr, "checkerpose: cannot write '%s'\n", json_out);
-            rc = 1;
-        }
+        snprintf(msg, sizeof msg, "%s", ckp_last_error_message());
+    } else if (st != CKP_OK) {
+        snprintf(msg, sizeof msg, "--obj-id: the model file has no such object (see stderr)");
     }
+    ckp_status out_st = st;
     if (overlay && img.data) {
         static const uint8_t green[3] = {0, 230, 0}, red[3] = {230, 0, 0},
                              yellow[3] = {255, 220, 0};
@@ -226,12 +237,40 @@ static int run_estimate(void *args)
             draw_axes(&img, &cam, &gt, L * 1.15, white); /* GT axes (white, longer), under */
         if (st == CKP_OK) draw_axes(&img, &cam, &res.pnp.pose, L, axis_c);
         ckp_image_view ov = {img.data, img.width, img.height, img.stride_bytes, img.format};
-        if (ckp_image_save_png(overlay, &ov) != CKP_OK) {
+        if ((out_st = ckp_image_save_png(overlay, &ov)) != CKP_OK) {
             fprintf(stderr, "checkerpose: cannot write the overlay: %s\n",
                     ckp_last_error_message());
+            snprintf(msg, sizeof msg, "cannot write the overlay: %s", ckp_last_error_message());
             rc = 1;
         } else {
             printf("overlay: %s\n", overlay);
+            out_st = st;
+        }
+    }
+    if (json_out) { /* last, so that it records any failure (F7); written atomically (F5–F6) */
+        cli_output o;
+        char err[4352];
+        int ok = cli_output_open(&o, json_out, err, sizeof err);
+        if (ok) {
+            fprintf(o.f, "{\"status\": \"%s\", ", ckp_status_name(out_st));
+            if (out_st != CKP_OK) {
+                fprintf(o.f, "\"message\": ");
+                cli_print_json_string(o.f, msg);
+                fprintf(o.f, N ? ", " : "}\n");
+            }
+            if (N) {
+                cli_print_pose_json(o.f, &res.pnp.pose);
+                fprintf(o.f,
+                        ", \"n_valid\": %d, \"n_inliers\": %d, \"reproj_rmse_px\": %.9g, "
+                        "\"crop\": [%d, %d, %d, %d]}\n",
+                        res.n_valid, res.pnp.n_inliers, res.pnp.reproj_rmse_px, res.crop.x1,
+                        res.crop.y1, res.crop.x2, res.crop.y2);
+            }
+            ok = cli_output_close(&o, 1, err, sizeof err);
+        }
+        if (!ok) {
+            fprintf(stderr, "checkerpose: %s\n", err);
+            rc = 1;
         }
     }
     free(uv), free(valid), free(inl);
@@ -250,7 +289,9 @@ const cli_command cli_cmd_estimate = {
     .description = "Estimates the pose (model -> camera) of one object in one image: the "
                    "official square crop around the box, the network, decoding and RANSAC-EPnP "
                    "with the model's 3D keypoints. Prints the pose, the correspondence counts, "
-                   "the crop and the mask filter used; with --gt-R/--gt-t also the rotation "
+                   "the crop, the decoding settings used (each from its option, else from the "
+                   "model file's recommendation, else the official default) and the mask filter; "
+                   "with --gt-R/--gt-t also the rotation "
                    "and translation errors.",
 };
 /* clang-format on */

@@ -212,6 +212,24 @@ static int check_required(const cli_option *o, size_t offset, void *ctx)
     return cli_usage_error(p->cmd->name, "missing required option %s %s", o->name, o->metavar);
 }
 
+/* The options given on the command line of the command being run (cli_option_given). */
+static const cli_option *g_given[64];
+static int g_n_given;
+
+static void record_given(const cli_option *o)
+{
+    for (int i = 0; i < g_n_given; ++i)
+        if (g_given[i] == o) return;
+    if (g_n_given < (int)(sizeof g_given / sizeof g_given[0])) g_given[g_n_given++] = o;
+}
+
+int cli_option_given(const char *name)
+{
+    for (int i = 0; i < g_n_given; ++i)
+        if (!strcmp(g_given[i]->name, name)) return 1;
+    return 0;
+}
+
 /* -1: parsed, run the command; otherwise the exit status (0 after --help). */
 static int parse(const cli_command *c, int argc, char **argv, char *args)
 {
@@ -242,6 +260,7 @@ static int parse(const cli_command *c, int argc, char **argv, char *args)
             if (eq)
                 return cli_usage_error(c->name, "%s takes no value, got %s", o->name, cli_quote(a));
             *(int32_t *)(void *)(args + off) = 1;
+            record_given(o);
             continue;
         }
         const char *v = eq ? eq + 1 : i + 1 < argc ? argv[++i] : NULL;
@@ -254,6 +273,7 @@ static int parse(const cli_command *c, int argc, char **argv, char *args)
                                    o->kind == CLI_LIST ? o->metavar : "",
                                    o->kind == CLI_LIST ? ")" : "");
         }
+        record_given(o);
     }
     parse_ctx p = {c, args};
     const int rc = each_option(c->options, 0, check_required, &p);
@@ -278,6 +298,7 @@ int cli_run_command(const cli_command *c, int argc, char **argv)
         fprintf(stderr, "checkerpose: out of memory\n");
         return 1;
     }
+    g_n_given = 0;
     int rc = parse(c, argc, argv, args);
     if (rc < 0) rc = c->run(args);
     free(args);

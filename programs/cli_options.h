@@ -92,6 +92,10 @@ int cli_run_command(const cli_command *c, int argc, char **argv);
 /* The command's complete usage (synopsis, description, every option with its value, unit,
  * range or values and default). */
 void cli_print_help(const cli_command *c, FILE *f);
+/* 1 when the option `name` ("--ransac-px") was given on the command line of the command being
+ * run (the parser records every option it stores), 0 otherwise: how a run tells a value typed
+ * by the user from the default its init function put there. */
+int cli_option_given(const char *name);
 /* A usage error of command `cmd` found after parsing: prints "checkerpose CMD: " + the message
  * and the hint line on stderr; returns 2. Quote values with cli_quote. */
 int cli_usage_error(const char *cmd, const char *fmt, ...)

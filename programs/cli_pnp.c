@@ -13,6 +13,7 @@
 
 #include "checkerpose/checkerpose.h"
 #include "cli_common.h"
+#include "cli_files.h"
 #include "json.h"
 
 #define MAX_CORR 1000000
@@ -39,24 +40,22 @@ void cli_print_pose_json(FILE *f, const ckp_pose *pose)
     fprintf(f, "], \"t_mm\": [%.17g, %.17g, %.17g]", pose->t[0], pose->t[1], pose->t[2]);
 }
 
+/* arr as n points of dim numbers into a malloc block; 0 with the reason in msg. */
 static int read_points(const json_value *arr, size_t dim, double **out, size_t *n,
-                       const char *field)
+                       const char *field, char *msg, size_t cap)
 {
-    if (!arr || arr->type != JSON_ARRAY) {
-        fprintf(stderr, "checkerpose: corr.json: '%s' must be an array\n", field);
-        return 0;
-    }
-    if (arr->n > MAX_CORR) {
-        fprintf(stderr, "checkerpose: corr.json: '%s' has %zu points, the limit is %d\n", field,
-                arr->n, MAX_CORR);
-        return 0;
-    }
+    *out = NULL;
+    if (!arr || arr->type != JSON_ARRAY)
+        return snprintf(msg, cap, "corr.json: '%s' must be an array", field), 0;
+    if (arr->n > MAX_CORR) /* (the reader already stops at MAX_CORR elements, F12) */
+        return snprintf(msg, cap, "corr.json: '%s' has %zu points, the limit is %d", field, arr->n,
+                        MAX_CORR),
+               0;
     *out = (double *)malloc(sizeof(double) * dim * (arr->n ? arr->n : 1));
-    if (!*out) return 0;
+    if (!*out) return snprintf(msg, cap, "out of memory"), 0;
     for (size_t i = 0; i < arr->n; ++i)
         if (!json_numbers(&arr->items[i], *out + dim * i, dim)) {
-            fprintf(stderr, "checkerpose: corr.json: %s[%zu] is not an array of %zu numbers\n",
-                    field, i, dim);
+            snprintf(msg, cap, "corr.json: %s[%zu] is not an array of %zu numbers", field, i, dim);
             free(*out);
             *out = NULL;
             return 0;
@@ -98,70 +97,83 @@ static double now_ms(void)
     return (double)t.tv_sec * 1e3 + (double)t.tv_nsec * 1e-6;
 }
 
+/* --json (F7: a failure is recorded too; F5–F6: written atomically); 0 when it cannot be. */
+static int write_result(const char *path, ckp_status st, const char *msg, const ckp_pnp_result *res,
+                        double solve_ms)
+{
+    cli_output o;
+    char err[4352];
+    if (cli_output_open(&o, path, err, sizeof err)) {
+        fprintf(o.f, "{\"status\": \"%s\", ", ckp_status_name(st));
+        if (st != CKP_OK) {
+            fprintf(o.f, "\"message\": ");
+            cli_print_json_string(o.f, msg);
+            fprintf(o.f, res ? ", " : "}\n");
+        }
+        if (res) {
+            cli_print_pose_json(o.f, &res->pose);
+            fprintf(o.f,
+                    ", \"n_valid\": %d, \"n_inliers\": %d, \"reproj_rmse_px\": %.9g, "
+                    "\"iterations\": %d, "
+                    "\"time_ms\": %.6f}\n",
+                    res->n_valid, res->n_inliers, res->reproj_rmse_px, res->iterations, solve_ms);
+        }
+        if (cli_output_close(&o, 1, err, sizeof err)) return 1;
+    }
+    fprintf(stderr, "checkerpose: %s\n", err);
+    return 0;
+}
+
 static int run_solve_pnp(void *args)
 {
     const pnp_args *a = (const pnp_args *)args;
+    const cli_file_arg files[2] = {{"--in", a->in, 0}, {"--json", a->json_out, 1}};
+    char msg[8448];
+    if (cli_find_alias(files, 2, NULL, NULL, msg, sizeof msg)) /* F8, before any work */
+        return cli_usage_error("solve-pnp", "%s", msg);
     ckp_camera cam;
     cli_camera_from_list(&a->K, &cam);
-    char err[256];
-    json_value *root = json_parse_file(a->in, err, sizeof err);
-    if (!root) {
-        fprintf(stderr, "checkerpose: %s\n", err);
-        return 1;
-    }
+    char *text = NULL;
+    size_t len = 0;
+    json_value *root = NULL;
     double *p3 = NULL, *p2 = NULL;
     size_t n3 = 0, n2 = 0;
+    ckp_status st = CKP_E_IO; /* the status of a failure before the solver: IO, then FORMAT */
+    if (cli_read_file(a->in, JSON_MAX_BYTES, &text, &len, msg, sizeof msg)) {
+        st = CKP_E_FORMAT;
+        root = json_parse_limited(text, len, MAX_CORR, msg, sizeof msg);
+    }
+    free(text);
+    int ok =
+        root &&
+        read_points(json_get(root, "points3d_mm"), 3, &p3, &n3, "points3d_mm", msg, sizeof msg) &&
+        read_points(json_get(root, "points2d_px"), 2, &p2, &n2, "points2d_px", msg, sizeof msg);
+    if (ok && n3 != n2)
+        ok = 0, snprintf(msg, sizeof msg, "corr.json: %zu 3D points but %zu 2D points", n3, n2);
     int rc = 1;
-    if (read_points(json_get(root, "points3d_mm"), 3, &p3, &n3, "points3d_mm") &&
-        read_points(json_get(root, "points2d_px"), 2, &p2, &n2, "points2d_px")) {
-        if (n3 != n2) {
-            fprintf(stderr, "checkerpose: corr.json: %zu 3D points but %zu 2D points\n", n3, n2);
+    if (!ok) {
+        fprintf(stderr, "checkerpose: %s\n", msg);
+        if (a->json_out) write_result(a->json_out, st, msg, NULL, 0);
+    } else {
+        ckp_pnp_result res;
+        const double t0 = now_ms();
+        st = ckp_solve_pnp_ransac(p3, p2, NULL, (int32_t)n3, &cam, &a->rp, &res, NULL);
+        const double solve_ms = now_ms() - t0;
+        if (st != CKP_OK) {
+            printf("%s\n", ckp_status_name(st));
+            fprintf(stderr, "checkerpose: %s: %s\n", ckp_status_name(st), ckp_last_error_message());
         } else {
-            ckp_pnp_result res;
-            const double t0 = now_ms();
-            ckp_status st =
-                ckp_solve_pnp_ransac(p3, p2, NULL, (int32_t)n3, &cam, &a->rp, &res, NULL);
-            const double solve_ms = now_ms() - t0;
-            if (st != CKP_OK) {
-                printf("%s\n", ckp_status_name(st));
-                fprintf(stderr, "checkerpose: %s: %s\n", ckp_status_name(st),
-                        ckp_last_error_message());
-            } else {
-                printf("CKP_OK: %d of %d correspondences are inliers, reprojection RMSE %.3f px\n",
-                       res.n_inliers, res.n_valid, res.reproj_rmse_px);
-                printf("R = [%.6f %.6f %.6f; %.6f %.6f %.6f; %.6f %.6f %.6f]\nt = [%.3f %.3f %.3f] "
-                       "mm\n",
-                       res.pose.R[0], res.pose.R[1], res.pose.R[2], res.pose.R[3], res.pose.R[4],
-                       res.pose.R[5], res.pose.R[6], res.pose.R[7], res.pose.R[8], res.pose.t[0],
-                       res.pose.t[1], res.pose.t[2]);
-                rc = 0;
-            }
-            if (a->json_out) {
-                FILE *f = fopen(a->json_out, "w");
-                if (!f) {
-                    fprintf(stderr, "checkerpose: cannot write '%s'\n", a->json_out);
-                    rc = 1;
-                } else {
-                    fprintf(f, "{\"status\": \"%s\", ", ckp_status_name(st));
-                    if (st != CKP_OK) {
-                        fprintf(f, "\"message\": ");
-                        cli_print_json_string(f, ckp_last_error_message());
-                        fprintf(f, ", ");
-                    }
-                    cli_print_pose_json(f, &res.pose);
-                    fprintf(f,
-                            ", \"n_valid\": %d, \"n_inliers\": %d, \"reproj_rmse_px\": %.9g, "
-                            "\"iterations\": %d, "
-                            "\"time_ms\": %.6f}\n",
-                            res.n_valid, res.n_inliers, res.reproj_rmse_px, res.iterations,
-                            solve_ms);
-                    if (fclose(f) != 0) {
-                        fprintf(stderr, "checkerpose: cannot write '%s'\n", a->json_out);
-                        rc = 1;
-                    }
-                }
-            }
+            printf("CKP_OK: %d of %d correspondences are inliers, reprojection RMSE %.3f px\n",
+                   res.n_inliers, res.n_valid, res.reproj_rmse_px);
+            printf("R = [%.6f %.6f %.6f; %.6f %.6f %.6f; %.6f %.6f %.6f]\nt = [%.3f %.3f %.3f] "
+                   "mm\n",
+                   res.pose.R[0], res.pose.R[1], res.pose.R[2], res.pose.R[3], res.pose.R[4],
+                   res.pose.R[5], res.pose.R[6], res.pose.R[7], res.pose.R[8], res.pose.t[0],
+                   res.pose.t[1], res.pose.t[2]);
+            rc = 0;
         }
+        if (a->json_out && !write_result(a->json_out, st, ckp_last_error_message(), &res, solve_ms))
+            rc = 1;
     }
     free(p3);
     free(p2);

@@ -2,19 +2,38 @@
 /* json.c — see json.h. Recursive descent with an explicit depth cap. */
 #include "json.h"
 
+#include "cli_files.h"
+
 #include <errno.h>
 #include <math.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/stat.h>
 
+/* Three passes over the text, the same grammar each time (doc/bad-inputs.md F12):
+ *   1. check and count: values, object members, container count, decoded string bytes (and the
+ *      per-container cap, so an oversized array fails here, before anything is allocated);
+ *   2. the element count of every container, in pre-order, into counts[];
+ *   3. build the tree in one block: nodes, key pointers, counts and strings, sized by pass 1.
+ * Peak memory is the text plus that block. Per byte of text the block holds at most 17 bytes:
+ * a value is sizeof(json_value) = 32 bytes and takes at least 2 bytes of text ("0,": 16 x), a
+ * container adds a 4-byte count ("[0]," holds two values and a count in 4 bytes: 17 x), a string
+ * or key its decoded bytes and a NUL (never more than its text), a key an 8-byte pointer. So the
+ * peak is at most 18 x the text (measured: 17.9 x for 4 MB of [[0],[0],...], 17.3 x for 8 MB of
+ * 0,0,...; the reader before this one took ~110 x). */
 typedef struct parser {
     const char *s;
     size_t n, i;
     char *err;
     size_t cap;
     int failed;
+    size_t max_items;                       /* per array / object */
+    size_t n_values, n_keys, n_cont, n_str; /* pass 1 totals; passes 2-3 count again */
+    uint32_t *counts;                       /* passes 2-3 */
+    json_value *nodes;                      /* pass 3: the pools */
+    char **keys;
+    char *str;
 } parser;
 
 static void fail(parser *p, const char *what)
@@ -30,9 +49,6 @@ static void ws(parser *p)
         ++p->i;
 }
 
-static int value(parser *p, json_value *v, int depth);
-static void free_children(json_value *v);
-
 static void put_utf8(char *o, size_t *k, unsigned cp)
 {
     if (cp < 0x80)
@@ -44,6 +60,10 @@ static void put_utf8(char *o, size_t *k, unsigned cp)
         o[(*k)++] = (char)(0x80 | (cp & 0x3F));
 }
 
+static const char k_escapes[] = "\"\"\\\\//b\bf\fn\nr\rt\t";
+
+/* A string: decoded into the string pool in pass 3 (returned), only measured before (a non-NULL
+ * dummy is returned). NULL on error. */
 static char *string(parser *p)
 {
     if (p->i >= p->n || p->s[p->i] != '"') return fail(p, "expected a string"), NULL;
@@ -51,139 +71,118 @@ static char *string(parser *p)
     while (end < p->n && p->s[end] != '"')
         end += (p->s[end] == '\\') ? 2 : 1;
     if (end >= p->n) return fail(p, "unterminated string"), NULL;
-    char *o = (char *)malloc(end - start + 1); /* decoded text is never longer than the source */
-    if (!o) return fail(p, "out of memory"), NULL;
+    static char k_measured[1]; /* the non-NULL result of a measuring pass */
+    char *o = p->str;          /* NULL while measuring: nothing is written */
     size_t k = 0;
     while (p->i < end) {
         unsigned char c = (unsigned char)p->s[p->i++];
-        if (c < 0x20) return free(o), fail(p, "control character in string"), NULL;
+        if (c < 0x20) return fail(p, "control character in string"), NULL;
         if (c != '\\') {
-            o[k++] = (char)c;
+            if (p->str) o[k] = (char)c;
+            ++k;
             continue;
         }
         char e = p->s[p->i++];
-        switch (e) {
-        case '"':
-            o[k++] = '"';
-            break;
-        case '\\':
-            o[k++] = '\\';
-            break;
-        case '/':
-            o[k++] = '/';
-            break;
-        case 'b':
-            o[k++] = '\b';
-            break;
-        case 'f':
-            o[k++] = '\f';
-            break;
-        case 'n':
-            o[k++] = '\n';
-            break;
-        case 'r':
-            o[k++] = '\r';
-            break;
-        case 't':
-            o[k++] = '\t';
-            break;
-        case 'u': {
-            unsigned cp = 0;
-            if (p->i + 4 > end) return free(o), fail(p, "bad \\u escape"), NULL;
-            for (int d = 0; d < 4; ++d) {
-                char h = p->s[p->i++];
-                cp <<= 4;
-                if (h >= '0' && h <= '9')
-                    cp |= (unsigned)(h - '0');
-                else if (h >= 'a' && h <= 'f')
-                    cp |= (unsigned)(h - 'a' + 10);
-                else if (h >= 'A' && h <= 'F')
-                    cp |= (unsigned)(h - 'A' + 10);
-                else
-                    return free(o), fail(p, "bad \\u escape"), NULL;
-            }
-            if (cp >= 0x800 && k + 3 > end - start) return free(o), fail(p, "bad \\u escape"), NULL;
-            put_utf8(o, &k, cp); /* 6 source bytes produce at most 3 */
-            break;
+        if (e != 'u') {
+            const char *m = e ? strchr(k_escapes, e) : NULL;
+            if (!m || (m - k_escapes) % 2) return fail(p, "bad escape"), NULL;
+            if (p->str) o[k] = m[1];
+            ++k;
+            continue;
         }
-        default:
-            return free(o), fail(p, "bad escape"), NULL;
+        unsigned cp = 0;
+        if (p->i + 4 > end) return fail(p, "bad \\u escape"), NULL;
+        for (int d = 0; d < 4; ++d) {
+            char h = p->s[p->i++];
+            cp <<= 4;
+            if (h >= '0' && h <= '9')
+                cp |= (unsigned)(h - '0');
+            else if (h >= 'a' && h <= 'f')
+                cp |= (unsigned)(h - 'a' + 10);
+            else if (h >= 'A' && h <= 'F')
+                cp |= (unsigned)(h - 'A' + 10);
+            else
+                return fail(p, "bad \\u escape"), NULL;
         }
+        char u[3];
+        size_t nu = 0;
+        put_utf8(u, &nu, cp); /* 6 source bytes produce at most 3 */
+        if (p->str) memcpy(o + k, u, nu);
+        k += nu;
     }
-    o[k] = '\0';
     p->i = end + 1;
+    p->n_str += k + 1;
+    if (!o) return k_measured;
+    o[k] = '\0';
+    p->str += k + 1;
     return o;
 }
 
-static int grow(parser *p, json_value *v, size_t *cap, int with_keys)
-{
-    if (v->n < *cap) return 1;
-    size_t nc = *cap ? *cap * 2 : 8;
-    if (nc > (64u << 20)) return fail(p, "too many elements"), 0;
-    json_value *ni = (json_value *)realloc(v->items, nc * sizeof *ni);
-    if (!ni) return fail(p, "out of memory"), 0;
-    v->items = ni;
-    if (with_keys) {
-        char **nk = (char **)realloc(v->keys, nc * sizeof *nk);
-        if (!nk) return fail(p, "out of memory"), 0;
-        v->keys = nk;
-    }
-    *cap = nc;
-    return 1;
-}
-
+/* One value into v (pass 3) or only checked and counted (v NULL). */
 static int value(parser *p, json_value *v, int depth)
 {
-    memset(v, 0, sizeof *v);
     if (depth > JSON_MAX_DEPTH) return fail(p, "nesting too deep"), 0;
     ws(p);
     if (p->i >= p->n) return fail(p, "unexpected end"), 0;
+    p->n_values++;
     char c = p->s[p->i];
     if (c == '{' || c == '[') {
         const int obj = c == '{';
-        v->type = obj ? JSON_OBJECT : JSON_ARRAY;
-        size_t cap = 0;
+        const size_t ci = p->n_cont++;
+        size_t k = 0;
+        json_value *items = NULL;
+        char **keys = NULL;
+        if (v) { /* pass 3: this container's elements, contiguous */
+            v->type = obj ? JSON_OBJECT : JSON_ARRAY;
+            v->n = p->counts[ci];
+            items = v->items = p->nodes, p->nodes += v->n;
+            if (obj) keys = v->keys = p->keys, p->keys += v->n;
+        }
         ++p->i;
         ws(p);
-        if (p->i < p->n && p->s[p->i] == (obj ? '}' : ']')) return ++p->i, 1;
-        for (;;) {
-            if (!grow(p, v, &cap, obj)) return 0;
-            if (obj) {
+        if (p->i < p->n && p->s[p->i] == (obj ? '}' : ']')) {
+            ++p->i;
+        } else {
+            for (;; ++k) {
+                if (k == p->max_items) return fail(p, "too many elements"), 0; /* before growing */
+                if (obj) {
+                    ws(p);
+                    char *key = string(p);
+                    if (!key) return 0;
+                    if (keys) keys[k] = key;
+                    p->n_keys++;
+                    ws(p);
+                    if (p->i >= p->n || p->s[p->i] != ':') return fail(p, "expected ':'"), 0;
+                    ++p->i;
+                }
+                if (!value(p, items ? &items[k] : NULL, depth + 1)) return 0;
                 ws(p);
-                v->keys[v->n] = string(p);
-                if (!v->keys[v->n]) return 0;
-                ws(p);
-                if (p->i >= p->n || p->s[p->i] != ':')
-                    return free(v->keys[v->n]), fail(p, "expected ':'"), 0;
-                ++p->i;
+                if (p->i >= p->n) return fail(p, "unexpected end"), 0;
+                if (p->s[p->i] == ',') {
+                    ++p->i;
+                    continue;
+                }
+                if (p->s[p->i] == (obj ? '}' : ']')) break;
+                return fail(p, obj ? "expected ',' or '}'" : "expected ',' or ']'"), 0;
             }
-            if (!value(p, &v->items[v->n], depth + 1)) {
-                free_children(&v->items[v->n]); /* the failed element's finished parts */
-                if (obj) free(v->keys[v->n]);
-                return 0;
-            }
-            v->n++;
-            ws(p);
-            if (p->i >= p->n) return fail(p, "unexpected end"), 0;
-            if (p->s[p->i] == ',') {
-                ++p->i;
-                continue;
-            }
-            if (p->s[p->i] == (obj ? '}' : ']')) return ++p->i, 1;
-            return fail(p, obj ? "expected ',' or '}'" : "expected ',' or ']'"), 0;
+            ++p->i, ++k;
         }
+        if (p->counts && !v) p->counts[ci] = (uint32_t)k; /* pass 2 */
+        return 1;
     }
     if (c == '"') {
-        v->type = JSON_STRING;
-        v->string = string(p);
-        return v->string != NULL;
+        char *str = string(p);
+        if (v) v->type = JSON_STRING, v->string = str;
+        return str != NULL;
     }
+    json_value tmp, *t = v ? v : &tmp;
+    memset(t, 0, sizeof *t);
     if (p->n - p->i >= 4 && !strncmp(p->s + p->i, "true", 4))
-        return v->type = JSON_BOOL, v->number = 1, p->i += 4, 1;
+        return t->type = JSON_BOOL, t->number = 1, p->i += 4, 1;
     if (p->n - p->i >= 5 && !strncmp(p->s + p->i, "false", 5))
-        return v->type = JSON_BOOL, p->i += 5, 1;
+        return t->type = JSON_BOOL, p->i += 5, 1;
     if (p->n - p->i >= 4 && !strncmp(p->s + p->i, "null", 4))
-        return v->type = JSON_NULL, p->i += 4, 1;
+        return t->type = JSON_NULL, p->i += 4, 1;
     /* number: validate the JSON grammar, then strtod on a bounded copy */
     size_t j = p->i;
     if (j < p->n && p->s[j] == '-') ++j;
@@ -209,81 +208,69 @@ static int value(parser *p, json_value *v, int depth)
     if (j - p->i >= sizeof buf) return fail(p, "number too long"), 0;
     memcpy(buf, p->s + p->i, j - p->i);
     buf[j - p->i] = '\0';
-    v->type = JSON_NUMBER;
-    v->number = strtod(buf, NULL);
-    if (!isfinite(v->number)) return fail(p, "number out of range"), 0;
+    t->type = JSON_NUMBER;
+    t->number = strtod(buf, NULL);
+    if (!isfinite(t->number)) return fail(p, "number out of range"), 0;
     p->i = j;
     return 1;
 }
 
-static void free_children(json_value *v)
+/* One pass over the whole text (root into v, or only checked and counted). */
+static int pass(parser *p, json_value *v)
 {
-    if (v->type == JSON_STRING) free(v->string);
-    if (v->type == JSON_ARRAY || v->type == JSON_OBJECT) {
-        for (size_t i = 0; i < v->n; ++i) {
-            free_children(&v->items[i]);
-            if (v->keys) free(v->keys[i]);
-        }
-        free(v->items);
-        free(v->keys);
-    }
+    p->i = 0, p->n_values = p->n_keys = p->n_cont = p->n_str = 0;
+    if (!value(p, v, 0)) return 0;
+    ws(p);
+    if (p->i != p->n) return fail(p, "trailing characters"), 0;
+    return 1;
 }
 
 void json_free(json_value *v)
 {
-    if (!v) return;
-    free_children(v);
-    free(v);
+    free(v); /* the root is the start of the one block that holds the tree */
 }
 
-json_value *json_parse(const char *text, size_t len, char *err, size_t cap)
+json_value *json_parse_limited(const char *text, size_t len, size_t max_items, char *err,
+                               size_t cap)
 {
-    parser p = {text, len, 0, err, cap, 0};
+    parser p;
+    memset(&p, 0, sizeof p);
+    p.s = text, p.n = len, p.err = err, p.cap = cap;
+    p.max_items = max_items < JSON_MAX_ITEMS ? max_items : JSON_MAX_ITEMS;
     if (cap) err[0] = '\0';
     if (len > JSON_MAX_BYTES) {
         snprintf(err, cap, "JSON text of %zu bytes exceeds the %u-byte cap", len, JSON_MAX_BYTES);
         return NULL;
     }
-    json_value *v = (json_value *)calloc(1, sizeof *v);
-    if (!v) {
-        snprintf(err, cap, "out of memory");
+    if (!pass(&p, NULL)) return NULL;
+    /* the block: nodes (the root first), key pointers, container counts, strings */
+    const size_t nv = p.n_values, nk = p.n_keys, nc = p.n_cont, ns = p.n_str;
+    const size_t off_k = nv * sizeof(json_value), off_c = off_k + nk * sizeof(char *),
+                 off_s = off_c + nc * sizeof(uint32_t);
+    unsigned char *block = (unsigned char *)malloc(off_s + ns);
+    if (!block) {
+        snprintf(err, cap, "out of memory (%zu bytes for the JSON tree)", off_s + ns);
         return NULL;
     }
-    int ok = value(&p, v, 0);
-    if (ok) {
-        ws(&p);
-        if (p.i != p.n) ok = 0, fail(&p, "trailing characters");
-    }
-    if (!ok) {
-        json_free(v); /* partially built containers: counts cover only finished elements */
-        return NULL;
-    }
-    return v;
+    memset(block, 0, off_s);
+    json_value *root = (json_value *)(void *)block;
+    p.counts = (uint32_t *)(void *)(block + off_c);
+    pass(&p, NULL); /* cannot fail: the same text passed */
+    p.nodes = root + 1, p.keys = (char **)(void *)(block + off_k), p.str = (char *)block + off_s;
+    pass(&p, root);
+    return root;
+}
+
+json_value *json_parse(const char *text, size_t len, char *err, size_t cap)
+{
+    return json_parse_limited(text, len, JSON_MAX_ITEMS, err, cap);
 }
 
 json_value *json_parse_file(const char *path, char *err, size_t cap)
 {
-    FILE *f = fopen(path, "rb");
-    if (!f) {
-        snprintf(err, cap, "cannot open '%s': %s", path, strerror(errno));
-        return NULL;
-    }
-    struct stat st;
-    if (fstat(fileno(f), &st) != 0 || !S_ISREG(st.st_mode) ||
-        (unsigned long long)st.st_size > JSON_MAX_BYTES) {
-        fclose(f);
-        snprintf(err, cap, "'%s' is not a regular file of at most %u bytes", path, JSON_MAX_BYTES);
-        return NULL;
-    }
-    size_t n = (size_t)st.st_size;
-    char *buf = (char *)malloc(n ? n : 1);
-    size_t got = buf ? fread(buf, 1, n, f) : 0;
-    fclose(f);
-    if (!buf || got != n) {
-        free(buf);
-        snprintf(err, cap, "cannot read '%s'", path);
-        return NULL;
-    }
+    char *buf; /* doc/bad-inputs.md F1–F3 */
+    size_t n;
+    if (!cli_read_file(path, JSON_MAX_BYTES, &buf, &n, err, cap)) return NULL;
     json_value *v = json_parse(buf, n, err, cap);
     free(buf);
     return v;

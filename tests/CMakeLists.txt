@@ -124,6 +124,16 @@ set_tests_properties(test_crop_opencv PROPERTIES LABELS unit ENVIRONMENT "${CKP_
 if(CKP_PYTHON_TESTS AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/integration)
   ckp_add_cli_pytest(demo_model test_demo_model.py demo_model_work 600)
   ckp_add_cli_pytest(bop_integration test_bop.py bop_work 300)
+  # The tool's file handling (doc/bad-inputs.md §3.7, issue 14): one ctest entry per class of
+  # tests/integration/test_cli_files.py, label cli (tests/report_hardening.sh reports them).
+  foreach(_c fifo_inputs failing_outputs aliasing partial_and_stale_outputs duplicate_scene_ids
+             invalid_gt_rotations json_memory_bound)
+    add_test(NAME cli_${_c}
+      COMMAND ${CKP_PYTHON} -m pytest -q -rs -p no:cacheprovider
+              ${CMAKE_CURRENT_SOURCE_DIR}/integration/test_cli_files.py::test_${_c})
+    set_tests_properties(cli_${_c} PROPERTIES LABELS cli TIMEOUT 300
+      ENVIRONMENT "${CKP_TEST_ENV};CKP_CLI=$<TARGET_FILE:checkerpose_cli>")
+  endforeach()
 endif()
 
 # Malformed weight files and PNGs (doc/bad-inputs.md §3.1/§3.2), generated in memory.

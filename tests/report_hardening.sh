@@ -14,6 +14,10 @@
 #                   sites covered along model load / session / estimate (runs test_alloc_faults);
 #                   the other allocation-failure suites (ckp__alloc_fail_after loops) passed/total
 #   error codes     produced/total (runs test_status_coverage)
+#   CLI file cases  the command-line tool's file handling (doc/bad-inputs.md §3.7): ctest entries
+#                   of label `cli` passed/total, and the cases they check (FIFO inputs, failing
+#                   outputs, aliasing, ...) with the pass rate; a skipped case is listed with its
+#                   reason (runs `ctest -L cli`)
 # Env: CKP_ASAN_BUILD (default: BUILD_DIR/../build-asan), CKP_REPORT_RUN_ASAN=1,
 #      CKP_VALGRIND_LOG=FILE. Exit status 1 when a figure shows a failure.
 set -uo pipefail
@@ -48,7 +52,7 @@ fi
 
 echo "== malformed inputs (test_malformed)"
 if "$build/tests/test_malformed" >"$tmp/malformed.txt" 2>&1; then :; else bad=1; echo "  test_malformed FAILED"; fi
-grep -E "^malformed (weight|PNG) files:" "$tmp/malformed.txt" | sed 's/^/  /'
+grep -E "^malformed (weight|PNG) files[:,]" "$tmp/malformed.txt" | sed 's/^/  /'
 awk '/^malformed (weight|PNG) files:/ { gsub(",", "", $4); n += $4; ok += $7 }
      END { if (n) printf "  total: %d malformed files, %d with the expected code (%.1f%%)\n", n, ok, 100 * ok / n;
            else { print "  no summary lines"; exit 1 } }' "$tmp/malformed.txt" || bad=1
@@ -97,5 +101,23 @@ echo "  allocation-failure suites (every allocation of the path failed once; LSa
 echo "== error codes (test_status_coverage)"
 if "$build/tests/test_status_coverage" >"$tmp/codes.txt" 2>&1; then :; else bad=1; echo "  test_status_coverage FAILED"; fi
 grep -E "^status codes produced:|^not producible by design:" "$tmp/codes.txt" | sed 's/^/  /'
+
+echo "== command-line file handling (ctest -L cli)"
+ctest --test-dir "$build" -L cli -V >"$tmp/cli.txt" 2>&1
+cres=$?
+summary=$(grep -E "tests passed, [0-9]+ tests failed out of [0-9]+" "$tmp/cli.txt")
+echo "  classes (one ctest entry each): ${summary:-no ctest summary}"
+[ -n "$summary" ] && [ "$cres" = 0 ] || bad=1
+# per entry: its test's line "cli cases: N NAME" (the tool runs it made and checked) and the
+# pytest summary ("1 passed in ...", "1 failed", "1 skipped"); the runs of a failed test all
+# count as failed cases
+awk '/^[0-9]+: cli cases: / { n = $4 }
+     /^[0-9]+: [0-9]+ (passed|failed|skipped)/ { r = $3; t += n; if (r ~ /^passed/) { ok += n; p++ }
+                                                 else if (r ~ /^failed/) f++; else s++; n = 0 }
+     /^[0-9]+: SKIPPED/ { sub(/^[0-9]+: /, ""); print "  " $0 }
+     END { if (p + f + s == 0) { print "  no pytest summaries"; exit 1 }
+           printf "  classes: %d passed, %d failed, %d skipped; CLI cases: %d tool runs, %d as expected (%.1f%%)\n",
+                  p, f, s, t, ok, t ? 100 * ok / t : 0
+           exit f ? 1 : 0 }' "$tmp/cli.txt" || bad=1
 
 exit "$bad"

@@ -31,8 +31,10 @@ set(CKP_FUZZ_LIB_SOURCES ${CKP_CORE_SOURCES})
 list(TRANSFORM CKP_FUZZ_LIB_SOURCES PREPEND ${CKP_ROOT}/lib/)
 
 # The library sources under test, instrumented for coverage (fuzzer-no-link) + ASan + UBSan.
-# programs/json.c and programs/bop_io.c: the command-line tools' readers (corr.json, BOP files).
-add_library(ckp_fuzz_lib STATIC ${CKP_FUZZ_LIB_SOURCES} ${CKP_ROOT}/programs/json.c ${CKP_ROOT}/programs/bop_io.c)
+# programs/json.c and programs/bop_io.c: the command-line tools' readers (corr.json, BOP files),
+# with the file access they call (programs/cli_files.c).
+add_library(ckp_fuzz_lib STATIC ${CKP_FUZZ_LIB_SOURCES} ${CKP_ROOT}/programs/json.c
+            ${CKP_ROOT}/programs/bop_io.c ${CKP_ROOT}/programs/cli_files.c)
 target_include_directories(ckp_fuzz_lib PUBLIC ${CKP_ROOT}/include ${CMAKE_CURRENT_BINARY_DIR}/include
                            ${CKP_ROOT}/lib ${CKP_ROOT}/programs)
 target_compile_definitions(ckp_fuzz_lib PUBLIC FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION CKP_BUILDING)
