@@ -82,9 +82,15 @@ if(CKP_PYTHON_TESTS)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/integration)
     # One ctest entry per integration file (they run in parallel under ctest -j), each with its
     # own scratch directory.
-    foreach(_it roundtrip network knn_fixtures obj_ids cli_usage)
+    foreach(_it roundtrip network knn_fixtures obj_ids cli_usage format_versions)
       ckp_add_cli_pytest(python_c_${_it} test_${_it}.py work_${_it} 0)
     endforeach()
+    # The C++/OpenCV demo against `checkerpose estimate` on the shipped sample (examples/).
+    if(TARGET checkerpose_demo)
+      ckp_add_cli_pytest(cpp_demo_sample test_cpp_demo.py work_cpp_demo 0)
+      set_property(TEST cpp_demo_sample APPEND PROPERTY ENVIRONMENT
+                   "CKP_DEMO=$<TARGET_FILE:checkerpose_demo>")
+    endif()
   endif()
 endif()
 # Every kernel file builds on the device with -Werror under each tuning row (no warnings reach

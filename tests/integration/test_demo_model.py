@@ -11,7 +11,9 @@ lights are disjoint from the training split's). Then:
 - the CSV has one row per estimated instance and its poses, re-read here, give back bop-run's
   ADD pass rate (the metrics re-read the CSV);
 - `checkerpose estimate` on the shipped sample image gives a correct pose (rotation error <= 10°,
-  translation error <= 10 % of the diameter), which is what the README's first command shows.
+  translation error <= 10 % of the diameter), which is what the README's first command shows;
+- none of them is given decoding flags: the settings stored in the model file are used, and each
+  tool says so.
 
 Run by ctest (demo_model) with CKP_CLI and CKP_WORK set.
 """
@@ -33,8 +35,10 @@ SAMPLE = ROOT / "examples" / "data" / "duck_sample"
 CARD = json.loads((ROOT / "examples" / "models" / "duck_small.metrics.json").read_text())
 MIN_ADD_01 = 0.50
 N_TEST, SEED = 200, 7
-# the model's decoding settings (MODEL_CARD.md), the same in C and in Python
-DECODE = ["--cell-centre", "--mask-filter", "none", "--ransac-px", "5", "--ransac-iters", "1000"]
+# The model's decoding settings (MODEL_CARD.md) are stored in the file (format v1.1): no tool gets
+# decoding flags here, and each must report that it used the model's.
+MODEL_DECODING = ("cell centre (model), mask filter none (model), RANSAC 5 px (model), "
+                  "1000 iterations (model), confidence 0.99 (official default)")
 
 
 def _split():
@@ -50,9 +54,12 @@ def test_c_and_pytorch_opencv_agree_and_reach_the_card():
     WORK.mkdir(parents=True, exist_ok=True)
     ds = _split()
     c_json, c_csv, p_json = WORK / "c.json", WORK / "c.csv", WORK / "py.json"
-    run([CLI, "bop-run", "--dataset", ds, "--split", "test", "--gt-boxes", "--weights", MODEL, "--csv", c_csv,
-         "--metrics", c_json] + DECODE)
-    py("evaluate", "--dataset", ds, "--split", "test", "--weights", MODEL, "--out", p_json, *DECODE)
+    r = run([CLI, "bop-run", "--dataset", ds, "--split", "test", "--gt-boxes", "--weights", MODEL, "--csv", c_csv,
+             "--metrics", c_json])
+    assert "bop-run: obj 1: decoding: " + MODEL_DECODING in r.stderr, r.stderr
+    r = py("evaluate", "--dataset", ds, "--split", "test", "--weights", MODEL, "--out", p_json)
+    assert ("decoding: cell_mode centre (model), mask_filter none (model), ransac_px 5.0 (model), "
+            "ransac_iterations 1000 (model), ransac_confidence 0.99 (official default)") in r.stderr + r.stdout
     c = json.loads(c_json.read_text())["all"]
     p = json.loads(p_json.read_text())["all"]
     assert c["n_instances"] == p["n_instances"] >= N_TEST
@@ -93,7 +100,8 @@ def test_readme_sample_pose_is_correct():
     assert CLI and Path(CLI).exists()
     env = dict(re.findall(r'^(\w+)="?([^"\n]*)"?$', (SAMPLE / "sample.env").read_text(), re.M))
     r = run([CLI, "estimate", "--weights", MODEL, "--image", SAMPLE / "rgb.png", "--bbox", env["BBOX"], "--K", env["K"],
-             "--gt-R", env["GT_R"], "--gt-t", env["GT_T"]] + DECODE)
+             "--gt-R", env["GT_R"], "--gt-t", env["GT_T"]])
+    assert "decoding: " + MODEL_DECODING in r.stdout, r.stdout
     m = re.search(r"errors: rotation ([0-9.]+) deg, translation ([0-9.]+) mm \(([0-9.]+) % of", r.stdout)
     assert m, r.stdout
     assert float(m.group(1)) <= 10.0 and float(m.group(3)) <= 10.0, r.stdout
