@@ -71,7 +71,7 @@ int cli_output_open(cli_output *o, const char *path, char *err, size_t cap)
         return fail(err, cap, "cannot write '%s': %s", path, strerror(errno));
     /* a symbolic link is followed: the file it names is what gets replaced */
     o->target = exists && lstat(path, &lst) == 0 && S_ISLNK(lst.st_mode) ? realpath(path, NULL)
-                                                                          : strdup(path);
+                                                                         : strdup(path);
     const size_t tcap = o->target ? strlen(o->target) + 48 : 0;
     o->tmp = o->target ? (char *)malloc(tcap) : NULL;
     if (!o->tmp) {
@@ -164,13 +164,16 @@ static char *real_location(const char *path)
     if (r) return r;
     const char *slash = strrchr(path, '/');
     char dir[4096];
-    snprintf(dir, sizeof dir, "%.*s", !slash ? 1 : slash == path ? 1 : (int)(slash - path),
+    snprintf(dir, sizeof dir, "%.*s",
+             !slash          ? 1
+             : slash == path ? 1
+                             : (int)(slash - path),
              !slash ? "." : path);
     return realpath(dir, NULL);
 }
 
-int cli_find_alias(const cli_file_arg *a, int n, const char *inside_option,
-                   const char *inside_dir, char *err, size_t cap)
+int cli_find_alias(const cli_file_arg *a, int n, const char *inside_option, const char *inside_dir,
+                   char *err, size_t cap)
 {
     for (int i = 0; i < n; ++i) {
         if (!a[i].path || !a[i].is_output) continue;
