@@ -498,6 +498,11 @@ void ckp_context_free(ckp_context *ctx)
     ckp__free(ctx);
 }
 
+const char *ckp_context_tuning_row(const ckp_context *ctx)
+{
+    return ctx && ctx->tuning.profile ? ctx->tuning.profile : "";
+}
+
 ckp_status ckp_context_device_name(const ckp_context *ctx, char *buf, size_t cap)
 {
     if (!ctx || !buf || cap == 0)

@@ -899,6 +899,7 @@ static int run_devices(void *args)
     char dev[300];
     ckp_context_device_name(ctx, dev, sizeof dev);
     printf("automatic choice: %s\n", dev);
+    printf("tuning row: %s\n", ckp_context_tuning_row(ctx));
     ckp_context_free(ctx);
     return 0;
 }

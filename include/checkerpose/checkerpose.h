@@ -343,6 +343,11 @@ CKP_API ckp_status ckp_context_create(const ckp_context_params *p, ckp_context *
 CKP_API void ckp_context_free(ckp_context *ctx);
 /* "platform name / device name" into buf (truncated, always NUL-terminated). */
 CKP_API ckp_status ckp_context_device_name(const ckp_context *ctx, char *buf, size_t cap);
+/* The tuning row the context's kernels were built with, chosen by the device class and, for
+ * CPUs, the native float vector width: "cpu" (16 lanes, AVX-512), "cpu-narrow" (4 or 8 lanes:
+ * AVX2, SSE, NEON), "gpu" or "accelerator"; the caller's extra_build_options may have changed
+ * single values of it. A static string; "" for a NULL ctx. */
+CKP_API const char *ckp_context_tuning_row(const ckp_context *ctx);
 /* The build log of the last failed (or, if none, last) program build in the calling thread;
  * "" if none. Valid until the next build in this thread. */
 CKP_API const char *ckp_last_build_log(void);

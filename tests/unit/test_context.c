@@ -23,9 +23,11 @@
 #include <unistd.h>
 
 #include "checkerpose/checkerpose_cl.h"
+#include "ckp_cl.h"
 #include "ckpw_builder.h"
 #include "ckp_kernels_embedded.h"
 #include "test_util.h"
+#include "tuning.h"
 
 typedef struct log_capture {
     int n_error;
@@ -49,6 +51,14 @@ static void test_default_context(void **state)
     char name[256];
     assert_int_equal(ckp_context_device_name(ctx, name, sizeof name), CKP_OK);
     assert_true(strlen(name) > 3);
+    /* the tuning row is the table's row for the device class and vector width: on a CPU,
+     * "cpu" for 16 float lanes and "cpu-narrow" below */
+    const char *row = ckp_context_tuning_row(ctx);
+    assert_string_equal(row,
+                        ckp__tuning_for_device(ctx->device_type, ctx->native_float_width)->profile);
+    if (ctx->device_type & CL_DEVICE_TYPE_CPU)
+        assert_string_equal(row, ctx->native_float_width >= 16 ? "cpu" : "cpu-narrow");
+    assert_string_equal(ckp_context_tuning_row(NULL), "");
     ckp_context_free(ctx);
 }
 
