@@ -142,8 +142,22 @@ static ckp_status sniff(const unsigned char *b, size_t n)
 }
 
 /* ---- header ------------------------------------------------------------------------------ */
+/* The header and config are read byte by byte (rd16/rd32/...: any host), but tensor data are
+ * little-endian float32 used in place (uploaded, packed, read as float *): a big-endian host
+ * would see every weight byte-swapped, so it is refused (FORMAT.md §1). */
+static int host_is_little_endian(void)
+{
+    const uint32_t one = 1;
+    unsigned char b;
+    memcpy(&b, &one, 1);
+    return b == 1;
+}
+
 static ckp_status parse_header(const unsigned char *h, uint64_t real_size, ckp_file_header *o)
 {
+    if (!host_is_little_endian())
+        return ckp__fail(CKP_E_UNSUPPORTED, "this host is big-endian: .ckpw tensor data are "
+                                            "little-endian and read in place");
     uint32_t tag = rd32(h + 8);
     if (tag == 0x04030201u)
         return ckp__fail(CKP_E_FORMAT, "byte-swapped file (big-endian writer?)");
