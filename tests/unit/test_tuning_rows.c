@@ -9,6 +9,10 @@
  * widths and local sizes). A row changes which work-item computes an output and the packed
  * weight layout, never the order of an output's terms, so every output (logits and ids) must
  * equal the first row's byte for byte. Each context's tuning profile and values are printed.
+ *
+ * CKP_TUNING_ROWS (a comma list of row indices into k_rows, 0 first) runs a subset: the run under
+ * qemu (tests/cross) takes the device's row (on arm64 the 4-lane "cpu-narrow"), "cpu" and "gpu",
+ * as every row costs a full kernel build, about 8x slower under emulation.
  */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -66,6 +70,23 @@ static void outs_free(outs *o)
     free(o->roi), free(o->xl), free(o->yl), free(o->seg), free(o->xi), free(o->yi);
 }
 
+/* Row 0 (the reference) always runs; CKP_TUNING_ROWS unset: every row. */
+static int row_selected(size_t i)
+{
+    const char *env = getenv("CKP_TUNING_ROWS");
+    if (!env || !*env || i == 0) return 1;
+    for (const char *p = env; *p;) {
+        char *end;
+        unsigned long v = strtoul(p, &end, 10);
+        if (end == p) fail_msg("CKP_TUNING_ROWS '%s': not a comma list of row numbers", env);
+        if (v >= N_ROWS) fail_msg("CKP_TUNING_ROWS '%s': row %lu of 0..%zu", env, v, N_ROWS - 1);
+        if (v == i) return 1;
+        p = *end == ',' ? end + 1 : end;
+        if (*end && *end != ',') fail_msg("CKP_TUNING_ROWS '%s': not a comma list", env);
+    }
+    return 0;
+}
+
 static void run_rows(const char *label, const ckp_model_config *cfg)
 {
     ckpw_file f;
@@ -82,6 +103,7 @@ static void run_rows(const char *label, const ckp_model_config *cfg)
     outs_alloc(&ref, cfg);
     outs_alloc(&got, cfg);
     for (size_t i = 0; i < N_ROWS; ++i) {
+        if (!row_selected(i)) continue;
         ckp_context_params p;
         ckp_context_params_init(&p);
         p.extra_build_options = k_rows[i];
