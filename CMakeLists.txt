@@ -59,3 +59,8 @@ if(CKP_BUILD_TESTS)
     add_subdirectory(tests)
   endif()
 endif()
+
+# Debian packages (cpack -G DEB; cmake/packaging.cmake, .ci/package).
+if(PROJECT_IS_TOP_LEVEL)
+  include(cmake/packaging.cmake)
+endif()

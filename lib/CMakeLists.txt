@@ -77,10 +77,12 @@ set_target_properties(checkerpose PROPERTIES
   EXPORT_NAME checkerpose)
 
 # ---- install / export ---------------------------------------------------------------------
+# Components (the Debian packages of cmake/packaging.cmake): runtime (the shared library),
+# dev (headers, the static library or the .so link, CMake config, pkg-config file).
 install(TARGETS checkerpose EXPORT checkerposeTargets
-  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
-  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
-  RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} COMPONENT dev
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} COMPONENT runtime NAMELINK_COMPONENT dev
+  RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT runtime)
 install(FILES
   ${PROJECT_SOURCE_DIR}/include/checkerpose/checkerpose.h
   ${PROJECT_SOURCE_DIR}/include/checkerpose/checkerpose_cl.h
@@ -88,9 +90,9 @@ install(FILES
   ${PROJECT_SOURCE_DIR}/include/checkerpose/checkerpose_image.h
   ${PROJECT_SOURCE_DIR}/include/checkerpose/checkerpose_pose.h
   ${PROJECT_BINARY_DIR}/include/checkerpose/checkerpose_version.h
-  DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/checkerpose)
+  DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/checkerpose COMPONENT dev)
 set(CKP_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/checkerpose)
-install(EXPORT checkerposeTargets NAMESPACE checkerpose:: DESTINATION ${CKP_CMAKE_DIR})
+install(EXPORT checkerposeTargets NAMESPACE checkerpose:: DESTINATION ${CKP_CMAKE_DIR} COMPONENT dev)
 export(EXPORT checkerposeTargets NAMESPACE checkerpose::
        FILE ${PROJECT_BINARY_DIR}/checkerposeTargets.cmake)
 if(BUILD_SHARED_LIBS)
@@ -104,6 +106,7 @@ write_basic_package_version_file(${PROJECT_BINARY_DIR}/checkerposeConfigVersion.
   VERSION ${PROJECT_VERSION} COMPATIBILITY SameMajorVersion)
 install(FILES ${PROJECT_BINARY_DIR}/checkerposeConfig.cmake
               ${PROJECT_BINARY_DIR}/checkerposeConfigVersion.cmake
-        DESTINATION ${CKP_CMAKE_DIR})
+        DESTINATION ${CKP_CMAKE_DIR} COMPONENT dev)
 configure_file(${CMAKE_CURRENT_SOURCE_DIR}/checkerpose.pc.in ${PROJECT_BINARY_DIR}/checkerpose.pc @ONLY)
-install(FILES ${PROJECT_BINARY_DIR}/checkerpose.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
+install(FILES ${PROJECT_BINARY_DIR}/checkerpose.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig
+        COMPONENT dev)

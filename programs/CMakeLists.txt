@@ -12,4 +12,4 @@ add_executable(checkerpose_cli checkerpose_cli.c cli_options.c cli_pnp.c cli_est
 set_target_properties(checkerpose_cli PROPERTIES OUTPUT_NAME checkerpose)
 target_link_libraries(checkerpose_cli PRIVATE ckp_program_io checkerpose::checkerpose m)
 target_compile_options(checkerpose_cli PRIVATE ${CKP_C_WARN_FLAGS})
-install(TARGETS checkerpose_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(TARGETS checkerpose_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT tools)
