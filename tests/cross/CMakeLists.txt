@@ -2,16 +2,18 @@
 # cmake/toolchains/aarch64-linux-gnu.cmake), run through CMAKE_CROSSCOMPILING_EMULATOR (qemu).
 #
 # The subset that the target can run and an emulator can afford, label `cross`:
-#   pure C      test_weights, test_image, test_malformed, test_metrics, test_linalg (Eigen is
-#               header-only), test_status_coverage
+#   pure C      test_weights, test_image (PNG and the RoI crop), test_malformed, test_metrics,
+#               test_linalg (Eigen is header-only), test_status_coverage, test_knn_faults
 #   OpenCL      test_context (upload + the small resnet18 forward + estimate), test_conv,
-#               test_map_ops, test_graph_ops, test_knn (FLANN), test_object_meta, test_tuning_rows
-#               (three of its rows: CKP_TUNING_ROWS)
+#               test_map_ops, test_graph_ops, test_knn (FLANN), test_object_meta,
+#               test_alloc_faults (every allocation of load / session / estimate fails once),
+#               test_tuning_rows (three of its rows: CKP_TUNING_ROWS)
 #   the tool    cross_estimate: `checkerpose estimate` with the demo model on the shipped sample,
 #               compared with the host build's pose (CKP_HOST_CHECKERPOSE) within 1e-3 deg/1e-3 mm
-# Left out: the OpenCV-oracle tests (no arm64 OpenCV beside the host's), the Python tests (no
-# Python on the target), and the long fault-injection runs (test_cl_faults, test_alloc_faults,
-# test_kernel_warnings: kernel builds are ~8x and heavy kernels 30-100x slower under emulation).
+# Left out: the OpenCV-oracle tests (test_pnp, test_crop_opencv, test_gt_codes: no arm64 OpenCV
+# beside the host's), the Python tests (no Python on the target), and the runs that rebuild the
+# kernels many times (test_cl_faults, test_kernel_warnings, test_threads: kernel builds are ~8x
+# and heavy kernels 30-100x slower under emulation).
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(CMOCKA REQUIRED IMPORTED_TARGET cmocka)
 find_package(PNG REQUIRED)
@@ -50,6 +52,12 @@ ckp_cross_unit(test_map_ops ${_unit}/test_map_ops.c)
 ckp_cross_unit(test_graph_ops ${_unit}/test_graph_ops.c)
 ckp_cross_unit(test_knn ${_unit}/test_knn.c)
 ckp_cross_unit(test_object_meta ${_unit}/test_object_meta.c)
+# allocation failures along load / session / estimate (every allocation fails once), and FLANN
+# failing (wrapped at link time)
+ckp_cross_unit(test_alloc_faults ${_unit}/test_alloc_faults.c)
+ckp_cross_unit(test_knn_faults ${_unit}/test_knn_faults.c)
+target_link_options(test_knn_faults PRIVATE
+  "LINKER:--wrap=flann_build_index_float,--wrap=flann_find_nearest_neighbors_index_float")
 ckp_cross_unit(test_tuning_rows ${_unit}/test_tuning_rows.c)
 # the device's row, "cpu" and "gpu" (each row is a full kernel build under the emulator)
 set_property(TEST test_tuning_rows APPEND PROPERTY ENVIRONMENT CKP_TUNING_ROWS=1,3)
