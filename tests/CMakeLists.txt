@@ -103,6 +103,8 @@ ckp_add_ctest(test_conv opencl unit/test_conv.c)
 ckp_add_ctest(test_graph_ops opencl unit/test_graph_ops.c)
 ckp_add_ctest(test_map_ops opencl unit/test_map_ops.c)
 ckp_add_ctest(test_knn unit unit/test_knn.c)
+# The PnP solvers against the truth of synthetic scenes (no OpenCV; test_pnp has the OpenCV oracle).
+ckp_add_ctest(test_pnp_truth unit unit/test_pnp_truth.c)
 ckp_add_ctest(test_object_meta opencl unit/test_object_meta.c)
 # FLANN reporting failure (wrapped at link time): CKP_E_INTERNAL from ckp__knn_build and
 # ckp_model_create, nothing leaked. Only the FLANN build calls FLANN.
