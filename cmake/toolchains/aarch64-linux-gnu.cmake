@@ -31,7 +31,8 @@ set(CMAKE_INSTALL_LIBDIR lib/aarch64-linux-gnu CACHE PATH "object code libraries
 
 # Libraries, headers and CMake packages from the sysroot only; programs (cmake, python, the
 # kernel embedder) from the host.
-set(CMAKE_FIND_ROOT_PATH "${CKP_AARCH64_SYSROOT}")
+# (and from folders the caller adds with -DCMAKE_FIND_ROOT_PATH=..., e.g. unpacked packages)
+list(APPEND CMAKE_FIND_ROOT_PATH "${CKP_AARCH64_SYSROOT}")
 set(CMAKE_FIND_ROOT_PATH_MODE_PROGRAM NEVER)
 set(CMAKE_FIND_ROOT_PATH_MODE_LIBRARY ONLY)
 set(CMAKE_FIND_ROOT_PATH_MODE_INCLUDE ONLY)
