@@ -45,7 +45,8 @@ static const ckp_camera k_cam = {600.0, 610.0, 320.0, 240.0, 0.0};
 static void random_pose(ckp_pose *p)
 {
     double q[4], n = 0;
-    for (int i = 0; i < 4; ++i) q[i] = gauss(), n += q[i] * q[i];
+    for (int i = 0; i < 4; ++i)
+        q[i] = gauss(), n += q[i] * q[i];
     n = sqrt(n);
     const double w = q[0] / n, x = q[1] / n, y = q[2] / n, z = q[3] / n;
     const double R[9] = {1 - 2 * (y * y + z * z), 2 * (x * y - w * z),     2 * (x * z + w * y),
@@ -71,13 +72,15 @@ static void project(const ckp_pose *p, const double X[3], double uv[2])
 static double rot_err_deg(const double *a, const double *b)
 {
     double tr = 0;
-    for (int i = 0; i < 9; ++i) tr += a[i] * b[i];
+    for (int i = 0; i < 9; ++i)
+        tr += a[i] * b[i];
     double c = (tr - 1) / 2;
     c = c > 1 ? 1 : c < -1 ? -1 : c;
     /* acos loses precision near 1: use the Frobenius norm there (|R_a - R_b|_F = 2√2 sin(θ/2)) */
     if (c > 0.999) {
         double f = 0;
-        for (int i = 0; i < 9; ++i) f += (a[i] - b[i]) * (a[i] - b[i]);
+        for (int i = 0; i < 9; ++i)
+            f += (a[i] - b[i]) * (a[i] - b[i]);
         return 2 * asin(sqrt(f) / (2 * sqrt(2.0))) * 57.29577951308232;
     }
     return acos(c) * 57.29577951308232;
@@ -105,7 +108,8 @@ static void test_epnp_exact(void **state)
         ckp_pose gt;
         random_pose(&gt);
         for (int i = 0; i < n; ++i) {
-            for (int k = 0; k < 3; ++k) X[3 * i + k] = 120 * (uniform() - 0.5);
+            for (int k = 0; k < 3; ++k)
+                X[3 * i + k] = 120 * (uniform() - 0.5);
             project(&gt, &X[3 * i], &uv[2 * i]);
         }
         for (int refine = 0; refine <= 1; ++refine) {
@@ -139,7 +143,8 @@ static void test_ransac_outliers(void **state)
         random_pose(&gt);
         int n_in = 0;
         for (int i = 0; i < N; ++i) {
-            for (int k = 0; k < 3; ++k) X[3 * i + k] = 120 * (uniform() - 0.5);
+            for (int k = 0; k < 3; ++k)
+                X[3 * i + k] = 120 * (uniform() - 0.5);
             project(&gt, &X[3 * i], &uv[2 * i]);
             outlier[i] = uniform() < 0.3;
             if (outlier[i]) {
@@ -167,8 +172,8 @@ static void test_ransac_outliers(void **state)
             kept += mask[i] && !outlier[i];
         }
         if (wrong || kept < 0.95 * n_in)
-            fail_msg("scene %d: %d outliers in the mask, %d of %d inliers kept", scene, wrong,
-                     kept, n_in);
+            fail_msg("scene %d: %d outliers in the mask, %d of %d inliers kept", scene, wrong, kept,
+                     n_in);
         /* the same call again: bit-identical */
         assert_int_equal(ckp_solve_pnp_ransac(X, uv, NULL, N, &k_cam, NULL, &r2, mask2), CKP_OK);
         assert_memory_equal(&r.pose, &r2.pose, sizeof r.pose);
