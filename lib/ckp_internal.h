@@ -103,6 +103,12 @@ static inline int ckp__add_u64(uint64_t a, uint64_t b, uint64_t *out)
     return 1;
 }
 
+/* ---- weights.c: object slots ------------------------------------------------------------------ */
+/* *out = objs[obj_index] of a table of n slots (ckp_weights_object, ckp_model_get_object):
+ * zeroed, then CKP_E_INVALID_ARG naming `fn` for a NULL objs or out, or an index outside 0..n-1. */
+ckp_status ckp__object_slot(const ckp_object_info *objs, uint32_t n, int32_t obj_index,
+                            ckp_object_info *out, const char *fn);
+
 /* ---- crc32c.c -------------------------------------------------------------------------------- */
 void ckp__crc32c_init(void);
 

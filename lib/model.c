@@ -148,13 +148,8 @@ ckp_status ckp_model_get_config(const ckp_model *m, ckp_model_config *out)
 
 ckp_status ckp_model_get_object(const ckp_model *m, int32_t obj_index, ckp_object_info *out)
 {
-    if (out) memset(out, 0, sizeof *out);
-    if (!m || !out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_model_get_object: NULL argument");
-    if (obj_index < 0 || (uint32_t)obj_index >= m->cfg.n_objects)
-        return ckp__fail(CKP_E_INVALID_ARG, "object slot %d is not in 0..%u", obj_index,
-                         m->cfg.n_objects - 1);
-    *out = m->objects[obj_index];
-    return CKP_OK;
+    return ckp__object_slot(m ? m->objects : NULL, m ? m->cfg.n_objects : 0, obj_index, out,
+                            "ckp_model_get_object");
 }
 
 size_t ckp_model_device_bytes(const ckp_model *m)

@@ -843,15 +843,21 @@ ckp_status ckp_weights_config(const ckp_weights *w, ckp_model_config *out)
     return CKP_OK;
 }
 
-ckp_status ckp_weights_object(const ckp_weights *w, int32_t obj_index, ckp_object_info *out)
+ckp_status ckp__object_slot(const ckp_object_info *objs, uint32_t n, int32_t obj_index,
+                            ckp_object_info *out, const char *fn)
 {
     if (out) memset(out, 0, sizeof *out);
-    if (!w || !out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_weights_object: NULL argument");
-    if (obj_index < 0 || (uint32_t)obj_index >= w->cfg.n_objects)
-        return ckp__fail(CKP_E_INVALID_ARG, "object slot %d is not in 0..%u", obj_index,
-                         w->cfg.n_objects - 1);
-    *out = w->objects[obj_index];
+    if (!objs || !out) return ckp__fail(CKP_E_INVALID_ARG, "%s: NULL argument", fn);
+    if (obj_index < 0 || (uint32_t)obj_index >= n)
+        return ckp__fail(CKP_E_INVALID_ARG, "object slot %d is not in 0..%u", obj_index, n - 1);
+    *out = objs[obj_index];
     return CKP_OK;
+}
+
+ckp_status ckp_weights_object(const ckp_weights *w, int32_t obj_index, ckp_object_info *out)
+{
+    return ckp__object_slot(w ? w->objects : NULL, w ? w->cfg.n_objects : 0, obj_index, out,
+                            "ckp_weights_object");
 }
 
 int32_t ckp_weights_tensor_count(const ckp_weights *w)
