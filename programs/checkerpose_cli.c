@@ -97,11 +97,21 @@ const cli_option cli_model_options[] = {
     {.kind = CLI_END}};
 /* clang-format on */
 
+static const char *choice_name(const cli_choice *choices, int32_t v)
+{
+    for (const cli_choice *c = choices; c->name; ++c)
+        if (c->value == v) return c->name;
+    return "?";
+}
+
 const char *cli_mask_filter_name(int32_t f)
 {
-    for (const cli_choice *c = k_mask_filters; c->name; ++c)
-        if (c->value == f) return c->name;
-    return "?";
+    return choice_name(k_mask_filters, f);
+}
+
+const char *cli_cell_name(int32_t cell_centre)
+{
+    return choice_name(k_cells, cell_centre);
 }
 
 int32_t cli_object_slot(const char *cmd, const char *path, const ckp_model_config *cfg,
@@ -152,7 +162,7 @@ void cli_decoding_resolve(const ckp_model *m, int32_t obj_index, int official,
     snprintf(report, cap,
              "cell %s (%s), mask filter %s (%s), RANSAC %.9g px (%s), %d iterations (%s), "
              "confidence %.9g (%s)",
-             out->decode.cell_centre ? "centre" : "corner", from[0],
+             cli_cell_name(out->decode.cell_centre), from[0],
              cli_mask_filter_name(out->decode.mask_filter), from[1],
              out->ransac.reproj_threshold_px, from[2], (int)out->ransac.max_iterations, from[3],
              out->ransac.confidence, from[4]);
@@ -196,9 +206,6 @@ static void hex32(char *out, const uint8_t *b)
         sprintf(out + 2 * i, "%02x", b[i]);
 }
 
-static const char *const k_cell_modes[2] = {"corner", "centre"};
-static const char *const k_mask_names[4] = {"none", "visible", "full", "auto"};
-
 /* config.objects of `inspect --json` (FORMAT.md §4.1; the keys of the Python inspector). */
 static void print_json_objects(const ckp_weights *w, uint32_t n_objects)
 {
@@ -211,11 +218,11 @@ static void print_json_objects(const ckp_weights *w, uint32_t n_objects)
         printf(", \"decode\": {");
         const char *sep = "";
         if (o.decode_set & CKP_DECODE_SET_CELL_MODE) {
-            printf("\"cell_mode\": \"%s\"", k_cell_modes[o.cell_centre]);
+            printf("\"cell_mode\": \"%s\"", cli_cell_name(o.cell_centre));
             sep = ", ";
         }
         if (o.decode_set & CKP_DECODE_SET_MASK_FILTER) {
-            printf("%s\"mask_filter\": \"%s\"", sep, k_mask_names[o.mask_filter]);
+            printf("%s\"mask_filter\": \"%s\"", sep, cli_mask_filter_name(o.mask_filter));
             sep = ", ";
         }
         if (o.decode_set & CKP_DECODE_SET_RANSAC_PX) {
@@ -262,9 +269,9 @@ static void print_text_objects(const ckp_weights *w, uint32_t n_objects)
                    (double)o.sym_continuous[k][1], (double)o.sym_continuous[k][2]);
         printf("\n  decoding  : %s", o.decode_set ? "" : "official defaults (none recommended)");
         if (o.decode_set & CKP_DECODE_SET_CELL_MODE)
-            printf("cell %s; ", k_cell_modes[o.cell_centre]);
+            printf("cell %s; ", cli_cell_name(o.cell_centre));
         if (o.decode_set & CKP_DECODE_SET_MASK_FILTER)
-            printf("mask filter %s; ", k_mask_names[o.mask_filter]);
+            printf("mask filter %s; ", cli_mask_filter_name(o.mask_filter));
         if (o.decode_set & CKP_DECODE_SET_RANSAC_PX) printf("RANSAC %.9g px; ", o.ransac_px);
         if (o.decode_set & CKP_DECODE_SET_RANSAC_ITERATIONS)
             printf("%d iterations; ", o.ransac_iterations);

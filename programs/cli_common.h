@@ -9,10 +9,16 @@
 /* --K fx,fy,cx,cy (a cli_list of 4) -> camera (skew 0); the library validates it. */
 void cli_camera_from_list(const cli_list *K, ckp_camera *cam);
 void cli_print_pose_json(FILE *f, const ckp_pose *pose);
+/* The opening of a --json result of estimate / solve-pnp (doc/bad-inputs.md F7): {"status":
+ * NAME, then for a failure "message": msg; followed by ", " when `more` fields follow, else
+ * the closing brace and a newline. */
+void cli_print_json_status(FILE *f, ckp_status st, const char *msg, int more);
 /* s as a JSON string literal (control and non-ASCII bytes as \u00XX). */
 void cli_print_json_string(FILE *f, const char *s);
 /* CKP_MASK_* -> its --mask-filter name ("?" for others). */
 const char *cli_mask_filter_name(int32_t f);
+/* ckp_decode_params.cell_centre -> its --cell name: "corner" (0), "centre" (1), "?" for others. */
+const char *cli_cell_name(int32_t cell_centre);
 /* The object slot of --obj-id `obj_id` (-1: not given) in a model file: the slot of that id;
  * without --obj-id the only object of a single-object file. Never guesses: a file with several
  * objects needs --obj-id, and an id the file does not hold is refused; both messages (stderr,

@@ -252,12 +252,7 @@ static int run_estimate(void *args)
         char err[4352];
         int ok = cli_output_open(&o, json_out, err, sizeof err);
         if (ok) {
-            fprintf(o.f, "{\"status\": \"%s\", ", ckp_status_name(out_st));
-            if (out_st != CKP_OK) {
-                fprintf(o.f, "\"message\": ");
-                cli_print_json_string(o.f, msg);
-                fprintf(o.f, N ? ", " : "}\n");
-            }
+            cli_print_json_status(o.f, out_st, msg, N > 0);
             if (N) {
                 cli_print_pose_json(o.f, &res.pnp.pose);
                 fprintf(o.f,

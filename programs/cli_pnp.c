@@ -32,6 +32,15 @@ void cli_camera_from_list(const cli_list *K, ckp_camera *cam)
     cam->fx = K->v[0], cam->fy = K->v[1], cam->cx = K->v[2], cam->cy = K->v[3];
 }
 
+void cli_print_json_status(FILE *f, ckp_status st, const char *msg, int more)
+{
+    fprintf(f, "{\"status\": \"%s\", ", ckp_status_name(st));
+    if (st == CKP_OK) return; /* (a success always has more fields) */
+    fprintf(f, "\"message\": ");
+    cli_print_json_string(f, msg);
+    fprintf(f, more ? ", " : "}\n");
+}
+
 void cli_print_pose_json(FILE *f, const ckp_pose *pose)
 {
     fprintf(f, "\"R\": [");
@@ -104,12 +113,7 @@ static int write_result(const char *path, ckp_status st, const char *msg, const 
     cli_output o;
     char err[4352];
     if (cli_output_open(&o, path, err, sizeof err)) {
-        fprintf(o.f, "{\"status\": \"%s\", ", ckp_status_name(st));
-        if (st != CKP_OK) {
-            fprintf(o.f, "\"message\": ");
-            cli_print_json_string(o.f, msg);
-            fprintf(o.f, res ? ", " : "}\n");
-        }
+        cli_print_json_status(o.f, st, msg, res != NULL);
         if (res) {
             cli_print_pose_json(o.f, &res->pose);
             fprintf(o.f,
