@@ -3,7 +3,8 @@
 # outside it. Fails (exit 1, listing path:line) when a tracked file
 #   - refers to the sibling reference folder of the checkout (the SIB pattern below, or any
 #     spec/guide/data file of
-#     such a folder by name), or to CKP_SHARED_DIR;
+#     such a folder by name), or to the environment variable that used to point at it (ENVVAR
+#     below);
 #   - cites a documentation page doc/NAME.md that does not exist in the repository, or cites one
 #     of those pages by its bare name from outside doc/;
 #   - holds an absolute path under a developer machine's work, home or root folder.
@@ -13,6 +14,7 @@ cd "$(dirname "${BASH_SOURCE[0]}")/.."
 self=tests/check_standalone.sh
 # The sibling folder's name, spelt in two parts so that this file does not match itself.
 SIB="sha""red"
+ENVVAR="CKP_""SHA""RED_DIR"
 bad=0
 report() { # $1 what, $2 the offending lines (path:line: text)
   local lines=$2
@@ -22,7 +24,7 @@ report() { # $1 what, $2 the offending lines (path:line: text)
   fi
 }
 
-report "references to material outside the repository" "$(git grep -n -I -E "(\\.\\./)+${SIB}\\b|\\b${SIB}/(spec|guides|data|hooks|README)|CKP_SHARED_DIR|"'official-network\.md|weights-file\.md|ecosystem-conventions\.md|sanitizers-and-fuzzing\.md|guides/[a-z-]+\.md|official-state-dict-[a-z0-9_]+\.txt|(^|[^/A-Za-z0-9_-])(bad-inputs|performance|style)\.md' \
+report "references to material outside the repository" "$(git grep -n -I -E "(\\.\\./)+${SIB}\\b|\\b${SIB}/(spec|guides|data|hooks|README)|${ENVVAR}|"'official-network\.md|weights-file\.md|ecosystem-conventions\.md|sanitizers-and-fuzzing\.md|guides/[a-z-]+\.md|official-state-dict-[a-z0-9_]+\.txt|(^|[^/A-Za-z0-9_-])(bad-inputs|performance|style)\.md' \
   -- ":!$self" ':!doc' | grep -v -E 'tests/data/official-state-dict-')"
 
 # doc/NAME.md citations must name an existing page.
