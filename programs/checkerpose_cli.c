@@ -282,14 +282,11 @@ static void print_text_objects(const ckp_weights *w, uint32_t n_objects)
     }
 }
 
-static void print_json(const ckp_weights *w)
+static void print_json(const ckp_weights *w, const ckp_file_header *hp, const ckp_model_config *cp,
+                       const char *sha)
 {
-    ckp_file_header h;
-    ckp_model_config c;
-    ckp_weights_header(w, &h);
-    ckp_weights_config(w, &c);
-    char sha[65];
-    hex32(sha, c.source_sha256);
+    const ckp_file_header h = *hp;
+    const ckp_model_config c = *cp;
     printf("{\"header\": {\"version_major\": %u, \"version_minor\": %u, \"header_size\": %u, "
            "\"alignment\": %u, "
            "\"file_size\": %llu, \"n_tensors\": %u, \"flags\": %u, \"dir_offset\": %llu, "
@@ -348,12 +345,11 @@ static void print_json(const ckp_weights *w)
     printf(" ]}\n");
 }
 
-static void print_text(const ckp_weights *w)
+static void print_text(const ckp_weights *w, const ckp_file_header *hp, const ckp_model_config *cp,
+                       const char *sha)
 {
-    ckp_file_header h;
-    ckp_model_config c;
-    ckp_weights_header(w, &h);
-    ckp_weights_config(w, &c);
+    const ckp_file_header h = *hp;
+    const ckp_model_config c = *cp;
     printf("format      : .ckpw v%u.%u, alignment %u, %llu bytes, %u tensors\n", h.version_major,
            h.version_minor, h.alignment, (unsigned long long)h.file_size, h.n_tensors);
     printf("sections    : directory @%llu (+%llu), config @%llu (+%llu), data @%llu (+%llu)\n",
@@ -396,8 +392,6 @@ static void print_text(const ckp_weights *w)
         printf(" (auto mask filter: %s)%s", auto_visible ? "visible" : "none",
                i + 1 < c.n_objects ? ";" : "");
     }
-    char sha[65];
-    hex32(sha, c.source_sha256);
     printf("\nprovenance  : converter %s, torch %s, source sha256 %s\n", c.converter_version,
            c.torch_version, sha);
     print_text_objects(w, c.n_objects);
@@ -435,10 +429,14 @@ static int run_inspect(void *args)
     ckp_weights *w = NULL;
     ckp_status st = ckp_weights_open_file(a->path, CKP_LOAD_CHECK_FINITE, &w);
     if (st != CKP_OK) return cli_fail(st);
-    if (a->json)
-        print_json(w);
-    else
-        print_text(w);
+    /* Both views print the same fields: read them once. */
+    ckp_file_header h;
+    ckp_model_config c;
+    ckp_weights_header(w, &h);
+    ckp_weights_config(w, &c);
+    char sha[65];
+    hex32(sha, c.source_sha256);
+    (a->json ? print_json : print_text)(w, &h, &c, sha);
     ckp_weights_free(w);
     return 0;
 }
