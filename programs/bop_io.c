@@ -533,6 +533,35 @@ static int file_exists(const char *path)
     return stat(path, &st) == 0;
 }
 
+/* text (len bytes; NULL reads as empty) parsed with no list or object of more than max_elems
+ * elements (F12: the caps are checked while parsing, before the tree is built). NULL with
+ * "PREFIXNAME: why" in err when it is not such JSON. */
+static json_value *parse_capped(const char *text, size_t len, size_t max_elems, const char *prefix,
+                                const char *name, char *err, size_t cap)
+{
+    char jerr[256];
+    json_value *root =
+        json_parse_limited(text ? text : "", text ? len : 0, max_elems, jerr, sizeof jerr);
+    if (!root) fail(err, cap, "%s%s: %s", prefix, name, jerr);
+    return root;
+}
+
+/* A symmetries_* list of object `key`: at most `max` entries, with `per` zeroed doubles an entry
+ * allocated in *a and, when b is not NULL, in *b (the caller's object owns them either way).
+ * Returns 0 with the message in err when it is not such a list or memory runs out. */
+static int symmetry_list(const json_value *list, const char *name, int max, size_t per, double **a,
+                         double **b, const char *path, const char *key, char *err, size_t cap)
+{
+    if (list->type != JSON_ARRAY || list->n > (size_t)max)
+        return fail(err, cap, "%s: object %s: %s must be a list of at most %d entries", path, key,
+                    name, max);
+    const size_t n = list->n ? list->n * per : 1;
+    *a = (double *)calloc(n, sizeof(double));
+    if (b) *b = (double *)calloc(n, sizeof(double));
+    if (!*a || (b && !*b)) return fail(err, cap, "%s: out of memory", path);
+    return 1;
+}
+
 /* models_info.json parsed into `out` (names messages by `path`). */
 static int models_info_from_json(const json_value *root, const char *path, bop_models_info *out,
                                  char *err, size_t cap)
@@ -568,14 +597,9 @@ static int models_info_from_json(const json_value *root, const char *path, bop_m
         }
         const json_value *sd = json_get(v, "symmetries_discrete");
         if (sd) {
-            if (sd->type != JSON_ARRAY || sd->n > BOP_MAX_SYM_DISCRETE) {
-                fail(err, cap,
-                     "%s: object %s: symmetries_discrete must be a list of at most %d entries",
-                     path, key, BOP_MAX_SYM_DISCRETE);
+            if (!symmetry_list(sd, "symmetries_discrete", BOP_MAX_SYM_DISCRETE, 16,
+                               &m->sym_discrete, NULL, path, key, err, cap))
                 goto bad;
-            }
-            m->sym_discrete = (double *)calloc(sd->n ? sd->n * 16 : 1, sizeof(double));
-            if (!m->sym_discrete) goto oom;
             for (size_t k = 0; k < sd->n; ++k) {
                 const json_value *a = &sd->items[k];
                 if (a->type != JSON_ARRAY || a->n != 16) {
@@ -596,15 +620,9 @@ static int models_info_from_json(const json_value *root, const char *path, bop_m
         }
         const json_value *sc = json_get(v, "symmetries_continuous");
         if (sc) {
-            if (sc->type != JSON_ARRAY || sc->n > BOP_MAX_SYM_CONTINUOUS) {
-                fail(err, cap,
-                     "%s: object %s: symmetries_continuous must be a list of at most %d entries",
-                     path, key, BOP_MAX_SYM_CONTINUOUS);
+            if (!symmetry_list(sc, "symmetries_continuous", BOP_MAX_SYM_CONTINUOUS, 3, &m->sym_axis,
+                               &m->sym_offset, path, key, err, cap))
                 goto bad;
-            }
-            m->sym_axis = (double *)calloc(sc->n ? sc->n * 3 : 1, sizeof(double));
-            m->sym_offset = (double *)calloc(sc->n ? sc->n * 3 : 1, sizeof(double));
-            if (!m->sym_axis || !m->sym_offset) goto oom;
             for (size_t k = 0; k < sc->n; ++k) {
                 const json_value *e = &sc->items[k];
                 double *ax = m->sym_axis + 3 * k;
@@ -649,10 +667,8 @@ int bop_parse_models_info(const char *text, size_t len, const char *name, bop_mo
                           char *err, size_t cap)
 {
     memset(out, 0, sizeof *out);
-    char jerr[256];
-    json_value *root = /* F12: no list or object of more elements than the largest cap */
-        json_parse_limited(text ? text : "", text ? len : 0, BOP_MAX_MODELS, jerr, sizeof jerr);
-    if (!root) return fail(err, cap, "%s: %s", name, jerr);
+    json_value *root = parse_capped(text, len, BOP_MAX_MODELS, "", name, err, cap);
+    if (!root) return 0;
     const int ok = models_info_from_json(root, name, out, err, cap);
     json_free(root);
     return ok;
@@ -934,20 +950,14 @@ int bop_parse_scene(const char *const text[3], const size_t len[3], const char *
 {
     memset(out, 0, sizeof *out);
     json_value *js[3] = {NULL, NULL, NULL};
-    char jerr[256];
     int ok = 0;
-    for (int i = 0; i < 3; ++i) {
-        const char *nm = name && name[i] ? name[i] : scene_file[i];
-        js[i] = json_parse_limited(text[i] ? text[i] : "", text[i] ? len[i] : 0,
-                                   BOP_SCENE_MAX_INSTANCES, jerr, sizeof jerr); /* F12 */
-        if (!js[i]) {
-            fail(err, cap, "%s: %s", nm, jerr);
-            goto done;
-        }
-    }
     const char *const names[3] = {name && name[0] ? name[0] : scene_file[0],
                                   name && name[1] ? name[1] : scene_file[1],
                                   name && name[2] ? name[2] : scene_file[2]};
+    for (int i = 0; i < 3; ++i)
+        if (!(js[i] =
+                  parse_capped(text[i], len[i], BOP_SCENE_MAX_INSTANCES, "", names[i], err, cap)))
+            goto done;
     ok = scene_from_json(js, names, out, err, cap);
     if (ok) out->scene_id = scene_id;
 done:
@@ -1086,10 +1096,8 @@ int bop_parse_detections(const char *text, size_t len, const char *name, bop_det
                          char *err, size_t cap)
 {
     memset(out, 0, sizeof *out);
-    char jerr[256];
-    json_value *root = json_parse_limited(text ? text : "", text ? len : 0, BOP_MAX_DETECTIONS,
-                                          jerr, sizeof jerr); /* F12 */
-    if (!root) return fail(err, cap, "detections %s: %s", name, jerr);
+    json_value *root = parse_capped(text, len, BOP_MAX_DETECTIONS, "detections ", name, err, cap);
+    if (!root) return 0;
     const int ok = detections_from_json(root, name, out, err, cap);
     json_free(root);
     return ok;

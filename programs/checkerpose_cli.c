@@ -78,14 +78,22 @@ const cli_option cli_ransac_options[] = {
 /* clang-format on */
 
 /* clang-format off */
-const cli_option cli_official_decoding_option[] = {
-    {.name = "--official-decoding", .kind = CLI_FLAG, .offset = 0,
+const cli_option cli_decoding_options[] = {
+    {.kind = CLI_INCLUDE, .sub = cli_decode_options, .offset = offsetof(cli_decoding, ep.decode)},
+    {.kind = CLI_INCLUDE, .sub = cli_ransac_options, .offset = offsetof(cli_decoding, ep.ransac)},
+    {.name = "--official-decoding", .kind = CLI_FLAG, .offset = offsetof(cli_decoding, official),
      .help = "Ignore the decoding settings the model file recommends (see inspect): every "
              "decoding and RANSAC setting not given as an option takes the official default "
              "(corner cells, mask filter auto, 2 px, 150 iterations, confidence 0.99). Without "
              "it, each setting not given comes from the model when it has one."},
     {.kind = CLI_END}};
 /* clang-format on */
+
+void cli_decoding_init(cli_decoding *d)
+{
+    ckp_estimate_params_init(&d->ep);
+    d->official = 0;
+}
 
 /* clang-format off */
 const cli_option cli_model_options[] = {
@@ -133,17 +141,17 @@ int32_t cli_object_slot(const char *cmd, const char *path, const ckp_model_confi
     return -1;
 }
 
-void cli_decoding_resolve(const ckp_model *m, int32_t obj_index, int official,
-                          const ckp_estimate_params *cmdline, ckp_estimate_params *out,
-                          char *report, size_t cap)
+void cli_decoding_resolve(const ckp_model *m, int32_t obj_index, const cli_decoding *cmdline,
+                          ckp_estimate_params *out, char *report, size_t cap)
 {
     ckp_estimate_params mp;
     uint32_t set = 0;
-    if (official || ckp_estimate_params_init_for_model(m, obj_index, &mp, &set) != CKP_OK) {
+    if (cmdline->official ||
+        ckp_estimate_params_init_for_model(m, obj_index, &mp, &set) != CKP_OK) {
         ckp_estimate_params_init(&mp);
         set = 0;
     }
-    *out = *cmdline; /* the options given, the init defaults elsewhere */
+    *out = cmdline->ep; /* the options given, the init defaults elsewhere */
     const int given[5] = {cli_option_given("--cell-centre") || cli_option_given("--cell"),
                           cli_option_given("--mask-filter"), cli_option_given("--ransac-px"),
                           cli_option_given("--ransac-iters"),

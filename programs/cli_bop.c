@@ -184,8 +184,7 @@ static void print_row(const char *name, const obj_eval *o)
 
 typedef struct run_args {
     const char *dataset, *split, *detections, *weights, *csv, *metrics;
-    ckp_estimate_params ep; /* decoding / RANSAC; mask filter default AUTO */
-    int32_t official_decoding;
+    cli_decoding dec; /* decoding / RANSAC; mask filter default AUTO */
     int32_t gt_boxes;
     int32_t obj_id, max_images; /* -1: every object / image */
     double min_score;
@@ -228,10 +227,7 @@ static const cli_option k_bop_options[] = {
      .help = "Stop after K images that have a test instance."},
     {.name = "--min-score", .kind = CLI_NUMBER, .metavar = "S",
      .offset = offsetof(run_args, min_score), .help = "Ignore detections scoring below S."},
-    {.kind = CLI_INCLUDE, .sub = cli_decode_options, .offset = offsetof(run_args, ep.decode)},
-    {.kind = CLI_INCLUDE, .sub = cli_ransac_options, .offset = offsetof(run_args, ep.ransac)},
-    {.kind = CLI_INCLUDE, .sub = cli_official_decoding_option,
-     .offset = offsetof(run_args, official_decoding)},
+    {.kind = CLI_INCLUDE, .sub = cli_decoding_options, .offset = offsetof(run_args, dec)},
     {.kind = CLI_END}};
 /* clang-format on */
 
@@ -241,7 +237,7 @@ static void init_bop(void *args)
     a->split = "test";
     a->obj_id = -1;
     a->max_images = -1;
-    ckp_estimate_params_init(&a->ep);
+    cli_decoding_init(&a->dec);
 }
 
 /* The models_info entry of object slot `slot` as the model file stores it (FORMAT.md §4.1):
@@ -358,8 +354,7 @@ static int run_bop(void *args)
                     ckp_last_error_message());
             goto input_error;
         }
-        cli_decoding_resolve(model, o->slot, a.official_decoding, &a.ep, &o->ep, o->decoding,
-                             sizeof o->decoding);
+        cli_decoding_resolve(model, o->slot, &a.dec, &o->ep, o->decoding, sizeof o->decoding);
         char ply[4096];
         set_err(ply, sizeof ply, "%s/models/obj_%06d.ply", a.dataset, (int)o->obj_id);
         if (!bop_read_ply_vertices(ply, &o->verts, &o->n_verts, err, sizeof err)) goto input_error;

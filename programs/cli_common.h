@@ -25,17 +25,25 @@ const char *cli_cell_name(int32_t cell_centre);
  * "checkerpose CMD: ...") name the file and list the ids it holds. Returns the slot, or -1. */
 int32_t cli_object_slot(const char *cmd, const char *path, const ckp_model_config *cfg,
                         int32_t obj_id);
-/* --official-decoding (a CLI_FLAG into an int32_t at the CLI_INCLUDE entry's offset). */
-extern const cli_option cli_official_decoding_option[];
+/* The decoding options of estimate and bop-run: the decode and RANSAC settings and
+ * --official-decoding (nonzero when given). */
+typedef struct cli_decoding {
+    ckp_estimate_params ep;
+    int32_t official;
+} cli_decoding;
+/* cli_decoding: cli_decode_options, cli_ransac_options, --official-decoding. */
+extern const cli_option cli_decoding_options[];
+/* The defaults the decoding options start from: the official preset, --official-decoding off. */
+void cli_decoding_init(cli_decoding *d);
 /* The decoding and RANSAC settings of a run on object slot `obj_index` of `m` (estimate,
  * bop-run): each of cell mode, mask filter, RANSAC threshold, iterations and confidence is the
  * option's value when it was given on the command line (cli_option_given), else the model's
- * recommendation (ckp_estimate_params_init_for_model; none with `official`), else the official
- * default. Every other field is taken from `cmdline` (the parsed struct). `report` receives one
- * line naming each value and where it came from (flag / model / official default). */
-void cli_decoding_resolve(const ckp_model *m, int32_t obj_index, int official,
-                          const ckp_estimate_params *cmdline, ckp_estimate_params *out,
-                          char *report, size_t cap);
+ * recommendation (ckp_estimate_params_init_for_model; none with --official-decoding), else the
+ * official default. Every other field is taken from `cmdline->ep` (the parsed struct). `report`
+ * receives one line naming each value and where it came from (flag / model / official
+ * default). */
+void cli_decoding_resolve(const ckp_model *m, int32_t obj_index, const cli_decoding *cmdline,
+                          ckp_estimate_params *out, char *report, size_t cap);
 /* The library's error: "checkerpose: STATUS: message" on stderr; returns 1. */
 int cli_fail(ckp_status st);
 #endif

@@ -72,8 +72,7 @@ typedef struct est_args {
     cli_model_arg model;
     const char *image, *json_out, *overlay;
     cli_list bbox, K, gt_R, gt_t;
-    ckp_estimate_params ep;
-    int32_t official_decoding;
+    cli_decoding dec; /* decoding / RANSAC; mask filter default AUTO */
 } est_args;
 
 /* clang-format off */
@@ -101,10 +100,7 @@ static const cli_option k_estimate_options[] = {
      .help = "Write the image with the decoded keypoints (RANSAC inliers green, other valid "
              "ones red), the crop square (yellow) and the model axes (estimated: "
              "red/green/blue; ground truth: white)."},
-    {.kind = CLI_INCLUDE, .sub = cli_decode_options, .offset = offsetof(est_args, ep.decode)},
-    {.kind = CLI_INCLUDE, .sub = cli_ransac_options, .offset = offsetof(est_args, ep.ransac)},
-    {.kind = CLI_INCLUDE, .sub = cli_official_decoding_option,
-     .offset = offsetof(est_args, official_decoding)},
+    {.kind = CLI_INCLUDE, .sub = cli_decoding_options, .offset = offsetof(est_args, dec)},
     {.kind = CLI_END}};
 /* clang-format on */
 
@@ -112,13 +108,13 @@ static void init_estimate(void *args)
 {
     est_args *a = (est_args *)args;
     a->model.obj_id = -1;
-    ckp_estimate_params_init(&a->ep);
+    cli_decoding_init(&a->dec);
 }
 
 static int run_estimate(void *args)
 {
     const est_args *a = (const est_args *)args;
-    ckp_estimate_params ep = a->ep; /* resolved against the model below */
+    ckp_estimate_params ep = a->dec.ep; /* resolved against the model below */
     const double *bb = a->bbox.v;
     const int32_t obj_id = a->model.obj_id;
     const char *json_out = a->json_out, *overlay = a->overlay;
@@ -158,9 +154,7 @@ static int run_estimate(void *args)
         if (obj_index < 0) st = CKP_E_INVALID_ARG;
     }
     char decoding[512] = "";
-    if (st == CKP_OK)
-        cli_decoding_resolve(m, obj_index, a->official_decoding, &a->ep, &ep, decoding,
-                             sizeof decoding);
+    if (st == CKP_OK) cli_decoding_resolve(m, obj_index, &a->dec, &ep, decoding, sizeof decoding);
     int rc = 1;
     const int32_t N = st == CKP_OK ? (int32_t)cfg.n_keypoints : 0;
     double *uv = N ? (double *)calloc((size_t)N * 2, sizeof(double)) : NULL;
