@@ -3,28 +3,45 @@
  * launches (kernels/conv2d.cl, kernels/winograd.cl).
  */
 #include <limits.h>
+#include <stdio.h>
 #include <string.h>
 
 #include "conv.h"
 
-ckp_status ckp__conv_pack_weights_block(const float *oihw, int co, int ci, int kh, int kw,
-                                        int block, float **packed, size_t *n)
+ckp_status ckp__pack_alloc(const char *what, const void *src, const int *dims, int n_dims,
+                           int block, float **packed, size_t *n)
 {
     if (packed) *packed = NULL;
     if (n) *n = 0;
-    if (!oihw || !packed || !n) return ckp__fail(CKP_E_INVALID_ARG, "conv pack: NULL argument");
-    if (co <= 0 || ci <= 0 || kh <= 0 || kw <= 0 || block <= 0 || block % 16 != 0)
-        return ckp__fail(CKP_E_INVALID_ARG, "conv pack: bad shape %dx%dx%dx%d (block %d)", co, ci,
-                         kh, kw, block);
-    const int64_t nb = ((int64_t)co + block - 1) / block;
-    const int64_t total = nb * kh * kw * ci * block;
-    if (total > INT_MAX)
-        return ckp__fail(CKP_E_LIMIT, "conv pack: %lld packed floats exceed INT_MAX",
-                         (long long)total);
-    float *p = (float *)ckp__malloc((size_t)total * sizeof(float));
+    if (!src || !packed || !n) return ckp__fail(CKP_E_INVALID_ARG, "%s: NULL argument", what);
+    int ok = block > 0 && block % 16 == 0;
+    char shape[64] = "";
+    size_t at = 0;
+    for (int i = 0; i < n_dims; ++i) {
+        ok = ok && dims[i] > 0;
+        if (at < sizeof shape)
+            at += (size_t)snprintf(shape + at, sizeof shape - at, i ? "x%d" : "%d", dims[i]);
+    }
+    if (!ok) return ckp__fail(CKP_E_INVALID_ARG, "%s: bad shape %s (block %d)", what, shape, block);
+    /* ceil(dims[0] / block) blocks of dims[1] * ... * block floats; stop once past INT_MAX */
+    int64_t total = ((int64_t)dims[0] + block - 1) / block * block;
+    for (int i = 1; i < n_dims && total <= INT_MAX; ++i)
+        total *= dims[i];
+    float *p = (float *)ckp__calloc((size_t)total, sizeof(float));
     if (!p)
-        return ckp__fail(CKP_E_NOMEM, "conv pack: out of memory for %lld floats", (long long)total);
-    memset(p, 0, (size_t)total * sizeof(float));
+        return ckp__fail(CKP_E_NOMEM, "%s: out of memory for %lld floats", what, (long long)total);
+    *packed = p;
+    *n = (size_t)total;
+    return CKP_OK;
+}
+
+ckp_status ckp__conv_pack_weights_block(const float *oihw, int co, int ci, int kh, int kw,
+                                        int block, float **packed, size_t *n)
+{
+    const int dims[4] = {co, ci, kh, kw};
+    ckp_status st = ckp__pack_alloc("conv pack", oihw, dims, 4, block, packed, n);
+    if (st != CKP_OK) return st;
+    float *p = *packed;
     for (int o = 0; o < co; ++o) {
         const int b = o / block, j = o % block;
         for (int c = 0; c < ci; ++c)
@@ -35,8 +52,6 @@ ckp_status ckp__conv_pack_weights_block(const float *oihw, int co, int ci, int k
                     p[dst] = oihw[src];
                 }
     }
-    *packed = p;
-    *n = (size_t)total;
     return CKP_OK;
 }
 

@@ -43,12 +43,17 @@ static inline int32_t ckp__conv_out_size(int32_t in, int32_t k, int32_t stride, 
     return (in + 2 * pad - k) / stride + 1;
 }
 
+/* The zeroed buffer of a weight packer named `what` in messages ("conv pack"): `src` its input
+ * (checked for NULL), dims (n_dims of them, each > 0) the tensor's shape with the blocked
+ * channel count first, block > 0 a multiple of 16. *packed receives ceil(dims[0] / block) *
+ * block * dims[1] * ... floats (ckp__calloc; free with ckp__free) and *n their count; both
+ * are cleared first. Errors: CKP_E_INVALID_ARG, CKP_E_LIMIT (over INT_MAX floats),
+ * CKP_E_NOMEM. */
+ckp_status ckp__pack_alloc(const char *what, const void *src, const int *dims, int n_dims,
+                           int block, float **packed, size_t *n);
 /* Packs PyTorch OIHW weights [co][ci][kh][kw] into the kernel layout
  * [ceil(co/block)][kh][kw][ci][block], zero-filling channels past co; `block` is the tuning
- * row's conv_co (CKP_CONV_CO of the program).
- * *packed is allocated with ckp__malloc (free with ckp__free); *n is its length in floats.
- * Errors: CKP_E_INVALID_ARG (NULL or non-positive sizes, block not a multiple of 16),
- * CKP_E_LIMIT (too large), CKP_E_NOMEM. */
+ * row's conv_co (CKP_CONV_CO of the program); allocation and errors as ckp__pack_alloc. */
 ckp_status ckp__conv_pack_weights_block(const float *oihw, int co, int ci, int kh, int kw,
                                         int block, float **packed, size_t *n);
 /* ---- Winograd F(2x2, 3x3) (kernels/winograd.cl) ----------------------------------------------

@@ -12,29 +12,15 @@
 ckp_status ckp__linear_pack_weights_block(const float *w_oi, int32_t co, int32_t ci, int32_t block,
                                           float **packed, size_t *n_floats)
 {
-    if (packed) *packed = NULL;
-    if (n_floats) *n_floats = 0;
-    if (!w_oi || !packed || !n_floats)
-        return ckp__fail(CKP_E_INVALID_ARG, "linear pack: NULL argument");
-    if (co <= 0 || ci <= 0 || block <= 0 || block % 16 != 0)
-        return ckp__fail(CKP_E_INVALID_ARG, "linear pack: bad shape %dx%d (block %d)", co, ci,
-                         block);
-    const int64_t nb = ((int64_t)co + block - 1) / block;
-    const int64_t total = nb * ci * block;
-    if (total > INT_MAX)
-        return ckp__fail(CKP_E_LIMIT, "linear pack: %lld packed floats exceed INT_MAX",
-                         (long long)total);
-    float *p = (float *)ckp__calloc((size_t)total, sizeof(float));
-    if (!p)
-        return ckp__fail(CKP_E_NOMEM, "linear pack: out of memory for %lld floats",
-                         (long long)total);
+    const int dims[2] = {co, ci};
+    ckp_status st = ckp__pack_alloc("linear pack", w_oi, dims, 2, block, packed, n_floats);
+    if (st != CKP_OK) return st;
+    float *p = *packed;
     for (int32_t o = 0; o < co; ++o) {
         const size_t b = (size_t)(o / block), j = (size_t)(o % block);
         for (int32_t c = 0; c < ci; ++c)
             p[(b * (size_t)ci + (size_t)c) * (size_t)block + j] = w_oi[(size_t)o * ci + c];
     }
-    *packed = p;
-    *n_floats = (size_t)total;
     return CKP_OK;
 }
 

@@ -6,7 +6,8 @@
  * a concatenation buffer. Ids and the roi flag are int32 buffers [N]. Per-level logits are
  * [total_bits][N]. All enqueue functions set the kernel's arguments (a kernel object must not be
  * shared between threads), enqueue one launch on `q` and do not wait. Output regions must not
- * overlap the inputs. Common errors: CKP_E_INVALID_ARG (NULL object, bad size/stride),
+ * overlap the inputs. The tuning row `t` of each is the one the program was built with, as for
+ * ckp__conv_enqueue (conv.h). Common errors: CKP_E_INVALID_ARG (NULL object, bad size/stride),
  * CKP_E_LIMIT (an index over INT_MAX), CKP_E_CL / CKP_E_CL_RESOURCES via ckp__cl_fail.
  */
 #ifndef CKP_GRAPH_OPS_H
@@ -19,14 +20,9 @@
 #include "conv.h"
 #include "tuning.h" /* tile sizes (CKP__LIN_PT, CKP__LIN_CO, CKP__EC_CH: the CPU row) */
 
-/* Every *_enqueue takes the tuning row `t` the program was built with (the context's; NULL =
- * the row of q's device class: a context built without tuning overrides) for its tile and
- * local sizes. */
-
 /* Packs a PyTorch Linear weight [co][ci] into the kernel layout [ceil(co/block)][ci][block]
- * (block: the tuning row's lin_co, a multiple of 16), zero-filling channels past co. *packed is
- * allocated with ckp__malloc (free with ckp__free); *n_floats is its length. Errors:
- * CKP_E_INVALID_ARG, CKP_E_LIMIT, CKP_E_NOMEM. */
+ * (block: the tuning row's lin_co), zero-filling channels past co; allocation and errors as
+ * ckp__pack_alloc (conv.h). */
 ckp_status ckp__linear_pack_weights_block(const float *w_oi, int32_t co, int32_t ci, int32_t block,
                                           float **packed, size_t *n_floats);
 /* out[n*ldo + out_off + o] = act(bias[o] + sum_c x[n*ldx + c] * W[o][c]) for n < N, o < co.

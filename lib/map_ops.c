@@ -10,23 +10,10 @@
 ckp_status ckp__convt_pack_weights_block(const float *w_iokk, int32_t ci, int32_t co, int32_t block,
                                          float **packed, size_t *n_floats)
 {
-    if (packed) *packed = NULL;
-    if (n_floats) *n_floats = 0;
-    if (!w_iokk || !packed || !n_floats)
-        return ckp__fail(CKP_E_INVALID_ARG, "convt pack: NULL argument");
-    if (ci <= 0 || co <= 0 || block <= 0 || block % 16 != 0)
-        return ckp__fail(CKP_E_INVALID_ARG, "convt pack: bad shape ci %d co %d (block %d)", ci, co,
-                         block);
-    const int64_t nb = ((int64_t)co + block - 1) / block;
-    const int64_t total = nb * 9 * ci * block;
-    if (total > INT_MAX)
-        return ckp__fail(CKP_E_LIMIT, "convt pack: %lld packed floats exceed INT_MAX",
-                         (long long)total);
-    float *p = (float *)ckp__malloc((size_t)total * sizeof(float));
-    if (!p)
-        return ckp__fail(CKP_E_NOMEM, "convt pack: out of memory for %lld floats",
-                         (long long)total);
-    memset(p, 0, (size_t)total * sizeof(float));
+    const int dims[4] = {co, ci, 3, 3};
+    ckp_status st = ckp__pack_alloc("convt pack", w_iokk, dims, 4, block, packed, n_floats);
+    if (st != CKP_OK) return st;
+    float *p = *packed;
     for (int32_t i = 0; i < ci; ++i)
         for (int32_t o = 0; o < co; ++o) {
             const int32_t b = o / block, j = o % block;
@@ -38,8 +25,6 @@ ckp_status ckp__convt_pack_weights_block(const float *w_iokk, int32_t ci, int32_
                     p[dst] = w_iokk[src];
                 }
         }
-    *packed = p;
-    *n_floats = (size_t)total;
     return CKP_OK;
 }
 

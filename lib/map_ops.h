@@ -5,7 +5,8 @@
  * ckp_hwc_to_chw). All maps are NHWC float32, batch 1, unless stated otherwise.
  *
  * Each *_enqueue(_t) sets the arguments of `k` (a kernel object of the named kernel, not shared
- * between threads) and enqueues one launch on `q`; it does not wait. Errors: CKP_E_INVALID_ARG
+ * between threads) and enqueues one launch on `q`, with the tile and local sizes of tuning row
+ * `t` as ckp__conv_enqueue takes it (conv.h); it does not wait. Errors: CKP_E_INVALID_ARG
  * (NULL object, bad size), CKP_E_LIMIT (index range over INT_MAX), CKP_E_CL / CKP_E_CL_RESOURCES
  * via ckp__cl_fail.
  */
@@ -19,17 +20,11 @@
 #include "conv.h"
 #include "tuning.h" /* tile sizes (CKP__CONVT_CO, CKP__CONVT_PX, CKP__MAPS_PX: the CPU row) */
 
-/* Every *_enqueue takes the tuning row `t` the program was built with (the context's; NULL =
- * the row of q's device class: a context built without tuning overrides) for its tile and
- * local sizes. */
-
 /* ConvTranspose2d k3 s2 p1 output_padding 1: in [h][w][ci] -> out [2h][2w][co],
  * out[o, 2iy-1+ky, 2ix-1+kx] += in[i, iy, ix] * W[i][o][ky][kx], then + bias, then act.
  * The packer takes the PyTorch layout [ci][co][3][3] and writes
  * [ceil(co/block)][ky 3][ci][kx 3][block] (channels past co zero; block: the tuning row's
- * convt_co, a multiple of 16).
- * *packed is allocated with ckp__malloc (free with ckp__free); *n_floats is its length.
- * Errors: CKP_E_INVALID_ARG (NULL or non-positive sizes), CKP_E_LIMIT (too large), CKP_E_NOMEM. */
+ * convt_co); allocation and errors as ckp__pack_alloc (conv.h). */
 ckp_status ckp__convt_pack_weights_block(const float *w_iokk, int32_t ci, int32_t co, int32_t block,
                                          float **packed, size_t *n_floats);
 /* Kernel ckp_convt3s2. `bias` may be NULL (no bias); `act`/`slope` as in ckp__conv_desc. */
