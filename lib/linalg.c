@@ -17,6 +17,14 @@
 
 /* ---- symmetric eigen-decomposition (cyclic Jacobi) ------------------------------------------ */
 
+/* The tangent t = tan(phi) of a Jacobi rotation: the smaller root of t² + 2·theta·t − 1 = 0
+ * (1 / (2 theta) where theta² would overflow). */
+static double jacobi_tangent(double theta)
+{
+    if (fabs(theta) > 1e150) return 0.5 / theta;
+    return (theta >= 0.0 ? 1.0 : -1.0) / (fabs(theta) + sqrt(theta * theta + 1.0));
+}
+
 int ckp__sym_eig(double *a, int n, double *evals, double *evecs)
 {
     if (!a || !evals || !evecs || n < 1 || n > N_MAX) return -1;
@@ -52,13 +60,7 @@ int ckp__sym_eig(double *a, int n, double *evals, double *evecs)
                     continue;
                 }
                 converged = 0;
-                /* Rotation angle: t = tan(phi) is the smaller root of t² + 2·theta·t − 1 = 0. */
-                double theta = (aqq - app) / (2.0 * apq);
-                double t;
-                if (fabs(theta) > 1e150)
-                    t = 0.5 / theta;
-                else
-                    t = (theta >= 0.0 ? 1.0 : -1.0) / (fabs(theta) + sqrt(theta * theta + 1.0));
+                const double t = jacobi_tangent((aqq - app) / (2.0 * apq));
                 double c = 1.0 / sqrt(t * t + 1.0);
                 double s = t * c;
                 double tau = s / (1.0 + c);
@@ -145,12 +147,7 @@ void ckp__svd3(const double a[9], double u[9], double s[3], double v[9])
             }
             if (gamma == 0.0 || fabs(gamma) <= 1e-15 * sqrt(alpha * beta)) continue;
             rotated = 1;
-            double zeta = (beta - alpha) / (2.0 * gamma);
-            double t;
-            if (fabs(zeta) > 1e150)
-                t = 0.5 / zeta;
-            else
-                t = (zeta >= 0.0 ? 1.0 : -1.0) / (fabs(zeta) + sqrt(1.0 + zeta * zeta));
+            const double t = jacobi_tangent((beta - alpha) / (2.0 * gamma));
             double c = 1.0 / sqrt(1.0 + t * t), sn = c * t;
             for (int i = 0; i < 3; ++i) {
                 double wp = w[p][i], wq = w[q][i];
@@ -215,75 +212,67 @@ void ckp__svd3(const double a[9], double u[9], double s[3], double v[9])
 
 /* ---- Cholesky ------------------------------------------------------------------------------ */
 
-int ckp__cholesky_solve(double *a, int n, double *b)
+/* The Cholesky factor L of the SPD matrix a (n x n, row-major) into the lower triangle of l;
+ * l may be a itself (each entry of a is read before it is overwritten). The upper triangle of
+ * l is not touched. -1 when a pivot is not a finite positive number. */
+static int cholesky(const double *a, int n, double *l)
 {
-    if (!a || !b || n < 1 || n > N_MAX) return -1;
     for (int j = 0; j < n; ++j) {
         double d = a[j * n + j];
         for (int k = 0; k < j; ++k)
-            d -= a[j * n + k] * a[j * n + k];
+            d -= l[j * n + k] * l[j * n + k];
         if (!(d > 0.0) || !isfinite(d)) return -1;
-        double l = sqrt(d);
-        a[j * n + j] = l;
+        const double ljj = sqrt(d);
+        l[j * n + j] = ljj;
         for (int i = j + 1; i < n; ++i) {
             double x = a[i * n + j];
             for (int k = 0; k < j; ++k)
-                x -= a[i * n + k] * a[j * n + k];
-            a[i * n + j] = x / l;
+                x -= l[i * n + k] * l[j * n + k];
+            l[i * n + j] = x / ljj;
         }
     }
+    return 0;
+}
+
+/* b <- (L Lᵀ)⁻¹ b with L in the lower triangle of l; -1 when a result is not finite. */
+static int cholesky_substitute(const double *l, int n, double *b)
+{
     for (int i = 0; i < n; ++i) { /* L·y = b */
         double x = b[i];
         for (int k = 0; k < i; ++k)
-            x -= a[i * n + k] * b[k];
-        b[i] = x / a[i * n + i];
+            x -= l[i * n + k] * b[k];
+        b[i] = x / l[i * n + i];
     }
     for (int i = n - 1; i >= 0; --i) { /* Lᵀ·x = y */
         double x = b[i];
         for (int k = i + 1; k < n; ++k)
-            x -= a[k * n + i] * b[k];
-        b[i] = x / a[i * n + i];
+            x -= l[k * n + i] * b[k];
+        b[i] = x / l[i * n + i];
     }
     for (int i = 0; i < n; ++i)
         if (!isfinite(b[i])) return -1;
     return 0;
 }
 
+int ckp__cholesky_solve(double *a, int n, double *b)
+{
+    if (!a || !b || n < 1 || n > N_MAX) return -1;
+    if (cholesky(a, n, a) != 0) return -1;
+    return cholesky_substitute(a, n, b);
+}
+
 int ckp__spd_inverse(const double *a, int n, double *out)
 {
     double l[N_MAX * N_MAX];
     if (!a || !out || n < 1 || n > N_MAX) return -1;
-    for (int j = 0; j < n; ++j) {
-        double d = a[j * n + j];
-        for (int k = 0; k < j; ++k)
-            d -= l[j * n + k] * l[j * n + k];
-        if (!(d > 0.0) || !isfinite(d)) return -1;
-        l[j * n + j] = sqrt(d);
-        for (int i = j + 1; i < n; ++i) {
-            double x = a[i * n + j];
-            for (int k = 0; k < j; ++k)
-                x -= l[i * n + k] * l[j * n + k];
-            l[i * n + j] = x / l[j * n + j];
-        }
-    }
+    if (cholesky(a, n, l) != 0) return -1;
     for (int col = 0; col < n; ++col) {
         double y[N_MAX];
-        for (int i = 0; i < n; ++i) { /* L·y = e_col */
-            double x = (i == col) ? 1.0 : 0.0;
-            for (int k = 0; k < i; ++k)
-                x -= l[i * n + k] * y[k];
-            y[i] = x / l[i * n + i];
-        }
-        for (int i = n - 1; i >= 0; --i) { /* Lᵀ·x = y */
-            double x = y[i];
-            for (int k = i + 1; k < n; ++k)
-                x -= l[k * n + i] * y[k];
-            y[i] = x / l[i * n + i];
-        }
-        for (int i = 0; i < n; ++i) {
-            if (!isfinite(y[i])) return -1;
+        for (int i = 0; i < n; ++i)
+            y[i] = i == col ? 1.0 : 0.0;
+        if (cholesky_substitute(l, n, y) != 0) return -1;
+        for (int i = 0; i < n; ++i)
             out[i * n + col] = y[i];
-        }
     }
     return 0;
 }
