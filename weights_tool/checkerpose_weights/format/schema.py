@@ -117,27 +117,30 @@ class _Spec:
         self.items.append((name + ".num_batches_tracked", (), "int64"))
 
 
+def _conv_bn(sp, p, i, out_c, in_c, k):
+    """conv<i> (no bias) and its batch norm bn<i>, the unit of the residual blocks."""
+    sp.conv("%s.conv%d" % (p, i), out_c, in_c, k)
+    sp.bn("%s.bn%d" % (p, i), out_c)
+
+
+def _downsample(sp, p, out_c, in_c):
+    sp.conv(p + ".downsample.0", out_c, in_c, 1)
+    sp.bn(p + ".downsample.1", out_c)
+
+
 def _bottleneck(sp, p, in_c, planes, downsample):
     out_c = planes * 4
-    sp.conv(p + ".conv1", planes, in_c, 1)
-    sp.bn(p + ".bn1", planes)
-    sp.conv(p + ".conv2", planes, planes, 3)
-    sp.bn(p + ".bn2", planes)
-    sp.conv(p + ".conv3", out_c, planes, 1)
-    sp.bn(p + ".bn3", out_c)
+    for i, (o, c, k) in enumerate(((planes, in_c, 1), (planes, planes, 3), (out_c, planes, 1)), 1):
+        _conv_bn(sp, p, i, o, c, k)
     if downsample:
-        sp.conv(p + ".downsample.0", out_c, in_c, 1)
-        sp.bn(p + ".downsample.1", out_c)
+        _downsample(sp, p, out_c, in_c)
 
 
 def _basic_block(sp, p, in_c, out_c, downsample):
-    sp.conv(p + ".conv1", out_c, in_c, 3)
-    sp.bn(p + ".bn1", out_c)
-    sp.conv(p + ".conv2", out_c, out_c, 3)
-    sp.bn(p + ".bn2", out_c)
+    _conv_bn(sp, p, 1, out_c, in_c, 3)
+    _conv_bn(sp, p, 2, out_c, out_c, 3)
     if downsample:
-        sp.conv(p + ".downsample.0", out_c, in_c, 1)
-        sp.bn(p + ".downsample.1", out_c)
+        _downsample(sp, p, out_c, in_c)
 
 
 def _hrnet_transition(sp, p, prev, new):
