@@ -30,9 +30,13 @@ static int pose_finite(const ckp_pose *p)
     return 1;
 }
 
+/* The common start of the pose metrics: clears the error and *out, then checks the poses and
+ * the points, naming `who`. */
 static ckp_status check_points(const char *who, const ckp_pose *est, const ckp_pose *gt,
-                               const double *pts, int32_t n, const void *out)
+                               const double *pts, int32_t n, double *out)
 {
+    ckp__clear_error();
+    if (out) *out = 0.0;
     if (!est || !gt || !pts || !out)
         return ckp__fail(CKP_E_INVALID_ARG, "%s: %s is NULL", who,
                          !est   ? "est"
@@ -78,8 +82,6 @@ static void project(const ckp_camera *cam, const double q[3], double uv[2])
 ckp_status ckp_add(const ckp_pose *est, const ckp_pose *gt, const double *pts_mm, int32_t n,
                    double *out_mm)
 {
-    ckp__clear_error();
-    if (out_mm) *out_mm = 0.0;
     ckp_status st = check_points("add", est, gt, pts_mm, n, out_mm);
     if (st != CKP_OK) return st;
     double dR[9], dt[3];
@@ -236,8 +238,6 @@ static double grid_nearest2(const nn_grid *g, const double q[3])
 ckp_status ckp_adds(const ckp_pose *est, const ckp_pose *gt, const double *pts_mm, int32_t n,
                     double *out_mm)
 {
-    ckp__clear_error();
-    if (out_mm) *out_mm = 0.0;
     ckp_status st = check_points("adds", est, gt, pts_mm, n, out_mm);
     if (st != CKP_OK) return st;
     size_t un = (size_t)n;
@@ -273,8 +273,6 @@ ckp_status ckp_adds(const ckp_pose *est, const ckp_pose *gt, const double *pts_m
 ckp_status ckp_proj_error(const ckp_pose *est, const ckp_pose *gt, const ckp_camera *cam,
                           const double *pts_mm, int32_t n, double *out_px)
 {
-    ckp__clear_error();
-    if (out_px) *out_px = 0.0;
     ckp_status st = check_points("proj_error", est, gt, pts_mm, n, out_px);
     if (st != CKP_OK) return st;
     st = ckp_camera_validate(cam, 0, 0);
@@ -296,18 +294,25 @@ ckp_status ckp_proj_error(const ckp_pose *est, const ckp_pose *gt, const ckp_cam
 
 /* ---- rotation / translation errors ----------------------------------------------------------- */
 
-ckp_status ckp_rotation_error_deg(const double R_est[9], const double R_gt[9], double *out_deg)
+/* Clears the error and *out; refuses NULL arguments and non-finite elements, naming `who`. */
+static ckp_status check_pair(const char *who, const double *a, const double *b, int n, double *out)
 {
     ckp__clear_error();
-    if (out_deg) *out_deg = 0.0;
-    if (!R_est || !R_gt || !out_deg)
-        return ckp__fail(CKP_E_INVALID_ARG, "rotation_error_deg: NULL argument");
+    if (out) *out = 0.0;
+    if (!a || !b || !out) return ckp__fail(CKP_E_INVALID_ARG, "%s: NULL argument", who);
+    for (int i = 0; i < n; ++i)
+        if (!isfinite(a[i]) || !isfinite(b[i]))
+            return ckp__fail(CKP_E_NUMERIC, "%s: element %d is not finite", who, i);
+    return CKP_OK;
+}
+
+ckp_status ckp_rotation_error_deg(const double R_est[9], const double R_gt[9], double *out_deg)
+{
+    ckp_status st = check_pair("rotation_error_deg", R_est, R_gt, 9, out_deg);
+    if (st != CKP_OK) return st;
     double tr = 0.0;
-    for (int i = 0; i < 9; ++i) {
-        if (!isfinite(R_est[i]) || !isfinite(R_gt[i]))
-            return ckp__fail(CKP_E_NUMERIC, "rotation_error_deg: element %d is not finite", i);
+    for (int i = 0; i < 9; ++i)
         tr += R_est[i] * R_gt[i]; /* trace(R_e·R_gᵀ) */
-    }
     double c = 0.5 * (tr - 1.0);
     if (c > 1.0) c = 1.0;
     if (c < -1.0) c = -1.0;
@@ -317,14 +322,10 @@ ckp_status ckp_rotation_error_deg(const double R_est[9], const double R_gt[9], d
 
 ckp_status ckp_translation_error_mm(const double t_est[3], const double t_gt[3], double *out_mm)
 {
-    ckp__clear_error();
-    if (out_mm) *out_mm = 0.0;
-    if (!t_est || !t_gt || !out_mm)
-        return ckp__fail(CKP_E_INVALID_ARG, "translation_error_mm: NULL argument");
+    ckp_status st = check_pair("translation_error_mm", t_est, t_gt, 3, out_mm);
+    if (st != CKP_OK) return st;
     double s = 0.0;
     for (int i = 0; i < 3; ++i) {
-        if (!isfinite(t_est[i]) || !isfinite(t_gt[i]))
-            return ckp__fail(CKP_E_NUMERIC, "translation_error_mm: element %d is not finite", i);
         double d = t_gt[i] - t_est[i];
         s += d * d;
     }
@@ -499,8 +500,6 @@ static void gt_sym(const ckp_pose *gt, const ckp_pose *sym, double R[9], double 
 ckp_status ckp_mssd(const ckp_pose *est, const ckp_pose *gt, const double *pts_mm, int32_t n,
                     const ckp_pose *syms, int32_t n_syms, double *out_mm)
 {
-    ckp__clear_error();
-    if (out_mm) *out_mm = 0.0;
     ckp_status st = check_points("mssd", est, gt, pts_mm, n, out_mm);
     if (st == CKP_OK) st = check_syms("mssd", syms, n_syms);
     if (st != CKP_OK) return st;
@@ -529,8 +528,6 @@ ckp_status ckp_mspd(const ckp_pose *est, const ckp_pose *gt, const ckp_camera *c
                     const double *pts_mm, int32_t n, const ckp_pose *syms, int32_t n_syms,
                     double *out_px)
 {
-    ckp__clear_error();
-    if (out_px) *out_px = 0.0;
     ckp_status st = check_points("mspd", est, gt, pts_mm, n, out_px);
     if (st == CKP_OK) st = check_syms("mspd", syms, n_syms);
     if (st != CKP_OK) return st;
@@ -570,6 +567,20 @@ ckp_status ckp_mspd(const ckp_pose *est, const ckp_pose *gt, const ckp_camera *c
 
 /* ---- aggregate scores ------------------------------------------------------------------------ */
 
+/* The common start of the error-list summaries: clears the error and *out, then checks the
+ * list and its length, naming `who`. */
+static ckp_status check_errors(const char *who, const double *errors, int32_t n, double *out)
+{
+    ckp__clear_error();
+    if (out) *out = 0.0;
+    if (!errors || !out) return ckp__fail(CKP_E_INVALID_ARG, "%s: NULL argument", who);
+    if (n <= 0) return ckp__fail(CKP_E_INVALID_ARG, "%s: n = %d must be >= 1", who, (int)n);
+    if (n > CKP_GEOMETRY_MAX_POINTS)
+        return ckp__fail(CKP_E_LIMIT, "%s: n = %d exceeds %d", who, (int)n,
+                         CKP_GEOMETRY_MAX_POINTS);
+    return CKP_OK;
+}
+
 static int cmp_double(const void *a, const void *b)
 {
     double x = *(const double *)a, y = *(const double *)b;
@@ -578,13 +589,8 @@ static int cmp_double(const void *a, const void *b)
 
 ckp_status ckp_auc_posecnn(const double *errors_mm, int32_t n, double max_mm, double *out_auc)
 {
-    ckp__clear_error();
-    if (out_auc) *out_auc = 0.0;
-    if (!errors_mm || !out_auc) return ckp__fail(CKP_E_INVALID_ARG, "auc_posecnn: NULL argument");
-    if (n <= 0) return ckp__fail(CKP_E_INVALID_ARG, "auc_posecnn: n = %d must be >= 1", (int)n);
-    if (n > CKP_GEOMETRY_MAX_POINTS)
-        return ckp__fail(CKP_E_LIMIT, "auc_posecnn: n = %d exceeds %d", (int)n,
-                         CKP_GEOMETRY_MAX_POINTS);
+    ckp_status st = check_errors("auc_posecnn", errors_mm, n, out_auc);
+    if (st != CKP_OK) return st;
     if (!isfinite(max_mm) || !(max_mm > 0.0))
         return ckp__fail(CKP_E_INVALID_ARG, "auc_posecnn: max_mm = %g must be finite and > 0",
                          max_mm);
@@ -619,13 +625,8 @@ ckp_status ckp_auc_posecnn(const double *errors_mm, int32_t n, double max_mm, do
 ckp_status ckp_pass_rate(const double *errors_mm, int32_t n, double diameter_mm, double fraction,
                          double *out_rate)
 {
-    ckp__clear_error();
-    if (out_rate) *out_rate = 0.0;
-    if (!errors_mm || !out_rate) return ckp__fail(CKP_E_INVALID_ARG, "pass_rate: NULL argument");
-    if (n <= 0) return ckp__fail(CKP_E_INVALID_ARG, "pass_rate: n = %d must be >= 1", (int)n);
-    if (n > CKP_GEOMETRY_MAX_POINTS)
-        return ckp__fail(CKP_E_LIMIT, "pass_rate: n = %d exceeds %d", (int)n,
-                         CKP_GEOMETRY_MAX_POINTS);
+    ckp_status st = check_errors("pass_rate", errors_mm, n, out_rate);
+    if (st != CKP_OK) return st;
     if (!isfinite(diameter_mm) || !(diameter_mm > 0.0) || !isfinite(fraction) || !(fraction > 0.0))
         return ckp__fail(CKP_E_INVALID_ARG,
                          "pass_rate: diameter_mm = %g and fraction = %g must be finite and > 0",
