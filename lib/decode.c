@@ -35,6 +35,24 @@ int32_t ckp_resolve_mask_filter(const ckp_model_config *cfg, int32_t obj_index, 
                : CKP_MASK_NONE;
 }
 
+static double sigmoid(double a)
+{
+    return 1.0 / (1.0 + exp(-a));
+}
+
+/* The position of keypoint i inside its decoded cell `id` under CKP_CELL_SUBCELL (0 = the
+ * cell's first edge, 1 = its last): every bit replaced by its probability (the logits are not
+ * NaN here), clamped to the cell. */
+static double subcell_offset(const float *logits, int32_t n, int32_t i, int32_t bits, int32_t id)
+{
+    double o = 0.5;
+    for (int32_t j = 0; j < bits; ++j) {
+        const int32_t shift = bits - 1 - j;
+        o += (sigmoid((double)logits[(size_t)j * n + i]) - ((id >> shift) & 1)) * (1 << shift);
+    }
+    return o < 0.0 ? 0.0 : o > 1.0 ? 1.0 : o;
+}
+
 ckp_status ckp_decode_keypoints(const ckp_net_outputs *net, int32_t n, int32_t code_bits,
                                 const double box[4], const ckp_decode_params *p, double *uv,
                                 uint8_t *valid, int32_t *n_valid)
@@ -55,6 +73,11 @@ ckp_status ckp_decode_keypoints(const ckp_net_outputs *net, int32_t n, int32_t c
     }
     if (p->struct_size != sizeof *p)
         return ckp__fail(CKP_E_INVALID_ARG, "ckp_decode_params.struct_size is wrong");
+    if (p->cell_centre < CKP_CELL_CORNER || p->cell_centre > CKP_CELL_SUBCELL)
+        return ckp__fail(CKP_E_INVALID_ARG, "cell_centre %d is not a CKP_CELL_* value",
+                         p->cell_centre);
+    if (p->cell_centre == CKP_CELL_SUBCELL && (!net->x_logits || !net->y_logits))
+        return ckp__fail(CKP_E_INVALID_ARG, "sub-cell decoding needs x_logits and y_logits");
     if (p->mask_filter < CKP_MASK_NONE || p->mask_filter > CKP_MASK_AUTO)
         return ckp__fail(CKP_E_INVALID_ARG, "mask_filter %d is not a CKP_MASK_* value",
                          p->mask_filter);
@@ -69,7 +92,8 @@ ckp_status ckp_decode_keypoints(const ckp_net_outputs *net, int32_t n, int32_t c
     if (!(box[2] > 0) || !(box[3] > 0))
         return ckp__fail(CKP_E_BBOX, "crop box width/height must be > 0");
     const int32_t G = 1 << code_bits;
-    const double cw = box[2] / G, ch = box[3] / G, off = p->cell_centre ? 0.5 : 0.0;
+    const double cw = box[2] / G, ch = box[3] / G;
+    const double off = p->cell_centre == CKP_CELL_CORNER ? 0.0 : 0.5;
     const float *seg = filter == CKP_MASK_FULL ? net->seg_logits + (size_t)G * G : net->seg_logits;
     int32_t nv = 0, n_nan_roi = 0;
     for (int32_t i = 0; i < n; ++i) {
@@ -83,9 +107,14 @@ ckp_status ckp_decode_keypoints(const ckp_net_outputs *net, int32_t n, int32_t c
         }
         if (ok && filter != CKP_MASK_NONE) ok = seg[(size_t)y * G + x] > 0.0f; /* NaN fails too */
         if (!ok) continue;
+        double ox = off, oy = off;
+        if (p->cell_centre == CKP_CELL_SUBCELL) {
+            ox = subcell_offset(net->x_logits, n, i, code_bits, x);
+            oy = subcell_offset(net->y_logits, n, i, code_bits, y);
+        }
         /* float32 arithmetic as the official code stores it, then widened */
-        uv[2 * i] = (double)(float)(box[0] + (x + off) * cw);
-        uv[2 * i + 1] = (double)(float)(box[1] + (y + off) * ch);
+        uv[2 * i] = (double)(float)(box[0] + (x + ox) * cw);
+        uv[2 * i + 1] = (double)(float)(box[1] + (y + oy) * ch);
         valid[i] = 1;
         ++nv;
     }
@@ -95,5 +124,28 @@ ckp_status ckp_decode_keypoints(const ckp_net_outputs *net, int32_t n, int32_t c
         return ckp__fail(CKP_E_NUMERIC, "every roi logit is NaN (non-finite network output)");
     }
     *n_valid = nv;
+    return CKP_OK;
+}
+
+ckp_status ckp_keypoint_confidence(const ckp_net_outputs *net, int32_t n, int32_t code_bits,
+                                   double *conf)
+{
+    if (n < 1 || n > (1 << 20))
+        return ckp__fail(CKP_E_INVALID_ARG, "n_keypoints %d out of range", n);
+    if (conf) memset(conf, 0, sizeof(double) * (size_t)n);
+    if (!net || !conf || !net->x_logits || !net->y_logits)
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_keypoint_confidence: NULL argument");
+    if (code_bits < 1 || code_bits > 12)
+        return ckp__fail(CKP_E_INVALID_ARG, "code_bits %d out of range", code_bits);
+    for (int32_t i = 0; i < n; ++i) {
+        double log_p = 0.0; /* log sigmoid(|l|) = -log1p(exp(-|l|)): no underflow to 0 */
+        int nan = 0;
+        for (int32_t l = 0; l < code_bits; ++l) {
+            const double a = net->x_logits[(size_t)l * n + i], b = net->y_logits[(size_t)l * n + i];
+            nan |= isnan(a) || isnan(b);
+            log_p -= log1p(exp(-fabs(a))) + log1p(exp(-fabs(b)));
+        }
+        conf[i] = nan ? 0.0 : exp(log_p);
+    }
     return CKP_OK;
 }

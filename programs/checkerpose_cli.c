@@ -38,7 +38,10 @@ static const cli_choice k_mask_filters[] = {{"auto", CKP_MASK_AUTO},
                                             {"full", CKP_MASK_FULL},
                                             {NULL, 0}};
 static const cli_choice k_zero_one[] = {{"0", 0}, {"1", 1}, {NULL, 0}};
-static const cli_choice k_cells[] = {{"corner", 0}, {"centre", 1}, {NULL, 0}};
+static const cli_choice k_cells[] = {{"corner", CKP_CELL_CORNER},
+                                     {"centre", CKP_CELL_CENTRE},
+                                     {"subcell", CKP_CELL_SUBCELL},
+                                     {NULL, 0}};
 
 /* clang-format off */
 const cli_option cli_decode_options[] = {
@@ -47,7 +50,7 @@ const cli_option cli_decode_options[] = {
              "corner (--cell centre)."},
     {.name = "--cell", .kind = CLI_CHOICE, .metavar = "R", .choices = k_cells,
      .offset = offsetof(ckp_decode_params, cell_centre),
-     .help = "The cell point a keypoint decodes to: corner (official: top-left) or centre."},
+     .help = "Cell point: corner (official top-left), centre, or subcell (bit-probability mean)."},
     {.name = "--mask-filter", .kind = CLI_CHOICE, .metavar = "F", .choices = k_mask_filters,
      .offset = offsetof(ckp_decode_params, mask_filter),
      .help = "The keypoints decoding keeps. none (official): every keypoint whose roi bit is "

@@ -543,9 +543,11 @@ static int run_bop(void *args)
             a.split, a.gt_boxes ? "gt" : "detections", n_images_done,
             n_images_done ? time_total / (double)n_images_done : 0.0);
     fprintf(mj,
-            "  \"decode\": {\"cell_centre\": %s, \"mask_filter\": \"%s\", \"ransac_px\": %.9g, "
-            "\"ransac_iters\": %d, \"ransac_confidence\": %.9g, \"sources\": ",
-            objs[0].ep.decode.cell_centre ? "true" : "false",
+            "  \"decode\": {\"cell\": \"%s\", \"cell_centre\": %s, \"mask_filter\": \"%s\", "
+            "\"ransac_px\": %.9g, \"ransac_iters\": %d, \"ransac_confidence\": %.9g, "
+            "\"sources\": ",
+            cli_cell_name(objs[0].ep.decode.cell_centre),
+            objs[0].ep.decode.cell_centre == CKP_CELL_CENTRE ? "true" : "false",
             cli_mask_filter_name(objs[0].ep.decode.mask_filter),
             objs[0].ep.ransac.reproj_threshold_px, (int)objs[0].ep.ransac.max_iterations,
             objs[0].ep.ransac.confidence);

@@ -17,7 +17,8 @@ void cli_print_json_status(FILE *f, ckp_status st, const char *msg, int more);
 void cli_print_json_string(FILE *f, const char *s);
 /* CKP_MASK_* -> its --mask-filter name ("?" for others). */
 const char *cli_mask_filter_name(int32_t f);
-/* ckp_decode_params.cell_centre -> its --cell name: "corner" (0), "centre" (1), "?" for others. */
+/* ckp_decode_params.cell_centre (CKP_CELL_*) -> its --cell name: "corner", "centre", "subcell";
+ * "?" for others. */
 const char *cli_cell_name(int32_t cell_centre);
 /* The object slot of --obj-id `obj_id` (-1: not given) in a model file: the slot of that id;
  * without --obj-id the only object of a single-object file. Never guesses: a file with several

@@ -105,6 +105,8 @@ ckp_add_ctest(test_map_ops opencl unit/test_map_ops.c)
 ckp_add_ctest(test_knn unit unit/test_knn.c)
 # The PnP solvers against the truth of synthetic scenes (no OpenCV; test_pnp has the OpenCV oracle).
 ckp_add_ctest(test_pnp_truth unit unit/test_pnp_truth.c)
+# Keypoint confidence and sub-cell decoding against formulas written out in the test.
+ckp_add_ctest(test_decode unit unit/test_decode.c)
 ckp_add_ctest(test_object_meta opencl unit/test_object_meta.c)
 # FLANN reporting failure (wrapped at link time): CKP_E_INTERNAL from ckp__knn_build and
 # ckp_model_create, nothing leaked. Only the FLANN build calls FLANN.

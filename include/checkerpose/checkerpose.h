@@ -455,10 +455,21 @@ CKP_API ckp_status ckp_session_profile(ckp_session *s, const float *chw, int32_t
          The default of ckp_estimate_params_init. ckp_decode_keypoints has no                      \
          model and decodes AUTO as CKP_MASK_NONE: resolve it first. */
 
+/* Where inside its final cell a keypoint is placed (ckp_decode_params.cell_centre). */
+#define CKP_CELL_CORNER 0 /* official: the top-left corner, u = B_x + x_id·B_w/G */
+#define CKP_CELL_CENTRE 1 /* the cell centre, half a cell further */
+#define CKP_CELL_SUBCELL                                                                           \
+    2 /* the expected position under the code bits' probabilities, kept inside the decoded     \
+         cell: bit j of the id (weight w_j = 2^(code_bits-1-j) cells) is replaced by           \
+         sigmoid(logit_j), u = B_x + (x_id + 1/2 + sum_j (sigmoid(l_j) - bit_j)·w_j)·B_w/G     \
+         with the sum clamped to [-1/2, 1/2]: a keypoint whose bits are sure sits at the cell   \
+         centre, one whose bits are unsure moves towards the cells it could also be in. Needs  \
+         x_logits and y_logits. */
+
 typedef struct ckp_decode_params {
     uint32_t struct_size; /* set by ckp_decode_params_init */
-    int32_t cell_centre;  /* 0 (default, official): a keypoint is the top-left corner of its
-                             cell, u = B_x + x_id·B_w/G; 1: the cell centre (+ half a cell) */
+    int32_t cell_centre;  /* CKP_CELL_*: CKP_CELL_CORNER (0, default, official), CKP_CELL_CENTRE
+                             (1) or CKP_CELL_SUBCELL (2); other values are refused */
     int32_t mask_filter;  /* CKP_MASK_* (default CKP_MASK_NONE here; the estimate parameters
                              default to CKP_MASK_AUTO) */
 } ckp_decode_params;
@@ -487,6 +498,15 @@ CKP_API ckp_status ckp_decode_keypoints(const ckp_net_outputs *net, int32_t n_ke
                                         int32_t code_bits, const double box_xywh[4],
                                         const ckp_decode_params *p, double *uv, uint8_t *valid,
                                         int32_t *n_valid);
+
+/* How sure the network is of each keypoint's cell: conf[i] = the product over the 2·code_bits
+ * code bits of keypoint i (x and y) of sigmoid(|logit|), the probability that every bit is as
+ * decoded if the bits were independent and their sigmoids calibrated; in (0, 1], 0 for a
+ * keypoint with a NaN logit. The roi bit is not part of it (decoding keeps a keypoint by that
+ * bit). Reads net->x_logits and net->y_logits ([code_bits][n_keypoints], coarsest bit first).
+ * Errors: CKP_E_INVALID_ARG (NULL, sizes); conf is zeroed on error. Pure and reentrant. */
+CKP_API ckp_status ckp_keypoint_confidence(const ckp_net_outputs *net, int32_t n_keypoints,
+                                           int32_t code_bits, double *conf);
 
 #ifdef __cplusplus
 }
