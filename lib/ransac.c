@@ -15,6 +15,7 @@
  */
 #include <float.h>
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "linalg.h"
@@ -40,6 +41,7 @@ void ckp_ransac_params_init(ckp_ransac_params *p)
     p->refine = 1;
     p->adaptive = 1;
     p->min_inlier_ratio = 0.10;
+    p->sampler = CKP_SAMPLER_PROSAC;
 }
 
 static ckp_status check_params(const ckp_ransac_params *p)
@@ -72,6 +74,9 @@ static ckp_status check_params(const ckp_ransac_params *p)
     if (!(p->min_inlier_ratio >= 0.0 && p->min_inlier_ratio <= 1.0))
         return ckp__fail(CKP_E_INVALID_ARG, "ransac_params.min_inlier_ratio = %g outside [0, 1]",
                          p->min_inlier_ratio);
+    if (p->sampler != CKP_SAMPLER_UNIFORM && p->sampler != CKP_SAMPLER_PROSAC)
+        return ckp__fail(CKP_E_INVALID_ARG, "ransac_params.sampler = %d is not a CKP_SAMPLER_*",
+                         (int)p->sampler);
     return CKP_OK;
 }
 
@@ -424,6 +429,140 @@ static void lm_refine(const ckp__pnp_ctx *c, const int32_t *sel, int32_t k, doub
 }
 
 /* ============================================================================================
+ * Samplers: uniform (official) and PROSAC over the points in decreasing confidence
+ * ========================================================================================== */
+
+/* Draws smp[from..from+count) distinct from each other and from smp[0..from), below bound. */
+static void draw_distinct(ckp_rng *r, uint32_t bound, int32_t *smp, int from, int count)
+{
+    for (int a = from; a < from + count; ++a) {
+        int dup;
+        do {
+            smp[a] = (int32_t)rng_below(r, bound);
+            dup = 0;
+            for (int b = 0; b < a; ++b)
+                dup |= (smp[b] == smp[a]);
+        } while (dup);
+    }
+}
+
+/* z of the one-sided 5 % level of the non-randomness test (normal approximation). */
+#define PROSAC_Z 1.645
+
+typedef struct prosac {
+    int32_t *order;  /* m working indices, most confident first */
+    int32_t *prefix; /* m + 1: prefix[k] = inliers of the best pose among order[0..k) */
+    int32_t N, n;    /* every usable point; the sampling set is order[0..n) */
+    double T_n;      /* the schedule's mean number of samples from a set of n */
+    double T_prime;  /* the iteration from which the set grows by one */
+    double beta;     /* probability that a wrong pose puts a point within the threshold */
+    void *block;
+} prosac;
+
+typedef struct conf_idx {
+    double c;
+    int32_t i;
+} conf_idx;
+
+static int cmp_conf(const void *a, const void *b)
+{
+    const conf_idx *x = (const conf_idx *)a, *y = (const conf_idx *)b;
+    if (x->c != y->c) return x->c > y->c ? -1 : 1;
+    return (x->i > y->i) - (x->i < y->i);
+}
+
+/* Orders the working points by the caller's confidences and starts the schedule, whose T_N
+ * (the paper's number of samples after which PROSAC draws as RANSAC does) is the iteration
+ * budget: the set holds every point by the time the budget runs out. */
+static ckp_status prosac_init(prosac *ps, const ckp__pnp_ctx *c, const double *conf, int32_t budget,
+                              const char *who)
+{
+    const int32_t m = c->m, k = CKP__PNP_SAMPLE_SIZE;
+    memset(ps, 0, sizeof *ps);
+    for (int32_t w = 0; w < m; ++w) {
+        const double v = conf[c->orig[w]];
+        if (!(v >= 0.0 && v <= 1.0))
+            return ckp__fail(CKP_E_INVALID_ARG, "%s: confidence[%d] = %g is not in [0, 1]", who,
+                             (int)c->orig[w], v);
+    }
+    const size_t bytes = sizeof(conf_idx) * (size_t)m + sizeof(int32_t) * (2 * (size_t)m + 1);
+    unsigned char *blk = (unsigned char *)ckp__malloc(bytes);
+    if (!blk) return ckp__fail(CKP_E_NOMEM, "%s: out of memory for the PROSAC order", who);
+    conf_idx *ci = (conf_idx *)blk;
+    ps->block = blk;
+    ps->order = (int32_t *)(ci + m);
+    ps->prefix = ps->order + m;
+    for (int32_t w = 0; w < m; ++w)
+        ci[w] = (conf_idx){conf[c->orig[w]], w};
+    qsort(ci, (size_t)m, sizeof *ci, cmp_conf);
+    for (int32_t w = 0; w < m; ++w)
+        ps->order[w] = ci[w].i;
+    memset(ps->prefix, 0, sizeof(int32_t) * ((size_t)m + 1));
+    ps->N = m;
+    ps->n = k;
+    ps->T_n = (double)budget;
+    for (int i = 0; i < k; ++i)
+        ps->T_n *= (double)(k - i) / (double)(m - i);
+    ps->T_prime = 1.0;
+    /* A wrong pose scatters the image points: the chance of one landing within the threshold
+     * is about the threshold disc over the area the points span. */
+    double x0 = DBL_MAX, x1 = -DBL_MAX, y0 = DBL_MAX, y1 = -DBL_MAX;
+    for (int32_t w = 0; w < m; ++w) {
+        x0 = fmin(x0, c->xn[w]), x1 = fmax(x1, c->xn[w]);
+        y0 = fmin(y0, c->yn[w]), y1 = fmax(y1, c->yn[w]);
+    }
+    const double area = (x1 - x0) * c->fx * (y1 - y0) * c->fy;
+    const double b = area > 0.0 ? 3.14159265358979323846 * c->thr2 / area : 0.5;
+    ps->beta = fmin(fmax(b, 1e-6), 0.5);
+    return CKP_OK;
+}
+
+/* Sample t (1-based) of the schedule: m points of the set, or the set's newest point and
+ * m - 1 of the others while the schedule says it has not been drawn often enough. */
+static void prosac_sample(prosac *ps, int32_t t, ckp_rng *r, int32_t *smp)
+{
+    const int k = CKP__PNP_SAMPLE_SIZE;
+    if (t >= ps->T_prime && ps->n < ps->N) {
+        const double T_next = ps->T_n * (ps->n + 1) / (ps->n + 1 - k);
+        ps->T_prime += ceil(T_next - ps->T_n);
+        ps->T_n = T_next;
+        ++ps->n;
+    }
+    if (ps->T_prime < t || ps->n == ps->N) {
+        draw_distinct(r, (uint32_t)ps->n, smp, 0, k);
+    } else {
+        smp[0] = ps->n - 1;
+        draw_distinct(r, (uint32_t)(ps->n - 1), smp, 1, k - 1);
+    }
+    for (int a = 0; a < k; ++a)
+        smp[a] = ps->order[smp[a]];
+}
+
+/* A new best pose's inlier flags (working order) -> the prefix counts in confidence order. */
+static void prosac_update(prosac *ps, const uint8_t *best)
+{
+    for (int32_t j = 0; j < ps->N; ++j)
+        ps->prefix[j + 1] = ps->prefix[j] + (best[ps->order[j]] != 0);
+}
+
+/* 1 when, after t samples all drawn from the current set, a better pose is unlikely to have
+ * been missed there (maximality) and the set's inliers are not chance (non-randomness). */
+static int prosac_done(const prosac *ps, int32_t t, double conf)
+{
+    const int k = CKP__PNP_SAMPLE_SIZE;
+    const int32_t n = ps->n, in = ps->prefix[n];
+    /* The sample's own k points fit its pose by construction: only the other n - k count, and
+     * more of them must be inliers than a Binomial(n - k, beta) would give at the 5 % level. */
+    const double rest = (double)(n - k);
+    const double i_min =
+        k + 1 + floor(rest * ps->beta + PROSAC_Z * sqrt(rest * ps->beta * (1.0 - ps->beta)));
+    if (in < i_min) return 0;
+    const double good = pow((double)in / n, k); /* an outlier-free sample from the set */
+    if (good >= 1.0) return 1;
+    return t >= log(1.0 - conf) / log(1.0 - good);
+}
+
+/* ============================================================================================
  * Public solvers
  * ========================================================================================== */
 
@@ -490,12 +629,11 @@ static ckp_status check_common(const double *pts3d, const double *pts2d, int32_t
     return st;
 }
 
-ckp_status ckp_solve_pnp_ransac(const double *pts3d_mm, const double *pts2d_px,
-                                const uint8_t *valid, int32_t n, const ckp_camera *cam,
-                                const ckp_ransac_params *p, ckp_pnp_result *out,
-                                uint8_t *out_inlier_mask)
+static ckp_status solve_ransac(const double *pts3d_mm, const double *pts2d_px, const uint8_t *valid,
+                               const double *confidence, int32_t n, const ckp_camera *cam,
+                               const ckp_ransac_params *p, ckp_pnp_result *out,
+                               uint8_t *out_inlier_mask, const char *who)
 {
-    static const char who[] = "solve_pnp_ransac";
     ckp__clear_error();
     if (out) memset(out, 0, sizeof *out);
     if (out_inlier_mask && n > 0 && n <= CKP_GEOMETRY_MAX_POINTS)
@@ -515,6 +653,12 @@ ckp_status ckp_solve_pnp_ransac(const double *pts3d_mm, const double *pts2d_px,
     if (st != CKP_OK) return st;
     c.thr2 = p->reproj_threshold_px * p->reproj_threshold_px;
     const int32_t m = c.m;
+    prosac ps = {0};
+    const int use_prosac = confidence && p->sampler == CKP_SAMPLER_PROSAC;
+    if (use_prosac && (st = prosac_init(&ps, &c, confidence, p->max_iterations, who)) != CKP_OK) {
+        ctx_free(&c);
+        return st;
+    }
 
     ckp_rng rng;
     rng_seed(&rng, p->seed);
@@ -523,16 +667,15 @@ ckp_status ckp_solve_pnp_ransac(const double *pts3d_mm, const double *pts2d_px,
     int32_t niters = p->max_iterations;
     int32_t it = 0;
     for (; it < niters; ++it) {
+        /* PROSAC's own stop, once the best pose would be accepted (steps 5-6) */
+        if (use_prosac && p->adaptive && best_cnt >= p->min_points &&
+            best_cnt >= p->min_inlier_ratio * m && prosac_done(&ps, it, p->confidence))
+            break;
         int32_t smp[CKP__PNP_SAMPLE_SIZE];
-        for (int a = 0; a < CKP__PNP_SAMPLE_SIZE; ++a) {
-            int dup;
-            do {
-                smp[a] = (int32_t)rng_below(&rng, (uint32_t)m);
-                dup = 0;
-                for (int b = 0; b < a; ++b)
-                    dup |= (smp[b] == smp[a]);
-            } while (dup);
-        }
+        if (use_prosac)
+            prosac_sample(&ps, it + 1, &rng, smp);
+        else
+            draw_distinct(&rng, (uint32_t)m, smp, 0, CKP__PNP_SAMPLE_SIZE);
         double R[9], t[3];
         if (ckp__epnp_solve(&c, smp, CKP__PNP_SAMPLE_SIZE, CKP__EPNP_REDUCED, R, t) != 0) continue;
         int32_t cnt = score_pose(&c, R, t, c.inl, best_cnt + 1);
@@ -556,9 +699,11 @@ ckp_status ckp_solve_pnp_ransac(const double *pts3d_mm, const double *pts2d_px,
         memcpy(bestR, R, sizeof R);
         memcpy(bestt, t, sizeof t);
         memcpy(c.best, c.inl, (size_t)m);
+        if (use_prosac) prosac_update(&ps, c.best);
         if (p->adaptive)
             niters = update_num_iters(p->confidence, (double)(m - best_cnt) / m, niters);
     }
+    ckp__free(ps.block);
 
     if (best_cnt < p->min_points) {
         ctx_free(&c);
@@ -630,6 +775,24 @@ ckp_status ckp_solve_pnp_ransac(const double *pts3d_mm, const double *pts2d_px,
             out_inlier_mask[c.orig[c.sel[j]]] = 1;
     ctx_free(&c);
     return CKP_OK;
+}
+
+ckp_status ckp_solve_pnp_ransac(const double *pts3d_mm, const double *pts2d_px,
+                                const uint8_t *valid, int32_t n, const ckp_camera *cam,
+                                const ckp_ransac_params *p, ckp_pnp_result *out,
+                                uint8_t *out_inlier_mask)
+{
+    return solve_ransac(pts3d_mm, pts2d_px, valid, NULL, n, cam, p, out, out_inlier_mask,
+                        "solve_pnp_ransac");
+}
+
+ckp_status ckp_solve_pnp_ransac_conf(const double *pts3d_mm, const double *pts2d_px,
+                                     const uint8_t *valid, const double *confidence, int32_t n,
+                                     const ckp_camera *cam, const ckp_ransac_params *p,
+                                     ckp_pnp_result *out, uint8_t *out_inlier_mask)
+{
+    return solve_ransac(pts3d_mm, pts2d_px, valid, confidence, n, cam, p, out, out_inlier_mask,
+                        "solve_pnp_ransac_conf");
 }
 
 ckp_status ckp_solve_pnp_epnp(const double *pts3d_mm, const double *pts2d_px, const uint8_t *valid,

@@ -38,6 +38,8 @@ static const cli_choice k_mask_filters[] = {{"auto", CKP_MASK_AUTO},
                                             {"full", CKP_MASK_FULL},
                                             {NULL, 0}};
 static const cli_choice k_zero_one[] = {{"0", 0}, {"1", 1}, {NULL, 0}};
+static const cli_choice k_samplers[] = {
+    {"uniform", CKP_SAMPLER_UNIFORM}, {"prosac", CKP_SAMPLER_PROSAC}, {NULL, 0}};
 static const cli_choice k_cells[] = {{"corner", CKP_CELL_CORNER},
                                      {"centre", CKP_CELL_CENTRE},
                                      {"subcell", CKP_CELL_SUBCELL},
@@ -77,6 +79,9 @@ const cli_option cli_ransac_options[] = {
      .offset = offsetof(ckp_ransac_params, refine),
      .help = "1: refine the pose on the inliers (Levenberg-Marquardt); 0: EPnP on the inliers "
              "only."},
+    {.name = "--ransac-sampler", .kind = CLI_CHOICE, .metavar = "S", .choices = k_samplers,
+     .offset = offsetof(ckp_ransac_params, sampler),
+     .help = "RANSAC samples: uniform (official) or prosac (the most confident points first)."},
     {.kind = CLI_END}};
 /* clang-format on */
 
@@ -177,6 +182,11 @@ void cli_decoding_resolve(const ckp_model *m, int32_t obj_index, const cli_decod
              cli_mask_filter_name(out->decode.mask_filter), from[1],
              out->ransac.reproj_threshold_px, from[2], (int)out->ransac.max_iterations, from[3],
              out->ransac.confidence, from[4]);
+    if (cli_option_given("--ransac-sampler")) { /* the official uniform one otherwise */
+        const size_t at = strlen(report);
+        snprintf(report + at, cap > at ? cap - at : 0, ", sampler %s (flag)",
+                 choice_name(k_samplers, out->ransac.sampler));
+    }
 }
 
 int cli_fail(ckp_status st)

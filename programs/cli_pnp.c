@@ -84,7 +84,8 @@ static const cli_option k_pnp_options[] = {
     {.name = "--in", .kind = CLI_STRING, .metavar = "corr.json", .flags = CLI_REQUIRED,
      .offset = offsetof(pnp_args, in),
      .help = "The correspondences: {\"points3d_mm\": [[x, y, z], ...], \"points2d_px\": [[u, "
-             "v], ...]} (at most 1000000 pairs)."},
+             "v], ...]} (at most 1000000 pairs), optionally with \"confidence\": [c, ...], one "
+             "number in [0, 1] per pair (see --ransac-sampler)."},
     {.kind = CLI_INCLUDE, .sub = cli_camera_option, .offset = offsetof(pnp_args, K)},
     {.name = "--json", .kind = CLI_STRING, .metavar = "out.json",
      .offset = offsetof(pnp_args, json_out),
@@ -154,6 +155,15 @@ static int run_solve_pnp(void *args)
         read_points(json_get(root, "points2d_px"), 2, &p2, &n2, "points2d_px", msg, sizeof msg);
     if (ok && n3 != n2)
         ok = 0, snprintf(msg, sizeof msg, "corr.json: %zu 3D points but %zu 2D points", n3, n2);
+    const json_value *cj = ok ? json_get(root, "confidence") : NULL;
+    double *conf = NULL; /* optional: one number per correspondence, for the PROSAC order */
+    if (cj &&
+        (cj->type != JSON_ARRAY || cj->n != n3 ||
+         !(conf = (double *)malloc(sizeof(double) * (n3 ? n3 : 1))) || !json_numbers(cj, conf, n3)))
+        ok = 0, snprintf(msg, sizeof msg,
+                         "corr.json: 'confidence' must be a list of %zu finite numbers (one per "
+                         "correspondence)",
+                         n3);
     int rc = 1;
     if (!ok) {
         fprintf(stderr, "checkerpose: %s\n", msg);
@@ -161,7 +171,7 @@ static int run_solve_pnp(void *args)
     } else {
         ckp_pnp_result res;
         const double t0 = now_ms();
-        st = ckp_solve_pnp_ransac(p3, p2, NULL, (int32_t)n3, &cam, &a->rp, &res, NULL);
+        st = ckp_solve_pnp_ransac_conf(p3, p2, NULL, conf, (int32_t)n3, &cam, &a->rp, &res, NULL);
         const double solve_ms = now_ms() - t0;
         if (st != CKP_OK) {
             printf("%s\n", ckp_status_name(st));
@@ -181,6 +191,7 @@ static int run_solve_pnp(void *args)
     }
     free(p3);
     free(p2);
+    free(conf);
     json_free(root);
     return rc;
 }

@@ -113,7 +113,19 @@ typedef struct ckp_ransac_params {
     int32_t adaptive;           /* 1: adaptive iteration count; 0: always max_iterations     */
     double min_inlier_ratio;    /* 0.10; in [0, 1]; the final pose must explain at least this
                                  * fraction of the usable points (see step 6)                */
+    int32_t sampler;            /* CKP_SAMPLER_PROSAC (default) or CKP_SAMPLER_UNIFORM; used
+                                 * only when confidences are given (ckp_solve_pnp_ransac_conf),
+                                 * sampling is uniform otherwise                             */
 } ckp_ransac_params;
+
+/* How RANSAC draws its 5-point samples (ckp_ransac_params.sampler). */
+#define CKP_SAMPLER_UNIFORM 0 /* uniformly from every usable point (official) */
+#define CKP_SAMPLER_PROSAC                                                                         \
+    1 /* PROSAC (Chum & Matas, CVPR 2005): from the most confident points first, the set       \
+         growing on its schedule until it holds every point (then uniform). It stops, besides   \
+         the adaptive rule, once a sample from the current set would have been outlier-free    \
+         with probability `confidence` at the set's inlier ratio (maximality), provided the     \
+         set's inliers are more than chance would give (non-randomness, 5 % level). */
 
 /* Sets struct_size and the defaults listed above. NULL is a no-op. */
 CKP_API void ckp_ransac_params_init(ckp_ransac_params *p);
@@ -164,6 +176,17 @@ CKP_API ckp_status ckp_solve_pnp_ransac(const double *pts3d_mm, const double *pt
                                         const uint8_t *valid, int32_t n, const ckp_camera *cam,
                                         const ckp_ransac_params *p, ckp_pnp_result *out,
                                         uint8_t *out_inlier_mask);
+
+/* ckp_solve_pnp_ransac with a confidence per correspondence (n values in [0, 1], e.g.
+ * ckp_keypoint_confidence: the probability that the 2D point is right), which orders the
+ * PROSAC sampler (p->sampler; with CKP_SAMPLER_UNIFORM, or confidence NULL, this is exactly
+ * ckp_solve_pnp_ransac). Errors as there, and CKP_E_INVALID_ARG for a confidence of a usable
+ * point that is NaN or outside [0, 1]. Ties keep the input order. */
+CKP_API ckp_status ckp_solve_pnp_ransac_conf(const double *pts3d_mm, const double *pts2d_px,
+                                             const uint8_t *valid, const double *confidence,
+                                             int32_t n, const ckp_camera *cam,
+                                             const ckp_ransac_params *p, ckp_pnp_result *out,
+                                             uint8_t *out_inlier_mask);
 
 /* EPnP on all usable selected points, no RANSAC (outlier-free data, known inlier sets): same
  * filtering and degeneracy rules, minimum 5 points (4 non-coplanar points defeat EPnP's

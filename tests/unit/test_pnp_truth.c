@@ -11,7 +11,13 @@
  *   - RANSAC-EPnP with the defaults on 512 points, 0.5 px Gaussian noise, 30 % outliers
  *     (uniform over the image): rotation ≤ 0.5°, translation ≤ 2 mm + 1 % of |t|, every outlier
  *     outside the inlier mask and ≥ 95 % of the true inliers in it;
- *   - the same call twice gives a bit-identical result (fixed seed).
+ *   - the same call twice gives a bit-identical result (fixed seed);
+ *   - with confidences (ckp_solve_pnp_ransac_conf): CKP_SAMPLER_UNIFORM is bit-identical to
+ *     ckp_solve_pnp_ransac; PROSAC with the default 150 iterations finds every one of 40 scenes
+ *     with 70 % outliers (same error bounds as above) when the confidences are informative
+ *     (inliers ~ U(0.3, 1), outliers ~ U(0, 0.7)), where uniform sampling with 150 iterations
+ *     misses some, in fewer than 20 iterations on average; a confidence that is NaN or
+ *     outside [0, 1] and an unknown sampler are CKP_E_INVALID_ARG.
  */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -186,9 +192,109 @@ static void test_ransac_outliers(void **state)
            worst_r, worst_t);
 }
 
+/* 512 points, `outl` outliers; conf: inliers U(0.3, 1), outliers U(0, 0.7). */
+static void outlier_scene(double outl, ckp_pose *gt, double *X, double *uv, double *conf,
+                          uint8_t *outlier, int n)
+{
+    random_pose(gt);
+    for (int i = 0; i < n; ++i) {
+        for (int k = 0; k < 3; ++k)
+            X[3 * i + k] = 120 * (uniform() - 0.5);
+        project(gt, &X[3 * i], &uv[2 * i]);
+        outlier[i] = uniform() < outl;
+        if (outlier[i]) {
+            uv[2 * i] = 640 * uniform(), uv[2 * i + 1] = 480 * uniform();
+            conf[i] = 0.7 * uniform();
+        } else {
+            uv[2 * i] += 0.5 * gauss(), uv[2 * i + 1] += 0.5 * gauss();
+            conf[i] = 0.3 + 0.7 * uniform();
+        }
+    }
+}
+
+static int pose_good(const ckp_pnp_result *r, const ckp_pose *gt)
+{
+    return rot_err_deg(r->pose.R, gt->R) <= 0.5 &&
+           t_err_mm(r->pose.t, gt->t) <= 2 + 0.01 * norm3(gt->t);
+}
+
+static void test_prosac_confidences(void **state)
+{
+    (void)state;
+    g_rng = 0xa4093822299f31d0ull;
+    enum { N = 512, SCENES = 40 };
+    static double X[N * 3], uv[N * 2], conf[N];
+    static uint8_t outlier[N], m1[N], m2[N];
+    ckp_ransac_params uni, pro;
+    ckp_ransac_params_init(&pro);
+    assert_int_equal(pro.sampler, CKP_SAMPLER_PROSAC); /* the default */
+    assert_int_equal(pro.max_iterations, 150);
+    uni = pro;
+    uni.sampler = CKP_SAMPLER_UNIFORM;
+    int uni_good = 0;
+    long it_uni = 0, it_pro = 0;
+    for (int scene = 0; scene < SCENES; ++scene) {
+        ckp_pose gt;
+        outlier_scene(0.7, &gt, X, uv, conf, outlier, N);
+        ckp_pnp_result a, b, c;
+        /* uniform with confidences == no confidences, to the bit */
+        const ckp_status sa = ckp_solve_pnp_ransac_conf(X, uv, NULL, conf, N, &k_cam, &uni, &a, m1);
+        const ckp_status sb = ckp_solve_pnp_ransac(X, uv, NULL, N, &k_cam, &uni, &b, m2);
+        assert_int_equal(sa, sb);
+        assert_memory_equal(&a, &b, sizeof a);
+        assert_memory_equal(m1, m2, sizeof m1);
+        uni_good += sa == CKP_OK && pose_good(&a, &gt);
+        it_uni += a.iterations;
+        const ckp_status sc = ckp_solve_pnp_ransac_conf(X, uv, NULL, conf, N, &k_cam, &pro, &c, m1);
+        if (sc != CKP_OK || !pose_good(&c, &gt))
+            fail_msg("scene %d: PROSAC %s (%s), rotation %.3g deg, translation %.3g mm", scene,
+                     ckp_status_name(sc), ckp_last_error_message(), rot_err_deg(c.pose.R, gt.R),
+                     t_err_mm(c.pose.t, gt.t));
+        it_pro += c.iterations;
+    }
+    printf("70 %% outliers, %d scenes, 150 iterations: uniform %d good (mean %.1f iterations), "
+           "PROSAC %d good (mean %.1f iterations; failures report 0)\n",
+           SCENES, uni_good, (double)it_uni / SCENES, SCENES, (double)it_pro / SCENES);
+    assert_true(uni_good < SCENES);    /* the case PROSAC is for: uniform sampling misses some */
+    assert_true(it_pro < 20 * SCENES); /* the most confident points are inliers: found early */
+}
+
+static void test_prosac_bad_input(void **state)
+{
+    (void)state;
+    g_rng = 0x082efa98ec4e6c89ull;
+    enum { N = 64 };
+    double X[N * 3], uv[N * 2], conf[N];
+    uint8_t outlier[N], valid[N];
+    ckp_pose gt;
+    outlier_scene(0.0, &gt, X, uv, conf, outlier, N);
+    ckp_pnp_result r;
+    const double bad[3] = {NAN, 1.5, -0.1};
+    for (int k = 0; k < 3; ++k) {
+        conf[17] = bad[k];
+        assert_int_equal(ckp_solve_pnp_ransac_conf(X, uv, NULL, conf, N, &k_cam, NULL, &r, NULL),
+                         CKP_E_INVALID_ARG);
+        if (!strstr(ckp_last_error_message(), "confidence[17]"))
+            fail_msg("message: %s", ckp_last_error_message());
+    }
+    /* an unselected point's confidence is not read */
+    memset(valid, 1, sizeof valid);
+    valid[17] = 0;
+    assert_int_equal(ckp_solve_pnp_ransac_conf(X, uv, valid, conf, N, &k_cam, NULL, &r, NULL),
+                     CKP_OK);
+    conf[17] = 1.0;
+    ckp_ransac_params p;
+    ckp_ransac_params_init(&p);
+    p.sampler = 2;
+    assert_int_equal(ckp_solve_pnp_ransac_conf(X, uv, NULL, conf, N, &k_cam, &p, &r, NULL),
+                     CKP_E_INVALID_ARG);
+    assert_non_null(strstr(ckp_last_error_message(), "sampler"));
+}
+
 int main(void)
 {
-    const struct CMUnitTest tests[] = {cmocka_unit_test(test_epnp_exact),
-                                       cmocka_unit_test(test_ransac_outliers)};
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_epnp_exact), cmocka_unit_test(test_ransac_outliers),
+        cmocka_unit_test(test_prosac_confidences), cmocka_unit_test(test_prosac_bad_input)};
     return cmocka_run_group_tests_name("pnp_truth", tests, NULL, NULL);
 }
