@@ -16,6 +16,7 @@ void ckp_estimate_params_init(ckp_estimate_params *p)
     ckp_decode_params_init(&p->decode);
     p->decode.mask_filter = CKP_MASK_AUTO; /* the self-occlusion policy: see checkerpose.h */
     ckp_ransac_params_init(&p->ransac);
+    p->ransac.sampler = CKP_SAMPLER_UNIFORM; /* the official sampler */
 }
 
 ckp_status ckp_estimate_params_init_for_model(const ckp_model *m, int32_t obj_index,
@@ -53,6 +54,7 @@ static void zero_result(ckp_estimate_result *r)
         if (uv) memset(uv, 0, sizeof(double) * 2 * (size_t)n);
         if (valid) memset(valid, 0, (size_t)n);
         if (inl) memset(inl, 0, (size_t)n);
+        if (r->confidence) memset(r->confidence, 0, sizeof(double) * (size_t)n);
     }
 }
 
@@ -103,11 +105,11 @@ ckp_status ckp_session_estimate_pose(ckp_session *s, const ckp_image_view *img, 
     const size_t n_roi = (size_t)S * S * 3, n_in = (size_t)3 * S * S;
     const size_t bytes =
         n_roi + sizeof(float) * (n_in + (size_t)N * (1 + 2 * B) + (size_t)2 * G * G) +
-        sizeof(int32_t) * 2 * (size_t)N + sizeof(double) * 5 * (size_t)N + 2 * (size_t)N + 64;
+        sizeof(int32_t) * 2 * (size_t)N + sizeof(double) * 6 * (size_t)N + 2 * (size_t)N + 64;
     unsigned char *blk = (unsigned char *)ckp__malloc(bytes);
     if (!blk) return ckp__fail(CKP_E_NOMEM, "out of memory for the estimate buffers");
-    double *uv = (double *)blk, *p3 = uv + 2 * (size_t)N;
-    float *x = (float *)(p3 + 3 * (size_t)N);
+    double *uv = (double *)blk, *p3 = uv + 2 * (size_t)N, *conf = p3 + 3 * (size_t)N;
+    float *x = (float *)(conf + (size_t)N);
     float *roi_l = x + n_in, *xl = roi_l + N, *yl = xl + (size_t)B * N, *seg = yl + (size_t)B * N;
     int32_t *xi = (int32_t *)(seg + (size_t)2 * G * G), *yi = xi + N;
     uint8_t *valid = (uint8_t *)(yi + N), *inl = valid + N, *roi = inl + N;
@@ -124,6 +126,7 @@ ckp_status ckp_session_estimate_pose(ckp_session *s, const ckp_image_view *img, 
     ckp_decode_params dp = p->decode;
     dp.mask_filter = ckp_resolve_mask_filter(&cfg, obj_index, dp.mask_filter);
     if (st == CKP_OK) st = ckp_decode_keypoints(&net, N, B, bxywh, &dp, uv, valid, &n_valid);
+    if (st == CKP_OK) st = ckp_keypoint_confidence(&net, N, B, conf);
     if (st == CKP_OK) {
         const float *kp = ckp_model_keypoints_mm(m, obj_index);
         for (size_t i = 0; i < 3 * (size_t)N; ++i)
@@ -131,9 +134,10 @@ ckp_status ckp_session_estimate_pose(ckp_session *s, const ckp_image_view *img, 
         out->crop = crop;
         out->n_valid = n_valid;
         out->mask_filter = dp.mask_filter;
-        st = ckp_solve_pnp_ransac(p3, uv, valid, N, cam, &p->ransac, &out->pnp, inl);
+        st = ckp_solve_pnp_ransac_conf(p3, uv, valid, conf, N, cam, &p->ransac, &out->pnp, inl);
     }
     if (st == CKP_OK) {
+        if (out->confidence) memcpy(out->confidence, conf, sizeof(double) * (size_t)N);
         if (out->uv) memcpy(out->uv, uv, sizeof(double) * 2 * (size_t)N);
         if (out->valid) memcpy(out->valid, valid, (size_t)N);
         if (out->inliers) memcpy(out->inliers, inl, (size_t)N);
@@ -147,6 +151,8 @@ ckp_status ckp_session_estimate_pose(ckp_session *s, const ckp_image_view *img, 
         out->mask_filter = keep_filter;
         if (out->uv && keep_valid) memcpy(out->uv, uv, sizeof(double) * 2 * (size_t)N);
         if (out->valid && keep_valid) memcpy(out->valid, valid, (size_t)N);
+        if (out->confidence && keep_valid)
+            memcpy(out->confidence, conf, sizeof(double) * (size_t)N);
     }
     ckp__free(blk);
     return st;

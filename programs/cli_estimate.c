@@ -94,7 +94,7 @@ static const cli_option k_estimate_options[] = {
     {.name = "--json", .kind = CLI_STRING, .metavar = "out.json",
      .offset = offsetof(est_args, json_out),
      .help = "Also write the result to this file: status, R, t_mm, n_valid, n_inliers, "
-             "reproj_rmse_px, crop."},
+             "reproj_rmse_px, crop, keypoints (uv_px, inlier, confidence: one per keypoint)."},
     {.name = "--overlay", .kind = CLI_STRING, .metavar = "out.png",
      .offset = offsetof(est_args, overlay),
      .help = "Write the image with the decoded keypoints (RANSAC inliers green, other valid "
@@ -109,6 +109,27 @@ static void init_estimate(void *args)
     est_args *a = (est_args *)args;
     a->model.obj_id = -1;
     cli_decoding_init(&a->dec);
+}
+
+/* The per-keypoint outputs as parallel lists (index = keypoint): the decoded point (null when
+ * decoding dropped it), RANSAC inlier flag and the confidence of its code bits. */
+static void print_keypoints_json(FILE *f, int32_t n, const double *uv, const uint8_t *valid,
+                                 const uint8_t *inl, const double *conf)
+{
+    fprintf(f, ",\n \"keypoints\": {\"uv_px\": [");
+    for (int32_t i = 0; i < n; ++i) {
+        if (valid[i])
+            fprintf(f, "%s[%.9g, %.9g]", i ? ", " : "", uv[2 * i], uv[2 * i + 1]);
+        else
+            fprintf(f, "%snull", i ? ", " : "");
+    }
+    fprintf(f, "],\n  \"inlier\": [");
+    for (int32_t i = 0; i < n; ++i)
+        fprintf(f, "%s%d", i ? ", " : "", inl[i] ? 1 : 0);
+    fprintf(f, "],\n  \"confidence\": [");
+    for (int32_t i = 0; i < n; ++i)
+        fprintf(f, "%s%.6g", i ? ", " : "", conf[i]);
+    fprintf(f, "]}");
 }
 
 static int run_estimate(void *args)
@@ -158,14 +179,24 @@ static int run_estimate(void *args)
     int rc = 1;
     const int32_t N = st == CKP_OK ? (int32_t)cfg.n_keypoints : 0;
     double *uv = N ? (double *)calloc((size_t)N * 2, sizeof(double)) : NULL;
+    double *conf = N ? (double *)calloc((size_t)N, sizeof(double)) : NULL;
     uint8_t *valid = N ? (uint8_t *)calloc((size_t)N, 1) : NULL,
             *inl = N ? (uint8_t *)calloc((size_t)N, 1) : NULL;
+    if (N && (!uv || !conf || !valid || !inl)) {
+        fprintf(stderr, "checkerpose: out of memory for %d keypoints\n", (int)N);
+        free(uv), free(conf), free(valid), free(inl);
+        ckp_image_free(&img);
+        ckp_session_free(s);
+        ckp_model_free(m);
+        ckp_context_free(ctx);
+        return 1;
+    }
     ckp_estimate_result res;
     memset(&res, 0, sizeof res);
     if (st == CKP_OK) {
         ckp_image_view view = {img.data, img.width, img.height, img.stride_bytes, img.format};
         ckp_bbox det = {bb[0], bb[1], bb[2], bb[3]};
-        res.uv = uv, res.valid = valid, res.inliers = inl;
+        res.uv = uv, res.valid = valid, res.inliers = inl, res.confidence = conf;
         st = ckp_session_estimate_pose(s, &view, &det, &cam, obj_index, &ep, &res);
         if (st == CKP_OK) {
             const ckp_pose *p = &res.pnp.pose;
@@ -251,9 +282,11 @@ static int run_estimate(void *args)
                 cli_print_pose_json(o.f, &res.pnp.pose);
                 fprintf(o.f,
                         ", \"n_valid\": %d, \"n_inliers\": %d, \"reproj_rmse_px\": %.9g, "
-                        "\"crop\": [%d, %d, %d, %d]}\n",
+                        "\"crop\": [%d, %d, %d, %d]",
                         res.n_valid, res.pnp.n_inliers, res.pnp.reproj_rmse_px, res.crop.x1,
                         res.crop.y1, res.crop.x2, res.crop.y2);
+                print_keypoints_json(o.f, N, uv, valid, inl, conf);
+                fprintf(o.f, "}\n");
             }
             ok = cli_output_close(&o, 1, err, sizeof err);
         }
@@ -262,7 +295,7 @@ static int run_estimate(void *args)
             rc = 1;
         }
     }
-    free(uv), free(valid), free(inl);
+    free(uv), free(conf), free(valid), free(inl);
     ckp_image_free(&img);
     ckp_session_free(s);
     ckp_model_free(m);

@@ -29,7 +29,10 @@ typedef struct ckp_estimate_params {
                                  visible-mask filter for an object whose stored self-occlusion
                                  r_so(0.4) is >= 0.5, none otherwise; set CKP_MASK_NONE for the
                                  official behaviour on every object) */
-    ckp_ransac_params ransac; /* default: 150 iterations, 2 px, confidence 0.99, >= 6 points */
+    ckp_ransac_params ransac; /* default: 150 iterations, 2 px, confidence 0.99, >= 6 points,
+                                 CKP_SAMPLER_UNIFORM (the official solver); with
+                                 CKP_SAMPLER_PROSAC the keypoints' confidences order the
+                                 samples (ckp_solve_pnp_ransac_conf) */
 } ckp_estimate_params;
 CKP_API void ckp_estimate_params_init(ckp_estimate_params *p);
 /* ckp_estimate_params_init, then the settings object slot `obj_index` of `m` recommends
@@ -52,6 +55,7 @@ typedef struct ckp_estimate_result {
     double *uv;          /* optional [N][2]: decoded 2D keypoints, px */
     uint8_t *valid;      /* optional [N]: kept by decoding */
     uint8_t *inliers;    /* optional [N]: RANSAC inliers */
+    double *confidence;  /* optional [N]: ckp_keypoint_confidence of each keypoint */
 } ckp_estimate_result;
 
 /* Estimates the pose of object slot `obj_index` in `img` inside the detection `det`, with the

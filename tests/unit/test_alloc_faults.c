@@ -168,7 +168,7 @@ static ckp_status op_session(void)
 
 typedef struct estimate_out {
     ckp_estimate_result r;
-    double uv[2 * 64];
+    double uv[2 * 64], conf[64];
     uint8_t valid[64], inliers[64];
 } estimate_out;
 
@@ -178,7 +178,7 @@ static ckp_status estimate(estimate_out *o)
     const ckp_bbox box = {40, 30, 64, 56};
     const ckp_camera cam = {500, 500, IMG_W / 2.0, IMG_H / 2.0, 0};
     memset(o, 0x5a, sizeof *o);
-    o->r.uv = o->uv, o->r.valid = o->valid, o->r.inliers = o->inliers;
+    o->r.uv = o->uv, o->r.valid = o->valid, o->r.inliers = o->inliers, o->r.confidence = o->conf;
     return ckp_session_estimate_pose(fx.session, &img, &box, &cam, 0, NULL, &o->r);
 }
 
