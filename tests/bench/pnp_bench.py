@@ -253,42 +253,49 @@ def camera_matrix():
     return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
 
 
-def run_cv2(cv2, pts3d, uv, iters):
+def timed(call, repeat):
+    """(first result, median wall time in s) of `repeat` calls."""
+    times, first = [], None
+    for r in range(repeat):
+        t0 = time.perf_counter_ns()
+        res = call()
+        times.append(time.perf_counter_ns() - t0)
+        if r == 0:
+            first = res
+    return first, float(np.median(times)) * 1e-9
+
+
+def run_cv2(cv2, pts3d, uv, iters, repeat):
     K = camera_matrix()
     out = []
     for c in range(len(pts3d)):
         obj = pts3d[c].astype(np.float32)
         img = uv[c].astype(np.float32)
-        t0 = time.perf_counter_ns()
-        ok, rvec, tvec, inl = cv2.solvePnPRansac(obj, img, K, None, iterationsCount=iters,
-                                                 reprojectionError=2.0, confidence=0.99,
-                                                 flags=cv2.SOLVEPNP_EPNP)
-        t1 = time.perf_counter_ns()
+        (ok, rvec, tvec, inl), secs = timed(lambda: cv2.solvePnPRansac(
+            obj, img, K, None, iterationsCount=iters, reprojectionError=2.0, confidence=0.99,
+            flags=cv2.SOLVEPNP_EPNP), repeat)
         ok = bool(ok) and rvec is not None and np.all(np.isfinite(rvec)) and \
             np.all(np.isfinite(tvec))
         R = cv2.Rodrigues(rvec)[0] if ok else np.eye(3)
         t = tvec.reshape(3) if ok else np.zeros(3)
-        out.append((ok, R, t, 0 if inl is None else len(inl), (t1 - t0) * 1e-9))
+        out.append((ok, R, t, 0 if inl is None else len(inl), secs))
     return out
 
 
-def run_progx(px, pts3d, uv):
+def run_progx(px, pts3d, uv, repeat):
     K = camera_matrix()
     out = []
     for c in range(len(pts3d)):
         x1y1 = np.ascontiguousarray(uv[c].astype(np.float32).astype(np.float64))
         x2y2z2 = np.ascontiguousarray(pts3d[c].astype(np.float32).astype(np.float64))
-        t0 = time.perf_counter_ns()
-        poses, labels = px.find6DPoses(x1y1=x1y1, x2y2z2=x2y2z2, K=K, threshold=2,
-                                       neighborhood_ball_radius=20,
-                                       spatial_coherence_weight=0.1,
-                                       maximum_tanimoto_similarity=0.9, max_iters=400,
-                                       minimum_point_number=6, maximum_model_number=1)
-        t1 = time.perf_counter_ns()
+        (poses, labels), secs = timed(lambda: px.find6DPoses(
+            x1y1=x1y1, x2y2z2=x2y2z2, K=K, threshold=2, neighborhood_ball_radius=20,
+            spatial_coherence_weight=0.1, maximum_tanimoto_similarity=0.9, max_iters=400,
+            minimum_point_number=6, maximum_model_number=1), repeat)
         ok = poses.shape[0] != 0 and np.all(np.isfinite(poses[0:3]))
         R = poses[0:3, :3] if ok else np.eye(3)
         t = poses[0:3, 3].reshape(3) if ok else np.zeros(3)
-        out.append((bool(ok), R, t, int(np.sum(np.asarray(labels) == 0)), (t1 - t0) * 1e-9))
+        out.append((bool(ok), R, t, int(np.sum(np.asarray(labels) == 0)), secs))
     return out
 
 
@@ -339,7 +346,8 @@ def markdown(report):
               f"{GRID}x{GRID} grid, box padding {PAD}; camera {CAMERA}. "
               f"Generated {m['date']} on `{m['host']}`; "
               f"threads: OMP_NUM_THREADS={m['omp_num_threads']}, cv2 {m['cv2']} with 1 thread; "
-              f"load average {m['load_average_1min']:.2f} at the end.",
+              f"load average {m['load_average_1min']:.2f} at the end; times: median of "
+              f"{m['repeat']} solve(s) per case.",
               ""]
     lines += ["| p | mu | sigma | flip rate | predicted | keypoints wrong | "
               "beyond 2 px (top-left / centre) |", "|---|---|---|---|---|---|---|"]
@@ -396,6 +404,8 @@ def main():
                     help="directory holding the built pyprogressivex module (or the module)")
     ap.add_argument("--decodes", default=",".join(DECODES))
     ap.add_argument("--no-opencv", action="store_true")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="solve each case R times and keep the median time (poses: first solve)")
     args = ap.parse_args()
 
     driver = os.path.join(args.build, "tests", "bench", "checkerpose_pnp_bench_driver")
@@ -436,12 +446,12 @@ def main():
             for name, extra in solvers:
                 runs[name] = run_driver(driver, case_path,
                                         os.path.join(args.out, f"res_p{lv['p']:g}_{dec}_{name}.txt"),
-                                        extra)
+                                        extra + ["--repeat", str(args.repeat)])
             if cv2 is not None:
                 for it in (150, 1000):
-                    runs[f"cv2-{it}"] = run_cv2(cv2, common["pts3d"], uv, it)
+                    runs[f"cv2-{it}"] = run_cv2(cv2, common["pts3d"], uv, it, args.repeat)
             if px is not None:
-                runs["progx"] = run_progx(px, common["pts3d"], uv)
+                runs["progx"] = run_progx(px, common["pts3d"], uv, args.repeat)
             lv["results"][dec] = {}
             for name, res in runs.items():
                 s, add = score(res, common)
@@ -457,7 +467,7 @@ def main():
     notes.append("Times: wall time of the solve call alone; the C driver measures inside C, "
                  "the OpenCV and Progressive-X rows include the Python binding's call overhead.")
     report = {
-        "meta": {"cases": args.cases, "seed": args.seed, "date": time.strftime(
+        "meta": {"cases": args.cases, "seed": args.seed, "repeat": args.repeat, "date": time.strftime(
             "%Y-%m-%d %H:%M UTC", time.gmtime()), "host": os.uname().nodename,
             "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
             "load_average_1min": os.getloadavg()[0],

@@ -5,7 +5,7 @@
  * writes the cases and scores the poses. Not a test.
  *
  *   checkerpose_pnp_bench_driver CASES OUT [--iters N] [--threshold PX] [--conf C]
- *                                [--fixed] [--confidence] [--warmup K]
+ *                                [--fixed] [--confidence] [--warmup K] [--repeat R]
  *   checkerpose_pnp_bench_driver --features
  *
  * CASES (little-endian): the 8 bytes "CKPPNPB1", int32 n_cases, int32 n_points, 4 doubles
@@ -17,11 +17,13 @@
  *   case status n_inliers iterations ns r00 r01 r02 r10 r11 r12 r20 r21 r22 t0 t1 t2
  *
  * status is the ckp_status value (0 = pose found), ns the wall time of the solve alone
- * (CLOCK_MONOTONIC around the one call). Parameters start from ckp_ransac_params_init()
+ * (CLOCK_MONOTONIC around the one call; with --repeat R the case is solved R times and ns is
+ * the median, a guard against preemption on a shared machine; the pose is the first solve's). Parameters start from ckp_ransac_params_init()
  * (150 iterations, 2 px, confidence 0.99, adaptive); --iters, --threshold, --conf change them,
  * --fixed turns the adaptive stop off. --warmup K solves the first case K times untimed first
  * (default 3). --confidence passes the per-point confidences to ckp_solve_pnp_ransac_conf()
- * with PROSAC sampling and MSAC scoring; it needs a build with CKP_HAVE_RANSAC_CONF (defined by
+ * with PROSAC sampling and MSAC scoring (each set where the header defines CKP_SAMPLER_PROSAC,
+ * CKP_SCORE_MSAC, else left at its default); it needs a build with CKP_HAVE_RANSAC_CONF (defined by
  * tests/bench/CMakeLists.txt when the public header declares that function). --features prints
  * "conf" when that support is built in, and nothing otherwise. Exit 0 on success, 1 on an I/O
  * or format error, 2 on bad arguments.
@@ -53,6 +55,12 @@ static int64_t now_ns(void)
     struct timespec t;
     clock_gettime(CLOCK_MONOTONIC, &t);
     return (int64_t)t.tv_sec * 1000000000 + (int64_t)t.tv_nsec;
+}
+
+static int cmp_i64(const void *a, const void *b)
+{
+    const int64_t x = *(const int64_t *)a, y = *(const int64_t *)b;
+    return (x > y) - (x < y);
 }
 
 static bench_case case_at(const bench_file *f, int32_t i)
@@ -122,7 +130,7 @@ static ckp_status solve(const bench_file *f, const bench_case *c, const ckp_rans
 static int usage(void)
 {
     fprintf(stderr, "usage: checkerpose_pnp_bench_driver CASES OUT [--iters N] [--threshold PX] "
-                    "[--conf C] [--fixed] [--confidence] [--warmup K]\n"
+                    "[--conf C] [--fixed] [--confidence] [--warmup K] [--repeat R]\n"
                     "       checkerpose_pnp_bench_driver --features\n");
     return 2;
 }
@@ -130,7 +138,7 @@ static int usage(void)
 int main(int argc, char **argv)
 {
     ckp_ransac_params params;
-    int use_conf = 0, warmup = 3;
+    int use_conf = 0, warmup = 3, repeat = 1;
     bench_file f;
 
     if (argc == 2 && strcmp(argv[1], "--features") == 0) {
@@ -152,13 +160,20 @@ int main(int argc, char **argv)
             params.confidence = atof(argv[++i]);
         } else if (strcmp(a, "--warmup") == 0 && has_value) {
             warmup = atoi(argv[++i]);
+        } else if (strcmp(a, "--repeat") == 0 && has_value) {
+            repeat = atoi(argv[++i]);
+            if (repeat < 1 || repeat > 1000) return usage();
         } else if (strcmp(a, "--fixed") == 0) {
             params.adaptive = 0;
         } else if (strcmp(a, "--confidence") == 0) {
 #ifdef CKP_HAVE_RANSAC_CONF
             use_conf = 1;
+#ifdef CKP_SAMPLER_PROSAC
             params.sampler = CKP_SAMPLER_PROSAC;
+#endif
+#ifdef CKP_SCORE_MSAC
             params.scoring = CKP_SCORE_MSAC;
+#endif
 #else
             fprintf(stderr, "pnp_bench_driver: --confidence needs ckp_solve_pnp_ransac_conf "
                             "(built without CKP_HAVE_RANSAC_CONF)\n");
@@ -179,18 +194,30 @@ int main(int argc, char **argv)
     const bench_case first = case_at(&f, 0);
     for (int w = 0; w < warmup; w++)
         (void)solve(&f, &first, &params, use_conf, &res);
+    int64_t *times = malloc((size_t)repeat * sizeof *times);
+    if (!times) {
+        fprintf(stderr, "pnp_bench_driver: out of memory\n");
+        fclose(out);
+        return 1;
+    }
     int rc = 0;
     for (int32_t i = 0; i < f.n_cases; i++) {
         const bench_case c = case_at(&f, i);
-        const int64_t t0 = now_ns();
-        const ckp_status st = solve(&f, &c, &params, use_conf, &res);
-        const int64_t t1 = now_ns();
+        ckp_status st = CKP_OK;
+        for (int r = 0; r < repeat; r++) {
+            ckp_pnp_result again;
+            const int64_t t0 = now_ns();
+            const ckp_status s = solve(&f, &c, &params, use_conf, r == 0 ? &res : &again);
+            times[r] = now_ns() - t0;
+            if (r == 0) st = s;
+        }
+        qsort(times, (size_t)repeat, sizeof *times, cmp_i64);
         if (st == CKP_E_INVALID_ARG || st == CKP_E_INTRINSICS || st == CKP_E_NOMEM) {
             fprintf(stderr, "pnp_bench_driver: case %d: %s\n", (int)i, ckp_last_error_message());
             rc = 1;
         }
         fprintf(out, "%d %d %d %d %lld", (int)i, (int)st, (int)res.n_inliers, (int)res.iterations,
-                (long long)(t1 - t0));
+                (long long)times[repeat / 2]);
         for (int k = 0; k < 9; k++)
             fprintf(out, " %.17g", res.pose.R[k]);
         for (int k = 0; k < 3; k++)
@@ -198,6 +225,7 @@ int main(int argc, char **argv)
         fputc('\n', out);
     }
     if (fclose(out) != 0) rc = 1;
+    free(times);
     free(f.block);
     free(f.masks);
     return rc;
