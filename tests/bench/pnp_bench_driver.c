@@ -100,6 +100,8 @@ static int read_cases(const char *path, bench_file *f)
     if (!f->block || !f->masks) {
         fprintf(stderr, "pnp_bench_driver: out of memory\n");
         fclose(fp);
+        free(f->block);
+        free(f->masks);
         return 1;
     }
     for (int32_t i = 0; i < f->n_cases; i++) {
@@ -107,6 +109,8 @@ static int read_cases(const char *path, bench_file *f)
         if (fread(c.pts3d, sizeof(double), n * 6, fp) != n * 6 || fread(c.valid, 1, n, fp) != n) {
             fprintf(stderr, "pnp_bench_driver: %s ends inside case %d\n", path, (int)i);
             fclose(fp);
+            free(f->block);
+            free(f->masks);
             return 1;
         }
     }
@@ -188,6 +192,8 @@ int main(int argc, char **argv)
     FILE *out = fopen(argv[2], "w");
     if (!out) {
         fprintf(stderr, "pnp_bench_driver: cannot write %s\n", argv[2]);
+        free(f.block);
+        free(f.masks);
         return 1;
     }
     ckp_pnp_result res;
@@ -198,6 +204,8 @@ int main(int argc, char **argv)
     if (!times) {
         fprintf(stderr, "pnp_bench_driver: out of memory\n");
         fclose(out);
+        free(f.block);
+        free(f.masks);
         return 1;
     }
     int rc = 0;
