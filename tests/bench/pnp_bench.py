@@ -156,7 +156,7 @@ def make_scene(seed, case):
 
 
 def quantise(uv, box, p, rng, mu):
-    """Codes through the calibrated channel; returns (uv_topleft, uv_centre, conf, logits, flips)."""
+    """Codes through the calibrated channel: (uv_topleft, uv_centre, conf, logits, flips)."""
     bx, by, bw = box
     cell = bw / GRID
     ids = np.stack([np.floor((uv[:, 0] - bx) / cell), np.floor((uv[:, 1] - by) / cell)], axis=1)
@@ -282,7 +282,27 @@ def run_cv2(cv2, pts3d, uv, iters, repeat):
     return out
 
 
+class quiet_stdout:
+    """Sends file descriptor 1 to /dev/null (find6DPoses prints a line per call)."""
+
+    def __enter__(self):
+        sys.stdout.flush()
+        self.saved = os.dup(1)
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, 1)
+        os.close(null)
+
+    def __exit__(self, *exc):
+        os.dup2(self.saved, 1)
+        os.close(self.saved)
+
+
 def run_progx(px, pts3d, uv, repeat):
+    with quiet_stdout():
+        return progx_cases(px, pts3d, uv, repeat)
+
+
+def progx_cases(px, pts3d, uv, repeat):
     K = camera_matrix()
     out = []
     for c in range(len(pts3d)):
@@ -444,8 +464,8 @@ def main():
             write_case_file(case_path, common["pts3d"], uv, lv["data"]["conf"])
             runs = {}
             for name, extra in solvers:
-                runs[name] = run_driver(driver, case_path,
-                                        os.path.join(args.out, f"res_p{lv['p']:g}_{dec}_{name}.txt"),
+                res_path = os.path.join(args.out, f"res_p{lv['p']:g}_{dec}_{name}.txt")
+                runs[name] = run_driver(driver, case_path, res_path,
                                         extra + ["--repeat", str(args.repeat)])
             if cv2 is not None:
                 for it in (150, 1000):
@@ -467,8 +487,9 @@ def main():
     notes.append("Times: wall time of the solve call alone; the C driver measures inside C, "
                  "the OpenCV and Progressive-X rows include the Python binding's call overhead.")
     report = {
-        "meta": {"cases": args.cases, "seed": args.seed, "repeat": args.repeat, "date": time.strftime(
-            "%Y-%m-%d %H:%M UTC", time.gmtime()), "host": os.uname().nodename,
+        "meta": {"cases": args.cases, "seed": args.seed, "repeat": args.repeat,
+            "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+            "host": os.uname().nodename,
             "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
             "load_average_1min": os.getloadavg()[0],
             "cv2": None if cv2 is None else cv2.__version__,
