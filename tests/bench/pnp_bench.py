@@ -435,9 +435,15 @@ def main():
     features = subprocess.run([driver, "--features"], capture_output=True, text=True,
                               check=True).stdout.split()
     cv2 = None
-    if not args.no_opencv:
-        import cv2
-        cv2.setNumThreads(1)
+    if args.no_opencv:
+        notes.append("OpenCV skipped (--no-opencv).")
+    else:
+        try:
+            import cv2
+            cv2.setNumThreads(1)
+        except ImportError as e:
+            notes.append(f"OpenCV skipped: {e}.")
+            print(f"pnp_bench: OpenCV skipped: {e}")
     px = load_progx(args.progressive_x, notes)
     decodes = [d for d in args.decodes.split(",") if d]
 
