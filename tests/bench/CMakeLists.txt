@@ -11,16 +11,9 @@ if(NOT BUILD_SHARED_LIBS)
   target_compile_options(checkerpose_conv_micro PRIVATE ${CKP_C_WARN_FLAGS})
 endif()
 
-# pnp_bench.py's driver: times ckp_solve_pnp_ransac on files of cases. The confidence-guided
-# solver is used when the public header declares it (CKP_HAVE_RANSAC_CONF).
+# pnp_bench.py's driver: times ckp_solve_pnp_ransac and, with --confidence, the
+# confidence-guided ckp_solve_pnp_ransac_conf on files of cases.
 add_executable(checkerpose_pnp_bench_driver pnp_bench_driver.c)
 target_link_libraries(checkerpose_pnp_bench_driver PRIVATE checkerpose::checkerpose)
 target_compile_options(checkerpose_pnp_bench_driver PRIVATE ${CKP_C_WARN_FLAGS})
-set(_ckp_geometry_path ${PROJECT_SOURCE_DIR}/include/checkerpose/checkerpose_geometry.h)
-set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${_ckp_geometry_path})
-file(READ ${_ckp_geometry_path} _ckp_geometry_h)
-string(FIND "${_ckp_geometry_h}" "ckp_solve_pnp_ransac_conf(" _ckp_conf_at)
-if(NOT _ckp_conf_at EQUAL -1)
-  target_compile_definitions(checkerpose_pnp_bench_driver PRIVATE CKP_HAVE_RANSAC_CONF)
-endif()
 add_custom_target(pnp_bench_driver DEPENDS checkerpose_pnp_bench_driver)

@@ -18,15 +18,14 @@
  *
  * status is the ckp_status value (0 = pose found), ns the wall time of the solve alone
  * (CLOCK_MONOTONIC around the one call; with --repeat R the case is solved R times and ns is
- * the median, a guard against preemption on a shared machine; the pose is the first solve's). Parameters start from ckp_ransac_params_init()
+ * the median, a guard against preemption on a shared machine; the pose is the first solve's).
+ * Parameters start from ckp_ransac_params_init()
  * (150 iterations, 2 px, confidence 0.99, adaptive); --iters, --threshold, --conf change them,
  * --fixed turns the adaptive stop off. --warmup K solves the first case K times untimed first
  * (default 3). --confidence passes the per-point confidences to ckp_solve_pnp_ransac_conf()
- * with PROSAC sampling and MSAC scoring (each set where the header defines CKP_SAMPLER_PROSAC,
- * CKP_SCORE_MSAC, else left at its default); it needs a build with CKP_HAVE_RANSAC_CONF (defined by
- * tests/bench/CMakeLists.txt when the public header declares that function). --features prints
- * "conf" when that support is built in, and nothing otherwise. Exit 0 on success, 1 on an I/O
- * or format error, 2 on bad arguments.
+ * with the default sampler (PROSAC); without it the solver gets none and samples uniformly.
+ * --features prints "conf" (the confidence-guided solver is there). Exit 0 on success, 1 on an
+ * I/O or format error, 2 on bad arguments.
  */
 #include <stdint.h>
 #include <stdio.h>
@@ -121,13 +120,9 @@ static int read_cases(const char *path, bench_file *f)
 static ckp_status solve(const bench_file *f, const bench_case *c, const ckp_ransac_params *p,
                         int use_conf, ckp_pnp_result *res)
 {
-#ifdef CKP_HAVE_RANSAC_CONF
     if (use_conf)
         return ckp_solve_pnp_ransac_conf(c->pts3d, c->pts2d, c->valid, c->conf, f->n_points,
                                          &f->cam, p, res, NULL);
-#else
-    (void)use_conf;
-#endif
     return ckp_solve_pnp_ransac(c->pts3d, c->pts2d, c->valid, f->n_points, &f->cam, p, res, NULL);
 }
 
@@ -146,9 +141,7 @@ int main(int argc, char **argv)
     bench_file f;
 
     if (argc == 2 && strcmp(argv[1], "--features") == 0) {
-#ifdef CKP_HAVE_RANSAC_CONF
         puts("conf");
-#endif
         return 0;
     }
     if (argc < 3) return usage();
@@ -170,19 +163,7 @@ int main(int argc, char **argv)
         } else if (strcmp(a, "--fixed") == 0) {
             params.adaptive = 0;
         } else if (strcmp(a, "--confidence") == 0) {
-#ifdef CKP_HAVE_RANSAC_CONF
-            use_conf = 1;
-#ifdef CKP_SAMPLER_PROSAC
-            params.sampler = CKP_SAMPLER_PROSAC;
-#endif
-#ifdef CKP_SCORE_MSAC
-            params.scoring = CKP_SCORE_MSAC;
-#endif
-#else
-            fprintf(stderr, "pnp_bench_driver: --confidence needs ckp_solve_pnp_ransac_conf "
-                            "(built without CKP_HAVE_RANSAC_CONF)\n");
-            return 2;
-#endif
+            use_conf = 1; /* with the default sampler, CKP_SAMPLER_PROSAC */
         } else {
             return usage();
         }
