@@ -109,6 +109,11 @@ static inline int ckp__add_u64(uint64_t a, uint64_t b, uint64_t *out)
 ckp_status ckp__object_slot(const ckp_object_info *objs, uint32_t n, int32_t obj_index,
                             ckp_object_info *out, const char *fn);
 
+/* Tensor `index` of validated weights as float32: an F32 tensor in place, an F16 tensor
+ * expanded exactly at load (FORMAT.md §6); NULL for an I32 tensor or a bad index. Valid until
+ * ckp_weights_free. */
+const float *ckp__weights_tensor_f32(const ckp_weights *w, int32_t index);
+
 /* ---- crc32c.c -------------------------------------------------------------------------------- */
 void ckp__crc32c_init(void);
 
@@ -116,6 +121,7 @@ void ckp__crc32c_init(void);
 typedef struct ckp__tensor_spec {
     char name[64];
     ckp_dtype dtype;
+    int32_t f16_ok; /* 1: F16 is accepted in place of the F32 `dtype` (the float weights) */
     int32_t ndim;
     uint64_t dims[4];
 } ckp__tensor_spec;

@@ -88,7 +88,7 @@ static const float *tensor(builder *b, const char *name, int32_t ndim, uint64_t 
     }
     for (int32_t d = 0; d < ndim; ++d)
         dims[d] = t.dims[d];
-    return (const float *)ckp_weights_tensor_data(b->w, i);
+    return ckp__weights_tensor_f32(b->w, i); /* F16 tensors come expanded */
 }
 
 static cl_mem upload(builder *b, const void *data, size_t bytes, const char *what)

@@ -18,10 +18,12 @@ typedef struct emitter {
     ckp_status st;
 } emitter;
 
-static void emit(emitter *e, ckp_dtype dt, int32_t ndim, const uint64_t *dims, const char *fmt, ...)
-    CKP__PRINTF(5, 6);
+/* `f16_ok`: the tensor may also be stored as F16 (float weights; FORMAT.md §6). */
+static void emit(emitter *e, ckp_dtype dt, int f16_ok, int32_t ndim, const uint64_t *dims,
+                 const char *fmt, ...) CKP__PRINTF(6, 7);
 
-static void emit(emitter *e, ckp_dtype dt, int32_t ndim, const uint64_t *dims, const char *fmt, ...)
+static void emit(emitter *e, ckp_dtype dt, int f16_ok, int32_t ndim, const uint64_t *dims,
+                 const char *fmt, ...)
 {
     if (e->st != CKP_OK) return;
     ckp__schema *s = e->s;
@@ -36,6 +38,7 @@ static void emit(emitter *e, ckp_dtype dt, int32_t ndim, const uint64_t *dims, c
     vsnprintf(t->name, sizeof t->name, fmt, ap);
     va_end(ap);
     t->dtype = dt;
+    t->f16_ok = f16_ok ? 1 : 0;
     t->ndim = ndim;
     for (int32_t i = 0; i < ndim; ++i)
         t->dims[i] = dims[i];
@@ -47,16 +50,16 @@ static void conv(emitter *e, uint64_t d0, uint64_t d1, uint64_t kh, uint64_t kw,
 {
     const uint64_t w[4] = {d0, d1, kh, kw};
     const uint64_t b[1] = {nbias};
-    emit(e, CKP_DTYPE_F32, 4, w, "%s.weight", name);
-    emit(e, CKP_DTYPE_F32, 1, b, "%s.bias", name);
+    emit(e, CKP_DTYPE_F32, 1, 4, w, "%s.weight", name);
+    emit(e, CKP_DTYPE_F32, 1, 1, b, "%s.bias", name);
 }
 
 static void linear(emitter *e, uint64_t out, uint64_t in, const char *name)
 {
     const uint64_t w[2] = {out, in};
     const uint64_t b[1] = {out};
-    emit(e, CKP_DTYPE_F32, 2, w, "%s.weight", name);
-    emit(e, CKP_DTYPE_F32, 1, b, "%s.bias", name);
+    emit(e, CKP_DTYPE_F32, 1, 2, w, "%s.weight", name);
+    emit(e, CKP_DTYPE_F32, 1, 1, b, "%s.bias", name);
 }
 
 #define NAME(...) (snprintf(nm, sizeof nm, __VA_ARGS__), nm)
@@ -311,9 +314,9 @@ ckp_status ckp__schema_build(const ckp_model_config *c, ckp__schema *out)
 
     const uint64_t kp[3] = {c->n_objects, N, 3};
     const uint64_t kn[3] = {c->n_objects, N, c->graph_k};
-    emit(&e, CKP_DTYPE_F32, 3, kp, "keypoints.mm");
-    emit(&e, CKP_DTYPE_F32, 3, kp, "keypoints.normalized");
-    emit(&e, CKP_DTYPE_I32, 3, kn, "keypoints.knn");
+    emit(&e, CKP_DTYPE_F32, 0, 3, kp, "keypoints.mm");
+    emit(&e, CKP_DTYPE_F32, 0, 3, kp, "keypoints.normalized");
+    emit(&e, CKP_DTYPE_I32, 0, 3, kn, "keypoints.knn");
     if (e.st != CKP_OK) ckp__schema_free(out);
     return e.st;
 }

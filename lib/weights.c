@@ -40,6 +40,10 @@ struct ckp_weights {
     ckp_object_info *objects; /* n_objects slots */
     unsigned char *data;      /* data section, data_size bytes, 64-byte aligned */
     void *data_alloc;
+    /* f32[i]: tensor i as float32 for the F32 and F16 tensors (NULL for I32): in place for F32,
+     * in `wide` (the expanded F16 tensors, one after the other) for F16. */
+    const float **f32;
+    float *wide;
 };
 
 /* ---- bounded reader --------------------------------------------------------------------- */
@@ -92,6 +96,30 @@ static uint64_t rd64(const unsigned char *p)
 {
     return (uint64_t)rd32(p) | (uint64_t)rd32(p + 4) << 32;
 }
+/* IEEE 754 binary16 bits → binary32, exact (every half is a float): *out and 1, or 0 for an
+ * Inf or NaN (exponent 31), which no weight may be. Subnormal halves (exponent 0) become normal
+ * floats: the mantissa is shifted up to its leading 1 and the exponent lowered to match. */
+static int half_to_float(uint16_t h, float *out)
+{
+    uint32_t sign = (uint32_t)(h & 0x8000u) << 16, exp = (h >> 10) & 0x1fu, man = h & 0x3ffu;
+    uint32_t bits;
+    if (exp == 0x1fu) return 0;
+    if (exp != 0) {
+        bits = sign | (exp + 112u) << 23 | man << 13; /* rebias 15 → 127 */
+    } else if (man == 0) {
+        bits = sign; /* ±0 */
+    } else {
+        uint32_t e = 113u; /* 2^-14 = the subnormal scale, float exponent 113 - 127 */
+        while (!(man & 0x400u)) {
+            man <<= 1;
+            --e;
+        }
+        bits = sign | e << 23 | (man & 0x3ffu) << 13;
+    }
+    memcpy(out, &bits, sizeof *out);
+    return 1;
+}
+
 static float rdf32(const unsigned char *p)
 {
     uint32_t u = rd32(p);
@@ -627,11 +655,13 @@ static ckp_status check_schema(const ckp_model_config *cfg, const ckp_tensor_inf
         int same = e->ndim == t->ndim;
         for (int32_t d = 0; same && d < e->ndim; ++d)
             same = e->dims[d] == t->dims[d];
-        if (e->dtype != t->dtype || !same) {
+        int dtype_ok = e->dtype == t->dtype || (e->f16_ok && t->dtype == CKP_DTYPE_F16);
+        if (!dtype_ok || !same) {
             fmt_shape(a, sizeof a, e->ndim, e->dims);
             fmt_shape(b, sizeof b, t->ndim, t->dims);
-            st = ckp__fail(CKP_E_SCHEMA, "tensor '%s': expected %s %s, found %s %s", e->name,
-                           dtype_name(e->dtype), a, dtype_name(t->dtype), b);
+            st = ckp__fail(CKP_E_SCHEMA, "tensor '%s': expected %s%s %s, found %s %s", e->name,
+                           dtype_name(e->dtype), e->f16_ok && !dtype_ok ? " or F16" : "", a,
+                           dtype_name(t->dtype), b);
             goto done;
         }
     }
@@ -643,8 +673,45 @@ done:
 }
 
 /* ---- data ---------------------------------------------------------------------------------- */
+/* Fills w->f32: F32 tensors in place, F16 tensors expanded exactly into w->wide. An F16 Inf or
+ * NaN is refused (NUMERIC naming the tensor) whatever the flags: the expansion reads every
+ * value anyway, and the converter never writes one. */
+static ckp_status expand_f16(ckp_weights *w)
+{
+    size_t n_wide = 0;
+    for (int32_t i = 0; i < w->n; ++i)
+        if (w->tensors[i].dtype == CKP_DTYPE_F16) n_wide += (size_t)(w->tensors[i].nbytes / 2);
+    w->f32 = (const float **)ckp__calloc((size_t)w->n, sizeof *w->f32);
+    if (n_wide) w->wide = (float *)ckp__malloc(n_wide * sizeof *w->wide); /* data_size ≤ 1 GiB */
+    if (!w->f32 || (n_wide && !w->wide))
+        return ckp__fail(CKP_E_NOMEM, "out of memory expanding %zu F16 weights to float32", n_wide);
+    float *dst = w->wide;
+    for (int32_t i = 0; i < w->n; ++i) {
+        const ckp_tensor_info *t = &w->tensors[i];
+        const unsigned char *p = w->data + t->offset;
+        if (t->dtype == CKP_DTYPE_F32) {
+            w->f32[i] = (const float *)(const void *)p;
+        } else if (t->dtype == CKP_DTYPE_F16) {
+            w->f32[i] = dst;
+            for (uint64_t k = 0; k < t->nbytes / 2; ++k, ++dst)
+                if (!half_to_float(rd16(p + 2 * k), dst))
+                    return ckp__fail(CKP_E_NUMERIC,
+                                     "tensor '%s': F16 element %llu is not finite (0x%04x)",
+                                     t->name, (unsigned long long)k, rd16(p + 2 * k));
+        }
+    }
+    return CKP_OK;
+}
+
+const float *ckp__weights_tensor_f32(const ckp_weights *w, int32_t index)
+{
+    if (!w || !w->f32 || index < 0 || index >= w->n) return NULL;
+    return w->f32[index];
+}
+
 static ckp_status check_data(ckp_weights *w, uint32_t flags)
 {
+    ckp_status st;
     const ckp_file_header *h = &w->hdr;
     for (int32_t i = 0; i < w->n; ++i) {
         const ckp_tensor_info *t = &w->tensors[i];
@@ -697,6 +764,7 @@ static ckp_status check_data(ckp_weights *w, uint32_t flags)
                                      o, i);
             }
     }
+    if ((st = expand_f16(w)) != CKP_OK) return st;
     if (flags & CKP_LOAD_CHECK_FINITE) {
         for (int32_t i = 0; i < w->n; ++i) {
             const ckp_tensor_info *t = &w->tensors[i];
@@ -826,6 +894,8 @@ void ckp_weights_free(ckp_weights *w)
     ckp__free(w->tensors);
     ckp__free(w->objects);
     ckp__free(w->data_alloc);
+    ckp__free(w->f32);
+    ckp__free(w->wide);
     ckp__free(w);
 }
 

@@ -131,7 +131,13 @@ typedef void (*ckp_log_fn)(void *user, ckp_log_level level, const char *message)
  *
  * Errors: CKP_E_INVALID_ARG (NULL arguments, unknown flags), CKP_E_IO (open/stat/read; the
  * message has the strerror text), CKP_E_FORMAT, CKP_E_VERSION, CKP_E_LIMIT, CKP_E_SCHEMA,
- * CKP_E_CHECKSUM, CKP_E_NUMERIC (with CKP_LOAD_CHECK_FINITE), CKP_E_NOMEM.
+ * CKP_E_CHECKSUM, CKP_E_NUMERIC (an F16 weight that is Inf or NaN; with CKP_LOAD_CHECK_FINITE,
+ * also an F32 one), CKP_E_NOMEM.
+ *
+ * Half-precision files: every float weight tensor may be stored as F16 (FORMAT.md §6; the
+ * keypoint tensors stay F32 / I32). The loader expands them exactly to float32 (each half is a
+ * float), so a model built from an F16 file computes in float32 like any other; the directory
+ * and ckp_weights_tensor_data still show the tensor as stored.
  */
 
 /* Load flags. */
@@ -281,7 +287,8 @@ CKP_API int32_t ckp_weights_tensor_count(const ckp_weights *w);
 CKP_API ckp_status ckp_weights_tensor(const ckp_weights *w, int32_t index, ckp_tensor_info *out);
 /* Finds a tensor by name: its index, or -1. */
 CKP_API int32_t ckp_weights_find(const ckp_weights *w, const char *name);
-/* Pointer to a tensor's bytes inside the weights object (valid until ckp_weights_free). */
+/* Pointer to a tensor's bytes inside the weights object, as stored (an F16 tensor: little-endian
+ * IEEE binary16), valid until ckp_weights_free. */
 CKP_API const void *ckp_weights_tensor_data(const ckp_weights *w, int32_t index);
 /* Name of a backbone ("hrnet_w18", "resnet34", "resnet18"), or "unknown". */
 CKP_API const char *ckp_backbone_name(uint32_t backbone);

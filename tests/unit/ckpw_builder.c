@@ -327,16 +327,29 @@ static int build(const ckp_model_config *cfg_in, const ckp__tensor_spec *specs, 
         put64(r + 104, offs[i]);
         put64(r + 112, cnt * esize(specs[i].dtype));
         unsigned char *t = out->buf + data_off + offs[i];
-        if (!strcmp(specs[i].name, "keypoints.mm"))
+        /* The keypoint tables only when they have their dtypes (a test may retype them). */
+        const int f32 = specs[i].dtype == CKP_DTYPE_F32;
+        if (f32 && !strcmp(specs[i].name, "keypoints.mm"))
             kmm = t;
-        else if (!strcmp(specs[i].name, "keypoints.normalized"))
+        else if (f32 && !strcmp(specs[i].name, "keypoints.normalized"))
             knrm = t;
-        else if (!strcmp(specs[i].name, "keypoints.knn"))
+        else if (specs[i].dtype == CKP_DTYPE_I32 && !strcmp(specs[i].name, "keypoints.knn"))
             kknn = t;
         else if (specs[i].dtype == CKP_DTYPE_F32) {
             uint32_t s = seed * 2654435761u + (uint32_t)i + 1;
             for (uint64_t k = 0; k < cnt; ++k)
                 putf(t + 4 * k, (float)((int)(rng(&s) % 2001) - 1000) * 1e-4f);
+        } else if (specs[i].dtype == CKP_DTYPE_F16) {
+            /* Element k: finite half number j = (k + offset) mod 63488 (sign = bit 0 of j, the
+             * rest the 15-bit magnitude 0 .. 0x7BFF), so a tensor of ≥ 63488 elements holds
+             * every finite half, subnormals and both zeros included. */
+            uint32_t j0 = (seed * 977u + (uint32_t)i) % CKPW_F16_FINITE;
+            for (uint64_t k = 0; k < cnt; ++k) {
+                uint32_t j = (uint32_t)((j0 + k) % CKPW_F16_FINITE);
+                uint32_t bits = (j & 1u) << 15 | j >> 1;
+                t[2 * k] = (unsigned char)bits;
+                t[2 * k + 1] = (unsigned char)(bits >> 8);
+            }
         }
     }
     if (kmm && knrm && kknn) fill_keypoints(cfg, kmm, knrm, kknn, seed + 17);

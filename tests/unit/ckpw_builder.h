@@ -27,9 +27,12 @@ void ckpw_resnet18_small_config(ckp_model_config *c);
 /* The official default config for a backbone. */
 void ckpw_official_config(ckp_model_config *c, uint32_t backbone);
 
+/* The number of finite IEEE half values (both zeros counted): 2 signs × 31 exponents × 1024. */
+#define CKPW_F16_FINITE 63488u
+
 /* Builds a valid file for `cfg` from the given tensor specs (NULL: the schema of cfg); weights
- * are a deterministic pattern seeded by `seed`; keypoints random in ±100 mm, knn brute force.
- * Returns 0 on success. */
+ * are a deterministic pattern seeded by `seed` (F16 tensors: a sweep over every finite half,
+ * see ckpw_builder.c); keypoints random in ±100 mm, knn brute force. Returns 0 on success. */
 int ckpw_build(const ckp_model_config *cfg, const ckp__tensor_spec *specs, int32_t n_specs,
                uint32_t seed, ckpw_file *out);
 /* Same, in the v1.1 layout (FORMAT.md §4.1): the config block gains the slot header and one

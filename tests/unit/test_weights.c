@@ -1,5 +1,5 @@
 /*
- * test_weights.c — the .ckpw reader against every weights-file case of doc/bad-inputs.md (W1–W27),
+ * test_weights.c — the .ckpw reader against every weights-file case of doc/bad-inputs.md (W1–W28),
  * plus an exhaustive truncation test. Fixtures are built in memory by ckpw_builder from the
  * library's schema, then mutated one field at a time (CRCs recomputed where the case is not
  * about CRCs, so that each check is reached on its own).
@@ -763,10 +763,10 @@ static void off_by_one(ckp__schema *s)
     for (int32_t i = 0; i < s->n; ++i)
         if (!strcmp(s->items[i].name, "up_net.1.1.weight")) s->items[i].dims[1] += 1;
 }
-static void f16_weight(ckp__schema *s)
+static void f16_keypoints(ckp__schema *s) /* geometry stays F32 (FORMAT.md §6) */
 {
     for (int32_t i = 0; i < s->n; ++i)
-        if (!strcmp(s->items[i].name, "seg_block.weight")) s->items[i].dtype = CKP_DTYPE_F16;
+        if (!strcmp(s->items[i].name, "keypoints.mm")) s->items[i].dtype = CKP_DTYPE_F16;
 }
 
 static void test_w16_schema(void **state)
@@ -776,7 +776,134 @@ static void test_w16_schema(void **state)
     build_with(add_one, "unexpected tensor 'backbone.extra.weight'");
     build_with(off_by_one,
                "'up_net.1.1.weight': expected F32 [8, 520, 3, 3], found F32 [8, 521, 3, 3]");
-    build_with(f16_weight, "'seg_block.weight': expected F32 [2, 8, 1, 1], found F16");
+    build_with(f16_keypoints, "'keypoints.mm': expected F32 [2, 16, 3], found F16");
+}
+
+/* ---- W28: half-precision weights
+ * --------------------------------------------------------------------------------- */
+/* Independent of lib/weights.c's bit shuffling: the value of a finite half by its definition,
+ * (-1)^s · 2^(e-15) · (1 + m/1024), subnormals 2^-14 · m/1024. */
+static float half_value(uint16_t h)
+{
+    int e = (h >> 10) & 0x1f, m = h & 0x3ff;
+    double v = e ? ldexp(1024 + m, e - 25) : ldexp(m, -24);
+    return (float)((h & 0x8000) ? -v : v);
+}
+
+static void all_weights_f16(ckp__schema *s)
+{
+    for (int32_t i = 0; i < s->n; ++i)
+        if (s->items[i].f16_ok) s->items[i].dtype = CKP_DTYPE_F16;
+}
+static void f16_knn(ckp__schema *s)
+{
+    for (int32_t i = 0; i < s->n; ++i)
+        if (!strcmp(s->items[i].name, "keypoints.knn")) s->items[i].dtype = CKP_DTYPE_F16;
+}
+
+static void i32_weight(ckp__schema *s)
+{
+    for (int32_t i = 0; i < s->n; ++i)
+        if (!strcmp(s->items[i].name, "seg_block.weight")) s->items[i].dtype = CKP_DTYPE_I32;
+}
+
+static void build_f16(void (*edit)(ckp__schema *), ckpw_file *f)
+{
+    ckp_model_config cfg;
+    ckpw_small_config(&cfg);
+    ckp__schema sc = {0};
+    assert_int_equal(ckp__schema_build(&cfg, &sc), CKP_OK);
+    edit(&sc);
+    assert_int_equal(ckpw_build(&cfg, sc.items, sc.n, 5, f), 0);
+    ckp__schema_free(&sc);
+}
+
+/* Overwrites element k of F16 tensor `name` with the half bits `*(uint16_t *)arg`. */
+typedef struct half_poke {
+    const char *name;
+    uint64_t k;
+    uint16_t bits;
+} half_poke;
+static void poke_half(ckpw_file *f, void *arg)
+{
+    const half_poke *hp = (const half_poke *)arg;
+    for (uint32_t i = 0; i < f->n_tensors; ++i) {
+        const unsigned char *r = f->buf + f->dir_offset + 128 * (size_t)i;
+        if (strcmp((const char *)r, hp->name) != 0) continue;
+        unsigned char *p = f->buf + f->data_offset + get64(r + 104) + 2 * hp->k;
+        p[0] = (unsigned char)hp->bits;
+        p[1] = (unsigned char)(hp->bits >> 8);
+    }
+}
+
+static void test_w28_f16_weights(void **state)
+{
+    (void)state;
+    ckpw_file f;
+    build_f16(all_weights_f16, &f);
+    assert_true(f.size < g_small.size * 6 / 10); /* the weights are nearly all of the file */
+    ckp_weights *w = NULL;
+    assert_int_equal(ckp_weights_open_memory(f.buf, f.size, CKP_LOAD_CHECK_FINITE, &w), CKP_OK);
+    int32_t n_f16 = 0, biggest = -1;
+    uint64_t biggest_n = 0;
+    for (int32_t i = 0; i < ckp_weights_tensor_count(w); ++i) {
+        ckp_tensor_info t;
+        assert_int_equal(ckp_weights_tensor(w, i, &t), CKP_OK);
+        const float *x = ckp__weights_tensor_f32(w, i);
+        const unsigned char *raw = (const unsigned char *)ckp_weights_tensor_data(w, i);
+        if (t.dtype == CKP_DTYPE_I32) {
+            assert_null(x);
+            continue;
+        }
+        assert_non_null(x);
+        if (t.dtype == CKP_DTYPE_F32) { /* keypoints: in place */
+            assert_ptr_equal(x, raw);
+            continue;
+        }
+        ++n_f16;
+        if (t.nbytes / 2 > biggest_n) biggest_n = t.nbytes / 2, biggest = i;
+        for (uint64_t k = 0; k < t.nbytes / 2; ++k) {
+            uint16_t h = (uint16_t)(raw[2 * k] | raw[2 * k + 1] << 8);
+            float want = half_value(h);
+            if (memcmp(&x[k], &want, sizeof want) != 0) /* bit-exact, -0 included */
+                fail_msg("'%s'[%llu]: half 0x%04x expanded to %a, want %a", t.name,
+                         (unsigned long long)k, h, (double)x[k], (double)want);
+        }
+    }
+    assert_true(n_f16 > 100);
+    assert_true(biggest_n >= CKPW_F16_FINITE); /* so every finite half was compared above */
+    /* A few values pinned by hand: 1, the extremes of the subnormals and normals, -0. */
+    static const struct {
+        uint16_t h;
+        float v;
+    } pins[] = {{0x3C00, 1.0f},     {0xC000, -2.0f},    {0x0001, 0x1p-24f},    {0x03FF, 0x3FFp-24f},
+                {0x0400, 0x1p-14f}, {0x7BFF, 65504.0f}, {0x3555, 0x1.554p-2f}, {0x8000, -0.0f}};
+    const float *x = ckp__weights_tensor_f32(w, biggest);
+    const unsigned char *raw = (const unsigned char *)ckp_weights_tensor_data(w, biggest);
+    for (size_t p = 0; p < sizeof pins / sizeof pins[0]; ++p) {
+        uint64_t k = 0;
+        while (k < biggest_n && (raw[2 * k] | raw[2 * k + 1] << 8) != pins[p].h)
+            ++k;
+        assert_true(k < biggest_n);
+        assert_memory_equal(&x[k], &pins[p].v, sizeof(float));
+    }
+    ckp_weights_free(w);
+
+    /* Inf and NaN are refused whatever the flags (the expansion reads every value). */
+    static const uint16_t bad[] = {0x7C00, 0xFC00, 0x7E00, 0xFFFF, 0x7C01};
+    for (size_t b = 0; b < sizeof bad / sizeof bad[0]; ++b) {
+        half_poke hp = {"up_net.0.3.weight", 7, bad[b]};
+        expect(mutate_file(&f, poke_half, &hp, FIX_ALL, 0), CKP_E_NUMERIC,
+               "'up_net.0.3.weight': F16 element 7 is not finite");
+        expect(mutate_file(&f, poke_half, &hp, FIX_ALL, CKP_LOAD_CHECK_FINITE), CKP_E_NUMERIC,
+               "F16 element 7");
+    }
+    ckpw_free(&f);
+
+    /* F16 stands in for F32 weights only: not for the I32 k-NN table, nor the keypoints (W16);
+     * and a weight of another dtype is told both it may have. */
+    build_with(f16_knn, "'keypoints.knn': expected I32 [2, 16, 4], found F16 [2, 16, 4]");
+    build_with(i32_weight, "'seg_block.weight': expected F32 or F16 [2, 8, 1, 1], found I32");
 }
 
 /* ---- W17: checksums
@@ -1297,6 +1424,7 @@ int main(void)
         cmocka_unit_test(test_w25_name),
         cmocka_unit_test(test_w26_sym_discrete),
         cmocka_unit_test(test_w27_sym_continuous),
+        cmocka_unit_test(test_w28_f16_weights),
     };
     return cmocka_run_group_tests_name("weights", tests, setup, teardown);
 }

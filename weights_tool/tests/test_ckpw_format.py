@@ -528,8 +528,15 @@ def test_schema_mismatches(small):
     shaped = [(n, np.zeros((2, 5, 1, 1), np.float32) if n == "seg_block.weight" else a) for n, a in tensors]
     expect(build_ckpw(cfg, shaped, _validate=False), "SCHEMA",
            "tensor 'seg_block.weight': expected F32 [2, 4, 1, 1], found F32 [2, 5, 1, 1]")
-    half = [(n, a.astype(np.float16) if n == "seg_block.bias" else a) for n, a in tensors]
-    expect(build_ckpw(cfg, half, _validate=False), "SCHEMA", "found F16 [2]")
+    # F16 stands in for F32 weights only (FORMAT §6): not for the keypoints, nor the I32 graph
+    half = [(n, a.astype(np.float16) if n == "keypoints.mm" else a) for n, a in tensors]
+    expect(build_ckpw(cfg, half, _validate=False), "SCHEMA",
+           "tensor 'keypoints.mm': expected F32 [2, 8, 3], found F16 [2, 8, 3]")
+    half = [(n, a.astype(np.float16) if n == "keypoints.knn" else a) for n, a in tensors]
+    expect(build_ckpw(cfg, half, _validate=False), "SCHEMA", "expected I32 [2, 8, 4], found F16")
+    ints = [(n, a.astype(np.int32) if n == "seg_block.bias" else a) for n, a in tensors]
+    expect(build_ckpw(cfg, ints, _validate=False), "SCHEMA",
+           "tensor 'seg_block.bias': expected F32 or F16 [2], found I32 [2]")
     knnf = [(n, a.astype(np.float32) if n == "keypoints.knn" else a) for n, a in tensors]
     expect(build_ckpw(cfg, knnf, _validate=False), "SCHEMA", "expected I32")
     # directory order is a writer obligation (FORMAT §6); the readers match by name
@@ -573,7 +580,7 @@ def test_tensor_crc(small):
 def _set_value(data, f, name, index, fmt, value):
     t = f.info(name)
     buf = bytearray(data)
-    struct.pack_into(fmt, buf, f.header["data_offset"] + t.offset + 4 * index, value)
+    struct.pack_into(fmt, buf, f.header["data_offset"] + t.offset + struct.calcsize(fmt) * index, value)
     return fix_tensor(buf, t.index)
 
 
@@ -597,6 +604,19 @@ def test_finite_weights(small):
     buf = _set_value(data, f, "up_net.0.3.weight", 17, "<f", float("nan"))
     expect(buf, "NUMERIC", "tensor 'up_net.0.3.weight': element 17 is not finite")
     assert read_bytes(buf, check_finite=False).header["n_tensors"] == len(f.tensors)
+
+
+# ---- F16 weights (FORMAT §6, doc/bad-inputs.md W28) -----------------------------------------
+
+def test_f16_non_finite_refused(small):
+    cfg, tensors = small[0], small[1]
+    buf = build_ckpw(cfg, [(n, a if n.startswith("keypoints.") else a.astype(np.float16)) for n, a in tensors])
+    f = read_bytes(buf)
+    for bits in (0x7C00, 0xFC00, 0x7E00, 0xFFFF):
+        bad = _set_value(buf, f, "up_net.0.3.weight", 5, "<H", bits)
+        for check in (True, False):  # refused whatever check_finite says
+            expect(bad, "NUMERIC", "tensor 'up_net.0.3.weight': F16 element 5 is not finite (0x%04x)" % bits,
+                   check_finite=check)
 
 
 def test_io_errors(tmp_path):

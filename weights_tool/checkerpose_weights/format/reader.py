@@ -21,7 +21,7 @@ import struct
 import numpy as np
 
 from . import (ARCH_POSENET_GNNSKIP, BACKBONE_HRNET_W18, BACKBONE_NAMES, CELL_MODES, CONFIG_SIZE_V1,
-               DECODE_FIELDS, DTYPE_F32, DTYPE_NAMES, MASK_FILTERS, MAX_OBJECT_NAME, MAX_SYM_CONTINUOUS,
+               DECODE_FIELDS, DTYPE_F16, DTYPE_F32, DTYPE_NAMES, MASK_FILTERS, MAX_OBJECT_NAME, MAX_SYM_CONTINUOUS,
                MAX_SYM_DISCRETE, OBJECTS_HEAD_SIZE, RANSAC_MAX_ITERATIONS, RANSAC_MAX_PX, SLOT_SIZE_V11,
                SYM_MAX_MM, SYM_TOLERANCE, DTYPE_NUMPY, DTYPE_SIZES, ENDIAN_TAG, ENDIAN_TAG_SWAPPED, HEADER_SIZE,
                KEYPOINT_MAX_ABS_MM, KEYPOINTS_KNN, KEYPOINTS_MM, KEYPOINTS_NORMALIZED, LOCAL_K,
@@ -598,7 +598,9 @@ def _parse_objects(cbuf, h, config):
 
 
 def _shape_str(dtype, shape):
-    return "%s [%s]" % (DTYPE_NAMES.get(dtype, "dtype%d" % dtype), ", ".join(str(d) for d in shape))
+    """"F32 [2, 3]", or "[2, 3]" for dtype None."""
+    dims = "[%s]" % ", ".join(str(d) for d in shape)
+    return dims if dtype is None else "%s %s" % (DTYPE_NAMES.get(dtype, "dtype%d" % dtype), dims)
 
 
 def _check_schema(tensors, config):
@@ -614,9 +616,11 @@ def _check_schema(tensors, config):
             _fail("SCHEMA", "unexpected tensor '%s' (not part of the %s architecture)", t.name, bb)
     for t in tensors:
         dt, shape = want[t.name]
-        if t.dtype != dt or t.shape != shape:
-            _fail("SCHEMA", "tensor '%s': expected %s, found %s", t.name, _shape_str(dt, shape),
-                  _shape_str(t.dtype, t.shape))
+        dtype_ok = _schema.dtype_accepted(t.name, dt, t.dtype)
+        if not dtype_ok or t.shape != shape:
+            alt = " or F16" if not dtype_ok and dt == DTYPE_F32 and _schema.f16_allowed(t.name) else ""
+            _fail("SCHEMA", "tensor '%s': expected %s%s %s, found %s", t.name, DTYPE_NAMES[dt], alt,
+                  _shape_str(None, shape), _shape_str(t.dtype, t.shape))
 
 
 # ---- step 7: padding, CRCs, keypoint values, finite weights --------------------------------
@@ -669,14 +673,20 @@ def _check_keypoints(data, tensors, config):
         _fail("SCHEMA", "tensor 'keypoints.knn': object %d row %d does not contain the point itself", o, i)
 
 
-def _check_finite(data, tensors):
+def _check_finite(data, tensors, dtype):
+    """NUMERIC for the first NaN/Inf in the tensors of `dtype`: every F16 one whatever
+    check_finite says (the C loader widens each value), the F32 ones under check_finite."""
     for t in tensors:
-        if t.dtype != DTYPE_F32:
+        if t.dtype != dtype:
             continue
         a = _array(data, t)
         bad = ~np.isfinite(a)
         if bad.any():
-            _fail("NUMERIC", "tensor '%s': element %d is not finite", t.name, int(np.flatnonzero(bad)[0]))
+            k = int(np.flatnonzero(bad)[0])
+            if dtype == DTYPE_F16:
+                _fail("NUMERIC", "tensor '%s': F16 element %d is not finite (0x%04x)", t.name, k,
+                      int(a[k:k + 1].view("<u2")[0]))
+            _fail("NUMERIC", "tensor '%s': element %d is not finite", t.name, k)
 
 
 # ---- driver -------------------------------------------------------------------------------
@@ -701,8 +711,9 @@ def _read(src, check_finite, verify_crc):
     if verify_crc:
         _check_crcs(data, tensors)
     _check_keypoints(data, tensors, config)
+    _check_finite(data, tensors, DTYPE_F16)
     if check_finite:
-        _check_finite(data, tensors)
+        _check_finite(data, tensors, DTYPE_F32)
     return CkpwFile(h, config, tensors, data)
 
 

@@ -11,6 +11,8 @@ Two lists are derived from a config dict:
   in directory order: the official list with the renaming and BN-folding rules of FORMAT §6
   applied, then the three keypoint tensors. This is FORMAT §6.1, derived independently of
   the C table in lib/schema.c (tests compare both against the official listings).
+  Every weight (each entry before the keypoint tensors) is listed as F32 and may also be
+  stored as F16 (`dtype_accepted`); the keypoint tensors have exactly their dtype.
 
 The writer and the independent reader both check files against `expected_tensors`; the BN
 rule (`bn_source_layer`) is shared with `convert.fold_bn`. Nothing here imports numpy or torch.
@@ -21,7 +23,7 @@ num_filters, init/refine GNN layer counts, query_dims and input_size.
 """
 
 from . import (BACKBONE_HRNET_W18, BACKBONE_IDS, BACKBONE_NAMES, BACKBONE_RESNET18,
-               BACKBONE_RESNET34, DTYPE_F32, DTYPE_I32, RESNET_BLOCKS, RESNET_DEFAULT_WIDTH, KEYPOINTS_KNN, KEYPOINTS_MM, KEYPOINTS_NORMALIZED)
+               BACKBONE_RESNET34, DTYPE_F16, DTYPE_F32, DTYPE_I32, RESNET_BLOCKS, RESNET_DEFAULT_WIDTH, KEYPOINTS_KNN, KEYPOINTS_MM, KEYPOINTS_NORMALIZED)
 from .. import __version__
 
 OFFICIAL_PREFIX = "init_net.img_backbone."
@@ -381,6 +383,18 @@ def keypoint_tensors(config):
         (KEYPOINTS_NORMALIZED, DTYPE_F32, (n_obj, n, 3)),
         (KEYPOINTS_KNN, DTYPE_I32, (n_obj, n, config["graph_k"])),
     ]
+
+
+def f16_allowed(name):
+    """Whether tensor `name` may be stored as F16 in place of F32 (FORMAT §6): every float
+    weight; not the keypoint tensors (3D geometry in mm that feeds PnP stays F32; the k-NN
+    table is I32)."""
+    return name not in (KEYPOINTS_MM, KEYPOINTS_NORMALIZED, KEYPOINTS_KNN)
+
+
+def dtype_accepted(name, expected, found):
+    """Whether a tensor listed by `expected_tensors` as `expected` may have dtype `found`."""
+    return found == expected or (found == DTYPE_F16 and expected == DTYPE_F32 and f16_allowed(name))
 
 
 def expected_tensors(config):

@@ -7,6 +7,7 @@ then computes W'·x + b' where the official one computed BN(W·x + b): the same 
 the float32 rounding of the folded weights. Layers without a BN load as they are; the
 keypoints and the kNN graph come from the file (the graph is checked against the one the
 reference recomputes). Used by `evaluate --weights` to run the very file the C library runs.
+F16 weights are widened exactly to float32, as the C loader does.
 """
 
 from __future__ import annotations
