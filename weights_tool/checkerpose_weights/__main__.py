@@ -3,6 +3,7 @@
     convert          official checkpoint + keypoints -> .ckpw               (convert/converter.py)
     inspect          validate a .ckpw file and print header/config/tensors  (this file, format/reader.py)
     set-metadata     rewrite the object metadata of a .ckpw, tensors kept    (convert/metadata.py)
+    recast           rewrite a .ckpw with F16 (or F32) float weights          (convert/dtype.py)
     make-checkpoint  synthetic official-format checkpoint for tests         (reference/synthetic.py)
     make-keypoints   synthetic FPS keypoint pickle for tests                (reference/synthetic.py)
     golden           reference outputs of the PyTorch model                 (reference/golden.py)
@@ -31,6 +32,8 @@ _SUBCOMMANDS = {
     "inspect": (None, None, None, "validate a .ckpw file and print its header, config and tensors"),
     "set-metadata": ("convert.metadata", "add_set_metadata_args", "run_set_metadata",
                      "rewrite the recommended decoding, names and symmetries of a .ckpw (tensors kept)"),
+    "recast": ("convert.dtype", "add_recast_args", "run_recast",
+               "rewrite a .ckpw with its float weights stored as F16 or F32 (config and keypoints kept)"),
     "make-checkpoint": ("reference.synthetic", "add_make_checkpoint_args", "run_make_checkpoint",
                         "write a synthetic official-format checkpoint (tests)"),
     "make-keypoints": ("reference.synthetic", "add_make_keypoints_args", "run_make_keypoints",

@@ -608,6 +608,50 @@ def test_finite_weights(small):
 
 # ---- F16 weights (FORMAT §6, doc/bad-inputs.md W28) -----------------------------------------
 
+def test_f16_round_trip(small, tmp_path):
+    from checkerpose_weights.convert.dtype import cast_weights, recast
+    cfg, tensors, data = small[0], small[1], small[2]
+    half = cast_weights(tensors, "f16")
+    by = dict(half)
+    assert by["keypoints.mm"].dtype == np.float32 and by["keypoints.knn"].dtype == np.int32
+    assert by["keypoints.normalized"].dtype == np.float32
+    assert all(a.dtype == np.float16 for n, a in half[:-3])
+    buf = build_ckpw(cfg, half)
+    f = read_bytes(buf)
+    assert [t.dtype_name for t in f.tensors] == ["F16"] * (len(half) - 3) + ["F32", "F32", "I32"]
+    for (n, a), t in zip(tensors, f.tensors):
+        want = a if n.startswith("keypoints.") else a.astype(np.float16)  # round to nearest even
+        assert f.array(n).dtype == want.dtype and f.array(n).tobytes() == want.tobytes(), n
+        assert t.nbytes == want.nbytes
+    assert len(buf) < 0.55 * len(data)
+    # the file rewritten by `recast` is the same bytes; back to f32 gives the widened values
+    src = tmp_path / "a.ckpw"
+    src.write_bytes(data)
+    assert cli.main(["recast", str(src), "--dtype", "f16", "--out", str(tmp_path / "h.ckpw")]) == 0
+    assert (tmp_path / "h.ckpw").read_bytes() == buf
+    g = recast(str(tmp_path / "h.ckpw"), str(tmp_path / "w.ckpw"), "f32")
+    for n, a in half:
+        assert g.array(n).tobytes() == a.astype(a.dtype if n.startswith("keypoints.") else np.float32).tobytes()
+    # a mixed file (some weights F16, the rest F32) is valid too
+    mixed = [(n, a.astype(np.float16) if n == "seg_block.weight" else a) for n, a in tensors]
+    g = read_bytes(build_ckpw(cfg, mixed))
+    assert (g.info("seg_block.weight").dtype_name, g.info("seg_block.bias").dtype_name) == ("F16", "F32")
+
+
+def test_f16_rounding_and_range():
+    from checkerpose_weights.convert.dtype import DtypeError, cast_weights
+    x = np.array([1 + 2 ** -11, 1 + 3 * 2 ** -11, 2 ** -25, 3 * 2 ** -26, 65504, -65504, 1e-8, -0.0],
+                 np.float32)
+    (_, h), = cast_weights([("w", x)], "f16")  # ties to even; subnormals; the range ends
+    assert h.tolist() == [1.0, 1 + 2 ** -9, 0.0, 2 ** -24, 65504.0, -65504.0, 0.0, -0.0]
+    assert np.signbit(h[-1])
+    for bad in (65504.01, -70000.0, np.inf, np.nan):
+        with pytest.raises(DtypeError, match=r"tensor 'w': element 1 = .* does not fit in F16"):
+            cast_weights([("w", np.array([0, bad], np.float32))], "f16")
+    with pytest.raises(DtypeError, match="weight dtype"):
+        cast_weights([], "bf16")
+
+
 def test_f16_non_finite_refused(small):
     cfg, tensors = small[0], small[1]
     buf = build_ckpw(cfg, [(n, a if n.startswith("keypoints.") else a.astype(np.float16)) for n, a in tensors])

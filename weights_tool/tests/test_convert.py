@@ -130,6 +130,35 @@ def test_lm_two_objects_and_determinism(hrnet):
         convert(str(d / "ckpt"), str(d / "x.ckpw"), keypoints=kp, obj_ids=[5])
 
 
+def test_convert_dtype_f16(hrnet, tmp_path, capsys):
+    """`--dtype f16`: the f32 file's weights rounded to nearest even, keypoints kept F32, half
+    the size; a weight beyond the F16 range is refused naming it (nothing written)."""
+    d = hrnet[0]
+    kp = str(d / "obj_000001.pkl")
+    convert(str(d / "ckpt"), str(tmp_path / "f32.ckpw"), keypoints=[kp])
+    assert cli.main(["convert", "--checkpoint", str(d / "ckpt"), "--keypoints", kp, "--dtype", "f16",
+                     "--out", str(tmp_path / "f16.ckpw")]) == 0
+    f, h = read_file(str(tmp_path / "f32.ckpw")), read_file(str(tmp_path / "f16.ckpw"))
+    assert h.config == f.config and h.names() == f.names()
+    for t in f.tensors:
+        a, b = f.array(t.name), h.array(t.name)
+        want = a if t.name.startswith("keypoints.") else a.astype(np.float16)
+        assert b.dtype == want.dtype and b.tobytes() == want.tobytes(), t.name
+    assert os.path.getsize(tmp_path / "f16.ckpw") < 0.51 * os.path.getsize(tmp_path / "f32.ckpw")
+    big = random_state_dict(listing("hrnet_w18"), 2)
+    big["up_net.0.3.weight"][0, 0, 1, 1] = 7.0e4  # no BN gamma reaches it: stays 7e4 after folding
+    big["up_net.0.4.weight"][:] = 1.0
+    big["up_net.0.4.running_var"][:] = 1.0 - 1e-5
+    big["up_net.0.4.running_mean"][:] = 0.0
+    save_official(big, tmp_path / "big.pth")
+    assert cli.main(["convert", "--checkpoint", str(tmp_path / "big.pth"), "--keypoints", kp, "--dtype", "f16",
+                     "--out", str(tmp_path / "big.ckpw")]) == 1
+    err = capsys.readouterr().err
+    assert re.search(r"--dtype f16: tensor 'up_net.0.3.weight': element 4 = 699\d\d.* does not fit in F16|"
+                     r"element 4 = 70000\.\d* does not fit in F16", err), err
+    assert not (tmp_path / "big.ckpw").exists()
+
+
 def _write_ply(path, pts):
     hdr = ("ply\nformat binary_little_endian 1.0\nelement vertex %d\nproperty float x\nproperty float y\n"
            "property float z\nproperty uchar red\nelement face 0\nproperty list uchar int vertex_indices\n"

@@ -342,7 +342,7 @@ def object_slots(paths, obj_ids=None):
 
 def convert(checkpoint, out, keypoints=None, model_ply=None, obj_ids=None, diameters=None,
             graph_k=20, bn_eps=1e-5, visibility_ply=None, self_occlusion=True,
-            visibility_viewpoints=2562, jobs=1, objects=None):
+            visibility_viewpoints=2562, jobs=1, objects=None, dtype="f32"):
     """Convert; returns (config, n_tensors). Raises ConvertError or format.reader.CkpwError.
 
     `obj_ids`: one per keypoint set in the order given, or None for the ids of the file names
@@ -352,10 +352,15 @@ def convert(checkpoint, out, keypoints=None, model_ply=None, obj_ids=None, diame
     `visibility_viewpoints` (an icosphere vertex count, the paper's 2562) and `jobs` (worker
     processes) tune it. `objects`: config["objects"] (FORMAT §4.1) in slot order, or a
     function of the slot ids that returns it (None: empty slots, official decoding).
+    `dtype`: "f32", or "f16" to store the float weights in half precision (round to nearest
+    even; a weight beyond the F16 range is refused; the keypoints stay F32; convert/dtype.py).
     """
     import torch
     from ..format.writer import write_ckpw
+    from .dtype import DtypeError, DTYPES, cast_weights
     from .fold_bn import FoldError, fold_state_dict
+    if dtype not in DTYPES:
+        raise ConvertError("--dtype %r is not one of %s" % (dtype, ", ".join(DTYPES)))
     kp_inputs = _read_keypoint_inputs(keypoints or [], model_ply or [])  # cheap checks first
     n_obj = len(kp_inputs)
     if n_obj > MAX_OBJECTS:
@@ -409,6 +414,10 @@ def convert(checkpoint, out, keypoints=None, model_ply=None, obj_ids=None, diame
         weights = fold_state_dict(state, eps=bn_eps)
     except FoldError as e:
         raise ConvertError(str(e)) from None
+    try:
+        weights = cast_weights(weights, dtype)
+    except DtypeError as e:
+        raise ConvertError("--dtype %s: %s" % (dtype, e)) from None
 
     sets = _keypoint_sets(kp_inputs, cfg["n_keypoints"])
     mm, nrm, knn = keypoint_arrays(sets, cfg["n_keypoints"], graph_k, names=[p for _, p, _ in kp_inputs])
@@ -447,6 +456,9 @@ def add_convert_args(p):
     p.add_argument("--graph-k", type=int, default=20, help="k of the static kNN graph, self included (official 20)")
     p.add_argument("--bn-eps", type=float, default=1e-5,
                    help="BatchNorm eps (not stored in checkpoints; official 1e-5)")
+    p.add_argument("--dtype", choices=("f32", "f16"), default="f32",
+                   help="storage of the float weights: f32, or f16 (half the size; the keypoints stay "
+                        "f32; a weight beyond +-65504 is refused)")
     p.add_argument("--out", required=True, help="output .ckpw path")
     from .metadata import add_metadata_args
     return add_metadata_args(p)
@@ -459,7 +471,7 @@ def run_convert(args):
                      bn_eps=args.bn_eps, visibility_ply=args.visibility_ply,
                      self_occlusion=not args.no_self_occlusion,
                      visibility_viewpoints=args.visibility_viewpoints, jobs=args.jobs,
-                     objects=lambda ids: objects_from_args(args, ids))
+                     objects=lambda ids: objects_from_args(args, ids), dtype=args.dtype)
     print("%s: %s, %d keypoints x %d object(s), %d tensors" % (
         args.out, BACKBONE_NAMES[cfg["backbone"]], cfg["n_keypoints"], cfg["n_objects"], n))
     for slot, (oid, _, path, how) in enumerate(object_slots(args.keypoints or args.model_ply, args.obj_id)):
