@@ -82,6 +82,34 @@ def test_small_config_matches_reference(work, seed):
     assert (info["n_keypoints"], info["graph_k"], info["num_filters"], info["query_dims"]) == (64, 12, 64, [64, 64, 32])
 
 
+def test_f16_file_runs_its_widened_weights(work):
+    """An F16 file (`convert --dtype f16`, the small config): `checkerpose predict` gives the very
+    outputs of the same file widened back to float32 (`recast --dtype f32`): the loader's
+    widening is exact and the kernels see float32. Against the float32 conversion the ids only
+    get a sanity bound (>= 90 % identical; garbage weights agree on a few %): how far F16 rounding
+    moves a network depends on the network, and random-init ones like this amplify it
+    (tests/bench/f16_bench.py measures the full models and the trained demo model)."""
+    import numpy as np
+    tag, ckpt, f32 = model(work, "resnet18", ["a.pkl"], config="small", graph_k=12)
+    f16, wide = work / f"{tag}_f16.ckpw", work / f"{tag}_f16_widened.ckpw"
+    py("convert", "--checkpoint", ckpt, "--graph-k", 12, "--keypoints", work / "a.pkl", "--dtype", "f16",
+       "--out", f16)
+    py("recast", f16, "--dtype", "f32", "--out", wide)
+    assert f16.stat().st_size < 0.52 * f32.stat().st_size
+    inp = work / "f16_input.f32"
+    np.random.default_rng(3).uniform(-2, 2, (3, 128, 128)).astype("<f4").tofile(inp)
+    outs = {}
+    for m in (f32, f16, wide):
+        d = work / f"f16_out_{m.stem}"
+        run([CLI, "predict", "--weights", m, "--input-tensor", inp, "--out", d])
+        outs[m] = {n: (d / n).read_bytes() for n in ("roi_logits.f32", "x_logits.f32", "y_logits.f32",
+                                                      "seg_logits.f32", "x_id.i32", "y_id.i32")}
+    assert outs[f16] == outs[wide]
+    for n in ("x_id.i32", "y_id.i32"):
+        a, b = (np.frombuffer(outs[m][n], "<i4") for m in (f32, f16))
+        assert (a == b).mean() >= 0.9, (n, (a == b).mean())
+
+
 @pytest.mark.parametrize("obj_index", [0, 1])
 def test_lm_multi_object(work, obj_index):
     golden_vs_c(work, "hrnet_w18", 5, ["a.pkl", "b.pkl"], obj_index, obj_ids=(1, 5))
