@@ -549,3 +549,30 @@ def test_duplicate_obj_id_refused_naming_both_files(tiny, tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "object id 5 given to 2 keypoint sets" in err and kp5 in err and str(dup) in err
     assert not (tmp_path / "y.ckpw").exists()
+
+
+def test_reference_reads_f16_files(tmp_path):
+    """The PyTorch reference of an F16 file (`evaluate --weights`, `ckpw_model`) holds exactly
+    the widened weights: its state_dict equals that of the file recast to f32."""
+    import torch
+
+    from checkerpose_weights.convert.dtype import recast
+    from checkerpose_weights.reference.ckpw_model import load_reference
+    from checkerpose_weights.reference.network import NAMED_CONFIGS
+    from checkerpose_weights.reference.synthetic import make_random_model
+    from checkerpose_weights.convert.safe_pickle import write_fps_pkl
+
+    torch.set_num_threads(1)
+    over = {k: v for k, v in NAMED_CONFIGS["small"].items() if k != "backbone"}
+    kps = np.random.default_rng(5).normal(0, 30, (200, 3))
+    model = make_random_model("resnet18", 3, [kps], **over)
+    torch.save({"model_state_dict": model.state_dict(), "optimizer_state_dict": {}, "iteration_step": 1,
+                "best_score": 0.0}, tmp_path / "m.pth")
+    write_fps_pkl(tmp_path / "kp.pkl", {"npoint": len(kps), "id": np.arange(len(kps)), "xyz": kps})
+    convert(str(tmp_path / "m.pth"), str(tmp_path / "h.ckpw"), keypoints=[str(tmp_path / "kp.pkl")], dtype="f16")
+    recast(str(tmp_path / "h.ckpw"), str(tmp_path / "w.ckpw"), "f32")
+    (r16, k16, f16), (r32, k32, _) = load_reference(str(tmp_path / "h.ckpw")), load_reference(str(tmp_path / "w.ckpw"))
+    assert f16.info("backbone.conv1.weight").dtype_name == "F16"
+    a, b = r16.state_dict(), r32.state_dict()
+    assert list(a) == list(b) and all(torch.equal(a[k], b[k]) for k in a)
+    np.testing.assert_array_equal(k16, k32)
