@@ -444,6 +444,48 @@ static int slot_cases(wctx *w)
     return 0;
 }
 
+/* ---- W28: a third base with every float weight F16 (FORMAT.md §6.2; replaces w->f) ----------
+ * It loads (with and without CHECK_FINITE); an Inf or NaN half in a weight is NUMERIC whatever
+ * the flags; every allocation of its load (the widened float32 buffer included) fails once. */
+static int f16_cases(wctx *w)
+{
+    ckp_model_config cfg;
+    ckpw_small_config(&cfg);
+    ckp__schema sc = {0};
+    if (ckp__schema_build(&cfg, &sc) != CKP_OK) return -1;
+    for (int32_t i = 0; i < sc.n; ++i)
+        if (sc.items[i].f16_ok) sc.items[i].dtype = CKP_DTYPE_F16;
+    ckpw_free(&w->f);
+    free(w->pristine);
+    w->pristine = NULL;
+    int rc = ckpw_build(&cfg, sc.items, sc.n, 3, &w->f);
+    ckp__schema_free(&sc);
+    if (rc != 0) return -1;
+    w->pristine = (unsigned char *)malloc((size_t)w->f.data_offset);
+    if (!w->pristine) return -1;
+    memcpy(w->pristine, w->f.buf, (size_t)w->f.data_offset);
+    snprintf(w->name, sizeof w->name, "valid F16 base");
+    emit(w, w->f.size, 0, -1, 0, CKP_OK);
+    snprintf(w->name, sizeof w->name, "valid F16 base CHECK_FINITE");
+    emit(w, w->f.size, CKP_LOAD_CHECK_FINITE, -1, 0, CKP_OK);
+    const int32_t ti = find_tensor(w, "up_net.0.3.weight");
+    if (ti < 0) return -1;
+    static const uint16_t bad[] = {0x7C00, 0xFC00, 0x7E00, 0xFFFF, 0x7C01};
+    for (size_t b = 0; b < sizeof bad / sizeof bad[0]; ++b)
+        for (uint32_t flags = 0; flags <= CKP_LOAD_CHECK_FINITE; ++flags) {
+            char nm[64];
+            snprintf(nm, sizeof nm, "W28 F16 weight 0x%04x%s", bad[b],
+                     flags ? " CHECK_FINITE" : "");
+            const unsigned char v[2] = {(unsigned char)bad[b], (unsigned char)(bad[b] >> 8)};
+            data_case(w, nm, (uint32_t)ti, 6, v, 2, 1, flags, CKP_E_NUMERIC);
+        }
+    for (long k = 0; k < 64; ++k) {
+        snprintf(w->name, sizeof w->name, "W28 F16 base: allocation %ld fails", k);
+        if (emit(w, w->f.size, 0, k, 0, CKP_E_NOMEM)) break;
+    }
+    return 0;
+}
+
 long mf_weights_cases(mf_sink sink, void *ctx)
 {
     wctx w;
@@ -777,8 +819,8 @@ long mf_weights_cases(mf_sink sink, void *ctx)
         snprintf(w.name, sizeof w.name, "W21 allocation %ld fails", k);
         if (emit(&w, w.f.size, 0, k, 0, CKP_E_NOMEM)) break; /* past the last allocation: done */
     }
-    /* W23–W27 on a v1.1 base (replaces w.f) */
-    if (slot_cases(&w) != 0) {
+    /* W23–W27 on a v1.1 base, then W28 on an F16 base (each replaces w.f) */
+    if (slot_cases(&w) != 0 || f16_cases(&w) != 0) {
         free(w.pristine);
         ckpw_free(&w.f);
         return -1;
