@@ -41,7 +41,8 @@ struct ckp_weights {
     unsigned char *data;      /* data section, data_size bytes, 64-byte aligned */
     void *data_alloc;
     /* f32[i]: tensor i as float32 for the F32 and F16 tensors (NULL for I32): in place for F32,
-     * in `wide` (the expanded F16 tensors, one after the other) for F16. */
+     * in `wide` (the expanded F16 tensors, one after the other) for F16. One allocation: `wide`
+     * follows the n pointers. */
     const float **f32;
     float *wide;
 };
@@ -681,10 +682,13 @@ static ckp_status expand_f16(ckp_weights *w)
     size_t n_wide = 0;
     for (int32_t i = 0; i < w->n; ++i)
         if (w->tensors[i].dtype == CKP_DTYPE_F16) n_wide += (size_t)(w->tensors[i].nbytes / 2);
-    w->f32 = (const float **)ckp__calloc((size_t)w->n, sizeof *w->f32);
-    if (n_wide) w->wide = (float *)ckp__malloc(n_wide * sizeof *w->wide); /* data_size ≤ 1 GiB */
-    if (!w->f32 || (n_wide && !w->wide))
+    /* data_size <= 1 GiB: no overflow */
+    const size_t bytes = (size_t)w->n * sizeof *w->f32 + n_wide * sizeof *w->wide;
+    w->f32 = (const float **)ckp__malloc(bytes);
+    if (!w->f32)
         return ckp__fail(CKP_E_NOMEM, "out of memory expanding %zu F16 weights to float32", n_wide);
+    memset(w->f32, 0, (size_t)w->n * sizeof *w->f32);
+    w->wide = (float *)(void *)(w->f32 + w->n); /* pointers are at least float-aligned */
     float *dst = w->wide;
     for (int32_t i = 0; i < w->n; ++i) {
         const ckp_tensor_info *t = &w->tensors[i];
@@ -894,8 +898,7 @@ void ckp_weights_free(ckp_weights *w)
     ckp__free(w->tensors);
     ckp__free(w->objects);
     ckp__free(w->data_alloc);
-    ckp__free(w->f32);
-    ckp__free(w->wide);
+    ckp__free(w->f32); /* and w->wide, in the same block */
     ckp__free(w);
 }
 
