@@ -10,7 +10,7 @@ set(CKP_TEST_ENV
   "ASAN_OPTIONS=detect_leaks=1:intercept_tls_get_addr=0:strict_string_checks=1"
   "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1")
 
-add_library(ckp_test_support STATIC unit/ckpw_builder.c)
+add_library(ckp_test_support STATIC unit/ckpw_builder.c unit/net_outs.c)
 target_include_directories(ckp_test_support PUBLIC unit ${PROJECT_SOURCE_DIR}/lib)
 target_link_libraries(ckp_test_support PUBLIC checkerpose PkgConfig::CMOCKA m)
 

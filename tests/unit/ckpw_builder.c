@@ -97,6 +97,12 @@ void ckpw_small_config(ckp_model_config *c)
     c->diameter_mm[1] = 50.f;
 }
 
+void ckpw_small64_config(ckp_model_config *c)
+{
+    ckpw_small_config(c);
+    c->input_size = 64, c->init_bits = 1, c->code_bits = 4;
+}
+
 void ckpw_resnet18_small_config(ckp_model_config *c)
 {
     ckpw_official_config(c, CKP_BACKBONE_RESNET18);

@@ -21,6 +21,9 @@ typedef struct ckpw_file {
 
 /* A small but complete hrnet_w18 config (N = 16, k = 4, F = 8, 2 objects). */
 void ckpw_small_config(ckp_model_config *c);
+/* The small hrnet_w18 config at the smallest input the schema allows: 64x64, init_bits 1,
+ * code_bits 4 (the same ops and call sites as ckpw_small_config, a 16x cheaper pass). */
+void ckpw_small64_config(ckp_model_config *c);
 /* The small resnet18 config: backbone_width 32 (features 32/64/128/256), input 128, init_bits
  * 2, code_bits 5 (3 refinement stages), N = 64, k = 12, F = 64, query dims 64/64/32, 1 object. */
 void ckpw_resnet18_small_config(ckp_model_config *c);

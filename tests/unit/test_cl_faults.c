@@ -479,9 +479,7 @@ static void test_cl_faults(void **state)
     fixture *fx = (fixture *)calloc(1, sizeof *fx);
     assert_non_null(fx);
     ckp_model_config cfg;
-    ckpw_small_config(&cfg);
-    /* the smallest input the schema allows (same ops and call sites, a 16x cheaper pass) */
-    cfg.input_size = 64, cfg.init_bits = 1, cfg.code_bits = 4;
+    ckpw_small64_config(&cfg);
     assert_int_equal(ckpw_build(&cfg, NULL, 0, 4, &fx->file), 0);
     assert_int_equal(ckp_weights_open_memory(fx->file.buf, fx->file.size, 0, &fx->w), CKP_OK);
     const size_t n_in = 3u * 64 * 64;

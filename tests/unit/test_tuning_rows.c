@@ -26,6 +26,7 @@
 
 #include "ckp_cl.h"
 #include "ckpw_builder.h"
+#include "net_outs.h"
 #include "test_util.h"
 
 static const char *const k_rows[] = {
@@ -47,28 +48,6 @@ static const char *const k_rows[] = {
     "-DCKP_WG_TILE=1", /* one */
 };
 #define N_ROWS (sizeof k_rows / sizeof k_rows[0])
-
-typedef struct outs {
-    float *roi, *xl, *yl, *seg;
-    int32_t *xi, *yi;
-    size_t n, nb, ng;
-} outs;
-
-static void outs_alloc(outs *o, const ckp_model_config *c)
-{
-    o->n = c->n_keypoints, o->nb = c->code_bits;
-    const size_t g = (size_t)1 << c->code_bits; /* seg_logits [2][G][G], G = 2^code_bits */
-    o->ng = 2 * g * g;
-    o->roi = calloc(o->n, sizeof(float)), o->xl = calloc(o->n * o->nb, sizeof(float));
-    o->yl = calloc(o->n * o->nb, sizeof(float)), o->seg = calloc(o->ng, sizeof(float));
-    o->xi = calloc(o->n, sizeof(int32_t)), o->yi = calloc(o->n, sizeof(int32_t));
-    assert_true(o->roi && o->xl && o->yl && o->seg && o->xi && o->yi);
-}
-
-static void outs_free(outs *o)
-{
-    free(o->roi), free(o->xl), free(o->yl), free(o->seg), free(o->xi), free(o->yi);
-}
 
 /* Row 0 (the reference) always runs; CKP_TUNING_ROWS unset: every row. */
 static int row_selected(size_t i)
@@ -95,13 +74,10 @@ static void run_rows(const char *label, const ckp_model_config *cfg)
     float *x = malloc(nin * sizeof(float));
     assert_non_null(x);
     uint32_t r = 7;
-    for (size_t i = 0; i < nin; ++i) {
-        r = r * 1664525u + 1013904223u;
-        x[i] = (float)((r >> 9) & 0xffff) / 32768.0f - 1.0f;
-    }
-    outs ref, got;
-    outs_alloc(&ref, cfg);
-    outs_alloc(&got, cfg);
+    net_random_input(x, nin, &r);
+    net_outs ref, got;
+    assert_int_equal(net_outs_alloc(&ref, cfg), 0);
+    assert_int_equal(net_outs_alloc(&got, cfg), 0);
     for (size_t i = 0; i < N_ROWS; ++i) {
         if (!row_selected(i)) continue;
         ckp_context_params p;
@@ -113,8 +89,7 @@ static void run_rows(const char *label, const ckp_model_config *cfg)
         ckp_status st = ckp_context_create(&p, &ctx);
         if (st == CKP_OK) st = ckp_model_load_memory(ctx, f.buf, f.size, 0, &m);
         if (st == CKP_OK) st = ckp_session_create(m, &s);
-        outs *o = i ? &got : &ref;
-        ckp_net_outputs no = {o->roi, o->xl, o->yl, o->seg, o->xi, o->yi};
+        ckp_net_outputs no = net_outs_view(i ? &got : &ref);
         if (st == CKP_OK) st = ckp_session_run_tensor(s, x, 0, &no);
         if (st != CKP_OK)
             fail_msg("%s, row %zu (%s): %s: %s", label, i, k_rows[i] ? k_rows[i] : "device",
@@ -126,19 +101,7 @@ static void run_rows(const char *label, const ckp_model_config *cfg)
                t->lin_co, t->ec_ch, t->maps_px, t->util_vec, t->wg_tile, t->wg_map, t->wg_gather,
                t->wg_point, t->wg_util);
         if (i) {
-            const char *what = NULL;
-            if (memcmp(got.roi, ref.roi, ref.n * sizeof(float)))
-                what = "roi_logits";
-            else if (memcmp(got.xl, ref.xl, ref.n * ref.nb * sizeof(float)))
-                what = "x_logits";
-            else if (memcmp(got.yl, ref.yl, ref.n * ref.nb * sizeof(float)))
-                what = "y_logits";
-            else if (memcmp(got.seg, ref.seg, ref.ng * sizeof(float)))
-                what = "seg_logits";
-            else if (memcmp(got.xi, ref.xi, ref.n * sizeof(int32_t)))
-                what = "x_id";
-            else if (memcmp(got.yi, ref.yi, ref.n * sizeof(int32_t)))
-                what = "y_id";
+            const char *what = net_outs_diff(&got, &ref);
             if (what)
                 fail_msg("%s: row %zu (%s): %s differs from the device row", label, i, k_rows[i],
                          what);
@@ -147,8 +110,8 @@ static void run_rows(const char *label, const ckp_model_config *cfg)
         ckp_model_free(m);
         ckp_context_free(ctx);
     }
-    outs_free(&ref);
-    outs_free(&got);
+    net_outs_free(&ref);
+    net_outs_free(&got);
     free(x);
     ckpw_free(&f);
 }
@@ -157,8 +120,7 @@ static void test_hrnet_small(void **state)
 {
     (void)state;
     ckp_model_config cfg;
-    ckpw_small_config(&cfg);
-    cfg.input_size = 64, cfg.init_bits = 1, cfg.code_bits = 4;
+    ckpw_small64_config(&cfg);
     run_rows("hrnet_w18 64", &cfg);
 }
 
