@@ -27,6 +27,7 @@ struct ckp_context {
     cl_uint native_float_width; /* CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT (picks the CPU tuning row) */
     ckp__tuning tuning; /* the row the program was built with (tuning.h), overrides applied */
     cl_ulong max_alloc;
+    size_t base_align; /* CL_DEVICE_MEM_BASE_ADDR_ALIGN in bytes (sub-buffer origins) */
     cl_ulong global_mem;
     char platform_name[128];
     char device_name[128];

@@ -362,6 +362,13 @@ static ckp_status query_device(ckp_context *ctx)
                           &ctx->max_alloc, NULL);
     if (err != CL_SUCCESS)
         return ckp__cl_fail(err, "clGetDeviceInfo(CL_DEVICE_MAX_MEM_ALLOC_SIZE)");
+    cl_uint align_bits = 0;
+    err = clGetDeviceInfo(ctx->device, CL_DEVICE_MEM_BASE_ADDR_ALIGN, sizeof align_bits,
+                          &align_bits, NULL);
+    if (err != CL_SUCCESS)
+        return ckp__cl_fail(err, "clGetDeviceInfo(CL_DEVICE_MEM_BASE_ADDR_ALIGN)");
+    /* bits -> bytes; at least 64 (a float16 vector, the widest load of the kernels) */
+    ctx->base_align = align_bits / 8 > 64 ? align_bits / 8 : 64;
     err = clGetDeviceInfo(ctx->device, CL_DEVICE_GLOBAL_MEM_SIZE, sizeof ctx->global_mem,
                           &ctx->global_mem, NULL);
     if (err != CL_SUCCESS) return ckp__cl_fail(err, "clGetDeviceInfo(CL_DEVICE_GLOBAL_MEM_SIZE)");
@@ -389,7 +396,7 @@ static ckp_status check_params(const ckp_context_params *p)
     if ((p->device_types & CKP_DEVICE_ANY) == 0 || (p->device_types & ~CKP_DEVICE_ANY))
         return ckp__fail(CKP_E_INVALID_ARG,
                          "device_types 0x%x is not a non-empty CKP_DEVICE_* mask", p->device_types);
-    if (p->flags & ~(CKP_CTX_FAST_MATH | CKP_CTX_PROFILING))
+    if (p->flags & ~(CKP_CTX_FAST_MATH | CKP_CTX_PROFILING | CKP_CTX_NO_ACTIVATION_PLAN))
         return ckp__fail(CKP_E_INVALID_ARG, "unknown context flags 0x%x", p->flags);
     if (p->platform_index < -1 || p->device_index < -1)
         return ckp__fail(CKP_E_INVALID_ARG,

@@ -157,6 +157,14 @@ size_t ckp_model_device_bytes(const ckp_model *m)
     return m ? m->plan->weight_bytes : 0;
 }
 
+ckp_status ckp_model_activation_bytes(const ckp_model *m, size_t *planned, size_t *lower_bound)
+{
+    if (!m) return ckp__fail(CKP_E_INVALID_ARG, "ckp_model_activation_bytes: NULL model");
+    if (planned) *planned = m->plan->planned_bytes;
+    if (lower_bound) *lower_bound = m->plan->lower_bound_bytes;
+    return CKP_OK;
+}
+
 const ckp__plan *ckp__model_plan(const ckp_model *m);
 const ckp__plan *ckp__model_plan(const ckp_model *m)
 {

@@ -28,8 +28,7 @@ typedef struct builder {
     ckp__plan *p;
     int group;
     ckp_status st;
-    int wino_v,
-        wino_m; /* the Winograd scratch buffers (shared by every Winograd layer), -1 = none */
+    int wino_v, wino_m; /* the storage ids of the Winograd scratch (scratch_buf), -1 = none */
 } builder;
 
 /* ---- plan storage ---------------------------------------------------------------------------- */
@@ -38,27 +37,53 @@ static int new_buf(builder *b, size_t floats)
     ckp__plan *p = b->p;
     if (b->st != CKP_OK) return -1;
     if (ckp__grow((void **)&p->buf_bytes, p->n_bufs, &p->cap_bufs, 256, sizeof *p->buf_bytes) !=
-        0) {
+            0 ||
+        ckp__grow((void **)&p->buf_share, p->n_bufs, &p->cap_share, 256, sizeof *p->buf_share) !=
+            0) {
         b->st = ckp__fail(CKP_E_NOMEM, "plan: out of memory");
         return -1;
     }
     p->buf_bytes[p->n_bufs] = floats * sizeof(float);
-    p->activation_bytes += floats * sizeof(float);
+    p->buf_share[p->n_bufs] = p->n_bufs;
     return p->n_bufs++;
 }
 
-/* A buffer shared by several ops that use it one after another (scratch): created on first use,
- * grown to the largest request. */
-static int scratch_buf(builder *b, int *id, size_t floats)
+/* A scratch buffer of one layer (the Winograd V and M): a buffer of its own for the planner,
+ * which gives it memory only over its layer, and, without the planner, a view of the one
+ * storage id *root that every layer's scratch of that kind shares (referenced by no op; created
+ * on first use, grown to the largest request), as they are used one after another. */
+static int scratch_buf(builder *b, int *root, size_t floats)
 {
     if (b->st != CKP_OK) return -1;
-    if (*id < 0) return *id = new_buf(b, floats);
+    if (*root < 0) *root = new_buf(b, floats);
+    if (*root < 0) return -1;
     ckp__plan *p = b->p;
-    if (p->buf_bytes[*id] < floats * sizeof(float)) {
-        p->activation_bytes += floats * sizeof(float) - p->buf_bytes[*id];
-        p->buf_bytes[*id] = floats * sizeof(float);
-    }
-    return *id;
+    if (p->buf_bytes[*root] < floats * sizeof(float)) p->buf_bytes[*root] = floats * sizeof(float);
+    const int id = new_buf(b, floats);
+    if (id >= 0) p->buf_share[id] = *root;
+    return id;
+}
+
+/* The buffers of an op (network.h): the ids of the struct, then the fixed ids a kind's kernel
+ * takes from the session (enqueue_patch, enqueue_initdec, enqueue_bitupd in session.c). */
+int ckp__op_buffers(const ckp__op *o, int32_t ids[CKP__OP_MAX_BUFS])
+{
+    static const int32_t k_patch[] = {CKP__B_X_ID, CKP__B_Y_ID, CKP__B_ROI};
+    static const int32_t k_initdec[] = {CKP__B_ROI_LOGITS, CKP__B_X_LOGITS, CKP__B_Y_LOGITS,
+                                        CKP__B_X_ID,       CKP__B_Y_ID,     CKP__B_ROI};
+    static const int32_t k_bitupd[] = {CKP__B_X_LOGITS, CKP__B_Y_LOGITS, CKP__B_X_ID, CKP__B_Y_ID};
+    const int32_t *fixed = NULL;
+    size_t n_fixed = 0;
+    if (o->kind == CKP__OP_PATCH) fixed = k_patch, n_fixed = CKP__COUNT(k_patch);
+    if (o->kind == CKP__OP_INITDEC) fixed = k_initdec, n_fixed = CKP__COUNT(k_initdec);
+    if (o->kind == CKP__OP_BITUPD) fixed = k_bitupd, n_fixed = CKP__COUNT(k_bitupd);
+    const int32_t own[4] = {o->in, o->in2, o->out, o->res};
+    int n = 0;
+    for (int i = 0; i < 4; ++i)
+        if (own[i] >= 0) ids[n++] = own[i];
+    for (size_t i = 0; i < n_fixed; ++i)
+        ids[n++] = fixed[i];
+    return n;
 }
 
 static ckp__op *new_op(builder *b, int kind)
@@ -653,7 +678,6 @@ ckp_status ckp__plan_build(ckp_context *ctx, const ckp_weights *w, ckp__plan **o
                                         0};
     for (int i = 0; i < CKP__B_FIXED; ++i)
         new_buf(&b, fixed[i]);
-    p->activation_bytes -= fixed[CKP__B_INPUT] * sizeof(float);
     map x = {-1, S, S, 3};
     ckp__op *o = new_op(&b, CKP__OP_CHW2HWC);
     if (o) {
@@ -683,6 +707,9 @@ ckp_status ckp__plan_build(ckp_context *ctx, const ckp_weights *w, ckp__plan **o
         for (uint32_t i = 0; b.st == CKP_OK && i < cfg.n_objects; ++i)
             p->knn[i] = upload(&b, knn + i * per, per * sizeof(int32_t), "keypoints.knn");
     }
+    if (b.st == CKP_OK)
+        b.st = ckp__plan_memory(p, ctx->base_align,
+                                ctx->max_alloc < SIZE_MAX ? (size_t)ctx->max_alloc : SIZE_MAX);
     if (b.st != CKP_OK) {
         ckp__plan_free(p);
         return b.st;
@@ -704,5 +731,9 @@ void ckp__plan_free(ckp__plan *p)
     ckp__free(p->knn);
     ckp__free(p->ops);
     ckp__free(p->buf_bytes);
+    ckp__free(p->buf_share);
+    ckp__free(p->buf_arena);
+    ckp__free(p->buf_offset);
+    ckp__free(p->arena_bytes);
     ckp__free(p);
 }

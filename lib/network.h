@@ -4,8 +4,9 @@
  * At model creation the plan is built once from the config: every layer's weights are packed
  * for its kernel and uploaded, and the forward pass is recorded as an ordered list of ops that
  * refer to intermediate buffers by index, each with the named parameters of its kind (the op
- * table CKP__OP_KINDS below). A session allocates those buffers once and a forward pass is only
- * enqueues.
+ * table CKP__OP_KINDS below). The buffers' device memory is planned then too (planner.c:
+ * buffers never live at the same op share it); a session allocates it once and a forward pass
+ * is only enqueues.
  */
 #ifndef CKP_NETWORK_H
 #define CKP_NETWORK_H
@@ -163,16 +164,36 @@ typedef struct ckp__op {
 } ckp__op;
 #undef CKP__OP_MEMBER
 
+/* Every buffer id op `o` reads or writes: in, in2, out, res and the fixed ids its kind uses
+ * implicitly (PATCH, INITDEC, BITUPD; the k-NN id of EDGE is its in2), written to ids[], -1
+ * entries skipped; returns the count (at most CKP__OP_MAX_BUFS). */
+#define CKP__OP_MAX_BUFS 10
+int ckp__op_buffers(const ckp__op *o, int32_t ids[CKP__OP_MAX_BUFS]);
+
 typedef struct ckp__plan {
     ckp__op *ops;
     int32_t n_ops, cap_ops;
-    size_t *buf_bytes; /* per buffer id; 0 for ids bound at run time */
-    int32_t n_bufs, cap_bufs;
+    size_t *buf_bytes;  /* per buffer id; 0 for ids bound at run time */
+    int32_t *buf_share; /* per buffer id: the id whose storage it uses without the planner (the
+                           Winograd scratch of every layer shares one; else itself) */
+    int32_t n_bufs, cap_bufs, cap_share;
     cl_mem *knn; /* per object */
     int32_t n_objects;
-    size_t weight_bytes;     /* device bytes of packed weights */
-    size_t activation_bytes; /* device bytes a session allocates */
+    size_t weight_bytes; /* device bytes of packed weights */
+    /* The activation memory plan (planner.c): buffer id i lives in arena buf_arena[i] at byte
+     * offset buf_offset[i] (-1: no storage, size 0 or bound at run time). */
+    int32_t *buf_arena;
+    size_t *buf_offset;
+    size_t *arena_bytes; /* [n_arenas], each at most the device's max allocation */
+    int32_t n_arenas;
+    size_t planned_bytes;     /* sum of arena_bytes */
+    size_t lower_bound_bytes; /* the largest sum of simultaneously live buffers */
+    size_t unplanned_bytes;   /* what a session allocates without the planner */
 } ckp__plan;
+
+/* Plans the activation memory of `p` (planner.c): live ranges from the op list, offsets aligned
+ * to `align` bytes, arenas of at most `cap` bytes. Fills buf_arena .. unplanned_bytes. */
+ckp_status ckp__plan_memory(ckp__plan *p, size_t align, size_t cap);
 
 /* Builds the plan for validated weights (packs + uploads every layer). */
 ckp_status ckp__plan_build(ckp_context *ctx, const ckp_weights *w, ckp__plan **out);

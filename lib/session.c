@@ -2,7 +2,8 @@
 /*
  * session.c — per-thread inference state: a command queue, the session's own kernel objects
  * (clSetKernelArg is the one OpenCL call that is not thread-safe on a shared kernel), and every
- * intermediate buffer of the model's plan, allocated once. A forward pass only enqueues: one
+ * intermediate buffer of the model's plan, allocated once (sub-buffers of the planned arenas,
+ * alloc_planned). A forward pass only enqueues: one
  * enqueue function per op kind passes the op's named parameters (network.h) to its kernel's host
  * side.
  */
@@ -23,25 +24,98 @@ struct ckp_session {
     ckp_context *ctx;
     cl_command_queue q;
     cl_kernel k[CKP__OP_COUNT];
-    cl_mem *bufs;
-    int32_t n_bufs;
+    cl_mem *bufs;   /* per buffer id of the plan */
+    cl_mem *arenas; /* the planned arenas (NULL without the planner) */
+    int32_t n_bufs, n_arenas;
     size_t device_bytes;
     ckp_model_config cfg;
     double group_ms[CKP__G_COUNT];
 };
 
+/* Whether s->bufs[i] is a handle of the session's own: every buffer but the k-NN table (the
+ * model's) and, without the planner, the views of a shared storage id (network.c scratch_buf). */
+static int owns_buf(const ckp_session *s, const ckp__plan *p, int32_t i)
+{
+    return s->bufs[i] && i != CKP__B_KNN && (s->arenas || p->buf_share[i] == i);
+}
+
 void ckp_session_free(ckp_session *s)
 {
     if (!s) return;
     if (s->q) clFinish(s->q);
+    const ckp__plan *p = ckp__model_plan(s->model);
     if (s->bufs)
         for (int32_t i = 0; i < s->n_bufs; ++i)
-            if (s->bufs[i] && i != CKP__B_KNN) clReleaseMemObject(s->bufs[i]);
+            if (owns_buf(s, p, i)) clReleaseMemObject(s->bufs[i]);
+    if (s->arenas)
+        for (int32_t a = 0; a < s->n_arenas; ++a)
+            if (s->arenas[a]) clReleaseMemObject(s->arenas[a]);
     for (int i = 0; i < CKP__OP_COUNT; ++i)
         if (s->k[i]) clReleaseKernel(s->k[i]);
     if (s->q) clReleaseCommandQueue(s->q);
     ckp__free(s->bufs);
+    ckp__free(s->arenas);
     ckp__free(s);
+}
+
+static ckp_status new_buffer(ckp_session *s, size_t bytes, cl_mem *out, const char *what, int32_t i)
+{
+    cl_int err;
+    *out = clCreateBuffer(s->ctx->cl, CL_MEM_READ_WRITE, bytes, NULL, &err);
+    if (err == CL_SUCCESS) {
+        s->device_bytes += bytes;
+        return CKP_OK;
+    }
+    *out = NULL;
+    ckp_status st = ckp__cl_fail(err, "clCreateBuffer");
+    ckp__error_prefix("%s %d (%zu bytes)", what, i, bytes);
+    return st;
+}
+
+/* The planned layout (planner.c): one device buffer per arena and every intermediate buffer a
+ * sub-buffer of its arena at its planned offset. Sub-buffers rather than an offset passed to
+ * each kernel: the kernels and their host sides stay as they are (a cl_mem per buffer, no offset
+ * argument to add to every kernel and launch), a sub-buffer is core OpenCL since 1.1 (the library
+ * needs 1.2), and the offsets satisfy its one requirement, an origin aligned to
+ * CL_DEVICE_MEM_BASE_ADDR_ALIGN (planner.c aligns to it). OpenCL leaves undefined only the
+ * concurrent use of overlapping sub-buffers (a write through one while another is read or
+ * written); a session's queue is in order, so its commands never run concurrently, and two
+ * buffers live at the same op, in particular any two one kernel takes, never overlap (planner.c
+ * checks it). */
+static ckp_status alloc_planned(ckp_session *s, const ckp__plan *p)
+{
+    s->arenas = (cl_mem *)ckp__calloc((size_t)p->n_arenas + 1, sizeof *s->arenas);
+    if (!s->arenas) return ckp__fail(CKP_E_NOMEM, "out of memory");
+    s->n_arenas = p->n_arenas;
+    ckp_status st = CKP_OK;
+    for (int32_t a = 0; st == CKP_OK && a < p->n_arenas; ++a)
+        st = new_buffer(s, p->arena_bytes[a], &s->arenas[a], "activation arena", a);
+    for (int32_t i = 0; st == CKP_OK && i < p->n_bufs; ++i) {
+        if (p->buf_arena[i] < 0) continue;
+        const cl_buffer_region r = {p->buf_offset[i], p->buf_bytes[i]};
+        cl_int err;
+        s->bufs[i] = clCreateSubBuffer(s->arenas[p->buf_arena[i]], CL_MEM_READ_WRITE,
+                                       CL_BUFFER_CREATE_TYPE_REGION, &r, &err);
+        if (err != CL_SUCCESS) {
+            s->bufs[i] = NULL;
+            st = ckp__cl_fail(err, "clCreateSubBuffer");
+            ckp__error_prefix("activation buffer %d (%zu bytes at %zu in arena %d)", i,
+                              p->buf_bytes[i], p->buf_offset[i], p->buf_arena[i]);
+        }
+    }
+    return st;
+}
+
+/* Without the planner (CKP_CTX_NO_ACTIVATION_PLAN): a device buffer per storage id. */
+static ckp_status alloc_unplanned(ckp_session *s, const ckp__plan *p)
+{
+    ckp_status st = CKP_OK;
+    for (int32_t i = 0; st == CKP_OK && i < p->n_bufs; ++i)
+        if (i != CKP__B_KNN && p->buf_bytes[i] != 0 && p->buf_share[i] == i)
+            st = new_buffer(s, p->buf_bytes[i], &s->bufs[i], "activation buffer", i);
+    for (int32_t i = 0; st == CKP_OK && i < p->n_bufs; ++i)
+        if (p->buf_share[i] != i) s->bufs[i] = s->bufs[p->buf_share[i]];
+    return st;
 }
 
 ckp_status ckp_session_create(ckp_model *m, ckp_session **out)
@@ -79,24 +153,15 @@ ckp_status ckp_session_create(ckp_model *m, ckp_session **out)
         else
             s->n_bufs = p->n_bufs;
     }
-    for (int32_t i = 0; st == CKP_OK && i < p->n_bufs; ++i) {
-        if (i == CKP__B_KNN || p->buf_bytes[i] == 0) continue;
-        if (p->buf_bytes[i] > s->ctx->max_alloc) {
+    for (int32_t i = 0; st == CKP_OK && i < p->n_bufs; ++i)
+        if (p->buf_bytes[i] > s->ctx->max_alloc)
             st = ckp__fail(CKP_E_CL_RESOURCES,
                            "activation buffer %d needs %.1f MiB, device max allocation is %.1f MiB",
                            i, (double)p->buf_bytes[i] / 1048576.0,
                            (double)s->ctx->max_alloc / 1048576.0);
-            break;
-        }
-        s->bufs[i] = clCreateBuffer(s->ctx->cl, CL_MEM_READ_WRITE, p->buf_bytes[i], NULL, &err);
-        if (err != CL_SUCCESS) {
-            s->bufs[i] = NULL;
-            st = ckp__cl_fail(err, "clCreateBuffer");
-            ckp__error_prefix("activation buffer %d (%zu bytes)", i, p->buf_bytes[i]);
-        } else {
-            s->device_bytes += p->buf_bytes[i];
-        }
-    }
+    if (st == CKP_OK)
+        st = (s->ctx->flags & CKP_CTX_NO_ACTIVATION_PLAN) ? alloc_unplanned(s, p)
+                                                          : alloc_planned(s, p);
     if (st != CKP_OK) {
         ckp_session_free(s);
         return st;

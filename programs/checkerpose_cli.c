@@ -528,6 +528,10 @@ static int run_load(void *args)
     printf("model       : %s, %u keypoints x %u object(s), %.1f MiB of weights on the device\n",
            ckp_backbone_name(c.backbone), c.n_keypoints, c.n_objects,
            (double)ckp_model_device_bytes(m) / 1048576.0);
+    size_t act = 0, act_lb = 0;
+    ckp_model_activation_bytes(m, &act, &act_lb);
+    printf("activations : %.1f MiB per session (planned; lower bound %.1f MiB)\n",
+           (double)act / 1048576.0, (double)act_lb / 1048576.0);
     int32_t knn_diff = -1;
     st = ckp_model_knn_check(m, &knn_diff);
     if (st != CKP_OK) {
@@ -854,9 +858,11 @@ static int run_bench(void *args)
         qsort(plain, (size_t)runs, sizeof *plain, cmp_double);
         printf("%-12s %10.2f %10.2f %10.2f\n", "forward", plain[runs / 2], plain[0],
                plain[runs - 1]);
-        printf("device memory: weights %.1f MiB, activations %.1f MiB\n",
+        size_t act_lb = 0;
+        ckp_model_activation_bytes(e.model, NULL, &act_lb);
+        printf("device memory: weights %.1f MiB, activations %.1f MiB (lower bound %.1f MiB)\n",
                (double)ckp_model_device_bytes(e.model) / 1048576.0,
-               (double)ckp_session_device_bytes(e.sess) / 1048576.0);
+               (double)ckp_session_device_bytes(e.sess) / 1048576.0, (double)act_lb / 1048576.0);
     }
     free(plain), free(x), free(samples);
     net_close(&e);

@@ -159,7 +159,7 @@ target_link_options(test_cl_faults PRIVATE
   "LINKER:--wrap=clCreateProgramWithSource,--wrap=clBuildProgram,--wrap=clGetProgramBuildInfo,--wrap=clReleaseProgram"
   "LINKER:--wrap=clCreateCommandQueue,--wrap=clReleaseCommandQueue,--wrap=clGetCommandQueueInfo,--wrap=clFinish"
   "LINKER:--wrap=clCreateKernel,--wrap=clReleaseKernel,--wrap=clSetKernelArg,--wrap=clGetKernelWorkGroupInfo"
-  "LINKER:--wrap=clCreateBuffer,--wrap=clReleaseMemObject,--wrap=clEnqueueWriteBuffer,--wrap=clEnqueueReadBuffer"
+  "LINKER:--wrap=clCreateBuffer,--wrap=clCreateSubBuffer,--wrap=clReleaseMemObject,--wrap=clEnqueueWriteBuffer,--wrap=clEnqueueReadBuffer"
   "LINKER:--wrap=clEnqueueNDRangeKernel")
 set_tests_properties(test_cl_faults PROPERTIES TIMEOUT 300)
 
@@ -172,6 +172,13 @@ set_tests_properties(test_alloc_faults PROPERTIES TIMEOUT 300)
 # Tuning never changes results: every row of lib/tuning.c (and odd tiles) bit-identical.
 ckp_add_ctest(test_tuning_rows opencl unit/test_tuning_rows.c)
 set_tests_properties(test_tuning_rows PROPERTIES TIMEOUT 300)
+
+# The activation planner never changes results: planned arena vs a buffer per intermediate,
+# bit-identical, on the small fixtures and the official hrnet_w18 / resnet34 configurations.
+ckp_add_ctest(test_activation_plan opencl unit/test_activation_plan.c)
+target_compile_definitions(test_activation_plan PRIVATE
+  CKP_DEMO_MODEL="${PROJECT_SOURCE_DIR}/examples/models/duck_small.ckpw")
+set_tests_properties(test_activation_plan PROPERTIES TIMEOUT 300)
 
 # Every public status code produced by some test (the table names where).
 ckp_add_ctest(test_status_coverage unit unit/test_status_coverage.c)

@@ -309,6 +309,10 @@ typedef struct ckp_context ckp_context;
 /* Context flags. */
 #define CKP_CTX_FAST_MATH 0x1u /* build kernels with -cl-mad-enable -cl-fast-relaxed-math */
 #define CKP_CTX_PROFILING 0x2u /* queues with CL_QUEUE_PROFILING_ENABLE */
+/* Sessions give every intermediate buffer memory of its own instead of the planned arena (see
+ * ckp_model_activation_bytes): several times the device memory, the same results bit for bit.
+ * For checking the planner. */
+#define CKP_CTX_NO_ACTIVATION_PLAN 0x4u
 
 typedef struct ckp_context_params {
     uint32_t struct_size; /* set by ckp_context_params_init */
@@ -384,6 +388,17 @@ CKP_API ckp_status ckp_model_get_object(const ckp_model *m, int32_t obj_index,
                                         ckp_object_info *out);
 /* Bytes of device memory held by the model's weight buffers. */
 CKP_API size_t ckp_model_device_bytes(const ckp_model *m);
+/* The activation memory of each session of the model, planned at model creation: an
+ * intermediate buffer needs memory only from the first op of the forward pass that uses it to
+ * the last (the input and the outputs for the whole pass), so buffers that are never live at
+ * the same time share memory in one arena, or in a few where one would exceed the device's
+ * largest allocation. *planned: the bytes a session allocates (ckp_session_device_bytes, unless
+ * the context has CKP_CTX_NO_ACTIVATION_PLAN); *lower_bound: the largest sum of the sizes of
+ * buffers live at the same op, which no placement can beat (the planner's greedy placement and
+ * the device's base-address alignment add the difference). Either pointer may be NULL.
+ * Errors: CKP_E_INVALID_ARG (NULL model). */
+CKP_API ckp_status ckp_model_activation_bytes(const ckp_model *m, size_t *planned,
+                                              size_t *lower_bound);
 /* The 3D keypoints of object slot `obj_index` (0..n_objects-1), n_keypoints × 3 floats in mm,
  * model frame, FPS order; NULL if out of range. Valid until ckp_model_free. */
 CKP_API const float *ckp_model_keypoints_mm(const ckp_model *m, int32_t obj_index);
@@ -403,7 +418,9 @@ CKP_API ckp_status ckp_model_knn_check(const ckp_model *m, int32_t *n_rows_diffe
  * Session: per-thread inference state (one per thread; sessions may share a model)
  * ============================================================================================
  * A session owns a command queue, its own kernel objects and every intermediate buffer of the
- * network, allocated once at creation; a forward pass only enqueues kernels.
+ * network, allocated once at creation in the model's activation arena (buffers that are not
+ * live at the same time share memory: ckp_model_activation_bytes); a forward pass only
+ * enqueues kernels.
  */
 typedef struct ckp_session ckp_session;
 
@@ -429,7 +446,8 @@ typedef struct ckp_net_outputs {
 CKP_API ckp_status ckp_session_create(ckp_model *m, ckp_session **out);
 /* Releases the session; NULL is a no-op. */
 CKP_API void ckp_session_free(ckp_session *s);
-/* Bytes of device memory held by the session's activation buffers. */
+/* Bytes of device memory held by the session's activation buffers (the input and outputs
+ * included; see ckp_model_activation_bytes). */
 CKP_API size_t ckp_session_device_bytes(const ckp_session *s);
 /* Runs the network on a prepared RoI tensor: CHW float32 [3][S][S] with S = input_size,
  * already normalised as the model's config says (channel order, mean/std). `obj_index` is the

@@ -79,6 +79,7 @@ enum {
     F_clCreateCommandQueue,
     F_clCreateKernel,
     F_clCreateBuffer,
+    F_clCreateSubBuffer,
     F_clSetKernelArg,
     F_clGetCommandQueueInfo,
     F_clGetKernelWorkGroupInfo,
@@ -106,6 +107,7 @@ static const char *const fname[F_COUNT] = {"clGetPlatformIDs",
                                            "clCreateCommandQueue",
                                            "clCreateKernel",
                                            "clCreateBuffer",
+                                           "clCreateSubBuffer",
                                            "clSetKernelArg",
                                            "clGetCommandQueueInfo",
                                            "clGetKernelWorkGroupInfo",
@@ -310,6 +312,9 @@ WRAP_OBJ(cl_kernel, clCreateKernel, (cl_program p, const char *n, cl_int *er), (
          K_KERNEL)
 WRAP_OBJ(cl_mem, clCreateBuffer, (cl_context c, cl_mem_flags fl, size_t sz, void *h, cl_int *er),
          (c, fl, sz, h, er), er, K_MEM)
+WRAP_OBJ(cl_mem, clCreateSubBuffer,
+         (cl_mem m, cl_mem_flags fl, cl_buffer_create_type t, const void *rg, cl_int *er),
+         (m, fl, t, rg, er), er, K_MEM)
 
 WRAP_REL(cl_mem, clReleaseMemObject, K_MEM)
 WRAP_REL(cl_kernel, clReleaseKernel, K_KERNEL)
