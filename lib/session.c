@@ -19,13 +19,23 @@
 const ckp__plan *ckp__model_plan(const ckp_model *m);
 ckp_context *ckp__model_context(const ckp_model *m);
 
+struct ckp_workspace {
+    ckp_context *ctx;
+    cl_mem *arenas;
+    size_t *arena_bytes;
+    int32_t n_arenas;
+    int32_t refs; /* the caller's reference, then one per session in it */
+    size_t device_bytes;
+};
+
 struct ckp_session {
     const ckp_model *model;
     ckp_context *ctx;
     cl_command_queue q;
     cl_kernel k[CKP__OP_COUNT];
-    cl_mem *bufs;   /* per buffer id of the plan */
-    cl_mem *arenas; /* the planned arenas (NULL without the planner) */
+    cl_mem *bufs;      /* per buffer id of the plan */
+    cl_mem *arenas;    /* the planned arenas (NULL without the planner): its own, or ws->arenas */
+    ckp_workspace *ws; /* NULL: the arenas are the session's own */
     int32_t n_bufs, n_arenas;
     size_t device_bytes;
     ckp_model_config cfg;
@@ -47,14 +57,16 @@ void ckp_session_free(ckp_session *s)
     if (s->bufs)
         for (int32_t i = 0; i < s->n_bufs; ++i)
             if (owns_buf(s, p, i)) clReleaseMemObject(s->bufs[i]);
-    if (s->arenas)
+    if (s->arenas && !s->ws) {
         for (int32_t a = 0; a < s->n_arenas; ++a)
             if (s->arenas[a]) clReleaseMemObject(s->arenas[a]);
+        ckp__free(s->arenas);
+    }
     for (int i = 0; i < CKP__OP_COUNT; ++i)
         if (s->k[i]) clReleaseKernel(s->k[i]);
     if (s->q) clReleaseCommandQueue(s->q);
     ckp__free(s->bufs);
-    ckp__free(s->arenas);
+    ckp_workspace_free(s->ws); /* the session's reference */
     ckp__free(s);
 }
 
@@ -84,12 +96,17 @@ static ckp_status new_buffer(ckp_session *s, size_t bytes, cl_mem *out, const ch
  * checks it). */
 static ckp_status alloc_planned(ckp_session *s, const ckp__plan *p)
 {
-    s->arenas = (cl_mem *)ckp__calloc((size_t)p->n_arenas + 1, sizeof *s->arenas);
-    if (!s->arenas) return ckp__fail(CKP_E_NOMEM, "out of memory");
-    s->n_arenas = p->n_arenas;
     ckp_status st = CKP_OK;
-    for (int32_t a = 0; st == CKP_OK && a < p->n_arenas; ++a)
-        st = new_buffer(s, p->arena_bytes[a], &s->arenas[a], "activation arena", a);
+    if (s->ws) { /* the workspace's arenas (ckp_session_create_in_workspace checked the fit) */
+        s->arenas = s->ws->arenas;
+        s->n_arenas = s->ws->n_arenas;
+    } else {
+        s->arenas = (cl_mem *)ckp__calloc((size_t)p->n_arenas + 1, sizeof *s->arenas);
+        if (!s->arenas) return ckp__fail(CKP_E_NOMEM, "out of memory");
+        s->n_arenas = p->n_arenas;
+        for (int32_t a = 0; st == CKP_OK && a < p->n_arenas; ++a)
+            st = new_buffer(s, p->arena_bytes[a], &s->arenas[a], "activation arena", a);
+    }
     for (int32_t i = 0; st == CKP_OK && i < p->n_bufs; ++i) {
         if (p->buf_arena[i] < 0) continue;
         const cl_buffer_region r = {p->buf_offset[i], p->buf_bytes[i]};
@@ -118,15 +135,16 @@ static ckp_status alloc_unplanned(ckp_session *s, const ckp__plan *p)
     return st;
 }
 
-ckp_status ckp_session_create(ckp_model *m, ckp_session **out)
+static ckp_status session_create(ckp_model *m, ckp_workspace *ws, ckp_session **out)
 {
-    if (out) *out = NULL;
-    ckp__clear_error();
-    if (!m || !out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_session_create: NULL argument");
     ckp_session *s = (ckp_session *)ckp__calloc(1, sizeof *s);
     if (!s) return ckp__fail(CKP_E_NOMEM, "out of memory");
     s->model = m;
     s->ctx = ckp__model_context(m);
+    if (ws) {
+        s->ws = ws;
+        ++ws->refs;
+    }
     ckp_model_get_config(m, &s->cfg);
     const ckp__plan *p = ckp__model_plan(m);
     ckp_status st = CKP_OK;
@@ -170,9 +188,107 @@ ckp_status ckp_session_create(ckp_model *m, ckp_session **out)
     return CKP_OK;
 }
 
+ckp_status ckp_session_create(ckp_model *m, ckp_session **out)
+{
+    if (out) *out = NULL;
+    ckp__clear_error();
+    if (!m || !out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_session_create: NULL argument");
+    return session_create(m, NULL, out);
+}
+
 size_t ckp_session_device_bytes(const ckp_session *s)
 {
     return s ? s->device_bytes : 0;
+}
+
+/* ---- workspaces: arenas shared by sessions of several models ------------------------------- */
+
+void ckp_workspace_free(ckp_workspace *ws)
+{
+    if (!ws || --ws->refs > 0) return;
+    for (int32_t a = 0; ws->arenas && a < ws->n_arenas; ++a)
+        if (ws->arenas[a]) clReleaseMemObject(ws->arenas[a]);
+    ckp__free(ws->arenas);
+    ckp__free(ws->arena_bytes);
+    ckp__free(ws);
+}
+
+size_t ckp_workspace_device_bytes(const ckp_workspace *ws)
+{
+    return ws ? ws->device_bytes : 0;
+}
+
+ckp_status ckp_workspace_create(ckp_context *ctx, ckp_model *const *models, int32_t n_models,
+                                ckp_workspace **out)
+{
+    if (out) *out = NULL;
+    ckp__clear_error();
+    if (!ctx || !models || !out)
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_workspace_create: NULL argument");
+    if (n_models < 1 || n_models > 1024)
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_workspace_create: %d models (1..1024)",
+                         (int)n_models);
+    if (ctx->flags & CKP_CTX_NO_ACTIVATION_PLAN)
+        return ckp__fail(CKP_E_INVALID_ARG, "a workspace needs the activation planner (the "
+                                            "context has CKP_CTX_NO_ACTIVATION_PLAN)");
+    int32_t n_arenas = 0;
+    for (int32_t j = 0; j < n_models; ++j) {
+        if (!models[j])
+            return ckp__fail(CKP_E_INVALID_ARG, "ckp_workspace_create: models[%d] is NULL", (int)j);
+        if (ckp__model_context(models[j]) != ctx)
+            return ckp__fail(CKP_E_INVALID_ARG, "models[%d] belongs to another context", (int)j);
+        const ckp__plan *p = ckp__model_plan(models[j]);
+        if (p->n_arenas > n_arenas) n_arenas = p->n_arenas;
+    }
+    ckp_workspace *ws = (ckp_workspace *)ckp__calloc(1, sizeof *ws);
+    if (!ws) return ckp__fail(CKP_E_NOMEM, "out of memory");
+    ws->ctx = ctx;
+    ws->refs = 1;
+    ws->arenas = (cl_mem *)ckp__calloc((size_t)n_arenas + 1, sizeof *ws->arenas);
+    ws->arena_bytes = (size_t *)ckp__calloc((size_t)n_arenas + 1, sizeof *ws->arena_bytes);
+    if (!ws->arenas || !ws->arena_bytes) {
+        ckp_workspace_free(ws);
+        return ckp__fail(CKP_E_NOMEM, "out of memory");
+    }
+    ws->n_arenas = n_arenas;
+    for (int32_t j = 0; j < n_models; ++j) { /* arena a: the largest arena a of any model */
+        const ckp__plan *p = ckp__model_plan(models[j]);
+        for (int32_t a = 0; a < p->n_arenas; ++a)
+            if (p->arena_bytes[a] > ws->arena_bytes[a]) ws->arena_bytes[a] = p->arena_bytes[a];
+    }
+    for (int32_t a = 0; a < n_arenas; ++a) {
+        cl_int err;
+        ws->arenas[a] = clCreateBuffer(ctx->cl, CL_MEM_READ_WRITE, ws->arena_bytes[a], NULL, &err);
+        if (err != CL_SUCCESS) {
+            ws->arenas[a] = NULL;
+            ckp_status st = ckp__cl_fail(err, "clCreateBuffer");
+            ckp__error_prefix("workspace arena %d (%zu bytes)", (int)a, ws->arena_bytes[a]);
+            ckp_workspace_free(ws);
+            return st;
+        }
+        ws->device_bytes += ws->arena_bytes[a];
+    }
+    *out = ws;
+    return CKP_OK;
+}
+
+ckp_status ckp_session_create_in_workspace(ckp_model *m, ckp_workspace *ws, ckp_session **out)
+{
+    if (out) *out = NULL;
+    ckp__clear_error();
+    if (!m || !ws || !out)
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_session_create_in_workspace: NULL argument");
+    if (ckp__model_context(m) != ws->ctx)
+        return ckp__fail(CKP_E_INVALID_ARG, "the model and the workspace have different contexts");
+    const ckp__plan *p = ckp__model_plan(m);
+    for (int32_t a = 0; a < p->n_arenas; ++a)
+        if (a >= ws->n_arenas || p->arena_bytes[a] > ws->arena_bytes[a])
+            return ckp__fail(CKP_E_INVALID_ARG,
+                             "the model's activation arena %d (%zu bytes) does not fit the "
+                             "workspace (%zu bytes there): list the model at "
+                             "ckp_workspace_create",
+                             (int)a, p->arena_bytes[a], a < ws->n_arenas ? ws->arena_bytes[a] : 0);
+    return session_create(m, ws, out);
 }
 
 /* ---- one enqueue function per op kind (network.h), over the session's buffers ---------------- */

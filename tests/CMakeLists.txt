@@ -179,6 +179,10 @@ ckp_add_ctest(test_activation_plan opencl unit/test_activation_plan.c)
 target_compile_definitions(test_activation_plan PRIVATE
   CKP_DEMO_MODEL="${PROJECT_SOURCE_DIR}/examples/models/duck_small.ckpw")
 set_tests_properties(test_activation_plan PROPERTIES TIMEOUT 300)
+# Sessions of three models in one workspace (shared arenas): bit-identical to their own sessions.
+ckp_add_ctest(test_workspace opencl unit/test_workspace.c)
+target_compile_definitions(test_workspace PRIVATE
+  CKP_DEMO_MODEL="${PROJECT_SOURCE_DIR}/examples/models/duck_small.ckpw")
 
 # Every public status code produced by some test (the table names where).
 ckp_add_ctest(test_status_coverage unit unit/test_status_coverage.c)

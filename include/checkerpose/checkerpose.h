@@ -29,6 +29,8 @@
  * Thread safety
  * - A context and a model are immutable after creation and may be used from several threads.
  * - A session is not thread-safe: use one session per thread (sessions may share a model).
+ * - Sessions created in one ckp_workspace share its memory: use them, and the workspace, from
+ *   one thread at a time, one forward pass after another.
  * - Functions that take no handle are reentrant and touch no global state.
  * - The error text is thread-local. The log callback may be called from any calling thread.
  */
@@ -447,8 +449,33 @@ CKP_API ckp_status ckp_session_create(ckp_model *m, ckp_session **out);
 /* Releases the session; NULL is a no-op. */
 CKP_API void ckp_session_free(ckp_session *s);
 /* Bytes of device memory held by the session's activation buffers (the input and outputs
- * included; see ckp_model_activation_bytes). */
+ * included; see ckp_model_activation_bytes); 0 for a session in a workspace, whose memory is
+ * the workspace's. */
 CKP_API size_t ckp_session_device_bytes(const ckp_session *s);
+
+/* A workspace: activation memory that sessions of several models share, for a process that runs
+ * one network at a time over several object models (one CheckerPose network per object, as in
+ * LM-O and YCB-V). Its arenas are as large as the largest planned arena of the models it was
+ * made for, so N models cost N × their weights + one arena instead of N arenas. Sessions in it
+ * must run one after another from one thread (each forward pass overwrites the others'
+ * intermediate buffers; the outputs a pass returns are copied to the caller first). A session
+ * keeps its workspace alive: the two may be freed in any order. */
+typedef struct ckp_workspace ckp_workspace;
+/* Creates a workspace in `ctx` sized for `models` (n_models of them, 1..1024, each loaded in
+ * ctx). Errors: CKP_E_INVALID_ARG (NULL, count, a model of another context, a context with
+ * CKP_CTX_NO_ACTIVATION_PLAN), CKP_E_CL_RESOURCES / CKP_E_CL, CKP_E_NOMEM. */
+CKP_API ckp_status ckp_workspace_create(ckp_context *ctx, ckp_model *const *models,
+                                        int32_t n_models, ckp_workspace **out);
+/* Drops the caller's reference; the memory goes with the last session in it. NULL: no-op. */
+CKP_API void ckp_workspace_free(ckp_workspace *ws);
+/* Bytes of device memory of the workspace's arenas. */
+CKP_API size_t ckp_workspace_device_bytes(const ckp_workspace *ws);
+/* ckp_session_create, with the activation buffers in `ws`. Any model of ws's context whose plan
+ * fits the workspace's arenas may use it, not only those it was made for. Errors as
+ * ckp_session_create, and CKP_E_INVALID_ARG for a model of another context or one whose plan
+ * does not fit (the message names the arena). */
+CKP_API ckp_status ckp_session_create_in_workspace(ckp_model *m, ckp_workspace *ws,
+                                                   ckp_session **out);
 /* Runs the network on a prepared RoI tensor: CHW float32 [3][S][S] with S = input_size,
  * already normalised as the model's config says (channel order, mean/std). `obj_index` is the
  * object slot (0 for per-object models; 0..n_objects-1 for the LM multi-object model). Blocks

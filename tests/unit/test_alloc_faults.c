@@ -19,6 +19,8 @@
  *   R  ckp_model_load_memory, small resnet18 config: the whole load path in one call
  *      (ckp_weights_open_memory + ckp_model_create) and the other backbone's plan
  *   S  ckp_session_create + ckp_session_free on a shared model
+ *   W  ckp_workspace_create + ckp_session_create_in_workspace on that model, the workspace
+ *      freed first (the session holds it)
  *   E  ckp_session_estimate_pose on a shared session (crop, network, decode, RANSAC-EPnP); a
  *      failed estimate must leave the session usable (the final run reproduces the reference)
  * Prints one line per stage and "alloc fault sites covered: N sites, M injected allocations
@@ -166,6 +168,23 @@ static ckp_status op_session(void)
     return st;
 }
 
+static ckp_status op_workspace(void)
+{
+    ckp_workspace *ws = (ckp_workspace *)(uintptr_t)1;
+    ckp_session *s = NULL;
+    ckp_model *models[1] = {fx.model};
+    ckp_status st = ckp_workspace_create(fx.ctx, models, 1, &ws);
+    if (st != CKP_OK && ws) fail_msg("W: workspace not NULL on %s", ckp_status_name(st));
+    if (st == CKP_OK) {
+        s = (ckp_session *)(uintptr_t)1;
+        st = ckp_session_create_in_workspace(fx.model, ws, &s);
+        if (st != CKP_OK && s) fail_msg("W: session not NULL on %s", ckp_status_name(st));
+    }
+    ckp_workspace_free(ws); /* before the session: the session keeps it alive */
+    ckp_session_free(s);
+    return st;
+}
+
 typedef struct estimate_out {
     ckp_estimate_result r;
     double uv[2 * 64], conf[64];
@@ -239,6 +258,7 @@ static void test_alloc_faults(void **state)
     assert_int_equal(ckp_model_create(fx.ctx, fx.weights, &fx.model), CKP_OK);
     ckp_weights_free(fx.weights);
     run_stage("S", "ckp_session_create", op_session, CKP_OK);
+    run_stage("W", "ckp_workspace_create + ckp_session_create_in_workspace", op_workspace, CKP_OK);
 
     assert_int_equal(ckp_session_create(fx.model, &fx.session), CKP_OK);
     estimate_out ref;
@@ -261,7 +281,7 @@ static void test_alloc_faults(void **state)
     if (ckp__alloc_live != live_start)
         fail_msg("%ld library block(s) still allocated", ckp__alloc_live - live_start);
     ckp_context_free(fx.ctx);
-    printf("alloc fault sites covered: %d sites, %ld injected allocations (5 stages), 0 leaks\n",
+    printf("alloc fault sites covered: %d sites, %ld injected allocations (6 stages), 0 leaks\n",
            n_all_sites, total_injected);
 
     unlink(fx.path);
