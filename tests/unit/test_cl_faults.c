@@ -10,13 +10,14 @@
  * create/retain/release of a cl_mem / cl_kernel / cl_program / cl_command_queue / cl_context
  * is counted, so an error path that forgets a release shows up as an imbalance.
  *
- * Four stages, each run once without injection (to count the calls and learn the sites), then
+ * Six stages, each run once without injection (to count the calls and learn the sites), then
  * once per selected (function, call index) with that call failing:
  *   C  ckp_context_create + ckp_context_free
  *   I  ckp_context_create_from_cl (the caller's cl_context) + ckp_context_free
  *   M  ckp_model_create from the in-memory ckpw_builder small model (opened once) +
  *      ckp_model_free, on a shared context
  *   S  ckp_session_create + ckp_session_free on a shared model
+ *   W  ckp_workspace_create + ckp_session_create_in_workspace on that model, then both freed
  *   R  one ckp_session_run_tensor (on a shared context, model and session; a failed pass must
  *      leave the session usable: the last uninjected pass must reproduce the reference)
  * Selection: every call index below 50, then every 37th, the last one, and the first call of
@@ -323,8 +324,9 @@ WRAP_REL(cl_command_queue, clReleaseCommandQueue, K_QUEUE)
 WRAP_REL(cl_context, clReleaseContext, K_CONTEXT)
 
 /* ---- stages ---------------------------------------------------------------------------------- */
-enum { S_CONTEXT, S_INTEROP, S_MODEL, S_SESSION, S_RUN, S_COUNT };
-static const char *const stage_name[S_COUNT] = {"context", "interop", "model", "session", "run"};
+enum { S_CONTEXT, S_INTEROP, S_MODEL, S_SESSION, S_WORKSPACE, S_RUN, S_COUNT };
+static const char *const stage_name[S_COUNT] = {"context", "interop",   "model",
+                                                "session", "workspace", "run"};
 
 typedef struct outputs {
     float roi[16], xl[6 * 16], yl[6 * 16], seg[2 * 64 * 64];
@@ -372,6 +374,18 @@ static ckp_status run_stage(fixture *fx, int stage)
         if (st != CKP_OK && s) fail_msg("session handle not NULL on error");
         in_free_phase = 1;
         ckp_session_free(s);
+        break;
+    }
+    case S_WORKSPACE: {
+        ckp_workspace *ws = NULL;
+        ckp_session *s = NULL;
+        st = ckp_workspace_create(fx->ctx, &fx->model, 1, &ws);
+        if (st != CKP_OK && ws) fail_msg("workspace handle not NULL on error");
+        if (st == CKP_OK) st = ckp_session_create_in_workspace(fx->model, ws, &s);
+        if (st != CKP_OK && s) fail_msg("workspace session handle not NULL on error");
+        in_free_phase = 1;
+        ckp_session_free(s);
+        ckp_workspace_free(ws);
         break;
     }
     case S_RUN: {
