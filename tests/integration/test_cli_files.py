@@ -285,12 +285,23 @@ def test_partial_and_stale_outputs(tmp_path):
     (tmp_path / "not.png").write_bytes(b"not a PNG at all")
     corr_json(tmp_path / "corr.json")
     (tmp_path / "bad_corr.json").write_text('{"points3d_mm": [[0, 0, 0]], "points2d_px": [[1, 2], [3, 4]]}')
+    good = json.loads((tmp_path / "corr.json").read_text())
+    n = len(good["points3d_mm"])
+    for name, conf in (("conf_short.json", [0.5] * (n - 1)), ("conf_type.json", [0.5] * (n - 1) + ["x"]),
+                       ("conf_range.json", [0.5] * 3 + [1.5] + [0.5] * (n - 4))):
+        (tmp_path / name).write_text(json.dumps(dict(good, confidence=conf)))
     runs = [
         (estimate_args(image=tmp_path / "not.png"), "CKP_E_IMAGE", "not.png"),
         (estimate_args(image=tmp_path / "missing.png"), "CKP_E_IO", "missing.png"),
         (estimate_args(weights=tmp_path / "not.png"), "CKP_E_FORMAT", "not.png"),
         (["solve-pnp", "--in", tmp_path / "bad_corr.json", "--K", "500,500,320,240"], "CKP_E_FORMAT", "2D points"),
         (["solve-pnp", "--in", tmp_path / "missing.json", "--K", "500,500,320,240"], "CKP_E_IO", "missing.json"),
+        (["solve-pnp", "--in", tmp_path / "conf_short.json", "--K", "500,500,320,240"], "CKP_E_FORMAT",
+         "'confidence'"),
+        (["solve-pnp", "--in", tmp_path / "conf_type.json", "--K", "500,500,320,240"], "CKP_E_FORMAT",
+         "'confidence'"),
+        (["solve-pnp", "--in", tmp_path / "conf_range.json", "--K", "500,500,320,240"], "CKP_E_INVALID_ARG",
+         "confidence[3]"),
     ]
     for args, status, needle in runs:
         out = tmp_path / "r.json"
