@@ -4,7 +4,8 @@
 # The subset that the target can run and an emulator can afford, label `cross`:
 #   pure C      test_weights, test_image (PNG and the RoI crop), test_malformed, test_metrics,
 #               test_linalg (Eigen is header-only), test_status_coverage, test_knn_faults,
-#               test_pnp_truth (EPnP and RANSAC-EPnP against synthetic ground truth)
+#               test_pnp_truth (EPnP, RANSAC-EPnP and PROSAC against synthetic ground truth),
+#               test_decode (keypoint confidence and sub-cell decoding)
 #   OpenCL      test_context (upload + the small resnet18 forward + estimate), test_conv,
 #               test_map_ops, test_graph_ops, test_knn (FLANN), test_object_meta,
 #               test_alloc_faults (every allocation of load / session / estimate fails once),
@@ -25,7 +26,7 @@ set(_geo ${PROJECT_SOURCE_DIR}/tests/geometry)
 set(CKP_POCL_CACHE_DIR "${CMAKE_BINARY_DIR}/pocl-cache" CACHE PATH "PoCL kernel cache of the tests")
 set(CKP_CROSS_ENV "POCL_CACHE_DIR=${CKP_POCL_CACHE_DIR}" ${CKP_CROSS_TEST_ENV})
 
-add_library(ckp_test_support STATIC ${_unit}/ckpw_builder.c)
+add_library(ckp_test_support STATIC ${_unit}/ckpw_builder.c ${_unit}/net_outs.c)
 target_include_directories(ckp_test_support PUBLIC ${_unit} ${PROJECT_SOURCE_DIR}/lib)
 target_link_libraries(ckp_test_support PUBLIC checkerpose PkgConfig::CMOCKA m)
 
@@ -47,6 +48,7 @@ ckp_cross_unit(test_malformed ${_unit}/test_malformed.c ${_unit}/malformed_gen.c
 target_link_libraries(test_malformed PRIVATE PNG::PNG)
 ckp_cross_unit(test_status_coverage ${_unit}/test_status_coverage.c)
 ckp_cross_unit(test_pnp_truth ${_unit}/test_pnp_truth.c)
+ckp_cross_unit(test_decode ${_unit}/test_decode.c)
 ckp_cross_unit(test_context ${_unit}/test_context.c)
 target_compile_definitions(test_context PRIVATE CKP_KERNEL_SOURCE_DIR="${PROJECT_SOURCE_DIR}/kernels")
 ckp_cross_unit(test_conv ${_unit}/test_conv.c)
