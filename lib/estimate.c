@@ -126,7 +126,9 @@ ckp_status ckp_session_estimate_pose(ckp_session *s, const ckp_image_view *img, 
     ckp_decode_params dp = p->decode;
     dp.mask_filter = ckp_resolve_mask_filter(&cfg, obj_index, dp.mask_filter);
     if (st == CKP_OK) st = ckp_decode_keypoints(&net, N, B, bxywh, &dp, uv, valid, &n_valid);
-    if (st == CKP_OK) st = ckp_keypoint_confidence(&net, N, B, conf);
+    /* confidences only where they are used: PROSAC's order, or the caller's array */
+    const int want_conf = p->ransac.sampler == CKP_SAMPLER_PROSAC || out->confidence;
+    if (st == CKP_OK && want_conf) st = ckp_keypoint_confidence(&net, N, B, conf);
     if (st == CKP_OK) {
         const float *kp = ckp_model_keypoints_mm(m, obj_index);
         for (size_t i = 0; i < 3 * (size_t)N; ++i)
@@ -134,7 +136,8 @@ ckp_status ckp_session_estimate_pose(ckp_session *s, const ckp_image_view *img, 
         out->crop = crop;
         out->n_valid = n_valid;
         out->mask_filter = dp.mask_filter;
-        st = ckp_solve_pnp_ransac_conf(p3, uv, valid, conf, N, cam, &p->ransac, &out->pnp, inl);
+        st = ckp_solve_pnp_ransac_conf(p3, uv, valid, want_conf ? conf : NULL, N, cam, &p->ransac,
+                                       &out->pnp, inl);
     }
     if (st == CKP_OK) {
         if (out->confidence) memcpy(out->confidence, conf, sizeof(double) * (size_t)N);
