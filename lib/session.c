@@ -70,12 +70,14 @@ void ckp_session_free(ckp_session *s)
     ckp__free(s);
 }
 
-static ckp_status new_buffer(ckp_session *s, size_t bytes, cl_mem *out, const char *what, int32_t i)
+/* A device buffer of `bytes` in ctx, added to *total; the message names it "WHAT I". */
+static ckp_status new_buffer(ckp_context *ctx, size_t bytes, cl_mem *out, size_t *total,
+                             const char *what, int32_t i)
 {
     cl_int err;
-    *out = clCreateBuffer(s->ctx->cl, CL_MEM_READ_WRITE, bytes, NULL, &err);
+    *out = clCreateBuffer(ctx->cl, CL_MEM_READ_WRITE, bytes, NULL, &err);
     if (err == CL_SUCCESS) {
-        s->device_bytes += bytes;
+        *total += bytes;
         return CKP_OK;
     }
     *out = NULL;
@@ -105,7 +107,8 @@ static ckp_status alloc_planned(ckp_session *s, const ckp__plan *p)
         if (!s->arenas) return ckp__fail(CKP_E_NOMEM, "out of memory");
         s->n_arenas = p->n_arenas;
         for (int32_t a = 0; st == CKP_OK && a < p->n_arenas; ++a)
-            st = new_buffer(s, p->arena_bytes[a], &s->arenas[a], "activation arena", a);
+            st = new_buffer(s->ctx, p->arena_bytes[a], &s->arenas[a], &s->device_bytes,
+                            "activation arena", a);
     }
     for (int32_t i = 0; st == CKP_OK && i < p->n_bufs; ++i) {
         if (p->buf_arena[i] < 0) continue;
@@ -129,7 +132,8 @@ static ckp_status alloc_unplanned(ckp_session *s, const ckp__plan *p)
     ckp_status st = CKP_OK;
     for (int32_t i = 0; st == CKP_OK && i < p->n_bufs; ++i)
         if (i != CKP__B_KNN && p->buf_bytes[i] != 0 && p->buf_share[i] == i)
-            st = new_buffer(s, p->buf_bytes[i], &s->bufs[i], "activation buffer", i);
+            st = new_buffer(s->ctx, p->buf_bytes[i], &s->bufs[i], &s->device_bytes,
+                            "activation buffer", i);
     for (int32_t i = 0; st == CKP_OK && i < p->n_bufs; ++i)
         if (p->buf_share[i] != i) s->bufs[i] = s->bufs[p->buf_share[i]];
     return st;
@@ -256,17 +260,13 @@ ckp_status ckp_workspace_create(ckp_context *ctx, ckp_model *const *models, int3
         for (int32_t a = 0; a < p->n_arenas; ++a)
             if (p->arena_bytes[a] > ws->arena_bytes[a]) ws->arena_bytes[a] = p->arena_bytes[a];
     }
-    for (int32_t a = 0; a < n_arenas; ++a) {
-        cl_int err;
-        ws->arenas[a] = clCreateBuffer(ctx->cl, CL_MEM_READ_WRITE, ws->arena_bytes[a], NULL, &err);
-        if (err != CL_SUCCESS) {
-            ws->arenas[a] = NULL;
-            ckp_status st = ckp__cl_fail(err, "clCreateBuffer");
-            ckp__error_prefix("workspace arena %d (%zu bytes)", (int)a, ws->arena_bytes[a]);
-            ckp_workspace_free(ws);
-            return st;
-        }
-        ws->device_bytes += ws->arena_bytes[a];
+    ckp_status st = CKP_OK;
+    for (int32_t a = 0; st == CKP_OK && a < n_arenas; ++a)
+        st = new_buffer(ctx, ws->arena_bytes[a], &ws->arenas[a], &ws->device_bytes,
+                        "workspace arena", a);
+    if (st != CKP_OK) {
+        ckp_workspace_free(ws);
+        return st;
     }
     *out = ws;
     return CKP_OK;
