@@ -40,11 +40,10 @@ struct ckp_weights {
     ckp_object_info *objects; /* n_objects slots */
     unsigned char *data;      /* data section, data_size bytes, 64-byte aligned */
     void *data_alloc;
-    /* f32[i]: tensor i as float32 for the F32 and F16 tensors (NULL for I32): in place for F32,
-     * in `wide` (the expanded F16 tensors, one after the other) for F16. One allocation: `wide`
-     * follows the n pointers. */
+    /* f32[i]: tensor i as float32 for the F32 and F16 tensors (NULL for I32): in place for F32;
+     * for F16 in the expanded F16 tensors, one after the other, that follow the n pointers in
+     * the same allocation. */
     const float **f32;
-    float *wide;
 };
 
 /* ---- bounded reader --------------------------------------------------------------------- */
@@ -674,7 +673,7 @@ done:
 }
 
 /* ---- data ---------------------------------------------------------------------------------- */
-/* Fills w->f32: F32 tensors in place, F16 tensors expanded exactly into w->wide. An F16 Inf or
+/* Fills w->f32: F32 tensors in place, F16 tensors expanded exactly after the pointers. An F16 Inf or
  * NaN is refused (NUMERIC naming the tensor) whatever the flags: the expansion reads every
  * value anyway, and the converter never writes one. */
 static ckp_status expand_f16(ckp_weights *w)
@@ -683,13 +682,12 @@ static ckp_status expand_f16(ckp_weights *w)
     for (int32_t i = 0; i < w->n; ++i)
         if (w->tensors[i].dtype == CKP_DTYPE_F16) n_wide += (size_t)(w->tensors[i].nbytes / 2);
     /* data_size <= 1 GiB: no overflow */
-    const size_t bytes = (size_t)w->n * sizeof *w->f32 + n_wide * sizeof *w->wide;
+    const size_t bytes = (size_t)w->n * sizeof *w->f32 + n_wide * sizeof(float);
     w->f32 = (const float **)ckp__malloc(bytes);
     if (!w->f32)
         return ckp__fail(CKP_E_NOMEM, "out of memory expanding %zu F16 weights to float32", n_wide);
     memset(w->f32, 0, (size_t)w->n * sizeof *w->f32);
-    w->wide = (float *)(void *)(w->f32 + w->n); /* pointers are at least float-aligned */
-    float *dst = w->wide;
+    float *dst = (float *)(void *)(w->f32 + w->n); /* pointers are at least float-aligned */
     for (int32_t i = 0; i < w->n; ++i) {
         const ckp_tensor_info *t = &w->tensors[i];
         const unsigned char *p = w->data + t->offset;
@@ -898,7 +896,7 @@ void ckp_weights_free(ckp_weights *w)
     ckp__free(w->tensors);
     ckp__free(w->objects);
     ckp__free(w->data_alloc);
-    ckp__free(w->f32); /* and w->wide, in the same block */
+    ckp__free(w->f32); /* and the expanded F16 data, in the same block */
     ckp__free(w);
 }
 
