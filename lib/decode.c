@@ -14,6 +14,10 @@
 
 #include "ckp_internal.h"
 
+/* The sizes decoding and ckp_keypoint_confidence accept. */
+#define MAX_KEYPOINTS (1 << 20)
+#define MAX_CODE_BITS 12
+
 void ckp_decode_params_init(ckp_decode_params *p)
 {
     if (!p) return;
@@ -59,13 +63,13 @@ ckp_status ckp_decode_keypoints(const ckp_net_outputs *net, int32_t n, int32_t c
 {
     ckp_decode_params defaults;
     if (n_valid) *n_valid = 0;
-    if (n < 1 || n > (1 << 20))
+    if (n < 1 || n > MAX_KEYPOINTS)
         return ckp__fail(CKP_E_INVALID_ARG, "n_keypoints %d out of range", n);
     if (uv) memset(uv, 0, sizeof(double) * 2 * (size_t)n);
     if (valid) memset(valid, 0, (size_t)n);
     if (!net || !box || !uv || !valid || !n_valid || !net->roi_logits || !net->x_id || !net->y_id)
         return ckp__fail(CKP_E_INVALID_ARG, "ckp_decode_keypoints: NULL argument");
-    if (code_bits < 1 || code_bits > 12)
+    if (code_bits < 1 || code_bits > MAX_CODE_BITS)
         return ckp__fail(CKP_E_INVALID_ARG, "code_bits %d out of range", code_bits);
     if (!p) {
         ckp_decode_params_init(&defaults);
@@ -130,12 +134,12 @@ ckp_status ckp_decode_keypoints(const ckp_net_outputs *net, int32_t n, int32_t c
 ckp_status ckp_keypoint_confidence(const ckp_net_outputs *net, int32_t n, int32_t code_bits,
                                    double *conf)
 {
-    if (n < 1 || n > (1 << 20))
+    if (n < 1 || n > MAX_KEYPOINTS)
         return ckp__fail(CKP_E_INVALID_ARG, "n_keypoints %d out of range", n);
     if (conf) memset(conf, 0, sizeof(double) * (size_t)n);
     if (!net || !conf || !net->x_logits || !net->y_logits)
         return ckp__fail(CKP_E_INVALID_ARG, "ckp_keypoint_confidence: NULL argument");
-    if (code_bits < 1 || code_bits > 12)
+    if (code_bits < 1 || code_bits > MAX_CODE_BITS)
         return ckp__fail(CKP_E_INVALID_ARG, "code_bits %d out of range", code_bits);
     for (int32_t i = 0; i < n; ++i) {
         double log_p = 0.0; /* log sigmoid(|l|) = -log1p(exp(-|l|)): no underflow to 0 */
