@@ -184,12 +184,7 @@ static int run_estimate(void *args)
             *inl = N ? (uint8_t *)calloc((size_t)N, 1) : NULL;
     if (N && (!uv || !conf || !valid || !inl)) {
         fprintf(stderr, "checkerpose: out of memory for %d keypoints\n", (int)N);
-        free(uv), free(conf), free(valid), free(inl);
-        ckp_image_free(&img);
-        ckp_session_free(s);
-        ckp_model_free(m);
-        ckp_context_free(ctx);
-        return 1;
+        goto done; /* rc is 1 */
     }
     ckp_estimate_result res;
     memset(&res, 0, sizeof res);
@@ -295,6 +290,7 @@ static int run_estimate(void *args)
             rc = 1;
         }
     }
+done:
     free(uv), free(conf), free(valid), free(inl);
     ckp_image_free(&img);
     ckp_session_free(s);
