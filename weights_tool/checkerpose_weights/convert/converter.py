@@ -58,6 +58,7 @@ from ..format import BACKBONE_HRNET_W18, BACKBONE_NAMES, MAX_OBJECTS, RESNET_BLO
 from ..format import schema
 from . import ConvertError
 from .checkpoint import CHECKPOINT_SAFE_GLOBALS, load_checkpoint_bytes, one_line_error
+from .dtype import DTYPES, DtypeError, cast_weights
 
 __all__ = ["ConvertError", "CHECKPOINT_SAFE_GLOBALS", "load_checkpoint_bytes", "infer_config",
            "keypoint_arrays", "pc_normalize", "knn_graph", "obj_id_from_name", "object_slots", "convert",
@@ -357,7 +358,6 @@ def convert(checkpoint, out, keypoints=None, model_ply=None, obj_ids=None, diame
     """
     import torch
     from ..format.writer import write_ckpw
-    from .dtype import DtypeError, DTYPES, cast_weights
     from .fold_bn import FoldError, fold_state_dict
     if dtype not in DTYPES:
         raise ConvertError("--dtype %r is not one of %s" % (dtype, ", ".join(DTYPES)))
@@ -456,7 +456,7 @@ def add_convert_args(p):
     p.add_argument("--graph-k", type=int, default=20, help="k of the static kNN graph, self included (official 20)")
     p.add_argument("--bn-eps", type=float, default=1e-5,
                    help="BatchNorm eps (not stored in checkpoints; official 1e-5)")
-    p.add_argument("--dtype", choices=("f32", "f16"), default="f32",
+    p.add_argument("--dtype", choices=DTYPES, default="f32",
                    help="storage of the float weights: f32, or f16 (half the size; the keypoints stay "
                         "f32; a weight beyond +-65504 is refused)")
     p.add_argument("--out", required=True, help="output .ckpw path")
