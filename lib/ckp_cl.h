@@ -8,6 +8,7 @@
 #define CL_TARGET_OPENCL_VERSION 120
 #endif
 #include <CL/cl.h>
+#include <stdatomic.h>
 
 #include "ckp_internal.h"
 #include "checkerpose/checkerpose_cl.h"
@@ -31,6 +32,11 @@ struct ckp_context {
     cl_ulong global_mem;
     char platform_name[128];
     char device_name[128];
+    /* program cache (program_cache.c): NULL paths when the caller named no directory */
+    char *cache_path, *cache_key;
+    size_t cache_key_len;
+    int program_from_cache; /* the program was made from a cache entry */
+    atomic_int cache_done;  /* the entry was loaded or written: nothing more to store */
 };
 
 /* One kernel argument, as clSetKernelArg takes it: its size and address. */
@@ -56,6 +62,20 @@ typedef struct ckp__karg {
  * (-51)", likewise clGetKernelWorkGroupInfo and clEnqueueNDRangeKernel. */
 ckp_status ckp__launch(cl_command_queue q, cl_kernel k, const char *name, const ckp__karg *args,
                        size_t n_args, cl_uint dims, const size_t *items, int32_t wg);
+/* ---- program_cache.c ------------------------------------------------------------------------ */
+/* Checks that dir is a directory (IO otherwise) and sets the context's cache key (library, the
+ * ns kernel sources as built, build options, platform, device, driver) and entry path. */
+ckp_status ckp__program_cache_init(ckp_context *ctx, const char *dir, const char *options,
+                                   const char *const *srcs, const size_t *lens, size_t ns);
+/* Makes ctx->program from the cache entry and builds it with `options`: 1 on success; 0 on a miss
+ * of any kind (logged at INFO, or WARN when the driver refuses the binary; no error set). */
+int ckp__program_cache_load(ckp_context *ctx, const char *options);
+/* Writes the program's binary to the entry, once per context and only when the program was not
+ * loaded from it; called after a warm-up forward pass, when the binary of drivers that keep the
+ * generated code of each launched kernel in it (PoCL) is complete. Failures are logged at WARN,
+ * never returned. No-op without a cache. */
+void ckp__program_cache_store(ckp_context *ctx);
+
 /* Sends a message to the context's log callback if its level passes the filter. */
 void ckp__log(const ckp_context *ctx, ckp_log_level level, const char *fmt, ...) CKP__PRINTF(3, 4);
 

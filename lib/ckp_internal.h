@@ -77,6 +77,9 @@ ckp_status ckp__open_input(const char *path, uint64_t max_size, const char *limi
 /* The same, then reads the whole file into a ckp__malloc block (*data, free with ckp__free). */
 ckp_status ckp__read_input(const char *path, uint64_t max_size, const char *limit_name,
                            uint8_t **data, size_t *size);
+/* Reads n bytes (the file's size, n < SIZE_MAX) from fd into a ckp__malloc block and closes fd;
+ * IO on a short read (named by path), NOMEM. */
+ckp_status ckp__read_fd(int fd, uint64_t n, const char *path, uint8_t **data, size_t *size);
 /* An output written atomically: ckp__output_open creates a new temporary file beside the target
  * (refusing a target that exists and is not a regular file, IO); write to o->f; then
  * ckp__output_close(o, 1) flushes, checks and renames it over the target (IO on any failure,

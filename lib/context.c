@@ -288,13 +288,6 @@ static ckp_status build_program(ckp_context *ctx, const ckp_context_params *p)
             lens[i] = ckp__kernel_sources[i].size;
         }
     }
-    cl_int err;
-    ctx->program = clCreateProgramWithSource(ctx->cl, (cl_uint)ns, srcs, lens, &err);
-    if (err != CL_SUCCESS) {
-        ctx->program = NULL;
-        st = ckp__cl_fail(err, "clCreateProgramWithSource");
-        goto done;
-    }
     char opts[4096];
     int w = snprintf(
         opts, sizeof opts, "-cl-std=CL1.2%s%s %s%s%s",
@@ -304,6 +297,19 @@ static ckp_status build_program(ckp_context *ctx, const ckp_context_params *p)
     if (w < 0 || (size_t)w >= sizeof opts) {
         st = ckp__fail(CKP_E_INVALID_ARG, "extra_build_options is too long (%zu bytes)",
                        p->extra_build_options ? strlen(p->extra_build_options) : (size_t)0);
+        goto done;
+    }
+    if (p->program_cache_dir) {
+        st = ckp__program_cache_init(ctx, p->program_cache_dir, opts, srcs, lens, ns);
+        if (st != CKP_OK) goto done;
+        /* (a tuning value the host cannot mirror is refused after a build from source) */
+        if (!unparsed[0] && ckp__program_cache_load(ctx, opts)) goto done;
+    }
+    cl_int err;
+    ctx->program = clCreateProgramWithSource(ctx->cl, (cl_uint)ns, srcs, lens, &err);
+    if (err != CL_SUCCESS) {
+        ctx->program = NULL;
+        st = ckp__cl_fail(err, "clCreateProgramWithSource");
         goto done;
     }
     ckp__log(ctx, CKP_LOG_INFO, "building kernels (sources sha256 %s, tuning '%s') with '%s'",
@@ -403,6 +409,8 @@ static ckp_status check_params(const ckp_context_params *p)
                          "platform_index/device_index must be -1 (automatic) or >= 0");
     if ((unsigned)p->log_level > CKP_LOG_DEBUG)
         return ckp__fail(CKP_E_INVALID_ARG, "log_level out of range");
+    if (p->program_cache_dir && (!p->program_cache_dir[0] || strlen(p->program_cache_dir) > 4000))
+        return ckp__fail(CKP_E_INVALID_ARG, "program_cache_dir is empty or over 4000 bytes");
     return CKP_OK;
 }
 
@@ -502,12 +510,19 @@ void ckp_context_free(ckp_context *ctx)
     if (!ctx) return;
     if (ctx->program) clReleaseProgram(ctx->program);
     if (ctx->cl) clReleaseContext(ctx->cl); /* adopted contexts were retained: release ours */
+    ckp__free(ctx->cache_path);
+    ckp__free(ctx->cache_key);
     ckp__free(ctx);
 }
 
 const char *ckp_context_tuning_row(const ckp_context *ctx)
 {
     return ctx && ctx->tuning.profile ? ctx->tuning.profile : "";
+}
+
+int32_t ckp_context_program_from_cache(const ckp_context *ctx)
+{
+    return ctx ? ctx->program_from_cache : 0;
 }
 
 ckp_status ckp_context_device_name(const ckp_context *ctx, char *buf, size_t cap)

@@ -56,6 +56,13 @@ ckp_status ckp__read_input(const char *path, uint64_t max_size, const char *limi
         close(fd);
         return ckp__fail(CKP_E_LIMIT, "'%s' does not fit in memory", path);
     }
+    return ckp__read_fd(fd, n64, path, data, size);
+}
+
+ckp_status ckp__read_fd(int fd, uint64_t n64, const char *path, uint8_t **data, size_t *size)
+{
+    *data = NULL;
+    *size = 0;
     const size_t n = (size_t)n64;
     uint8_t *buf = (uint8_t *)ckp__malloc(n ? n : 1);
     if (!buf) {

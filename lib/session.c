@@ -503,6 +503,20 @@ ckp_status ckp_session_run_tensor(ckp_session *s, const float *chw, int32_t obj_
     return ckp__session_forward(s, chw, obj_index, out, 0);
 }
 
+ckp_status ckp_session_warmup(ckp_session *s)
+{
+    ckp__clear_error();
+    if (!s) return ckp__fail(CKP_E_INVALID_ARG, "ckp_session_warmup: NULL session");
+    const size_t S = s->cfg.input_size;
+    float *x = (float *)ckp__calloc(3 * S * S, sizeof *x);
+    if (!x) return ckp__fail(CKP_E_NOMEM, "ckp_session_warmup: out of memory");
+    ckp_net_outputs none = {0};
+    ckp_status st = ckp__session_forward(s, x, 0, &none, 0);
+    ckp__free(x);
+    if (st == CKP_OK) ckp__program_cache_store(s->ctx);
+    return st;
+}
+
 ckp_status ckp_session_profile(ckp_session *s, const float *chw, int32_t obj_index,
                                ckp_profile *out)
 {

@@ -10,7 +10,7 @@ set(CKP_CORE_SOURCES
   image.c crop.c decode.c
   linalg.c camera.c epnp.c ransac.c metrics.c)
 
-# The OpenCL part: context and kernels, the model's execution plan and its activation memory
+# The OpenCL part: context and kernels (and their binaries' cache), the model's execution plan and its activation memory
 # plan, sessions, the k-NN graph check (FLANN).
 set(CKP_CL_SOURCES
-  context.c tuning.c model.c network.c planner.c session.c estimate.c conv.c graph_ops.c map_ops.c knn.c)
+  context.c program_cache.c tuning.c model.c network.c planner.c session.c estimate.c conv.c graph_ops.c map_ops.c knn.c)

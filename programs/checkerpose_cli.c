@@ -189,6 +189,13 @@ void cli_decoding_resolve(const ckp_model *m, int32_t obj_index, const cli_decod
     }
 }
 
+double cli_now_ms(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec * 1e3 + (double)t.tv_nsec * 1e-6;
+}
+
 int cli_fail(ckp_status st)
 {
     fprintf(stderr, "checkerpose: %s: %s\n", ckp_status_name(st), ckp_last_error_message());
@@ -568,6 +575,7 @@ typedef struct net_args {
     cli_model_arg model;
     const char *input, *out_dir;
     const char *build_options; /* appended to the OpenCL build options (tuning overrides) */
+    const char *program_cache; /* ckp_context_params.program_cache_dir */
     int32_t runs;
     const char *cmd; /* "predict" or "bench", for messages */
 } net_args;
@@ -580,6 +588,13 @@ static const cli_option k_net_options[] = {
      .help = "Appended to the OpenCL kernel build options: -D overrides of the tuning values, "
              "e.g. '-DCKP_WINO=0' (direct 3x3 convolutions instead of Winograd) or "
              "'-DCKP_CONV_PX=4'."},
+    {.name = "--program-cache", .kind = CLI_STRING, .metavar = "DIR",
+     .offset = offsetof(net_args, program_cache),
+     .help = "An existing directory, writable by this user only, where the compiled OpenCL "
+             "program is kept (one ckp-program-<hash>.bin per library, kernel sources, build "
+             "options, device and driver): a run on the same device loads it instead of "
+             "compiling. `checkerpose warmup` writes it after its warm-up pass; on PoCL it then "
+             "holds the generated code of every kernel too."},
     {.kind = CLI_END}};
 /* clang-format on */
 
@@ -602,12 +617,19 @@ static void init_bench(void *args)
     ((net_args *)args)->cmd = "bench";
 }
 
+static void init_warmup(void *args)
+{
+    init_net(args);
+    ((net_args *)args)->cmd = "warmup";
+}
+
 typedef struct net_env {
     ckp_context *ctx;
     ckp_model *model;
     ckp_session *sess;
     ckp_model_config cfg;
     int32_t obj_index;
+    double context_ms, model_ms, session_ms; /* how long each step of net_open took */
 } net_env;
 
 static void net_close(net_env *e)
@@ -623,11 +645,16 @@ static int net_open(const net_args *a, net_env *e)
     ckp_context_params cp;
     ckp_context_params_init(&cp);
     cp.extra_build_options = a->build_options;
+    cp.program_cache_dir = a->program_cache;
+    const double t0 = cli_now_ms();
     ckp_status st = ckp_context_create(&cp, &e->ctx);
+    const double t1 = cli_now_ms();
     if (st == CKP_OK)
         st = ckp_model_load_file(e->ctx, a->model.weights, CKP_LOAD_CHECK_FINITE, &e->model);
+    const double t2 = cli_now_ms();
     if (st == CKP_OK) st = ckp_model_get_config(e->model, &e->cfg);
     if (st == CKP_OK) st = ckp_session_create(e->model, &e->sess);
+    e->context_ms = t1 - t0, e->model_ms = t2 - t1, e->session_ms = cli_now_ms() - t2;
     if (st != CKP_OK) {
         int rc = cli_fail(st);
         net_close(e);
@@ -830,11 +857,9 @@ static int run_bench(void *args)
     /* untimed forward passes: the real latency without stage barriers */
     double *plain = (double *)malloc(sizeof(double) * (size_t)runs);
     for (int r = 0; st == CKP_OK && plain && r < runs; ++r) {
-        struct timespec t0, t1;
-        clock_gettime(CLOCK_MONOTONIC, &t0);
+        const double t0 = cli_now_ms();
         st = ckp_session_run_tensor(e.sess, x, e.obj_index, &none);
-        clock_gettime(CLOCK_MONOTONIC, &t1);
-        plain[r] = (double)(t1.tv_sec - t0.tv_sec) * 1e3 + (double)(t1.tv_nsec - t0.tv_nsec) * 1e-6;
+        plain[r] = cli_now_ms() - t0;
     }
     if (st != CKP_OK) {
         rc = cli_fail(st);
@@ -915,6 +940,56 @@ const cli_command cli_cmd_bench = {
 };
 /* clang-format on */
 
+/* The start-up of a process, step by step: context (program build, or its cache entry), model
+ * upload, session, the warm-up pass (ckp_session_warmup) and then one more forward pass. */
+static int run_warmup(void *args)
+{
+    const net_args *a = (const net_args *)args;
+    net_env e;
+    int rc = net_open(a, &e);
+    if (rc) return rc;
+    const double t0 = cli_now_ms();
+    ckp_status st = ckp_session_warmup(e.sess);
+    const double t1 = cli_now_ms();
+    if (st == CKP_OK) st = ckp_session_warmup(e.sess); /* the same pass, warm */
+    const double t2 = cli_now_ms();
+    if (st != CKP_OK) {
+        rc = cli_fail(st);
+    } else {
+        char dev[300];
+        ckp_context_device_name(e.ctx, dev, sizeof dev);
+        printf("device      : %s\n", dev);
+        printf("program     : %s\n",
+               ckp_context_program_from_cache(e.ctx) ? "loaded from the program cache"
+               : a->program_cache
+                   ? "built from source (written to the program cache after the warm-up)"
+                   : "built from source (no --program-cache)");
+        printf("context     : %9.1f ms\n", e.context_ms);
+        printf("model load  : %9.1f ms\n", e.model_ms);
+        printf("session     : %9.1f ms\n", e.session_ms);
+        printf("warm-up pass: %9.1f ms (first forward pass)\n", t1 - t0);
+        printf("next pass   : %9.1f ms\n", t2 - t1);
+        printf("first frame : %9.1f ms (start of the process to the end of the first pass)\n",
+               e.context_ms + e.model_ms + e.session_ms + (t1 - t0));
+    }
+    net_close(&e);
+    return rc;
+}
+
+/* clang-format off */
+const cli_command cli_cmd_warmup = {
+    .name = "warmup", .summary = "compile and cache everything a forward pass needs, timed",
+    .options = k_net_options, .args_size = sizeof(net_args), .init = init_warmup,
+    .run = run_warmup,
+    .description = "Creates the context, uploads the model and runs one warm-up forward pass "
+                   "(ckp_session_warmup), then one more, and prints how long each step took: "
+                   "the cold start of a process, which is mostly OpenCL code generation on "
+                   "PoCL. With --program-cache DIR the compiled program is stored in DIR after "
+                   "the warm-up, and a later run (of any command given the same directory) "
+                   "loads it: run it once on a newly installed device.",
+};
+/* clang-format on */
+
 /* ==== devices, version =========================================================================
  */
 
@@ -964,8 +1039,8 @@ const cli_command cli_cmd_version = {
 /* ==== the command table ======================================================================= */
 
 static const cli_command *const k_commands[] = {
-    &cli_cmd_inspect, &cli_cmd_devices,  &cli_cmd_load,      &cli_cmd_version, &cli_cmd_predict,
-    &cli_cmd_bench,   &cli_cmd_estimate, &cli_cmd_solve_pnp, &cli_cmd_bop_run};
+    &cli_cmd_inspect, &cli_cmd_devices, &cli_cmd_load,     &cli_cmd_version,   &cli_cmd_predict,
+    &cli_cmd_bench,   &cli_cmd_warmup,  &cli_cmd_estimate, &cli_cmd_solve_pnp, &cli_cmd_bop_run};
 #define N_COMMANDS (sizeof k_commands / sizeof k_commands[0])
 
 int main(int argc, char **argv)

@@ -47,4 +47,6 @@ void cli_decoding_resolve(const ckp_model *m, int32_t obj_index, const cli_decod
                           ckp_estimate_params *out, char *report, size_t cap);
 /* The library's error: "checkerpose: STATUS: message" on stderr; returns 1. */
 int cli_fail(ckp_status st);
+/* CLOCK_MONOTONIC in milliseconds. */
+double cli_now_ms(void);
 #endif

@@ -127,5 +127,6 @@ extern const cli_option cli_camera_option[]; /* cli_list: --K fx,fy,cx,cy (requi
 
 /* The commands. */
 extern const cli_command cli_cmd_inspect, cli_cmd_devices, cli_cmd_load, cli_cmd_version,
-    cli_cmd_predict, cli_cmd_bench, cli_cmd_estimate, cli_cmd_solve_pnp, cli_cmd_bop_run;
+    cli_cmd_predict, cli_cmd_bench, cli_cmd_warmup, cli_cmd_estimate, cli_cmd_solve_pnp,
+    cli_cmd_bop_run;
 #endif

@@ -183,6 +183,12 @@ set_tests_properties(test_activation_plan PROPERTIES TIMEOUT 300)
 ckp_add_ctest(test_workspace opencl unit/test_workspace.c)
 target_compile_definitions(test_workspace PRIVATE
   CKP_DEMO_MODEL="${PROJECT_SOURCE_DIR}/examples/models/duck_small.ckpw")
+# The program cache (ckp_context_params.program_cache_dir) and ckp_session_warmup: written after
+# a warm-up, loaded by the next context with identical outputs, damaged entries rebuilt.
+ckp_add_ctest(test_program_cache opencl unit/test_program_cache.c)
+target_compile_definitions(test_program_cache PRIVATE
+  CKP_DEMO_MODEL="${PROJECT_SOURCE_DIR}/examples/models/duck_small.ckpw")
+set_tests_properties(test_program_cache PROPERTIES TIMEOUT 600)
 
 # Every public status code produced by some test (the table names where).
 ckp_add_ctest(test_status_coverage unit unit/test_status_coverage.c)

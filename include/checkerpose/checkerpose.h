@@ -337,6 +337,23 @@ typedef struct ckp_context_params {
                                         with tile sizes, only with CKP_WINO (within float32
                                         rounding) */
     uint32_t flags;                  /* CKP_CTX_* */
+    const char *program_cache_dir;   /* NULL: none. An existing directory where the compiled
+                                        program is kept (one file per library version, kernel
+                                        sources, build options, platform, device and driver:
+                                        ckp-program-<hash>.bin). The first ckp_session_warmup of
+                                        a context built from source writes it; a later context
+                                        on the same device loads it and skips the OpenCL C
+                                        compile and, on drivers whose binaries keep the code
+                                        generated for each launched kernel (PoCL), the first
+                                        forward pass's code generation too. An entry is read
+                                        only if it is a regular file owned by this user and not
+                                        writable by others, and is checked (CRC-32C, the whole
+                                        key) before the driver sees it; a bad, stale or refused
+                                        entry means a build from source (never an error) and
+                                        is rewritten by the next warm-up. Entries are written to
+                                        a new temporary file renamed over them; nothing else in
+                                        the directory is touched. A binary is code: name a
+                                        directory only this user can write. */
 } ckp_context_params;
 
 /* Fills defaults: automatic device, embedded kernels, no logging. */
@@ -350,10 +367,13 @@ CKP_API void ckp_context_params_init(ckp_context_params *p);
  * CKP_E_UNSUPPORTED, CKP_E_CL_BUILD (the log is in ckp_last_build_log() and sent to the log
  * callback at ERROR; a successful build whose log is not empty sends it at WARN; the kernels build
  * without warnings on every device class's tuning row, so only extra_build_options can cause that),
- * CKP_E_IO (kernel_dir unreadable), CKP_E_CL, CKP_E_NOMEM. */
+ * CKP_E_IO (kernel_dir unreadable, program_cache_dir not a directory), CKP_E_CL, CKP_E_NOMEM. */
 CKP_API ckp_status ckp_context_create(const ckp_context_params *p, ckp_context **out);
 /* Releases the context; every model and session created from it must be freed first. */
 CKP_API void ckp_context_free(ckp_context *ctx);
+/* 1 when the context's program came from its program_cache_dir entry, 0 when it was built
+ * from source (the entry was missing, stale or refused, or no directory was named). */
+CKP_API int32_t ckp_context_program_from_cache(const ckp_context *ctx);
 /* "platform name / device name" into buf (truncated, always NUL-terminated). */
 CKP_API ckp_status ckp_context_device_name(const ckp_context *ctx, char *buf, size_t cap);
 /* The tuning row the context's kernels were built with, chosen by the device class and, for
@@ -482,6 +502,15 @@ CKP_API ckp_status ckp_session_create_in_workspace(ckp_model *m, ckp_workspace *
  * until the outputs are written. Errors: CKP_E_INVALID_ARG, CKP_E_CL*. */
 CKP_API ckp_status ckp_session_run_tensor(ckp_session *s, const float *chw, int32_t obj_index,
                                           ckp_net_outputs *out);
+
+/* Compiles everything a forward pass needs, ahead of the first frame: runs one forward pass of
+ * object slot 0 on a zero input and discards it. On drivers that generate code per kernel at its
+ * first launch (PoCL: most of a cold start, ~10 s on a 2-core CPU against ~0.2 s warm) the
+ * first real frame then runs at warm speed. With a program_cache_dir, the first warm-up of a
+ * context whose program was built from source then writes the cache entry (on PoCL taking the
+ * binary costs a few more seconds, once); a failure to write it is logged at WARN, not
+ * returned. Errors as ckp_session_run_tensor, and CKP_E_NOMEM. */
+CKP_API ckp_status ckp_session_warmup(ckp_session *s);
 
 /* Per-stage timing of one forward pass (the pass waits at every stage boundary, so the total
  * is slightly above an untimed pass). */

@@ -27,7 +27,8 @@ ROOT = Path(__file__).resolve().parents[2]
 CLI = os.environ.get("CKP_CLI")
 WORK = Path(os.environ.get("CKP_WORK") or Path(tempfile.gettempdir()) / "ckp_integration") / "cli_usage"
 MODEL = ROOT / "examples" / "models" / "duck_small.ckpw"
-COMMANDS = ["inspect", "devices", "load", "version", "predict", "bench", "estimate", "solve-pnp", "bop-run"]
+COMMANDS = ["inspect", "devices", "load", "version", "predict", "bench", "warmup", "estimate", "solve-pnp",
+            "bop-run"]
 K = (572.4, 573.5, 325.2, 242.0)
 
 
