@@ -3,12 +3,15 @@
  * cli_bop.c — `checkerpose bop-run`: a CheckerPose model over a BOP split.
  *
  *   checkerpose bop-run --dataset DIR --split test (--detections FILE | --gt-boxes)
- *                       --weights M.ckpw --csv out.csv --metrics out.json
+ *                       --weights M.ckpw [--weights M2.ckpw ...] --csv out.csv
+ *                       --metrics out.json
  *                       [--obj-id N] [--max-images K] [--min-score S]
  *                       [decoding and RANSAC options: `checkerpose help bop-run`]
  *
- * Test instances (doc/network.md §4.1): every GT instance with visib_fract > 0.1 whose
- * obj_id the model has (only N with --obj-id). Its box: the highest-scoring detection of that
+ * Several --weights (one network per object, as the official LM-O / YCB-V models) run in one
+ * pass over the images, their sessions in one ckp_workspace; an object id in two files is an
+ * error. Test instances (doc/network.md §4.1): every GT instance with visib_fract > 0.1 whose
+ * obj_id one of the models has (only N with --obj-id). Its box: the highest-scoring detection of that
  * obj_id in the image with score >= S (default 0; both detection formats, bop_io.h), or the GT
  * bbox_obj with --gt-boxes (score 1). ckp_session_estimate_pose (official crop, decoding and
  * RANSAC-EPnP; the box is int()-truncated first) gives the pose. --mask-filter auto (the
@@ -52,6 +55,7 @@
 
 typedef struct obj_eval {
     int32_t obj_id, slot, symmetric;
+    int32_t model; /* index of its weight file (--weights, in order) */
     double diameter;
     double *verts;
     int32_t n_verts;
@@ -183,7 +187,8 @@ static void print_row(const char *name, const obj_eval *o)
 }
 
 typedef struct run_args {
-    const char *dataset, *split, *detections, *weights, *csv, *metrics;
+    const char *dataset, *split, *detections, *csv, *metrics;
+    cli_strings weights;
     cli_decoding dec; /* decoding / RANSAC; mask filter default AUTO */
     int32_t gt_boxes;
     int32_t obj_id, max_images; /* -1: every object / image */
@@ -207,8 +212,12 @@ static const cli_option k_bop_options[] = {
              "--gt-boxes."},
     {.name = "--gt-boxes", .kind = CLI_FLAG, .offset = offsetof(run_args, gt_boxes),
      .help = "The boxes: the ground-truth bbox_obj of each instance (score 1)."},
-    {.name = "--weights", .kind = CLI_STRING, .metavar = "M.ckpw", .flags = CLI_REQUIRED,
-     .offset = offsetof(run_args, weights), .help = "The weight file."},
+    {.name = "--weights", .kind = CLI_STRINGS, .metavar = "M.ckpw", .flags = CLI_REQUIRED,
+     .offset = offsetof(run_args, weights),
+     .help = "A weight file; one per object model (as the official LM-O and YCB-V networks, "
+             "one per object), each object id taken from its file. Every model runs in one "
+             "pass over the images, all sessions in one shared workspace (ckp_workspace); an "
+             "object id in two files is an error."},
     {.name = "--csv", .kind = CLI_STRING, .metavar = "out.csv", .flags = CLI_REQUIRED,
      .offset = offsetof(run_args, csv),
      .help = "The BOP19 results: scene_id,im_id,obj_id,score,R,t,time; one row per successful "
@@ -273,11 +282,12 @@ static int run_bop(void *args)
     /* doc/bad-inputs.md F8–F9: an output must not be an input, the other output or inside the
      * dataset (by st_dev/st_ino and real paths, so ./, ../ and links are caught) */
     char err[8448];
-    const cli_file_arg files[4] = {{"--weights", a.weights, 0},
-                                   {"--detections", a.detections, 0},
-                                   {"--csv", a.csv, 1},
-                                   {"--metrics", a.metrics, 1}};
-    if (cli_find_alias(files, 4, "--dataset", a.dataset, err, sizeof err))
+    cli_file_arg files[3 + CLI_STRINGS_MAX] = {
+        {"--detections", a.detections, 0}, {"--csv", a.csv, 1}, {"--metrics", a.metrics, 1}};
+    const int32_t n_models = a.weights.n;
+    for (int32_t i = 0; i < n_models; ++i)
+        files[3 + i] = (cli_file_arg){"--weights", a.weights.v[i], 0};
+    if (cli_find_alias(files, 3 + (size_t)n_models, "--dataset", a.dataset, err, sizeof err))
         return cli_usage_error("bop-run", "%s", err);
     int rc = 1;
     bop_models_info mi = {0};
@@ -287,14 +297,15 @@ static int run_bop(void *args)
     obj_eval *objs = NULL;
     int32_t n_objs = 0;
     ckp_context *ctx = NULL;
-    ckp_model *model = NULL;
-    ckp_session *sess = NULL;
+    ckp_model *models[CLI_STRINGS_MAX] = {0};
+    ckp_session *sess[CLI_STRINGS_MAX] = {0};
+    ckp_model_config *cfgs = NULL;
+    ckp_workspace *ws = NULL;
     cli_output csv_out = {0}, mj_out = {0}; /* F5–F6: renamed over the targets on success only */
     FILE *csv = NULL, *mj = NULL;
     char *rows = NULL;
     double *uv = NULL, *kp3 = NULL, *kp_err = NULL;
     uint8_t *valid = NULL;
-    ckp_model_config cfg;
     obj_eval all;
     memset(&all, 0, sizeof all);
     long n_images_done = 0;
@@ -311,20 +322,47 @@ static int run_bop(void *args)
         if (!bop_read_scene(a.dataset, a.split, scene_ids[i], &scenes[i], err, sizeof err))
             goto input_error;
 
+    /* the models: one per --weights, their sessions in one workspace when there are several
+     * (one network runs at a time, so they share one activation arena) */
+    cfgs = (ckp_model_config *)calloc((size_t)n_models, sizeof *cfgs);
+    if (!cfgs) goto oom;
     ckp_status st = ckp_context_create(NULL, &ctx);
-    if (st == CKP_OK) st = ckp_model_load_file(ctx, a.weights, CKP_LOAD_CHECK_FINITE, &model);
-    if (st == CKP_OK) st = ckp_model_get_config(model, &cfg);
-    if (st == CKP_OK) st = ckp_session_create(model, &sess);
+    for (int32_t i = 0; st == CKP_OK && i < n_models; ++i) {
+        st = ckp_model_load_file(ctx, a.weights.v[i], CKP_LOAD_CHECK_FINITE, &models[i]);
+        if (st == CKP_OK) st = ckp_model_get_config(models[i], &cfgs[i]);
+    }
+    if (st == CKP_OK && n_models > 1) st = ckp_workspace_create(ctx, models, n_models, &ws);
+    for (int32_t i = 0; st == CKP_OK && i < n_models; ++i)
+        st = ws ? ckp_session_create_in_workspace(models[i], ws, &sess[i])
+                : ckp_session_create(models[i], &sess[i]);
     if (st != CKP_OK) goto lib_error;
 
-    /* the objects to evaluate: the model's, optionally one of them */
-    objs = (obj_eval *)calloc(cfg.n_objects ? cfg.n_objects : 1, sizeof *objs);
+    /* the objects to evaluate: the models', optionally one of them; each in one file only */
+    uint32_t n_slots = 0, max_kp = 1;
+    for (int32_t i = 0; i < n_models; ++i) {
+        n_slots += cfgs[i].n_objects;
+        max_kp = cfgs[i].n_keypoints > max_kp ? cfgs[i].n_keypoints : max_kp;
+    }
+    objs = (obj_eval *)calloc(n_slots ? n_slots : 1, sizeof *objs);
     if (!objs) goto oom;
-    for (uint32_t i = 0; i < cfg.n_objects; ++i) {
-        if (a.obj_id >= 0 && cfg.obj_ids[i] != a.obj_id) continue;
+    for (uint32_t n = 0; n < n_slots; ++n) {
+        int32_t mi_ = 0;
+        uint32_t i = n;
+        while (i >= cfgs[mi_].n_objects)
+            i -= cfgs[mi_++].n_objects;
+        const ckp_model_config *cfg = &cfgs[mi_];
+        const ckp_model *model = models[mi_];
+        if (a.obj_id >= 0 && cfg->obj_ids[i] != a.obj_id) continue;
+        for (int32_t q = 0; q < n_objs; ++q)
+            if (objs[q].obj_id == (int32_t)cfg->obj_ids[i]) {
+                set_err(err, sizeof err, "object %d is in two weight files: '%s' and '%s'",
+                        (int)cfg->obj_ids[i], a.weights.v[objs[q].model], a.weights.v[mi_]);
+                goto input_error;
+            }
         obj_eval *o = &objs[n_objs++]; /* from here on objs[] owns its allocations */
-        o->obj_id = cfg.obj_ids[i];
+        o->obj_id = cfg->obj_ids[i];
         o->slot = (int32_t)i;
+        o->model = mi_;
         const bop_model_info *m = bop_models_info_find(&mi, o->obj_id);
         bop_model_info stored; /* without an entry: the diameter and symmetries of the file */
         double sd[CKP_MAX_SYM_DISCRETE * 16], sa[CKP_MAX_SYM_CONTINUOUS * 3],
@@ -360,7 +398,7 @@ static int run_bop(void *args)
         if (!bop_read_ply_vertices(ply, &o->verts, &o->n_verts, err, sizeof err)) goto input_error;
     }
     if (n_objs == 0) {
-        set_err(err, sizeof err, "the model has no object id %d", (int)a.obj_id);
+        set_err(err, sizeof err, "no weight file has object id %d", (int)a.obj_id);
         goto input_error;
     }
 
@@ -389,7 +427,8 @@ static int run_bop(void *args)
     if (!rows) goto oom;
 
     for (int32_t q = 0; q < n_objs; ++q) {
-        const float *r = cfg.self_occlusion[objs[q].slot];
+        const ckp_model_config *cfg = &cfgs[objs[q].model];
+        const float *r = cfg->self_occlusion[objs[q].slot];
         const ckp_estimate_params ep = objs[q].ep;
         fprintf(stderr, "bop-run: obj %d: decoding: %s\n", (int)objs[q].obj_id, objs[q].decoding);
         fprintf(stderr,
@@ -397,18 +436,28 @@ static int run_bop(void *args)
                 "symmetries (%s)\n",
                 (int)objs[q].obj_id, objs[q].diameter, objs[q].n_sym_d, objs[q].n_sym_c,
                 objs[q].sym_source);
-        fprintf(stderr,
-                "bop-run: obj %d: mask filter %s (%s; stored self-occlusion r_so(0.4) %.4g%s)\n",
-                (int)objs[q].obj_id,
-                cli_mask_filter_name(
-                    ckp_resolve_mask_filter(&cfg, objs[q].slot, ep.decode.mask_filter)),
-                ep.decode.mask_filter == CKP_MASK_AUTO ? "auto" : "as requested", (double)r[2],
-                r[0] == 0.f && r[1] == 0.f && r[2] == 0.f ? ": not computed" : "");
+        fprintf(
+            stderr,
+            "bop-run: obj %d: mask filter %s (%s; stored self-occlusion r_so(0.4) %.4g%s)\n",
+            (int)objs[q].obj_id,
+            cli_mask_filter_name(ckp_resolve_mask_filter(cfg, objs[q].slot, ep.decode.mask_filter)),
+            ep.decode.mask_filter == CKP_MASK_AUTO ? "auto" : "as requested", (double)r[2],
+            r[0] == 0.f && r[1] == 0.f && r[2] == 0.f ? ": not computed" : "");
     }
-    uv = (double *)malloc((size_t)cfg.n_keypoints * 2 * sizeof *uv);
-    valid = (uint8_t *)malloc(cfg.n_keypoints);
-    kp3 = (double *)malloc((size_t)cfg.n_keypoints * 3 * sizeof *kp3);
-    kp_err = (double *)malloc((size_t)cfg.n_keypoints * sizeof *kp_err);
+    if (n_models > 1) {
+        size_t wbytes = 0;
+        for (int32_t i = 0; i < n_models; ++i)
+            wbytes += ckp_model_device_bytes(models[i]);
+        fprintf(stderr,
+                "bop-run: %d models in one workspace: %.1f MiB of weights + %.1f MiB of "
+                "activations on the device\n",
+                (int)n_models, (double)wbytes / 1048576.0,
+                (double)ckp_workspace_device_bytes(ws) / 1048576.0);
+    }
+    uv = (double *)malloc((size_t)max_kp * 2 * sizeof *uv);
+    valid = (uint8_t *)malloc(max_kp);
+    kp3 = (double *)malloc((size_t)max_kp * 3 * sizeof *kp3);
+    kp_err = (double *)malloc((size_t)max_kp * sizeof *kp_err);
     if (!uv || !valid || !kp3 || !kp_err) goto oom;
     for (int32_t s = 0; s < n_scenes && n_images_done < n_target_images; ++s) {
         const bop_scene *sc = &scenes[s];
@@ -468,7 +517,8 @@ static int run_bop(void *args)
                 memset(&res, 0, sizeof res);
                 res.uv = uv;
                 res.valid = valid;
-                st = ckp_session_estimate_pose(sess, &view, &box, &cam, o->slot, &o->ep, &res);
+                st = ckp_session_estimate_pose(sess[o->model], &view, &box, &cam, o->slot, &o->ep,
+                                               &res);
                 if (st == CKP_E_NOMEM || st == CKP_E_INTERNAL ||
                     (int)st <= (int)CKP_E_CL_NO_PLATFORM) {
                     ckp_image_free(&img);
@@ -498,8 +548,8 @@ static int run_bop(void *args)
                 if (re < 5.0 && te < 50.0) o->pass_55++;
                 if (isfinite(re) && isfinite(te)) o->sum_re += re, o->sum_te += te;
                 o->sum_kp_err +=
-                    keypoint_error_px(ckp_model_keypoints_mm(model, o->slot), uv, valid,
-                                      (int32_t)cfg.n_keypoints, &gt, &cam, kp3, kp_err);
+                    keypoint_error_px(ckp_model_keypoints_mm(models[o->model], o->slot), uv, valid,
+                                      (int32_t)cfgs[o->model].n_keypoints, &gt, &cam, kp3, kp_err);
                 o->sum_inlier_ratio += res.pnp.inlier_ratio;
                 snprintf(
                     rows + (size_t)n_rows * row_cap, row_cap,
@@ -552,7 +602,16 @@ static int run_bop(void *args)
             objs[0].ep.ransac.reproj_threshold_px, (int)objs[0].ep.ransac.max_iterations,
             objs[0].ep.ransac.confidence);
     cli_print_json_string(mj, objs[0].decoding);
-    fprintf(mj, "},\n");
+    fprintf(mj, "},\n  \"weights\": [");
+    size_t wbytes = 0, abytes = ws ? ckp_workspace_device_bytes(ws) : 0;
+    for (int32_t i = 0; i < n_models; ++i) {
+        fprintf(mj, "%s", i ? ", " : "");
+        cli_print_json_string(mj, a.weights.v[i]);
+        wbytes += ckp_model_device_bytes(models[i]);
+        if (!ws) abytes += ckp_session_device_bytes(sess[i]);
+    }
+    fprintf(mj, "],\n  \"device_bytes\": {\"weights\": %zu, \"activations\": %zu},\n", wbytes,
+            abytes);
     fprintf(mj, "  \"note\": \"failures and missing detections count as misses; "
                 "rotation/translation errors against the "
                 "closest symmetric GT; means over estimated poses\",\n  \"objects\": [\n");
@@ -614,8 +673,10 @@ cleanup:
     for (int32_t q = 0; q < n_objs; ++q)
         free(objs[q].verts), free(objs[q].syms);
     free(objs);
-    ckp_session_free(sess);
-    ckp_model_free(model);
+    for (int32_t i = 0; i < n_models; ++i)
+        ckp_session_free(sess[i]), ckp_model_free(models[i]);
+    ckp_workspace_free(ws);
+    free(cfgs);
     ckp_context_free(ctx);
     for (int32_t i = 0; scenes && i < n_scenes; ++i)
         bop_scene_free(&scenes[i]);

@@ -110,6 +110,12 @@ static int store(const cli_option *o, const char *v, char *dst)
         if ((o->flags & CLI_NAME) && (!*v || strchr(v, '/'))) return 0;
         *(const char **)(void *)dst = v;
         return 1;
+    case CLI_STRINGS: {
+        cli_strings *l = (cli_strings *)(void *)dst;
+        if (l->n >= CLI_STRINGS_MAX) return 0;
+        l->v[l->n++] = v;
+        return 1;
+    }
     case CLI_CHOICE:
         for (const cli_choice *c = o->choices; c->name; ++c)
             if (!strcmp(v, c->name)) {
@@ -163,6 +169,8 @@ static void describe(const cli_option *o, char *b, size_t cap)
         snprintf(b, cap, "%d comma-separated finite numbers", (int)o->count);
     } else if (o->kind == CLI_STRING) {
         snprintf(b, cap, o->flags & CLI_NAME ? "a non-empty name without '/'" : "a string");
+    } else if (o->kind == CLI_STRINGS) {
+        snprintf(b, cap, "repeatable, up to %d times", CLI_STRINGS_MAX);
     }
 }
 
@@ -202,6 +210,7 @@ static int given(const cli_option *o, const char *at)
 {
     if (o->kind == CLI_STRING) return *(const char *const *)(const void *)at != NULL;
     if (o->kind == CLI_LIST) return ((const cli_list *)(const void *)at)->given;
+    if (o->kind == CLI_STRINGS) return ((const cli_strings *)(const void *)at)->n > 0;
     return 1;
 }
 
@@ -468,9 +477,10 @@ static size_t n_cmds;
 
 static const char *const k_help_summary =
     "this list, or the complete usage of one command (help CMD)";
-static const char *const k_syntax = "An option takes its value as the next word or after '=' "
-                                    "(--obj-id 5, --obj-id=5); '--' ends the options; "
-                                    "when an option is repeated the last one counts.";
+static const char *const k_syntax =
+    "An option takes its value as the next word or after '=' "
+    "(--obj-id 5, --obj-id=5); '--' ends the options; "
+    "when an option is repeated the last one counts (unless it is repeatable).";
 
 static const cli_command *find_command(const char *name)
 {

@@ -14,7 +14,7 @@
  *
  * Syntax: `--name value`, `--name=value`, `--flag`; `--` ends the options; `-h`/`--help`
  * prints the command's usage on stdout and exits 0. A later occurrence of an option overrides
- * an earlier one. Errors (unknown option, missing or bad value, missing required option or
+ * an earlier one, except for a CLI_STRINGS option, whose occurrences are all kept. Errors (unknown option, missing or bad value, missing required option or
  * operand) print one line naming the option and the value as typed, then one hint line
  * `Try 'checkerpose CMD --help'.`, and exit 2.
  *
@@ -34,11 +34,12 @@ typedef enum cli_kind {
     CLI_STRING,  /* const char * (points into argv); NULL while not given */
     CLI_CHOICE,  /* int32_t: the value of the name given, from `choices` */
     CLI_LIST,    /* cli_list: exactly `count` finite numbers separated by commas */
+    CLI_STRINGS, /* cli_strings: every occurrence, in order (at most CLI_STRINGS_MAX) */
     CLI_INCLUDE  /* the options of the table `sub`, stored relative to `offset` */
 } cli_kind;
 
 /* flags */
-#define CLI_REQUIRED 0x1u /* CLI_STRING / CLI_LIST: must be given */
+#define CLI_REQUIRED 0x1u /* CLI_STRING / CLI_LIST / CLI_STRINGS: must be given */
 #define CLI_GT_LO 0x2u    /* CLI_NUMBER: value > lo */
 #define CLI_GE_LO 0x4u    /* CLI_NUMBER: value >= lo */
 #define CLI_LT_HI 0x8u    /* CLI_NUMBER: value < hi */
@@ -46,11 +47,17 @@ typedef enum cli_kind {
 #define CLI_NAME 0x20u    /* CLI_STRING: non-empty and without '/' (a file name component) */
 
 #define CLI_LIST_MAX 9
+#define CLI_STRINGS_MAX 64
 
 typedef struct cli_list {
     int32_t given;          /* 1 when the option was given */
     double v[CLI_LIST_MAX]; /* the numbers, in order */
 } cli_list;
+
+typedef struct cli_strings {
+    int32_t n;                      /* how many times the option was given */
+    const char *v[CLI_STRINGS_MAX]; /* the values (pointing into argv), in order */
+} cli_strings;
 
 typedef struct cli_choice {
     const char *name; /* NULL terminates */

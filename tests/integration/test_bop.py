@@ -163,6 +163,56 @@ def test_max_images_and_obj_id(work):
     read_csv(c)
 
 
+def _per_object_models(work):
+    """The same random checkpoint converted once per object (as the official LM-O models)."""
+    for oid in (1, 3):
+        out = work / ("m%d.ckpw" % oid)
+        if not out.exists():
+            py("convert", "--checkpoint", work / "r34.pth", "--model-ply", work / "ds" / ("models/obj_%06d.ply" % oid),
+               "--obj-id", oid, "--visibility-viewpoints", 42, "--out", out)
+    return work / "m1.ckpw", work / "m3.ckpw"
+
+
+def _run_models(work, name, *weights, check=True):
+    c, m = work / f"{name}.csv", work / f"{name}.json"
+    args = [a for w in weights for a in ("--weights", w)]
+    r = run([CLI, "bop-run", "--dataset", work / "ds", "--split", "test", "--gt-boxes", *args, "--csv", c,
+             "--metrics", m], check=check)
+    return r, c, m
+
+
+def test_several_weight_files_in_one_pass(work):
+    """Two per-object files in one run: every row and every per-object figure equals the run of
+    each file alone (only the time column may differ), the sessions share one workspace, and an
+    object id in two files is refused."""
+    m1, m3 = _per_object_models(work)
+    runs = {}
+    for name, ws in (("only1", (m1,)), ("only3", (m3,)), ("both", (m1, m3))):
+        r, c, m = _run_models(work, name, *ws)
+        rows = [row[:6] for row in csv.reader(open(c, newline=""))][1:]
+        runs[name] = (r, rows, json.loads(m.read_text()))
+    r, rows, met = runs["both"]
+    assert "bop-run: 2 models in one workspace:" in r.stderr, r.stderr
+    assert met["weights"] == [str(m1), str(m3)]
+    single_act = runs["only1"][2]["device_bytes"]["activations"] + runs["only3"][2]["device_bytes"]["activations"]
+    assert 0 < met["device_bytes"]["activations"] < single_act  # one arena, not two
+    assert met["device_bytes"]["weights"] == (runs["only1"][2]["device_bytes"]["weights"]
+                                             + runs["only3"][2]["device_bytes"]["weights"])
+    assert sorted(rows) == sorted(runs["only1"][1] + runs["only3"][1])
+    assert len(rows) == met["all"]["n_estimated"] and met["all"]["n_instances"] == 2 * N_PER_OBJ
+    alone = {o["obj_id"]: o for name in ("only1", "only3") for o in runs[name][2]["objects"]}
+    for o in met["objects"]:
+        assert o == alone[o["obj_id"]], (o, alone[o["obj_id"]])
+    # the same object in two files
+    r, c, m = _run_models(work, "dup", m1, work / "m.ckpw", check=False)
+    assert r.returncode == 1 and "object 1 is in two weight files" in r.stderr, r.stderr
+    assert not c.exists() and not m.exists()
+    # a weight file may not be an output either, whichever --weights names it
+    r = run([CLI, "bop-run", "--dataset", work / "ds", "--gt-boxes", "--weights", m1, "--weights", m3,
+             "--csv", work / "x.csv", "--metrics", m3], check=False)
+    assert r.returncode == 2 and "--weights" in r.stderr, r.stderr
+
+
 def _fails(r, *words):
     assert r.returncode != 0, r.stdout + r.stderr
     assert "bop-run" in r.stderr
