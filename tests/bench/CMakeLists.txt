@@ -17,3 +17,9 @@ add_executable(checkerpose_pnp_bench_driver pnp_bench_driver.c)
 target_link_libraries(checkerpose_pnp_bench_driver PRIVATE checkerpose::checkerpose)
 target_compile_options(checkerpose_pnp_bench_driver PRIVATE ${CKP_C_WARN_FLAGS})
 add_custom_target(pnp_bench_driver DEPENDS checkerpose_pnp_bench_driver)
+
+# multi_model_bench.py's driver: N object models in one process, in one workspace or with a
+# session each; peak RSS and time per image.
+add_executable(checkerpose_multi_model_bench multi_model_bench.c)
+target_link_libraries(checkerpose_multi_model_bench PRIVATE checkerpose::checkerpose)
+target_compile_options(checkerpose_multi_model_bench PRIVATE ${CKP_C_WARN_FLAGS})
