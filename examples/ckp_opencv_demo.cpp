@@ -146,11 +146,14 @@ int main(int argc, char **argv)
     static const char *const mask_names[4] = {"none", "visible", "full", "auto"};
     std::printf("decoding: cell %s (%s), mask filter %s (%s), RANSAC %.9g px (%s), %d iterations "
                 "(%s), confidence %.9g (%s)\n",
-                ep.decode.cell_centre ? "centre" : "corner", from(CKP_DECODE_SET_CELL_MODE),
-                mask_names[ep.decode.mask_filter & 3], from(CKP_DECODE_SET_MASK_FILTER),
-                ep.ransac.reproj_threshold_px, from(CKP_DECODE_SET_RANSAC_PX),
-                static_cast<int>(ep.ransac.max_iterations), from(CKP_DECODE_SET_RANSAC_ITERATIONS),
-                ep.ransac.confidence, from(CKP_DECODE_SET_RANSAC_CONFIDENCE));
+                ep.decode.cell_centre == CKP_CELL_SUBCELL  ? "subcell"
+                : ep.decode.cell_centre == CKP_CELL_CENTRE ? "centre"
+                                                           : "corner",
+                from(CKP_DECODE_SET_CELL_MODE), mask_names[ep.decode.mask_filter & 3],
+                from(CKP_DECODE_SET_MASK_FILTER), ep.ransac.reproj_threshold_px,
+                from(CKP_DECODE_SET_RANSAC_PX), static_cast<int>(ep.ransac.max_iterations),
+                from(CKP_DECODE_SET_RANSAC_ITERATIONS), ep.ransac.confidence,
+                from(CKP_DECODE_SET_RANSAC_CONFIDENCE));
 
     const ckp_bbox det = {bb[0], bb[1], bb[2], bb[3]};
     ckp_estimate_result res;

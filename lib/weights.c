@@ -479,8 +479,8 @@ static ckp_status parse_slot(const unsigned char *r, uint32_t slot, ckp_object_i
     memcpy(&px, &px_bits, 8);
     memcpy(&conf, &conf_bits, 8);
     const uint32_t set = o->decode_set;
-    if (!(set & CKP_DECODE_SET_CELL_MODE) ? cell != 0 : cell > 1)
-        BADSYM("cell_mode %u (0 = corner, 1 = centre; 0 when not set)", slot, cell);
+    if (!(set & CKP_DECODE_SET_CELL_MODE) ? cell != 0 : cell > CKP_CELL_SUBCELL)
+        BADSYM("cell_mode %u (0 = corner, 1 = centre, 2 = subcell; 0 when not set)", slot, cell);
     if (!(set & CKP_DECODE_SET_MASK_FILTER) ? mask != 0 : mask > CKP_MASK_AUTO)
         BADSYM("mask_filter %u (0 none, 1 visible, 2 full, 3 auto; 0 when not set)", slot, mask);
     if (!(set & CKP_DECODE_SET_RANSAC_ITERATIONS) ? iters != 0 : (iters < 1 || iters > 1000000))

@@ -245,7 +245,7 @@ typedef struct ckp_object_info {
     float diameter_mm;                  /* 0 = unknown */
     char name[CKP_MAX_OBJECT_NAME + 1]; /* NUL-terminated printable ASCII; "" = unknown */
     uint32_t decode_set;                /* CKP_DECODE_SET_* bits; a field whose bit is clear is 0 */
-    int32_t cell_centre;                /* 0: top-left corner rule (official), 1: cell centre */
+    int32_t cell_centre;                /* CKP_CELL_CORNER (official), _CENTRE or _SUBCELL */
     int32_t mask_filter;                /* CKP_MASK_NONE / VISIBLE / FULL / AUTO */
     int32_t ransac_iterations;          /* 1 .. 1000000 */
     double ransac_px;                   /* (0, 1000] */

@@ -319,7 +319,7 @@ static void slot_sweep(wctx *w)
             snprintf(nm, sizeof nm, "slot[%u].decode_set", s);
             slot_case(w, nm, at, 4, v, ds_ok);
             snprintf(nm, sizeof nm, "slot[%u].cell_mode", s);
-            slot_case(w, nm, at + 4, 4, v, full ? v <= 1 : v == 0);
+            slot_case(w, nm, at + 4, 4, v, full ? v <= 2 : v == 0);
             snprintf(nm, sizeof nm, "slot[%u].mask_filter", s);
             slot_case(w, nm, at + 8, 4, v, full ? v <= 3 : v == 0);
             snprintf(nm, sizeof nm, "slot[%u].ransac_iterations", s);

@@ -1265,7 +1265,7 @@ static void test_w24_decode_fields(void **state)
     expect(v11_field(s0, 4, 0x3f), CKP_E_SCHEMA,
            "object slot 0: decode_set 0x3f has unknown bits (known: 0x1f)");
     expect(v11_field(s0, 4, 0x80000000u), CKP_E_SCHEMA, "unknown bits");
-    expect(v11_field(s0 + 4, 4, 2), CKP_E_SCHEMA, "object slot 0: cell_mode 2");
+    expect(v11_field(s0 + 4, 4, 3), CKP_E_SCHEMA, "object slot 0: cell_mode 3");
     expect(v11_field(s0 + 8, 4, 4), CKP_E_SCHEMA, "object slot 0: mask_filter 4");
     expect(v11_field(s0 + 12, 4, 0), CKP_E_SCHEMA, "ransac_iterations 0 is not in 1..1000000");
     expect(v11_field(s0 + 12, 4, 1000001), CKP_E_SCHEMA, "ransac_iterations 1000001");

@@ -413,7 +413,7 @@ SLOT_CASES = [  # (offset from slot 0, struct format, value, C reader's message)
     (-8, "<B", 1, "reserved bytes [1032, 1040) are not zero"),
     (-1, "<B", 1, "reserved bytes [1032, 1040) are not zero"),
     (0, "<I", 0x3F, "object slot 0: decode_set 0x3f has unknown bits (known: 0x1f)"),
-    (4, "<I", 2, "object slot 0: cell_mode 2"),
+    (4, "<I", 3, "object slot 0: cell_mode 3"),
     (8, "<I", 4, "object slot 0: mask_filter 4"),
     (12, "<I", 0, "ransac_iterations 0 is not in 1..1000000"),
     (12, "<I", 1000001, "ransac_iterations 1000001"),

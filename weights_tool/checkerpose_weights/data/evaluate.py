@@ -148,6 +148,18 @@ _DECODE_ARGS = {"cell_mode": "cell", "mask_filter": "mask_filter", "ransac_px": 
                 "ransac_iterations": "ransac_iters", "ransac_confidence": "ransac_confidence"}
 
 
+def subcell_offset(logits, ids, bits):
+    """Where each keypoint lies inside its decoded cell (0 = its first edge, 1 = its last) under
+    sub-cell decoding: every code bit j (weight 2^(bits-1-j) cells) replaced by sigmoid(logit_j),
+    the sum clamped to the cell; logits [bits, N] (MSB first), ids [N]."""
+    lg = np.asarray(logits, np.float64)
+    o = np.full(lg.shape[1], 0.5)
+    for j in range(bits):
+        shift = bits - 1 - j
+        o += (1.0 / (1.0 + np.exp(-lg[j])) - ((np.asarray(ids) >> shift) & 1)) * float(1 << shift)
+    return np.clip(o, 0.0, 1.0)
+
+
 def resolve_decoding(args, stored):
     """Each decoding setting: its option when given, else the model's recommendation `stored`
     (config["objects"][slot]["decode"]; ignored with --official-decoding), else the official
@@ -189,7 +201,8 @@ def evaluate(args, log=print) -> Dict:
     if args.weights and args.obj_id in ck.config["obj_ids"]:
         stored = ck.config["objects"][ck.config["obj_ids"].index(args.obj_id)]["decode"]
     dec, dec_from = resolve_decoding(args, stored)
-    args.cell_centre = dec["cell_mode"] == "centre"
+    args.cell_centre = dec["cell_mode"] != "corner"
+    args.subcell = dec["cell_mode"] == "subcell"
     args.mask_filter, args.ransac_px = dec["mask_filter"], dec["ransac_px"]
     args.ransac_iters, args.ransac_confidence = dec["ransac_iterations"], dec["ransac_confidence"]
     log("evaluate: decoding: " + ", ".join("%s %s (%s)" % (k, dec[k], dec_from[k]) for k in dec))
@@ -239,8 +252,12 @@ def evaluate(args, log=print) -> Dict:
             if mask_filter != "none":  # the mask logit at the keypoint's final cell must be > 0
                 seg = out["seg_logits"].numpy()[0 if mask_filter == "visible" else 1]
                 valid &= seg[out["y_id"].numpy(), out["x_id"].numpy()] > 0
-            off = 0.5 if args.cell_centre else 0.0
-            uv = np.stack([B[0] + (xid + off) * B[2] / G, B[1] + (yid + off) * B[3] / G], axis=1)
+            if args.subcell:  # the C library's CKP_CELL_SUBCELL
+                offx = subcell_offset(out["x_logits"].numpy(), out["x_id"].numpy(), cfg.code_bits)
+                offy = subcell_offset(out["y_logits"].numpy(), out["y_id"].numpy(), cfg.code_bits)
+            else:
+                offx = offy = 0.5 if args.cell_centre else 0.0
+            uv = np.stack([B[0] + (xid + offx) * B[2] / G, B[1] + (yid + offy) * B[3] / G], axis=1)
             uvw = (kps @ Rg.T + tg) @ K.T
             uv_gt = uvw[:, :2] / uvw[:, 2:3]
             rec = {"scene_id": int(sc), "im_id": int(im), "n_valid": int(valid.sum())}
@@ -301,7 +318,7 @@ def evaluate(args, log=print) -> Dict:
             "failures": fails, "n_failed": int(sum(fails.values())),
         },
         "metric": "ADD-S" if symmetric else "ADD", "diameter_mm": diam,
-        "decode": {"cell_centre": bool(args.cell_centre), "mask_filter": mask_filter, "ransac_px": args.ransac_px,
+        "decode": {"cell": dec["cell_mode"], "cell_centre": bool(args.cell_centre), "mask_filter": mask_filter, "ransac_px": args.ransac_px,
                    "ransac_iters": args.ransac_iters, "ransac_confidence": args.ransac_confidence,
                    "refine_lm": bool(args.refine_lm), "sources": dec_from},
     }
@@ -329,7 +346,7 @@ def add_evaluate_args(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     # decoding: each setting not given comes from the .ckpw (FORMAT §4.1), else the official default
     p.add_argument("--cell-centre", action="store_true",
                    help="decode a keypoint to its cell centre (= --cell centre)")
-    p.add_argument("--cell", choices=("corner", "centre"),
+    p.add_argument("--cell", choices=("corner", "centre", "subcell"),
                    help="the cell point a keypoint decodes to (default: the model's, else the official corner)")
     p.add_argument("--ransac-px", type=float, help="RANSAC reprojection threshold (default: the model's, else 2 px)")
     p.add_argument("--ransac-iters", type=int, help="RANSAC iterations (default: the model's, else 150)")

@@ -66,7 +66,7 @@ MAX_SYM_DISCRETE = 16
 MAX_SYM_CONTINUOUS = 3
 SYM_TOLERANCE = 1e-3      # |R Rᵀ − I|, |det R − 1|, |‖axis‖ − 1|
 SYM_MAX_MM = 10000.0
-CELL_MODES = ("corner", "centre")             # stored 0, 1
+CELL_MODES = ("corner", "centre", "subcell")  # stored 0, 1, 2
 MASK_FILTERS = ("none", "visible", "full", "auto")  # stored 0..3 (CKP_MASK_*)
 # decode_set bits, in the order of the stored fields; the dict keys of config["objects"][i]["decode"]
 DECODE_FIELDS = ("cell_mode", "mask_filter", "ransac_px", "ransac_iterations", "ransac_confidence")

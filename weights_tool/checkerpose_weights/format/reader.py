@@ -512,8 +512,8 @@ def _parse_slot(raw, slot, obj):
     if bits & ~((1 << len(DECODE_FIELDS)) - 1):
         _slot_fail(slot, "decode_set 0x%x has unknown bits (known: 0x%x)", bits, (1 << len(DECODE_FIELDS)) - 1)
     has = {k: bool(bits >> i & 1) for i, k in enumerate(DECODE_FIELDS)}
-    if (cell > 1) if has["cell_mode"] else cell:
-        _slot_fail(slot, "cell_mode %d (0 = corner, 1 = centre; 0 when not set)", cell)
+    if (cell > 2) if has["cell_mode"] else cell:
+        _slot_fail(slot, "cell_mode %d (0 = corner, 1 = centre, 2 = subcell; 0 when not set)", cell)
     if (mask > 3) if has["mask_filter"] else mask:
         _slot_fail(slot, "mask_filter %d (0 none, 1 visible, 2 full, 3 auto; 0 when not set)", mask)
     if (not 1 <= iters <= RANSAC_MAX_ITERATIONS) if has["ransac_iterations"] else iters:
@@ -522,7 +522,7 @@ def _parse_slot(raw, slot, obj):
         _slot_fail(slot, "ransac_px %g is not a finite value in (0, 1000] (0 when not set)", px)
     if (not (math.isfinite(conf) and 0.0 < conf < 1.0)) if has["ransac_confidence"] else conf != 0.0:
         _slot_fail(slot, "ransac_confidence %g is not a finite value in (0, 1) (0 when not set)", conf)
-    values = {"cell_mode": CELL_MODES[cell] if cell <= 1 else cell,
+    values = {"cell_mode": CELL_MODES[cell] if cell <= 2 else cell,
               "mask_filter": MASK_FILTERS[mask] if mask <= 3 else mask,
               "ransac_px": px, "ransac_iterations": iters, "ransac_confidence": conf}
     obj["decode"] = {k: values[k] for k in DECODE_FIELDS if has[k]}
