@@ -17,7 +17,7 @@ $PY -m checkerpose_weights synth-bop --object duck --n-train 6000 --n-test 200 -
 $PY -m checkerpose_weights train --dataset "$DATA" --config small --out "$RUN" --steps 7000 --pretrain-steps 2000 \
     --batch 16 --lr 1e-3 --seed 1 ${RESUME:+--resume}
 $PY -m checkerpose_weights convert --checkpoint "$RUN/checkpoints/7000" --model-ply "$DATA/models/obj_000001.ply" \
-    --diameter-mm 96.46245588670755 --obj-id 1 --object-name 1=duck --decode-cell centre --decode-mask-filter none \
+    --diameter-mm 96.46245588670755 --obj-id 1 --object-name 1=duck --decode-cell subcell --decode-mask-filter none \
     --decode-ransac-px 5 --decode-ransac-iters 1000 --out examples/models/duck_small.ckpw
 # both evaluations take the decoding stored in the file (each prints it)
 ./build/programs/checkerpose bop-run --dataset "$DATA" --split test --gt-boxes --weights examples/models/duck_small.ckpw \

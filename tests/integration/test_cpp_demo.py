@@ -46,8 +46,8 @@ def _compare(*flags):
 def test_demo_uses_the_models_settings():
     assert DEMO and Path(DEMO).exists(), "CKP_DEMO must point at the built checkerpose_demo"
     dec, ref = _compare()
-    assert dec.startswith("cell centre (model), mask filter none (model), RANSAC 5 px (model)"), dec
-    assert ref["n_inliers"] == 62
+    assert dec.startswith("cell subcell (model), mask filter none (model), RANSAC 5 px (model)"), dec
+    assert ref["n_inliers"] == 63
 
 
 def test_demo_official_preset():

@@ -37,7 +37,7 @@ MIN_ADD_01 = 0.50
 N_TEST, SEED = 200, 7
 # The model's decoding settings (MODEL_CARD.md) are stored in the file (format v1.1): no tool gets
 # decoding flags here, and each must report that it used the model's.
-MODEL_DECODING = ("cell centre (model), mask filter none (model), RANSAC 5 px (model), "
+MODEL_DECODING = ("cell subcell (model), mask filter none (model), RANSAC 5 px (model), "
                   "1000 iterations (model), confidence 0.99 (official default)")
 
 
@@ -58,7 +58,7 @@ def test_c_and_pytorch_opencv_agree_and_reach_the_card():
              "--metrics", c_json])
     assert "bop-run: obj 1: decoding: " + MODEL_DECODING in r.stderr, r.stderr
     r = py("evaluate", "--dataset", ds, "--split", "test", "--weights", MODEL, "--out", p_json)
-    assert ("decoding: cell_mode centre (model), mask_filter none (model), ransac_px 5.0 (model), "
+    assert ("decoding: cell_mode subcell (model), mask_filter none (model), ransac_px 5.0 (model), "
             "ransac_iterations 1000 (model), ransac_confidence 0.99 (official default)") in r.stderr + r.stdout
     c = json.loads(c_json.read_text())["all"]
     p = json.loads(p_json.read_text())["all"]
@@ -67,7 +67,7 @@ def test_c_and_pytorch_opencv_agree_and_reach_the_card():
     assert abs(c["mean_keypoint_error_px"] - p["mean_keypoint_error_px"]) <= 1e-4 * p["mean_keypoint_error_px"]
     # Pass rates within 1 point (the bar): ADD at 0.02 / 0.05 / 0.1 d and 5°5 cm. The two
     # RANSAC samplers (C: seeded LO-RANSAC; OpenCV's, pinned in .ci/setup) end on slightly
-    # different inlier sets on some instances; on this split the gaps are 1.0 / 0.5 / 1.0 / 0.0.
+    # different inlier sets on some instances; on this split the gaps are 0.5 / 0.5 / 0.0 / 0.5.
     for f in ("0.02", "0.05", "0.1"):
         assert abs(c["add_pass"][f] - p["add_pass"][f]) <= 0.01 + 1e-9, (f, c["add_pass"], p["add_pass"])
     assert abs(c["pass_5deg_5cm"] - p["pass_5deg_5cm"]) <= 0.01 + 1e-9, (c["pass_5deg_5cm"], p["pass_5deg_5cm"])

@@ -37,10 +37,10 @@ V10_HEAD = ROOT / "tests" / "data" / "duck_small_v1_0.head"
 V10_SHA256 = "4175ecd5fcff48fa33d4d52913611cd812aa0426c6447c3e380293807a0368cb"
 SAMPLE = ROOT / "examples" / "data" / "duck_sample"
 # the model card's settings as flags (what a v1.0 user had to pass)
-DECODE = ["--cell-centre", "--mask-filter", "none", "--ransac-px", "5", "--ransac-iters", "1000"]
+DECODE = ["--cell", "subcell", "--mask-filter", "none", "--ransac-px", "5", "--ransac-iters", "1000"]
 ALL_OFFICIAL = ("cell corner (official default), mask filter auto (official default), RANSAC 2 px "
                 "(official default), 150 iterations (official default), confidence 0.99 (official default)")
-MODEL_SET = ("cell centre (model), mask filter none (model), RANSAC 5 px (model), 1000 iterations (model), "
+MODEL_SET = ("cell subcell (model), mask filter none (model), RANSAC 5 px (model), 1000 iterations (model), "
              "confidence 0.99 (official default)")
 
 
@@ -100,7 +100,7 @@ def test_python_reader_sees_the_slots(v10):
                                       "symmetries_continuous": []}]
     o = new.config["objects"][0]
     assert o["name"] == "duck"
-    assert o["decode"] == {"cell_mode": "centre", "mask_filter": "none", "ransac_px": 5.0,
+    assert o["decode"] == {"cell_mode": "subcell", "mask_filter": "none", "ransac_px": 5.0,
                            "ransac_iterations": 1000}
     assert o["symmetries_discrete"] == [] and o["symmetries_continuous"] == []
     # everything else of the config is the same
