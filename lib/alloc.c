@@ -4,9 +4,12 @@
  * The hook is a hidden, test-only symbol (ckp__alloc_fail_after): when it is >= 0, the
  * allocation with that 0-based index (counted from the moment it was set) fails, once.
  */
+#define _DEFAULT_SOURCE /* madvise */
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
+#include <unistd.h>
 
 #include "ckp_internal.h"
 
@@ -66,4 +69,17 @@ int ckp__grow(void **items, int32_t n, int32_t *cap, int32_t first, size_t size)
     *items = ni;
     *cap = nc;
     return 0;
+}
+
+void ckp__release_pages(const void *p, size_t n)
+{
+#ifdef MADV_DONTNEED
+    const long page = sysconf(_SC_PAGESIZE);
+    if (page <= 0 || !p || n == 0) return;
+    const uintptr_t a = ((uintptr_t)p + (uintptr_t)page - 1) & ~((uintptr_t)page - 1);
+    const uintptr_t e = ((uintptr_t)p + n) & ~((uintptr_t)page - 1);
+    if (e > a) (void)madvise((void *)a, e - a, MADV_DONTNEED);
+#else
+    (void)p, (void)n;
+#endif
 }

@@ -51,6 +51,11 @@ void ckp__escape(char *dst, size_t cap, const void *src, size_t n);
 void *ckp__malloc(size_t n);
 void *ckp__calloc(size_t count, size_t size);
 void ckp__free(void *p);
+/* Gives the whole pages inside [p, p + n) of a heap block back to the system (madvise
+ * MADV_DONTNEED where it exists; otherwise nothing). Their content is lost: they read as zeros
+ * afterwards, so only memory that is never read again may be released; the block is still freed
+ * with ckp__free. */
+void ckp__release_pages(const void *p, size_t n);
 /* Makes room for element n of the array *items (capacity *cap elements of `size` bytes): when n ==
  * *cap, moves the n used elements to a zeroed block twice as large (`first` elements the first
  * time). Returns 0, or -1 when out of memory (then nothing changed). */
@@ -116,6 +121,14 @@ ckp_status ckp__object_slot(const ckp_object_info *objs, uint32_t n, int32_t obj
  * expanded exactly at load (FORMAT.md §6); NULL for an I32 tensor or a bad index. Valid until
  * ckp_weights_free. */
 const float *ckp__weights_tensor_f32(const ckp_weights *w, int32_t index);
+/* Lets ckp__weights_release free tensor data: for a weights object that only the library sees
+ * (ckp_model_load_file / _load_memory), never one the caller passed to ckp_model_create. */
+ckp_status ckp__weights_set_releasable(ckp_weights *w); /* NOMEM, or OK (also for NULL) */
+/* The tensor's data (and its float32 expansion) will not be read again: their pages go back to
+ * the system, so that a model's device buffers and its file's bytes are not all held at once.
+ * Afterwards ckp__weights_tensor_f32 and ckp_weights_tensor_data give NULL for it. A no-op unless
+ * the object is releasable. */
+void ckp__weights_release(const ckp_weights *w, int32_t index);
 
 /* ---- crc32c.c -------------------------------------------------------------------------------- */
 void ckp__crc32c_init(void);

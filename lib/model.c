@@ -122,7 +122,8 @@ ckp_status ckp_model_load_file(ckp_context *ctx, const char *path, uint32_t flag
     if (!ctx || !out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_model_load_file: NULL argument");
     ckp_weights *w = NULL;
     ckp_status st = ckp_weights_open_file(path, flags, &w);
-    if (st == CKP_OK) st = ckp_model_create(ctx, w, out);
+    if (st == CKP_OK) st = ckp__weights_set_releasable(w); /* ours alone: the plan frees each */
+    if (st == CKP_OK) st = ckp_model_create(ctx, w, out);  /* tensor once it is uploaded */
     ckp_weights_free(w);
     return st;
 }
@@ -134,6 +135,7 @@ ckp_status ckp_model_load_memory(ckp_context *ctx, const void *data, size_t size
     if (!ctx || !out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_model_load_memory: NULL argument");
     ckp_weights *w = NULL;
     ckp_status st = ckp_weights_open_memory(data, size, flags, &w);
+    if (st == CKP_OK) st = ckp__weights_set_releasable(w);
     if (st == CKP_OK) st = ckp_model_create(ctx, w, out);
     ckp_weights_free(w);
     return st;

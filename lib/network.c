@@ -113,7 +113,15 @@ static const float *tensor(builder *b, const char *name, int32_t ndim, uint64_t 
     }
     for (int32_t d = 0; d < ndim; ++d)
         dims[d] = t.dims[d];
-    return ckp__weights_tensor_f32(b->w, i); /* F16 tensors come expanded */
+    const float *data = ckp__weights_tensor_f32(b->w, i); /* F16 tensors come expanded */
+    if (!data) b->st = ckp__fail(CKP_E_INTERNAL, "plan: tensor '%s' read after its release", name);
+    return data;
+}
+
+/* The tensor `name` has been packed or uploaded and is not read again (ckp__weights_release). */
+static void consumed(builder *b, const char *name)
+{
+    ckp__weights_release(b->w, ckp_weights_find(b->w, name));
 }
 
 static cl_mem upload(builder *b, const void *data, size_t bytes, const char *what)
@@ -149,6 +157,7 @@ static void attach_bias(builder *b, ckp__op *o, const char *layer, int32_t nbias
         b->st =
             ckp__fail(CKP_E_INTERNAL, "plan: '%s' has %llu entries", nm, (unsigned long long)bd[0]);
     if (bias) o->b = upload(b, bias, (size_t)nbias * sizeof(float), nm);
+    consumed(b, nm);
 }
 
 /* Attaches a weight/bias pair to an op: `packed` (ckp__malloc'ed, freed here) and the bias tensor
@@ -193,6 +202,9 @@ static map wino_conv(builder *b, const char *layer, const float *w, const ckp__c
     int32_t rs = 0;
     ckp_status st =
         ckp__wino_pack_weights(w, d->co, d->ci, b->ctx->tuning.conv_co, &packed, &n, &rs);
+    char nm[80];
+    snprintf(nm, sizeof nm, "%s.weight", layer);
+    consumed(b, nm);
     if (st != CKP_OK) {
         b->st = st;
         return out;
@@ -275,6 +287,7 @@ static map conv(builder *b, const char *layer, map in, int32_t stride, ckp__conv
     size_t n = 0;
     ckp_status st = ckp__conv_pack_weights_block(w, c->co, c->ci, c->kh, c->kw,
                                                  b->ctx->tuning.conv_co, &packed, &n);
+    consumed(b, nm);
     if (st != CKP_OK) {
         b->st = st;
         return out;
@@ -314,6 +327,7 @@ static map convt(builder *b, const char *layer, map in)
     size_t nf = 0;
     ckp_status st =
         ckp__convt_pack_weights_block(w, (int32_t)d[0], co, b->ctx->tuning.convt_co, &packed, &nf);
+    consumed(b, nm);
     if (st != CKP_OK) {
         b->st = st;
         return out;
@@ -369,7 +383,10 @@ static int linear(builder *b, const char *layer, int in_id, int32_t ldx, int32_t
     const float *w = tensor(b, nm, 2, d);
     if (!w) return -1;
     *co_out = (int32_t)d[0];
-    return linear_w(b, w, (int32_t)d[0], (int32_t)d[1], layer, 1, in_id, ldx, n, act, slope);
+    const int id =
+        linear_w(b, w, (int32_t)d[0], (int32_t)d[1], layer, 1, in_id, ldx, n, act, slope);
+    consumed(b, nm);
+    return id;
 }
 
 /* EdgeConv on the static graph: g [N][c] -> new [N][c'] (factorised: one linear to [N][2c'],
@@ -388,6 +405,7 @@ static int edgeconv(builder *b, const char *layer, int g_id, int32_t n, int32_t 
     }
     float *split = NULL;
     ckp_status st = ckp__edgeconv_split_weights(w, co, c, &split);
+    consumed(b, nm);
     if (st != CKP_OK) {
         b->st = st;
         return -1;
@@ -404,6 +422,7 @@ static int edgeconv(builder *b, const char *layer, int g_id, int32_t n, int32_t 
     snprintf(nm, sizeof nm, "%s.bias", layer);
     const float *bias = tensor(b, nm, 1, bd);
     if (bias) o->b = upload(b, bias, (size_t)co * sizeof(float), nm);
+    consumed(b, nm);
     o->out = new_buf(b, (size_t)n * co);
     *c_out = co;
     return o->out;

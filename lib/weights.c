@@ -44,6 +44,8 @@ struct ckp_weights {
      * for F16 in the expanded F16 tensors, one after the other, that follow the n pointers in
      * the same allocation. */
     const float **f32;
+    /* ckp__weights_release: NULL, or one flag per tensor whose data is gone */
+    uint8_t *released;
 };
 
 /* ---- bounded reader --------------------------------------------------------------------- */
@@ -707,8 +709,28 @@ static ckp_status expand_f16(ckp_weights *w)
 
 const float *ckp__weights_tensor_f32(const ckp_weights *w, int32_t index)
 {
-    if (!w || !w->f32 || index < 0 || index >= w->n) return NULL;
+    if (!w || !w->f32 || index < 0 || index >= w->n || (w->released && w->released[index]))
+        return NULL;
     return w->f32[index];
+}
+
+ckp_status ckp__weights_set_releasable(ckp_weights *w)
+{
+    if (!w || w->released) return CKP_OK;
+    w->released = (uint8_t *)ckp__calloc((size_t)w->n ? (size_t)w->n : 1, 1);
+    return w->released ? CKP_OK : ckp__fail(CKP_E_NOMEM, "out of memory");
+}
+
+void ckp__weights_release(const ckp_weights *cw, int32_t index)
+{
+    /* the flags are the object's own mutable state; the object itself was not made const */
+    ckp_weights *w = (ckp_weights *)(uintptr_t)cw;
+    if (!w || !w->released || index < 0 || index >= w->n || w->released[index]) return;
+    w->released[index] = 1;
+    const ckp_tensor_info *t = &w->tensors[index];
+    ckp__release_pages(w->data + t->offset, (size_t)t->nbytes);
+    if (t->dtype == CKP_DTYPE_F16 && w->f32 && w->f32[index])
+        ckp__release_pages(w->f32[index], (size_t)(t->nbytes / 2) * sizeof(float));
 }
 
 static ckp_status check_data(ckp_weights *w, uint32_t flags)
@@ -897,6 +919,7 @@ void ckp_weights_free(ckp_weights *w)
     ckp__free(w->objects);
     ckp__free(w->data_alloc);
     ckp__free(w->f32); /* and the expanded F16 data, in the same block */
+    ckp__free(w->released);
     ckp__free(w);
 }
 
@@ -956,6 +979,6 @@ int32_t ckp_weights_find(const ckp_weights *w, const char *name)
 
 const void *ckp_weights_tensor_data(const ckp_weights *w, int32_t index)
 {
-    if (!w || index < 0 || index >= w->n) return NULL;
+    if (!w || index < 0 || index >= w->n || (w->released && w->released[index])) return NULL;
     return w->data + w->tensors[index].offset;
 }
