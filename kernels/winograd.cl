@@ -13,13 +13,17 @@
  *                  G g G^T in float64, rounded to float32, packed as 16 1x1 layers): M[xi][t][o]
  *   ckp_wino_out   M -> out      out = act(bias + residual + A^T M_t,o A), cropped to OH x OW
  *
+ * Bands: a launch covers the TH tile rows ty0 .. ty0 + TH - 1 of the map (all of them: ty0 = 0,
+ *   TH = ceil(H/2)); V and M then hold only those tiles (T = TH*TW), so that a large layer can run
+ *   as several bands through a smaller V / M (the host's CKP_WINO_BAND). Every tile is computed
+ *   alike whatever the band, so banded results equal unbanded ones bit for bit.
  * NDRange (both): 3-D, global = (TW, TH, C / 16) with C = CI (in) or CO (out), local = the
- *   runtime's choice. Work-item (tx, ty, cb) handles one tile and 16 consecutive channels
- *   (float16); C must be a multiple of 16 (the host only plans eligible layers).
+ *   runtime's choice. Work-item (tx, ty, cb) handles tile (ty0 + ty, tx) and 16 consecutive
+ *   channels (float16); C must be a multiple of 16 (the host only plans eligible layers).
  *
  * Layouts:
  *   in        NHWC [H][W][CI]
- *   V         [16][T][CI], T = TH*TW, TH = ceil(H/2), TW = ceil(W/2)
+ *   V         [16][T][CI], T = TH*TW (the band's tiles), TW = ceil(W/2)
  *   M         [16][T][CO]
  *   bias      [CO]; residual NHWC [OH][OW][CO] (read only when has_res != 0); out NHWC [OH][OW][CO]
  *   act(v) = max(v,0) + slope*min(v,0) as in ckp_conv2d_nhwc.
@@ -27,7 +31,8 @@
  */
 
 __kernel void ckp_wino_in(__global const float *restrict in, __global float *restrict v,
-                          const int H, const int W, const int C, const int TH, const int TW)
+                          const int H, const int W, const int C, const int TH, const int TW,
+                          const int ty0)
 {
     const int tx = (int)get_global_id(0);
     const int ty = (int)get_global_id(1);
@@ -37,7 +42,7 @@ __kernel void ckp_wino_in(__global const float *restrict in, __global float *res
     float16 d[4][4];
 #pragma unroll
     for (int r = 0; r < 4; ++r) {
-        const int iy = 2 * ty - 1 + r;
+        const int iy = 2 * (ty0 + ty) - 1 + r;
 #pragma unroll
         for (int s = 0; s < 4; ++s) {
             const int ix = 2 * tx - 1 + s;
@@ -70,7 +75,7 @@ __kernel void ckp_wino_in(__global const float *restrict in, __global float *res
 __kernel void ckp_wino_out(__global const float *restrict m, __global const float *restrict bias,
                            __global const float *restrict residual, __global float *restrict out,
                            const int OH, const int OW, const int CO, const int TH, const int TW,
-                           const int has_res, const float slope)
+                           const int ty0, const int has_res, const float slope)
 {
     const int tx = (int)get_global_id(0);
     const int ty = (int)get_global_id(1);
@@ -93,7 +98,7 @@ __kernel void ckp_wino_out(__global const float *restrict m, __global const floa
     const float16 bv = vload16(0, bias + o0);
 #pragma unroll
     for (int i = 0; i < 2; ++i) {
-        const int oy = 2 * ty + i;
+        const int oy = 2 * (ty0 + ty) + i;
         if (oy >= OH) continue;
         float16 y[2];
         y[0] = u[i][0] + u[i][1] + u[i][2]; /* (u A) */

@@ -183,41 +183,53 @@ static ckp_status wino_check(const char *name, int32_t h, int32_t w, int32_t c)
     return CKP_OK;
 }
 
-/* One work-item per 2x2 output tile and 16 channels; the runtime's local size. */
-static ckp_status wino_launch(cl_command_queue q, cl_kernel k, const char *name,
-                              const ckp__karg *args, size_t n_args, int32_t h, int32_t w, int32_t c)
+/* The band: tile rows ty0 .. ty0 + rows - 1 of the ceil(h/2) of an h-row map. */
+static ckp_status band_check(const char *name, int32_t h, int32_t ty0, int32_t rows)
 {
-    const size_t items[3] = {(size_t)(w + 1) / 2, (size_t)(h + 1) / 2, (size_t)c / 16};
+    if (ty0 < 0 || rows < 1 || ty0 > (h + 1) / 2 - rows)
+        return ckp__fail(CKP_E_INVALID_ARG, "%s: band of tile rows %d + %d outside 0..%d", name,
+                         ty0, rows, (h + 1) / 2);
+    return CKP_OK;
+}
+
+/* One work-item per 2x2 output tile of the band and 16 channels; the runtime's local size. */
+static ckp_status wino_launch(cl_command_queue q, cl_kernel k, const char *name,
+                              const ckp__karg *args, size_t n_args, int32_t w, int32_t rows,
+                              int32_t c)
+{
+    const size_t items[3] = {(size_t)(w + 1) / 2, (size_t)rows, (size_t)c / 16};
     return ckp__launch(q, k, name, args, n_args, 3, items, 0);
 }
 
 ckp_status ckp__wino_in_enqueue(cl_command_queue q, cl_kernel k, int32_t h, int32_t w, int32_t c,
-                                cl_mem in, cl_mem v)
+                                int32_t ty0, int32_t rows, cl_mem in, cl_mem v)
 {
     ckp_status st = wino_check("ckp_wino_in", h, w, c);
+    if (st == CKP_OK) st = band_check("ckp_wino_in", h, ty0, rows);
     if (st != CKP_OK) return st;
     if (!q || !k || !in || !v)
         return ckp__fail(CKP_E_INVALID_ARG, "ckp_wino_in: NULL OpenCL object");
-    const cl_int th = (h + 1) / 2, tw = (w + 1) / 2;
-    const ckp__karg args[] = {CKP__KARG(in), CKP__KARG(v),  CKP__KARG(h), CKP__KARG(w),
-                              CKP__KARG(c),  CKP__KARG(th), CKP__KARG(tw)};
-    return wino_launch(q, k, "ckp_wino_in", args, CKP__COUNT(args), h, w, c);
+    const cl_int th = rows, tw = (w + 1) / 2, t0 = ty0;
+    const ckp__karg args[] = {CKP__KARG(in), CKP__KARG(v),  CKP__KARG(h),  CKP__KARG(w),
+                              CKP__KARG(c),  CKP__KARG(th), CKP__KARG(tw), CKP__KARG(t0)};
+    return wino_launch(q, k, "ckp_wino_in", args, CKP__COUNT(args), w, rows, c);
 }
 
 ckp_status ckp__wino_out_enqueue(cl_command_queue q, cl_kernel k, int32_t oh, int32_t ow,
-                                 int32_t co, cl_mem m, cl_mem bias, cl_mem residual, cl_mem out,
-                                 ckp__conv_act act, float slope)
+                                 int32_t co, int32_t ty0, int32_t rows, cl_mem m, cl_mem bias,
+                                 cl_mem residual, cl_mem out, ckp__conv_act act, float slope)
 {
     ckp_status st = wino_check("ckp_wino_out", oh, ow, co);
+    if (st == CKP_OK) st = band_check("ckp_wino_out", oh, ty0, rows);
     if (st != CKP_OK) return st;
     if (!q || !k || !m || !bias || !out)
         return ckp__fail(CKP_E_INVALID_ARG, "ckp_wino_out: NULL OpenCL object");
     cl_float sl;
     if ((st = ckp__act_slope(act, slope, "ckp_wino_out", &sl)) != CKP_OK) return st;
     const cl_mem res_arg = residual ? residual : m;
-    const cl_int th = (oh + 1) / 2, tw = (ow + 1) / 2, has_res = residual != NULL;
-    const ckp__karg args[] = {CKP__KARG(m),  CKP__KARG(bias),    CKP__KARG(res_arg), CKP__KARG(out),
-                              CKP__KARG(oh), CKP__KARG(ow),      CKP__KARG(co),      CKP__KARG(th),
-                              CKP__KARG(tw), CKP__KARG(has_res), CKP__KARG(sl)};
-    return wino_launch(q, k, "ckp_wino_out", args, CKP__COUNT(args), oh, ow, co);
+    const cl_int th = rows, tw = (ow + 1) / 2, t0 = ty0, has_res = residual != NULL;
+    const ckp__karg args[] = {CKP__KARG(m),  CKP__KARG(bias), CKP__KARG(res_arg), CKP__KARG(out),
+                              CKP__KARG(oh), CKP__KARG(ow),   CKP__KARG(co),      CKP__KARG(th),
+                              CKP__KARG(tw), CKP__KARG(t0),   CKP__KARG(has_res), CKP__KARG(sl)};
+    return wino_launch(q, k, "ckp_wino_out", args, CKP__COUNT(args), ow, rows, co);
 }

@@ -60,7 +60,9 @@ ckp_status ckp__conv_pack_weights_block(const float *oihw, int co, int ci, int k
  * A 3x3, stride 1, pad 1 convolution with ci and co multiples of 16 is run as: ckp_wino_in
  * (input tiles -> V [16][T][ci]), ckp_conv2d_nhwc as a batched 1x1 product (H = 16 rows xi,
  * W = T tiles, w_row_stride = one packed U[xi]) into M [16][T][co], and ckp_wino_out (M -> the
- * output with bias, residual and activation). T = ceil(h/2) * ceil(w/2). */
+ * output with bias, residual and activation). T = ceil(h/2) * ceil(w/2), or, for a band of
+ * `rows` tile rows from tile row ty0 (the three steps once per band, V and M holding only the
+ * band's rows * ceil(w/2) tiles), that many: the same results, with less scratch memory. */
 
 /* 1 when `d` is planned as a Winograd convolution: 3x3, stride 1, pad 1, same size out, ci and
  * co multiples of 16, ci >= 32 and at least 64 output tiles (smaller layers gain nothing over
@@ -76,14 +78,15 @@ static inline int32_t ckp__wino_tiles(int32_t h, int32_t w)
  * *packed holds 16 * *row_stride floats (ckp__malloc). Errors as ckp__conv_pack_weights_block. */
 ckp_status ckp__wino_pack_weights(const float *oihw, int co, int ci, int block, float **packed,
                                   size_t *n, int32_t *row_stride);
-/* Kernel ckp_wino_in: NHWC in [h][w][c] -> v [16][T][c]. */
+/* Kernel ckp_wino_in: NHWC in [h][w][c] -> v [16][rows * ceil(w/2)][c], the tiles of tile rows
+ * ty0 .. ty0 + rows - 1 (all: 0, ceil(h/2)). */
 ckp_status ckp__wino_in_enqueue(cl_command_queue q, cl_kernel k, int32_t h, int32_t w, int32_t c,
-                                cl_mem in, cl_mem v);
-/* Kernel ckp_wino_out: m [16][T][co] -> out [oh][ow][co] = act(bias + residual + A^T M A);
- * residual may be NULL. */
+                                int32_t ty0, int32_t rows, cl_mem in, cl_mem v);
+/* Kernel ckp_wino_out: m [16][rows * ceil(ow/2)][co] -> the output rows of tile rows ty0 ..
+ * ty0 + rows - 1 of out [oh][ow][co] = act(bias + residual + A^T M A); residual may be NULL. */
 ckp_status ckp__wino_out_enqueue(cl_command_queue q, cl_kernel k, int32_t oh, int32_t ow,
-                                 int32_t co, cl_mem m, cl_mem bias, cl_mem residual, cl_mem out,
-                                 ckp__conv_act act, float slope);
+                                 int32_t co, int32_t ty0, int32_t rows, cl_mem m, cl_mem bias,
+                                 cl_mem residual, cl_mem out, ckp__conv_act act, float slope);
 
 /* Sets the arguments of `k` (a ckp_conv2d_nhwc kernel object, not shared between threads) and
  * enqueues one launch on `q`, with the tile sizes and local size of tuning row `t` (the one the

@@ -183,20 +183,41 @@ typedef struct map {
     int32_t h, w, c;
 } map;
 
-/* A 3x3 stride-1 conv (descriptor d) as Winograd F(2x2, 3x3) (conv.h): a WINO_IN op, the batched
- * 1x1 product (a CONV op with per-row weights, zero bias, no activation) and a WINO_OUT op that
- * adds the bias and the residual and applies the activation. */
+/* A second reference to a weight buffer that several ops share (the plan releases each op's). */
+static cl_mem share(builder *b, cl_mem m)
+{
+    if (b->st != CKP_OK || !m) return NULL;
+    cl_int err = clRetainMemObject(m);
+    if (err != CL_SUCCESS) {
+        b->st = ckp__cl_fail(err, "clRetainMemObject");
+        return NULL;
+    }
+    return m;
+}
+
+/* Tile rows per Winograd band: as many as keep V + M (16 * rows * ceil(w/2) * (ci + co) floats)
+ * within the tuning row's CKP_WINO_BAND MiB, at least one; all of them when it is 0. */
+static int32_t wino_band_rows(const builder *b, const ckp__conv_desc *d)
+{
+    const int32_t th = (d->h + 1) / 2, tw = (d->w + 1) / 2;
+    if (b->ctx->tuning.wino_band <= 0) return th;
+    const double per_row = 16.0 * tw * (d->ci + d->co) * sizeof(float);
+    const double budget = (double)b->ctx->tuning.wino_band * 1048576.0;
+    const int32_t rows = (int32_t)(budget / per_row);
+    return rows < 1 ? 1 : rows > th ? th : rows;
+}
+
+/* A 3x3 stride-1 conv (descriptor d) as Winograd F(2x2, 3x3) (conv.h), per band of tile rows
+ * (wino_band_rows): a WINO_IN op, the batched 1x1 product (a CONV op with per-row weights, zero
+ * bias, no activation) and a WINO_OUT op that adds the bias and the residual and applies the
+ * activation. The bands share one V and one M scratch buffer and the layer's weight buffers. */
 static map wino_conv(builder *b, const char *layer, const float *w, const ckp__conv_desc *d, map in,
                      int res_id)
 {
     map out = {-1, 0, 0, 0};
-    const int32_t T = ckp__wino_tiles(d->h, d->w);
-    const int v_id = scratch_buf(b, &b->wino_v, (size_t)16 * T * d->ci);
-    const int m_id = scratch_buf(b, &b->wino_m, (size_t)16 * T * d->co);
-    ckp__op *o = new_op(b, CKP__OP_WINO_IN);
-    if (!o) return out;
-    o->in = in.id, o->out = v_id;
-    o->wino_in = (ckp__map_op){.h = d->h, .w = d->w, .c = d->ci};
+    const int32_t th = (d->h + 1) / 2, tw = (d->w + 1) / 2, band = wino_band_rows(b, d);
+    const int v_id = scratch_buf(b, &b->wino_v, (size_t)16 * band * tw * d->ci);
+    const int m_id = scratch_buf(b, &b->wino_m, (size_t)16 * band * tw * d->co);
     float *packed = NULL;
     size_t n = 0;
     int32_t rs = 0;
@@ -209,13 +230,20 @@ static map wino_conv(builder *b, const char *layer, const float *w, const ckp__c
         b->st = st;
         return out;
     }
-    o = new_op(b, CKP__OP_CONV);
-    if (o) {
+    out = (map){new_buf(b, (size_t)d->oh * d->ow * d->co), d->oh, d->ow, d->co};
+    cl_mem u = NULL, zero_bias = NULL, bias = NULL; /* the first band's, shared by the others */
+    for (int32_t ty0 = 0; ty0 < th && b->st == CKP_OK; ty0 += band) {
+        const int32_t rows = band < th - ty0 ? band : th - ty0;
+        ckp__op *o = new_op(b, CKP__OP_WINO_IN);
+        if (!o) break;
+        o->in = in.id, o->out = v_id;
+        o->wino_in = (ckp__wino_in_op){.h = d->h, .w = d->w, .c = d->ci, .ty0 = ty0, .rows = rows};
+        if (!(o = new_op(b, CKP__OP_CONV))) break;
         o->conv = (ckp__conv_desc){.h = 16,
-                                   .w = T,
+                                   .w = rows * tw,
                                    .ci = d->ci,
                                    .oh = 16,
-                                   .ow = T,
+                                   .ow = rows * tw,
                                    .co = d->co,
                                    .kh = 1,
                                    .kw = 1,
@@ -223,24 +251,37 @@ static map wino_conv(builder *b, const char *layer, const float *w, const ckp__c
                                    .act = CKP__ACT_NONE,
                                    .w_row_stride = rs};
         o->in = v_id, o->out = m_id;
+        if (!u) {
+            attach(b, o, packed, n, layer, 0); /* frees packed */
+            packed = NULL;
+            u = o->w;
+            float *zeros = (float *)ckp__calloc((size_t)d->co, sizeof(float));
+            if (!zeros)
+                b->st = ckp__fail(CKP_E_NOMEM, "plan: out of memory");
+            else
+                o->b = zero_bias =
+                    upload(b, zeros, (size_t)d->co * sizeof(float), "Winograd zero bias");
+            ckp__free(zeros);
+        } else {
+            o->w = share(b, u), o->b = share(b, zero_bias);
+        }
+        if (b->st != CKP_OK || !(o = new_op(b, CKP__OP_WINO_OUT))) break;
+        o->in = m_id, o->res = res_id, o->out = out.id;
+        o->wino_out = (ckp__wino_out_op){.oh = d->oh,
+                                         .ow = d->ow,
+                                         .co = d->co,
+                                         .ty0 = ty0,
+                                         .rows = rows,
+                                         .act = d->act,
+                                         .slope = d->slope};
+        if (!bias) {
+            attach_bias(b, o, layer, d->co);
+            bias = o->b;
+        } else {
+            o->b = share(b, bias);
+        }
     }
-    attach(b, o, packed, n, layer, 0);
-    if (!o || b->st != CKP_OK) return out;
-    float *zeros = (float *)ckp__calloc((size_t)d->co, sizeof(float));
-    if (!zeros)
-        b->st = ckp__fail(CKP_E_NOMEM, "plan: out of memory");
-    else
-        o->b = upload(b, zeros, (size_t)d->co * sizeof(float), "Winograd zero bias");
-    ckp__free(zeros);
-    o = new_op(b, CKP__OP_WINO_OUT);
-    if (!o) return out;
-    o->in = m_id, o->res = res_id;
-    o->wino_out =
-        (ckp__wino_out_op){.oh = d->oh, .ow = d->ow, .co = d->co, .act = d->act, .slope = d->slope};
-    attach_bias(b, o, layer, d->co);
-    out.h = d->oh, out.w = d->ow, out.c = d->co;
-    out.id = new_buf(b, (size_t)out.h * out.w * out.c);
-    o->out = out.id;
+    ckp__free(packed);
     return out;
 }
 

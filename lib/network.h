@@ -33,7 +33,7 @@
     X(INITDEC, initdec, ckp__initdec_op, "ckp_init_decode")                                        \
     X(BITUPD, bitupd, ckp__bitupd_op, "ckp_bit_update")                                            \
     X(COPYCOLS, copycols, ckp__copycols_op, "ckp_copy_cols")                                       \
-    X(WINO_IN, wino_in, ckp__map_op, "ckp_wino_in")                                                \
+    X(WINO_IN, wino_in, ckp__wino_in_op, "ckp_wino_in")                                            \
     X(WINO_OUT, wino_out, ckp__wino_out_op, "ckp_wino_out")
 
 /* The timing groups reported by the benchmark, in forward order: X(GROUP, name). A group is set
@@ -86,11 +86,17 @@ typedef struct ckp__convt_op {
 
 /* The input map [h][w][c] (CHW [c][h][w] for CHW2HWC) of the ops that need nothing else:
  * MAXPOOL (3x3 stride 2 pad 1, in -> out [(h-1)/2+1][(w-1)/2+1][c]), CHW2HWC / HWC2CHW
- * (reorders, in -> out) and WINO_IN (Winograd input transform, in -> out = V [16][T][c], conv.h).
+ * (reorders, in -> out).
  */
 typedef struct ckp__map_op {
     int32_t h, w, c;
 } ckp__map_op;
+
+/* WINO_IN: Winograd input transform of tile rows ty0 .. ty0 + rows - 1 of in [h][w][c] -> out =
+ * V [16][rows * ceil(w/2)][c] (conv.h). */
+typedef struct ckp__wino_in_op {
+    int32_t h, w, c, ty0, rows;
+} ckp__wino_in_op;
 
 /* ADDUP: HRNet fuse term: out [h][w][c] = in + in2 [h >> shift][w >> shift][c] upsampled, then
  * ReLU if relu != 0 (out may be in). */
@@ -145,10 +151,11 @@ typedef struct ckp__copycols_op {
     int32_t n, c, ldd, off;
 } ckp__copycols_op;
 
-/* WINO_OUT: Winograd output transform: in = M [16][T][co] -> out [oh][ow][co] = act(bias b + res
- * (may be -1) + A^T M A). */
+/* WINO_OUT: Winograd output transform of tile rows ty0 .. ty0 + rows - 1: in = M
+ * [16][rows * ceil(ow/2)][co] -> those rows of out [oh][ow][co] = act(bias b + res (may be -1) +
+ * A^T M A). */
 typedef struct ckp__wino_out_op {
-    int32_t oh, ow, co;
+    int32_t oh, ow, co, ty0, rows;
     ckp__conv_act act;
     float slope;
 } ckp__wino_out_op;

@@ -408,15 +408,16 @@ static ckp_status enqueue_copycols(const ckp_session *s, cl_kernel k, const ckp_
 
 static ckp_status enqueue_wino_in(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
-    const ckp__map_op *p = &o->wino_in;
-    return ckp__wino_in_enqueue(s->q, k, p->h, p->w, p->c, buf(s, o->in), buf(s, o->out));
+    const ckp__wino_in_op *p = &o->wino_in;
+    return ckp__wino_in_enqueue(s->q, k, p->h, p->w, p->c, p->ty0, p->rows, buf(s, o->in),
+                                buf(s, o->out));
 }
 
 static ckp_status enqueue_wino_out(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__wino_out_op *p = &o->wino_out;
-    return ckp__wino_out_enqueue(s->q, k, p->oh, p->ow, p->co, buf(s, o->in), o->b, buf(s, o->res),
-                                 buf(s, o->out), p->act, p->slope);
+    return ckp__wino_out_enqueue(s->q, k, p->oh, p->ow, p->co, p->ty0, p->rows, buf(s, o->in), o->b,
+                                 buf(s, o->res), buf(s, o->out), p->act, p->slope);
 }
 
 /* The dispatch, from the op table (network.h). */

@@ -19,6 +19,9 @@
  *   CKP_WG_POINT  16    16     64    16   local size: init_decode, bit_update
  *   CKP_WG_UTIL    0     0     64     0   local size: copy_cols (0: the runtime's choice)
  *   CKP_WINO       1     1      1     1   3x3 stride-1 convs as Winograd F(2x2,3x3) (host only)
+ *   CKP_WINO_BAND  4     4      0     4   MiB of Winograd V + M scratch per band of tile rows;
+ *                                         a layer whose V + M is larger runs in bands (host
+ *                                         only; 0: every layer in one band)
  *
  * (narrow: the cpu-narrow row; accel: accelerator.)
  *
@@ -55,7 +58,7 @@
         .profile = (name), .conv_px = (cpx), .conv_co = (cco), .convt_px = CKP__CONVT_PX,          \
         .convt_co = CKP__CONVT_CO, .maps_px = CKP__MAPS_PX, .lin_pt = (lpt), .lin_co = (lco),      \
         .ec_ch = (ec), .util_vec = CKP__UTIL_VEC, .wg_tile = 4, .wg_map = 8, .wg_gather = 1,       \
-        .wg_point = 16, .wg_util = 0, .wino = 1,                                                   \
+        .wg_point = 16, .wg_util = 0, .wino = 1, .wino_band = 4,                                   \
     }
 
 /* 16-lane CPUs (AVX-512): the kernels' in-kernel defaults, 8 px x 32 channels = 16 zmm. */
@@ -120,6 +123,7 @@ static const field k_fields[] = {
     F("CKP_WG_POINT", wg_point, 1, 1024, 1, 0),
     F("CKP_WG_UTIL", wg_util, 0, 1024, 1, 0),
     F("CKP_WINO", wino, 0, 1, 1, 0),
+    F("CKP_WINO_BAND", wino_band, 0, 1024, 1, 0),
 };
 #undef F
 #define N_FIELDS (sizeof k_fields / sizeof k_fields[0])

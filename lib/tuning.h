@@ -45,7 +45,8 @@
  * by the number of work-items along dim 0; every kernel returns early past its range, so the
  * host rounds global sizes up freely). The host-only values may be overridden too, with the
  * pseudo-macros CKP_WG_TILE, CKP_WG_MAP, CKP_WG_GATHER, CKP_WG_POINT, CKP_WG_UTIL in
- * extra_build_options (1..1024; CKP_WG_UTIL also 0), and the algorithm choice CKP_WINO (0 / 1). */
+ * extra_build_options (1..1024; CKP_WG_UTIL also 0), the algorithm choice CKP_WINO (0 / 1) and
+ * the Winograd band size CKP_WINO_BAND (0..1024 MiB). */
 typedef struct ckp__tuning {
     const char *profile; /* "cpu", "cpu-narrow", "gpu", "accelerator" */
     int32_t conv_px;     /* CKP_CONV_PX    1..16 */
@@ -63,6 +64,7 @@ typedef struct ckp__tuning {
     int32_t wg_point;    /* CKP_WG_POINT   init_decode, bit_update */
     int32_t wg_util;     /* CKP_WG_UTIL    copy_cols; 0 = the runtime's choice (NULL local size) */
     int32_t wino;        /* CKP_WINO       1: 3x3 convs as Winograd F(2x2,3x3), 0: direct */
+    int32_t wino_band;   /* CKP_WINO_BAND  MiB of Winograd scratch (V + M) per band; 0: one band */
 } ckp__tuning;
 
 /* The table row for a device (CL_DEVICE_TYPE_GPU -> "gpu", CL_DEVICE_TYPE_ACCELERATOR ->

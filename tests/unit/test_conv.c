@@ -117,15 +117,16 @@ static cl_mem make_buf(cl_context cl, const float *host, size_t n)
 
 /* The Winograd F(2x2, 3x3) path (conv.h) of one eligible shape: ckp_wino_in, the batched 1x1
  * product (ckp_conv2d_nhwc with per-row weights), ckp_wino_out; writes the output to bo. */
+/* The Winograd path on the device, in bands of `band` tile rows (ceil(h/2): one band). */
 static void run_wino(const ckp__conv_desc *d, const float *wt, cl_mem bin, cl_mem bb, cl_mem br,
-                     cl_mem bo)
+                     cl_mem bo, int32_t band)
 {
     cl_int err;
     cl_kernel kin = clCreateKernel(g_fx.ctx->program, "ckp_wino_in", &err);
     assert_int_equal(err, CL_SUCCESS);
     cl_kernel kout = clCreateKernel(g_fx.ctx->program, "ckp_wino_out", &err);
     assert_int_equal(err, CL_SUCCESS);
-    const int32_t T = ckp__wino_tiles(d->h, d->w);
+    const int32_t th = (d->h + 1) / 2, tw = (d->w + 1) / 2, T = band * tw;
     float *u = NULL;
     size_t nu = 0;
     int32_t rs = 0;
@@ -149,11 +150,16 @@ static void run_wino(const ckp__conv_desc *d, const float *wt, cl_mem bin, cl_me
                         .stride = 1,
                         .act = CKP__ACT_NONE,
                         .w_row_stride = rs};
-    ckp_status st = ckp__wino_in_enqueue(g_fx.q, kin, d->h, d->w, d->ci, bin, bv);
-    if (st == CKP_OK) st = ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &g, bv, bu, bz, NULL, bm);
-    if (st == CKP_OK)
-        st = ckp__wino_out_enqueue(g_fx.q, kout, d->oh, d->ow, d->co, bm, bb, br, bo, d->act,
-                                   d->slope);
+    ckp_status st = CKP_OK;
+    for (int32_t ty0 = 0; ty0 < th && st == CKP_OK; ty0 += band) {
+        const int32_t rows = band < th - ty0 ? band : th - ty0;
+        g.w = g.ow = rows * tw;
+        st = ckp__wino_in_enqueue(g_fx.q, kin, d->h, d->w, d->ci, ty0, rows, bin, bv);
+        if (st == CKP_OK) st = ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &g, bv, bu, bz, NULL, bm);
+        if (st == CKP_OK)
+            st = ckp__wino_out_enqueue(g_fx.q, kout, d->oh, d->ow, d->co, ty0, rows, bm, bb, br, bo,
+                                       d->act, d->slope);
+    }
     if (st != CKP_OK)
         fail_msg("winograd enqueue: %s: %s", ckp_status_name(st), ckp_last_error_message());
     assert_int_equal(clFinish(g_fx.q), CL_SUCCESS);
@@ -196,7 +202,7 @@ static void check_shape_algo(const ckp__conv_desc *d, int with_res, int wino)
                                          0, NULL, NULL),
                      CL_SUCCESS);
     if (wino) {
-        run_wino(d, wt, bin, bb, br, bo);
+        run_wino(d, wt, bin, bb, br, bo, (d->h + 1) / 2);
     } else {
         ckp_status st = ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, d, bin, bw, bb, br, bo);
         if (st != CKP_OK)
@@ -227,6 +233,24 @@ static void check_shape_algo(const ckp__conv_desc *d, int with_res, int wino)
                  d->w, d->ci, d->oh, d->ow, d->co, (int)d->act, with_res, bad, first,
                  (double)got[first], (double)ref[first], tol, maxerr);
 
+    if (wino) { /* in bands of a third of the tile rows (and of one row): bit-identical */
+        float *banded = (float *)malloc(nout * sizeof(float));
+        assert_non_null(banded);
+        const int32_t th = (d->h + 1) / 2, bands[2] = {th / 3 > 0 ? th / 3 : 1, 1};
+        for (int k = 0; k < 2; ++k) {
+            assert_int_equal(clEnqueueFillBuffer(g_fx.q, bo, &nanf_, sizeof nanf_, 0,
+                                                 nout * sizeof(float), 0, NULL, NULL),
+                             CL_SUCCESS);
+            run_wino(d, wt, bin, bb, br, bo, bands[k]);
+            assert_int_equal(clEnqueueReadBuffer(g_fx.q, bo, CL_TRUE, 0, nout * sizeof(float),
+                                                 banded, 0, NULL, NULL),
+                             CL_SUCCESS);
+            if (memcmp(banded, got, nout * sizeof(float)) != 0)
+                fail_msg("winograd in bands of %d tile rows differs from one band (in %dx%dx%d)",
+                         bands[k], d->h, d->w, d->ci);
+        }
+        free(banded);
+    }
     clReleaseMemObject(bin);
     clReleaseMemObject(bw);
     clReleaseMemObject(bb);
