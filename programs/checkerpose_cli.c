@@ -189,6 +189,27 @@ void cli_decoding_resolve(const ckp_model *m, int32_t obj_index, const cli_decod
     }
 }
 
+/* The per-keypoint outputs as parallel lists (index = keypoint): the decoded point (null when
+ * decoding dropped it), RANSAC inlier flag and the confidence of its code bits. */
+void cli_print_keypoints_json(FILE *f, int32_t n, const double *uv, const uint8_t *valid,
+                              const uint8_t *inl, const double *conf)
+{
+    fprintf(f, ",\n \"keypoints\": {\"uv_px\": [");
+    for (int32_t i = 0; i < n; ++i) {
+        if (valid[i])
+            fprintf(f, "%s[%.9g, %.9g]", i ? ", " : "", uv[2 * i], uv[2 * i + 1]);
+        else
+            fprintf(f, "%snull", i ? ", " : "");
+    }
+    fprintf(f, "],\n  \"inlier\": [");
+    for (int32_t i = 0; i < n; ++i)
+        fprintf(f, "%s%d", i ? ", " : "", inl[i] ? 1 : 0);
+    fprintf(f, "],\n  \"confidence\": [");
+    for (int32_t i = 0; i < n; ++i)
+        fprintf(f, "%s%.6g", i ? ", " : "", conf[i]);
+    fprintf(f, "]}");
+}
+
 double cli_now_ms(void)
 {
     struct timespec t;

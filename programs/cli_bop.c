@@ -34,6 +34,9 @@
  *              and inlier ratio (RANSAC inliers / valid keypoints) over the estimated poses, and
  *              failures by status code. Every
  *              instance counts in the denominators: failures and missing detections are misses.
+ *   --keypoints (optional) JSON {"instances": [...]}: per estimated instance its scene, image,
+ *              object and keypoints (decoded point, RANSAC inlier flag, confidence of its code
+ *              bits: ckp_keypoint_confidence), in the order of the CSV rows.
  *   stdout     the same numbers as a table; stderr: progress.
  * Exit: 0 run completed (whatever the pass rates), 1 bad input or a fatal library error
  * (message on stderr), 2 usage error.
@@ -187,7 +190,7 @@ static void print_row(const char *name, const obj_eval *o)
 }
 
 typedef struct run_args {
-    const char *dataset, *split, *detections, *csv, *metrics;
+    const char *dataset, *split, *detections, *csv, *metrics, *keypoints;
     cli_strings weights;
     cli_decoding dec; /* decoding / RANSAC; mask filter default AUTO */
     int32_t gt_boxes;
@@ -228,6 +231,11 @@ static const cli_option k_bop_options[] = {
      .help = "The metrics, per object and over all instances: ADD(-S) pass rates at "
              "0.02/0.05/0.1 of the diameter, the 5 deg / 5 cm rate, mean errors, mean keypoint "
              "error and inlier ratio, failures by status."},
+    {.name = "--keypoints", .kind = CLI_STRING, .metavar = "out.json",
+     .offset = offsetof(run_args, keypoints),
+     .help = "Also write the keypoints of every estimated instance: {\"instances\": [{scene_id, "
+             "im_id, obj_id, keypoints: {uv_px (null where decoding dropped it), inlier, "
+             "confidence (the probability that all of its code bits are right)}}, ...]}."},
     {.name = "--obj-id", .kind = CLI_INT, .metavar = "N", .lo = 1, .hi = INT32_MAX,
      .def = "every object of the model", .offset = offsetof(run_args, obj_id),
      .help = "Evaluate this object (BOP obj_id) only."},
@@ -282,12 +290,14 @@ static int run_bop(void *args)
     /* doc/bad-inputs.md F8–F9: an output must not be an input, the other output or inside the
      * dataset (by st_dev/st_ino and real paths, so ./, ../ and links are caught) */
     char err[8448];
-    cli_file_arg files[3 + CLI_STRINGS_MAX] = {
-        {"--detections", a.detections, 0}, {"--csv", a.csv, 1}, {"--metrics", a.metrics, 1}};
+    cli_file_arg files[4 + CLI_STRINGS_MAX] = {{"--detections", a.detections, 0},
+                                               {"--csv", a.csv, 1},
+                                               {"--metrics", a.metrics, 1},
+                                               {"--keypoints", a.keypoints, 1}};
     const int32_t n_models = a.weights.n;
     for (int32_t i = 0; i < n_models; ++i)
-        files[3 + i] = (cli_file_arg){"--weights", a.weights.v[i], 0};
-    if (cli_find_alias(files, 3 + (size_t)n_models, "--dataset", a.dataset, err, sizeof err))
+        files[4 + i] = (cli_file_arg){"--weights", a.weights.v[i], 0};
+    if (cli_find_alias(files, 4 + n_models, "--dataset", a.dataset, err, sizeof err))
         return cli_usage_error("bop-run", "%s", err);
     int rc = 1;
     bop_models_info mi = {0};
@@ -301,8 +311,11 @@ static int run_bop(void *args)
     ckp_session *sess[CLI_STRINGS_MAX] = {0};
     ckp_model_config *cfgs = NULL;
     ckp_workspace *ws = NULL;
-    cli_output csv_out = {0}, mj_out = {0}; /* F5–F6: renamed over the targets on success only */
+    cli_output csv_out = {0}, mj_out = {0}, kp_out = {0}; /* F5–F6: renamed on success only */
     FILE *csv = NULL, *mj = NULL;
+    uint8_t *inl = NULL;
+    double *conf = NULL;
+    long n_kp_rows = 0;
     char *rows = NULL;
     double *uv = NULL, *kp3 = NULL, *kp_err = NULL;
     uint8_t *valid = NULL;
@@ -420,6 +433,10 @@ static int run_bop(void *args)
     if (a.max_images > 0 && n_target_images > a.max_images) n_target_images = a.max_images;
 
     if (!cli_output_open(&csv_out, a.csv, err, sizeof err)) goto input_error;
+    if (a.keypoints) {
+        if (!cli_output_open(&kp_out, a.keypoints, err, sizeof err)) goto input_error;
+        fprintf(kp_out.f, "{\"instances\": [");
+    }
     csv = csv_out.f;
     fprintf(csv, "scene_id,im_id,obj_id,score,R,t,time\n");
     const size_t row_cap = 512;
@@ -458,7 +475,9 @@ static int run_bop(void *args)
     valid = (uint8_t *)malloc(max_kp);
     kp3 = (double *)malloc((size_t)max_kp * 3 * sizeof *kp3);
     kp_err = (double *)malloc((size_t)max_kp * sizeof *kp_err);
-    if (!uv || !valid || !kp3 || !kp_err) goto oom;
+    inl = (uint8_t *)malloc(max_kp);
+    conf = (double *)malloc((size_t)max_kp * sizeof *conf);
+    if (!uv || !valid || !kp3 || !kp_err || !inl || !conf) goto oom;
     for (int32_t s = 0; s < n_scenes && n_images_done < n_target_images; ++s) {
         const bop_scene *sc = &scenes[s];
         for (int32_t k = 0; k < sc->n_images && n_images_done < n_target_images; ++k) {
@@ -517,6 +536,7 @@ static int run_bop(void *args)
                 memset(&res, 0, sizeof res);
                 res.uv = uv;
                 res.valid = valid;
+                if (a.keypoints) res.inliers = inl, res.confidence = conf;
                 st = ckp_session_estimate_pose(sess[o->model], &view, &box, &cam, o->slot, &o->ep,
                                                &res);
                 if (st == CKP_E_NOMEM || st == CKP_E_INTERNAL ||
@@ -551,6 +571,14 @@ static int run_bop(void *args)
                     keypoint_error_px(ckp_model_keypoints_mm(models[o->model], o->slot), uv, valid,
                                       (int32_t)cfgs[o->model].n_keypoints, &gt, &cam, kp3, kp_err);
                 o->sum_inlier_ratio += res.pnp.inlier_ratio;
+                if (a.keypoints) {
+                    fprintf(kp_out.f, "%s\n{\"scene_id\": %d, \"im_id\": %d, \"obj_id\": %d",
+                            n_kp_rows++ ? "," : "", (int)sc->scene_id, (int)im->im_id,
+                            (int)in->obj_id);
+                    cli_print_keypoints_json(kp_out.f, (int32_t)cfgs[o->model].n_keypoints, uv,
+                                             valid, inl, conf);
+                    fprintf(kp_out.f, "}");
+                }
                 snprintf(
                     rows + (size_t)n_rows * row_cap, row_cap,
                     "%d,%d,%d,%.9g,%.9g %.9g %.9g %.9g %.9g %.9g %.9g %.9g %.9g,%.9g %.9g %.9g",
@@ -631,8 +659,10 @@ static int run_bop(void *args)
     print_stats_json(mj, &all, 4);
     fprintf(mj, "}\n}\n");
     /* both complete: the CSV, then the metrics, replace their targets */
+    if (a.keypoints) fprintf(kp_out.f, "\n]}\n");
     if (!cli_output_close(&csv_out, 1, err, sizeof err) ||
-        !cli_output_close(&mj_out, 1, err, sizeof err))
+        !cli_output_close(&mj_out, 1, err, sizeof err) ||
+        !cli_output_close(&kp_out, 1, err, sizeof err))
         goto input_error;
     printf(
         "bop-run: %ld images, %s boxes; pass rates in %% of all instances (failures are misses)\n",
@@ -665,6 +695,9 @@ lib_error:
 cleanup:
     cli_output_close(&csv_out, 0, err, sizeof err); /* (after a failure: removes them) */
     cli_output_close(&mj_out, 0, err, sizeof err);
+    cli_output_close(&kp_out, 0, err, sizeof err);
+    free(inl);
+    free(conf);
     free(rows);
     free(uv);
     free(valid);

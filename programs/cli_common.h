@@ -47,6 +47,11 @@ void cli_decoding_resolve(const ckp_model *m, int32_t obj_index, const cli_decod
                           ckp_estimate_params *out, char *report, size_t cap);
 /* The library's error: "checkerpose: STATUS: message" on stderr; returns 1. */
 int cli_fail(ckp_status st);
+/* ,\n "keypoints": {"uv_px": [[u, v] or null, ...], "inlier": [0/1, ...], "confidence": [...]}
+ * for n keypoints (decoded point or null where decoding dropped it, RANSAC inlier flag, the
+ * probability that all of its code bits are right). */
+void cli_print_keypoints_json(FILE *f, int32_t n, const double *uv, const uint8_t *valid,
+                              const uint8_t *inl, const double *conf);
 /* CLOCK_MONOTONIC in milliseconds. */
 double cli_now_ms(void);
 #endif

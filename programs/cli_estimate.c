@@ -111,27 +111,6 @@ static void init_estimate(void *args)
     cli_decoding_init(&a->dec);
 }
 
-/* The per-keypoint outputs as parallel lists (index = keypoint): the decoded point (null when
- * decoding dropped it), RANSAC inlier flag and the confidence of its code bits. */
-static void print_keypoints_json(FILE *f, int32_t n, const double *uv, const uint8_t *valid,
-                                 const uint8_t *inl, const double *conf)
-{
-    fprintf(f, ",\n \"keypoints\": {\"uv_px\": [");
-    for (int32_t i = 0; i < n; ++i) {
-        if (valid[i])
-            fprintf(f, "%s[%.9g, %.9g]", i ? ", " : "", uv[2 * i], uv[2 * i + 1]);
-        else
-            fprintf(f, "%snull", i ? ", " : "");
-    }
-    fprintf(f, "],\n  \"inlier\": [");
-    for (int32_t i = 0; i < n; ++i)
-        fprintf(f, "%s%d", i ? ", " : "", inl[i] ? 1 : 0);
-    fprintf(f, "],\n  \"confidence\": [");
-    for (int32_t i = 0; i < n; ++i)
-        fprintf(f, "%s%.6g", i ? ", " : "", conf[i]);
-    fprintf(f, "]}");
-}
-
 static int run_estimate(void *args)
 {
     const est_args *a = (const est_args *)args;
@@ -280,7 +259,7 @@ static int run_estimate(void *args)
                         "\"crop\": [%d, %d, %d, %d]",
                         res.n_valid, res.pnp.n_inliers, res.pnp.reproj_rmse_px, res.crop.x1,
                         res.crop.y1, res.crop.x2, res.crop.y2);
-                print_keypoints_json(o.f, N, uv, valid, inl, conf);
+                cli_print_keypoints_json(o.f, N, uv, valid, inl, conf);
                 fprintf(o.f, "}\n");
             }
             ok = cli_output_close(&o, 1, err, sizeof err);

@@ -246,6 +246,9 @@ def test_bad_inputs(work):
     r = run([CLI, "bop-run", "--dataset", work / "ds", "--gt-boxes", "--weights", work / "m.ckpw",
              "--csv", work / "same.json", "--metrics", work / "same.json"], check=False)
     assert r.returncode == 2  # usage: the CSV would overwrite the metrics
+    r = run([CLI, "bop-run", "--dataset", work / "ds", "--gt-boxes", "--weights", work / "m.ckpw",
+             "--csv", work / "x.csv", "--metrics", work / "x.json", "--keypoints", work / "x.csv"], check=False)
+    assert r.returncode == 2 and "--keypoints" in r.stderr  # nor would the keypoints
     dets = work / "dets_keep.json"
     dets.write_text("{}")
     r = run([CLI, "bop-run", "--dataset", work / "ds", "--detections", dets, "--weights", work / "m.ckpw",

@@ -105,3 +105,49 @@ def test_readme_sample_pose_is_correct():
     m = re.search(r"errors: rotation ([0-9.]+) deg, translation ([0-9.]+) mm \(([0-9.]+) % of", r.stdout)
     assert m, r.stdout
     assert float(m.group(1)) <= 10.0 and float(m.group(3)) <= 10.0, r.stdout
+
+
+def test_keypoint_confidence_ranks_the_keypoints():
+    """bop-run --keypoints on the demo split: one record per estimated instance with every keypoint's
+    decoded point, inlier flag and confidence (ckp_keypoint_confidence), and the confidence says
+    something: the keypoints the network is surer of lie closer to their true projections."""
+    from checkerpose_weights.format.reader import read_file
+    assert CLI and Path(CLI).exists()
+    WORK.mkdir(parents=True, exist_ok=True)
+    ds = _split()
+    kp_json, c_json = WORK / "kp.json", WORK / "kp_metrics.json"
+    run([CLI, "bop-run", "--dataset", ds, "--split", "test", "--gt-boxes", "--weights", MODEL, "--csv",
+         WORK / "kp.csv", "--metrics", c_json, "--keypoints", kp_json])
+    inst = json.loads(kp_json.read_text())["instances"]
+    met = json.loads(c_json.read_text())["all"]
+    assert len(inst) == met["n_estimated"] == N_TEST
+    kps = np.asarray(read_file(str(MODEL)).array("keypoints.mm"), np.float64).reshape(-1, 3)
+    n = len(kps)
+    gt = json.loads((ds / "test" / "000001" / "scene_gt.json").read_text())
+    K = np.array(json.loads((ds / "test" / "000001" / "scene_camera.json").read_text())["0"]["cam_K"]).reshape(3, 3)
+    errs, confs, inst_err, inst_inl = [], [], [], []
+    for r in inst:
+        k = r["keypoints"]
+        assert len(k["uv_px"]) == len(k["inlier"]) == len(k["confidence"]) == n
+        g = gt[str(r["im_id"])][0]
+        uvw = (kps @ np.array(g["cam_R_m2c"]).reshape(3, 3).T + np.array(g["cam_t_m2c"])) @ K.T
+        proj = uvw[:, :2] / uvw[:, 2:3]
+        e_here, n_inl = [], 0
+        for i in range(n):
+            assert 0.0 <= k["confidence"][i] <= 1.0
+            if k["inlier"][i]:
+                assert k["uv_px"][i] is not None  # an inlier was decoded
+                n_inl += 1
+            if k["uv_px"][i] is not None:
+                e_here.append(float(np.linalg.norm(np.array(k["uv_px"][i]) - proj[i])))
+                confs.append(k["confidence"][i])
+        errs += e_here
+        inst_err.append(np.mean(e_here))
+        inst_inl.append(n_inl / len(e_here))
+    errs, confs = np.array(errs), np.array(confs)
+    # the metrics' mean keypoint error and inlier ratio are over these same points
+    assert abs(np.mean(inst_err) - met["mean_keypoint_error_px"]) <= 1e-4 * met["mean_keypoint_error_px"]
+    assert abs(np.mean(inst_inl) - met["mean_inlier_ratio"]) <= 1e-4
+    sure = confs >= np.median(confs)
+    print("keypoint error: confident half %.3f px, other half %.3f px" % (errs[sure].mean(), errs[~sure].mean()))
+    assert errs[sure].mean() < 0.5 * errs[~sure].mean()  # measured 2.0 against 8.1 px
