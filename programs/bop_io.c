@@ -663,28 +663,24 @@ bad:
     return 0;
 }
 
+/* The two documents read whole (below, after the detections' parser). */
+typedef enum doc_kind { DOC_MODELS_INFO, DOC_DETECTIONS } doc_kind;
+static int parse_doc(doc_kind kind, const char *text, size_t len, const char *name, void *out,
+                     char *err, size_t cap);
+static int read_doc(doc_kind kind, const char *path, void *out, char *err, size_t cap);
+
 int bop_parse_models_info(const char *text, size_t len, const char *name, bop_models_info *out,
                           char *err, size_t cap)
 {
-    memset(out, 0, sizeof *out);
-    json_value *root = parse_capped(text, len, BOP_MAX_MODELS, "", name, err, cap);
-    if (!root) return 0;
-    const int ok = models_info_from_json(root, name, out, err, cap);
-    json_free(root);
-    return ok;
+    return parse_doc(DOC_MODELS_INFO, text, len, name, out, err, cap);
 }
 
 int bop_read_models_info(const char *dataset_dir, bop_models_info *out, char *err, size_t cap)
 {
-    memset(out, 0, sizeof *out);
     char path[4096];
     pathf(path, sizeof path, "%s/models_info.json", dataset_dir);
     if (!file_exists(path)) pathf(path, sizeof path, "%s/models/models_info.json", dataset_dir);
-    size_t len = 0;
-    char *text = slurp(path, JSON_MAX_BYTES, &len, err, cap);
-    const int ok = text && bop_parse_models_info(text, len, path, out, err, cap);
-    free(text);
-    return ok;
+    return read_doc(DOC_MODELS_INFO, path, out, err, cap);
 }
 
 /* ======================================================================================= scenes */
@@ -1092,25 +1088,42 @@ bad:
     return 0;
 }
 
-int bop_parse_detections(const char *text, size_t len, const char *name, bop_detections *out,
-                         char *err, size_t cap)
+/* models_info.json or a detections file: *out zeroed, the text parsed with its element cap, then
+ * converted. */
+static int parse_doc(doc_kind kind, const char *text, size_t len, const char *name, void *out,
+                     char *err, size_t cap)
 {
-    memset(out, 0, sizeof *out);
-    json_value *root = parse_capped(text, len, BOP_MAX_DETECTIONS, "detections ", name, err, cap);
+    const int mi = kind == DOC_MODELS_INFO;
+    memset(out, 0, mi ? sizeof(bop_models_info) : sizeof(bop_detections));
+    json_value *root = parse_capped(text, len, mi ? BOP_MAX_MODELS : BOP_MAX_DETECTIONS,
+                                    mi ? "" : "detections ", name, err, cap);
     if (!root) return 0;
-    const int ok = detections_from_json(root, name, out, err, cap);
+    const int ok = mi ? models_info_from_json(root, name, (bop_models_info *)out, err, cap)
+                      : detections_from_json(root, name, (bop_detections *)out, err, cap);
     json_free(root);
     return ok;
 }
 
-int bop_read_detections(const char *path, bop_detections *out, char *err, size_t cap)
+/* The same from the file at path (at most JSON_MAX_BYTES). */
+static int read_doc(doc_kind kind, const char *path, void *out, char *err, size_t cap)
 {
-    memset(out, 0, sizeof *out);
+    memset(out, 0, kind == DOC_MODELS_INFO ? sizeof(bop_models_info) : sizeof(bop_detections));
     size_t len = 0;
     char *text = slurp(path, JSON_MAX_BYTES, &len, err, cap);
-    const int ok = text && bop_parse_detections(text, len, path, out, err, cap);
+    const int ok = text && parse_doc(kind, text, len, path, out, err, cap);
     free(text);
     return ok;
+}
+
+int bop_parse_detections(const char *text, size_t len, const char *name, bop_detections *out,
+                         char *err, size_t cap)
+{
+    return parse_doc(DOC_DETECTIONS, text, len, name, out, err, cap);
+}
+
+int bop_read_detections(const char *path, bop_detections *out, char *err, size_t cap)
+{
+    return read_doc(DOC_DETECTIONS, path, out, err, cap);
 }
 
 const bop_detection *bop_best_detection(const bop_detections *d, int32_t scene_id, int32_t im_id,

@@ -113,6 +113,34 @@ const cli_option cli_model_options[] = {
     {.kind = CLI_END}};
 /* clang-format on */
 
+/* clang-format off */
+const cli_option cli_program_cache_option[] = {
+    {.name = "--program-cache", .kind = CLI_STRING, .metavar = "DIR",
+     .help = "An existing directory, writable by this user only, where the compiled OpenCL "
+             "program is kept (one ckp-program-<hash>.bin per library, kernel sources, build "
+             "options, device and driver): a run on the same device loads it instead of "
+             "compiling. `checkerpose warmup` writes it after its warm-up pass; on PoCL it then "
+             "holds the generated code of every kernel too. When the program was not loaded from "
+             "DIR, one warm-up pass (ckp_session_warmup) writes it."},
+        {.kind = CLI_END}};
+/* clang-format on */
+
+ckp_status cli_context_create(const char *program_cache, const char *build_options,
+                              ckp_context **out)
+{
+    ckp_context_params cp;
+    ckp_context_params_init(&cp);
+    cp.program_cache_dir = program_cache;
+    cp.extra_build_options = build_options;
+    return ckp_context_create(&cp, out);
+}
+
+ckp_status cli_fill_program_cache(ckp_context *ctx, ckp_session *s, const char *program_cache)
+{
+    if (!program_cache || ckp_context_program_from_cache(ctx)) return CKP_OK;
+    return ckp_session_warmup(s);
+}
+
 static const char *choice_name(const cli_choice *choices, int32_t v)
 {
     for (const cli_choice *c = choices; c->name; ++c)
@@ -609,13 +637,8 @@ static const cli_option k_net_options[] = {
      .help = "Appended to the OpenCL kernel build options: -D overrides of the tuning values, "
              "e.g. '-DCKP_WINO=0' (direct 3x3 convolutions instead of Winograd) or "
              "'-DCKP_CONV_PX=4'."},
-    {.name = "--program-cache", .kind = CLI_STRING, .metavar = "DIR",
-     .offset = offsetof(net_args, program_cache),
-     .help = "An existing directory, writable by this user only, where the compiled OpenCL "
-             "program is kept (one ckp-program-<hash>.bin per library, kernel sources, build "
-             "options, device and driver): a run on the same device loads it instead of "
-             "compiling. `checkerpose warmup` writes it after its warm-up pass; on PoCL it then "
-             "holds the generated code of every kernel too."},
+    {.kind = CLI_INCLUDE, .sub = cli_program_cache_option,
+     .offset = offsetof(net_args, program_cache)},
     {.kind = CLI_END}};
 /* clang-format on */
 
@@ -663,12 +686,8 @@ static void net_close(net_env *e)
 static int net_open(const net_args *a, net_env *e)
 {
     memset(e, 0, sizeof *e);
-    ckp_context_params cp;
-    ckp_context_params_init(&cp);
-    cp.extra_build_options = a->build_options;
-    cp.program_cache_dir = a->program_cache;
     const double t0 = cli_now_ms();
-    ckp_status st = ckp_context_create(&cp, &e->ctx);
+    ckp_status st = cli_context_create(a->program_cache, a->build_options, &e->ctx);
     const double t1 = cli_now_ms();
     if (st == CKP_OK)
         st = ckp_model_load_file(e->ctx, a->model.weights, CKP_LOAD_CHECK_FINITE, &e->model);

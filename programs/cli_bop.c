@@ -190,7 +190,7 @@ static void print_row(const char *name, const obj_eval *o)
 }
 
 typedef struct run_args {
-    const char *dataset, *split, *detections, *csv, *metrics, *keypoints;
+    const char *dataset, *split, *detections, *csv, *metrics, *keypoints, *program_cache;
     cli_strings weights;
     cli_decoding dec; /* decoding / RANSAC; mask filter default AUTO */
     int32_t gt_boxes;
@@ -244,6 +244,8 @@ static const cli_option k_bop_options[] = {
      .help = "Stop after K images that have a test instance."},
     {.name = "--min-score", .kind = CLI_NUMBER, .metavar = "S",
      .offset = offsetof(run_args, min_score), .help = "Ignore detections scoring below S."},
+    {.kind = CLI_INCLUDE, .sub = cli_program_cache_option,
+     .offset = offsetof(run_args, program_cache)},
     {.kind = CLI_INCLUDE, .sub = cli_decoding_options, .offset = offsetof(run_args, dec)},
     {.kind = CLI_END}};
 /* clang-format on */
@@ -339,7 +341,7 @@ static int run_bop(void *args)
      * (one network runs at a time, so they share one activation arena) */
     cfgs = (ckp_model_config *)calloc((size_t)n_models, sizeof *cfgs);
     if (!cfgs) goto oom;
-    ckp_status st = ckp_context_create(NULL, &ctx);
+    ckp_status st = cli_context_create(a.program_cache, NULL, &ctx);
     for (int32_t i = 0; st == CKP_OK && i < n_models; ++i) {
         st = ckp_model_load_file(ctx, a.weights.v[i], CKP_LOAD_CHECK_FINITE, &models[i]);
         if (st == CKP_OK) st = ckp_model_get_config(models[i], &cfgs[i]);
@@ -348,6 +350,7 @@ static int run_bop(void *args)
     for (int32_t i = 0; st == CKP_OK && i < n_models; ++i)
         st = ws ? ckp_session_create_in_workspace(models[i], ws, &sess[i])
                 : ckp_session_create(models[i], &sess[i]);
+    if (st == CKP_OK) st = cli_fill_program_cache(ctx, sess[0], a.program_cache);
     if (st != CKP_OK) goto lib_error;
 
     /* the objects to evaluate: the models', optionally one of them; each in one file only */

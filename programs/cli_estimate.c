@@ -70,7 +70,7 @@ static void draw_axes(ckp_image *im, const ckp_camera *cam, const ckp_pose *p, d
 
 typedef struct est_args {
     cli_model_arg model;
-    const char *image, *json_out, *overlay;
+    const char *image, *json_out, *overlay, *program_cache;
     cli_list bbox, K, gt_R, gt_t;
     cli_decoding dec; /* decoding / RANSAC; mask filter default AUTO */
 } est_args;
@@ -78,6 +78,8 @@ typedef struct est_args {
 /* clang-format off */
 static const cli_option k_estimate_options[] = {
     {.kind = CLI_INCLUDE, .sub = cli_model_options, .offset = offsetof(est_args, model)},
+    {.kind = CLI_INCLUDE, .sub = cli_program_cache_option,
+     .offset = offsetof(est_args, program_cache)},
     {.name = "--image", .kind = CLI_STRING, .metavar = "I.png", .flags = CLI_REQUIRED,
      .offset = offsetof(est_args, image), .help = "The image (PNG)."},
     {.name = "--bbox", .kind = CLI_LIST, .metavar = "x,y,w,h", .count = 4, .unit = "px",
@@ -143,9 +145,10 @@ static int run_estimate(void *args)
     ckp_session *s = NULL;
     ckp_image img = {0};
     ckp_status st = ckp_image_load_png(a->image, &img); /* first: a bad image fails at once */
-    if (st == CKP_OK) st = ckp_context_create(NULL, &ctx);
+    if (st == CKP_OK) st = cli_context_create(a->program_cache, NULL, &ctx);
     if (st == CKP_OK) st = ckp_model_load_file(ctx, a->model.weights, CKP_LOAD_CHECK_FINITE, &m);
     if (st == CKP_OK) st = ckp_session_create(m, &s);
+    if (st == CKP_OK) st = cli_fill_program_cache(ctx, s, a->program_cache);
     ckp_model_config cfg;
     int32_t obj_index = 0;
     if (st == CKP_OK) {

@@ -4,9 +4,10 @@ import subprocess
 import sys
 
 
-def run(cmd, check=True):
-    """Run cmd (items str()-ed); with check, assert exit 0 and show the output tails otherwise."""
-    r = subprocess.run([str(c) for c in cmd], capture_output=True, text=True)
+def run(cmd, check=True, env=None):
+    """Run cmd (items str()-ed; env: the environment, default this one); with check, assert exit 0
+    and show the output tails otherwise."""
+    r = subprocess.run([str(c) for c in cmd], capture_output=True, text=True, env=env)
     if check:
         assert r.returncode == 0, f"{cmd}\nexit {r.returncode}\nstdout: {r.stdout[-3000:]}\nstderr: {r.stderr[-3000:]}"
     return r

@@ -21,6 +21,7 @@ import csv
 import json
 import os
 import re
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -151,3 +152,32 @@ def test_keypoint_confidence_ranks_the_keypoints():
     sure = confs >= np.median(confs)
     print("keypoint error: confident half %.3f px, other half %.3f px" % (errs[sure].mean(), errs[~sure].mean()))
     assert errs[sure].mean() < 0.5 * errs[~sure].mean()  # measured 2.0 against 8.1 px
+
+
+def test_estimate_with_a_program_cache():
+    """estimate --program-cache DIR: the first run writes the entry (one private file, nothing
+    else in DIR), later processes load it (warmup says so, also with an empty PoCL cache), and the
+    pose is the same byte for byte with and without the cache; a missing DIR is an error."""
+    assert CLI and Path(CLI).exists()
+    env = dict(re.findall(r'^(\w+)="?([^"\n]*)"?$', (SAMPLE / "sample.env").read_text(), re.M))
+    cache = WORK / "program_cache"
+    shutil.rmtree(cache, ignore_errors=True)
+    cache.mkdir(mode=0o700, parents=True)
+    (cache / "keep.txt").write_text("mine\n")
+    args = ["--weights", MODEL, "--image", SAMPLE / "rgb.png", "--bbox", env["BBOX"], "--K", env["K"]]
+    plain = run([CLI, "estimate", *args, "--json", WORK / "pc_plain.json"])
+    first = run([CLI, "estimate", *args, "--program-cache", cache, "--json", WORK / "pc_first.json"])
+    entries = sorted(p.name for p in cache.iterdir())
+    assert len(entries) == 2 and "keep.txt" in entries and entries[0].startswith("ckp-program-"), entries
+    assert (cache / entries[0]).stat().st_mode & 0o777 == 0o600
+    assert (cache / "keep.txt").read_text() == "mine\n"
+    fresh = dict(os.environ, POCL_CACHE_DIR=str(WORK / "pocl_empty"))
+    shutil.rmtree(WORK / "pocl_empty", ignore_errors=True)
+    w = run([CLI, "warmup", "--weights", MODEL, "--program-cache", cache], env=fresh)
+    assert "program     : loaded from the program cache" in w.stdout, w.stdout
+    again = run([CLI, "estimate", *args, "--program-cache", cache, "--json", WORK / "pc_again.json"], env=fresh)
+    pose = [json.loads((WORK / f).read_text()) for f in ("pc_plain.json", "pc_first.json", "pc_again.json")]
+    assert pose[0]["R"] == pose[1]["R"] == pose[2]["R"] and pose[0]["t_mm"] == pose[1]["t_mm"] == pose[2]["t_mm"]
+    assert plain.stdout.splitlines()[:3] == first.stdout.splitlines()[:3] == again.stdout.splitlines()[:3]
+    bad = run([CLI, "estimate", *args, "--program-cache", WORK / "no_such_dir"], check=False)
+    assert bad.returncode == 1 and "program_cache_dir" in bad.stderr, bad.stderr
