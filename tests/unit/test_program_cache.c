@@ -37,7 +37,7 @@ static void must(ckp_status st, const char *what)
     if (st != CKP_OK) fail_msg("%s: %s: %s", what, ckp_status_name(st), ckp_last_error_message());
 }
 
-static char g_dir[64];
+static char g_dir[256];
 static float *g_x;
 static net_outs g_ref;
 static ckp_model_config g_cfg;
@@ -122,7 +122,7 @@ static void expect_same(const net_outs *o, const char *what)
 static int setup(void **state)
 {
     (void)state;
-    snprintf(g_dir, sizeof g_dir, "/tmp/ckp-test-pcache-XXXXXX");
+    tmp_template(g_dir, sizeof g_dir, "ckp_pcache");
     assert_non_null(mkdtemp(g_dir)); /* mode 0700 */
     ckp_context *ctx = NULL;
     ckp_model *m = NULL;
