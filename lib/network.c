@@ -223,9 +223,6 @@ static map wino_conv(builder *b, const char *layer, const float *w, const ckp__c
     int32_t rs = 0;
     ckp_status st =
         ckp__wino_pack_weights(w, d->co, d->ci, b->ctx->tuning.conv_co, &packed, &n, &rs);
-    char nm[80];
-    snprintf(nm, sizeof nm, "%s.weight", layer);
-    consumed(b, nm);
     if (st != CKP_OK) {
         b->st = st;
         return out;
@@ -318,7 +315,11 @@ static map conv(builder *b, const char *layer, map in, int32_t stride, ckp__conv
         c->oh = ckp__conv_out_size(in.h, c->kh, stride, c->kh / 2);
         c->ow = ckp__conv_out_size(in.w, c->kw, stride, c->kw / 2);
     }
-    if (b->ctx->tuning.wino && ckp__wino_eligible(c)) return wino_conv(b, layer, w, c, in, res_id);
+    if (b->ctx->tuning.wino && ckp__wino_eligible(c)) {
+        const map r = wino_conv(b, layer, w, c, in, res_id); /* packs w */
+        consumed(b, nm);
+        return r;
+    }
     ckp__op *o = new_op(b, CKP__OP_CONV);
     if (!o) return out;
     o->conv = dc;

@@ -352,6 +352,11 @@ static int run_bop(void *args)
                 : ckp_session_create(models[i], &sess[i]);
     if (st == CKP_OK) st = cli_fill_program_cache(ctx, sess[0], a.program_cache);
     if (st != CKP_OK) goto lib_error;
+    size_t weight_bytes = 0, act_bytes = ws ? ckp_workspace_device_bytes(ws) : 0;
+    for (int32_t i = 0; i < n_models; ++i) {
+        weight_bytes += ckp_model_device_bytes(models[i]);
+        if (!ws) act_bytes += ckp_session_device_bytes(sess[i]);
+    }
 
     /* the objects to evaluate: the models', optionally one of them; each in one file only */
     uint32_t n_slots = 0, max_kp = 1;
@@ -361,58 +366,57 @@ static int run_bop(void *args)
     }
     objs = (obj_eval *)calloc(n_slots ? n_slots : 1, sizeof *objs);
     if (!objs) goto oom;
-    for (uint32_t n = 0; n < n_slots; ++n) {
-        int32_t mi_ = 0;
-        uint32_t i = n;
-        while (i >= cfgs[mi_].n_objects)
-            i -= cfgs[mi_++].n_objects;
-        const ckp_model_config *cfg = &cfgs[mi_];
-        const ckp_model *model = models[mi_];
-        if (a.obj_id >= 0 && cfg->obj_ids[i] != a.obj_id) continue;
-        for (int32_t q = 0; q < n_objs; ++q)
-            if (objs[q].obj_id == (int32_t)cfg->obj_ids[i]) {
-                set_err(err, sizeof err, "object %d is in two weight files: '%s' and '%s'",
-                        (int)cfg->obj_ids[i], a.weights.v[objs[q].model], a.weights.v[mi_]);
+    for (int32_t fi = 0; fi < n_models; ++fi)
+        for (uint32_t i = 0; i < cfgs[fi].n_objects; ++i) {
+            const ckp_model_config *cfg = &cfgs[fi];
+            const ckp_model *model = models[fi];
+            if (a.obj_id >= 0 && cfg->obj_ids[i] != a.obj_id) continue;
+            for (int32_t q = 0; q < n_objs; ++q)
+                if (objs[q].obj_id == (int32_t)cfg->obj_ids[i]) {
+                    set_err(err, sizeof err, "object %d is in two weight files: '%s' and '%s'",
+                            (int)cfg->obj_ids[i], a.weights.v[objs[q].model], a.weights.v[fi]);
+                    goto input_error;
+                }
+            obj_eval *o = &objs[n_objs++]; /* from here on objs[] owns its allocations */
+            o->obj_id = cfg->obj_ids[i];
+            o->slot = (int32_t)i;
+            o->model = fi;
+            const bop_model_info *m = bop_models_info_find(&mi, o->obj_id);
+            bop_model_info stored; /* without an entry: the diameter and symmetries of the file */
+            double sd[CKP_MAX_SYM_DISCRETE * 16], sa[CKP_MAX_SYM_CONTINUOUS * 3],
+                so[CKP_MAX_SYM_CONTINUOUS * 3];
+            if (!m && !bop_model_info_from_file(model, (int32_t)i, &stored, sd, sa, so)) {
+                set_err(err, sizeof err,
+                        "models_info.json has no object %d (the model's object slot %u) and the "
+                        "model file has no diameter for it",
+                        o->obj_id, i);
                 goto input_error;
             }
-        obj_eval *o = &objs[n_objs++]; /* from here on objs[] owns its allocations */
-        o->obj_id = cfg->obj_ids[i];
-        o->slot = (int32_t)i;
-        o->model = mi_;
-        const bop_model_info *m = bop_models_info_find(&mi, o->obj_id);
-        bop_model_info stored; /* without an entry: the diameter and symmetries of the file */
-        double sd[CKP_MAX_SYM_DISCRETE * 16], sa[CKP_MAX_SYM_CONTINUOUS * 3],
-            so[CKP_MAX_SYM_CONTINUOUS * 3];
-        if (!m && !bop_model_info_from_file(model, (int32_t)i, &stored, sd, sa, so)) {
-            set_err(err, sizeof err,
-                    "models_info.json has no object %d (the model's object slot %u) and the "
-                    "model file has no diameter for it",
-                    o->obj_id, i);
-            goto input_error;
+            o->sym_source = m ? "models_info.json" : "the model file";
+            if (!m) m = &stored;
+            o->diameter = m->diameter_mm;
+            o->n_sym_d = m->n_sym_discrete, o->n_sym_c = m->n_sym_continuous;
+            o->symmetric = m->n_sym_discrete > 0 || m->n_sym_continuous > 0;
+            int32_t cnt = 0;
+            st = ckp_bop_symmetry_count(m->n_sym_discrete, m->n_sym_continuous, 0.01, &cnt);
+            if (st == CKP_OK && cnt > 0) {
+                o->syms = (ckp_pose *)calloc((size_t)cnt, sizeof(ckp_pose));
+                if (!o->syms) goto oom;
+                st = ckp_bop_symmetries(m->sym_discrete, m->n_sym_discrete, m->sym_axis,
+                                        m->sym_offset, m->n_sym_continuous, 0.01, o->syms, cnt,
+                                        &o->n_syms);
+            }
+            if (st != CKP_OK) {
+                set_err(err, sizeof err, "%s, object %d: bad symmetries: %s", o->sym_source,
+                        o->obj_id, ckp_last_error_message());
+                goto input_error;
+            }
+            cli_decoding_resolve(model, o->slot, &a.dec, &o->ep, o->decoding, sizeof o->decoding);
+            char ply[4096];
+            set_err(ply, sizeof ply, "%s/models/obj_%06d.ply", a.dataset, (int)o->obj_id);
+            if (!bop_read_ply_vertices(ply, &o->verts, &o->n_verts, err, sizeof err))
+                goto input_error;
         }
-        o->sym_source = m ? "models_info.json" : "the model file";
-        if (!m) m = &stored;
-        o->diameter = m->diameter_mm;
-        o->n_sym_d = m->n_sym_discrete, o->n_sym_c = m->n_sym_continuous;
-        o->symmetric = m->n_sym_discrete > 0 || m->n_sym_continuous > 0;
-        int32_t cnt = 0;
-        st = ckp_bop_symmetry_count(m->n_sym_discrete, m->n_sym_continuous, 0.01, &cnt);
-        if (st == CKP_OK && cnt > 0) {
-            o->syms = (ckp_pose *)calloc((size_t)cnt, sizeof(ckp_pose));
-            if (!o->syms) goto oom;
-            st = ckp_bop_symmetries(m->sym_discrete, m->n_sym_discrete, m->sym_axis, m->sym_offset,
-                                    m->n_sym_continuous, 0.01, o->syms, cnt, &o->n_syms);
-        }
-        if (st != CKP_OK) {
-            set_err(err, sizeof err, "%s, object %d: bad symmetries: %s", o->sym_source, o->obj_id,
-                    ckp_last_error_message());
-            goto input_error;
-        }
-        cli_decoding_resolve(model, o->slot, &a.dec, &o->ep, o->decoding, sizeof o->decoding);
-        char ply[4096];
-        set_err(ply, sizeof ply, "%s/models/obj_%06d.ply", a.dataset, (int)o->obj_id);
-        if (!bop_read_ply_vertices(ply, &o->verts, &o->n_verts, err, sizeof err)) goto input_error;
-    }
     if (n_objs == 0) {
         set_err(err, sizeof err, "no weight file has object id %d", (int)a.obj_id);
         goto input_error;
@@ -464,16 +468,11 @@ static int run_bop(void *args)
             ep.decode.mask_filter == CKP_MASK_AUTO ? "auto" : "as requested", (double)r[2],
             r[0] == 0.f && r[1] == 0.f && r[2] == 0.f ? ": not computed" : "");
     }
-    if (n_models > 1) {
-        size_t wbytes = 0;
-        for (int32_t i = 0; i < n_models; ++i)
-            wbytes += ckp_model_device_bytes(models[i]);
+    if (n_models > 1)
         fprintf(stderr,
                 "bop-run: %d models in one workspace: %.1f MiB of weights + %.1f MiB of "
                 "activations on the device\n",
-                (int)n_models, (double)wbytes / 1048576.0,
-                (double)ckp_workspace_device_bytes(ws) / 1048576.0);
-    }
+                (int)n_models, (double)weight_bytes / 1048576.0, (double)act_bytes / 1048576.0);
     uv = (double *)malloc((size_t)max_kp * 2 * sizeof *uv);
     valid = (uint8_t *)malloc(max_kp);
     kp3 = (double *)malloc((size_t)max_kp * 3 * sizeof *kp3);
@@ -634,15 +633,12 @@ static int run_bop(void *args)
             objs[0].ep.ransac.confidence);
     cli_print_json_string(mj, objs[0].decoding);
     fprintf(mj, "},\n  \"weights\": [");
-    size_t wbytes = 0, abytes = ws ? ckp_workspace_device_bytes(ws) : 0;
     for (int32_t i = 0; i < n_models; ++i) {
         fprintf(mj, "%s", i ? ", " : "");
         cli_print_json_string(mj, a.weights.v[i]);
-        wbytes += ckp_model_device_bytes(models[i]);
-        if (!ws) abytes += ckp_session_device_bytes(sess[i]);
     }
-    fprintf(mj, "],\n  \"device_bytes\": {\"weights\": %zu, \"activations\": %zu},\n", wbytes,
-            abytes);
+    fprintf(mj, "],\n  \"device_bytes\": {\"weights\": %zu, \"activations\": %zu},\n", weight_bytes,
+            act_bytes);
     fprintf(mj, "  \"note\": \"failures and missing detections count as misses; "
                 "rotation/translation errors against the "
                 "closest symmetric GT; means over estimated poses\",\n  \"objects\": [\n");
