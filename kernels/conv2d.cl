@@ -17,9 +17,10 @@
  *
  * Layouts:
  *   in        NHWC  [H][W][CI]                float32
- *   w         packed [CO_pad/CKP_CONV_CO][KH][KW][CI][CKP_CONV_CO],
- *             CO_pad = round_up(CO, CKP_CONV_CO), channels past CO are zero
- *             (host: ckp__conv_pack_weights_block); one panel per channel block.
+ *   w         packed, one panel per channel block cb: [KH][KW][CI][BW] at w + cb*KH*KW*CI*CKP_CONV_CO,
+ *             BW = min(CKP_CONV_CO, CO - cb*CKP_CONV_CO) (no padding channels; the host appends
+ *             CKP_CONV_CO zeros, which the vector loads of a narrow last panel may reach: those
+ *             lanes land in accumulators that are never stored) (host: ckp__conv_pack_weights_block).
  *             wrow != 0: output row oy uses its own packed weights at w + oy*wrow (the batched
  *             1x1 product of a Winograd convolution, winograd.cl); 0 for a convolution.
  *   bias      [CO]
@@ -62,9 +63,10 @@ __kernel void ckp_conv2d_nhwc(__global const float *restrict in, __global const 
 
     const int ix0 = ox0 * S - pad_left;          /* input x of pixel 0 at kx = 0 */
     const int ixl = ix0 + (CKP_CONV_PX - 1) * S; /* input x of the last pixel at kx = 0 */
-    const int pstep = S * CI;          /* input stride between neighbouring output pixels */
-    const int wpix = CI * CKP_CONV_CO; /* packed weights per (ky, kx) */
-    const __global float *wcb = w + (size_t)oy * wrow + (size_t)cb * KH * KW * wpix;
+    const int pstep = S * CI; /* input stride between neighbouring output pixels */
+    const int bw = min(CKP_CONV_CO, CO - cb * CKP_CONV_CO); /* this panel's width */
+    const int wpix = CI * bw;                               /* packed weights per (ky, kx) */
+    const __global float *wcb = w + (size_t)oy * wrow + (size_t)cb * KH * KW * CI * CKP_CONV_CO;
 
     for (int ky = 0; ky < KH; ++ky) {
         const int iy = oy * S - pad_top + ky;
@@ -79,7 +81,7 @@ __kernel void ckp_conv2d_nhwc(__global const float *restrict in, __global const 
                     float16 wv[CKP_CONV_NV];
 #pragma unroll
                     for (int v = 0; v < CKP_CONV_NV; ++v)
-                        wv[v] = vload16(0, wp + c * CKP_CONV_CO + v * 16);
+                        wv[v] = vload16(0, wp + c * bw + v * 16);
 #pragma unroll
                     for (int p = 0; p < CKP_CONV_PX; ++p) {
                         const float16 a = (float16)(ip[p * pstep + c]);
@@ -103,7 +105,7 @@ __kernel void ckp_conv2d_nhwc(__global const float *restrict in, __global const 
                     float16 wv[CKP_CONV_NV];
 #pragma unroll
                     for (int v = 0; v < CKP_CONV_NV; ++v)
-                        wv[v] = vload16(0, wp + c * CKP_CONV_CO + v * 16);
+                        wv[v] = vload16(0, wp + c * bw + v * 16);
 #pragma unroll
                     for (int p = 0; p < CKP_CONV_PX; ++p) {
                         const float16 a = (float16)(irow[off[p] + c] * msk[p]);

@@ -38,20 +38,34 @@ ckp_status ckp__pack_alloc(const char *what, const void *src, const int *dims, i
 ckp_status ckp__conv_pack_weights_block(const float *oihw, int co, int ci, int kh, int kw,
                                         int block, float **packed, size_t *n)
 {
-    const int dims[4] = {co, ci, kh, kw};
-    ckp_status st = ckp__pack_alloc("conv pack", oihw, dims, 4, block, packed, n);
-    if (st != CKP_OK) return st;
-    float *p = *packed;
+    if (packed) *packed = NULL;
+    if (n) *n = 0;
+    if (!oihw || !packed || !n) return ckp__fail(CKP_E_INVALID_ARG, "conv pack: NULL argument");
+    if (co <= 0 || ci <= 0 || kh <= 0 || kw <= 0 || block <= 0 || block % 16 != 0)
+        return ckp__fail(CKP_E_INVALID_ARG, "conv pack: bad shape %dx%dx%dx%d (block %d)", co, ci,
+                         kh, kw, block);
+    /* co * ci * kh * kw weights, then one block of zeros: the kernel's vector loads of a narrow
+     * last block may read up to `block` floats past its data */
+    const int64_t total = (int64_t)co * ci * kh * kw + block;
+    if (total > INT_MAX)
+        return ckp__fail(CKP_E_LIMIT, "conv pack: %lld floats, over 32-bit indexing",
+                         (long long)total);
+    float *p = (float *)ckp__calloc((size_t)total, sizeof(float));
+    if (!p)
+        return ckp__fail(CKP_E_NOMEM, "conv pack: out of memory for %lld floats", (long long)total);
+    const size_t panel = (size_t)kh * kw * ci; /* weights per output channel */
     for (int o = 0; o < co; ++o) {
         const int b = o / block, j = o % block;
+        const int bw = co - b * block < block ? co - b * block : block; /* this block's width */
+        float *dst = p + (size_t)b * block * panel + j;
         for (int c = 0; c < ci; ++c)
             for (int y = 0; y < kh; ++y)
-                for (int x = 0; x < kw; ++x) {
-                    const size_t src = (((size_t)o * ci + c) * kh + y) * kw + x;
-                    const size_t dst = ((((size_t)b * kh + y) * kw + x) * ci + c) * block + j;
-                    p[dst] = oihw[src];
-                }
+                for (int x = 0; x < kw; ++x)
+                    dst[(((size_t)y * kw + x) * ci + c) * bw] =
+                        oihw[(((size_t)o * ci + c) * kh + y) * kw + x];
     }
+    *packed = p;
+    *n = (size_t)total;
     return CKP_OK;
 }
 

@@ -51,9 +51,13 @@ static inline int32_t ckp__conv_out_size(int32_t in, int32_t k, int32_t stride, 
  * CKP_E_NOMEM. */
 ckp_status ckp__pack_alloc(const char *what, const void *src, const int *dims, int n_dims,
                            int block, float **packed, size_t *n);
-/* Packs PyTorch OIHW weights [co][ci][kh][kw] into the kernel layout
- * [ceil(co/block)][kh][kw][ci][block], zero-filling channels past co; `block` is the tuning
- * row's conv_co (CKP_CONV_CO of the program); allocation and errors as ckp__pack_alloc. */
+/* Packs PyTorch OIHW weights [co][ci][kh][kw] into the kernel layout: ceil(co/block) panels
+ * [kh][kw][ci][bw], bw = block for all but the last, which holds the co - (nb-1)*block channels
+ * left (no padding channels: the device keeps the file's weight count), then `block` zeros that
+ * the kernel's vector loads of a narrow last panel may reach. `block` is the tuning row's conv_co
+ * (CKP_CONV_CO of the program), a multiple of 16. *n = co*ci*kh*kw + block floats (ckp__calloc;
+ * free with ckp__free). Errors: CKP_E_INVALID_ARG, CKP_E_LIMIT (over INT_MAX floats),
+ * CKP_E_NOMEM. */
 ckp_status ckp__conv_pack_weights_block(const float *oihw, int co, int ci, int kh, int kw,
                                         int block, float **packed, size_t *n);
 /* ---- Winograd F(2x2, 3x3) (kernels/winograd.cl) ----------------------------------------------

@@ -190,8 +190,8 @@ static void check_shape_algo(const ckp__conv_desc *d, int with_res, int wino)
     assert_int_equal(ckp__conv_pack_weights_block(wt, d->co, d->ci, d->kh, d->kw,
                                                   g_fx.ctx->tuning.conv_co, &packed, &np),
                      CKP_OK);
-    assert_int_equal(np, (size_t)(d->co + g_fx.ctx->tuning.conv_co - 1) / g_fx.ctx->tuning.conv_co *
-                             g_fx.ctx->tuning.conv_co * d->ci * d->kh * d->kw);
+    /* no padding channels: the weights, then one block of zeros the vector loads may reach */
+    assert_int_equal(np, (size_t)d->co * d->ci * d->kh * d->kw + g_fx.ctx->tuning.conv_co);
 
     cl_context cl = g_fx.ctx->cl;
     cl_mem bin = make_buf(cl, in, nin), bw = make_buf(cl, packed, np),
@@ -429,14 +429,14 @@ static void test_conv_bad_args(void **state)
     ckp__alloc_fail_after = -1;
     assert_null(p);
 
-    /* packed layout: co=1, ci=1, 2x2 -> one block [ky][kx][ci][CKP__CONV_CO], lane 0 */
+    /* packed layout: co=1, ci=1, 2x2 -> one panel [ky][kx][ci][1] of width 1, then
+     * CKP__CONV_CO zeros */
     assert_int_equal(ckp__conv_pack_weights_block(w, 1, 1, 2, 2, CKP__CONV_CO, &p, &n), CKP_OK);
-    assert_int_equal(n, 4 * CKP__CONV_CO);
-    for (int i = 0; i < 4; ++i) {
-        assert_true(p[i * CKP__CONV_CO] == w[i]);
-        for (int j = 1; j < CKP__CONV_CO; ++j)
-            assert_true(p[i * CKP__CONV_CO + j] == 0.0f);
-    }
+    assert_int_equal(n, 4 + CKP__CONV_CO);
+    for (int i = 0; i < 4; ++i)
+        assert_true(p[i] == w[i]);
+    for (int j = 4; j < 4 + CKP__CONV_CO; ++j)
+        assert_true(p[j] == 0.0f);
     ckp__free(p);
 
     cl_int err;
