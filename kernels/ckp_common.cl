@@ -6,7 +6,8 @@
  * row as -D build options, then the caller's extra_build_options, and mirrors the values it
  * ends up with (NDRanges, weight packing).
  *
- * Layouts used across kernels: activations are float32, batch 1; convolution activations NHWC
+ * Layouts used across kernels: activations are float32, a batch of RoIs one after another
+ * ([NB][...], each kernel says how its NDRange covers the batch); convolution activations NHWC
  * (channel fastest); graph tensors point-major [N][C].
  */
 

@@ -1,5 +1,5 @@
 /*
- * conv2d.cl — direct float32 2-D convolution, NHWC, batch 1, with a fused epilogue.
+ * conv2d.cl — direct float32 2-D convolution, NHWC, a batch of NB images, with a fused epilogue.
  *
  * Kernel: ckp_conv2d_nhwc
  *   out[oy][ox][o] = act( bias[o] + residual[oy][ox][o]
@@ -8,24 +8,26 @@
  *   an argument, so the bottom/right padding is implied and may differ from top/left.
  *   act(v) = max(v,0) + slope*min(v,0): slope 1 = none, 0 = ReLU, s = LeakyReLU(s).
  *
- * NDRange: 3-D, global = (round_up(ceil(OW / CKP_CONV_PX), lx), OH, ceil(CO / CKP_CONV_CO)).
- *   Work-item (bx, oy, cb) computes a register tile of CKP_CONV_PX consecutive output pixels of row
+ * NDRange: 3-D, global = (round_up(ceil(OW / CKP_CONV_PX), lx), NB * OH, ceil(CO / CKP_CONV_CO)).
+ *   Dim 1 walks the output rows of image 0, then of image 1, ...: work-item (bx, n*OH + oy, cb)
+ *   reads image n and writes its output. Work-item (bx, oy, cb) of an image computes a register tile of CKP_CONV_PX consecutive output pixels of row
  *   oy (ox = bx*CKP_CONV_PX ...) times CKP_CONV_CO output channels (cb*CKP_CONV_CO ...), held in
  *   float16 accumulators; it loops over ky, kx, c inside. Work-items past the row end return.
  *   Local size: explicit, (lx, 1, 1), lx from the host's tuning row (CPU: <= 4; no barriers, no
  *   __local, so any lx is valid).
  *
  * Layouts:
- *   in        NHWC  [H][W][CI]                float32
+ *   in        NHWC  [NB][H][W][CI]            float32
  *   w         packed, one panel per channel block cb: [KH][KW][CI][BW] at w + cb*KH*KW*CI*CKP_CONV_CO,
  *             BW = min(CKP_CONV_CO, CO - cb*CKP_CONV_CO) (no padding channels; the host appends
  *             CKP_CONV_CO zeros, which the vector loads of a narrow last panel may reach: those
  *             lanes land in accumulators that are never stored) (host: ckp__conv_pack_weights_block).
  *             wrow != 0: output row oy uses its own packed weights at w + oy*wrow (the batched
- *             1x1 product of a Winograd convolution, winograd.cl); 0 for a convolution.
+ *             1x1 product of a Winograd convolution, winograd.cl, run with NB = 1); 0 for a
+ *             convolution. The weights are shared by the NB images.
  *   bias      [CO]
- *   residual  NHWC [OH][OW][CO], read only when has_res != 0 (may be a NULL buffer otherwise)
- *   out       NHWC [OH][OW][CO]
+ *   residual  NHWC [NB][OH][OW][CO], read only when has_res != 0 (may be a NULL buffer otherwise)
+ *   out       NHWC [NB][OH][OW][CO]
  *
  * Tuning macros (defaults here = the CPU row; the host passes its per-device-class row of
  * lib/tuning.c as -D and sizes the NDRange and the weight packing from the same row):
@@ -49,10 +51,14 @@ __kernel void ckp_conv2d_nhwc(__global const float *restrict in, __global const 
                               const int wrow, const float slope)
 {
     const int bx = (int)get_global_id(0);
-    const int oy = (int)get_global_id(1);
+    const int img = (int)get_global_id(1) / OH; /* the batch: NB * OH rows along dim 1 */
+    const int oy = (int)get_global_id(1) - img * OH;
     const int cb = (int)get_global_id(2);
     const int ox0 = bx * CKP_CONV_PX;
-    if (ox0 >= OW || oy >= OH) return;
+    if (ox0 >= OW) return;
+    in += (size_t)img * H * W * CI;
+    out += (size_t)img * OH * OW * CO;
+    if (has_res) residual += (size_t)img * OH * OW * CO;
 
     float16 acc[CKP_CONV_PX][CKP_CONV_NV];
 #pragma unroll

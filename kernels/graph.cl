@@ -9,6 +9,11 @@
  * act(v) = max(v,0) + slope*min(v,0): slope 1 = none, 0 = ReLU, s = LeakyReLU(s).
  * No __local memory and no barriers anywhere (PoCL CPU style: one work-item = one register tile).
  *
+ * The batch: NB RoIs, every tensor [NB][...] of the single-RoI layout given below. ckp_linear_pm
+ * and ckp_copy_cols (util.cl) treat the NB*N rows as one matrix (the host passes N = NB*N); the
+ * kernels whose rows refer to one RoI's other rows or maps take one more NDRange dimension for
+ * the batch (its last), and work-item n of it handles RoI n.
+ *
  * Kernel: ckp_linear_pm
  *   out[n*ldo + out_off + o] = act(bias[o] + sum_c x[n*ldx + c] * W[o][c]),  n < N, o < CO
  *   NDRange 2-D, global = (round_up(ceil(N / CKP_LIN_PT), lx), ceil(CO / CKP_LIN_CO)),
@@ -23,28 +28,30 @@
  * Kernel: ckp_edgeconv_max
  *   out[i*ldo + out_off + c] = LReLU_slope(max_{k<K} A[j_k][c] + B[i][c] + bias[c]),
  *   j_k = knn[i*K + k] (clamped into [0, N)), A = ab[.][0..C), B = ab[.][C..2C), ab is [N][2C].
- *   NDRange 2-D, global = (round_up(N, lx), ceil(C / CKP_EC_CH)), local (lx, 1) chosen by the host.
+ *   NDRange 3-D, global = (round_up(N, lx), ceil(C / CKP_EC_CH), NB), local (lx, 1, 1) chosen by
+ *   the host; the k-NN table is the same for every RoI.
  *   Work-item (i, cb) handles CKP_EC_CH channels with float16 loads; a channel tail is scalar.
  *   bias [C], read only when has_bias != 0.
  *
  * Kernel: ckp_patch_gather
  *   out[i*ldo + q*P + c] = roi[i] * pmap[Y_q][X_q][c], (Y,X)_q = (2y,2x), (2y+2,2x), (2y,2x+2),
  *   (2y+2,2x+2) for q = 0..3 (TL, BL, TR, BR), (x, y) = (x_id[i], y_id[i]) clamped into [0, G/2).
- *   pmap NHWC [(G+1)][(G+1)][P]. NDRange 2-D, global = (round_up(N, lx), 4), local (lx, 1).
+ *   pmap NHWC [(G+1)][(G+1)][P]. NDRange 3-D, global = (round_up(N, lx), 4, NB), local (lx, 1, 1).
  *
  * Kernel: ckp_transpose
- *   out[c*rows + r] = in[r*cols + c]. NDRange 2-D, global = (round_up(cols, lx), ceil(rows / 16)),
- *   local (lx, 1);
+ *   out[c*rows + r] = in[r*cols + c]. NDRange 3-D, global = (round_up(cols, lx), ceil(rows / 16),
+ *   NB), local (lx, 1, 1);
  *   a work-item writes 16 consecutive rows of one output row.
  *
  * Kernel: ckp_init_decode
  *   logits [N][1+2B]: col 0 roi, 1..B x bits (MSB first), B+1..2B y bits. Writes roi_logits[i],
- *   x_logits[l*N + i], y_logits[l*N + i] (l < B), roi[i] = logit > 0, x_id/y_id = the bits as
- *   an integer, MSB first. NDRange 1-D, global = N.
+ *   x_logits[l*N + i], y_logits[l*N + i] (l < B; the logit arrays are [TB][N], TB >= B the
+ *   total bit count), roi[i] = logit > 0, x_id/y_id = the bits as an integer, MSB first.
+ *   NDRange 2-D, global = (N, NB).
  *
  * Kernel: ckp_bit_update
  *   logits [N][2] (x, y): x_logits[level*N + i] = logits[2i], x_id[i] = 2*x_id[i] + (logit > 0),
- *   same for y (ids updated in place). NDRange 1-D, global = N.
+ *   same for y (ids updated in place); the logit arrays are [TB][N]. NDRange 2-D, global = (N, NB).
  *
  * Tuning macros (defaults here = the CPU row; the host passes its per-device-class row of
  * lib/tuning.c as -D and sizes NDRanges and the weight packing from the same row):
@@ -154,6 +161,8 @@ __kernel void ckp_edgeconv_max(__global const float *restrict ab, __global const
     const int c0 = cb * CKP_EC_CH;
     if (i >= N || c0 >= C) return;
     const int lda = 2 * C;
+    ab += (size_t)get_global_id(2) * N * lda;
+    out += (size_t)get_global_id(2) * N * ldo;
     const __global int *nb = knn + (size_t)i * K;
     const __global float *brow = ab + (size_t)i * lda + C; /* B[i][.] */
     __global float *o = out + (size_t)i * ldo + out_off;
@@ -199,6 +208,10 @@ __kernel void ckp_patch_gather(__global const float *restrict pmap,
     const int i = (int)get_global_id(0);
     const int q = (int)get_global_id(1);
     if (i >= N || q >= 4) return;
+    const size_t img = get_global_id(2);
+    pmap += img * (G + 1) * (G + 1) * P;
+    x_id += img * N, y_id += img * N, roi += img * N;
+    out += img * N * ldo;
     const int hg = G / 2;
     const int x = clamp(x_id[i], 0, hg - 1);
     const int y = clamp(y_id[i], 0, hg - 1);
@@ -220,6 +233,8 @@ __kernel void ckp_transpose(__global const float *restrict in, __global float *r
     const int c = (int)get_global_id(0);
     const int r0 = (int)get_global_id(1) * 16;
     if (c >= cols || r0 >= rows) return;
+    in += (size_t)get_global_id(2) * rows * cols;
+    out += (size_t)get_global_id(2) * rows * cols;
     const int nr = min(16, rows - r0);
     __global float *dst = out + (size_t)c * rows + r0;
     for (int t = 0; t < nr; ++t)
@@ -230,10 +245,14 @@ __kernel void ckp_init_decode(__global const float *restrict logits,
                               __global float *restrict roi_logits,
                               __global float *restrict x_logits, __global float *restrict y_logits,
                               __global int *restrict x_id, __global int *restrict y_id,
-                              __global int *restrict roi, const int N, const int B)
+                              __global int *restrict roi, const int N, const int B, const int TB)
 {
     const int i = (int)get_global_id(0);
     if (i >= N) return;
+    const size_t img = get_global_id(1);
+    logits += img * N * (1 + 2 * B);
+    roi_logits += img * N, roi += img * N, x_id += img * N, y_id += img * N;
+    x_logits += img * TB * N, y_logits += img * TB * N;
     const __global float *row = logits + (size_t)i * (1 + 2 * B);
     const float rl = row[0];
     roi_logits[i] = rl;
@@ -253,10 +272,14 @@ __kernel void ckp_init_decode(__global const float *restrict logits,
 __kernel void ckp_bit_update(__global const float *restrict logits,
                              __global float *restrict x_logits, __global float *restrict y_logits,
                              __global int *restrict x_id, __global int *restrict y_id, const int N,
-                             const int level)
+                             const int level, const int TB)
 {
     const int i = (int)get_global_id(0);
     if (i >= N) return;
+    const size_t img = get_global_id(1);
+    logits += img * N * 2;
+    x_id += img * N, y_id += img * N;
+    x_logits += img * TB * N, y_logits += img * TB * N;
     const float xl = logits[2 * i], yl = logits[2 * i + 1];
     x_logits[(size_t)level * N + i] = xl;
     y_logits[(size_t)level * N + i] = yl;

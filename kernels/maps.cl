@@ -1,9 +1,12 @@
 /*
- * maps.cl — feature-map operators around the convolutions, NHWC float32, batch 1:
+ * maps.cl — feature-map operators around the convolutions, NHWC float32, a batch of NB maps:
  * transposed convolution (decoder), max-pool (ResNet stem), HRNet fuse add with nearest
  * upsampling, bilinear x2 upsampling fused with the skip concat, and CHW <-> HWC reorders.
  * All kernels: no __local, no barriers; one work-item loops over channels (or a register tile)
  * inside; work-items past the end of the NDRange return. Local size: small and explicit (host).
+ * The batch: every tensor is [NB][...] of the single-map layout given below, and the NDRange has
+ * one more dimension for it (dim 2 of the 2-D kernels; ckp_convt3s2 folds it into dim 1, NB * 2H
+ * rows), so work-item n of that dimension reads map n and writes output n.
  *
  * ---------------------------------------------------------------------------------------------
  * Kernel: ckp_convt3s2 — ConvTranspose2d(k3, stride 2, pad 1, output_padding 1)
@@ -15,7 +18,7 @@
  *     and the same along x: even ox = 2n takes kx = 1 at ix = n; odd ox = 2n+1 takes kx = 2 at
  *     ix = n and kx = 0 at ix = n+1 (if n+1 < W).
  *   act(v) = max(v,0) + slope*min(v,0): slope 1 = none, 0 = ReLU, s = LeakyReLU(s).
- * NDRange: 3-D, global = (round_up(ceil(W / CKP_CONVT_PX), lx), 2H, ceil(CO / CKP_CONVT_CO)).
+ * NDRange: 3-D, global = (round_up(ceil(W / CKP_CONVT_PX), lx), NB * 2H, ceil(CO / CKP_CONVT_CO)).
  *   Work-item (bx, oy, cb) computes output row oy, the 2*CKP_CONVT_PX output columns
  *   2*n0 .. 2*n0 + 2*CKP_CONVT_PX - 1 (n0 = bx*CKP_CONVT_PX) times CKP_CONVT_CO channels, in
  *   float16 accumulators (even and odd columns separately); loops over row taps and ci inside.
@@ -32,21 +35,22 @@
  * ---------------------------------------------------------------------------------------------
  * Kernel: ckp_maxpool3s2 — max-pool 3x3, stride 2, pad 1 (padding never wins)
  *   out[oy][ox][c] = max_{ky,kx in 0..2, inside} in[2oy-1+ky][2ox-1+kx][c], OH = (H-1)/2+1.
- * NDRange: 2-D, global = (round_up(OW, lx), OH); work-item = one output pixel, all channels.
+ * NDRange: 3-D, global = (round_up(OW, lx), OH, NB); work-item = one output pixel, all channels.
  *
  * Kernel: ckp_add_upsample — HRNet fuse term with nearest upsampling by 2^shift
  *   out[y][x][c] = base[y][x][c] + src[y >> shift][x >> shift][c], then ReLU if relu != 0.
  *   out may alias base: every element is read and then written by the same work-item.
- * NDRange: 2-D, global = (round_up(ceil(W / CKP_MAPS_PX), lx), H); work-item = CKP_MAPS_PX pixels.
+ * NDRange: 3-D, global = (round_up(ceil(W / CKP_MAPS_PX), lx), H, NB); work-item = CKP_MAPS_PX
+ *   pixels.
  *
  * Kernel: ckp_upsample_bilinear_concat — bilinear x2, align_corners=True, of concat[a, b]
  *   out[oy][ox][0:CA] = bilinear(a), out[oy][ox][CA:CA+CB] = bilinear(b), OH = 2H, OW = 2W,
  *   source coordinate sy = oy * (H-1)/(2H-1) (0 when H = 1), same along x; corner rows
  *   y0 = floor(sy), y1 = min(y0+1, H-1), weight fy = sy - y0 (PyTorch's formula).
- * NDRange: 2-D, global = (round_up(OW, lx), OH); work-item = one output pixel, all channels.
+ * NDRange: 3-D, global = (round_up(OW, lx), OH, NB); work-item = one output pixel, all channels.
  *
  * Kernel: ckp_chw_to_hwc / ckp_hwc_to_chw — reorders [C][H][W] <-> [H][W][C]
- * NDRange: 2-D, global = (round_up(ceil(W / 16), lx), H); work-item = 16 pixels of a row.
+ * NDRange: 3-D, global = (round_up(ceil(W / 16), lx), H, NB); work-item = 16 pixels of a row.
  *
  * Tuning macros: CKP_MAPS_PX (pixels per work-item in ckp_add_upsample, default 4; the host's
  *   row of lib/tuning.c decides, as for every tuning macro).
@@ -95,10 +99,13 @@ __kernel void ckp_convt3s2(__global const float *restrict in, __global const flo
                            const float slope)
 {
     const int bx = (int)get_global_id(0);
-    const int oy = (int)get_global_id(1);
+    const int img = (int)get_global_id(1) / (2 * H); /* the batch: NB * 2H rows along dim 1 */
+    const int oy = (int)get_global_id(1) - img * 2 * H;
     const int cb = (int)get_global_id(2);
     const int n0 = bx * CKP_CONVT_PX;
-    if (n0 >= W || oy >= 2 * H) return;
+    if (n0 >= W) return;
+    in += (size_t)img * H * W * CI;
+    out += (size_t)img * 4 * H * W * CO;
 
     float16 ae[CKP_CONVT_PX][CKP_CONVT_NV], ao[CKP_CONVT_PX][CKP_CONVT_NV];
 #pragma unroll
@@ -199,6 +206,8 @@ __kernel void ckp_maxpool3s2(__global const float *restrict in, __global float *
     const int ox = (int)get_global_id(0);
     const int oy = (int)get_global_id(1);
     if (ox >= OW || oy >= OH) return;
+    in += (size_t)get_global_id(2) * H * W * C;
+    out += (size_t)get_global_id(2) * OH * OW * C;
     const int y0 = max(2 * oy - 1, 0), y1 = min(2 * oy + 1, H - 1);
     const int x0 = max(2 * ox - 1, 0), x1 = min(2 * ox + 1, W - 1);
     __global float *o = out + ((size_t)oy * OW + ox) * C;
@@ -235,6 +244,10 @@ __kernel void ckp_add_upsample(__global const float *base, __global const float 
     const int y = (int)get_global_id(1);
     if (x0 >= W || y >= H) return;
     const int SW = W >> shift;
+    const size_t img = get_global_id(2);
+    base += img * H * W * C;
+    out += img * H * W * C;
+    src += img * (H >> shift) * SW * C;
     const float lo = relu ? 0.0f : -INFINITY;
     const int xe = min(x0 + CKP_MAPS_PX, W);
     for (int x = x0; x < xe; ++x) {
@@ -285,6 +298,10 @@ __kernel void ckp_upsample_bilinear_concat(__global const float *restrict a,
     const int oy = (int)get_global_id(1);
     const int OH = 2 * H, OW = 2 * W;
     if (ox >= OW || oy >= OH) return;
+    const size_t img = get_global_id(2);
+    a += img * H * W * CA;
+    b += img * H * W * CB;
+    out += img * OH * OW * (CA + CB);
     /* align_corners=True: src = dst * (in - 1) / (out - 1) */
     const float sh = H > 1 ? (float)(H - 1) / (float)(OH - 1) : 0.0f;
     const float sw = W > 1 ? (float)(W - 1) / (float)(OW - 1) : 0.0f;
@@ -305,6 +322,8 @@ __kernel void ckp_chw_to_hwc(__global const float *restrict in, __global float *
     const int x0 = (int)get_global_id(0) * 16;
     const int y = (int)get_global_id(1);
     if (x0 >= W || y >= H) return;
+    in += (size_t)get_global_id(2) * C * H * W;
+    out += (size_t)get_global_id(2) * C * H * W;
     __global float *o = out + ((size_t)y * W + x0) * C;
     if (x0 + 16 <= W) {
         for (int k = 0; k < C; ++k) {
@@ -330,6 +349,8 @@ __kernel void ckp_hwc_to_chw(__global const float *restrict in, __global float *
     const int x0 = (int)get_global_id(0) * 16;
     const int y = (int)get_global_id(1);
     if (x0 >= W || y >= H) return;
+    in += (size_t)get_global_id(2) * C * H * W;
+    out += (size_t)get_global_id(2) * C * H * W;
     const __global float *i = in + ((size_t)y * W + x0) * C;
     if (x0 + 16 <= W) {
         for (int k = 0; k < C; ++k) {

@@ -1,6 +1,7 @@
 /*
  * winograd.cl — the two transforms of a Winograd F(2x2, 3x3) convolution (3x3, stride 1, pad 1),
- * NHWC, batch 1. The product in between is ckp_conv2d_nhwc run as a batched 1x1 convolution.
+ * NHWC, a batch of NB images. The product in between is ckp_conv2d_nhwc run as a batched 1x1
+ * convolution over the tiles of all NB images.
  *
  * With d the 4x4 input patch of a 2x2 output tile (rows 2ty-1 .. 2ty+2, columns 2tx-1 .. 2tx+2,
  * zero outside the input), g a 3x3 filter and
@@ -17,15 +18,17 @@
  *   TH = ceil(H/2)); V and M then hold only those tiles (T = TH*TW), so that a large layer can run
  *   as several bands through a smaller V / M (the host's CKP_WINO_BAND). Every tile is computed
  *   alike whatever the band, so banded results equal unbanded ones bit for bit.
- * NDRange (both): 3-D, global = (TW, TH, C / 16) with C = CI (in) or CO (out), local = the
- *   runtime's choice. Work-item (tx, ty, cb) handles tile (ty0 + ty, tx) and 16 consecutive
- *   channels (float16); C must be a multiple of 16 (the host only plans eligible layers).
+ * NDRange (both): 3-D, global = (TW, NB * TH, C / 16) with C = CI (in) or CO (out), local = the
+ *   runtime's choice. Work-item (tx, n*TH + ty, cb) handles tile (ty0 + ty, tx) of image n and 16
+ *   consecutive channels (float16); C must be a multiple of 16 (the host only plans eligible
+ *   layers). NB is get_global_size(1) / TH.
  *
  * Layouts:
- *   in        NHWC [H][W][CI]
- *   V         [16][T][CI], T = TH*TW (the band's tiles), TW = ceil(W/2)
- *   M         [16][T][CO]
- *   bias      [CO]; residual NHWC [OH][OW][CO] (read only when has_res != 0); out NHWC [OH][OW][CO]
+ *   in        NHWC [NB][H][W][CI]
+ *   V         [16][NB][T][CI], T = TH*TW (the band's tiles of one image), TW = ceil(W/2)
+ *   M         [16][NB][T][CO]
+ *   bias      [CO]; residual NHWC [NB][OH][OW][CO] (read only when has_res != 0);
+ *   out       NHWC [NB][OH][OW][CO]
  *   act(v) = max(v,0) + slope*min(v,0) as in ckp_conv2d_nhwc.
  * No tuning macros: the work per work-item is fixed by the transform.
  */
@@ -35,9 +38,11 @@ __kernel void ckp_wino_in(__global const float *restrict in, __global float *res
                           const int ty0)
 {
     const int tx = (int)get_global_id(0);
-    const int ty = (int)get_global_id(1);
+    const int img = (int)get_global_id(1) / TH, nb = (int)get_global_size(1) / TH;
+    const int ty = (int)get_global_id(1) - img * TH;
     const int c0 = (int)get_global_id(2) * 16;
-    if (tx >= TW || ty >= TH) return;
+    if (tx >= TW) return;
+    in += (size_t)img * H * W * C;
 
     float16 d[4][4];
 #pragma unroll
@@ -61,7 +66,8 @@ __kernel void ckp_wino_in(__global const float *restrict in, __global float *res
         t[3][s] = d[1][s] - d[3][s];
     }
     /* V = t B (columns), stored at xi = 4a + b */
-    const size_t T = (size_t)TH * TW, tile = (size_t)ty * TW + tx, step = T * (size_t)C;
+    const size_t T = (size_t)TH * TW, tile = img * T + (size_t)ty * TW + tx,
+                 step = nb * T * (size_t)C;
     __global float *vp = v + tile * C + c0;
 #pragma unroll
     for (int a = 0; a < 4; ++a) {
@@ -78,11 +84,15 @@ __kernel void ckp_wino_out(__global const float *restrict m, __global const floa
                            const int ty0, const int has_res, const float slope)
 {
     const int tx = (int)get_global_id(0);
-    const int ty = (int)get_global_id(1);
+    const int img = (int)get_global_id(1) / TH, nb = (int)get_global_size(1) / TH;
+    const int ty = (int)get_global_id(1) - img * TH;
     const int o0 = (int)get_global_id(2) * 16;
-    if (tx >= TW || ty >= TH) return;
+    if (tx >= TW) return;
+    out += (size_t)img * OH * OW * CO;
+    if (has_res) residual += (size_t)img * OH * OW * CO;
 
-    const size_t T = (size_t)TH * TW, tile = (size_t)ty * TW + tx, step = T * (size_t)CO;
+    const size_t T = (size_t)TH * TW, tile = img * T + (size_t)ty * TW + tx,
+                 step = nb * T * (size_t)CO;
     const __global float *mp = m + tile * CO + o0;
     /* u = A^T M (rows a -> 2), one column b at a time */
     float16 u[2][4];

@@ -62,6 +62,8 @@ typedef struct ckp__karg {
  * (-51)", likewise clGetKernelWorkGroupInfo and clEnqueueNDRangeKernel. */
 ckp_status ckp__launch(cl_command_queue q, cl_kernel k, const char *name, const ckp__karg *args,
                        size_t n_args, cl_uint dims, const size_t *items, int32_t wg);
+/* CKP_OK when 1 <= nb <= CKP_MAX_BATCH, else CKP_E_INVALID_ARG naming `who`. */
+ckp_status ckp__check_batch(const char *who, int32_t nb);
 /* ---- program_cache.c ------------------------------------------------------------------------ */
 /* Checks that dir is a directory (IO otherwise) and sets the context's cache key (library, the
  * ns kernel sources as built, build options, platform, device, driver) and entry path. */

@@ -37,6 +37,12 @@ static void set_build_log(const char *s, size_t n)
     tl_build_log[n] = '\0';
 }
 
+ckp_status ckp__check_batch(const char *who, int32_t nb)
+{
+    if (nb >= 1 && nb <= CKP_MAX_BATCH) return CKP_OK;
+    return ckp__fail(CKP_E_INVALID_ARG, "%s: batch of %d (1..%d)", who, (int)nb, CKP_MAX_BATCH);
+}
+
 ckp_status ckp__launch(cl_command_queue q, cl_kernel k, const char *name, const ckp__karg *args,
                        size_t n_args, cl_uint dims, const size_t *items, int32_t wg)
 {

@@ -103,10 +103,11 @@ static ckp_status check_desc(const ckp__conv_desc *d, int32_t block)
 
 ckp_status ckp__conv_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k,
                              const ckp__conv_desc *d, cl_mem in, cl_mem w, cl_mem bias,
-                             cl_mem residual, cl_mem out)
+                             cl_mem residual, cl_mem out, int32_t nb)
 {
     const ckp__tuning row = t ? *t : ckp__tuning_for_queue(q);
     ckp_status st = check_desc(d, row.conv_co);
+    if (st == CKP_OK) st = ckp__check_batch("conv", nb);
     if (st != CKP_OK) return st;
     if (!q || !k || !in || !w || !bias || !out)
         return ckp__fail(CKP_E_INVALID_ARG, "conv: NULL OpenCL object");
@@ -124,7 +125,7 @@ ckp_status ckp__conv_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel
         CKP__KARG(d->pad_left), CKP__KARG(has_res),   CKP__KARG(d->w_row_stride),
         CKP__KARG(slope)};
     /* explicit local size along the pixel-block axis (the row's wg_tile) */
-    const size_t items[3] = {((size_t)d->ow + row.conv_px - 1) / row.conv_px, (size_t)d->oh,
+    const size_t items[3] = {((size_t)d->ow + row.conv_px - 1) / row.conv_px, (size_t)nb * d->oh,
                              ((size_t)d->co + row.conv_co - 1) / row.conv_co};
     return ckp__launch(q, k, "ckp_conv2d_nhwc", args, CKP__COUNT(args), 3, items, row.wg_tile);
 }
@@ -209,32 +210,35 @@ static ckp_status band_check(const char *name, int32_t h, int32_t ty0, int32_t r
 /* One work-item per 2x2 output tile of the band and 16 channels; the runtime's local size. */
 static ckp_status wino_launch(cl_command_queue q, cl_kernel k, const char *name,
                               const ckp__karg *args, size_t n_args, int32_t w, int32_t rows,
-                              int32_t c)
+                              int32_t c, int32_t nb)
 {
-    const size_t items[3] = {(size_t)(w + 1) / 2, (size_t)rows, (size_t)c / 16};
+    const size_t items[3] = {(size_t)(w + 1) / 2, (size_t)nb * rows, (size_t)c / 16};
     return ckp__launch(q, k, name, args, n_args, 3, items, 0);
 }
 
 ckp_status ckp__wino_in_enqueue(cl_command_queue q, cl_kernel k, int32_t h, int32_t w, int32_t c,
-                                int32_t ty0, int32_t rows, cl_mem in, cl_mem v)
+                                int32_t ty0, int32_t rows, cl_mem in, cl_mem v, int32_t nb)
 {
     ckp_status st = wino_check("ckp_wino_in", h, w, c);
     if (st == CKP_OK) st = band_check("ckp_wino_in", h, ty0, rows);
+    if (st == CKP_OK) st = ckp__check_batch("ckp_wino_in", nb);
     if (st != CKP_OK) return st;
     if (!q || !k || !in || !v)
         return ckp__fail(CKP_E_INVALID_ARG, "ckp_wino_in: NULL OpenCL object");
     const cl_int th = rows, tw = (w + 1) / 2, t0 = ty0;
     const ckp__karg args[] = {CKP__KARG(in), CKP__KARG(v),  CKP__KARG(h),  CKP__KARG(w),
                               CKP__KARG(c),  CKP__KARG(th), CKP__KARG(tw), CKP__KARG(t0)};
-    return wino_launch(q, k, "ckp_wino_in", args, CKP__COUNT(args), w, rows, c);
+    return wino_launch(q, k, "ckp_wino_in", args, CKP__COUNT(args), w, rows, c, nb);
 }
 
 ckp_status ckp__wino_out_enqueue(cl_command_queue q, cl_kernel k, int32_t oh, int32_t ow,
                                  int32_t co, int32_t ty0, int32_t rows, cl_mem m, cl_mem bias,
-                                 cl_mem residual, cl_mem out, ckp__conv_act act, float slope)
+                                 cl_mem residual, cl_mem out, ckp__conv_act act, float slope,
+                                 int32_t nb)
 {
     ckp_status st = wino_check("ckp_wino_out", oh, ow, co);
     if (st == CKP_OK) st = band_check("ckp_wino_out", oh, ty0, rows);
+    if (st == CKP_OK) st = ckp__check_batch("ckp_wino_out", nb);
     if (st != CKP_OK) return st;
     if (!q || !k || !m || !bias || !out)
         return ckp__fail(CKP_E_INVALID_ARG, "ckp_wino_out: NULL OpenCL object");
@@ -245,5 +249,5 @@ ckp_status ckp__wino_out_enqueue(cl_command_queue q, cl_kernel k, int32_t oh, in
     const ckp__karg args[] = {CKP__KARG(m),  CKP__KARG(bias), CKP__KARG(res_arg), CKP__KARG(out),
                               CKP__KARG(oh), CKP__KARG(ow),   CKP__KARG(co),      CKP__KARG(th),
                               CKP__KARG(tw), CKP__KARG(t0),   CKP__KARG(has_res), CKP__KARG(sl)};
-    return wino_launch(q, k, "ckp_wino_out", args, CKP__COUNT(args), ow, rows, co);
+    return wino_launch(q, k, "ckp_wino_out", args, CKP__COUNT(args), ow, rows, co, nb);
 }

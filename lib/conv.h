@@ -83,23 +83,27 @@ static inline int32_t ckp__wino_tiles(int32_t h, int32_t w)
 ckp_status ckp__wino_pack_weights(const float *oihw, int co, int ci, int block, float **packed,
                                   size_t *n, int32_t *row_stride);
 /* Kernel ckp_wino_in: NHWC in [h][w][c] -> v [16][rows * ceil(w/2)][c], the tiles of tile rows
- * ty0 .. ty0 + rows - 1 (all: 0, ceil(h/2)). */
+ * ty0 .. ty0 + rows - 1 (all: 0, ceil(h/2)). With a batch of nb maps (1..CKP_MAX_BATCH, as for
+ * every launcher here): in [nb][h][w][c] -> v [16][nb][rows * ceil(w/2)][c], and the product
+ * between the transforms is one ckp_conv2d_nhwc over nb times the tiles (with nb 1). */
 ckp_status ckp__wino_in_enqueue(cl_command_queue q, cl_kernel k, int32_t h, int32_t w, int32_t c,
-                                int32_t ty0, int32_t rows, cl_mem in, cl_mem v);
+                                int32_t ty0, int32_t rows, cl_mem in, cl_mem v, int32_t nb);
 /* Kernel ckp_wino_out: m [16][rows * ceil(ow/2)][co] -> the output rows of tile rows ty0 ..
  * ty0 + rows - 1 of out [oh][ow][co] = act(bias + residual + A^T M A); residual may be NULL. */
 ckp_status ckp__wino_out_enqueue(cl_command_queue q, cl_kernel k, int32_t oh, int32_t ow,
                                  int32_t co, int32_t ty0, int32_t rows, cl_mem m, cl_mem bias,
-                                 cl_mem residual, cl_mem out, ckp__conv_act act, float slope);
+                                 cl_mem residual, cl_mem out, ckp__conv_act act, float slope,
+                                 int32_t nb);
 
 /* Sets the arguments of `k` (a ckp_conv2d_nhwc kernel object, not shared between threads) and
  * enqueues one launch on `q`, with the tile sizes and local size of tuning row `t` (the one the
  * program was built with: the context's; NULL = the row of q's device class). `w` holds weights
  * packed with block t->conv_co, `bias` co floats, `residual` (NULL for none) and `out` oh*ow*co
- * floats. Does not wait. Errors: CKP_E_INVALID_ARG (bad descriptor), CKP_E_LIMIT (index range
+ * floats per image of the batch of nb (in, residual and out hold nb images one after another;
+ * the weights serve them all). Does not wait. Errors: CKP_E_INVALID_ARG (bad descriptor), CKP_E_LIMIT (index range
  * over INT_MAX), CKP_E_CL / CKP_E_CL_RESOURCES via ckp__cl_fail. */
 ckp_status ckp__conv_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k,
                              const ckp__conv_desc *d, cl_mem in, cl_mem w, cl_mem bias,
-                             cl_mem residual, cl_mem out);
+                             cl_mem residual, cl_mem out, int32_t nb);
 
 #endif /* CKP_CONV_H */

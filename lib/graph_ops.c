@@ -87,10 +87,11 @@ ckp_status ckp__edgeconv_split_weights(const float *w, int32_t co, int32_t ci, f
 ckp_status ckp__edgeconv_max_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k,
                                      int32_t n, int32_t c, int32_t kk, cl_mem ab, cl_mem knn,
                                      cl_mem bias, float slope, cl_mem out, int32_t ldo,
-                                     int32_t out_off)
+                                     int32_t out_off, int32_t nb)
 {
     if (!q || !k || !ab || !knn || !out)
         return ckp__fail(CKP_E_INVALID_ARG, "edgeconv max: NULL OpenCL object");
+    if (ckp__check_batch("edgeconv max", nb) != CKP_OK) return CKP_E_INVALID_ARG;
     if (n <= 0 || c <= 0 || kk <= 0 || out_off < 0 || (int64_t)out_off + c > ldo)
         return ckp__fail(CKP_E_INVALID_ARG,
                          "edgeconv max: bad shape (n %d, c %d, k %d, ldo %d, out_off %d)", n, c, kk,
@@ -106,18 +107,19 @@ ckp_status ckp__edgeconv_max_enqueue(const ckp__tuning *t, cl_command_queue q, c
                               CKP__KARG(K),        CKP__KARG(LDO), CKP__KARG(OFF),
                               CKP__KARG(has_bias), CKP__KARG(s)};
     const ckp__tuning row = t ? *t : ckp__tuning_for_queue(q);
-    const size_t items[2] = {(size_t)n, ((size_t)c + row.ec_ch - 1) / row.ec_ch};
-    return ckp__launch(q, k, "ckp_edgeconv_max", args, CKP__COUNT(args), 2, items, row.wg_gather);
+    const size_t items[3] = {(size_t)n, ((size_t)c + row.ec_ch - 1) / row.ec_ch, (size_t)nb};
+    return ckp__launch(q, k, "ckp_edgeconv_max", args, CKP__COUNT(args), 3, items, row.wg_gather);
 }
 
 /* ---- patch gather, transpose, decode --------------------------------------------------------- */
 
 ckp_status ckp__patch_gather_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k,
                                      int32_t n, int32_t grid, int32_t p, cl_mem pmap, cl_mem x_id,
-                                     cl_mem y_id, cl_mem roi, cl_mem out, int32_t ldo)
+                                     cl_mem y_id, cl_mem roi, cl_mem out, int32_t ldo, int32_t nb)
 {
     if (!q || !k || !pmap || !x_id || !y_id || !roi || !out)
         return ckp__fail(CKP_E_INVALID_ARG, "patch gather: NULL OpenCL object");
+    if (ckp__check_batch("patch gather", nb) != CKP_OK) return CKP_E_INVALID_ARG;
     if (n <= 0 || grid < 2 || grid % 2 != 0 || p <= 0 || (int64_t)4 * p > ldo)
         return ckp__fail(CKP_E_INVALID_ARG, "patch gather: bad shape (n %d, grid %d, p %d, ldo %d)",
                          n, grid, p, ldo);
@@ -128,15 +130,16 @@ ckp_status ckp__patch_gather_enqueue(const ckp__tuning *t, cl_command_queue q, c
                               CKP__KARG(roi),  CKP__KARG(out),  CKP__KARG(N),
                               CKP__KARG(G),    CKP__KARG(P),    CKP__KARG(LDO)};
     const ckp__tuning row = t ? *t : ckp__tuning_for_queue(q);
-    const size_t items[2] = {(size_t)n, 4};
-    return ckp__launch(q, k, "ckp_patch_gather", args, CKP__COUNT(args), 2, items, row.wg_gather);
+    const size_t items[3] = {(size_t)n, 4, (size_t)nb};
+    return ckp__launch(q, k, "ckp_patch_gather", args, CKP__COUNT(args), 3, items, row.wg_gather);
 }
 
 ckp_status ckp__transpose_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k,
-                                  int32_t rows, int32_t cols, cl_mem in, cl_mem out)
+                                  int32_t rows, int32_t cols, cl_mem in, cl_mem out, int32_t nb)
 {
     if (!q || !k || !in || !out)
         return ckp__fail(CKP_E_INVALID_ARG, "transpose: NULL OpenCL object");
+    if (ckp__check_batch("transpose", nb) != CKP_OK) return CKP_E_INVALID_ARG;
     if (rows <= 0 || cols <= 0)
         return ckp__fail(CKP_E_INVALID_ARG, "transpose: bad shape %dx%d", rows, cols);
     if ((int64_t)rows * cols > INT_MAX)
@@ -145,50 +148,55 @@ ckp_status ckp__transpose_enqueue(const ckp__tuning *t, cl_command_queue q, cl_k
     const ckp__karg args[] = {CKP__KARG(in), CKP__KARG(out), CKP__KARG(R), CKP__KARG(C)};
     const ckp__tuning row = t ? *t : ckp__tuning_for_queue(q);
     /* 16 rows per work-item: fixed in the kernel (not a tuning macro) */
-    const size_t items[2] = {(size_t)cols, ((size_t)rows + 15) / 16};
-    return ckp__launch(q, k, "ckp_transpose", args, CKP__COUNT(args), 2, items, row.wg_gather);
+    const size_t items[3] = {(size_t)cols, ((size_t)rows + 15) / 16, (size_t)nb};
+    return ckp__launch(q, k, "ckp_transpose", args, CKP__COUNT(args), 3, items, row.wg_gather);
 }
 
-/* 1-D launch over n points with the row's small explicit local size. */
+/* 2-D launch over n points and nb RoIs with the row's small explicit local size. */
 static ckp_status launch_points(const ckp__tuning *t, cl_command_queue q, cl_kernel k,
-                                const char *name, const ckp__karg *args, size_t n_args, int32_t n)
+                                const char *name, const ckp__karg *args, size_t n_args, int32_t n,
+                                int32_t nb)
 {
     const ckp__tuning row = t ? *t : ckp__tuning_for_queue(q);
-    const size_t items = (size_t)n;
-    return ckp__launch(q, k, name, args, n_args, 1, &items, row.wg_point);
+    const size_t items[2] = {(size_t)n, (size_t)nb};
+    return ckp__launch(q, k, name, args, n_args, 2, items, row.wg_point);
 }
 
 ckp_status ckp__init_decode_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k,
-                                    int32_t n, int32_t b, cl_mem logits, cl_mem roi_logits,
-                                    cl_mem x_logits, cl_mem y_logits, cl_mem x_id, cl_mem y_id,
-                                    cl_mem roi)
+                                    int32_t n, int32_t b, int32_t tb, cl_mem logits,
+                                    cl_mem roi_logits, cl_mem x_logits, cl_mem y_logits,
+                                    cl_mem x_id, cl_mem y_id, cl_mem roi, int32_t nb)
 {
     if (!q || !k || !logits || !roi_logits || !x_logits || !y_logits || !x_id || !y_id || !roi)
         return ckp__fail(CKP_E_INVALID_ARG, "init decode: NULL OpenCL object");
-    if (n <= 0 || b < 1 || b > 30)
-        return ckp__fail(CKP_E_INVALID_ARG, "init decode: bad shape (n %d, b %d)", n, b);
-    if ((int64_t)n * (1 + 2 * b) > INT_MAX)
+    if (n <= 0 || b < 1 || tb < b || tb > 30)
+        return ckp__fail(CKP_E_INVALID_ARG, "init decode: bad shape (n %d, b %d, tb %d)", n, b, tb);
+    if (ckp__check_batch("init decode", nb) != CKP_OK) return CKP_E_INVALID_ARG;
+    if ((int64_t)n * (1 + 2 * tb) > INT_MAX)
         return ckp__fail(CKP_E_LIMIT, "init decode: n %d too large", n);
-    const cl_int N = n, B = b;
+    const cl_int N = n, B = b, TB = tb;
     const ckp__karg args[] = {CKP__KARG(logits),   CKP__KARG(roi_logits), CKP__KARG(x_logits),
                               CKP__KARG(y_logits), CKP__KARG(x_id),       CKP__KARG(y_id),
-                              CKP__KARG(roi),      CKP__KARG(N),          CKP__KARG(B)};
-    return launch_points(t, q, k, "ckp_init_decode", args, CKP__COUNT(args), n);
+                              CKP__KARG(roi),      CKP__KARG(N),          CKP__KARG(B),
+                              CKP__KARG(TB)};
+    return launch_points(t, q, k, "ckp_init_decode", args, CKP__COUNT(args), n, nb);
 }
 
 ckp_status ckp__bit_update_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t n,
-                                   int32_t level, cl_mem logits, cl_mem x_logits, cl_mem y_logits,
-                                   cl_mem x_id, cl_mem y_id)
+                                   int32_t level, int32_t tb, cl_mem logits, cl_mem x_logits,
+                                   cl_mem y_logits, cl_mem x_id, cl_mem y_id, int32_t nb)
 {
     if (!q || !k || !logits || !x_logits || !y_logits || !x_id || !y_id)
         return ckp__fail(CKP_E_INVALID_ARG, "bit update: NULL OpenCL object");
-    if (n <= 0 || level < 0)
-        return ckp__fail(CKP_E_INVALID_ARG, "bit update: bad shape (n %d, level %d)", n, level);
-    if ((int64_t)n * (level + 1) > INT_MAX || (int64_t)n * 2 > INT_MAX)
-        return ckp__fail(CKP_E_LIMIT, "bit update: n %d, level %d too large", n, level);
-    const cl_int N = n, L = level;
+    if (n <= 0 || level < 0 || tb <= level || tb > 30)
+        return ckp__fail(CKP_E_INVALID_ARG, "bit update: bad shape (n %d, level %d, tb %d)", n,
+                         level, tb);
+    if (ckp__check_batch("bit update", nb) != CKP_OK) return CKP_E_INVALID_ARG;
+    if ((int64_t)n * tb > INT_MAX || (int64_t)n * 2 > INT_MAX)
+        return ckp__fail(CKP_E_LIMIT, "bit update: n %d, tb %d too large", n, tb);
+    const cl_int N = n, L = level, TB = tb;
     const ckp__karg args[] = {CKP__KARG(logits), CKP__KARG(x_logits), CKP__KARG(y_logits),
                               CKP__KARG(x_id),   CKP__KARG(y_id),     CKP__KARG(N),
-                              CKP__KARG(L)};
-    return launch_points(t, q, k, "ckp_bit_update", args, CKP__COUNT(args), n);
+                              CKP__KARG(L),      CKP__KARG(TB)};
+    return launch_points(t, q, k, "ckp_bit_update", args, CKP__COUNT(args), n, nb);
 }

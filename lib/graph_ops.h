@@ -7,7 +7,9 @@
  * [total_bits][N]. All enqueue functions set the kernel's arguments (a kernel object must not be
  * shared between threads), enqueue one launch on `q` and do not wait. Output regions must not
  * overlap the inputs. The tuning row `t` of each is the one the program was built with, as for
- * ckp__conv_enqueue (conv.h). Common errors: CKP_E_INVALID_ARG (NULL object, bad size/stride),
+ * ckp__conv_enqueue (conv.h). `nb` (1..CKP_MAX_BATCH) is the batch of RoIs: every tensor but
+ * the k-NN table holds nb of the shape given, one after another (a batch of nb for
+ * ckp__linear_enqueue is n*nb rows). Common errors: CKP_E_INVALID_ARG (NULL object, bad size/stride),
  * CKP_E_LIMIT (an index over INT_MAX), CKP_E_CL / CKP_E_CL_RESOURCES via ckp__cl_fail.
  */
 #ifndef CKP_GRAPH_OPS_H
@@ -43,7 +45,7 @@ ckp_status ckp__linear_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kern
 ckp_status ckp__edgeconv_max_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k,
                                      int32_t n, int32_t c, int32_t kk, cl_mem ab, cl_mem knn,
                                      cl_mem bias, float slope, cl_mem out, int32_t ldo,
-                                     int32_t out_off);
+                                     int32_t out_off, int32_t nb);
 
 /* From a BN-folded EdgeConv weight [co][2*ci] (columns 0..ci-1 act on x_j - x_i, ci..2ci-1 on x_i)
  * builds the Linear weight [2*co][ci] = [Wa ; Wb - Wa] (row-major, allocated with ckp__malloc).
@@ -57,27 +59,27 @@ ckp_status ckp__edgeconv_split_weights(const float *w, int32_t co, int32_t ci, f
  * >= 2 and ldo >= 4p. Kernel: ckp_patch_gather. */
 ckp_status ckp__patch_gather_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k,
                                      int32_t n, int32_t grid, int32_t p, cl_mem pmap, cl_mem x_id,
-                                     cl_mem y_id, cl_mem roi, cl_mem out, int32_t ldo);
+                                     cl_mem y_id, cl_mem roi, cl_mem out, int32_t ldo, int32_t nb);
 
 /* out[c*rows + r] = in[r*cols + c] (e.g. the init conv1x1 NHWC output [64 pixels][N] -> G0
  * [N][64]). Kernel: ckp_transpose. */
 ckp_status ckp__transpose_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k,
-                                  int32_t rows, int32_t cols, cl_mem in, cl_mem out);
+                                  int32_t rows, int32_t cols, cl_mem in, cl_mem out, int32_t nb);
 
 /* Init head decode. logits [N][1+2b] (col 0 roi, 1..b x bits MSB first, b+1..2b y bits). Writes
  * roi_logits[i], x_logits[l*N + i] and y_logits[l*N + i] for l < b (x_logits/y_logits are
- * [total_bits][N]), roi[i] = logit > 0, x_id[i] = sum_l (x bit l > 0) << (b-1-l), same for y.
- * Requires 1 <= b <= 30. Kernel: ckp_init_decode. */
+ * [tb][N], tb = total_bits), roi[i] = logit > 0, x_id[i] = sum_l (x bit l > 0) << (b-1-l),
+ * same for y. Requires 1 <= b <= tb <= 30. Kernel: ckp_init_decode. */
 ckp_status ckp__init_decode_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k,
-                                    int32_t n, int32_t b, cl_mem logits, cl_mem roi_logits,
-                                    cl_mem x_logits, cl_mem y_logits, cl_mem x_id, cl_mem y_id,
-                                    cl_mem roi);
+                                    int32_t n, int32_t b, int32_t tb, cl_mem logits,
+                                    cl_mem roi_logits, cl_mem x_logits, cl_mem y_logits,
+                                    cl_mem x_id, cl_mem y_id, cl_mem roi, int32_t nb);
 
 /* Refinement bit update. logits [N][2] (x, y); writes x_logits[level*N + i], y_logits[level*N + i]
- * and x_id = 2*x_id + (x logit > 0), y_id likewise (in place). Requires level >= 0.
- * Kernel: ckp_bit_update. */
+ * (the logit arrays are [tb][N]) and x_id = 2*x_id + (x logit > 0), y_id likewise (in place).
+ * Requires 0 <= level < tb <= 30. Kernel: ckp_bit_update. */
 ckp_status ckp__bit_update_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t n,
-                                   int32_t level, cl_mem logits, cl_mem x_logits, cl_mem y_logits,
-                                   cl_mem x_id, cl_mem y_id);
+                                   int32_t level, int32_t tb, cl_mem logits, cl_mem x_logits,
+                                   cl_mem y_logits, cl_mem x_id, cl_mem y_id, int32_t nb);
 
 #endif /* CKP_GRAPH_OPS_H */

@@ -6,7 +6,8 @@
  *
  * Each *_enqueue(_t) sets the arguments of `k` (a kernel object of the named kernel, not shared
  * between threads) and enqueues one launch on `q`, with the tile and local sizes of tuning row
- * `t` as ckp__conv_enqueue takes it (conv.h); it does not wait. Errors: CKP_E_INVALID_ARG
+ * `t` as ckp__conv_enqueue takes it (conv.h); it does not wait. `nb` (1..CKP_MAX_BATCH) is the
+ * batch: every map argument holds nb maps of the shape given, one after another. Errors: CKP_E_INVALID_ARG
  * (NULL object, bad size), CKP_E_LIMIT (index range over INT_MAX), CKP_E_CL / CKP_E_CL_RESOURCES
  * via ckp__cl_fail.
  */
@@ -30,12 +31,12 @@ ckp_status ckp__convt_pack_weights_block(const float *w_iokk, int32_t ci, int32_
 /* Kernel ckp_convt3s2. `bias` may be NULL (no bias); `act`/`slope` as in ckp__conv_desc. */
 ckp_status ckp__convt_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t h,
                               int32_t w, int32_t ci, int32_t co, cl_mem in, cl_mem w_packed,
-                              cl_mem bias, cl_mem out, ckp__conv_act act, float slope);
+                              cl_mem bias, cl_mem out, ckp__conv_act act, float slope, int32_t nb);
 
 /* Max-pool 3x3 stride 2 pad 1 (ResNet stem; padding never wins: -inf): in [h][w][c] -> out
  * [oh][ow][c], oh = (h + 2 - 3)/2 + 1. Kernel ckp_maxpool3s2. */
 ckp_status ckp__maxpool3s2_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t h,
-                                   int32_t w, int32_t c, cl_mem in, cl_mem out);
+                                   int32_t w, int32_t c, cl_mem in, cl_mem out, int32_t nb);
 
 /* HRNet fuse term: out[y][x][c] = base[y][x][c] + src[y >> shift][x >> shift][c], then ReLU if relu
  * != 0. base and out are [h][w][c], src is [h >> shift][w >> shift][c] (h, w multiples of 2^shift,
@@ -43,20 +44,21 @@ ckp_status ckp__maxpool3s2_enqueue(const ckp__tuning *t, cl_command_queue q, cl_
  * Kernel ckp_add_upsample. */
 ckp_status ckp__add_upsample_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k,
                                      int32_t h, int32_t w, int32_t c, int32_t shift, cl_mem base,
-                                     cl_mem src, cl_mem out, int32_t relu);
+                                     cl_mem src, cl_mem out, int32_t relu, int32_t nb);
 
 /* Decoder: out [2h][2w][ca+cb] = bilinear x2 (align_corners=True: src coordinate = dst *
  * (h-1)/(2h-1), same for x) of concat[a [h][w][ca], b [h][w][cb]] along channels (a first). cb may
  * be 0 (b unused, may be NULL). Kernel ckp_upsample_bilinear_concat. */
 ckp_status ckp__upsample_bilinear_concat_enqueue(const ckp__tuning *t, cl_command_queue q,
                                                  cl_kernel k, int32_t h, int32_t w, int32_t ca,
-                                                 int32_t cb, cl_mem a, cl_mem b, cl_mem out);
+                                                 int32_t cb, cl_mem a, cl_mem b, cl_mem out,
+                                                 int32_t nb);
 
 /* CHW float [c][h][w] -> HWC [h][w][c] (network input; kernel ckp_chw_to_hwc), and HWC -> CHW
  * (for the seg logits output; kernel ckp_hwc_to_chw). */
 ckp_status ckp__chw_to_hwc_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t c,
-                                   int32_t h, int32_t w, cl_mem in, cl_mem out);
+                                   int32_t h, int32_t w, cl_mem in, cl_mem out, int32_t nb);
 ckp_status ckp__hwc_to_chw_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k, int32_t c,
-                                   int32_t h, int32_t w, cl_mem in, cl_mem out);
+                                   int32_t h, int32_t w, cl_mem in, cl_mem out, int32_t nb);
 
 #endif /* CKP_MAP_OPS_H */

@@ -37,6 +37,8 @@ struct ckp_session {
     cl_mem *arenas;    /* the planned arenas (NULL without the planner): its own, or ws->arenas */
     ckp_workspace *ws; /* NULL: the arenas are the session's own */
     int32_t n_bufs, n_arenas;
+    int32_t max_batch; /* RoIs per forward pass the buffers hold: each is max_batch plan-sized */
+    int32_t nb;        /* the RoIs of the pass being enqueued (1..max_batch) */
     size_t device_bytes;
     ckp_model_config cfg;
     double group_ms[CKP__G_COUNT];
@@ -107,20 +109,24 @@ static ckp_status alloc_planned(ckp_session *s, const ckp__plan *p)
         if (!s->arenas) return ckp__fail(CKP_E_NOMEM, "out of memory");
         s->n_arenas = p->n_arenas;
         for (int32_t a = 0; st == CKP_OK && a < p->n_arenas; ++a)
-            st = new_buffer(s->ctx, p->arena_bytes[a], &s->arenas[a], &s->device_bytes,
-                            "activation arena", a);
+            st = new_buffer(s->ctx, p->arena_bytes[a] * (size_t)s->max_batch, &s->arenas[a],
+                            &s->device_bytes, "activation arena", a);
     }
+    /* a batch of B: every size and offset times B (still multiples of the base alignment), so
+     * that each buffer holds B single-RoI buffers one after another and the plan's overlaps stay
+     * as they were */
+    const size_t B = (size_t)s->max_batch;
     for (int32_t i = 0; st == CKP_OK && i < p->n_bufs; ++i) {
         if (p->buf_arena[i] < 0) continue;
-        const cl_buffer_region r = {p->buf_offset[i], p->buf_bytes[i]};
+        const cl_buffer_region r = {p->buf_offset[i] * B, p->buf_bytes[i] * B};
         cl_int err;
         s->bufs[i] = clCreateSubBuffer(s->arenas[p->buf_arena[i]], CL_MEM_READ_WRITE,
                                        CL_BUFFER_CREATE_TYPE_REGION, &r, &err);
         if (err != CL_SUCCESS) {
             s->bufs[i] = NULL;
             st = ckp__cl_fail(err, "clCreateSubBuffer");
-            ckp__error_prefix("activation buffer %d (%zu bytes at %zu in arena %d)", i,
-                              p->buf_bytes[i], p->buf_offset[i], p->buf_arena[i]);
+            ckp__error_prefix("activation buffer %d (%zu bytes at %zu in arena %d)", i, r.size,
+                              r.origin, p->buf_arena[i]);
         }
     }
     return st;
@@ -132,18 +138,21 @@ static ckp_status alloc_unplanned(ckp_session *s, const ckp__plan *p)
     ckp_status st = CKP_OK;
     for (int32_t i = 0; st == CKP_OK && i < p->n_bufs; ++i)
         if (i != CKP__B_KNN && p->buf_bytes[i] != 0 && p->buf_share[i] == i)
-            st = new_buffer(s->ctx, p->buf_bytes[i], &s->bufs[i], &s->device_bytes,
-                            "activation buffer", i);
+            st = new_buffer(s->ctx, p->buf_bytes[i] * (size_t)s->max_batch, &s->bufs[i],
+                            &s->device_bytes, "activation buffer", i);
     for (int32_t i = 0; st == CKP_OK && i < p->n_bufs; ++i)
         if (p->buf_share[i] != i) s->bufs[i] = s->bufs[p->buf_share[i]];
     return st;
 }
 
-static ckp_status session_create(ckp_model *m, ckp_workspace *ws, ckp_session **out)
+static ckp_status session_create(ckp_model *m, ckp_workspace *ws, int32_t max_batch,
+                                 ckp_session **out)
 {
     ckp_session *s = (ckp_session *)ckp__calloc(1, sizeof *s);
     if (!s) return ckp__fail(CKP_E_NOMEM, "out of memory");
     s->model = m;
+    s->max_batch = max_batch;
+    s->nb = 1;
     s->ctx = ckp__model_context(m);
     if (ws) {
         s->ws = ws;
@@ -176,10 +185,10 @@ static ckp_status session_create(ckp_model *m, ckp_workspace *ws, ckp_session **
             s->n_bufs = p->n_bufs;
     }
     for (int32_t i = 0; st == CKP_OK && i < p->n_bufs; ++i)
-        if (p->buf_bytes[i] > s->ctx->max_alloc)
+        if (p->buf_bytes[i] * (size_t)max_batch > s->ctx->max_alloc)
             st = ckp__fail(CKP_E_CL_RESOURCES,
                            "activation buffer %d needs %.1f MiB, device max allocation is %.1f MiB",
-                           i, (double)p->buf_bytes[i] / 1048576.0,
+                           i, (double)p->buf_bytes[i] * max_batch / 1048576.0,
                            (double)s->ctx->max_alloc / 1048576.0);
     if (st == CKP_OK)
         st = (s->ctx->flags & CKP_CTX_NO_ACTIVATION_PLAN) ? alloc_unplanned(s, p)
@@ -197,7 +206,24 @@ ckp_status ckp_session_create(ckp_model *m, ckp_session **out)
     if (out) *out = NULL;
     ckp__clear_error();
     if (!m || !out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_session_create: NULL argument");
-    return session_create(m, NULL, out);
+    return session_create(m, NULL, 1, out);
+}
+
+ckp_status ckp_session_create_batched(ckp_model *m, int32_t max_batch, ckp_session **out)
+{
+    if (out) *out = NULL;
+    ckp__clear_error();
+    if (!m || !out)
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_session_create_batched: NULL argument");
+    if (max_batch < 1 || max_batch > CKP_MAX_BATCH)
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_session_create_batched: max_batch %d (1..%d)",
+                         (int)max_batch, CKP_MAX_BATCH);
+    return session_create(m, NULL, max_batch, out);
+}
+
+int32_t ckp_session_max_batch(const ckp_session *s)
+{
+    return s ? s->max_batch : 0;
 }
 
 size_t ckp_session_device_bytes(const ckp_session *s)
@@ -288,7 +314,7 @@ ckp_status ckp_session_create_in_workspace(ckp_model *m, ckp_workspace *ws, ckp_
                              "workspace (%zu bytes there): list the model at "
                              "ckp_workspace_create",
                              (int)a, p->arena_bytes[a], a < ws->n_arenas ? ws->arena_bytes[a] : 0);
-    return session_create(m, ws, out);
+    return session_create(m, ws, 1, out);
 }
 
 /* ---- one enqueue function per op kind (network.h), over the session's buffers ---------------- */
@@ -299,64 +325,73 @@ static cl_mem buf(const ckp_session *s, int32_t id)
 
 static ckp_status enqueue_conv(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
-    return ckp__conv_enqueue(&s->ctx->tuning, s->q, k, &o->conv, buf(s, o->in), o->w, o->b,
-                             buf(s, o->res), buf(s, o->out));
+    ckp__conv_desc d = o->conv;
+    int32_t nb = s->nb;
+    if (d.w_row_stride != 0) { /* a Winograd product: one 1x1 pass over the nb RoIs' tiles */
+        d.w *= nb, d.ow *= nb;
+        nb = 1;
+    }
+    return ckp__conv_enqueue(&s->ctx->tuning, s->q, k, &d, buf(s, o->in), o->w, o->b,
+                             buf(s, o->res), buf(s, o->out), nb);
 }
 
 static ckp_status enqueue_convt(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__convt_op *p = &o->convt;
     return ckp__convt_enqueue(&s->ctx->tuning, s->q, k, p->h, p->w, p->ci, p->co, buf(s, o->in),
-                              o->w, o->b, buf(s, o->out), p->act, p->slope);
+                              o->w, o->b, buf(s, o->out), p->act, p->slope, s->nb);
 }
 
 static ckp_status enqueue_maxpool(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__map_op *p = &o->maxpool;
     return ckp__maxpool3s2_enqueue(&s->ctx->tuning, s->q, k, p->h, p->w, p->c, buf(s, o->in),
-                                   buf(s, o->out));
+                                   buf(s, o->out), s->nb);
 }
 
 static ckp_status enqueue_addup(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__addup_op *p = &o->addup;
     return ckp__add_upsample_enqueue(&s->ctx->tuning, s->q, k, p->h, p->w, p->c, p->shift,
-                                     buf(s, o->in), buf(s, o->in2), buf(s, o->out), p->relu);
+                                     buf(s, o->in), buf(s, o->in2), buf(s, o->out), p->relu, s->nb);
 }
 
 static ckp_status enqueue_bilinear(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__bilinear_op *p = &o->bilinear;
     return ckp__upsample_bilinear_concat_enqueue(&s->ctx->tuning, s->q, k, p->h, p->w, p->ca, p->cb,
-                                                 buf(s, o->in), buf(s, o->in2), buf(s, o->out));
+                                                 buf(s, o->in), buf(s, o->in2), buf(s, o->out),
+                                                 s->nb);
 }
 
 static ckp_status enqueue_chw2hwc(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__map_op *p = &o->chw2hwc;
     return ckp__chw_to_hwc_enqueue(&s->ctx->tuning, s->q, k, p->c, p->h, p->w, buf(s, o->in),
-                                   buf(s, o->out));
+                                   buf(s, o->out), s->nb);
 }
 
 static ckp_status enqueue_hwc2chw(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__map_op *p = &o->hwc2chw;
     return ckp__hwc_to_chw_enqueue(&s->ctx->tuning, s->q, k, p->c, p->h, p->w, buf(s, o->in),
-                                   buf(s, o->out));
+                                   buf(s, o->out), s->nb);
 }
 
 static ckp_status enqueue_linear(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__linear_op *p = &o->linear;
-    return ckp__linear_enqueue(&s->ctx->tuning, s->q, k, p->n, p->ci, p->co, buf(s, o->in), p->ldx,
-                               o->w, o->b, buf(s, o->out), p->co, 0, p->act, p->slope);
+    /* the batch's rows are one matrix: nb * n rows of stride ldx */
+    return ckp__linear_enqueue(&s->ctx->tuning, s->q, k, p->n * s->nb, p->ci, p->co, buf(s, o->in),
+                               p->ldx, o->w, o->b, buf(s, o->out), p->co, 0, p->act, p->slope);
 }
 
 static ckp_status enqueue_edgeconv(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__edgeconv_op *p = &o->edgeconv;
     return ckp__edgeconv_max_enqueue(&s->ctx->tuning, s->q, k, p->n, p->c, p->k, buf(s, o->in),
-                                     buf(s, o->in2), o->b, p->slope, buf(s, o->out), p->c, 0);
+                                     buf(s, o->in2), o->b, p->slope, buf(s, o->out), p->c, 0,
+                                     s->nb);
 }
 
 static ckp_status enqueue_patch(const ckp_session *s, cl_kernel k, const ckp__op *o)
@@ -365,32 +400,33 @@ static ckp_status enqueue_patch(const ckp_session *s, cl_kernel k, const ckp__op
     cl_mem const *B = s->bufs;
     return ckp__patch_gather_enqueue(&s->ctx->tuning, s->q, k, p->n, p->grid, p->p, buf(s, o->in),
                                      B[CKP__B_X_ID], B[CKP__B_Y_ID], B[CKP__B_ROI], buf(s, o->out),
-                                     p->ldo);
+                                     p->ldo, s->nb);
 }
 
 static ckp_status enqueue_transpose(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__transpose_op *p = &o->transpose;
     return ckp__transpose_enqueue(&s->ctx->tuning, s->q, k, p->rows, p->cols, buf(s, o->in),
-                                  buf(s, o->out));
+                                  buf(s, o->out), s->nb);
 }
 
 static ckp_status enqueue_initdec(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__initdec_op *p = &o->initdec;
     cl_mem const *B = s->bufs;
-    return ckp__init_decode_enqueue(&s->ctx->tuning, s->q, k, p->n, p->bits, buf(s, o->in),
-                                    B[CKP__B_ROI_LOGITS], B[CKP__B_X_LOGITS], B[CKP__B_Y_LOGITS],
-                                    B[CKP__B_X_ID], B[CKP__B_Y_ID], B[CKP__B_ROI]);
+    return ckp__init_decode_enqueue(&s->ctx->tuning, s->q, k, p->n, p->bits,
+                                    (int32_t)s->cfg.code_bits, buf(s, o->in), B[CKP__B_ROI_LOGITS],
+                                    B[CKP__B_X_LOGITS], B[CKP__B_Y_LOGITS], B[CKP__B_X_ID],
+                                    B[CKP__B_Y_ID], B[CKP__B_ROI], s->nb);
 }
 
 static ckp_status enqueue_bitupd(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__bitupd_op *p = &o->bitupd;
     cl_mem const *B = s->bufs;
-    return ckp__bit_update_enqueue(&s->ctx->tuning, s->q, k, p->n, p->level, buf(s, o->in),
-                                   B[CKP__B_X_LOGITS], B[CKP__B_Y_LOGITS], B[CKP__B_X_ID],
-                                   B[CKP__B_Y_ID]);
+    return ckp__bit_update_enqueue(&s->ctx->tuning, s->q, k, p->n, p->level,
+                                   (int32_t)s->cfg.code_bits, buf(s, o->in), B[CKP__B_X_LOGITS],
+                                   B[CKP__B_Y_LOGITS], B[CKP__B_X_ID], B[CKP__B_Y_ID], s->nb);
 }
 
 /* ckp_copy_cols (kernels/util.cl): CKP_UTIL_VEC columns per work-item, local size t->wg_util
@@ -400,9 +436,10 @@ static ckp_status enqueue_copycols(const ckp_session *s, cl_kernel k, const ckp_
     const ckp__copycols_op *p = &o->copycols;
     const ckp__tuning *t = &s->ctx->tuning;
     const cl_mem dst = buf(s, o->out), src = buf(s, o->in);
+    const cl_int rows = p->n * s->nb; /* the batch's rows are one matrix */
     const ckp__karg args[] = {CKP__KARG(dst),  CKP__KARG(p->ldd), CKP__KARG(p->off), CKP__KARG(src),
-                              CKP__KARG(p->c), CKP__KARG(p->n),   CKP__KARG(p->c)};
-    const size_t items[2] = {(size_t)p->n, ((size_t)p->c + t->util_vec - 1) / t->util_vec};
+                              CKP__KARG(p->c), CKP__KARG(rows),   CKP__KARG(p->c)};
+    const size_t items[2] = {(size_t)rows, ((size_t)p->c + t->util_vec - 1) / t->util_vec};
     return ckp__launch(s->q, k, "ckp_copy_cols", args, CKP__COUNT(args), 2, items, t->wg_util);
 }
 
@@ -410,14 +447,14 @@ static ckp_status enqueue_wino_in(const ckp_session *s, cl_kernel k, const ckp__
 {
     const ckp__wino_in_op *p = &o->wino_in;
     return ckp__wino_in_enqueue(s->q, k, p->h, p->w, p->c, p->ty0, p->rows, buf(s, o->in),
-                                buf(s, o->out));
+                                buf(s, o->out), s->nb);
 }
 
 static ckp_status enqueue_wino_out(const ckp_session *s, cl_kernel k, const ckp__op *o)
 {
     const ckp__wino_out_op *p = &o->wino_out;
     return ckp__wino_out_enqueue(s->q, k, p->oh, p->ow, p->co, p->ty0, p->rows, buf(s, o->in), o->b,
-                                 buf(s, o->res), buf(s, o->out), p->act, p->slope);
+                                 buf(s, o->res), buf(s, o->out), p->act, p->slope, s->nb);
 }
 
 /* The dispatch, from the op table (network.h). */
@@ -440,17 +477,17 @@ static ckp_status read_out(ckp_session *s, int id, void *dst, size_t bytes)
     return err == CL_SUCCESS ? CKP_OK : ckp__cl_fail(err, "clEnqueueReadBuffer");
 }
 
-ckp_status ckp__session_forward(ckp_session *s, const float *chw, int32_t obj_index,
-                                ckp_net_outputs *out, int timed);
-
-ckp_status ckp__session_forward(ckp_session *s, const float *chw, int32_t obj_index,
-                                ckp_net_outputs *out, int timed)
+/* One forward pass of nb (1..max_batch) RoIs: chw [nb][3][S][S] in, every output [nb][...]. */
+static ckp_status forward(ckp_session *s, const float *chw, int32_t nb, int32_t obj_index,
+                          ckp_net_outputs *out, int timed)
 {
     const ckp__plan *p = ckp__model_plan(s->model);
     const ckp_model_config *c = &s->cfg;
-    const size_t S = c->input_size, N = c->n_keypoints, G = (size_t)1 << c->code_bits;
+    const size_t S = c->input_size, G = (size_t)1 << c->code_bits;
+    const size_t N = (size_t)c->n_keypoints * nb; /* keypoints of the batch */
+    s->nb = nb;
     cl_int err = clEnqueueWriteBuffer(s->q, s->bufs[CKP__B_INPUT], CL_FALSE, 0,
-                                      3 * S * S * sizeof(float), chw, 0, NULL, NULL);
+                                      3 * S * S * nb * sizeof(float), chw, 0, NULL, NULL);
     if (err != CL_SUCCESS) return ckp__cl_fail(err, "clEnqueueWriteBuffer(input)");
     s->bufs[CKP__B_KNN] = p->knn[obj_index];
     for (int g = 0; g < CKP__G_COUNT; ++g)
@@ -483,7 +520,8 @@ ckp_status ckp__session_forward(ckp_session *s, const float *chw, int32_t obj_in
         if (st == CKP_OK) st = read_out(s, CKP__B_ROI_LOGITS, out->roi_logits, N * sizeof(float));
         if (st == CKP_OK) st = read_out(s, CKP__B_X_LOGITS, out->x_logits, cb * N * sizeof(float));
         if (st == CKP_OK) st = read_out(s, CKP__B_Y_LOGITS, out->y_logits, cb * N * sizeof(float));
-        if (st == CKP_OK) st = read_out(s, CKP__B_SEG, out->seg_logits, 2 * G * G * sizeof(float));
+        if (st == CKP_OK)
+            st = read_out(s, CKP__B_SEG, out->seg_logits, 2 * G * G * nb * sizeof(float));
         if (st == CKP_OK) st = read_out(s, CKP__B_X_ID, out->x_id, N * sizeof(int32_t));
         if (st == CKP_OK) st = read_out(s, CKP__B_Y_ID, out->y_id, N * sizeof(int32_t));
     }
@@ -492,16 +530,28 @@ ckp_status ckp__session_forward(ckp_session *s, const float *chw, int32_t obj_in
     return st;
 }
 
+ckp_status ckp_session_run_tensors(ckp_session *s, const float *chw, int32_t n, int32_t obj_index,
+                                   ckp_net_outputs *out)
+{
+    ckp__clear_error();
+    if (!s || !chw || !out)
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_session_run_tensors: NULL argument");
+    if (n < 1 || n > s->max_batch)
+        return ckp__fail(CKP_E_INVALID_ARG, "%d RoIs for a session of max_batch %d", (int)n,
+                         (int)s->max_batch);
+    if (obj_index < 0 || (uint32_t)obj_index >= s->cfg.n_objects)
+        return ckp__fail(CKP_E_INVALID_ARG, "obj_index %d is not in 0..%u (model has %u object(s))",
+                         obj_index, s->cfg.n_objects - 1, s->cfg.n_objects);
+    return forward(s, chw, n, obj_index, out, 0);
+}
+
 ckp_status ckp_session_run_tensor(ckp_session *s, const float *chw, int32_t obj_index,
                                   ckp_net_outputs *out)
 {
     ckp__clear_error();
     if (!s || !chw || !out)
         return ckp__fail(CKP_E_INVALID_ARG, "ckp_session_run_tensor: NULL argument");
-    if (obj_index < 0 || (uint32_t)obj_index >= s->cfg.n_objects)
-        return ckp__fail(CKP_E_INVALID_ARG, "obj_index %d is not in 0..%u (model has %u object(s))",
-                         obj_index, s->cfg.n_objects - 1, s->cfg.n_objects);
-    return ckp__session_forward(s, chw, obj_index, out, 0);
+    return ckp_session_run_tensors(s, chw, 1, obj_index, out);
 }
 
 ckp_status ckp_session_warmup(ckp_session *s)
@@ -512,7 +562,7 @@ ckp_status ckp_session_warmup(ckp_session *s)
     float *x = (float *)ckp__calloc(3 * S * S, sizeof *x);
     if (!x) return ckp__fail(CKP_E_NOMEM, "ckp_session_warmup: out of memory");
     ckp_net_outputs none = {0};
-    ckp_status st = ckp__session_forward(s, x, 0, &none, 0);
+    ckp_status st = forward(s, x, 1, 0, &none, 0);
     ckp__free(x);
     if (st == CKP_OK) ckp__program_cache_store(s->ctx);
     return st;
@@ -528,7 +578,7 @@ ckp_status ckp_session_profile(ckp_session *s, const float *chw, int32_t obj_ind
         return ckp__fail(CKP_E_INVALID_ARG, "obj_index %d out of range", obj_index);
     memset(out, 0, sizeof *out);
     double t0 = now_ms();
-    ckp_status st = ckp__session_forward(s, chw, obj_index, NULL, 1);
+    ckp_status st = forward(s, chw, 1, obj_index, NULL, 1);
     out->total_ms = now_ms() - t0;
     out->n_groups = CKP__G_COUNT;
     for (int g = 0; g < CKP__G_COUNT; ++g) {

@@ -626,6 +626,7 @@ typedef struct net_args {
     const char *build_options; /* appended to the OpenCL build options (tuning overrides) */
     const char *program_cache; /* ckp_context_params.program_cache_dir */
     int32_t runs;
+    int32_t batch;   /* bench --batch: RoIs per batched pass (0: none) */
     const char *cmd; /* "predict" or "bench", for messages */
 } net_args;
 
@@ -865,6 +866,58 @@ static int cmp_double(const void *a, const void *b)
     return x < y ? -1 : x > y;
 }
 
+/* bench --batch n: per-RoI time of one batched pass of n RoIs (ckp_session_run_tensors) against
+ * n single-RoI passes, alternated `runs` times after one warm-up of each; prints the medians and
+ * the median of the per-round ratios. x: one input, perturbed per RoI. */
+static int bench_batch(const net_env *e, const float *x, int32_t n, int runs)
+{
+    const size_t nin = 3 * (size_t)e->cfg.input_size * e->cfg.input_size;
+    ckp_session *bs = NULL;
+    ckp_status st = ckp_session_create_batched(e->model, n, &bs);
+    if (st != CKP_OK) return cli_fail(st);
+    float *xb = (float *)malloc(sizeof(float) * nin * (size_t)n);
+    double *t = (double *)malloc(sizeof(double) * 3 * (size_t)runs);
+    if (!xb || !t) {
+        free(xb), free(t);
+        ckp_session_free(bs);
+        fprintf(stderr, "checkerpose: out of memory\n");
+        return 1;
+    }
+    for (int32_t j = 0; j < n; ++j)
+        for (size_t i = 0; i < nin; ++i)
+            xb[(size_t)j * nin + i] = x[(i + 7919u * (size_t)j) % nin];
+    ckp_net_outputs none = {0};
+    double *tb = t, *ts = t + runs, *ratio = t + 2 * runs;
+    st = ckp_session_run_tensors(bs, xb, n, e->obj_index, &none);
+    for (int32_t j = 0; st == CKP_OK && j < n; ++j)
+        st = ckp_session_run_tensor(e->sess, xb + (size_t)j * nin, e->obj_index, &none);
+    for (int r = 0; st == CKP_OK && r < runs; ++r) {
+        double t0 = cli_now_ms();
+        st = ckp_session_run_tensors(bs, xb, n, e->obj_index, &none);
+        tb[r] = (cli_now_ms() - t0) / n;
+        t0 = cli_now_ms();
+        for (int32_t j = 0; st == CKP_OK && j < n; ++j)
+            st = ckp_session_run_tensor(e->sess, xb + (size_t)j * nin, e->obj_index, &none);
+        ts[r] = (cli_now_ms() - t0) / n;
+        ratio[r] = tb[r] / ts[r];
+    }
+    int rc = 0;
+    if (st != CKP_OK) {
+        rc = cli_fail(st);
+    } else {
+        qsort(tb, (size_t)runs, sizeof *tb, cmp_double);
+        qsort(ts, (size_t)runs, sizeof *ts, cmp_double);
+        qsort(ratio, (size_t)runs, sizeof *ratio, cmp_double);
+        printf("batch of %d: per RoI %.2f ms batched, %.2f ms in single passes; batched / single "
+               "%.3f (median of %d alternated rounds); activations %.1f MiB\n",
+               (int)n, tb[runs / 2], ts[runs / 2], ratio[runs / 2], runs,
+               (double)ckp_session_device_bytes(bs) / 1048576.0);
+    }
+    free(xb), free(t);
+    ckp_session_free(bs);
+    return rc;
+}
+
 static int run_bench(void *args)
 {
     const net_args *a = (const net_args *)args;
@@ -928,6 +981,7 @@ static int run_bench(void *args)
         printf("device memory: weights %.1f MiB, activations %.1f MiB (lower bound %.1f MiB)\n",
                (double)ckp_model_device_bytes(e.model) / 1048576.0,
                (double)ckp_session_device_bytes(e.sess) / 1048576.0, (double)act_lb / 1048576.0);
+        if (a->batch > 0) rc = bench_batch(&e, x, a->batch, runs);
     }
     free(plain), free(x), free(samples);
     net_close(&e);
@@ -967,6 +1021,10 @@ static const cli_option k_bench_options[] = {
      .offset = offsetof(net_args, runs),
      .help = "Timed forward passes (after one warm-up); the median, minimum and maximum are "
              "printed."},
+    {.name = "--batch", .kind = CLI_INT, .metavar = "N", .lo = 1, .hi = CKP_MAX_BATCH,
+     .offset = offsetof(net_args, batch),
+     .help = "Also time batched passes of N RoIs (ckp_session_run_tensors) against N single "
+             "passes, alternated --runs times: per-RoI milliseconds of each and their ratio."},
     {.kind = CLI_END}};
 /* clang-format on */
 

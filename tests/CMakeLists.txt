@@ -183,6 +183,11 @@ set_tests_properties(test_activation_plan PROPERTIES TIMEOUT 300)
 ckp_add_ctest(test_workspace opencl unit/test_workspace.c)
 target_compile_definitions(test_workspace PRIVATE
   CKP_DEMO_MODEL="${PROJECT_SOURCE_DIR}/examples/models/duck_small.ckpw")
+# A batched forward pass (ckp_session_run_tensors) equals single-RoI passes, RoI for RoI, bytewise.
+ckp_add_ctest(test_batch opencl unit/test_batch.c)
+target_compile_definitions(test_batch PRIVATE
+  CKP_DEMO_MODEL="${PROJECT_SOURCE_DIR}/examples/models/duck_small.ckpw")
+set_tests_properties(test_batch PROPERTIES TIMEOUT 600)
 # The program cache (ckp_context_params.program_cache_dir) and ckp_session_warmup: written after
 # a warm-up, loaded by the next context with identical outputs, damaged entries rebuilt.
 ckp_add_ctest(test_program_cache opencl unit/test_program_cache.c)

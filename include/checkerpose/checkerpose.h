@@ -463,9 +463,21 @@ typedef struct ckp_net_outputs {
     int32_t *y_id;
 } ckp_net_outputs;
 
-/* Creates a session on a model (the model must outlive it). Errors: CKP_E_INVALID_ARG,
+/* Creates a session on a model (the model must outlive it) that runs one RoI per forward pass
+ * (ckp_session_create_batched with max_batch 1). Errors: CKP_E_INVALID_ARG,
  * CKP_E_CL_RESOURCES (a buffer over the device limit), CKP_E_CL, CKP_E_NOMEM. */
 CKP_API ckp_status ckp_session_create(ckp_model *m, ckp_session **out);
+/* The most RoIs of one forward pass (ckp_session_create_batched). */
+#define CKP_MAX_BATCH 256
+/* Creates a session whose forward pass takes up to max_batch RoIs (1..CKP_MAX_BATCH) of one object
+ * slot at once (ckp_session_run_tensors, ckp_session_estimate_poses): every kernel launch then
+ * covers the whole batch, with the weights read once for all of it. Its activation memory is
+ * max_batch times a single-RoI session's. A batch gives the same outputs, bit for bit, as the
+ * RoIs run one at a time. Where it pays: on a GPU, where one RoI leaves most of the device idle;
+ * on a CPU the gain is small (doc/performance.md, "Batches"). Errors as ckp_session_create. */
+CKP_API ckp_status ckp_session_create_batched(ckp_model *m, int32_t max_batch, ckp_session **out);
+/* The session's max_batch (1 for ckp_session_create and workspace sessions); 0 for NULL. */
+CKP_API int32_t ckp_session_max_batch(const ckp_session *s);
 /* Releases the session; NULL is a no-op. */
 CKP_API void ckp_session_free(ckp_session *s);
 /* Bytes of device memory held by the session's activation buffers (the input and outputs
@@ -502,6 +514,12 @@ CKP_API ckp_status ckp_session_create_in_workspace(ckp_model *m, ckp_workspace *
  * until the outputs are written. Errors: CKP_E_INVALID_ARG, CKP_E_CL*. */
 CKP_API ckp_status ckp_session_run_tensor(ckp_session *s, const float *chw, int32_t obj_index,
                                           ckp_net_outputs *out);
+/* ckp_session_run_tensor on n RoIs of object slot `obj_index` in one forward pass, n in
+ * 1..ckp_session_max_batch(s): chw holds n tensors [n][3][S][S], and every array of `out` n
+ * results one after another (roi_logits [n][N], x_logits [n][B][N], seg_logits [n][2][G][G],
+ * ...). Errors as ckp_session_run_tensor, and CKP_E_INVALID_ARG for n out of range. */
+CKP_API ckp_status ckp_session_run_tensors(ckp_session *s, const float *chw, int32_t n,
+                                           int32_t obj_index, ckp_net_outputs *out);
 
 /* Compiles everything a forward pass needs, ahead of the first frame: runs one forward pass of
  * object slot 0 on a zero input and discards it. On drivers that generate code per kernel at its

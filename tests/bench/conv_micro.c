@@ -92,14 +92,14 @@ static int run_shape(ckp_context *ctx, cl_command_queue q, cl_kernel k, int reps
     if (!bin || !bw || !bb || !bo) goto out;
     for (int i = -3; i < reps; ++i) {
         const double a = now_ms();
-        if (ckp__conv_enqueue(&ctx->tuning, q, k, &d, bin, bw, bb, NULL, bo) != CKP_OK ||
+        if (ckp__conv_enqueue(&ctx->tuning, q, k, &d, bin, bw, bb, NULL, bo, 1) != CKP_OK ||
             clFinish(q) != CL_SUCCESS)
             goto out;
         if (i >= 0) t[i] = now_ms() - a;
     }
     const double p0 = now_ms();
     for (int i = 0; i < reps; ++i)
-        if (ckp__conv_enqueue(&ctx->tuning, q, k, &d, bin, bw, bb, NULL, bo) != CKP_OK) goto out;
+        if (ckp__conv_enqueue(&ctx->tuning, q, k, &d, bin, bw, bb, NULL, bo, 1) != CKP_OK) goto out;
     if (clFinish(q) != CL_SUCCESS) goto out;
     const double pipelined = (now_ms() - p0) / reps;
     if (clEnqueueReadBuffer(q, bo, CL_TRUE, 0, nout * 4, res, 0, NULL, NULL) != CL_SUCCESS)

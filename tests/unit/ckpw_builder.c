@@ -379,6 +379,17 @@ int ckpw_build_v11(const ckp_model_config *cfg, const ckp__tensor_spec *specs, i
     return build(cfg, specs, n_specs, seed, 1, objs, out);
 }
 
+ckp_status ckpw_read(const char *path, ckpw_file *f, ckp_model_config *cfg)
+{
+    memset(f, 0, sizeof *f);
+    ckp_status st = ckp__read_input(path, UINT64_MAX, "weight file", &f->buf, &f->size);
+    ckp_weights *w = NULL;
+    if (st == CKP_OK) st = ckp_weights_open_memory(f->buf, f->size, 0, &w);
+    if (st == CKP_OK) st = ckp_weights_config(w, cfg);
+    ckp_weights_free(w);
+    return st;
+}
+
 void ckpw_free(ckpw_file *f)
 {
     free(f->buf);

@@ -54,6 +54,10 @@ void ckpw_object_full(ckp_object_info *o, int mask_filter, const char *name);
 /* Serialises one slot record (1280 bytes) at dst. */
 void ckpw_write_slot(unsigned char *dst, const ckp_object_info *o);
 void ckpw_free(ckpw_file *f);
+/* Reads the weight file at `path` (e.g. the shipped demo model) into f->buf / f->size (the rest
+ * of *f zero; free f->buf with ckp__free) and its config into *cfg. Returns CKP_OK or the
+ * library's status (its message names the file). */
+ckp_status ckpw_read(const char *path, ckpw_file *f, ckp_model_config *cfg);
 /* Recomputes the header CRC / the meta CRC / every tensor CRC after a mutation. */
 void ckpw_fix_header_crc(ckpw_file *f);
 void ckpw_fix_meta_crc(ckpw_file *f);

@@ -195,14 +195,9 @@ static void test_resnet34_official(void **state)
 static void test_demo_model(void **state)
 {
     (void)state;
-    ckpw_file f = {0};
-    ckp_weights *w = NULL;
+    ckpw_file f;
     ckp_model_config cfg;
-    must(ckp__read_input(CKP_DEMO_MODEL, UINT64_MAX, "demo model", &f.buf, &f.size),
-         CKP_DEMO_MODEL);
-    must(ckp_weights_open_memory(f.buf, f.size, 0, &w), "ckp_weights_open_memory");
-    must(ckp_weights_config(w, &cfg), "ckp_weights_config");
-    ckp_weights_free(w);
+    must(ckpw_read(CKP_DEMO_MODEL, &f, &cfg), CKP_DEMO_MODEL);
     check_file("demo model", &cfg, &f);
     ckp__free(f.buf);
 }

@@ -154,11 +154,11 @@ static void run_wino(const ckp__conv_desc *d, const float *wt, cl_mem bin, cl_me
     for (int32_t ty0 = 0; ty0 < th && st == CKP_OK; ty0 += band) {
         const int32_t rows = band < th - ty0 ? band : th - ty0;
         g.w = g.ow = rows * tw;
-        st = ckp__wino_in_enqueue(g_fx.q, kin, d->h, d->w, d->ci, ty0, rows, bin, bv);
-        if (st == CKP_OK) st = ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &g, bv, bu, bz, NULL, bm);
+        st = ckp__wino_in_enqueue(g_fx.q, kin, d->h, d->w, d->ci, ty0, rows, bin, bv, 1);
+        if (st == CKP_OK) st = ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &g, bv, bu, bz, NULL, bm, 1);
         if (st == CKP_OK)
             st = ckp__wino_out_enqueue(g_fx.q, kout, d->oh, d->ow, d->co, ty0, rows, bm, bb, br, bo,
-                                       d->act, d->slope);
+                                       d->act, d->slope, 1);
     }
     if (st != CKP_OK)
         fail_msg("winograd enqueue: %s: %s", ckp_status_name(st), ckp_last_error_message());
@@ -204,7 +204,7 @@ static void check_shape_algo(const ckp__conv_desc *d, int with_res, int wino)
     if (wino) {
         run_wino(d, wt, bin, bb, br, bo, (d->h + 1) / 2);
     } else {
-        ckp_status st = ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, d, bin, bw, bb, br, bo);
+        ckp_status st = ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, d, bin, bw, bb, br, bo, 1);
         if (st != CKP_OK)
             fail_msg("enqueue: %s: %s", ckp_status_name(st), ckp_last_error_message());
     }
@@ -444,19 +444,19 @@ static void test_conv_bad_args(void **state)
     assert_int_equal(err, CL_SUCCESS);
     ckp__conv_desc d = mk(8, 8, 4, 4, 3, 1, 1, CKP__ACT_NONE, 0);
     d.stride = 3;
-    expect(ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &d, b, b, b, NULL, b), CKP_E_INVALID_ARG,
+    expect(ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &d, b, b, b, NULL, b, 1), CKP_E_INVALID_ARG,
            "descriptor");
     d = mk(8, 8, 4, 4, 3, 1, 1, CKP__ACT_NONE, 0);
     d.oh = 12;
-    expect(ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &d, b, b, b, NULL, b), CKP_E_INVALID_ARG,
+    expect(ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &d, b, b, b, NULL, b, 1), CKP_E_INVALID_ARG,
            "too large");
     d = mk(8, 8, 4, 4, 3, 1, 1, (ckp__conv_act)7, 0);
-    expect(ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &d, b, b, b, NULL, b), CKP_E_INVALID_ARG,
+    expect(ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &d, b, b, b, NULL, b, 1), CKP_E_INVALID_ARG,
            "activation");
     d = mk(8, 8, 4, 4, 3, 1, 1, CKP__ACT_NONE, 0);
-    expect(ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &d, b, NULL, b, NULL, b), CKP_E_INVALID_ARG,
+    expect(ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &d, b, NULL, b, NULL, b, 1), CKP_E_INVALID_ARG,
            "NULL");
-    expect(ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, NULL, b, b, b, NULL, b), CKP_E_INVALID_ARG,
+    expect(ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, NULL, b, b, b, NULL, b, 1), CKP_E_INVALID_ARG,
            "NULL");
     clReleaseMemObject(b);
 }
@@ -485,7 +485,7 @@ static int bench(int reps)
         const int n = reps < 64 ? reps : 64;
         for (int i = -3; i < n; ++i) {
             const double t0 = now_s();
-            if (ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &d, bin, bw, bb, NULL, bo) != CKP_OK)
+            if (ckp__conv_enqueue(NULL, g_fx.q, g_fx.k, &d, bin, bw, bb, NULL, bo, 1) != CKP_OK)
                 return 1;
             clFinish(g_fx.q);
             if (i >= 0) t[i] = now_s() - t0;

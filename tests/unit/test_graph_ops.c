@@ -302,19 +302,20 @@ static void test_linear_pack_and_args(void **state)
     expect(ckp__linear_enqueue(NULL, g_fx.q, g_fx.lin, 4, 8, 4, NULL, 8, b, NULL, b, 4, 0,
                                CKP__ACT_NONE, 0),
            CKP_E_INVALID_ARG, "NULL");
-    expect(ckp__edgeconv_max_enqueue(NULL, g_fx.q, g_fx.ec, 4, 8, 0, b, b, NULL, 0.2f, b, 8, 0),
+    expect(ckp__edgeconv_max_enqueue(NULL, g_fx.q, g_fx.ec, 4, 8, 0, b, b, NULL, 0.2f, b, 8, 0, 1),
            CKP_E_INVALID_ARG, "shape");
-    expect(ckp__edgeconv_max_enqueue(NULL, g_fx.q, g_fx.ec, 4, 8, 2, b, b, NULL, 0.2f, b, 8, 1),
+    expect(ckp__edgeconv_max_enqueue(NULL, g_fx.q, g_fx.ec, 4, 8, 2, b, b, NULL, 0.2f, b, 8, 1, 1),
            CKP_E_INVALID_ARG, "shape");
-    expect(ckp__patch_gather_enqueue(NULL, g_fx.q, g_fx.patch, 4, 5, 2, b, b, b, b, b, 8),
+    expect(ckp__patch_gather_enqueue(NULL, g_fx.q, g_fx.patch, 4, 5, 2, b, b, b, b, b, 8, 1),
            CKP_E_INVALID_ARG, "grid");
-    expect(ckp__patch_gather_enqueue(NULL, g_fx.q, g_fx.patch, 4, 4, 2, b, b, b, b, b, 7),
+    expect(ckp__patch_gather_enqueue(NULL, g_fx.q, g_fx.patch, 4, 4, 2, b, b, b, b, b, 7, 1),
            CKP_E_INVALID_ARG, "ldo");
-    expect(ckp__transpose_enqueue(NULL, g_fx.q, g_fx.tr, 0, 4, b, b), CKP_E_INVALID_ARG, "shape");
-    expect(ckp__init_decode_enqueue(NULL, g_fx.q, g_fx.dec, 4, 0, b, b, b, b, b, b, b),
+    expect(ckp__transpose_enqueue(NULL, g_fx.q, g_fx.tr, 0, 4, b, b, 1), CKP_E_INVALID_ARG,
+           "shape");
+    expect(ckp__init_decode_enqueue(NULL, g_fx.q, g_fx.dec, 4, 0, 4, b, b, b, b, b, b, b, 1),
            CKP_E_INVALID_ARG, "b 0");
-    expect(ckp__bit_update_enqueue(NULL, g_fx.q, g_fx.upd, 4, -1, b, b, b, b, b), CKP_E_INVALID_ARG,
-           "level");
+    expect(ckp__bit_update_enqueue(NULL, g_fx.q, g_fx.upd, 4, -1, 6, b, b, b, b, b, 1),
+           CKP_E_INVALID_ARG, "level");
     clReleaseMemObject(b);
 }
 
@@ -347,7 +348,7 @@ static void check_edgeconv_max(int n, int c, int kk, int out_off, int opad, int 
     cl_mem bb = b ? make_buf(b, (size_t)c * sizeof(float)) : NULL,
            bo = make_buf(got, (size_t)n * ldo * sizeof(float));
     ok(ckp__edgeconv_max_enqueue(NULL, g_fx.q, g_fx.ec, n, c, kk, bab, bk, bb, slope, bo, ldo,
-                                 out_off));
+                                 out_off, 1));
     read_buf(bo, got, (size_t)n * ldo * sizeof(float));
     char what[128];
     snprintf(what, sizeof what, "edgeconv max n %d c %d k %d ldo %d off %d bias %d", n, c, kk, ldo,
@@ -473,7 +474,7 @@ static void check_edgeconv_literal(int n, int ci, int co, int kk, int out_off, i
     ok(ckp__linear_enqueue(NULL, g_fx.q, g_fx.lin, n, ci, 2 * co, bx, ci, bw, NULL, bab, 2 * co, 0,
                            CKP__ACT_NONE, 0));
     ok(ckp__edgeconv_max_enqueue(NULL, g_fx.q, g_fx.ec, n, co, kk, bab, bk, bb, (float)slope, bo,
-                                 ldo, out_off));
+                                 ldo, out_off, 1));
     read_buf(bo, got, (size_t)n * ldo * sizeof(float));
     char what[128];
     snprintf(what, sizeof what, "literal edgeconv n %d ci %d co %d k %d", n, ci, co, kk);
@@ -537,7 +538,8 @@ static void run_patch(int n, int grid, int p, const int32_t *xi, const int32_t *
     cl_mem bp = make_buf(pm, (size_t)g1 * g1 * p * sizeof(float)), bxi = make_buf(xi, ib),
            byi = make_buf(yi, ib);
     cl_mem br = make_buf(roi, ib), bo = make_buf(got, (size_t)n * ldo * sizeof(float));
-    ok(ckp__patch_gather_enqueue(NULL, g_fx.q, g_fx.patch, n, grid, p, bp, bxi, byi, br, bo, ldo));
+    ok(ckp__patch_gather_enqueue(NULL, g_fx.q, g_fx.patch, n, grid, p, bp, bxi, byi, br, bo, ldo,
+                                 1));
     read_buf(bo, got, (size_t)n * ldo * sizeof(float));
     clReleaseMemObject(bp);
     clReleaseMemObject(bxi);
@@ -627,7 +629,7 @@ static void test_transpose(void **state)
         float *in = rand_buf((size_t)rows * cols, 1.0f), *got = (float *)malloc(nb);
         assert_non_null(got);
         cl_mem bi = make_buf(in, nb), bo = make_buf(NULL, nb);
-        ok(ckp__transpose_enqueue(NULL, g_fx.q, g_fx.tr, rows, cols, bi, bo));
+        ok(ckp__transpose_enqueue(NULL, g_fx.q, g_fx.tr, rows, cols, bi, bo, 1));
         read_buf(bo, got, nb);
         for (int r = 0; r < rows; ++r)
             for (int c = 0; c < cols; ++c)
@@ -655,7 +657,8 @@ static void check_init_decode(int n, int b, const float *logits_in)
            brl = make_buf(rl, (size_t)n * sizeof(float));
     cl_mem bxl = make_buf(xl, fb), byl = make_buf(yl, fb);
     cl_mem bxi = make_buf(NULL, ib), byi = make_buf(NULL, ib), br = make_buf(NULL, ib);
-    ok(ckp__init_decode_enqueue(NULL, g_fx.q, g_fx.dec, n, b, bl, brl, bxl, byl, bxi, byi, br));
+    ok(ckp__init_decode_enqueue(NULL, g_fx.q, g_fx.dec, n, b, total, bl, brl, bxl, byl, bxi, byi,
+                                br, 1));
     read_buf(brl, rl, (size_t)n * sizeof(float));
     read_buf(bxl, xl, fb);
     read_buf(byl, yl, fb);
@@ -724,7 +727,8 @@ static void test_bit_update(void **state)
         cl_mem bl = make_buf(lg, (size_t)n * 2 * sizeof(float)), bxl = make_buf(xl, fb),
                byl = make_buf(yl, fb);
         cl_mem bxi = make_buf(x0, ib), byi = make_buf(y0, ib);
-        ok(ckp__bit_update_enqueue(NULL, g_fx.q, g_fx.upd, n, level, bl, bxl, byl, bxi, byi));
+        ok(ckp__bit_update_enqueue(NULL, g_fx.q, g_fx.upd, n, level, total, bl, bxl, byl, bxi, byi,
+                                   1));
         read_buf(bxl, xl, fb);
         read_buf(byl, yl, fb);
         read_buf(bxi, xi, ib);
@@ -804,7 +808,7 @@ static int bench(int reps)
         for (int i = -3; i < nrep; ++i) {
             const double t0 = now_s();
             if (ckp__edgeconv_max_enqueue(NULL, g_fx.q, g_fx.ec, n, c, kk, bab, bk, NULL, 0.2f, bo,
-                                          c, 0) != CKP_OK)
+                                          c, 0, 1) != CKP_OK)
                 return 1;
             clFinish(g_fx.q);
             if (i >= 0) t[i] = now_s() - t0;

@@ -208,7 +208,8 @@ static void check_convt(int h, int w, int ci, int co, int with_bias, ckp__conv_a
                              g_fx.ctx->tuning.convt_co * ci * 9);
     cl_mem bin = make_buf(in, nin), bw = make_buf(packed, np), bo = make_nan_buf(nout);
     cl_mem bb = bias ? make_buf(bias, (size_t)co) : NULL;
-    ok(ckp__convt_enqueue(NULL, g_fx.q, g_fx.k[K_CONVT], h, w, ci, co, bin, bw, bb, bo, act, slope),
+    ok(ckp__convt_enqueue(NULL, g_fx.q, g_fx.k[K_CONVT], h, w, ci, co, bin, bw, bb, bo, act, slope,
+                          1),
        "convt enqueue");
     read_buf(bo, got, nout);
     char label[128];
@@ -263,7 +264,7 @@ static void check_maxpool(int h, int w, int c, float offset)
                 ref[((size_t)oy * ow + ox) * c + k] = (float)m;
             }
     cl_mem bin = make_buf(in, nin), bo = make_nan_buf(nout);
-    ok(ckp__maxpool3s2_enqueue(NULL, g_fx.q, g_fx.k[K_MAXPOOL], h, w, c, bin, bo),
+    ok(ckp__maxpool3s2_enqueue(NULL, g_fx.q, g_fx.k[K_MAXPOOL], h, w, c, bin, bo, 1),
        "maxpool enqueue");
     read_buf(bo, got, nout);
     char label[96];
@@ -306,7 +307,8 @@ static void check_add_upsample(int h, int w, int c, int shift, int relu, int in_
                 ref[i] = (float)v;
             }
     cl_mem bb = make_buf(base, n), bs = make_buf(src, ns), bo = in_place ? bb : make_nan_buf(n);
-    ok(ckp__add_upsample_enqueue(NULL, g_fx.q, g_fx.k[K_ADDUP], h, w, c, shift, bb, bs, bo, relu),
+    ok(ckp__add_upsample_enqueue(NULL, g_fx.q, g_fx.k[K_ADDUP], h, w, c, shift, bb, bs, bo, relu,
+                                 1),
        "add_upsample enqueue");
     read_buf(bo, got, n);
     char label[128];
@@ -391,7 +393,7 @@ static void check_bilinear(int h, int w, int ca, int cb)
     }
     cl_mem ba = make_buf(a, na), bbuf = cb ? make_buf(b, nb) : NULL, bo = make_nan_buf(nout);
     ok(ckp__upsample_bilinear_concat_enqueue(NULL, g_fx.q, g_fx.k[K_BILIN], h, w, ca, cb, ba, bbuf,
-                                             bo),
+                                             bo, 1),
        "bilinear enqueue");
     read_buf(bo, got, nout);
     char label[96];
@@ -433,13 +435,13 @@ static void check_reorder(int c, int h, int w)
             for (int x = 0; x < w; ++x)
                 hwc[((size_t)y * w + x) * c + k] = chw[((size_t)k * h + y) * w + x];
     cl_mem bchw = make_buf(chw, n), bhwc = make_nan_buf(n), bback = make_nan_buf(n);
-    ok(ckp__chw_to_hwc_enqueue(NULL, g_fx.q, g_fx.k[K_CHW2HWC], c, h, w, bchw, bhwc),
+    ok(ckp__chw_to_hwc_enqueue(NULL, g_fx.q, g_fx.k[K_CHW2HWC], c, h, w, bchw, bhwc, 1),
        "chw_to_hwc enqueue");
     read_buf(bhwc, got, n);
     char label[96];
     snprintf(label, sizeof label, "chw_to_hwc %dx%dx%d", c, h, w);
     compare(got, hwc, n, 0, 0, label);
-    ok(ckp__hwc_to_chw_enqueue(NULL, g_fx.q, g_fx.k[K_HWC2CHW], c, h, w, bhwc, bback),
+    ok(ckp__hwc_to_chw_enqueue(NULL, g_fx.q, g_fx.k[K_HWC2CHW], c, h, w, bhwc, bback, 1),
        "hwc_to_chw enqueue");
     read_buf(bback, got, n);
     snprintf(label, sizeof label, "hwc_to_chw %dx%dx%d", c, h, w);
@@ -497,34 +499,36 @@ static void test_bad_args(void **state)
     cl_mem b = clCreateBuffer(g_fx.ctx->cl, CL_MEM_READ_WRITE, 4096, NULL, &err);
     assert_int_equal(err, CL_SUCCESS);
     cl_command_queue q = g_fx.q;
+    expect(ckp__convt_enqueue(NULL, q, g_fx.k[K_CONVT], 2, 2, 4, 4, b, NULL, b, b, CKP__ACT_NONE, 0,
+                              1),
+           CKP_E_INVALID_ARG, "NULL");
     expect(
-        ckp__convt_enqueue(NULL, q, g_fx.k[K_CONVT], 2, 2, 4, 4, b, NULL, b, b, CKP__ACT_NONE, 0),
-        CKP_E_INVALID_ARG, "NULL");
-    expect(ckp__convt_enqueue(NULL, q, g_fx.k[K_CONVT], 0, 2, 4, 4, b, b, b, b, CKP__ACT_NONE, 0),
-           CKP_E_INVALID_ARG, "shape");
-    expect(
-        ckp__convt_enqueue(NULL, q, g_fx.k[K_CONVT], 2, 2, 4, 4, b, b, b, b, (ckp__conv_act)9, 0),
-        CKP_E_INVALID_ARG, "activation");
+        ckp__convt_enqueue(NULL, q, g_fx.k[K_CONVT], 0, 2, 4, 4, b, b, b, b, CKP__ACT_NONE, 0, 1),
+        CKP_E_INVALID_ARG, "shape");
+    expect(ckp__convt_enqueue(NULL, q, g_fx.k[K_CONVT], 2, 2, 4, 4, b, b, b, b, (ckp__conv_act)9, 0,
+                              1),
+           CKP_E_INVALID_ARG, "activation");
     expect(ckp__convt_enqueue(NULL, q, g_fx.k[K_CONVT], 65536, 65536, 4, 4, b, b, b, b,
-                              CKP__ACT_NONE, 0),
+                              CKP__ACT_NONE, 0, 1),
            CKP_E_LIMIT, NULL);
-    expect(ckp__maxpool3s2_enqueue(NULL, q, NULL, 2, 2, 4, b, b), CKP_E_INVALID_ARG, "NULL");
-    expect(ckp__maxpool3s2_enqueue(NULL, q, g_fx.k[K_MAXPOOL], 2, -1, 4, b, b), CKP_E_INVALID_ARG,
-           "shape");
-    expect(ckp__add_upsample_enqueue(NULL, q, g_fx.k[K_ADDUP], 8, 6, 4, 2, b, b, b, 0),
-           CKP_E_INVALID_ARG, "multiple");
-    expect(ckp__add_upsample_enqueue(NULL, q, g_fx.k[K_ADDUP], 8, 8, 4, -1, b, b, b, 0),
-           CKP_E_INVALID_ARG, "shift");
-    expect(ckp__add_upsample_enqueue(NULL, q, g_fx.k[K_ADDUP], 8, 8, 4, 0, b, NULL, b, 0),
-           CKP_E_INVALID_ARG, "NULL");
-    expect(ckp__upsample_bilinear_concat_enqueue(NULL, q, g_fx.k[K_BILIN], 2, 2, 4, 4, b, NULL, b),
-           CKP_E_INVALID_ARG, "NULL");
-    expect(ckp__upsample_bilinear_concat_enqueue(NULL, q, g_fx.k[K_BILIN], 2, 2, 0, 4, b, b, b),
+    expect(ckp__maxpool3s2_enqueue(NULL, q, NULL, 2, 2, 4, b, b, 1), CKP_E_INVALID_ARG, "NULL");
+    expect(ckp__maxpool3s2_enqueue(NULL, q, g_fx.k[K_MAXPOOL], 2, -1, 4, b, b, 1),
            CKP_E_INVALID_ARG, "shape");
-    expect(ckp__chw_to_hwc_enqueue(NULL, q, g_fx.k[K_CHW2HWC], 3, 0, 2, b, b), CKP_E_INVALID_ARG,
+    expect(ckp__add_upsample_enqueue(NULL, q, g_fx.k[K_ADDUP], 8, 6, 4, 2, b, b, b, 0, 1),
+           CKP_E_INVALID_ARG, "multiple");
+    expect(ckp__add_upsample_enqueue(NULL, q, g_fx.k[K_ADDUP], 8, 8, 4, -1, b, b, b, 0, 1),
+           CKP_E_INVALID_ARG, "shift");
+    expect(ckp__add_upsample_enqueue(NULL, q, g_fx.k[K_ADDUP], 8, 8, 4, 0, b, NULL, b, 0, 1),
+           CKP_E_INVALID_ARG, "NULL");
+    expect(
+        ckp__upsample_bilinear_concat_enqueue(NULL, q, g_fx.k[K_BILIN], 2, 2, 4, 4, b, NULL, b, 1),
+        CKP_E_INVALID_ARG, "NULL");
+    expect(ckp__upsample_bilinear_concat_enqueue(NULL, q, g_fx.k[K_BILIN], 2, 2, 0, 4, b, b, b, 1),
+           CKP_E_INVALID_ARG, "shape");
+    expect(ckp__chw_to_hwc_enqueue(NULL, q, g_fx.k[K_CHW2HWC], 3, 0, 2, b, b, 1), CKP_E_INVALID_ARG,
            "shape");
-    expect(ckp__hwc_to_chw_enqueue(NULL, NULL, g_fx.k[K_HWC2CHW], 3, 2, 2, b, b), CKP_E_INVALID_ARG,
-           "NULL");
+    expect(ckp__hwc_to_chw_enqueue(NULL, NULL, g_fx.k[K_HWC2CHW], 3, 2, 2, b, b, 1),
+           CKP_E_INVALID_ARG, "NULL");
     clReleaseMemObject(b);
 }
 
@@ -550,7 +554,7 @@ static int bench(int reps)
         for (int i = -3; i < n; ++i) {
             const double t0 = now_s();
             if (ckp__convt_enqueue(NULL, g_fx.q, g_fx.k[K_CONVT], hw, hw, ci, co, bin, bw, NULL, bo,
-                                   CKP__ACT_RELU, 0) != CKP_OK)
+                                   CKP__ACT_RELU, 0, 1) != CKP_OK)
                 return 1;
             clFinish(g_fx.q);
             if (i >= 0) t[i] = now_s() - t0;
