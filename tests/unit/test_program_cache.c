@@ -90,15 +90,30 @@ static int list_dir(char names[8][256])
     return n;
 }
 
+/* The path of the one cache entry in g_dir (there must be exactly one: with several, the
+ * directory's order would decide which). */
 static void entry_path(char *out, size_t cap)
 {
     char names[8][256];
     const int n = list_dir(names);
+    int found = 0;
     out[0] = '\0';
     for (int i = 0; i < n && i < 8; ++i)
         if (!strncmp(names[i], "ckp-program-", 12))
-            snprintf(out, cap, "%s/%.200s", g_dir, names[i]);
-    assert_true(out[0] != '\0');
+            snprintf(out, cap, "%s/%.200s", g_dir, names[i]), ++found;
+    assert_int_equal(found, 1);
+}
+
+/* Removes every cache entry from g_dir. */
+static void remove_entries(void)
+{
+    char names[8][256], p[600];
+    const int n = list_dir(names);
+    for (int i = 0; i < n && i < 8; ++i)
+        if (!strncmp(names[i], "ckp-program-", 12)) {
+            snprintf(p, sizeof p, "%s/%.200s", g_dir, names[i]);
+            assert_int_equal(unlink(p), 0);
+        }
 }
 
 static int count_entries(void)
@@ -249,7 +264,8 @@ static void test_damaged_entry_is_a_miss(void **state)
     const damage all[] = {FLIP, TRUNCATE, GROUP_WRITABLE, GARBAGE};
     net_outs o;
     assert_int_equal(net_outs_alloc(&o, &g_cfg), 0);
-    if (count_entries() == 0) assert_int_equal(run_ctx(g_dir, NULL, &o), 0);
+    remove_entries(); /* one entry, the default options': the one damaged below */
+    assert_int_equal(run_ctx(g_dir, NULL, &o), 0);
     for (size_t k = 0; k < sizeof all / sizeof all[0]; ++k) {
         char e[512];
         entry_path(e, sizeof e);
