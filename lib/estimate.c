@@ -1,6 +1,7 @@
 /*
  * estimate.c — image + detection + camera -> pose: crop, resize, normalise, network, decode,
- * RANSAC-EPnP (doc/network.md §4). Host buffers are allocated per call (a few MB).
+ * RANSAC-EPnP (doc/network.md §4), for one detection or a batch of them (the network run over
+ * up to the session's max_batch RoIs at once). Host buffers are allocated per call (a few MB).
  */
 #include <math.h>
 #include <string.h>
@@ -58,105 +59,223 @@ static void zero_result(ckp_estimate_result *r)
     }
 }
 
+/* What every detection of one call shares: the model, its config, the settings. */
+typedef struct est_job {
+    const ckp_model *m;
+    ckp_model_config cfg;
+    int32_t N, S, B, G, obj;
+    const ckp_estimate_params *p;
+    ckp_decode_params dp; /* p->decode with CKP_MASK_AUTO resolved */
+} est_job;
+
+/* Host scratch of one batch: input tensors and network outputs of `nb` RoIs, then the 2D/3D
+ * points of one RoI at a time. */
+typedef struct est_buf {
+    unsigned char *blk;
+    float *x, *roi_l, *xl, *yl, *seg;
+    int32_t *xi, *yi;
+    double *uv, *p3, *conf;
+    uint8_t *valid, *inl, *roi;
+} est_buf;
+
+static ckp_status buf_alloc(const est_job *j, int32_t nb, est_buf *b)
+{
+    const size_t N = (size_t)j->N, S = (size_t)j->S, B = (size_t)j->B, G = (size_t)j->G;
+    const size_t per =
+        sizeof(float) * (3 * S * S + N * (1 + 2 * B) + 2 * G * G) + sizeof(int32_t) * 2 * N;
+    const size_t bytes = sizeof(double) * 6 * N + per * (size_t)nb + 2 * N + S * S * 3 + 64;
+    b->blk = (unsigned char *)ckp__malloc(bytes);
+    if (!b->blk) return ckp__fail(CKP_E_NOMEM, "out of memory for the estimate buffers");
+    b->uv = (double *)b->blk, b->p3 = b->uv + 2 * N, b->conf = b->p3 + 3 * N;
+    b->x = (float *)(b->conf + N);
+    b->roi_l = b->x + 3 * S * S * nb, b->xl = b->roi_l + N * nb, b->yl = b->xl + B * N * nb;
+    b->seg = b->yl + B * N * nb;
+    b->xi = (int32_t *)(b->seg + 2 * G * G * nb), b->yi = b->xi + N * nb;
+    b->valid = (uint8_t *)(b->yi + N * nb), b->inl = b->valid + N, b->roi = b->inl + N;
+    return CKP_OK;
+}
+
+/* The crop of detection `det` into b->x + k*3*S*S (normalised as the model says). */
+static ckp_status prepare(const est_job *j, const ckp_image_view *img, const ckp_bbox *det,
+                          est_buf *b, int32_t k, ckp_crop *crop)
+{
+    ckp_bbox box = *det;
+    ckp_status st = CKP_OK;
+    if (j->p->truncate_bbox && (st = ckp_bbox_truncate(det, &box)) != CKP_OK) return st;
+    if ((st = ckp_crop_from_bbox(&box, j->cfg.padding_ratio, img->width, img->height, crop)) !=
+        CKP_OK)
+        return st;
+    st = ckp_crop_resize(img, crop, j->S, b->roi);
+    if (st == CKP_OK)
+        st = ckp_normalize_roi(b->roi, j->S, img->format, j->cfg.channel_order, j->cfg.mean,
+                               j->cfg.std, b->x + (size_t)k * 3 * j->S * j->S);
+    return st;
+}
+
+/* Decoding and RANSAC-EPnP of RoI k of the batch's outputs into *out (its crop already set). */
+static ckp_status finish(const est_job *j, const ckp_camera *cam, est_buf *b, int32_t k,
+                         ckp_estimate_result *out)
+{
+    const size_t N = (size_t)j->N, B = (size_t)j->B, G = (size_t)j->G;
+    ckp_net_outputs net = {b->roi_l + k * N,       b->xl + k * B * N, b->yl + k * B * N,
+                           b->seg + k * 2 * G * G, b->xi + k * N,     b->yi + k * N};
+    const ckp_crop crop = out->crop;
+    const double bxywh[4] = {crop.x1, crop.y1, (double)crop.x2 - crop.x1,
+                             (double)crop.y2 - crop.y1};
+    int32_t n_valid = 0;
+    ckp_status st =
+        ckp_decode_keypoints(&net, j->N, j->B, bxywh, &j->dp, b->uv, b->valid, &n_valid);
+    /* confidences only where they are used: PROSAC's order, or the caller's array */
+    const int want_conf = j->p->ransac.sampler == CKP_SAMPLER_PROSAC || out->confidence;
+    if (st == CKP_OK && want_conf) st = ckp_keypoint_confidence(&net, j->N, j->B, b->conf);
+    if (st == CKP_OK) {
+        const float *kp = ckp_model_keypoints_mm(j->m, j->obj);
+        for (size_t i = 0; i < 3 * N; ++i)
+            b->p3[i] = (double)kp[i];
+        out->n_valid = n_valid;
+        out->mask_filter = j->dp.mask_filter;
+        st = ckp_solve_pnp_ransac_conf(b->p3, b->uv, b->valid, want_conf ? b->conf : NULL, j->N,
+                                       cam, &j->p->ransac, &out->pnp, b->inl);
+    }
+    if (st == CKP_OK) {
+        if (out->confidence) memcpy(out->confidence, b->conf, sizeof(double) * N);
+        if (out->uv) memcpy(out->uv, b->uv, sizeof(double) * 2 * N);
+        if (out->valid) memcpy(out->valid, b->valid, N);
+        if (out->inliers) memcpy(out->inliers, b->inl, N);
+    } else {
+        int32_t keep_valid = out->n_valid, keep_filter = out->mask_filter;
+        zero_result(out);
+        /* the crop and the decoded points stay informative for diagnostics; never the pose */
+        out->crop = crop;
+        out->n_valid = keep_valid;
+        out->mask_filter = keep_filter;
+        if (out->uv && keep_valid) memcpy(out->uv, b->uv, sizeof(double) * 2 * N);
+        if (out->valid && keep_valid) memcpy(out->valid, b->valid, N);
+        if (out->confidence && keep_valid) memcpy(out->confidence, b->conf, sizeof(double) * N);
+    }
+    return st;
+}
+
+/* Everything the detections share is checked once: the session, params, slot, image, camera. */
+static ckp_status job_init(ckp_session *s, const ckp_image_view *img, const ckp_camera *cam,
+                           int32_t obj_index, const ckp_estimate_params *p,
+                           ckp_estimate_params *defaults, est_job *j)
+{
+    j->m = ckp__session_model(s);
+    ckp_model_get_config(j->m, &j->cfg);
+    j->N = (int32_t)j->cfg.n_keypoints, j->S = (int32_t)j->cfg.input_size;
+    j->B = (int32_t)j->cfg.code_bits, j->G = 1 << j->B, j->obj = obj_index;
+    if (!cam)
+        return ckp__fail(CKP_E_INVALID_ARG, "camera intrinsics are required (no default camera)");
+    if (!p) { /* the model's recommendations (official defaults where it has none) */
+        if (ckp_estimate_params_init_for_model(j->m, obj_index, defaults, NULL) != CKP_OK)
+            ckp_estimate_params_init(defaults); /* a bad obj_index fails below */
+        p = defaults;
+    }
+    j->p = p;
+    if (p->struct_size != sizeof *p)
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_estimate_params.struct_size is wrong");
+    if (obj_index < 0 || (uint32_t)obj_index >= j->cfg.n_objects)
+        return ckp__fail(CKP_E_INVALID_ARG, "obj_index %d is not in 0..%u", obj_index,
+                         j->cfg.n_objects - 1);
+    /* CKP_MASK_AUTO: the visible-mask filter for a severely self-occluded object slot */
+    j->dp = p->decode;
+    j->dp.mask_filter = ckp_resolve_mask_filter(&j->cfg, obj_index, j->dp.mask_filter);
+    ckp_status st = ckp_image_view_validate(img);
+    if (st == CKP_OK) st = ckp_camera_validate(cam, img->width, img->height);
+    return st;
+}
+
+ckp_status ckp_session_estimate_poses(ckp_session *s, const ckp_image_view *img,
+                                      const ckp_bbox *dets, int32_t n, const ckp_camera *cam,
+                                      int32_t obj_index, const ckp_estimate_params *p,
+                                      ckp_estimate_result *out, ckp_status *status)
+{
+    ckp__clear_error();
+    if (!out || n < 1)
+        return ckp__fail(CKP_E_INVALID_ARG, "ckp_session_estimate_poses: %s",
+                         out ? "no detections" : "NULL results");
+    ckp_status first = CKP_OK;
+    char first_msg[512] = "";
+    int32_t first_k = -1;
+    est_job j;
+    ckp_estimate_params defaults;
+    ckp_status st = CKP_OK;
+    if (!s || !img || !dets)
+        st = ckp__fail(CKP_E_INVALID_ARG, "ckp_session_estimate_poses: NULL argument");
+    else
+        st = job_init(s, img, cam, obj_index, p, &defaults, &j);
+    for (int32_t k = 0; k < n; ++k) {
+        out[k].n_keypoints = s && img && dets ? j.N : 0; /* job_init has run */
+        zero_result(&out[k]);
+        if (status) status[k] = st;
+    }
+    if (st != CKP_OK) return st;
+    const int32_t cap = ckp_session_max_batch(s);
+    est_buf b = {0};
+    if ((st = buf_alloc(&j, cap < n ? cap : n, &b)) != CKP_OK) {
+        for (int32_t k = 0; status && k < n; ++k)
+            status[k] = st;
+        return st;
+    }
+    int32_t *slot = (int32_t *)ckp__malloc(sizeof(int32_t) * (size_t)(cap < n ? cap : n));
+    ckp_status *each = (ckp_status *)ckp__malloc(sizeof(ckp_status) * (size_t)n);
+    if (!slot || !each) {
+        ckp__free(slot), ckp__free(each), ckp__free(b.blk);
+        st = ckp__fail(CKP_E_NOMEM, "out of memory for the estimate buffers");
+        for (int32_t k = 0; status && k < n; ++k)
+            status[k] = st;
+        return st;
+    }
+    for (int32_t k0 = 0; k0 < n;) {
+        /* the next batch: up to cap detections whose crop is good (the others fail alone) */
+        int32_t nb = 0, k = k0;
+        for (; k < n && nb < cap; ++k) {
+            ckp__clear_error();
+            each[k] = prepare(&j, img, &dets[k], &b, nb, &out[k].crop);
+            if (each[k] == CKP_OK)
+                slot[nb++] = k;
+            else if (first == CKP_OK)
+                first = each[k], first_k = k,
+                snprintf(first_msg, sizeof first_msg, "%s", ckp_last_error_message());
+            if (each[k] != CKP_OK) memset(&out[k].crop, 0, sizeof out[k].crop);
+        }
+        k0 = k;
+        if (nb == 0) continue;
+        ckp_net_outputs net = {b.roi_l, b.xl, b.yl, b.seg, b.xi, b.yi};
+        ckp__clear_error();
+        st = ckp_session_run_tensors(s, b.x, nb, obj_index, &net);
+        for (int32_t i = 0; i < nb; ++i) {
+            const int32_t d = slot[i];
+            if (st == CKP_OK) ckp__clear_error();
+            each[d] = st == CKP_OK ? finish(&j, cam, &b, i, &out[d]) : st;
+            if (each[d] != CKP_OK && st != CKP_OK) zero_result(&out[d]);
+            if (each[d] != CKP_OK && (first == CKP_OK || d < first_k))
+                first = each[d], first_k = d,
+                snprintf(first_msg, sizeof first_msg, "%s", ckp_last_error_message());
+        }
+    }
+    for (int32_t k = 0; status && k < n; ++k)
+        status[k] = each[k];
+    ckp__free(slot), ckp__free(each), ckp__free(b.blk);
+    ckp__clear_error();
+    if (first != CKP_OK) {
+        if (n == 1) return ckp__fail(first, "%s", first_msg);
+        return ckp__fail(first, "detection %d: %s", (int)first_k, first_msg);
+    }
+    return CKP_OK;
+}
+
 ckp_status ckp_session_estimate_pose(ckp_session *s, const ckp_image_view *img, const ckp_bbox *det,
                                      const ckp_camera *cam, int32_t obj_index,
                                      const ckp_estimate_params *p, ckp_estimate_result *out)
 {
-    ckp_estimate_params defaults;
     ckp__clear_error();
     if (!out) return ckp__fail(CKP_E_INVALID_ARG, "ckp_session_estimate_pose: NULL result");
-    out->n_keypoints = 0;
     if (!s || !img || !det) {
+        out->n_keypoints = 0;
         zero_result(out);
         return ckp__fail(CKP_E_INVALID_ARG, "ckp_session_estimate_pose: NULL argument");
     }
-    const ckp_model *m = ckp__session_model(s);
-    ckp_model_config cfg;
-    ckp_model_get_config(m, &cfg);
-    const int32_t N = (int32_t)cfg.n_keypoints, S = (int32_t)cfg.input_size,
-                  B = (int32_t)cfg.code_bits;
-    const int32_t G = 1 << B;
-    out->n_keypoints = N;
-    zero_result(out);
-    if (!cam)
-        return ckp__fail(CKP_E_INVALID_ARG, "camera intrinsics are required (no default camera)");
-    if (!p) { /* the model's recommendations (official defaults where it has none) */
-        if (ckp_estimate_params_init_for_model(m, obj_index, &defaults, NULL) != CKP_OK)
-            ckp_estimate_params_init(&defaults); /* a bad obj_index fails below */
-        p = &defaults;
-    }
-    if (p->struct_size != sizeof *p)
-        return ckp__fail(CKP_E_INVALID_ARG, "ckp_estimate_params.struct_size is wrong");
-    if (obj_index < 0 || (uint32_t)obj_index >= cfg.n_objects)
-        return ckp__fail(CKP_E_INVALID_ARG, "obj_index %d is not in 0..%u", obj_index,
-                         cfg.n_objects - 1);
-    ckp_status st = ckp_image_view_validate(img);
-    if (st != CKP_OK) return st;
-    st = ckp_camera_validate(cam, img->width, img->height);
-    if (st != CKP_OK) return st;
-    ckp_bbox box = *det;
-    if (p->truncate_bbox && (st = ckp_bbox_truncate(det, &box)) != CKP_OK) return st;
-    ckp_crop crop;
-    if ((st = ckp_crop_from_bbox(&box, cfg.padding_ratio, img->width, img->height, &crop)) !=
-        CKP_OK)
-        return st;
-
-    /* one host block: roi bytes, input tensor, outputs, 2D/3D points */
-    const size_t n_roi = (size_t)S * S * 3, n_in = (size_t)3 * S * S;
-    const size_t bytes =
-        n_roi + sizeof(float) * (n_in + (size_t)N * (1 + 2 * B) + (size_t)2 * G * G) +
-        sizeof(int32_t) * 2 * (size_t)N + sizeof(double) * 6 * (size_t)N + 2 * (size_t)N + 64;
-    unsigned char *blk = (unsigned char *)ckp__malloc(bytes);
-    if (!blk) return ckp__fail(CKP_E_NOMEM, "out of memory for the estimate buffers");
-    double *uv = (double *)blk, *p3 = uv + 2 * (size_t)N, *conf = p3 + 3 * (size_t)N;
-    float *x = (float *)(conf + (size_t)N);
-    float *roi_l = x + n_in, *xl = roi_l + N, *yl = xl + (size_t)B * N, *seg = yl + (size_t)B * N;
-    int32_t *xi = (int32_t *)(seg + (size_t)2 * G * G), *yi = xi + N;
-    uint8_t *valid = (uint8_t *)(yi + N), *inl = valid + N, *roi = inl + N;
-
-    st = ckp_crop_resize(img, &crop, S, roi);
-    if (st == CKP_OK)
-        st = ckp_normalize_roi(roi, S, img->format, cfg.channel_order, cfg.mean, cfg.std, x);
-    ckp_net_outputs net = {roi_l, xl, yl, seg, xi, yi};
-    if (st == CKP_OK) st = ckp_session_run_tensor(s, x, obj_index, &net);
-    const double bxywh[4] = {crop.x1, crop.y1, (double)crop.x2 - crop.x1,
-                             (double)crop.y2 - crop.y1};
-    int32_t n_valid = 0;
-    /* CKP_MASK_AUTO: the visible-mask filter for a severely self-occluded object slot */
-    ckp_decode_params dp = p->decode;
-    dp.mask_filter = ckp_resolve_mask_filter(&cfg, obj_index, dp.mask_filter);
-    if (st == CKP_OK) st = ckp_decode_keypoints(&net, N, B, bxywh, &dp, uv, valid, &n_valid);
-    /* confidences only where they are used: PROSAC's order, or the caller's array */
-    const int want_conf = p->ransac.sampler == CKP_SAMPLER_PROSAC || out->confidence;
-    if (st == CKP_OK && want_conf) st = ckp_keypoint_confidence(&net, N, B, conf);
-    if (st == CKP_OK) {
-        const float *kp = ckp_model_keypoints_mm(m, obj_index);
-        for (size_t i = 0; i < 3 * (size_t)N; ++i)
-            p3[i] = (double)kp[i];
-        out->crop = crop;
-        out->n_valid = n_valid;
-        out->mask_filter = dp.mask_filter;
-        st = ckp_solve_pnp_ransac_conf(p3, uv, valid, want_conf ? conf : NULL, N, cam, &p->ransac,
-                                       &out->pnp, inl);
-    }
-    if (st == CKP_OK) {
-        if (out->confidence) memcpy(out->confidence, conf, sizeof(double) * (size_t)N);
-        if (out->uv) memcpy(out->uv, uv, sizeof(double) * 2 * (size_t)N);
-        if (out->valid) memcpy(out->valid, valid, (size_t)N);
-        if (out->inliers) memcpy(out->inliers, inl, (size_t)N);
-    } else {
-        ckp_crop keep = out->crop;
-        int32_t keep_valid = out->n_valid, keep_filter = out->mask_filter;
-        zero_result(out);
-        /* the crop and the decoded points stay informative for diagnostics; never the pose */
-        out->crop = keep;
-        out->n_valid = keep_valid;
-        out->mask_filter = keep_filter;
-        if (out->uv && keep_valid) memcpy(out->uv, uv, sizeof(double) * 2 * (size_t)N);
-        if (out->valid && keep_valid) memcpy(out->valid, valid, (size_t)N);
-        if (out->confidence && keep_valid)
-            memcpy(out->confidence, conf, sizeof(double) * (size_t)N);
-    }
-    ckp__free(blk);
-    return st;
+    return ckp_session_estimate_poses(s, img, det, 1, cam, obj_index, p, out, NULL);
 }

@@ -188,6 +188,11 @@ ckp_add_ctest(test_batch opencl unit/test_batch.c)
 target_compile_definitions(test_batch PRIVATE
   CKP_DEMO_MODEL="${PROJECT_SOURCE_DIR}/examples/models/duck_small.ckpw")
 set_tests_properties(test_batch PROPERTIES TIMEOUT 600)
+# ckp_session_estimate_poses: N detections in batches equal N single estimates, bit for bit.
+ckp_add_ctest(test_estimate_poses opencl unit/test_estimate_poses.c)
+target_compile_definitions(test_estimate_poses PRIVATE
+  CKP_DEMO_MODEL="${PROJECT_SOURCE_DIR}/examples/models/duck_small.ckpw"
+  CKP_SAMPLE_PNG="${PROJECT_SOURCE_DIR}/examples/data/duck_sample/rgb.png")
 # The program cache (ckp_context_params.program_cache_dir) and ckp_session_warmup: written after
 # a warm-up, loaded by the next context with identical outputs, damaged entries rebuilt.
 ckp_add_ctest(test_program_cache opencl unit/test_program_cache.c)

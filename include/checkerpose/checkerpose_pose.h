@@ -71,6 +71,21 @@ CKP_API ckp_status ckp_session_estimate_pose(ckp_session *s, const ckp_image_vie
                                              int32_t obj_index, const ckp_estimate_params *p,
                                              ckp_estimate_result *out);
 
+/* ckp_session_estimate_pose for n >= 1 detections `dets` of object slot `obj_index` in one
+ * image, the network run on up to ckp_session_max_batch(s) crops per forward pass
+ * (ckp_session_create_batched; a session of max_batch 1 runs them one by one). out[k] (each
+ * with its own optional arrays) and status[k] (nullable) are detection k's result and status;
+ * each is what ckp_session_estimate_pose would give for that detection alone, bit for bit. A
+ * detection that fails (a bad box, no consensus, ...) does not stop the others. Returns CKP_OK
+ * when every detection has a pose; else the status of the first that failed, with its message
+ * ("detection K: ..." for n > 1). Errors shared by all (NULL arguments, params, obj_index,
+ * image, camera) are returned at once and set every status. */
+CKP_API ckp_status ckp_session_estimate_poses(ckp_session *s, const ckp_image_view *img,
+                                              const ckp_bbox *dets, int32_t n,
+                                              const ckp_camera *cam, int32_t obj_index,
+                                              const ckp_estimate_params *p,
+                                              ckp_estimate_result *out, ckp_status *status);
+
 #ifdef __cplusplus
 }
 #endif
