@@ -281,6 +281,7 @@ static ckp_status build_program(ckp_context *ctx, const ckp_context_params *p)
     ctx->tuning = *ckp__tuning_for_device(ctx->device_type, ctx->native_float_width);
     st = ckp__tuning_apply_options(&ctx->tuning, p->extra_build_options, unparsed, sizeof unparsed);
     if (st != CKP_OK) return st;
+    if (ctx->flags & CKP_CTX_DIRECT_CONV) ctx->tuning.wino = 0;
     char tune[512];
     if (ckp__tuning_build_options(&ctx->tuning, tune, sizeof tune) < 0)
         return ckp__fail(CKP_E_INTERNAL, "tuning options do not fit");
@@ -408,7 +409,8 @@ static ckp_status check_params(const ckp_context_params *p)
     if ((p->device_types & CKP_DEVICE_ANY) == 0 || (p->device_types & ~CKP_DEVICE_ANY))
         return ckp__fail(CKP_E_INVALID_ARG,
                          "device_types 0x%x is not a non-empty CKP_DEVICE_* mask", p->device_types);
-    if (p->flags & ~(CKP_CTX_FAST_MATH | CKP_CTX_PROFILING | CKP_CTX_NO_ACTIVATION_PLAN))
+    if (p->flags &
+        ~(CKP_CTX_FAST_MATH | CKP_CTX_PROFILING | CKP_CTX_NO_ACTIVATION_PLAN | CKP_CTX_DIRECT_CONV))
         return ckp__fail(CKP_E_INVALID_ARG, "unknown context flags 0x%x", p->flags);
     if (p->platform_index < -1 || p->device_index < -1)
         return ckp__fail(CKP_E_INVALID_ARG,

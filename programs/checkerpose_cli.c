@@ -125,11 +125,12 @@ const cli_option cli_program_cache_option[] = {
         {.kind = CLI_END}};
 /* clang-format on */
 
-ckp_status cli_context_create(const char *program_cache, const char *build_options,
+ckp_status cli_context_create(const char *program_cache, const char *build_options, uint32_t flags,
                               ckp_context **out)
 {
     ckp_context_params cp;
     ckp_context_params_init(&cp);
+    cp.flags = flags;
     cp.program_cache_dir = program_cache;
     cp.extra_build_options = build_options;
     return ckp_context_create(&cp, out);
@@ -688,7 +689,7 @@ static int net_open(const net_args *a, net_env *e)
 {
     memset(e, 0, sizeof *e);
     const double t0 = cli_now_ms();
-    ckp_status st = cli_context_create(a->program_cache, a->build_options, &e->ctx);
+    ckp_status st = cli_context_create(a->program_cache, a->build_options, 0, &e->ctx);
     const double t1 = cli_now_ms();
     if (st == CKP_OK)
         st = ckp_model_load_file(e->ctx, a->model.weights, CKP_LOAD_CHECK_FINITE, &e->model);

@@ -193,7 +193,7 @@ typedef struct run_args {
     const char *dataset, *split, *detections, *csv, *metrics, *keypoints, *program_cache;
     cli_strings weights;
     cli_decoding dec; /* decoding / RANSAC; mask filter default AUTO */
-    int32_t gt_boxes;
+    int32_t gt_boxes, direct_conv;
     int32_t obj_id, max_images; /* -1: every object / image */
     double min_score;
 } run_args;
@@ -246,6 +246,11 @@ static const cli_option k_bop_options[] = {
      .offset = offsetof(run_args, min_score), .help = "Ignore detections scoring below S."},
     {.kind = CLI_INCLUDE, .sub = cli_program_cache_option,
      .offset = offsetof(run_args, program_cache)},
+    {.name = "--direct-conv", .kind = CLI_FLAG, .offset = offsetof(run_args, direct_conv),
+     .help = "Run 3x3 convolutions directly, not as Winograd F(2x2,3x3): the weights on the "
+             "device are then the size of the files' (Winograd keeps 16 values per 9 weights of "
+             "its layers), for many --weights in little memory, at a slower forward pass. "
+             "Poses agree with the default's within float32 rounding."},
     {.kind = CLI_INCLUDE, .sub = cli_decoding_options, .offset = offsetof(run_args, dec)},
     {.kind = CLI_END}};
 /* clang-format on */
@@ -341,7 +346,8 @@ static int run_bop(void *args)
      * (one network runs at a time, so they share one activation arena) */
     cfgs = (ckp_model_config *)calloc((size_t)n_models, sizeof *cfgs);
     if (!cfgs) goto oom;
-    ckp_status st = cli_context_create(a.program_cache, NULL, &ctx);
+    ckp_status st =
+        cli_context_create(a.program_cache, NULL, a.direct_conv ? CKP_CTX_DIRECT_CONV : 0, &ctx);
     for (int32_t i = 0; st == CKP_OK && i < n_models; ++i) {
         st = ckp_model_load_file(ctx, a.weights.v[i], CKP_LOAD_CHECK_FINITE, &models[i]);
         if (st == CKP_OK) st = ckp_model_get_config(models[i], &cfgs[i]);

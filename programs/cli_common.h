@@ -55,7 +55,7 @@ void cli_print_keypoints_json(FILE *f, int32_t n, const double *uv, const uint8_
 /* --program-cache DIR, stored as a const char * (NULL while not given). */
 extern const cli_option cli_program_cache_option[];
 /* ckp_context_create with program_cache_dir and extra_build_options (each may be NULL). */
-ckp_status cli_context_create(const char *program_cache, const char *build_options,
+ckp_status cli_context_create(const char *program_cache, const char *build_options, uint32_t flags,
                               ckp_context **out);
 /* With a program cache whose entry the context did not load: one ckp_session_warmup on s, which
  * writes the entry (a forward pass's time; the next process loads it). CKP_OK otherwise. */

@@ -145,7 +145,7 @@ static int run_estimate(void *args)
     ckp_session *s = NULL;
     ckp_image img = {0};
     ckp_status st = ckp_image_load_png(a->image, &img); /* first: a bad image fails at once */
-    if (st == CKP_OK) st = cli_context_create(a->program_cache, NULL, &ctx);
+    if (st == CKP_OK) st = cli_context_create(a->program_cache, NULL, 0, &ctx);
     if (st == CKP_OK) st = ckp_model_load_file(ctx, a->model.weights, CKP_LOAD_CHECK_FINITE, &m);
     if (st == CKP_OK) st = ckp_session_create(m, &s);
     if (st == CKP_OK) st = cli_fill_program_cache(ctx, s, a->program_cache);

@@ -193,6 +193,9 @@ ckp_add_ctest(test_estimate_poses opencl unit/test_estimate_poses.c)
 target_compile_definitions(test_estimate_poses PRIVATE
   CKP_DEMO_MODEL="${PROJECT_SOURCE_DIR}/examples/models/duck_small.ckpw"
   CKP_SAMPLE_PNG="${PROJECT_SOURCE_DIR}/examples/data/duck_sample/rgb.png")
+# CKP_CTX_DIRECT_CONV: device weights no larger than the file's, outputs as -DCKP_WINO=0.
+ckp_add_ctest(test_direct_conv opencl unit/test_direct_conv.c)
+set_tests_properties(test_direct_conv PROPERTIES TIMEOUT 300)
 # The program cache (ckp_context_params.program_cache_dir) and ckp_session_warmup: written after
 # a warm-up, loaded by the next context with identical outputs, damaged entries rebuilt.
 ckp_add_ctest(test_program_cache opencl unit/test_program_cache.c)

@@ -315,6 +315,13 @@ typedef struct ckp_context ckp_context;
  * ckp_model_activation_bytes): several times the device memory, the same results bit for bit.
  * For checking the planner. */
 #define CKP_CTX_NO_ACTIVATION_PLAN 0x4u
+/* 3x3 convolutions run directly, never as Winograd F(2x2,3x3) (as -DCKP_WINO=0 does): the
+ * weights on the device are then the size of the file's float32 tensors, where Winograd keeps 16
+ * transformed values per 9 weights of the layers it runs (official hrnet_w18: 81.4 MiB on the
+ * device against 98.2). For many object models in little memory; the forward pass is slower on
+ * the layers Winograd would take (doc/performance.md §8). Results within float32 rounding of the
+ * Winograd ones. */
+#define CKP_CTX_DIRECT_CONV 0x8u
 
 typedef struct ckp_context_params {
     uint32_t struct_size; /* set by ckp_context_params_init */

@@ -63,11 +63,13 @@ static int fail(ckp_status st, const char *what)
 
 int main(int argc, char **argv)
 {
-    int separate = 0, images = 5, n = 0;
+    int separate = 0, direct = 0, images = 5, n = 0;
     const char *files[MAX_MODELS], *cache = NULL, *opts = NULL;
     for (int i = 1; i < argc; ++i) {
         if (!strcmp(argv[i], "--separate")) {
             separate = 1;
+        } else if (!strcmp(argv[i], "--direct-conv")) {
+            direct = 1; /* CKP_CTX_DIRECT_CONV: no Winograd, device weights = the files' */
         } else if (!strcmp(argv[i], "--images") && i + 1 < argc) {
             images = atoi(argv[++i]);
         } else if (!strcmp(argv[i], "--program-cache") && i + 1 < argc) {
@@ -75,7 +77,8 @@ int main(int argc, char **argv)
         } else if (!strcmp(argv[i], "--build-options") && i + 1 < argc) {
             opts = argv[++i]; /* ckp_context_params.extra_build_options, e.g. -DCKP_WINO=0 */
         } else if (argv[i][0] == '-' || n == MAX_MODELS) {
-            fprintf(stderr, "usage: checkerpose_multi_model_bench [--separate] [--images K] "
+            fprintf(stderr, "usage: checkerpose_multi_model_bench [--separate] [--direct-conv] "
+                            "[--images K] "
                             "[--program-cache DIR] [--build-options S] M1.ckpw ... (at most "
                             "64)\n");
             return 2;
@@ -92,6 +95,7 @@ int main(int argc, char **argv)
     ckp_context_params_init(&cp);
     cp.program_cache_dir = cache;
     cp.extra_build_options = opts;
+    cp.flags = direct ? CKP_CTX_DIRECT_CONV : 0;
     ckp_context *ctx = NULL;
     ckp_model *m[MAX_MODELS] = {0};
     ckp_session *s[MAX_MODELS] = {0};

@@ -10,6 +10,12 @@ checkerpose_multi_model_bench, each in a fresh process, on:
     8 models, workspace  every session in one ckp_workspace (one activation arena)
     8 models, separate   every session with its own activation memory (the peer: what N
                          independent sessions cost)
+    1 model / 8 models, workspace, direct conv
+                         the same with CKP_CTX_DIRECT_CONV (3x3 convolutions without Winograd:
+                         device weights the size of the files')
+
+Before the rows, one unmeasured run of each configuration fills the PoCL kernel cache, so that
+no row pays (and counts in its peak RSS) LLVM's code generation.
 
 Each "image" runs one forward pass of every model. It reports the peak RSS (VmHWM) of each
 process, device bytes of weights and activations, time per image, the ratios workspace/separate,
@@ -60,8 +66,9 @@ def make_models(work: Path, n: int, dtype: str):
     return out
 
 
-def run(exe: Path, files, images: int, separate: bool, env, build_options=None):
+def run(exe: Path, files, images: int, separate: bool, env, build_options=None, direct=False):
     cmd = [str(exe), "--images", str(images)] + (["--separate"] if separate else [])
+    cmd += ["--direct-conv"] if direct else []
     cmd += (["--build-options", build_options] if build_options else []) + [str(f) for f in files]
     r = subprocess.run(cmd, capture_output=True, text=True, env=env)
     if r.returncode != 0:
@@ -86,13 +93,20 @@ def main(argv=None):
     env = dict(os.environ, POCL_AFFINITY="1")
     env.setdefault("POCL_CACHE_DIR", str(Path(args.build).resolve() / "pocl-cache"))
     bo = args.build_options
+    for direct in (False, True):  # fill the kernel cache
+        run(exe, files[:1], 1, False, env, bo, direct)
     res = {"single": run(exe, files[:1], args.images, False, env, bo),
            "workspace": run(exe, files, args.images, False, env, bo),
-           "separate": run(exe, files, args.images, True, env, bo), "build_options": bo}
+           "separate": run(exe, files, args.images, True, env, bo),
+           "single_direct": run(exe, files[:1], args.images, False, env, bo, True),
+           "workspace_direct": run(exe, files, args.images, False, env, bo, True), "build_options": bo}
     s, w, p = res["single"], res["workspace"], res["separate"]
+    sd, wd = res["single_direct"], res["workspace_direct"]
     bound = w["file_bytes"] + s["activation_bytes"] + 150 * 1048576
-    res["bound_bytes"] = bound
+    bound_d = wd["file_bytes"] + sd["activation_bytes"] + 150 * 1048576
+    res["bound_bytes"], res["bound_direct_bytes"] = bound, bound_d
     res["within_bound"] = w["peak_rss_bytes"] <= bound
+    res["within_bound_direct"] = wd["peak_rss_bytes"] <= bound_d
     dev = subprocess.run([str(Path(args.build) / "programs" / "checkerpose"), "devices"], capture_output=True,
                          text=True, env=env).stdout.splitlines()[:1]
     print("\n".join(dev))
@@ -102,7 +116,9 @@ def main(argv=None):
     print(f"{'run':22} {'peak RSS':>9} {'RSS loaded':>10} {'weights':>8} {'activ.':>8} {'ms/image':>9} "
           f"{'ms/forward':>10}   (MiB, device bytes as the library counts them)")
     for k, name in (("single", "1 model"), ("workspace", f"{args.n_models} models, workspace"),
-                    ("separate", f"{args.n_models} models, separate")):
+                    ("separate", f"{args.n_models} models, separate"),
+                    ("single_direct", "1 model, direct"),
+                    ("workspace_direct", f"{args.n_models} models, ws, direct")):
         r = res[k]
         print(f"{name:22} {r['peak_rss_bytes'] * MIB:9.1f} {r['rss_after_load_bytes'] * MIB:10.1f} "
               f"{r['weights_device_bytes'] * MIB:8.1f} {r['activation_bytes'] * MIB:8.1f} "
@@ -110,8 +126,12 @@ def main(argv=None):
     print(f"workspace / separate: peak RSS {w['peak_rss_bytes'] / p['peak_rss_bytes']:.3f}, activations "
           f"{w['activation_bytes'] / p['activation_bytes']:.3f}, time per image "
           f"{w['ms_per_image'] / p['ms_per_image']:.3f}")
+    print(f"workspace direct / workspace: peak RSS {wd['peak_rss_bytes'] / w['peak_rss_bytes']:.3f}, "
+          f"time per image {wd['ms_per_image'] / w['ms_per_image']:.3f}")
     print(f"bound (8 x file + single-model arena + 150 MiB): {bound * MIB:.1f} MiB; workspace peak RSS "
           f"{w['peak_rss_bytes'] * MIB:.1f} MiB: {'within' if res['within_bound'] else 'OVER'}")
+    print(f"bound with direct conv (its arena): {bound_d * MIB:.1f} MiB; workspace peak RSS "
+          f"{wd['peak_rss_bytes'] * MIB:.1f} MiB: {'within' if res['within_bound_direct'] else 'OVER'}")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(res, indent=1) + "\n")

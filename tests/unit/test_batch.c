@@ -77,14 +77,9 @@ static void check_file(const char *label, const ckp_model_config *cfg, const ckp
     uint32_t r = 23;
     net_random_input(x, MAXB * nin, &r);
 
-    ckp_context_params p;
-    ckp_context_params_init(&p);
-    p.flags = flags;
-    p.extra_build_options = options;
     ckp_context *ctx = NULL;
     ckp_model *m = NULL;
-    must(ckp_context_create(&p, &ctx), "ckp_context_create");
-    must(ckp_model_load_memory(ctx, f->buf, f->size, 0, &m), "ckp_model_load_memory");
+    must(ckpw_open_model(f, flags, options, &ctx, &m), "ckpw_open_model");
     ckp_session *one = NULL, *bat = NULL;
     must(ckp_session_create(m, &one), "ckp_session_create");
     must(ckp_session_create_batched(m, MAXB, &bat), "ckp_session_create_batched");
