@@ -30,7 +30,7 @@ for t in "${tests[@]}"; do
   total=$((total + 1))
   start=$(date +%s)
   rc=0
-  (cd "$build/tests" && "$vg" --error-exitcode=99 --leak-check=full --show-leak-kinds=definite \
+  (cd "$build/tests" && "$vg" --error-exitcode=99 --leak-check=full --show-leak-kinds=definite --num-callers=50 \
       --errors-for-leak-kinds=definite --suppressions="$supp" --log-file="$logs/$t.log" "$exe" \
       >"$logs/$t.out" 2>&1) || rc=$?
   secs=$(( $(date +%s) - start ))
