@@ -10,18 +10,20 @@
  *
  * NDRange: 3-D, global = (round_up(ceil(OW / CKP_CONV_PX), lx), NB * OH, ceil(CO / CKP_CONV_CO)).
  *   Dim 1 walks the output rows of image 0, then of image 1, ...: work-item (bx, n*OH + oy, cb)
- *   reads image n and writes its output. Work-item (bx, oy, cb) of an image computes a register tile of CKP_CONV_PX consecutive output pixels of row
- *   oy (ox = bx*CKP_CONV_PX ...) times CKP_CONV_CO output channels (cb*CKP_CONV_CO ...), held in
- *   float16 accumulators; it loops over ky, kx, c inside. Work-items past the row end return.
+ *   reads image n and writes its output. Work-item (bx, oy, cb) of an image computes a register
+ *   tile of CKP_CONV_PX consecutive output pixels of row oy (ox = bx*CKP_CONV_PX ...) times
+ *   CKP_CONV_CO output channels (cb*CKP_CONV_CO ...), held in float16 accumulators; it loops over
+ *   ky, kx, c inside. Work-items past the row end return.
  *   Local size: explicit, (lx, 1, 1), lx from the host's tuning row (CPU: <= 4; no barriers, no
  *   __local, so any lx is valid).
  *
  * Layouts:
  *   in        NHWC  [NB][H][W][CI]            float32
- *   w         packed, one panel per channel block cb: [KH][KW][CI][BW] at w + cb*KH*KW*CI*CKP_CONV_CO,
- *             BW = min(CKP_CONV_CO, CO - cb*CKP_CONV_CO) (no padding channels; the host appends
- *             CKP_CONV_CO zeros, which the vector loads of a narrow last panel may reach: those
- *             lanes land in accumulators that are never stored) (host: ckp__conv_pack_weights_block).
+ *   w         packed (host: ckp__conv_pack_weights_block), one panel per channel block cb:
+ *             [KH][KW][CI][BW] at w + cb*KH*KW*CI*CKP_CONV_CO, BW = min(CKP_CONV_CO,
+ *             CO - cb*CKP_CONV_CO): no padding channels. The host appends CKP_CONV_CO zeros, which
+ *             the vector loads of a narrow last panel may reach; those lanes land in accumulators
+ *             that are never stored.
  *             wrow != 0: output row oy uses its own packed weights at w + oy*wrow (the batched
  *             1x1 product of a Winograd convolution, winograd.cl, run with NB = 1); 0 for a
  *             convolution. The weights are shared by the NB images.

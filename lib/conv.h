@@ -17,9 +17,9 @@ typedef enum ckp__conv_act {
     CKP__ACT_LEAKY = 2
 } ckp__conv_act;
 
-/* One convolution call: batch 1, NHWC in [h][w][ci] -> NHWC out [oh][ow][co]. Input position
- * (oy*stride - pad_top + ky, ox*stride - pad_left + kx); outside the input reads zero, so the
- * bottom/right padding is whatever oh/ow imply. */
+/* One convolution layer, per image of a batch (the launch takes nb): NHWC in [h][w][ci] -> NHWC
+ * out [oh][ow][co]. Input position (oy*stride - pad_top + ky, ox*stride - pad_left + kx);
+ * outside the input reads zero, so the bottom/right padding is whatever oh/ow imply. */
 typedef struct ckp__conv_desc {
     int32_t h, w, ci;
     int32_t oh, ow, co;
@@ -100,8 +100,9 @@ ckp_status ckp__wino_out_enqueue(cl_command_queue q, cl_kernel k, int32_t oh, in
  * program was built with: the context's; NULL = the row of q's device class). `w` holds weights
  * packed with block t->conv_co, `bias` co floats, `residual` (NULL for none) and `out` oh*ow*co
  * floats per image of the batch of nb (in, residual and out hold nb images one after another;
- * the weights serve them all). Does not wait. Errors: CKP_E_INVALID_ARG (bad descriptor), CKP_E_LIMIT (index range
- * over INT_MAX), CKP_E_CL / CKP_E_CL_RESOURCES via ckp__cl_fail. */
+ * the weights serve them all). Does not wait. Errors: CKP_E_INVALID_ARG (bad descriptor, nb
+ * outside 1..CKP_MAX_BATCH), CKP_E_LIMIT (index range over INT_MAX), CKP_E_CL /
+ * CKP_E_CL_RESOURCES via ckp__cl_fail. */
 ckp_status ckp__conv_enqueue(const ckp__tuning *t, cl_command_queue q, cl_kernel k,
                              const ckp__conv_desc *d, cl_mem in, cl_mem w, cl_mem bias,
                              cl_mem residual, cl_mem out, int32_t nb);

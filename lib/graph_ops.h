@@ -9,8 +9,9 @@
  * overlap the inputs. The tuning row `t` of each is the one the program was built with, as for
  * ckp__conv_enqueue (conv.h). `nb` (1..CKP_MAX_BATCH) is the batch of RoIs: every tensor but
  * the k-NN table holds nb of the shape given, one after another (a batch of nb for
- * ckp__linear_enqueue is n*nb rows). Common errors: CKP_E_INVALID_ARG (NULL object, bad size/stride),
- * CKP_E_LIMIT (an index over INT_MAX), CKP_E_CL / CKP_E_CL_RESOURCES via ckp__cl_fail.
+ * ckp__linear_enqueue is n*nb rows). Common errors: CKP_E_INVALID_ARG (NULL object, bad
+ * size/stride/batch), CKP_E_LIMIT (an index over INT_MAX), CKP_E_CL / CKP_E_CL_RESOURCES via
+ * ckp__cl_fail.
  */
 #ifndef CKP_GRAPH_OPS_H
 #define CKP_GRAPH_OPS_H

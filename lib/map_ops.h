@@ -2,14 +2,15 @@
  * map_ops.h — private host side of the feature-map kernels of kernels/maps.cl: transposed conv
  * (ckp_convt3s2), max-pool (ckp_maxpool3s2), HRNet fuse add (ckp_add_upsample), bilinear x2 +
  * concat (ckp_upsample_bilinear_concat) and the CHW <-> HWC reorders (ckp_chw_to_hwc,
- * ckp_hwc_to_chw). All maps are NHWC float32, batch 1, unless stated otherwise.
+ * ckp_hwc_to_chw). All maps are NHWC float32 (a batch: nb maps one after another), unless
+ * stated otherwise.
  *
  * Each *_enqueue(_t) sets the arguments of `k` (a kernel object of the named kernel, not shared
  * between threads) and enqueues one launch on `q`, with the tile and local sizes of tuning row
  * `t` as ckp__conv_enqueue takes it (conv.h); it does not wait. `nb` (1..CKP_MAX_BATCH) is the
- * batch: every map argument holds nb maps of the shape given, one after another. Errors: CKP_E_INVALID_ARG
- * (NULL object, bad size), CKP_E_LIMIT (index range over INT_MAX), CKP_E_CL / CKP_E_CL_RESOURCES
- * via ckp__cl_fail.
+ * batch: every map argument holds nb maps of the shape given, one after another. Errors:
+ * CKP_E_INVALID_ARG (NULL object, bad size or batch), CKP_E_LIMIT (index range over INT_MAX),
+ * CKP_E_CL / CKP_E_CL_RESOURCES via ckp__cl_fail.
  */
 #ifndef CKP_MAP_OPS_H
 #define CKP_MAP_OPS_H
