@@ -213,6 +213,23 @@ def test_several_weight_files_in_one_pass(work):
     assert r.returncode == 2 and "--weights" in r.stderr, r.stderr
 
 
+def test_direct_conv(work):
+    """--direct-conv (CKP_CTX_DIRECT_CONV): the weights on the device are the weight files' size
+    within 0.5 % (the k-NN tables and the packing's slack; resnet34's Winograd layers make the
+    default 32 % larger), and every instance is still counted."""
+    m1, m3 = _per_object_models(work)
+    met = {}
+    for name, extra in (("wino", ()), ("direct", ("--direct-conv",))):
+        c, m = work / f"{name}.csv", work / f"{name}.json"
+        run([CLI, "bop-run", "--dataset", work / "ds", "--gt-boxes", "--weights", m1, "--weights", m3,
+             "--csv", c, "--metrics", m, *extra])
+        met[name] = json.loads(m.read_text())
+    files = m1.stat().st_size + m3.stat().st_size
+    direct, wino = met["direct"]["device_bytes"]["weights"], met["wino"]["device_bytes"]["weights"]
+    assert direct <= 1.005 * files and 1.005 * files < wino, (direct, files, wino)
+    assert met["direct"]["all"]["n_instances"] == met["wino"]["all"]["n_instances"] == 2 * N_PER_OBJ
+
+
 def _fails(r, *words):
     assert r.returncode != 0, r.stdout + r.stderr
     assert "bop-run" in r.stderr
