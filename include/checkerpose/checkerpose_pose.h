@@ -79,7 +79,8 @@ CKP_API ckp_status ckp_session_estimate_pose(ckp_session *s, const ckp_image_vie
  * detection that fails (a bad box, no consensus, ...) does not stop the others. Returns CKP_OK
  * when every detection has a pose; else the status of the first that failed, with its message
  * ("detection K: ..." for n > 1). Errors shared by all (NULL arguments, params, obj_index,
- * image, camera) are returned at once and set every status. */
+ * image, camera) are returned at once and set every status (with a NULL `out` or n < 1 there
+ * is none to set: only the return value, CKP_E_INVALID_ARG). */
 CKP_API ckp_status ckp_session_estimate_poses(ckp_session *s, const ckp_image_view *img,
                                               const ckp_bbox *dets, int32_t n,
                                               const ckp_camera *cam, int32_t obj_index,
