@@ -390,19 +390,6 @@ ckp_status ckpw_read(const char *path, ckpw_file *f, ckp_model_config *cfg)
     return st;
 }
 
-ckp_status ckpw_open_model(const ckpw_file *f, uint32_t flags, const char *options,
-                           ckp_context **ctx, ckp_model **m)
-{
-    ckp_context_params p;
-    ckp_context_params_init(&p);
-    p.flags = flags;
-    p.extra_build_options = options;
-    *m = NULL;
-    ckp_status st = ckp_context_create(&p, ctx);
-    if (st == CKP_OK) st = ckp_model_load_memory(*ctx, f->buf, f->size, 0, m);
-    return st;
-}
-
 void ckpw_free(ckpw_file *f)
 {
     free(f->buf);

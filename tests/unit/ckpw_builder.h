@@ -58,10 +58,6 @@ void ckpw_free(ckpw_file *f);
  * of *f zero; free f->buf with ckp__free) and its config into *cfg. Returns CKP_OK or the
  * library's status (its message names the file). */
 ckp_status ckpw_read(const char *path, ckpw_file *f, ckp_model_config *cfg);
-/* A context with `flags` and `options` (its extra_build_options; 0 / NULL for none) and the
- * model of f in it (free both). Returns CKP_OK or the library's status. */
-ckp_status ckpw_open_model(const ckpw_file *f, uint32_t flags, const char *options,
-                           ckp_context **ctx, ckp_model **m);
 /* Recomputes the header CRC / the meta CRC / every tensor CRC after a mutation. */
 void ckpw_fix_header_crc(ckpw_file *f);
 void ckpw_fix_meta_crc(ckpw_file *f);

@@ -43,3 +43,16 @@ void net_random_input(float *x, size_t n, uint32_t *r)
         x[i] = (float)((*r >> 9) & 0xffff) / 32768.0f - 1.0f;
     }
 }
+
+ckp_status ckpw_open_model(const ckpw_file *f, uint32_t flags, const char *options,
+                           ckp_context **ctx, ckp_model **m)
+{
+    ckp_context_params p;
+    ckp_context_params_init(&p);
+    p.flags = flags;
+    p.extra_build_options = options;
+    *m = NULL;
+    ckp_status st = ckp_context_create(&p, ctx);
+    if (st == CKP_OK) st = ckp_model_load_memory(*ctx, f->buf, f->size, 0, m);
+    return st;
+}

@@ -9,6 +9,7 @@
 #include <stdint.h>
 
 #include "checkerpose/checkerpose.h"
+#include "ckpw_builder.h"
 
 typedef struct net_outs {
     float *roi, *xl, *yl, *seg;
@@ -25,5 +26,11 @@ ckp_net_outputs net_outs_view(net_outs *o);
 const char *net_outs_diff(const net_outs *a, const net_outs *b);
 /* Fills x[0..n) with values in [-1, 1) from the LCG state *r. */
 void net_random_input(float *x, size_t n, uint32_t *r);
+
+/* The OpenCL side of the test fixtures (ckpw_builder.c stays OpenCL-free for the fuzz seeds):
+ * a context with `flags` and `options` (its extra_build_options; 0 / NULL for none) and the
+ * model of f in it (free both). Returns CKP_OK or the library's status. */
+ckp_status ckpw_open_model(const ckpw_file *f, uint32_t flags, const char *options,
+                           ckp_context **ctx, ckp_model **m);
 
 #endif
