@@ -186,6 +186,26 @@ static ckp_status job_init(ckp_session *s, const ckp_image_view *img, const ckp_
     return st;
 }
 
+/* The first detection that failed: its index, status and message. */
+typedef struct first_fail {
+    ckp_status st;
+    int32_t k;
+    char msg[512];
+} first_fail;
+
+static void note_failure(first_fail *f, int32_t k, ckp_status st)
+{
+    if (st == CKP_OK || (f->st != CKP_OK && f->k < k)) return;
+    f->st = st, f->k = k;
+    snprintf(f->msg, sizeof f->msg, "%s", ckp_last_error_message());
+}
+
+static void set_statuses(ckp_status *status, int32_t n, ckp_status st)
+{
+    for (int32_t k = 0; status && k < n; ++k)
+        status[k] = st;
+}
+
 ckp_status ckp_session_estimate_poses(ckp_session *s, const ckp_image_view *img,
                                       const ckp_bbox *dets, int32_t n, const ckp_camera *cam,
                                       int32_t obj_index, const ckp_estimate_params *p,
@@ -195,9 +215,6 @@ ckp_status ckp_session_estimate_poses(ckp_session *s, const ckp_image_view *img,
     if (!out || n < 1)
         return ckp__fail(CKP_E_INVALID_ARG, "ckp_session_estimate_poses: %s",
                          out ? "no detections" : "NULL results");
-    ckp_status first = CKP_OK;
-    char first_msg[512] = "";
-    int32_t first_k = -1;
     est_job j;
     ckp_estimate_params defaults;
     ckp_status st = CKP_OK;
@@ -208,37 +225,34 @@ ckp_status ckp_session_estimate_poses(ckp_session *s, const ckp_image_view *img,
     for (int32_t k = 0; k < n; ++k) {
         out[k].n_keypoints = s && img && dets ? j.N : 0; /* job_init has run */
         zero_result(&out[k]);
-        if (status) status[k] = st;
     }
-    if (st != CKP_OK) return st;
-    const int32_t cap = ckp_session_max_batch(s);
+    const int32_t cap = st == CKP_OK && ckp_session_max_batch(s) < n ? ckp_session_max_batch(s) : n;
     est_buf b = {0};
-    if ((st = buf_alloc(&j, cap < n ? cap : n, &b)) != CKP_OK) {
-        for (int32_t k = 0; status && k < n; ++k)
-            status[k] = st;
-        return st;
+    int32_t *slot = NULL;
+    ckp_status *each = NULL;
+    if (st == CKP_OK && (st = buf_alloc(&j, cap, &b)) == CKP_OK) {
+        slot = (int32_t *)ckp__malloc(sizeof(int32_t) * (size_t)cap);
+        each = (ckp_status *)ckp__malloc(sizeof(ckp_status) * (size_t)n);
+        if (!slot || !each) st = ckp__fail(CKP_E_NOMEM, "out of memory for the estimate buffers");
     }
-    int32_t *slot = (int32_t *)ckp__malloc(sizeof(int32_t) * (size_t)(cap < n ? cap : n));
-    ckp_status *each = (ckp_status *)ckp__malloc(sizeof(ckp_status) * (size_t)n);
-    if (!slot || !each) {
+    if (st != CKP_OK) { /* shared by every detection */
         ckp__free(slot), ckp__free(each), ckp__free(b.blk);
-        st = ckp__fail(CKP_E_NOMEM, "out of memory for the estimate buffers");
-        for (int32_t k = 0; status && k < n; ++k)
-            status[k] = st;
+        set_statuses(status, n, st);
         return st;
     }
+    first_fail first = {CKP_OK, -1, ""};
     for (int32_t k0 = 0; k0 < n;) {
         /* the next batch: up to cap detections whose crop is good (the others fail alone) */
         int32_t nb = 0, k = k0;
         for (; k < n && nb < cap; ++k) {
             ckp__clear_error();
             each[k] = prepare(&j, img, &dets[k], &b, nb, &out[k].crop);
-            if (each[k] == CKP_OK)
+            if (each[k] == CKP_OK) {
                 slot[nb++] = k;
-            else if (first == CKP_OK)
-                first = each[k], first_k = k,
-                snprintf(first_msg, sizeof first_msg, "%s", ckp_last_error_message());
-            if (each[k] != CKP_OK) memset(&out[k].crop, 0, sizeof out[k].crop);
+            } else {
+                note_failure(&first, k, each[k]);
+                memset(&out[k].crop, 0, sizeof out[k].crop);
+            }
         }
         k0 = k;
         if (nb == 0) continue;
@@ -249,21 +263,17 @@ ckp_status ckp_session_estimate_poses(ckp_session *s, const ckp_image_view *img,
             const int32_t d = slot[i];
             if (st == CKP_OK) ckp__clear_error();
             each[d] = st == CKP_OK ? finish(&j, cam, &b, i, &out[d]) : st;
-            if (each[d] != CKP_OK && st != CKP_OK) zero_result(&out[d]);
-            if (each[d] != CKP_OK && (first == CKP_OK || d < first_k))
-                first = each[d], first_k = d,
-                snprintf(first_msg, sizeof first_msg, "%s", ckp_last_error_message());
+            if (st != CKP_OK) zero_result(&out[d]);
+            note_failure(&first, d, each[d]);
         }
     }
     for (int32_t k = 0; status && k < n; ++k)
         status[k] = each[k];
     ckp__free(slot), ckp__free(each), ckp__free(b.blk);
     ckp__clear_error();
-    if (first != CKP_OK) {
-        if (n == 1) return ckp__fail(first, "%s", first_msg);
-        return ckp__fail(first, "detection %d: %s", (int)first_k, first_msg);
-    }
-    return CKP_OK;
+    if (first.st == CKP_OK) return CKP_OK;
+    if (n == 1) return ckp__fail(first.st, "%s", first.msg);
+    return ckp__fail(first.st, "detection %d: %s", (int)first.k, first.msg);
 }
 
 ckp_status ckp_session_estimate_pose(ckp_session *s, const ckp_image_view *img, const ckp_bbox *det,
